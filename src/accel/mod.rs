@@ -1,0 +1,134 @@
+//! Acceleration structures (thesis chapter 4), one file each, behind one trait.
+//!
+//! | name    | file        | build (faithful)                                   | CPU traversal                 |
+//! |---------|-------------|----------------------------------------------------|-------------------------------|
+//! | `naive` | `naive.rs`  | none: every ray against every triangle (BasicAS)   | linear scan                   |
+//! | `grid`  | `grid/`     | Havran's `cbrt(d n) + 0.5` segments per axis, d = 1 | Amanatides–Woo 3D-DDA         |
+//! | `kd`    | `kdtree/`   | spatial median, axis round-robin by depth          | stack, Figure 4-7 cases       |
+//! | `bvh`   | `bvh/`      | mean of the box extents, minimum vertex decides     | stack, nearer child first     |
+//!
+//! Each structure's folder holds its CPU form (`mod.rs`: build and traversal) and, beside it,
+//! its GPU form (`gpu.rs`: the texture packing of thesis sections 4.x.3 and a CPU decoder of
+//! the packed textures used by the round-trip tests).
+//!
+//! Every structure reports the same closest hit as [`naive::Naive`]: all use
+//! [`crate::intersect::moller_trumbore`] and break exact ties in `t` by the smaller primitive
+//! id ([`crate::geom::Hit::closer_than`]).
+
+pub mod bvh;
+pub mod grid;
+pub mod kdtree;
+pub mod naive;
+
+use crate::error::{Error, Result};
+use crate::geom::{Hit, Ray};
+use crate::scene::Mesh;
+
+/// Work done while casting: summed over the rays of a frame, or per pixel for cost maps.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+pub struct Counters {
+    /// Rays cast.
+    pub rays: u64,
+    /// Nodes (Kd-tree, BVH) or voxels (grid) visited.
+    pub nodes: u64,
+    /// Ray–triangle tests performed.
+    pub tri_tests: u64,
+}
+
+impl Counters {
+    pub fn add(&mut self, o: &Counters) {
+        self.rays += o.rays;
+        self.nodes += o.nodes;
+        self.tri_tests += o.tri_tests;
+    }
+    /// Work of one ray for a cost map: nodes visited plus triangle tests.
+    pub fn work(&self) -> u64 {
+        self.nodes + self.tri_tests
+    }
+}
+
+/// Build parameters shared by the structures (each reads the ones it uses).
+#[derive(Clone, Debug)]
+pub struct BuildParams {
+    /// Grid: Havran's scene density `d` (the thesis uses 1).
+    pub grid_density: f32,
+    /// Kd-tree: a node with this many triangles or fewer becomes a leaf (the thesis uses 10).
+    pub kd_leaf_size: usize,
+    /// Kd-tree: maximum depth; `None` means `round(8 + 1.3 log2 n)` (pbrt's rule), capped at 64.
+    pub kd_max_depth: Option<usize>,
+}
+
+impl Default for BuildParams {
+    fn default() -> Self {
+        BuildParams {
+            grid_density: 1.0,
+            kd_leaf_size: 10,
+            kd_max_depth: None,
+        }
+    }
+}
+
+/// What a build produced, for reports.
+#[derive(Clone, Debug, Default, serde::Serialize)]
+pub struct BuildStats {
+    /// Nodes (Kd-tree, BVH) or voxels (grid).
+    pub nodes: usize,
+    /// Leaves (Kd-tree, BVH) or non-empty voxels (grid).
+    pub leaves: usize,
+    /// Triangle references stored (counts duplicates in the grid and Kd-tree).
+    pub refs: usize,
+    /// Deepest leaf (trees); 0 otherwise.
+    pub depth: usize,
+    /// Bytes of the CPU form.
+    pub bytes: usize,
+}
+
+/// One acceleration structure: built once over a mesh, then asked for closest hits.
+pub trait Accel: Send + Sync {
+    /// The structure's name on the command line.
+    fn name(&self) -> &'static str;
+    /// Closest hit of `ray` with `t` in `(0, inf)`, adding the work done to `c`.
+    fn intersect(&self, ray: &Ray, c: &mut Counters) -> Option<Hit>;
+    /// Size and shape of the built structure.
+    fn stats(&self) -> BuildStats;
+}
+
+/// The structures by command-line name.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum Kind {
+    Naive,
+    Grid,
+    Kd,
+    Bvh,
+}
+
+impl Kind {
+    pub const ALL: [Kind; 4] = [Kind::Naive, Kind::Grid, Kind::Kd, Kind::Bvh];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Kind::Naive => "naive",
+            Kind::Grid => "grid",
+            Kind::Kd => "kd",
+            Kind::Bvh => "bvh",
+        }
+    }
+
+    pub fn parse(s: &str) -> Result<Kind> {
+        Kind::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| Error::input(format!("unknown structure '{s}' (naive, grid, kd, bvh)")))
+    }
+}
+
+/// Build the structure `kind` over `mesh`.
+pub fn build(kind: Kind, mesh: &Mesh, params: &BuildParams) -> Box<dyn Accel> {
+    match kind {
+        Kind::Naive => Box::new(naive::Naive::build(mesh)),
+        Kind::Grid => Box::new(grid::Grid::build(mesh, params)),
+        Kind::Kd => Box::new(kdtree::KdTree::build(mesh, params)),
+        Kind::Bvh => Box::new(bvh::Bvh::build(mesh)),
+    }
+}

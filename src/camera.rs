@@ -1,0 +1,178 @@
+//! The pinhole camera every unit shares (README, "Camera convention").
+//!
+//! ```text
+//! forward = normalize(target - eye); right = normalize(cross(forward, up)); up2 = cross(right, forward)
+//! pixel (i, j), i the column from the left, j the row from the top, W x H pixels, vertical fov:
+//!   x = (2 (i + 0.5) / W - 1) tan(fov / 2) W / H
+//!   y = (1 - 2 (j + 0.5) / H) tan(fov / 2)
+//!   direction = normalize(x right + y up2 + forward), origin = eye, t in (0, inf)
+//! ```
+//!
+//! The basis and the directions are computed in float64 and rounded to float32 once, as the
+//! Embree reference script does, so that every caster starts from bit-identical rays.
+//! Default view: target = bounding-box centre, eye = target + (0, 0, r / sin(fov / 2)) with r
+//! half the box diagonal, up = +y, fov = 45 degrees. Frame N turns the eye N degrees about
+//! the up axis through the target (counter-clockwise seen from above, right-handed).
+
+use crate::error::{Error, Result};
+use crate::geom::{Aabb, Ray, Vec3};
+use glam::DVec3;
+
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Camera {
+    pub eye: DVec3,
+    pub target: DVec3,
+    pub up: DVec3,
+    /// Vertical field of view in degrees.
+    pub fov: f64,
+}
+
+/// A validated camera with its basis precomputed for one image size.
+#[derive(Clone, Copy, Debug)]
+pub struct RayGen {
+    pub eye: Vec3,
+    pub eye64: DVec3,
+    pub forward: DVec3,
+    pub right: DVec3,
+    pub up2: DVec3,
+    pub tan_half: f64,
+    pub width: u32,
+    pub height: u32,
+}
+
+impl Camera {
+    pub const DEFAULT_FOV: f64 = 45.0;
+
+    /// The thesis' default view of a scene with bounds `b`.
+    pub fn default_for(b: &Aabb) -> Camera {
+        let target = b.center().as_dvec3();
+        let r = (b.max.as_dvec3() - b.min.as_dvec3()).length() * 0.5;
+        let fov = Self::DEFAULT_FOV;
+        let dist = r / (fov.to_radians() * 0.5).sin();
+        Camera {
+            eye: target + DVec3::new(0.0, 0.0, dist),
+            target,
+            up: DVec3::Y,
+            fov,
+        }
+    }
+
+    /// This camera turned `degrees` about its up axis through the target (frame N of a run).
+    pub fn rotated(&self, degrees: f64) -> Camera {
+        let axis = self.up.normalize_or_zero();
+        if axis == DVec3::ZERO || degrees == 0.0 {
+            return *self;
+        }
+        let rot = glam::DQuat::from_axis_angle(axis, degrees.to_radians());
+        Camera {
+            eye: self.target + rot * (self.eye - self.target),
+            ..*self
+        }
+    }
+
+    /// Check the camera and precompute its basis for a `width` x `height` image.
+    pub fn raygen(&self, width: u32, height: u32) -> Result<RayGen> {
+        let finite = |v: DVec3| v.is_finite();
+        if !finite(self.eye) || !finite(self.target) || !finite(self.up) || !self.fov.is_finite() {
+            return Err(Error::input(format!(
+                "camera: eye, target, up and fov must be finite (eye {:?}, target {:?}, up {:?}, fov {})",
+                self.eye, self.target, self.up, self.fov
+            )));
+        }
+        if !(self.fov > 0.0 && self.fov < 180.0) {
+            return Err(Error::input(format!(
+                "camera: fov {} is not between 0 and 180 degrees",
+                self.fov
+            )));
+        }
+        let view = self.target - self.eye;
+        if view.length() <= f64::EPSILON * self.eye.length().max(1.0) {
+            return Err(Error::input(format!(
+                "camera: eye {:?} is on the target: no view direction",
+                self.eye
+            )));
+        }
+        let forward = view.normalize();
+        let up = self.up.normalize_or_zero();
+        let side = forward.cross(up);
+        if up == DVec3::ZERO || side.length() < 1e-9 {
+            return Err(Error::input(format!(
+                "camera: up {:?} is parallel to the view direction {:?}",
+                self.up, forward
+            )));
+        }
+        let right = side.normalize();
+        let up2 = right.cross(forward);
+        Ok(RayGen {
+            eye: self.eye.as_vec3(),
+            eye64: self.eye,
+            forward,
+            right,
+            up2,
+            tan_half: (self.fov.to_radians() * 0.5).tan(),
+            width,
+            height,
+        })
+    }
+}
+
+impl RayGen {
+    /// The float64 direction through pixel (i, j), normalised.
+    #[inline]
+    pub fn dir64(&self, i: u32, j: u32) -> DVec3 {
+        let (w, h) = (self.width as f64, self.height as f64);
+        let x = (2.0 * (i as f64 + 0.5) / w - 1.0) * self.tan_half * w / h;
+        let y = (1.0 - 2.0 * (j as f64 + 0.5) / h) * self.tan_half;
+        (self.right * x + self.up2 * y + self.forward).normalize()
+    }
+
+    /// The primary ray through pixel (i, j): i the column from the left, j the row from the top.
+    #[inline]
+    pub fn ray(&self, i: u32, j: u32) -> Ray {
+        Ray::new(self.eye, self.dir64(i, j).as_vec3())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_view_centres_the_box() {
+        let b = Aabb::new(Vec3::splat(-1.0), Vec3::splat(1.0));
+        let c = Camera::default_for(&b);
+        let g = c.raygen(2, 2).unwrap();
+        assert!((g.forward - DVec3::new(0.0, 0.0, -1.0)).length() < 1e-12);
+        assert!((g.right - DVec3::X).length() < 1e-12);
+        assert!((g.up2 - DVec3::Y).length() < 1e-12);
+        // Pixel (0, 0) is top-left: direction has x < 0 and y > 0.
+        let d = g.dir64(0, 0);
+        assert!(d.x < 0.0 && d.y > 0.0);
+        // The framing distance puts the bounding sphere tangent to the view cone.
+        let dist = (c.eye - c.target).length();
+        assert!((dist - 3f64.sqrt() / (22.5f64.to_radians()).sin()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn rotation_keeps_distance_and_turns_counterclockwise() {
+        let b = Aabb::new(Vec3::splat(-1.0), Vec3::splat(1.0));
+        let c = Camera::default_for(&b);
+        let r = c.rotated(90.0);
+        assert!(((r.eye - r.target).length() - (c.eye - c.target).length()).abs() < 1e-9);
+        // +z rotated 90 degrees about +y is +x.
+        assert!(r.eye.x > 0.0 && r.eye.z.abs() < 1e-9);
+    }
+
+    #[test]
+    fn degenerate_cameras_are_rejected() {
+        let mut c = Camera::default_for(&Aabb::new(Vec3::ZERO, Vec3::ONE));
+        c.up = c.target - c.eye;
+        assert!(matches!(c.raygen(4, 4), Err(Error::Input(_))));
+        let mut c = Camera::default_for(&Aabb::new(Vec3::ZERO, Vec3::ONE));
+        c.eye = c.target;
+        assert!(matches!(c.raygen(4, 4), Err(Error::Input(_))));
+        let mut c = Camera::default_for(&Aabb::new(Vec3::ZERO, Vec3::ONE));
+        c.fov = f64::NAN;
+        assert!(matches!(c.raygen(4, 4), Err(Error::Input(_))));
+    }
+}

@@ -1,0 +1,458 @@
+//! The command line: `wattcast scenes | render | info`.
+
+use crate::accel::{self, BuildParams, Kind};
+use crate::camera::Camera;
+use crate::cpu;
+use crate::error::{Error, Result};
+use crate::gpu::{GpuOptions, GpuSession, GpuTarget};
+use crate::output;
+use crate::scene::{self, builtin, Mesh};
+use clap::{Args, Parser, Subcommand};
+use glam::DVec3;
+use std::path::PathBuf;
+use std::time::Instant;
+
+#[derive(Parser, Debug)]
+#[command(
+    name = "wattcast",
+    version,
+    about = "Ray casting with a uniform grid, Kd-tree and BVH on the CPU and as GPGPU fragment shaders"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand, Debug)]
+enum Cmd {
+    /// List the built-in scenes with their triangle counts, bounds and sources.
+    Scenes,
+    /// Render one frame of a scene with one unit and structure.
+    Render(Box<RenderArgs>),
+    /// Print the GL context the GPU unit would use (EGL device, version, renderer, limits).
+    Info,
+}
+
+/// The processing unit.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Unit {
+    Cpu,
+    Gpu,
+    /// The OpenGL raster baseline (the thesis' seventh configuration).
+    Raster,
+}
+
+impl Unit {
+    fn parse(s: &str) -> Result<Unit> {
+        match s {
+            "cpu" => Ok(Unit::Cpu),
+            "gpu" => Ok(Unit::Gpu),
+            "raster" => Ok(Unit::Raster),
+            _ => Err(Error::input(format!(
+                "--unit: unknown unit '{s}' (cpu, gpu, raster)"
+            ))),
+        }
+    }
+    fn name(self) -> &'static str {
+        match self {
+            Unit::Cpu => "cpu",
+            Unit::Gpu => "gpu",
+            Unit::Raster => "raster",
+        }
+    }
+}
+
+#[derive(Args, Debug)]
+struct RenderArgs {
+    /// A built-in scene (triangle, toys, dragon, bunny, complex) or a path to an .obj/.ply file.
+    #[arg(long, default_value = "bunny")]
+    scene: String,
+    /// cpu, gpu or raster.
+    #[arg(long, default_value = "cpu")]
+    unit: String,
+    /// naive, grid, kd or bvh (ignored by --unit raster).
+    #[arg(long, default_value = "bvh")]
+    structure: String,
+    /// Image size WxH.
+    #[arg(long, default_value = "512x512")]
+    size: String,
+    /// Camera position x,y,z (default: framing the bounding sphere from +z).
+    #[arg(long, allow_hyphen_values = true)]
+    eye: Option<String>,
+    /// Point looked at x,y,z (default: the bounding-box centre).
+    #[arg(long, allow_hyphen_values = true)]
+    target: Option<String>,
+    /// Up vector x,y,z.
+    #[arg(long, allow_hyphen_values = true, default_value = "0,1,0")]
+    up: String,
+    /// Vertical field of view in degrees.
+    #[arg(long, default_value_t = 45.0, allow_hyphen_values = true)]
+    fov: f64,
+    /// Frame number: the view turned this many degrees about the up axis.
+    #[arg(long, default_value_t = 0)]
+    frame: u32,
+    /// Shaded image (PNG).
+    #[arg(short = 'o', long)]
+    output: Option<PathBuf>,
+    /// Primitive ids, uint32 (H, W), 0xFFFFFFFF on a miss (.npy).
+    #[arg(long)]
+    prim_out: Option<PathBuf>,
+    /// Distances t, float32 (H, W), inf on a miss (.npy).
+    #[arg(long)]
+    depth_out: Option<PathBuf>,
+    /// Heat map of per-pixel work with its scale bar (PNG).
+    #[arg(long)]
+    cost_out: Option<PathBuf>,
+    /// Print the figures as one JSON object.
+    #[arg(long)]
+    json: bool,
+    /// CPU threads (default: one per core; 1 reproduces the thesis' single core).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Kd-tree: triangles per leaf at most.
+    #[arg(long, default_value_t = 10)]
+    kd_leaf_size: usize,
+    /// Kd-tree: maximum depth (default round(8 + 1.3 log2 n), at most 64).
+    #[arg(long)]
+    kd_max_depth: Option<usize>,
+    /// Grid: Havran's scene density d.
+    #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
+    grid_density: f32,
+    /// GPU: maximum width of the data textures (Equation 3-1).
+    #[arg(long, default_value_t = 4096)]
+    max_tex_width: u32,
+    /// GPU: loop iterations per traversal pass (the thesis: 256 x 10).
+    #[arg(long, default_value_t = 2560)]
+    iters_per_pass: u32,
+    /// GPU: traversal passes per frame at most.
+    #[arg(long, default_value_t = 10_000)]
+    max_passes: u32,
+    /// GPU: run one traversal pass only, as the thesis' measurements did.
+    #[arg(long)]
+    no_resume: bool,
+}
+
+/// Parse the command line and run it.
+pub fn run() -> Result<()> {
+    let cli = match Cli::try_parse() {
+        Ok(c) => c,
+        Err(e) => {
+            use clap::error::ErrorKind;
+            if matches!(
+                e.kind(),
+                ErrorKind::DisplayHelp
+                    | ErrorKind::DisplayVersion
+                    | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
+            ) {
+                let _ = e.print();
+                std::process::exit(
+                    if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand {
+                        2
+                    } else {
+                        0
+                    },
+                );
+            }
+            // clap's message runs over several lines; keep the first, which names the
+            // option and the value at fault.
+            let text = e.render().to_string();
+            let first = text.lines().next().unwrap_or("bad arguments");
+            let first = first.strip_prefix("error: ").unwrap_or(first);
+            return Err(Error::input(format!("{first} (see wattcast --help)")));
+        }
+    };
+    match cli.cmd {
+        Cmd::Scenes => cmd_scenes(),
+        Cmd::Render(a) => cmd_render(&a),
+        Cmd::Info => cmd_info(),
+    }
+}
+
+fn cmd_scenes() -> Result<()> {
+    println!(
+        "{:<9} {:>9}  {:<58}  source",
+        "scene", "triangles", "bounds"
+    );
+    for name in builtin::NAMES {
+        let m = builtin::load(name)?.expect("built-in scene");
+        let b = m.bounds;
+        let bounds = format!(
+            "({:.3}, {:.3}, {:.3}) - ({:.3}, {:.3}, {:.3})",
+            b.min.x, b.min.y, b.min.z, b.max.x, b.max.y, b.max.z
+        );
+        println!(
+            "{:<9} {:>9}  {:<58}  {}",
+            name,
+            m.tris.len(),
+            bounds,
+            builtin::describe(name)
+        );
+    }
+    Ok(())
+}
+
+fn cmd_info() -> Result<()> {
+    let gpu = GpuSession::open()?;
+    println!("{}", gpu.renderer());
+    Ok(())
+}
+
+/// Parse "x,y,z" for the option `opt`.
+pub fn parse_vec3(opt: &str, s: &str) -> Result<DVec3> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    let bad = || Error::input(format!("{opt}: '{s}' is not three finite numbers x,y,z"));
+    if parts.len() != 3 {
+        return Err(bad());
+    }
+    let mut v = [0.0; 3];
+    for (k, p) in parts.iter().enumerate() {
+        v[k] = p.parse::<f64>().map_err(|_| bad())?;
+        if !v[k].is_finite() {
+            return Err(bad());
+        }
+    }
+    Ok(DVec3::from_array(v))
+}
+
+/// The largest image side and pixel count wattcast accepts (GL's own limits are checked
+/// again when a GPU frame is set up).
+pub const MAX_SIDE: u32 = 16384;
+pub const MAX_PIXELS: u64 = 1 << 26;
+
+/// Parse "WxH".
+pub fn parse_size(s: &str) -> Result<(u32, u32)> {
+    let bad = |why: &str| Error::input(format!("--size: '{s}' {why}"));
+    let (w, h) = s
+        .to_ascii_lowercase()
+        .split_once('x')
+        .map(|(a, b)| (a.trim().to_string(), b.trim().to_string()))
+        .ok_or_else(|| bad("is not WxH"))?;
+    let w: u32 = w
+        .parse()
+        .map_err(|_| bad("is not WxH with whole numbers"))?;
+    let h: u32 = h
+        .parse()
+        .map_err(|_| bad("is not WxH with whole numbers"))?;
+    if w == 0 || h == 0 {
+        return Err(bad("has a zero side"));
+    }
+    if w > MAX_SIDE || h > MAX_SIDE || w as u64 * h as u64 > MAX_PIXELS {
+        return Err(bad(&format!(
+            "is too large (at most {MAX_SIDE} per side and {MAX_PIXELS} pixels)"
+        )));
+    }
+    Ok((w, h))
+}
+
+/// The camera of `--eye/--target/--up/--fov/--frame` over the mesh's default view.
+fn camera_for(mesh: &Mesh, a: &RenderArgs) -> Result<Camera> {
+    let mut cam = Camera::default_for(&mesh.bounds);
+    if !a.fov.is_finite() || a.fov <= 0.0 || a.fov >= 180.0 {
+        return Err(Error::input(format!(
+            "--fov: {} is not between 0 and 180 degrees",
+            a.fov
+        )));
+    }
+    if a.fov != cam.fov {
+        // Keep the bounding sphere framed at the new field of view.
+        let r = (mesh.bounds.max.as_dvec3() - mesh.bounds.min.as_dvec3()).length() * 0.5;
+        cam.eye = cam.target + DVec3::new(0.0, 0.0, r / (a.fov.to_radians() * 0.5).sin());
+        cam.fov = a.fov;
+    }
+    if let Some(t) = &a.target {
+        cam.target = parse_vec3("--target", t)?;
+    }
+    if let Some(e) = &a.eye {
+        cam.eye = parse_vec3("--eye", e)?;
+    }
+    cam.up = parse_vec3("--up", &a.up)?;
+    Ok(cam.rotated(a.frame as f64))
+}
+
+fn cmd_render(a: &RenderArgs) -> Result<()> {
+    let unit = Unit::parse(&a.unit)?;
+    let kind = Kind::parse(&a.structure)?;
+    let (w, h) = parse_size(&a.size)?;
+    let t0 = Instant::now();
+    let mesh = scene::resolve(&a.scene)?;
+    let load_ms = ms(t0);
+    let cam = camera_for(&mesh, a)?.raygen(w, h)?;
+    let params = BuildParams {
+        grid_density: a.grid_density,
+        kd_leaf_size: a.kd_leaf_size,
+        kd_max_depth: a.kd_max_depth,
+    };
+    if !(a.grid_density.is_finite() && a.grid_density > 0.0) {
+        return Err(Error::input(format!(
+            "--grid-density: {} is not a positive number",
+            a.grid_density
+        )));
+    }
+    if a.kd_leaf_size == 0 {
+        return Err(Error::input("--kd-leaf-size: must be at least 1"));
+    }
+
+    let mut report = serde_json::json!({
+        "scene": mesh.name,
+        "source": mesh.source,
+        "triangles": mesh.tris.len(),
+        "zero_area": mesh.degenerate(),
+        "unit": unit.name(),
+        "width": w,
+        "height": h,
+        "load_ms": load_ms,
+    });
+    let rays = w as f64 * h as f64;
+    let frame = match unit {
+        Unit::Cpu => {
+            let pool = cpu::pool(a.threads)?;
+            let t1 = Instant::now();
+            let acc = accel::build(kind, &mesh, &params);
+            let build_ms = ms(t1);
+            let f = cpu::render(acc.as_ref(), &mesh.tris, &cam, &pool);
+            let c = f.counters;
+            report["structure"] = kind.name().into();
+            report["build_ms"] = build_ms.into();
+            report["build"] = serde_json::to_value(acc.stats()).unwrap_or_default();
+            report["threads"] = pool.current_num_threads().into();
+            report["trace_ms"] = f.trace_ms.into();
+            report["mrays_per_s"] = (rays / f.trace_ms / 1e3).into();
+            report["counters"] = serde_json::to_value(c).unwrap_or_default();
+            report["nodes_per_ray"] = (c.nodes as f64 / rays).into();
+            report["tri_tests_per_ray"] = (c.tri_tests as f64 / rays).into();
+            f.frame
+        }
+        Unit::Gpu | Unit::Raster => {
+            let mut gpu = GpuSession::open()?;
+            let opts = GpuOptions {
+                max_tex_width: a.max_tex_width,
+                iters_per_pass: a.iters_per_pass,
+                max_passes: a.max_passes,
+                resume: !a.no_resume,
+            };
+            let t1 = Instant::now();
+            let (grid, kd, bvh);
+            let target = match (unit, kind) {
+                (Unit::Raster, _) => GpuTarget::Raster,
+                (_, Kind::Naive) => GpuTarget::Naive,
+                (_, Kind::Grid) => {
+                    grid = accel::grid::Grid::build(&mesh, &params);
+                    GpuTarget::Grid(&grid)
+                }
+                (_, Kind::Kd) => {
+                    kd = accel::kdtree::KdTree::build(&mesh, &params);
+                    GpuTarget::Kd(&kd)
+                }
+                (_, Kind::Bvh) => {
+                    bvh = accel::bvh::Bvh::build(&mesh);
+                    GpuTarget::Bvh(&bvh)
+                }
+            };
+            let build_ms = ms(t1);
+            let f = gpu.render(&mesh, target, &cam, &opts)?;
+            if unit == Unit::Gpu {
+                report["structure"] = kind.name().into();
+                report["build_ms"] = build_ms.into();
+            }
+            report["renderer"] = gpu.renderer().into();
+            report["passes"] = f.passes.into();
+            report["unfinished"] = f.unfinished.into();
+            report["gpu_ms"] = f.gpu_ms.into();
+            report["wall_ms"] = f.wall_ms.into();
+            report["mrays_per_s"] = (rays / f.wall_ms / 1e3).into();
+            f.frame
+        }
+    };
+    report["hits"] = frame.hits().into();
+
+    if let Some(p) = &a.output {
+        output::write_png(p, &frame)?;
+    }
+    if let Some(p) = &a.prim_out {
+        output::write_prim_npy(p, &frame)?;
+    }
+    if let Some(p) = &a.depth_out {
+        output::write_depth_npy(p, &frame)?;
+    }
+    if let Some(p) = &a.cost_out {
+        let max = output::write_cost_png(p, &frame, None)?;
+        report["cost_scale_max"] = max.into();
+    }
+    if a.json {
+        println!("{report}");
+    } else {
+        print_report(&report);
+    }
+    Ok(())
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+fn print_report(r: &serde_json::Value) {
+    let f = |k: &str| r[k].as_f64().unwrap_or(f64::NAN);
+    println!(
+        "scene {}: {} triangles ({} of zero area), loaded in {:.1} ms",
+        r["scene"].as_str().unwrap_or(""),
+        r["triangles"],
+        r["zero_area"],
+        f("load_ms")
+    );
+    let unit = r["unit"].as_str().unwrap_or("");
+    let what = match r["structure"].as_str() {
+        Some(s) => format!("{unit} {s}"),
+        None => unit.to_string(),
+    };
+    if let Some(b) = r.get("build") {
+        println!(
+            "{what}: built in {:.1} ms ({} nodes, {} leaves, {} triangle references, depth {})",
+            f("build_ms"),
+            b["nodes"],
+            b["leaves"],
+            b["refs"],
+            b["depth"]
+        );
+    } else if r.get("build_ms").is_some() {
+        println!("{what}: built in {:.1} ms", f("build_ms"));
+    }
+    if let Some(renderer) = r["renderer"].as_str() {
+        println!("GL renderer: {renderer}");
+        let gpu = r["gpu_ms"]
+            .as_f64()
+            .map_or("n/a".to_string(), |g| format!("{g:.2} ms"));
+        println!(
+            "{}x{}: wall {:.2} ms (GPU {gpu}), {:.2} Mrays/s, {} passes, {} rays unfinished",
+            r["width"],
+            r["height"],
+            f("wall_ms"),
+            f("mrays_per_s"),
+            r["passes"],
+            r["unfinished"]
+        );
+    } else {
+        println!(
+            "{}x{}: trace {:.2} ms on {} threads, {:.2} Mrays/s",
+            r["width"],
+            r["height"],
+            f("trace_ms"),
+            r["threads"],
+            f("mrays_per_s")
+        );
+        println!(
+            "per ray: {:.2} nodes or voxels visited, {:.2} triangle tests",
+            f("nodes_per_ray"),
+            f("tri_tests_per_ray")
+        );
+    }
+    println!(
+        "hits: {} of {} pixels",
+        r["hits"],
+        r["width"].as_u64().unwrap_or(0) * r["height"].as_u64().unwrap_or(0)
+    );
+    if let Some(m) = r.get("cost_scale_max") {
+        println!(
+            "cost map scale: 0 (black, left of the bar) to {m} (white, right) operations per pixel"
+        );
+    }
+}

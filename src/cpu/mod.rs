@@ -1,0 +1,91 @@
+//! The CPU unit: one primary ray per pixel through any [`Accel`], rows spread over threads
+//! with rayon (thesis section 3.2, ray casting only).
+
+use crate::accel::{Accel, Counters};
+use crate::camera::RayGen;
+use crate::error::{Error, Result};
+use crate::geom::{Triangle, MISS};
+use crate::output::{headlight, Frame};
+use rayon::prelude::*;
+use std::time::Instant;
+
+/// A rendered CPU frame with its totals.
+pub struct CpuFrame {
+    pub frame: Frame,
+    pub counters: Counters,
+    pub trace_ms: f64,
+}
+
+/// A rayon pool of `threads` workers (`None`: one per core). `Some(1)` reproduces the
+/// thesis' single-core CPU runs.
+pub fn pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
+    let mut b = rayon::ThreadPoolBuilder::new();
+    if let Some(n) = threads {
+        if n == 0 {
+            return Err(Error::input("--threads: must be at least 1"));
+        }
+        b = b.num_threads(n);
+    }
+    b.build()
+        .map_err(|e| Error::other(format!("cannot start {threads:?} threads: {e}")))
+}
+
+/// Cast one frame: every pixel's closest primitive, distance, work and head-light shade.
+pub fn render(
+    accel: &dyn Accel,
+    tris: &[Triangle],
+    cam: &RayGen,
+    pool: &rayon::ThreadPool,
+) -> CpuFrame {
+    let (w, h) = (cam.width as usize, cam.height as usize);
+    let n = w * h;
+    let mut prim = vec![MISS; n];
+    let mut depth = vec![f32::INFINITY; n];
+    let mut cost = vec![0u32; n];
+    let mut rgba = vec![0u8; n * 4];
+    let start = Instant::now();
+    let counters = pool.install(|| {
+        prim.par_chunks_mut(w)
+            .zip(depth.par_chunks_mut(w))
+            .zip(cost.par_chunks_mut(w))
+            .zip(rgba.par_chunks_mut(w * 4))
+            .enumerate()
+            .map(|(j, (((prow, drow), crow), rgbrow))| {
+                let mut total = Counters::default();
+                for i in 0..w {
+                    let ray = cam.ray(i as u32, j as u32);
+                    let mut c = Counters::default();
+                    let hit = accel.intersect(&ray, &mut c);
+                    crow[i] = c.work().min(u32::MAX as u64) as u32;
+                    total.add(&c);
+                    let px = &mut rgbrow[i * 4..i * 4 + 4];
+                    px[3] = 255;
+                    if let Some(hit) = hit {
+                        prow[i] = hit.prim;
+                        drow[i] = hit.t;
+                        let nrm = tris[hit.prim as usize].normal().normalize();
+                        let g = headlight(nrm.dot(ray.d));
+                        px[..3].fill(g);
+                    }
+                }
+                total
+            })
+            .reduce(Counters::default, |mut a, b| {
+                a.add(&b);
+                a
+            })
+    });
+    let trace_ms = start.elapsed().as_secs_f64() * 1e3;
+    CpuFrame {
+        frame: Frame {
+            width: cam.width,
+            height: cam.height,
+            prim,
+            depth,
+            cost,
+            rgba,
+        },
+        counters,
+        trace_ms,
+    }
+}

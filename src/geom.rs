@@ -1,0 +1,146 @@
+//! Basic geometry shared by every unit: rays, axis-aligned boxes, triangles and hits.
+
+pub use glam::Vec3;
+
+/// A ray `o + t d`. `inv_d` is the per-axis reciprocal of `d` (±inf for a zero component,
+/// with the sign of the zero) and `parallel` says which components are zero; the slab test
+/// uses both so that axis-parallel rays never produce NaN.
+#[derive(Clone, Copy, Debug)]
+pub struct Ray {
+    pub o: Vec3,
+    pub d: Vec3,
+    pub inv_d: Vec3,
+    pub parallel: [bool; 3],
+}
+
+impl Ray {
+    pub fn new(o: Vec3, d: Vec3) -> Ray {
+        Ray {
+            o,
+            d,
+            inv_d: Vec3::new(1.0 / d.x, 1.0 / d.y, 1.0 / d.z),
+            parallel: [
+                !(1.0 / d.x).is_finite(),
+                !(1.0 / d.y).is_finite(),
+                !(1.0 / d.z).is_finite(),
+            ],
+        }
+    }
+
+    pub fn at(&self, t: f32) -> Vec3 {
+        self.o + self.d * t
+    }
+}
+
+/// An axis-aligned box; `Aabb::EMPTY` has `min > max` and grows with [`Aabb::grow`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Aabb {
+    pub min: Vec3,
+    pub max: Vec3,
+}
+
+impl Aabb {
+    pub const EMPTY: Aabb = Aabb {
+        min: Vec3::splat(f32::INFINITY),
+        max: Vec3::splat(f32::NEG_INFINITY),
+    };
+
+    pub fn new(min: Vec3, max: Vec3) -> Aabb {
+        Aabb { min, max }
+    }
+
+    pub fn grow(&mut self, p: Vec3) {
+        self.min = self.min.min(p);
+        self.max = self.max.max(p);
+    }
+
+    pub fn union(&self, o: &Aabb) -> Aabb {
+        Aabb::new(self.min.min(o.min), self.max.max(o.max))
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.min.x > self.max.x || self.min.y > self.max.y || self.min.z > self.max.z
+    }
+
+    pub fn extent(&self) -> Vec3 {
+        self.max - self.min
+    }
+
+    pub fn center(&self) -> Vec3 {
+        (self.min + self.max) * 0.5
+    }
+
+    /// Half the diagonal: the radius of the sphere the default camera frames.
+    pub fn radius(&self) -> f32 {
+        self.extent().length() * 0.5
+    }
+
+    pub fn surface_area(&self) -> f32 {
+        if self.is_empty() {
+            return 0.0;
+        }
+        let e = self.extent();
+        2.0 * (e.x * e.y + e.y * e.z + e.z * e.x)
+    }
+}
+
+/// One triangle: its three vertices in file order.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Triangle {
+    pub v: [Vec3; 3],
+}
+
+impl Triangle {
+    pub fn new(a: Vec3, b: Vec3, c: Vec3) -> Triangle {
+        Triangle { v: [a, b, c] }
+    }
+
+    pub fn bounds(&self) -> Aabb {
+        Aabb::new(
+            self.v[0].min(self.v[1]).min(self.v[2]),
+            self.v[0].max(self.v[1]).max(self.v[2]),
+        )
+    }
+
+    /// Geometric normal (not normalised; zero for a degenerate triangle).
+    pub fn normal(&self) -> Vec3 {
+        (self.v[1] - self.v[0]).cross(self.v[2] - self.v[0])
+    }
+
+    /// True when the triangle has zero area in float32 (its edge cross product is zero or
+    /// not finite): such triangles are kept out of every structure.
+    pub fn is_degenerate(&self) -> bool {
+        let n = self.normal();
+        !(n.is_finite() && n.length_squared() > 0.0)
+    }
+}
+
+/// The closest hit along a ray: distance `t` along the (normalised) direction and the
+/// primitive id (the triangle's number in file order).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hit {
+    pub t: f32,
+    pub prim: u32,
+}
+
+/// Primitive id written for a miss (matches `--prim-out` and the Embree reference).
+pub const MISS: u32 = u32::MAX;
+
+impl Hit {
+    /// The one ordering every structure uses to pick between hits: smaller `t` wins and an
+    /// exact tie in `t` goes to the smaller primitive id, so that structures visiting
+    /// triangles in different orders still return the same answer.
+    #[inline]
+    pub fn closer_than(&self, t: f32, prim: u32) -> bool {
+        self.t < t || (self.t == t && self.prim < prim)
+    }
+}
+
+/// Keep the closer of `best` and `cand` (see [`Hit::closer_than`]).
+#[inline]
+pub fn keep_closer(best: &mut Option<Hit>, cand: Hit) {
+    match best {
+        Some(b) if !cand.closer_than(b.t, b.prim) => {}
+        _ => *best = Some(cand),
+    }
+}

@@ -1,0 +1,211 @@
+//! The command line end to end: every bad input gives exit status 2 and one clear line on
+//! stderr (never a panic), and `render` writes what it is asked for.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn wattcast(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_wattcast"))
+        .args(args)
+        .env("RUST_LOG", "error")
+        .output()
+        .expect("the binary runs")
+}
+
+/// Assert exit status 2 with a single stderr line containing every `needle`.
+fn bad(args: &[&str], needles: &[&str]) {
+    let out = wattcast(args);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(
+        out.status.code(),
+        Some(2),
+        "{args:?}: status {:?}, stderr {err}",
+        out.status
+    );
+    assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
+    let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 1, "{args:?}: expected one line, got {err}");
+    for n in needles {
+        assert!(lines[0].contains(n), "{args:?}: '{}' lacks '{n}'", lines[0]);
+    }
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p.to_str().unwrap().to_string()
+}
+
+const TRI: &str = "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n";
+
+#[test]
+fn bad_files_exit_2_with_one_line() {
+    let d = tempfile::tempdir().unwrap();
+    fn r(scene: &str) -> Vec<&str> {
+        vec!["render", "--scene", scene, "--size", "8x8"]
+    }
+    let missing = d.path().join("missing.obj");
+    bad(&r(missing.to_str().unwrap()), &["missing.obj"]);
+    bad(&r(d.path().to_str().unwrap()), &[]);
+    let f = write(
+        d.path(),
+        "garbage.obj",
+        "v 0 0 0\nv 1 zero 0\nv 0 1 0\nf 1 2 3\n",
+    );
+    bad(&r(&f), &["garbage.obj", "2"]);
+    let f = write(
+        d.path(),
+        "range.obj",
+        "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n",
+    );
+    bad(&r(&f), &["range.obj", "4"]);
+    let f = write(
+        d.path(),
+        "nan.obj",
+        "v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n",
+    );
+    bad(&r(&f), &["nan.obj", "2"]);
+    let f = write(
+        d.path(),
+        "inf.obj",
+        "v 0 0 0\nv 1 0 0\nv 0 inf 0\nf 1 2 3\n",
+    );
+    bad(&r(&f), &["inf.obj", "3"]);
+    let f = write(d.path(), "empty.obj", "v 0 0 0\nv 1 0 0\n");
+    bad(&r(&f), &["empty.obj"]);
+    let f = write(d.path(), "flat.obj", "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n");
+    bad(&r(&f), &["flat.obj", "zero area"]);
+    let f = write(
+        d.path(),
+        "bad.ply",
+        "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nend_header\n",
+    );
+    bad(&r(&f), &["bad.ply"]);
+    let f = write(
+        d.path(),
+        "range.ply",
+        "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 7\n",
+    );
+    bad(&r(&f), &["range.ply", "face 0"]);
+    let f = write(d.path(), "mesh.stl", "solid\n");
+    bad(&r(&f), &["mesh.stl"]);
+}
+
+#[test]
+fn bad_options_exit_2_with_one_line() {
+    let d = tempfile::tempdir().unwrap();
+    let tri = write(d.path(), "tri.obj", TRI);
+    let r = |extra: &[&str]| {
+        let mut v = vec!["render", "--scene", tri.as_str(), "--size", "8x8"];
+        v.extend_from_slice(extra);
+        v.iter().map(|s| s.to_string()).collect::<Vec<_>>()
+    };
+    let run = |args: Vec<String>, needles: &[&str]| {
+        let a: Vec<&str> = args.iter().map(String::as_str).collect();
+        bad(&a, needles)
+    };
+    bad(&["render", "--scene", "teapot"], &["teapot", "triangle"]);
+    run(r(&["--structure", "octree"]), &["octree"]);
+    run(r(&["--unit", "tpu"]), &["tpu"]);
+    for (size, why) in [
+        ("0x8", "zero"),
+        ("100000x100000", "too large"),
+        ("big", "WxH"),
+        ("8x-1", "WxH"),
+    ] {
+        bad(
+            &["render", "--scene", tri.as_str(), "--size", size],
+            &["--size", size, why],
+        );
+    }
+    run(r(&["--up", "0,0,1"]), &["parallel"]);
+    run(
+        r(&[
+            "--eye",
+            "0.333333333333,0.333333333333,0",
+            "--target",
+            "0.333333333333,0.333333333333,0",
+        ]),
+        &["eye"],
+    );
+    run(r(&["--eye", "1,2"]), &["--eye"]);
+    run(r(&["--eye", "1,nan,2"]), &["--eye"]);
+    run(r(&["--fov", "0"]), &["--fov"]);
+    run(r(&["--fov", "200"]), &["--fov"]);
+    run(r(&["--threads", "0"]), &["--threads"]);
+    run(r(&["--kd-leaf-size", "0"]), &["--kd-leaf-size"]);
+    run(r(&["--grid-density", "-1"]), &["--grid-density"]);
+    run(r(&["--frobnicate"]), &["--frobnicate"]);
+}
+
+#[test]
+fn render_writes_every_output() {
+    let d = tempfile::tempdir().unwrap();
+    let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
+    let out = wattcast(&[
+        "render",
+        "--scene",
+        "triangle",
+        "--structure",
+        "grid",
+        "--size",
+        "32x24",
+        "-o",
+        &p("a.png"),
+        "--prim-out",
+        &p("p.npy"),
+        "--depth-out",
+        &p("d.npy"),
+        "--cost-out",
+        &p("c.png"),
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let json: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    assert_eq!(json["width"], 32);
+    assert_eq!(json["height"], 24);
+    assert_eq!(json["structure"], "grid");
+    assert!(json["hits"].as_u64().unwrap() > 32 * 24 / 8);
+    let (prim, shape) = wattcast::output::read_npy::<u32>(Path::new(&p("p.npy"))).unwrap();
+    assert_eq!(shape, vec![24, 32]);
+    assert_eq!(
+        prim.iter().filter(|&&x| x == 0).count() as u64,
+        json["hits"].as_u64().unwrap()
+    );
+    let (depth, _) = wattcast::output::read_npy::<f32>(Path::new(&p("d.npy"))).unwrap();
+    assert!(prim
+        .iter()
+        .zip(&depth)
+        .all(|(&pr, &t)| (pr == u32::MAX) == t.is_infinite()));
+    let img = image::open(p("a.png")).unwrap();
+    assert_eq!((img.width(), img.height()), (32, 24));
+    let cost = image::open(p("c.png")).unwrap();
+    assert_eq!(
+        (cost.width(), cost.height()),
+        (32, 24 + wattcast::output::COST_BAR)
+    );
+}
+
+#[test]
+fn scenes_lists_every_builtin() {
+    let out = wattcast(&["scenes"]);
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    for (name, n) in [
+        ("triangle", "1"),
+        ("toys", "11141"),
+        ("dragon", "47794"),
+        ("bunny", "69451"),
+        ("complex", "98867"),
+    ] {
+        let line = text
+            .lines()
+            .find(|l| l.starts_with(name))
+            .unwrap_or_else(|| panic!("{name} missing"));
+        assert!(line.split_whitespace().nth(1) == Some(n), "{line}");
+    }
+}

@@ -1,0 +1,167 @@
+//! Every structure must return the naive caster's closest hit: on random rays through random
+//! triangle soups, and on the primary rays of every built-in scene. A different primitive is
+//! allowed only on an exact tie: both hits within a relative 1e-6 in t.
+
+use proptest::prelude::*;
+use wattcast::accel::{self, naive::Naive, Accel, BuildParams, Counters, Kind};
+use wattcast::camera::Camera;
+use wattcast::geom::{Hit, Ray};
+use wattcast::intersect::moller_trumbore;
+use wattcast::scene::{self, Mesh};
+use wattcast::soup;
+
+const STRUCTURES: [Kind; 3] = [Kind::Grid, Kind::Kd, Kind::Bvh];
+
+/// `Ok` when `got` matches the reference `want` (same primitive, or a tie in t).
+fn agrees(mesh: &Mesh, ray: &Ray, want: Option<Hit>, got: Option<Hit>) -> Result<(), String> {
+    match (want, got) {
+        (None, None) => Ok(()),
+        (Some(w), Some(g)) if w.prim == g.prim && w.t == g.t => Ok(()),
+        (Some(w), Some(g)) => {
+            // A tie: the other primitive is really hit at (nearly) the same distance.
+            let tg = moller_trumbore(ray, &mesh.tris[g.prim as usize]);
+            if tg == Some(g.t) && ((g.t - w.t).abs() <= 1e-6 * w.t.abs()) {
+                Ok(())
+            } else {
+                Err(format!("want {w:?}, got {g:?}"))
+            }
+        }
+        (w, g) => Err(format!("want {w:?}, got {g:?}")),
+    }
+}
+
+fn check_rays(mesh: &Mesh, rays: &[Ray], params: &BuildParams) -> Result<(), String> {
+    let naive = Naive::build(mesh);
+    let reference: Vec<Option<Hit>> = rays
+        .iter()
+        .map(|r| naive.intersect(r, &mut Counters::default()))
+        .collect();
+    for kind in STRUCTURES {
+        let acc = accel::build(kind, mesh, params);
+        for (k, (ray, want)) in rays.iter().zip(&reference).enumerate() {
+            let got = acc.intersect(ray, &mut Counters::default());
+            agrees(mesh, ray, *want, got)
+                .map_err(|e| format!("{}: {} ray {k} {ray:?}: {e}", mesh.name, kind.name()))?;
+        }
+    }
+    Ok(())
+}
+
+#[test]
+fn soups_agree_with_naive() {
+    for (seed, n, size) in [
+        (1, 1, 0.5),
+        (2, 10, 0.3),
+        (3, 200, 0.2),
+        (4, 2000, 0.05),
+        (5, 5000, 0.5),
+    ] {
+        let mesh = soup::soup(seed, n, size);
+        check_rays(&mesh, &soup::rays(seed, 3000), &BuildParams::default()).unwrap();
+    }
+}
+
+#[test]
+fn soups_agree_with_naive_under_other_parameters() {
+    let mesh = soup::soup(7, 3000, 0.1);
+    for params in [
+        BuildParams {
+            kd_leaf_size: 1,
+            ..Default::default()
+        },
+        BuildParams {
+            kd_max_depth: Some(3),
+            ..Default::default()
+        },
+        BuildParams {
+            grid_density: 9.0,
+            ..Default::default()
+        },
+        BuildParams {
+            grid_density: 0.01,
+            ..Default::default()
+        },
+    ] {
+        check_rays(&mesh, &soup::rays(7, 2000), &params).unwrap();
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
+    #[test]
+    fn random_soups_agree(seed in 0u64..1_000_000, n in 1usize..400, size in 0.001f32..1.0) {
+        let mesh = soup::soup(seed, n, size);
+        prop_assert_eq!(check_rays(&mesh, &soup::rays(seed, 300), &BuildParams::default()), Ok(()));
+    }
+}
+
+/// Primary rays of a scene's default view at `size`, every `stride`-th pixel.
+fn primary_rays(mesh: &Mesh, size: u32, stride: usize) -> Vec<Ray> {
+    let cam = Camera::default_for(&mesh.bounds)
+        .rotated(30.0)
+        .raygen(size, size)
+        .unwrap();
+    (0..(size * size) as usize)
+        .step_by(stride)
+        .map(|p| cam.ray(p as u32 % size, p as u32 / size))
+        .collect()
+}
+
+#[test]
+fn builtin_scenes_agree_with_naive() {
+    // Subsampled primary rays keep the naive caster affordable on the 100k-triangle scenes.
+    for name in scene::builtin::NAMES {
+        let mesh = scene::resolve(name).unwrap();
+        let stride = if mesh.tris.len() > 1000 { 61 } else { 1 };
+        check_rays(
+            &mesh,
+            &primary_rays(&mesh, 512, stride),
+            &BuildParams::default(),
+        )
+        .unwrap();
+    }
+}
+
+#[test]
+fn builtin_scenes_structures_agree_at_512() {
+    // All 512 x 512 primary rays: the three structures agree with each other on at least
+    // 99.99% of pixels, the rest being ties.
+    for name in scene::builtin::NAMES {
+        let mesh = scene::resolve(name).unwrap();
+        let rays = primary_rays(&mesh, 512, 1);
+        let accs: Vec<Box<dyn Accel>> = STRUCTURES
+            .iter()
+            .map(|&k| accel::build(k, &mesh, &BuildParams::default()))
+            .collect();
+        let mut differ = 0usize;
+        for ray in &rays {
+            let hits: Vec<Option<Hit>> = accs
+                .iter()
+                .map(|a| a.intersect(ray, &mut Counters::default()))
+                .collect();
+            for h in &hits[1..] {
+                if let Err(e) = agrees(&mesh, ray, hits[0], *h) {
+                    panic!("{name}: {e}");
+                }
+                if h.map(|h| h.prim) != hits[0].map(|h| h.prim) {
+                    differ += 1;
+                }
+            }
+        }
+        assert!(
+            differ as f64 <= 1e-4 * rays.len() as f64,
+            "{name}: {differ} tie differences in {} rays",
+            rays.len()
+        );
+    }
+}
+
+#[test]
+fn bvh_invariants_hold() {
+    for seed in 0..20 {
+        let mesh = soup::soup(seed, 1 + seed as usize * 37, 0.2);
+        accel::bvh::Bvh::build(&mesh).validate(&mesh).unwrap();
+    }
+    let bunny = scene::resolve("bunny").unwrap();
+    accel::bvh::Bvh::build(&bunny).validate(&bunny).unwrap();
+}
