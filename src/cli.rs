@@ -109,6 +109,12 @@ struct RenderArgs {
     /// CPU threads (default: one per core; 1 reproduces the thesis' single core).
     #[arg(long)]
     threads: Option<usize>,
+    /// faithful (the thesis' build, the default) or sah (binned SAH; bvh only).
+    #[arg(long, default_value = "faithful")]
+    build: String,
+    /// SAH BVH: triangles per leaf at most.
+    #[arg(long, default_value_t = 4)]
+    sah_leaf_size: usize,
     /// Kd-tree: triangles per leaf at most.
     #[arg(long, default_value_t = 10)]
     kd_leaf_size: usize,
@@ -278,6 +284,8 @@ fn cmd_render(a: &RenderArgs) -> Result<()> {
     let load_ms = ms(t0);
     let cam = camera_for(&mesh, a)?.raygen(w, h)?;
     let params = BuildParams {
+        method: accel::Method::parse(&a.build)?,
+        sah_leaf_size: a.sah_leaf_size,
         grid_density: a.grid_density,
         kd_leaf_size: a.kd_leaf_size,
         kd_max_depth: a.kd_max_depth,
@@ -291,6 +299,10 @@ fn cmd_render(a: &RenderArgs) -> Result<()> {
     if a.kd_leaf_size == 0 {
         return Err(Error::input("--kd-leaf-size: must be at least 1"));
     }
+    if a.sah_leaf_size == 0 {
+        return Err(Error::input("--sah-leaf-size: must be at least 1"));
+    }
+    accel::check_method(kind, &params)?;
 
     let mut report = serde_json::json!({
         "scene": mesh.name,
@@ -312,6 +324,7 @@ fn cmd_render(a: &RenderArgs) -> Result<()> {
             let f = cpu::render(acc.as_ref(), &mesh.tris, &cam, &pool);
             let c = f.counters;
             report["structure"] = kind.name().into();
+            report["method"] = params.method.name().into();
             report["build_ms"] = build_ms.into();
             report["build"] = serde_json::to_value(acc.stats()).unwrap_or_default();
             report["threads"] = pool.current_num_threads().into();
@@ -344,7 +357,7 @@ fn cmd_render(a: &RenderArgs) -> Result<()> {
                     GpuTarget::Kd(&kd)
                 }
                 (_, Kind::Bvh) => {
-                    bvh = accel::bvh::Bvh::build(&mesh);
+                    bvh = accel::bvh::Bvh::build_with(&mesh, &params);
                     GpuTarget::Bvh(&bvh)
                 }
             };
@@ -352,6 +365,7 @@ fn cmd_render(a: &RenderArgs) -> Result<()> {
             let f = gpu.render(&mesh, target, &cam, &opts)?;
             if unit == Unit::Gpu {
                 report["structure"] = kind.name().into();
+                report["method"] = params.method.name().into();
                 report["build_ms"] = build_ms.into();
             }
             report["renderer"] = gpu.renderer().into();
@@ -400,9 +414,10 @@ fn print_report(r: &serde_json::Value) {
         f("load_ms")
     );
     let unit = r["unit"].as_str().unwrap_or("");
-    let what = match r["structure"].as_str() {
-        Some(s) => format!("{unit} {s}"),
-        None => unit.to_string(),
+    let what = match (r["structure"].as_str(), r["method"].as_str()) {
+        (Some(s), Some("sah")) => format!("{unit} {s} (SAH build)"),
+        (Some(s), _) => format!("{unit} {s}"),
+        _ => unit.to_string(),
     };
     if let Some(b) = r.get("build") {
         println!(

@@ -11,18 +11,30 @@ pub struct Ray {
     pub d: Vec3,
     pub inv_d: Vec3,
     pub parallel: [bool; 3],
+    /// Some component of `d` is zero (or subnormal): the slab test takes its careful path.
+    pub any_parallel: bool,
+    /// Per axis, 1 when `d` is negative: the slab test reads the box's far side first.
+    pub neg: [usize; 3],
 }
 
 impl Ray {
     pub fn new(o: Vec3, d: Vec3) -> Ray {
+        let inv_d = Vec3::new(1.0 / d.x, 1.0 / d.y, 1.0 / d.z);
+        let parallel = [
+            !inv_d.x.is_finite(),
+            !inv_d.y.is_finite(),
+            !inv_d.z.is_finite(),
+        ];
         Ray {
             o,
             d,
-            inv_d: Vec3::new(1.0 / d.x, 1.0 / d.y, 1.0 / d.z),
-            parallel: [
-                !(1.0 / d.x).is_finite(),
-                !(1.0 / d.y).is_finite(),
-                !(1.0 / d.z).is_finite(),
+            inv_d,
+            parallel,
+            any_parallel: parallel[0] || parallel[1] || parallel[2],
+            neg: [
+                (inv_d.x < 0.0) as usize,
+                (inv_d.y < 0.0) as usize,
+                (inv_d.z < 0.0) as usize,
             ],
         }
     }

@@ -45,8 +45,31 @@ pub fn moller_trumbore(ray: &Ray, tri: &Triangle) -> Option<f32> {
 /// An axis along which the ray does not move (`ray.parallel`, including `-0.0` and
 /// subnormal components whose reciprocal overflows) is tested by the origin alone: inside
 /// the closed slab, or a miss. No NaN can arise: the only products are of finite numbers.
+///
+/// When no component is parallel the per-axis entry and exit planes are picked by the sign
+/// of the direction (the same products as ordering them after the fact, without the
+/// branches); the answer is the same either way.
 #[inline(always)]
 pub fn ray_box(ray: &Ray, b: &Aabb, t_min: f32, t_max: f32) -> Option<(f32, f32)> {
+    if ray.any_parallel {
+        return ray_box_careful(ray, b, t_min, t_max);
+    }
+    let side = [b.min, b.max];
+    let (n, o, inv) = (ray.neg, ray.o, ray.inv_d);
+    let tx0 = (side[n[0]].x - o.x) * inv.x;
+    let tx1 = (side[1 - n[0]].x - o.x) * inv.x;
+    let ty0 = (side[n[1]].y - o.y) * inv.y;
+    let ty1 = (side[1 - n[1]].y - o.y) * inv.y;
+    let tz0 = (side[n[2]].z - o.z) * inv.z;
+    let tz1 = (side[1 - n[2]].z - o.z) * inv.z;
+    let t0 = t_min.max(tx0).max(ty0).max(tz0);
+    let t1 = t_max.min(tx1).min(ty1).min(tz1);
+    (t0 <= t1).then_some((t0, t1))
+}
+
+/// The slab test one axis at a time, for rays with a zero direction component.
+#[inline(never)]
+fn ray_box_careful(ray: &Ray, b: &Aabb, t_min: f32, t_max: f32) -> Option<(f32, f32)> {
     let mut t0 = t_min;
     let mut t1 = t_max;
     for a in 0..3 {

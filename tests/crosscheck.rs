@@ -3,7 +3,7 @@
 //! allowed only on an exact tie: both hits within a relative 1e-6 in t.
 
 use proptest::prelude::*;
-use wattcast::accel::{self, naive::Naive, Accel, BuildParams, Counters, Kind};
+use wattcast::accel::{self, naive::Naive, Accel, BuildParams, Counters, Kind, Method};
 use wattcast::camera::Camera;
 use wattcast::geom::{Hit, Ray};
 use wattcast::intersect::moller_trumbore;
@@ -81,6 +81,15 @@ fn soups_agree_with_naive_under_other_parameters() {
             grid_density: 0.01,
             ..Default::default()
         },
+        BuildParams {
+            method: Method::Sah,
+            ..Default::default()
+        },
+        BuildParams {
+            method: Method::Sah,
+            sah_leaf_size: 1,
+            ..Default::default()
+        },
     ] {
         check_rays(&mesh, &soup::rays(7, 2000), &params).unwrap();
     }
@@ -113,12 +122,13 @@ fn builtin_scenes_agree_with_naive() {
     for name in scene::builtin::NAMES {
         let mesh = scene::resolve(name).unwrap();
         let stride = if mesh.tris.len() > 1000 { 61 } else { 1 };
-        check_rays(
-            &mesh,
-            &primary_rays(&mesh, 512, stride),
-            &BuildParams::default(),
-        )
-        .unwrap();
+        for method in [Method::Faithful, Method::Sah] {
+            let params = BuildParams {
+                method,
+                ..Default::default()
+            };
+            check_rays(&mesh, &primary_rays(&mesh, 512, stride), &params).unwrap();
+        }
     }
 }
 
@@ -132,6 +142,14 @@ fn builtin_scenes_structures_agree_at_512() {
         let accs: Vec<Box<dyn Accel>> = STRUCTURES
             .iter()
             .map(|&k| accel::build(k, &mesh, &BuildParams::default()))
+            .chain(std::iter::once(accel::build(
+                Kind::Bvh,
+                &mesh,
+                &BuildParams {
+                    method: Method::Sah,
+                    ..Default::default()
+                },
+            )))
             .collect();
         let mut differ = 0usize;
         for ray in &rays {
@@ -164,4 +182,14 @@ fn bvh_invariants_hold() {
     }
     let bunny = scene::resolve("bunny").unwrap();
     accel::bvh::Bvh::build(&bunny).validate(&bunny).unwrap();
+    for leaf in [1, 4] {
+        accel::bvh::sah::build(&bunny, leaf)
+            .validate(&bunny)
+            .unwrap();
+        let copies =
+            wattcast::scene::Mesh::new("copies", "copies", vec![bunny.tris[0]; 5000]).unwrap();
+        let b = accel::bvh::sah::build(&copies, leaf);
+        b.validate(&copies).unwrap();
+        assert!(b.stats().depth <= 64, "depth {}", b.stats().depth);
+    }
 }

@@ -47,9 +47,42 @@ impl Counters {
     }
 }
 
+/// How a structure is built: as the thesis says, or with the surface-area heuristic.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// The thesis' rules (chapter 4): the default, kept reproducible.
+    #[default]
+    Faithful,
+    /// Binned SAH (BVH only so far).
+    Sah,
+}
+
+impl Method {
+    pub fn parse(s: &str) -> Result<Method> {
+        match s {
+            "faithful" => Ok(Method::Faithful),
+            "sah" => Ok(Method::Sah),
+            _ => Err(Error::input(format!(
+                "--build: unknown build '{s}' (faithful, sah)"
+            ))),
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Faithful => "faithful",
+            Method::Sah => "sah",
+        }
+    }
+}
+
 /// Build parameters shared by the structures (each reads the ones it uses).
 #[derive(Clone, Debug)]
 pub struct BuildParams {
+    /// Faithful or SAH.
+    pub method: Method,
+    /// SAH BVH: most triangles per leaf.
+    pub sah_leaf_size: usize,
     /// Grid: Havran's scene density `d` (the thesis uses 1).
     pub grid_density: f32,
     /// Kd-tree: a node with this many triangles or fewer becomes a leaf (the thesis uses 10).
@@ -61,6 +94,8 @@ pub struct BuildParams {
 impl Default for BuildParams {
     fn default() -> Self {
         BuildParams {
+            method: Method::Faithful,
+            sah_leaf_size: 4,
             grid_density: 1.0,
             kd_leaf_size: 10,
             kd_max_depth: None,
@@ -123,12 +158,24 @@ impl Kind {
     }
 }
 
-/// Build the structure `kind` over `mesh`.
+/// Check that `params.method` applies to `kind` (SAH exists for the BVH only so far).
+pub fn check_method(kind: Kind, params: &BuildParams) -> Result<()> {
+    match (kind, params.method) {
+        (_, Method::Faithful) | (Kind::Bvh, Method::Sah) => Ok(()),
+        (k, Method::Sah) => Err(Error::input(format!(
+            "--build sah: there is no SAH build for '{}' (SAH is implemented for bvh only)",
+            k.name()
+        ))),
+    }
+}
+
+/// Build the structure `kind` over `mesh` (an SAH request for a structure without an SAH
+/// build is refused earlier by [`check_method`]; here it falls back to the faithful build).
 pub fn build(kind: Kind, mesh: &Mesh, params: &BuildParams) -> Box<dyn Accel> {
     match kind {
         Kind::Naive => Box::new(naive::Naive::build(mesh)),
         Kind::Grid => Box::new(grid::Grid::build(mesh, params)),
         Kind::Kd => Box::new(kdtree::KdTree::build(mesh, params)),
-        Kind::Bvh => Box::new(bvh::Bvh::build(mesh)),
+        Kind::Bvh => Box::new(bvh::Bvh::build_with(mesh, params)),
     }
 }

@@ -14,9 +14,10 @@
 //! pending node.
 
 pub mod gpu;
+pub mod sah;
 
-use super::{Accel, BuildStats, Counters};
-use crate::geom::{keep_closer, Aabb, Hit, Ray, Triangle};
+use super::{Accel, BuildParams, BuildStats, Counters, Method};
+use crate::geom::{Aabb, Hit, Ray, Triangle, MISS};
 use crate::intersect::{moller_trumbore, ray_box};
 use crate::scene::Mesh;
 use std::sync::Arc;
@@ -49,6 +50,8 @@ pub struct Bvh {
     /// Primitive ids in leaf order.
     pub prims: Vec<u32>,
     depth: usize,
+    /// Most triangles a leaf may hold: 2 for the thesis' build, `--sah-leaf-size` for SAH.
+    pub max_leaf: usize,
 }
 
 /// A triangle while building: its id, bounds and the minimum vertex that decides its side.
@@ -59,6 +62,15 @@ struct Item {
 }
 
 impl Bvh {
+    /// The build `params.method` names: the thesis' or [`sah::build`].
+    pub fn build_with(mesh: &Mesh, params: &BuildParams) -> Bvh {
+        match params.method {
+            Method::Faithful => Self::build(mesh),
+            Method::Sah => sah::build(mesh, params.sah_leaf_size),
+        }
+    }
+
+    /// The thesis' build (section 4.3.1).
     pub fn build(mesh: &Mesh) -> Bvh {
         let mut items: Vec<Item> = mesh
             .active
@@ -136,6 +148,7 @@ impl Bvh {
             nodes,
             prims,
             depth: depth_max,
+            max_leaf: 2,
         }
     }
 }
@@ -205,37 +218,41 @@ impl Accel for Bvh {
 
     fn intersect(&self, ray: &Ray, c: &mut Counters) -> Option<Hit> {
         c.rays += 1;
-        let mut best: Option<Hit> = None;
-        let far = |best: &Option<Hit>| best.map_or(f32::INFINITY, |h| h.t);
         // The root's own box is not tested: an inner node tests its children's boxes, and a
         // root that is a leaf (a one- or two-triangle scene) costs only its triangle tests,
         // as the thesis observes for the Single Triangle (section 6.1.1).
         if self.nodes.is_empty() {
             return None;
         }
+        let mut best = Hit {
+            t: f32::INFINITY,
+            prim: MISS,
+        };
         let mut stack: Stack<(u32, f32)> = Stack::new();
         let mut i = 0usize;
         loop {
             let node = &self.nodes[i];
             if node.is_leaf() {
                 // Step: intersect the leaf's one or two triangles.
-                for &id in &self.prims[node.index as usize..(node.index + node.count) as usize] {
+                let first = node.index as usize;
+                for &id in &self.prims[first..first + node.count as usize] {
                     c.tri_tests += 1;
                     if let Some(t) = moller_trumbore(ray, &self.tris[id as usize]) {
-                        keep_closer(&mut best, Hit { t, prim: id });
+                        if (Hit { t, prim: id }).closer_than(best.t, best.prim) {
+                            best = Hit { t, prim: id };
+                        }
                     }
                 }
             } else {
                 // Step: test both children, visit the nearer, push the farther.
                 let (l, r) = (i + 1, node.index as usize);
-                let tmax = far(&best);
                 c.nodes += 2;
-                let hl = ray_box(ray, &self.nodes[l].bounds, 0.0, tmax);
-                let hr = ray_box(ray, &self.nodes[r].bounds, 0.0, tmax);
+                let hl = ray_box(ray, &self.nodes[l].bounds, 0.0, best.t);
+                let hr = ray_box(ray, &self.nodes[r].bounds, 0.0, best.t);
                 match (hl, hr) {
                     (Some((tl, _)), Some((tr, _))) => {
-                        let (near, farn, ft) = if tr < tl { (r, l, tl) } else { (l, r, tr) };
-                        stack.push((farn as u32, ft));
+                        let (near, far, tfar) = if tr < tl { (r, l, tl) } else { (l, r, tr) };
+                        stack.push((far as u32, tfar));
                         i = near;
                         continue;
                     }
@@ -253,8 +270,8 @@ impl Accel for Bvh {
             // Step: pop the next pending node whose entry is not beyond the closest hit.
             loop {
                 match stack.pop() {
-                    None => return best,
-                    Some((n, te)) if te <= far(&best) => {
+                    None => return (best.prim != MISS).then_some(best),
+                    Some((n, te)) if te <= best.t => {
                         i = n as usize;
                         break;
                     }
@@ -289,7 +306,7 @@ impl Bvh {
         let mut seen = vec![0u8; mesh.tris.len()];
         for (k, n) in self.nodes.iter().enumerate() {
             if n.is_leaf() {
-                if n.count > 2 {
+                if n.count as usize > self.max_leaf {
                     return Err(format!("leaf {k} holds {} triangles", n.count));
                 }
                 for &id in &self.prims[n.index as usize..(n.index + n.count) as usize] {
