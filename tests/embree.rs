@@ -31,7 +31,10 @@ fn skip(why: &str) {
     }
     // Written to the process's stderr directly: the test harness captures eprintln!.
     use std::io::Write;
-    let _ = writeln!(std::io::stderr(), "\n*** SKIPPED: Embree cross-check: {why} ***\n");
+    let _ = writeln!(
+        std::io::stderr(),
+        "\n*** SKIPPED: Embree cross-check: {why} ***\n"
+    );
 }
 
 fn embree_available() -> bool {
