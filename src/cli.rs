@@ -109,7 +109,7 @@ struct RenderArgs {
     /// CPU threads (default: one per core; 1 reproduces the thesis' single core).
     #[arg(long)]
     threads: Option<usize>,
-    /// faithful (the thesis' build, the default) or sah (binned SAH; bvh only).
+    /// faithful (the thesis' build, the default) or sah (bvh and kd).
     #[arg(long, default_value = "faithful")]
     build: String,
     /// SAH BVH: triangles per leaf at most.
@@ -353,7 +353,7 @@ fn cmd_render(a: &RenderArgs) -> Result<()> {
                     GpuTarget::Grid(&grid)
                 }
                 (_, Kind::Kd) => {
-                    kd = accel::kdtree::KdTree::build(&mesh, &params);
+                    kd = accel::kdtree::KdTree::build_with(&mesh, &params);
                     GpuTarget::Kd(&kd)
                 }
                 (_, Kind::Bvh) => {

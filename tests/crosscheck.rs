@@ -142,14 +142,13 @@ fn builtin_scenes_structures_agree_at_512() {
         let accs: Vec<Box<dyn Accel>> = STRUCTURES
             .iter()
             .map(|&k| accel::build(k, &mesh, &BuildParams::default()))
-            .chain(std::iter::once(accel::build(
-                Kind::Bvh,
-                &mesh,
-                &BuildParams {
+            .chain([Kind::Kd, Kind::Bvh].into_iter().map(|k| {
+                let sah = BuildParams {
                     method: Method::Sah,
                     ..Default::default()
-                },
-            )))
+                };
+                accel::build(k, &mesh, &sah)
+            }))
             .collect();
         let mut differ = 0usize;
         for ray in &rays {

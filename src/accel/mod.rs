@@ -54,7 +54,7 @@ pub enum Method {
     /// The thesis' rules (chapter 4): the default, kept reproducible.
     #[default]
     Faithful,
-    /// Binned SAH (BVH only so far).
+    /// Surface-area heuristic: binned for the BVH, an edge sweep for the Kd-tree.
     Sah,
 }
 
@@ -81,7 +81,7 @@ impl Method {
 pub struct BuildParams {
     /// Faithful or SAH.
     pub method: Method,
-    /// SAH BVH: most triangles per leaf.
+    /// SAH builds: a node with this many triangles or fewer is always a leaf (BVH: at most).
     pub sah_leaf_size: usize,
     /// Grid: Havran's scene density `d` (the thesis uses 1).
     pub grid_density: f32,
@@ -158,12 +158,12 @@ impl Kind {
     }
 }
 
-/// Check that `params.method` applies to `kind` (SAH exists for the BVH only so far).
+/// Check that `params.method` applies to `kind` (SAH builds exist for the BVH and Kd-tree).
 pub fn check_method(kind: Kind, params: &BuildParams) -> Result<()> {
     match (kind, params.method) {
-        (_, Method::Faithful) | (Kind::Bvh, Method::Sah) => Ok(()),
+        (_, Method::Faithful) | (Kind::Bvh | Kind::Kd, Method::Sah) => Ok(()),
         (k, Method::Sah) => Err(Error::input(format!(
-            "--build sah: there is no SAH build for '{}' (SAH is implemented for bvh only)",
+            "--build sah: there is no SAH build for '{}' (SAH is implemented for bvh and kd)",
             k.name()
         ))),
     }
@@ -175,7 +175,7 @@ pub fn build(kind: Kind, mesh: &Mesh, params: &BuildParams) -> Box<dyn Accel> {
     match kind {
         Kind::Naive => Box::new(naive::Naive::build(mesh)),
         Kind::Grid => Box::new(grid::Grid::build(mesh, params)),
-        Kind::Kd => Box::new(kdtree::KdTree::build(mesh, params)),
+        Kind::Kd => Box::new(kdtree::KdTree::build_with(mesh, params)),
         Kind::Bvh => Box::new(bvh::Bvh::build_with(mesh, params)),
     }
 }

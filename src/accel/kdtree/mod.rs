@@ -1,8 +1,9 @@
 //! Kd-tree (thesis section 4.2), built and traversed as the thesis says.
 
 pub mod gpu;
+pub mod sah;
 
-use super::{Accel, BuildParams, BuildStats, Counters};
+use super::{Accel, BuildParams, BuildStats, Counters, Method};
 use crate::geom::{keep_closer, Aabb, Hit, Ray, Triangle};
 use crate::intersect::{moller_trumbore, ray_box};
 use crate::scene::Mesh;
@@ -47,6 +48,20 @@ impl KdTree {
     /// The default maximum depth: `round(8 + 1.3 log2 n)` (pbrt's rule), at most 64.
     pub fn default_max_depth(n: usize) -> usize {
         ((8.0 + 1.3 * (n.max(1) as f64).log2()).round() as usize).min(64)
+    }
+
+    /// The build `params.method` names: the thesis' ([`KdTree::build`]) or [`sah::build`].
+    pub fn build_with(mesh: &Mesh, params: &BuildParams) -> KdTree {
+        match params.method {
+            Method::Faithful => Self::build(mesh, params),
+            Method::Sah => sah::build(
+                mesh,
+                params.sah_leaf_size,
+                params
+                    .kd_max_depth
+                    .unwrap_or_else(|| Self::default_max_depth(mesh.active.len())),
+            ),
+        }
     }
 
     /// Build as section 4.2.1 says: each node's box is split in equal halves, the axis chosen
