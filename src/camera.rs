@@ -126,6 +126,68 @@ impl RayGen {
         (self.right * x + self.up2 * y + self.forward).normalize()
     }
 
+    /// The pixels whose rays can reach the box `b`: `Some((i0, j0, i1, j1))`, the half-open
+    /// rectangle `i0 <= i < i1`, `j0 <= j < j1`, or `None` when no ray can hit it.
+    ///
+    /// The eight corners are projected onto the image plane; the box's image lies inside
+    /// their bounding rectangle, which is widened by two pixels against rounding. When a
+    /// corner is at or behind the eye's plane the whole image is returned (none when all
+    /// eight are).
+    pub fn screen_rect(&self, b: &Aabb) -> Option<(u32, u32, u32, u32)> {
+        let (w, h) = (self.width as f64, self.height as f64);
+        let full = Some((0, 0, self.width, self.height));
+        if b.is_empty() {
+            return None;
+        }
+        let (mut x0, mut y0, mut x1, mut y1) = (
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        );
+        let mut behind = 0;
+        for k in 0..8 {
+            let c = DVec3::new(
+                if k & 1 == 0 { b.min.x } else { b.max.x } as f64,
+                if k & 2 == 0 { b.min.y } else { b.max.y } as f64,
+                if k & 4 == 0 { b.min.z } else { b.max.z } as f64,
+            );
+            let v = c - self.eye64;
+            let z = v.dot(self.forward);
+            if z <= 1e-9 * v.length().max(1e-300) {
+                behind += 1;
+                continue;
+            }
+            // Invert x = (2 (i + 0.5) / W - 1) tan W / H and y = (1 - 2 (j + 0.5) / H) tan.
+            let px = v.dot(self.right) / z / (self.tan_half * w / h);
+            let py = v.dot(self.up2) / z / self.tan_half;
+            let i = (px + 1.0) * 0.5 * w - 0.5;
+            let j = (1.0 - py) * 0.5 * h - 0.5;
+            x0 = x0.min(i);
+            x1 = x1.max(i);
+            y0 = y0.min(j);
+            y1 = y1.max(j);
+        }
+        // Every ray moves forward (its direction has a positive `forward` component), so a
+        // box wholly behind the eye's plane is never hit; one straddling it may be anywhere.
+        if behind == 8 {
+            return None;
+        }
+        if behind > 0 {
+            return full;
+        }
+        let clamp = |v: f64, hi: f64| v.clamp(0.0, hi) as u32;
+        let (i0, i1) = (
+            clamp((x0 - 2.0).floor(), w),
+            clamp((x1 + 2.0).ceil() + 1.0, w),
+        );
+        let (j0, j1) = (
+            clamp((y0 - 2.0).floor(), h),
+            clamp((y1 + 2.0).ceil() + 1.0, h),
+        );
+        (i0 < i1 && j0 < j1).then_some((i0, j0, i1, j1))
+    }
+
     /// The primary ray through pixel (i, j): i the column from the left, j the row from the top.
     #[inline]
     pub fn ray(&self, i: u32, j: u32) -> Ray {
@@ -161,6 +223,42 @@ mod tests {
         assert!(((r.eye - r.target).length() - (c.eye - c.target).length()).abs() < 1e-9);
         // +z rotated 90 degrees about +y is +x.
         assert!(r.eye.x > 0.0 && r.eye.z.abs() < 1e-9);
+    }
+
+    #[test]
+    fn screen_rect_contains_every_hitting_pixel() {
+        use crate::intersect::ray_box;
+        let b = Aabb::new(Vec3::new(0.1, 0.2, 0.3), Vec3::new(0.4, 0.5, 0.35));
+        for deg in [0.0, 37.0, 90.0, 200.0] {
+            let mut c = Camera::default_for(&Aabb::new(Vec3::ZERO, Vec3::ONE)).rotated(deg);
+            c.fov = 60.0;
+            let g = c.raygen(64, 48).unwrap();
+            let (i0, j0, i1, j1) = g.screen_rect(&b).unwrap();
+            assert!(
+                i1 - i0 < 64 || j1 - j0 < 48,
+                "the box should not fill the view"
+            );
+            for j in 0..48 {
+                for i in 0..64 {
+                    let inside = (i0..i1).contains(&i) && (j0..j1).contains(&j);
+                    if ray_box(&g.ray(i, j), &b, 0.0, f32::INFINITY).is_some() {
+                        assert!(
+                            inside,
+                            "pixel ({i}, {j}) hits the box outside the rectangle"
+                        );
+                    }
+                }
+            }
+        }
+        // Eye inside the box: the whole image.
+        let mut c = Camera::default_for(&b);
+        c.eye = b.center().as_dvec3();
+        c.target = c.eye + DVec3::Z;
+        assert_eq!(c.raygen(8, 8).unwrap().screen_rect(&b), Some((0, 0, 8, 8)));
+        // Box behind the camera: nothing.
+        let mut c = Camera::default_for(&b);
+        c.target = c.eye + (c.eye - c.target);
+        assert_eq!(c.raygen(8, 8).unwrap().screen_rect(&b), None);
     }
 
     #[test]

@@ -103,6 +103,10 @@ struct RenderArgs {
     /// Heat map of per-pixel work with its scale bar (PNG).
     #[arg(long)]
     cost_out: Option<PathBuf>,
+    /// Skip nothing (the thesis' caster): by default rays outside the scene's screen
+    /// rectangle are not cast on the CPU (same image, less work).
+    #[arg(long)]
+    faithful: bool,
     /// Print the figures as one JSON object.
     #[arg(long)]
     json: bool,
@@ -321,7 +325,13 @@ fn cmd_render(a: &RenderArgs) -> Result<()> {
             let t1 = Instant::now();
             let acc = accel::build(kind, &mesh, &params);
             let build_ms = ms(t1);
-            let f = cpu::render(acc.as_ref(), &mesh.tris, &cam, &pool);
+            let opts = if a.faithful {
+                cpu::CpuOptions::faithful()
+            } else {
+                cpu::CpuOptions::skipping(mesh.bounds)
+            };
+            let f = cpu::render_with(acc.as_ref(), &mesh.tris, &cam, &pool, &opts);
+            report["skipping"] = (!a.faithful).into();
             let c = f.counters;
             report["structure"] = kind.name().into();
             report["method"] = params.method.name().into();

@@ -192,3 +192,30 @@ fn bvh_invariants_hold() {
         assert!(b.stats().depth <= 64, "depth {}", b.stats().depth);
     }
 }
+
+#[test]
+fn skipping_rays_outside_the_scene_changes_nothing_but_the_work() {
+    let pool = wattcast::cpu::pool(None).unwrap();
+    for name in scene::builtin::NAMES {
+        let mesh = scene::resolve(name).unwrap();
+        let acc = accel::build(Kind::Bvh, &mesh, &BuildParams::default());
+        for deg in [0.0, 45.0, 170.0] {
+            let cam = Camera::default_for(&mesh.bounds)
+                .rotated(deg)
+                .raygen(160, 120)
+                .unwrap();
+            let all = wattcast::cpu::render(acc.as_ref(), &mesh.tris, &cam, &pool);
+            let some = wattcast::cpu::render_with(
+                acc.as_ref(),
+                &mesh.tris,
+                &cam,
+                &pool,
+                &wattcast::cpu::CpuOptions::skipping(mesh.bounds),
+            );
+            assert_eq!(all.frame.prim, some.frame.prim, "{name} at {deg} degrees");
+            assert_eq!(all.frame.depth, some.frame.depth, "{name} at {deg} degrees");
+            assert_eq!(all.frame.rgba, some.frame.rgba, "{name} at {deg} degrees");
+            assert!(some.counters.rays <= all.counters.rays);
+        }
+    }
+}

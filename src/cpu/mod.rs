@@ -4,7 +4,7 @@
 use crate::accel::{Accel, Counters};
 use crate::camera::RayGen;
 use crate::error::{Error, Result};
-use crate::geom::{Triangle, MISS};
+use crate::geom::{Aabb, Triangle, MISS};
 use crate::output::{headlight, Frame};
 use rayon::prelude::*;
 use std::time::Instant;
@@ -30,12 +30,43 @@ pub fn pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
         .map_err(|e| Error::other(format!("cannot start {threads:?} threads: {e}")))
 }
 
-/// Cast one frame: every pixel's closest primitive, distance, work and head-light shade.
+/// What the CPU may skip. [`CpuOptions::faithful`] skips nothing, as the thesis' caster.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct CpuOptions {
+    /// Cast no ray outside the screen rectangle of this box (the scene's bounds): those
+    /// pixels are misses with zero cost. The image is the same; only the work differs.
+    pub skip_outside: Option<Aabb>,
+}
+
+impl CpuOptions {
+    pub fn faithful() -> CpuOptions {
+        CpuOptions::default()
+    }
+    /// Skip the rays that cannot reach `bounds`.
+    pub fn skipping(bounds: Aabb) -> CpuOptions {
+        CpuOptions {
+            skip_outside: Some(bounds),
+        }
+    }
+}
+
+/// Cast one frame as the thesis does: one ray per pixel, nothing skipped.
 pub fn render(
     accel: &dyn Accel,
     tris: &[Triangle],
     cam: &RayGen,
     pool: &rayon::ThreadPool,
+) -> CpuFrame {
+    render_with(accel, tris, cam, pool, &CpuOptions::faithful())
+}
+
+/// Cast one frame: every pixel's closest primitive, distance, work and head-light shade.
+pub fn render_with(
+    accel: &dyn Accel,
+    tris: &[Triangle],
+    cam: &RayGen,
+    pool: &rayon::ThreadPool,
+    opts: &CpuOptions,
 ) -> CpuFrame {
     let (w, h) = (cam.width as usize, cam.height as usize);
     let n = w * h;
@@ -44,6 +75,13 @@ pub fn render(
     let mut cost = vec![0u32; n];
     let mut rgba = vec![0u8; n * 4];
     let start = Instant::now();
+    let rect = match opts.skip_outside {
+        None => Some((0, 0, cam.width, cam.height)),
+        Some(b) => cam.screen_rect(&b),
+    };
+    let (i0, j0, i1, j1) = rect.map_or((0, 0, 0, 0), |(a, b, c, d)| {
+        (a as usize, b as usize, c as usize, d as usize)
+    });
     let counters = pool.install(|| {
         prim.par_chunks_mut(w)
             .zip(depth.par_chunks_mut(w))
@@ -52,14 +90,19 @@ pub fn render(
             .enumerate()
             .map(|(j, (((prow, drow), crow), rgbrow))| {
                 let mut total = Counters::default();
-                for i in 0..w {
+                for px in rgbrow.chunks_mut(4) {
+                    px[3] = 255;
+                }
+                if j < j0 || j >= j1 {
+                    return total;
+                }
+                for i in i0..i1 {
                     let ray = cam.ray(i as u32, j as u32);
                     let mut c = Counters::default();
                     let hit = accel.intersect(&ray, &mut c);
                     crow[i] = c.work().min(u32::MAX as u64) as u32;
                     total.add(&c);
                     let px = &mut rgbrow[i * 4..i * 4 + 4];
-                    px[3] = 255;
                     if let Some(hit) = hit {
                         prow[i] = hit.prim;
                         drow[i] = hit.t;
