@@ -203,7 +203,7 @@ fn cmd_scenes() -> Result<()> {
 
 fn cmd_info() -> Result<()> {
     let gpu = GpuSession::open()?;
-    println!("{}", gpu.renderer());
+    println!("{}", gpu.info());
     Ok(())
 }
 

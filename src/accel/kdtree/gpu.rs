@@ -1,1 +1,340 @@
-//! The GPU texture packing of this structure (thesis section 4.x.3) comes with the GPU unit.
+//! The Kd-tree on the GPU (thesis section 4.2.3): its texture packing (Figure 4-8), the
+//! Kd-restart traversal of Foley and Sugerman (2005) with its resume state (Figure 4-9), and
+//! a CPU decoder that walks the packed texels step for step as `glsl/trace_kd.frag` does.
+//!
+//! ## Packing (Figure 4-8): one texel per node, node `i` at texel `i`, root at 0
+//!
+//! | node  | r (`KD_INDEX`)          | g (`KD_SPLIT`) | b      | a (`KD_TYPE`)                        |
+//! |-------|-------------------------|----------------|--------|--------------------------------------|
+//! | inner | left child node index   | split position | unused | `KD_AXIS_X` -2, `KD_AXIS_Y` -3, `KD_AXIS_Z` -4 |
+//! | leaf  | first triangle texel    | unused         | unused | triangle count, >= 0                 |
+//!
+//! The right child is always the node after the left one (`left + 1`). A negative alpha is
+//! an inner node; a leaf's alpha is its triangle count. The thesis says a positive count;
+//! the median build also makes empty leaves, whose alpha is 0 and which are leaves too.
+//! The triangle vertex textures ([`TriTexels`]) hold `leaf_tris` in order, each leaf's
+//! triangles consecutively (a triangle repeated in every leaf it reaches). Uniforms:
+//! `u_kd_min`, `u_kd_max`, the tree's box.
+//!
+//! ## Kd-restart
+//!
+//! No stack: a ray descends from the root over the segment `[tMin, tMax]` of its path that
+//! is still to be searched, keeping only the near child at each node (Figure 4-7's cases,
+//! as the CPU decides them: near only when the split is beyond `tMax` or behind the origin,
+//! far only when it is at or before `tMin`, otherwise near with `tMax` cut to the split).
+//! After a leaf, a hit no further than the leaf's `tMax` ends the ray; otherwise the ray
+//! restarts from the root with `tMin` = the leaf's `tMax` and `tMax` = the box exit, and
+//! ends when the leaf reached the box exit. Every leaf search strictly advances `tMin`.
+//!
+//! ## Resume state (Figure 4-9): one state texture
+//!
+//! | r (`KD_FLAG`)                                     | g (`KD_NODE`)                         | b      | a      |
+//! |---------------------------------------------------|---------------------------------------|--------|--------|
+//! | `KD_TRAVERSE` (-1), or k >= 0: testing triangle k of the leaf | node index, or `KD_FINISHED` (-1) | tMin   | tMax   |
+//!
+//! On the first pass the state is initialised from the box test (a ray that misses the box
+//! is finished at once). One loop iteration is one node visit or one triangle test.
+
+use super::KdTree;
+use crate::error::{Error, Result};
+use crate::geom::{keep_closer, Aabb, Hit, Ray, Triangle, Vec3};
+use crate::gpu::textures::{index_f32, TexLayout, Texels, TriTexels, CHANNELS, INDEX_LIMIT};
+use crate::intersect::{moller_trumbore, ray_box};
+
+/// Node texel channels.
+pub const KD_INDEX: usize = 0;
+pub const KD_SPLIT: usize = 1;
+pub const KD_TYPE: usize = 3;
+/// Inner-node types in `KD_TYPE`: -2 - axis.
+pub const KD_AXIS_X: f32 = -2.0;
+pub const KD_AXIS_Y: f32 = -3.0;
+pub const KD_AXIS_Z: f32 = -4.0;
+/// State channels.
+pub const KD_FLAG: usize = 0;
+pub const KD_NODE: usize = 1;
+pub const KD_TMIN: usize = 2;
+pub const KD_TMAX: usize = 3;
+pub const KD_TRAVERSE: f32 = -1.0;
+pub const KD_FINISHED: f32 = -1.0;
+
+/// The GLSL constants of this layout.
+pub fn glsl_defines() -> String {
+    format!(
+        "#define KD_INDEX {}\n#define KD_SPLIT {}\n#define KD_TYPE {}\n#define KD_AXIS_X {:.1}\n#define KD_AXIS_Y {:.1}\n#define KD_AXIS_Z {:.1}\n#define KD_FLAG {}\n#define KD_NODE {}\n#define KD_TMIN {}\n#define KD_TMAX {}\n#define KD_TRAVERSE {:.1}\n#define KD_FINISHED {:.1}\n",
+        CHANNELS[KD_INDEX],
+        CHANNELS[KD_SPLIT],
+        CHANNELS[KD_TYPE],
+        KD_AXIS_X,
+        KD_AXIS_Y,
+        KD_AXIS_Z,
+        CHANNELS[KD_FLAG],
+        CHANNELS[KD_NODE],
+        CHANNELS[KD_TMIN],
+        CHANNELS[KD_TMAX],
+        KD_TRAVERSE,
+        KD_FINISHED
+    )
+}
+
+/// A Kd-tree packed into textures.
+#[derive(Clone, Debug)]
+pub struct KdPack {
+    pub min: Vec3,
+    pub max: Vec3,
+    pub nodes: Texels,
+    pub tris: TriTexels,
+}
+
+/// Pack `tree` built over `tris` (the mesh's triangles).
+pub fn pack(tree: &KdTree, tris: &[Triangle]) -> Result<KdPack> {
+    if tree.nodes.len() >= INDEX_LIMIT {
+        return Err(Error::unavailable(format!(
+            "kd-tree: {} nodes are more than a float32 index can address exactly (2^24 = {INDEX_LIMIT})",
+            tree.nodes.len()
+        )));
+    }
+    let axis_type = [KD_AXIS_X, KD_AXIS_Y, KD_AXIS_Z];
+    let mut nodes = Texels::with_capacity(tree.nodes.len());
+    for n in &tree.nodes {
+        let mut t = [0.0f32; 4];
+        if n.is_leaf() {
+            t[KD_INDEX] = index_f32(n.index as usize, "kd-tree triangle texel")?;
+            t[KD_TYPE] = index_f32(n.count as usize, "kd-tree leaf count")?;
+        } else {
+            t[KD_INDEX] = index_f32(n.index as usize, "kd-tree node")?;
+            t[KD_SPLIT] = n.split;
+            t[KD_TYPE] = axis_type[n.axis as usize];
+        }
+        nodes.push(t);
+    }
+    Ok(KdPack {
+        min: tree.bounds.min,
+        max: tree.bounds.max,
+        nodes,
+        tris: TriTexels::pack(tris, &tree.leaf_tris, "kd-tree triangles")?,
+    })
+}
+
+/// The resume state of one ray (Figure 4-9), plus whether the first pass has run.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct KdState {
+    pub first_pass: bool,
+    pub flag: f32,
+    pub node: f32,
+    pub t_min: f32,
+    pub t_max: f32,
+}
+
+impl Default for KdState {
+    fn default() -> Self {
+        KdState {
+            first_pass: true,
+            flag: KD_TRAVERSE,
+            node: 0.0,
+            t_min: 0.0,
+            t_max: 0.0,
+        }
+    }
+}
+
+impl KdState {
+    pub fn finished(&self) -> bool {
+        !self.first_pass && self.node == KD_FINISHED
+    }
+}
+
+impl KdPack {
+    /// One traversal pass of at most `iters` loop iterations, exactly as the shader runs it;
+    /// returns the iterations used.
+    pub fn trace(
+        &self,
+        layout: TexLayout,
+        ray: &Ray,
+        st: &mut KdState,
+        best: &mut Option<Hit>,
+        iters: u32,
+    ) -> u32 {
+        let bx = ray_box(ray, &Aabb::new(self.min, self.max), 0.0, f32::INFINITY);
+        let t_exit = bx.map_or(0.0, |b| b.1);
+        if st.first_pass {
+            st.first_pass = false;
+            match bx {
+                None => {
+                    st.node = KD_FINISHED;
+                    return 0;
+                }
+                Some((t0, t1)) => {
+                    st.flag = KD_TRAVERSE;
+                    st.node = 0.0;
+                    st.t_min = t0;
+                    st.t_max = t1;
+                }
+            }
+        }
+        let mut node = st.node as i32;
+        let mut flag = st.flag as i32;
+        let (mut t_min, mut t_max) = (st.t_min, st.t_max);
+        // The current leaf's triangles, when resuming inside a leaf.
+        let (mut first, mut count) = (0i32, 0i32);
+        if node >= 0 && flag >= 0 {
+            let t = self.nodes.fetch(layout, node as u32);
+            first = t[KD_INDEX] as i32;
+            count = t[KD_TYPE] as i32;
+        }
+        let mut it = 0;
+        while it < iters && node >= 0 {
+            it += 1;
+            let mut leaf_done = false;
+            if flag < 0 {
+                // Step: visit a node.
+                let t = self.nodes.fetch(layout, node as u32);
+                if t[KD_TYPE] < 0.0 {
+                    let a = (-t[KD_TYPE]) as usize - 2;
+                    let split = t[KD_SPLIT];
+                    let left = t[KD_INDEX] as i32;
+                    let (o, d) = (ray.o[a], ray.d[a]);
+                    let below = o < split || (o == split && d <= 0.0);
+                    let (near, far) = if below {
+                        (left, left + 1)
+                    } else {
+                        (left + 1, left)
+                    };
+                    if ray.parallel[a] {
+                        node = near;
+                    } else {
+                        let t_split = (split - o) * ray.inv_d[a];
+                        if t_split > t_max || t_split <= 0.0 {
+                            node = near;
+                        } else if t_split <= t_min {
+                            node = far;
+                        } else {
+                            node = near;
+                            t_max = t_split;
+                        }
+                    }
+                } else {
+                    first = t[KD_INDEX] as i32;
+                    count = t[KD_TYPE] as i32;
+                    flag = 0;
+                    leaf_done = count == 0;
+                }
+            } else {
+                // Step: test the leaf's next triangle.
+                let (tri, prim) = self.tris.fetch(layout, (first + flag) as u32);
+                if let Some(t) = moller_trumbore(ray, &tri) {
+                    keep_closer(best, Hit { t, prim });
+                }
+                flag += 1;
+                leaf_done = flag >= count;
+            }
+            if leaf_done {
+                // Step: end of a leaf: finish, or restart past it.
+                if matches!(best, Some(h) if h.t <= t_max) || t_max >= t_exit {
+                    node = KD_FINISHED as i32;
+                } else {
+                    t_min = t_max;
+                    t_max = t_exit;
+                    node = 0;
+                    flag = KD_TRAVERSE as i32;
+                }
+            }
+        }
+        st.flag = flag as f32;
+        st.node = node as f32;
+        st.t_min = t_min;
+        st.t_max = t_max;
+        it
+    }
+
+    /// The closest hit and the iteration count, in passes of `iters` iterations.
+    pub fn intersect(&self, layout: TexLayout, ray: &Ray, iters: u32) -> (Option<Hit>, u64) {
+        let mut st = KdState::default();
+        let mut best = None;
+        let mut cost = 0u64;
+        loop {
+            cost += self.trace(layout, ray, &mut st, &mut best, iters) as u64;
+            if st.finished() {
+                return (best, cost);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::accel::{Accel, BuildParams, Counters};
+    use crate::gpu::testkit;
+
+    #[test]
+    fn decoder_matches_the_cpu_kd_tree() {
+        let sah = BuildParams {
+            method: crate::accel::Method::Sah,
+            ..Default::default()
+        };
+        for mesh in testkit::meshes() {
+            for params in [
+                BuildParams::default(),
+                BuildParams {
+                    kd_leaf_size: 2,
+                    ..Default::default()
+                },
+                sah.clone(),
+            ] {
+                let tree = KdTree::build_with(&mesh, &params);
+                let p = pack(&tree, &mesh.tris).unwrap();
+                assert_eq!(p.nodes.len(), tree.nodes.len());
+                for width in [4096, 3] {
+                    let l = TexLayout::new(width).unwrap();
+                    for ray in testkit::rays(&mesh) {
+                        let want = tree.intersect(&ray, &mut Counters::default());
+                        let (got, _) = p.intersect(l, &ray, u32::MAX);
+                        assert!(
+                            testkit::agree(&mesh, &ray, want, got),
+                            "{}: {ray:?}: {want:?} vs {got:?}",
+                            mesh.name
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn resuming_gives_the_same_answer_and_cost() {
+        for mesh in testkit::meshes() {
+            let tree = KdTree::build(&mesh, &BuildParams::default());
+            let p = pack(&tree, &mesh.tris).unwrap();
+            let l = TexLayout::new(64).unwrap();
+            for ray in testkit::rays(&mesh).iter().step_by(7) {
+                let all = p.intersect(l, ray, u32::MAX);
+                for iters in [1, 2, 5] {
+                    assert_eq!(
+                        p.intersect(l, ray, iters),
+                        all,
+                        "{}: iters {iters}: {ray:?}",
+                        mesh.name
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn node_texels_follow_figure_4_8() {
+        let mesh = &testkit::meshes()[0];
+        let tree = KdTree::build(mesh, &BuildParams::default());
+        let p = pack(&tree, &mesh.tris).unwrap();
+        for (n, t) in tree.nodes.iter().zip(&p.nodes.data) {
+            if n.is_leaf() {
+                assert!(t[KD_TYPE] >= 0.0);
+                assert_eq!(t[KD_TYPE] as u32, n.count);
+                assert_eq!(t[KD_INDEX] as u32, n.index);
+            } else {
+                assert_eq!(t[KD_TYPE], -2.0 - n.axis as f32);
+                assert_eq!(t[KD_SPLIT], n.split);
+                assert_eq!(t[KD_INDEX] as u32, n.index);
+            }
+        }
+    }
+}

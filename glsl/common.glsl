@@ -1,0 +1,91 @@
+// What every traversal pass shares: the rays written by the ray generation pass, the
+// closest hit so far, the first-pass flag and the loop limit, and the outputs of Figure 3-5
+// (right): the result record every pass writes and the ping-ponged hit record.
+//
+// Ray textures (raygen.frag; one texel per pixel):
+//   u_ray_o   = (origin xyz, parallel mask: bit a set when axis a does not move)
+//   u_ray_d   = (direction xyz, 0)
+//   u_ray_inv = (1 / direction xyz, 0): 0 on a parallel axis, never infinity
+// Hit record (HIT_*; src/gpu/passes.rs): (t, primitive id or -1, loop iterations, finished)
+
+#define INF uintBitsToFloat(0x7F800000u)
+
+uniform sampler2D u_ray_o;
+uniform sampler2D u_ray_d;
+uniform sampler2D u_ray_inv;
+uniform sampler2D u_hit_in;
+uniform sampler2D u_state0_in;
+uniform sampler2D u_state1_in;
+// 1 on the first traversal pass: the state textures hold nothing yet.
+uniform int u_first;
+// --iters-per-pass: loop iterations per ray in one pass.
+uniform int u_iters;
+
+layout(location = 0) out vec4 o_result;
+layout(location = 1) out vec4 o_hit;
+layout(location = 2) out vec4 o_state0;
+
+struct Ray {
+    vec3 o;
+    vec3 d;
+    vec3 inv;
+    bvec3 par;
+};
+
+Ray load_ray(ivec2 px) {
+    vec4 a = texelFetch(u_ray_o, px, 0);
+    int m = int(a.w);
+    Ray r;
+    r.o = a.xyz;
+    r.d = texelFetch(u_ray_d, px, 0).xyz;
+    r.inv = texelFetch(u_ray_inv, px, 0).xyz;
+    r.par = bvec3((m & 1) != 0, (m & 2) != 0, (m & 4) != 0);
+    return r;
+}
+
+// The ray position o + d t, as Ray::at.
+vec3 ray_at(Ray r, float t) {
+    precise vec3 p = r.o + r.d * t;
+    return p;
+}
+
+struct Best {
+    float t;
+    int prim;
+    float cost;
+};
+
+Best load_best(ivec2 px) {
+    Best b;
+    if (u_first != 0) {
+        b.t = INF;
+        b.prim = -1;
+        b.cost = 0.0;
+    } else {
+        vec4 h = texelFetch(u_hit_in, px, 0);
+        b.t = h.HIT_T;
+        b.prim = int(h.HIT_PRIM);
+        b.cost = h.HIT_COST;
+    }
+    return b;
+}
+
+// Keep the closer of the best hit and (t, prim): smaller t wins, an exact tie in t goes to
+// the smaller primitive id (Hit::closer_than).
+void keep_closer(inout Best b, float t, int prim) {
+    if (b.prim < 0 || t < b.t || (t == b.t && prim < b.prim)) {
+        b.t = t;
+        b.prim = prim;
+    }
+}
+
+// Write the hit record (ping-pong) and the result record (shared) after `iters` iterations.
+void write_best(Best b, int iters, bool done) {
+    vec4 h;
+    h.HIT_T = b.t;
+    h.HIT_PRIM = float(b.prim);
+    h.HIT_COST = b.cost + float(iters);
+    h.HIT_DONE = done ? 1.0 : 0.0;
+    o_hit = h;
+    o_result = h;
+}

@@ -1,0 +1,79 @@
+// Ray generation (Figure 3-5, first box): one primary ray per pixel from the camera
+// uniforms, with the convention of src/camera.rs:
+//   x = (2 (i + 0.5) / W - 1) tan(fov / 2) W / H,  y = (1 - 2 (j + 0.5) / H) tan(fov / 2)
+//   direction = normalize(x right + y up2 + forward), origin = eye
+// with i the column from the left and j the row from the TOP (gl_FragCoord counts rows
+// from the bottom). Where the GPU has float64 (HAVE_FP64) the basis arrives as the exact
+// bits of the CPU's float64 values and the direction is computed in float64 operation for
+// operation as RayGen::dir64 does, then rounded to float32 once: the rays are the CPU's,
+// bit for bit. Otherwise it is computed in float32 (rays may differ in the last bits).
+//
+// Outputs: see common.glsl (u_ray_o, u_ray_d, u_ray_inv). The reciprocal is 1/d rounded
+// to float32 (computed in float64 where available, which rounds exactly as the CPU's
+// float32 division); an axis whose reciprocal would overflow (|d| <= 2^-128, zero
+// included) is flagged parallel and its reciprocal stored as 0.
+
+uniform vec3 u_eye;
+uniform ivec2 u_size;
+#ifdef HAVE_FP64
+// right xyz, up2 xyz, forward xyz, tan(fov / 2): float64 bit patterns as (low, high) words.
+uniform uvec2 u_basis64[10];
+#endif
+uniform vec3 u_right;
+uniform vec3 u_up2;
+uniform vec3 u_forward;
+uniform float u_tan_half;
+
+layout(location = 0) out vec4 o_ray_o;
+layout(location = 1) out vec4 o_ray_d;
+layout(location = 2) out vec4 o_ray_inv;
+
+// 2^-128: the largest |d| whose float32 reciprocal overflows (1 / 2^-128 = 2^128).
+#define PARALLEL_LIMIT 2.9387358770557188e-39
+#define PARALLEL_LIMIT64 2.9387358770557187699218413430556e-39lf
+
+void main() {
+    int i = int(gl_FragCoord.x);
+    int j = u_size.y - 1 - int(gl_FragCoord.y);
+    vec3 d;
+    vec3 inv;
+#ifdef HAVE_FP64
+    double w = double(u_size.x);
+    double h = double(u_size.y);
+    double tan_half = packDouble2x32(u_basis64[9]);
+    dvec3 right = dvec3(packDouble2x32(u_basis64[0]), packDouble2x32(u_basis64[1]), packDouble2x32(u_basis64[2]));
+    dvec3 up2 = dvec3(packDouble2x32(u_basis64[3]), packDouble2x32(u_basis64[4]), packDouble2x32(u_basis64[5]));
+    dvec3 fwd = dvec3(packDouble2x32(u_basis64[6]), packDouble2x32(u_basis64[7]), packDouble2x32(u_basis64[8]));
+    precise double x = (2.0lf * (double(i) + 0.5lf) / w - 1.0lf) * tan_half * w / h;
+    precise double y = (1.0lf - 2.0lf * (double(j) + 0.5lf) / h) * tan_half;
+    precise dvec3 v = right * x + up2 * y + fwd;
+    precise double len = sqrt(v.x * v.x + v.y * v.y + v.z * v.z);
+    precise double rl = 1.0lf / len;
+    precise dvec3 dn = v * rl;
+    d = vec3(dn);
+    int mask = 0;
+    for (int a = 0; a < 3; ++a) {
+        // Compared in float64, where 2^-128 is a normal number.
+        bool par = abs(double(d[a])) <= PARALLEL_LIMIT64;
+        mask |= par ? (1 << a) : 0;
+        inv[a] = par ? 0.0 : float(1.0lf / double(d[a]));
+    }
+#else
+    float w = float(u_size.x);
+    float h = float(u_size.y);
+    precise float x = (2.0 * (float(i) + 0.5) / w - 1.0) * u_tan_half * w / h;
+    precise float y = (1.0 - 2.0 * (float(j) + 0.5) / h) * u_tan_half;
+    precise vec3 v = u_right * x + u_up2 * y + u_forward;
+    d = normalize(v);
+    int mask = 0;
+    for (int a = 0; a < 3; ++a) {
+        // 2^-128 is subnormal in float32 and may be flushed to zero: then only zeros count.
+        bool par = abs(d[a]) <= PARALLEL_LIMIT;
+        mask |= par ? (1 << a) : 0;
+        inv[a] = par ? 0.0 : 1.0 / d[a];
+    }
+#endif
+    o_ray_o = vec4(u_eye, float(mask));
+    o_ray_d = vec4(d, 0.0);
+    o_ray_inv = vec4(inv, 0.0);
+}

@@ -1,0 +1,109 @@
+// Kd-tree traversal + intersection pass (section 4.2.3): Kd-restart (Foley and Sugerman
+// 2005) over the node texels of Figure 4-8, resuming from the state of Figure 4-9 (layouts
+// and the restart rule in src/accel/kdtree/gpu.rs, whose CPU decoder runs this same state
+// machine). One loop iteration is one node visit or one triangle test.
+
+#include "common.glsl"
+#include "texfetch.glsl"
+#include "intersect.glsl"
+#include "tritex.glsl"
+
+EARLY_TESTS
+
+uniform sampler2D u_kd_nodes;
+uniform vec3 u_kd_min;
+uniform vec3 u_kd_max;
+
+void main() {
+    ivec2 px = ivec2(gl_FragCoord.xy);
+    Ray r = load_ray(px);
+    Best b = load_best(px);
+    float t_enter, t_exit;
+    bool inside = ray_box(r, u_kd_min, u_kd_max, 0.0, INF, t_enter, t_exit);
+    if (!inside) {
+        t_exit = 0.0;
+    }
+    int flag;
+    int node;
+    precise float t_min;
+    precise float t_max;
+    if (u_first != 0) {
+        flag = int(KD_TRAVERSE);
+        node = inside ? 0 : int(KD_FINISHED);
+        t_min = t_enter;
+        t_max = t_exit;
+    } else {
+        vec4 s = texelFetch(u_state0_in, px, 0);
+        flag = int(s.KD_FLAG);
+        node = int(s.KD_NODE);
+        t_min = s.KD_TMIN;
+        t_max = s.KD_TMAX;
+    }
+    // The current leaf's triangles, when resuming inside a leaf.
+    int first = 0;
+    int count = 0;
+    if (node >= 0 && flag >= 0) {
+        vec4 n = fetch(u_kd_nodes, node);
+        first = int(n.KD_INDEX);
+        count = int(n.KD_TYPE);
+    }
+    int it = 0;
+    for (; it < u_iters && node >= 0; ++it) {
+        bool leaf_done = false;
+        if (flag < 0) {
+            // Visit a node.
+            vec4 n = fetch(u_kd_nodes, node);
+            if (n.KD_TYPE < 0.0) {
+                int a = int(-n.KD_TYPE) - 2;
+                float split = n.KD_SPLIT;
+                int left = int(n.KD_INDEX);
+                float o = r.o[a];
+                float d = r.d[a];
+                bool below = o < split || (o == split && d <= 0.0);
+                int near = below ? left : left + 1;
+                int far = below ? left + 1 : left;
+                if (r.par[a]) {
+                    node = near;
+                } else {
+                    precise float t_split = (split - o) * r.inv[a];
+                    if (t_split > t_max || t_split <= 0.0) {
+                        node = near;
+                    } else if (t_split <= t_min) {
+                        node = far;
+                    } else {
+                        node = near;
+                        t_max = t_split;
+                    }
+                }
+            } else {
+                first = int(n.KD_INDEX);
+                count = int(n.KD_TYPE);
+                flag = 0;
+                leaf_done = count == 0;
+            }
+        } else {
+            // Test the leaf's next triangle.
+            test_tri(r, first + flag, b);
+            flag += 1;
+            leaf_done = flag >= count;
+        }
+        if (leaf_done) {
+            // End of a leaf: finish, or restart from the root past it.
+            if ((b.prim >= 0 && b.t <= t_max) || t_max >= t_exit) {
+                node = int(KD_FINISHED);
+            } else {
+                t_min = t_max;
+                t_max = t_exit;
+                node = 0;
+                flag = int(KD_TRAVERSE);
+            }
+        }
+    }
+    vec4 s;
+    s.KD_FLAG = float(flag);
+    s.KD_NODE = float(node);
+    s.KD_TMIN = t_min;
+    s.KD_TMAX = t_max;
+    o_state0 = s;
+    write_best(b, it, node < 0);
+}

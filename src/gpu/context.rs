@@ -1,0 +1,337 @@
+//! The headless OpenGL context: glutin's EGL device platform (`EGL_EXT_platform_device`),
+//! surfaceless (`EGL_KHR_surfaceless_context`), so it needs no display server. On a machine
+//! without a GPU this is Mesa's software device (llvmpipe); where a vendor driver exposes an
+//! EGL device (NVIDIA's, Mesa's for AMD and Intel) that device is preferred.
+//!
+//! Nothing here is Mesa-specific: the only vendor knowledge is that a device listing
+//! `EGL_MESA_device_software` is a software rasteriser, tried last. `WATTCAST_EGL_DEVICE=N`
+//! picks the N-th device (0-based, in EGL's order) instead.
+
+use crate::error::{Error, Result};
+use glow::HasContext;
+use glutin::api::egl::{context::PossiblyCurrentContext, device::Device, display::Display};
+use glutin::config::{Api, ConfigSurfaceTypes, ConfigTemplateBuilder};
+use glutin::context::{ContextApi, ContextAttributesBuilder, GlProfile, Version};
+use glutin::prelude::*;
+use std::fmt;
+
+/// What to install when no EGL device can be opened (Debian and Ubuntu package names).
+pub const INSTALL_HINT: &str =
+    "install libegl1 libegl-mesa0 libgl1-mesa-dri (Mesa's llvmpipe) or a GPU driver with EGL";
+
+/// What `wattcast info` prints about the GPU unit.
+#[derive(Clone, Debug)]
+pub struct GlInfo {
+    /// The EGL device the context runs on: its name, or its DRM node, or "software".
+    pub egl_device: String,
+    /// Every EGL device found, in EGL's order, `*` marking the one used.
+    pub egl_devices: Vec<String>,
+    /// "EGL 1.5".
+    pub egl_version: String,
+    /// `GL_VERSION`, e.g. "4.5 (Core Profile) Mesa 22.3.6".
+    pub gl_version: String,
+    /// `GL_RENDERER`, e.g. "llvmpipe (LLVM 15.0.6, 256 bits)".
+    pub renderer: String,
+    /// `GL_VENDOR`.
+    pub vendor: String,
+    /// `GL_SHADING_LANGUAGE_VERSION`.
+    pub glsl_version: String,
+    /// Parsed GL version (major, minor).
+    pub gl: (u32, u32),
+    /// `GL_MAX_TEXTURE_SIZE`: the largest width or height of a data texture or image.
+    pub max_texture_size: u32,
+    /// `GL_MAX_RENDERBUFFER_SIZE`.
+    pub max_renderbuffer_size: u32,
+    /// `GL_MAX_DRAW_BUFFERS` (the traversal passes need 4).
+    pub max_draw_buffers: u32,
+    /// Whether `GL_TIME_ELAPSED` timer queries work (core 3.3 or `GL_ARB_timer_query`, and a
+    /// query counter with more than 0 bits).
+    pub timer_query: bool,
+    /// Double precision in shaders (GLSL 4.00 or `GL_ARB_gpu_shader_fp64`): the ray
+    /// generation pass then computes directions in float64 exactly as the CPU does.
+    pub fp64: bool,
+    /// `precise` in GLSL (4.00 or `GL_ARB_gpu_shader5`): stops the compiler fusing
+    /// multiply-adds, so that intersections round as on the CPU.
+    pub precise: bool,
+    /// `layout(early_fragment_tests)` (4.20 or `GL_ARB_shader_image_load_store`): finished
+    /// rays are masked by the stencil test before the traversal shader runs.
+    pub early_fragment_tests: bool,
+}
+
+impl fmt::Display for GlInfo {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        let yn = |b: bool| if b { "yes" } else { "no" };
+        writeln!(f, "EGL device:        {}", self.egl_device)?;
+        if self.egl_devices.len() > 1 {
+            writeln!(f, "EGL devices:       {}", self.egl_devices.join("; "))?;
+        }
+        writeln!(f, "EGL version:       {}", self.egl_version)?;
+        writeln!(f, "GL version:        {}", self.gl_version)?;
+        writeln!(f, "GL renderer:       {}", self.renderer)?;
+        writeln!(f, "GL vendor:         {}", self.vendor)?;
+        writeln!(f, "GLSL version:      {}", self.glsl_version)?;
+        writeln!(f, "max texture size:  {}", self.max_texture_size)?;
+        writeln!(f, "timer queries:     {}", yn(self.timer_query))?;
+        writeln!(f, "shader float64:    {}", yn(self.fp64))?;
+        writeln!(f, "GLSL precise:      {}", yn(self.precise))?;
+        write!(f, "early frag tests:  {}", yn(self.early_fragment_tests))
+    }
+}
+
+/// A current GL context and the EGL objects that keep it alive (dropped in field order: GL
+/// functions, then the context, then the display).
+pub struct GlContext {
+    pub gl: glow::Context,
+    pub info: GlInfo,
+    _context: PossiblyCurrentContext,
+    _display: Display,
+}
+
+fn device_label(k: usize, d: &Device) -> String {
+    let software = d.extensions().contains("EGL_MESA_device_software");
+    let mut s = format!("#{k}");
+    match (d.vendor(), d.name()) {
+        (Some(v), Some(n)) => s.push_str(&format!(" {v} {n}")),
+        (None, Some(n)) => s.push_str(&format!(" {n}")),
+        _ if software => s.push_str(" software rasteriser (EGL_MESA_device_software)"),
+        _ => s.push_str(" (unnamed)"),
+    }
+    if let Some(p) = d.drm_render_device_node_path().or(d.drm_device_node_path()) {
+        s.push_str(&format!(" {}", p.display()));
+    }
+    s
+}
+
+impl GlContext {
+    /// Open a headless context on the best EGL device (see the module comment).
+    pub fn open() -> Result<GlContext> {
+        let devices: Vec<Device> = Device::query_devices()
+            .map_err(|e| {
+                Error::unavailable(format!(
+                    "no EGL device could be listed ({e}): {INSTALL_HINT}"
+                ))
+            })?
+            .collect();
+        if devices.is_empty() {
+            return Err(Error::unavailable(format!(
+                "EGL lists no device: {INSTALL_HINT}"
+            )));
+        }
+        let labels: Vec<String> = devices
+            .iter()
+            .enumerate()
+            .map(|(k, d)| device_label(k, d))
+            .collect();
+        // Order of attempts: an explicit choice, else hardware devices before software.
+        let order: Vec<usize> = match std::env::var("WATTCAST_EGL_DEVICE") {
+            Ok(v) => {
+                let k: usize = v.trim().parse().map_err(|_| {
+                    Error::input(format!("WATTCAST_EGL_DEVICE={v}: not a device number"))
+                })?;
+                if k >= devices.len() {
+                    return Err(Error::input(format!(
+                        "WATTCAST_EGL_DEVICE={k}: only {} EGL devices ({})",
+                        devices.len(),
+                        labels.join("; ")
+                    )));
+                }
+                vec![k]
+            }
+            Err(_) => {
+                let soft = |d: &Device| d.extensions().contains("EGL_MESA_device_software");
+                let mut o: Vec<usize> =
+                    (0..devices.len()).filter(|&k| !soft(&devices[k])).collect();
+                o.extend((0..devices.len()).filter(|&k| soft(&devices[k])));
+                o
+            }
+        };
+        let mut failures = Vec::new();
+        for k in order {
+            match Self::open_device(&devices[k]) {
+                Ok((gl, context, display, egl_version)) => {
+                    let mut info = query_info(&gl);
+                    info.egl_version = egl_version;
+                    info.egl_device = labels[k].clone();
+                    info.egl_devices = labels
+                        .iter()
+                        .enumerate()
+                        .map(|(j, l)| if j == k { format!("{l} *") } else { l.clone() })
+                        .collect();
+                    if info.gl < (3, 3) {
+                        failures.push(format!(
+                            "{}: OpenGL {} is older than 3.3",
+                            labels[k], info.gl_version
+                        ));
+                        continue;
+                    }
+                    return Ok(GlContext {
+                        gl,
+                        info,
+                        _context: context,
+                        _display: display,
+                    });
+                }
+                Err(e) => failures.push(format!("{}: {e}", labels[k])),
+            }
+        }
+        Err(Error::unavailable(format!(
+            "no EGL device gave an OpenGL 3.3 core context ({}): {INSTALL_HINT}",
+            failures.join("; ")
+        )))
+    }
+
+    fn open_device(
+        device: &Device,
+    ) -> std::result::Result<(glow::Context, PossiblyCurrentContext, Display, String), String> {
+        // SAFETY: no native display handle is passed; the device comes from EGL itself.
+        let display = unsafe { Display::with_device(device, None) }.map_err(|e| e.to_string())?;
+        let template = ConfigTemplateBuilder::new()
+            .with_surface_type(ConfigSurfaceTypes::empty())
+            .with_api(Api::OPENGL)
+            .build();
+        // SAFETY: the template asks for no surface type, so no native window is involved.
+        let config = unsafe { display.find_configs(template) }
+            .map_err(|e| format!("no EGL config: {e}"))?
+            .next()
+            .ok_or("no EGL config for a surfaceless OpenGL context")?;
+        let attrs = ContextAttributesBuilder::new()
+            .with_profile(GlProfile::Core)
+            .with_context_api(ContextApi::OpenGl(Some(Version::new(3, 3))))
+            .build(None);
+        // SAFETY: the config belongs to this display.
+        let context = unsafe { display.create_context(&config, &attrs) }
+            .map_err(|e| format!("cannot create an OpenGL 3.3 core context: {e}"))?;
+        let context = context
+            .make_current_surfaceless()
+            .map_err(|e| format!("cannot make the context current without a surface: {e}"))?;
+        // SAFETY: the context is current on this thread; the loader returns its functions.
+        let gl = unsafe {
+            glow::Context::from_loader_function_cstr(|s| display.get_proc_address(s) as *const _)
+        };
+        let egl_version = display.version_string();
+        Ok((gl, context, display, egl_version))
+    }
+}
+
+fn parse_version(s: &str) -> (u32, u32) {
+    let mut it = s
+        .split(|c: char| !c.is_ascii_digit())
+        .filter(|p| !p.is_empty())
+        .map(|p| p.parse::<u32>().unwrap_or(0));
+    (it.next().unwrap_or(0), it.next().unwrap_or(0))
+}
+
+fn query_info(gl: &glow::Context) -> GlInfo {
+    // SAFETY: plain state queries on the current context.
+    unsafe {
+        let gl_version = gl.get_parameter_string(glow::VERSION);
+        let v = parse_version(&gl_version);
+        let ext = gl.supported_extensions();
+        let has = |e: &str| ext.contains(e);
+        let timer_bits = if v >= (3, 3) || has("GL_ARB_timer_query") {
+            match gl.create_query() {
+                Ok(q) => {
+                    while gl.get_error() != glow::NO_ERROR {}
+                    gl.begin_query(glow::TIME_ELAPSED, q);
+                    gl.end_query(glow::TIME_ELAPSED);
+                    let _ = query_u64(gl, q);
+                    gl.delete_query(q);
+                    gl.get_error() == glow::NO_ERROR
+                }
+                Err(_) => false,
+            }
+        } else {
+            false
+        };
+        GlInfo {
+            egl_device: String::new(),
+            egl_devices: Vec::new(),
+            egl_version: String::new(),
+            renderer: gl.get_parameter_string(glow::RENDERER),
+            vendor: gl.get_parameter_string(glow::VENDOR),
+            glsl_version: gl.get_parameter_string(glow::SHADING_LANGUAGE_VERSION),
+            gl_version,
+            gl: v,
+            max_texture_size: gl.get_parameter_i32(glow::MAX_TEXTURE_SIZE).max(0) as u32,
+            max_renderbuffer_size: gl.get_parameter_i32(glow::MAX_RENDERBUFFER_SIZE).max(0) as u32,
+            max_draw_buffers: gl.get_parameter_i32(glow::MAX_DRAW_BUFFERS).max(0) as u32,
+            timer_query: timer_bits,
+            fp64: v >= (4, 0) || has("GL_ARB_gpu_shader_fp64"),
+            precise: v >= (4, 0) || has("GL_ARB_gpu_shader5"),
+            early_fragment_tests: v >= (4, 2) || has("GL_ARB_shader_image_load_store"),
+        }
+    }
+}
+
+/// The 64-bit result of a finished query (waits for it).
+///
+/// # Safety
+/// `q` must be a query object of the current context that has ended.
+pub unsafe fn query_u64(gl: &glow::Context, q: glow::Query) -> u64 {
+    let mut out: u64 = 0;
+    // glow passes the "offset" straight to glGetQueryObjectui64v, which reads it as the
+    // result pointer while no query buffer is bound (wattcast never binds one).
+    unsafe {
+        gl.get_query_parameter_u64_with_offset(
+            q,
+            glow::QUERY_RESULT,
+            &mut out as *mut u64 as usize,
+        );
+    }
+    out
+}
+
+/// GPU time of a stretch of commands: two `GL_TIMESTAMP` queries (`glQueryCounter`), their
+/// difference. (Not `GL_TIME_ELAPSED`: Mesa 22's llvmpipe reports the end timestamp for it.)
+/// A result that cannot be right — zero, or longer than the wall time around a `glFinish`
+/// — is reported as unavailable rather than printed.
+pub struct GpuTimer {
+    q: [glow::Query; 2],
+}
+
+impl GpuTimer {
+    /// Start timing (None when the context has no timer queries).
+    pub fn start(gl: &glow::Context, info: &GlInfo) -> Option<GpuTimer> {
+        if !info.timer_query {
+            return None;
+        }
+        // SAFETY: query objects of the current context.
+        unsafe {
+            let a = gl.create_query().ok()?;
+            let b = match gl.create_query() {
+                Ok(b) => b,
+                Err(_) => {
+                    gl.delete_query(a);
+                    return None;
+                }
+            };
+            gl.query_counter(a, glow::TIMESTAMP);
+            Some(GpuTimer { q: [a, b] })
+        }
+    }
+
+    /// Mark the end (before the `glFinish` that ends the wall time).
+    pub fn stop(&self, gl: &glow::Context) {
+        // SAFETY: as above.
+        unsafe { gl.query_counter(self.q[1], glow::TIMESTAMP) };
+    }
+
+    /// The elapsed GPU time in milliseconds, checked against `wall_ms`.
+    pub fn ms(self, gl: &glow::Context, wall_ms: f64) -> Option<f64> {
+        // SAFETY: both queries have been issued.
+        let (a, b) = unsafe {
+            let r = (query_u64(gl, self.q[0]), query_u64(gl, self.q[1]));
+            gl.delete_query(self.q[0]);
+            gl.delete_query(self.q[1]);
+            r
+        };
+        let ms = b.checked_sub(a)? as f64 * 1e-6;
+        if ms <= 0.0 || ms > wall_ms * 1.05 + 0.5 {
+            log::warn!(
+                "GPU timer query gave {ms:.3} ms for {wall_ms:.3} ms of wall time: not reported"
+            );
+            return None;
+        }
+        Some(ms)
+    }
+}

@@ -1,0 +1,91 @@
+//! The naive caster on the GPU (the thesis' BasicAS): the active triangles once each in the
+//! triangle vertex textures ([`TriTexels`], texel k = the k-th active triangle), every ray
+//! tested against every texel in order by `glsl/trace_naive.frag`.
+//!
+//! Resume state: one state texture, r (`NAIVE_NEXT`) the next triangle texel; g, b, a
+//! unused. One loop iteration is one triangle test. Uniform: `u_tri_count`.
+
+use crate::error::Result;
+use crate::geom::{keep_closer, Hit, Ray};
+use crate::gpu::textures::{TexLayout, TriTexels, CHANNELS};
+use crate::intersect::moller_trumbore;
+use crate::scene::Mesh;
+
+/// State channel: the next triangle texel.
+pub const NAIVE_NEXT: usize = 0;
+
+/// The GLSL constants of this layout.
+pub fn glsl_defines() -> String {
+    format!("#define NAIVE_NEXT {}\n", CHANNELS[NAIVE_NEXT])
+}
+
+#[derive(Clone, Debug)]
+pub struct NaivePack {
+    pub tris: TriTexels,
+}
+
+pub fn pack(mesh: &Mesh) -> Result<NaivePack> {
+    Ok(NaivePack {
+        tris: TriTexels::pack(&mesh.tris, &mesh.active, "naive triangles")?,
+    })
+}
+
+impl NaivePack {
+    /// One traversal pass from texel `*next`, at most `iters` tests; returns the iterations.
+    pub fn trace(
+        &self,
+        layout: TexLayout,
+        ray: &Ray,
+        next: &mut u32,
+        best: &mut Option<Hit>,
+        iters: u32,
+    ) -> u32 {
+        let n = self.tris.len() as u32;
+        let mut it = 0;
+        while it < iters && *next < n {
+            it += 1;
+            let (tri, prim) = self.tris.fetch(layout, *next);
+            if let Some(t) = moller_trumbore(ray, &tri) {
+                keep_closer(best, Hit { t, prim });
+            }
+            *next += 1;
+        }
+        it
+    }
+
+    /// The closest hit and the iteration count.
+    pub fn intersect(&self, layout: TexLayout, ray: &Ray) -> (Option<Hit>, u64) {
+        let mut next = 0;
+        let mut best = None;
+        let it = self.trace(layout, ray, &mut next, &mut best, u32::MAX);
+        (best, it as u64)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::accel::{naive::Naive, Accel, Counters};
+    use crate::gpu::testkit;
+
+    #[test]
+    fn decoder_matches_the_cpu_naive_caster() {
+        for mesh in testkit::meshes() {
+            let p = pack(&mesh).unwrap();
+            let cpu = Naive::build(&mesh);
+            for width in [4096, 7] {
+                let l = TexLayout::new(width).unwrap();
+                for ray in testkit::rays(&mesh) {
+                    let want = cpu.intersect(&ray, &mut Counters::default());
+                    let (got, cost) = p.intersect(l, &ray);
+                    assert!(
+                        testkit::agree(&mesh, &ray, want, got),
+                        "{}: {ray:?}: {want:?} vs {got:?}",
+                        mesh.name
+                    );
+                    assert_eq!(cost, mesh.active.len() as u64);
+                }
+            }
+        }
+    }
+}

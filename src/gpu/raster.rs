@@ -1,0 +1,221 @@
+//! The OpenGL raster baseline (the thesis' "OpenGL" row, its seventh configuration): the
+//! mesh's active triangles drawn as ordinary triangles with a depth buffer, through a
+//! perspective projection whose frustum is exactly the ray caster's: pixel (i, j)'s centre
+//! projects to the ray through it (src/camera.rs), so the two differ only where
+//! rasterisation rules and the depth buffer's resolution decide differently from the ray
+//! caster, at triangle edges and near-coincident surfaces.
+//!
+//! Each vertex carries its triangle's primitive id and unit normal (flat), so the
+//! fragment shader writes the same hit record as the ray caster's result (distance from
+//! the eye to the interpolated point, primitive id) and the same head-light grey.
+//! The cost map is the depth complexity: every fragment rasterised, counted in a second,
+//! untimed draw with additive blending.
+
+use super::context::{GlInfo, GpuTimer};
+use super::passes::{assemble, read_f32, read_rgba8, Programs, Targets};
+use super::textures::INDEX_LIMIT;
+use super::GpuFrame;
+use crate::camera::RayGen;
+use crate::error::{Error, Result};
+use crate::scene::Mesh;
+use glam::{DMat4, DVec3, DVec4};
+use glow::HasContext;
+use std::time::Instant;
+
+/// Bytes per vertex: position (3 x f32), primitive id (u32), normal (3 x f32).
+const STRIDE: i32 = 28;
+
+/// The mesh's triangles in a vertex buffer.
+pub struct RasterMesh {
+    pub vao: glow::VertexArray,
+    pub vbo: glow::Buffer,
+    pub vertices: i32,
+}
+
+impl RasterMesh {
+    pub fn upload(gl: &glow::Context, mesh: &Mesh) -> Result<RasterMesh> {
+        if mesh.tris.len() >= INDEX_LIMIT {
+            return Err(Error::unavailable(format!(
+                "raster: {} triangles: primitive ids above 2^24 do not fit a float32 render target exactly",
+                mesh.tris.len()
+            )));
+        }
+        let mut bytes: Vec<u8> = Vec::with_capacity(mesh.active.len() * 3 * STRIDE as usize);
+        // Descending primitive ids with GL_LEQUAL: of two fragments at exactly the same
+        // depth (duplicated triangles) the smaller id, drawn later, wins, as the ray
+        // casters break ties.
+        for &id in mesh.active.iter().rev() {
+            let t = &mesh.tris[id as usize];
+            let n = t.normal().normalize();
+            for v in &t.v {
+                for c in v.to_array() {
+                    bytes.extend_from_slice(&c.to_ne_bytes());
+                }
+                bytes.extend_from_slice(&id.to_ne_bytes());
+                for c in n.to_array() {
+                    bytes.extend_from_slice(&c.to_ne_bytes());
+                }
+            }
+        }
+        // SAFETY: buffer set-up on the current context; the layout matches raster.vert.
+        unsafe {
+            let vao = gl
+                .create_vertex_array()
+                .map_err(|e| Error::other(format!("cannot create a vertex array: {e}")))?;
+            let vbo = gl
+                .create_buffer()
+                .map_err(|e| Error::other(format!("cannot create a vertex buffer: {e}")))?;
+            gl.bind_vertex_array(Some(vao));
+            gl.bind_buffer(glow::ARRAY_BUFFER, Some(vbo));
+            gl.buffer_data_u8_slice(glow::ARRAY_BUFFER, &bytes, glow::STATIC_DRAW);
+            gl.enable_vertex_attrib_array(0);
+            gl.vertex_attrib_pointer_f32(0, 3, glow::FLOAT, false, STRIDE, 0);
+            gl.enable_vertex_attrib_array(1);
+            gl.vertex_attrib_pointer_i32(1, 1, glow::UNSIGNED_INT, STRIDE, 12);
+            gl.enable_vertex_attrib_array(2);
+            gl.vertex_attrib_pointer_f32(2, 3, glow::FLOAT, false, STRIDE, 16);
+            gl.bind_vertex_array(None);
+            gl.bind_buffer(glow::ARRAY_BUFFER, None);
+            Ok(RasterMesh {
+                vao,
+                vbo,
+                vertices: (mesh.active.len() * 3) as i32,
+            })
+        }
+    }
+
+    /// # Safety
+    /// The objects must belong to `gl`.
+    pub unsafe fn delete(&self, gl: &glow::Context) {
+        unsafe {
+            gl.delete_vertex_array(self.vao);
+            gl.delete_buffer(self.vbo);
+        }
+    }
+}
+
+/// The view-projection matrix of the camera convention, and the near and far planes chosen
+/// to enclose `mesh`'s box.
+pub fn view_projection(cam: &RayGen, mesh: &Mesh) -> DMat4 {
+    let (r, u, f, e) = (cam.right, cam.up2, cam.forward, cam.eye64);
+    // Camera space: x along right, y along up2, looking down -z (z = -forward).
+    let view = DMat4::from_cols(
+        DVec4::new(r.x, u.x, -f.x, 0.0),
+        DVec4::new(r.y, u.y, -f.y, 0.0),
+        DVec4::new(r.z, u.z, -f.z, 0.0),
+        DVec4::new(-r.dot(e), -u.dot(e), f.dot(e), 1.0),
+    );
+    let b = mesh.bounds;
+    let (lo, hi) = (b.min.as_dvec3(), b.max.as_dvec3());
+    let mut zmin = f64::INFINITY;
+    let mut zmax = f64::NEG_INFINITY;
+    for k in 0..8 {
+        let c = DVec3::new(
+            if k & 1 == 0 { lo.x } else { hi.x },
+            if k & 2 == 0 { lo.y } else { hi.y },
+            if k & 4 == 0 { lo.z } else { hi.z },
+        );
+        let z = f.dot(c - e);
+        zmin = zmin.min(z);
+        zmax = zmax.max(z);
+    }
+    let far = (zmax * 1.01).max(1e-6);
+    let near = if zmin > 0.0 {
+        (zmin * 0.99).max(far * 1e-6)
+    } else {
+        far * 1e-4
+    };
+    let aspect = cam.width as f64 / cam.height as f64;
+    let fy = 1.0 / cam.tan_half;
+    let proj = DMat4::from_cols(
+        DVec4::new(fy / aspect, 0.0, 0.0, 0.0),
+        DVec4::new(0.0, fy, 0.0, 0.0),
+        DVec4::new(0.0, 0.0, (far + near) / (near - far), -1.0),
+        DVec4::new(0.0, 0.0, 2.0 * far * near / (near - far), 0.0),
+    );
+    proj * view
+}
+
+/// Draw one raster frame.
+pub fn draw(
+    gl: &glow::Context,
+    info: &GlInfo,
+    progs: &mut Programs,
+    t: &Targets,
+    rm: &RasterMesh,
+    mesh: &Mesh,
+    cam: &RayGen,
+) -> Result<GpuFrame> {
+    let (w, h) = (t.width, t.height);
+    let mvp = view_projection(cam, mesh);
+    let m: Vec<f32> = mvp.to_cols_array().iter().map(|&x| x as f32).collect();
+    let m: [f32; 16] = m.try_into().expect("16 entries");
+    progs.get(gl, info, "raster.vert", "raster.frag")?;
+    progs.get(gl, info, "raster.vert", "raster_count.frag")?;
+    // SAFETY: objects of this context; the programs were built above.
+    unsafe {
+        gl.finish();
+        let start = Instant::now();
+        let timer = GpuTimer::start(gl, info);
+        gl.viewport(0, 0, w as i32, h as i32);
+        gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, Some(t.raster_fbo));
+        gl.draw_buffers(&[glow::COLOR_ATTACHMENT0, glow::COLOR_ATTACHMENT1]);
+        gl.disable(glow::STENCIL_TEST);
+        gl.disable(glow::BLEND);
+        gl.disable(glow::CULL_FACE);
+        gl.color_mask(true, true, true, true);
+        gl.depth_mask(true);
+        let mut miss = [0f32; 4];
+        miss[super::passes::HIT_T] = f32::INFINITY;
+        miss[super::passes::HIT_PRIM] = -1.0;
+        miss[super::passes::HIT_DONE] = 1.0;
+        gl.clear_buffer_f32_slice(glow::COLOR, 0, &miss);
+        gl.clear_buffer_f32_slice(glow::COLOR, 1, &[0.0, 0.0, 0.0, 1.0]);
+        gl.clear_buffer_f32_slice(glow::DEPTH, 0, &[1.0]);
+        gl.enable(glow::DEPTH_TEST);
+        gl.depth_func(glow::LEQUAL);
+        let p = progs.get(gl, info, "raster.vert", "raster.frag")?;
+        p.use_(gl);
+        p.set_mat4(gl, "u_mvp", &m);
+        p.set_vec3(gl, "u_eye", cam.eye.to_array());
+        gl.bind_vertex_array(Some(rm.vao));
+        gl.draw_arrays(glow::TRIANGLES, 0, rm.vertices);
+        gl.disable(glow::DEPTH_TEST);
+        if let Some(tm) = &timer {
+            tm.stop(gl);
+        }
+        gl.finish();
+        let wall_ms = start.elapsed().as_secs_f64() * 1e3;
+        let gpu_ms = timer.and_then(|tm| tm.ms(gl, wall_ms));
+
+        // Untimed: depth complexity for the cost map.
+        gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, Some(t.count_fbo));
+        gl.clear_buffer_f32_slice(glow::COLOR, 0, &[0.0; 4]);
+        gl.enable(glow::BLEND);
+        gl.blend_func(glow::ONE, glow::ONE);
+        let p = progs.get(gl, info, "raster.vert", "raster_count.frag")?;
+        p.use_(gl);
+        p.set_mat4(gl, "u_mvp", &m);
+        gl.draw_arrays(glow::TRIANGLES, 0, rm.vertices);
+        gl.disable(glow::BLEND);
+        gl.bind_vertex_array(None);
+        gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, None);
+
+        let result = read_f32(gl, t.raster_fbo, glow::COLOR_ATTACHMENT0, w, h, 4);
+        let shade = read_rgba8(gl, t.raster_fbo, glow::COLOR_ATTACHMENT1, w, h);
+        let count = read_f32(gl, t.count_fbo, glow::COLOR_ATTACHMENT0, w, h, 1);
+        let e = gl.get_error();
+        if e != glow::NO_ERROR {
+            return Err(Error::other(format!(
+                "OpenGL error 0x{e:04x} while drawing the raster baseline"
+            )));
+        }
+        Ok(GpuFrame {
+            frame: assemble(w, h, &result, &shade, Some(&count)),
+            passes: 1,
+            unfinished: 0,
+            gpu_ms,
+            wall_ms,
+        })
+    }
+}

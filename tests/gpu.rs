@@ -1,0 +1,729 @@
+//! The GPU unit on a real OpenGL context (Mesa's llvmpipe in CI): the GPU ray caster against
+//! the CPU structures, the raster baseline against the ray caster, resume and masking, the
+//! cost map, texture limits, and golden renders.
+//!
+//! With no EGL device every test prints a loud SKIPPED line to stderr and passes, unless
+//! `WATTCAST_REQUIRE_GPU=1`, when a missing context fails the test. The tests take a global
+//! lock so that only one context renders at a time (llvmpipe uses every core).
+//!
+//! Golden renders live in `tests/golden/`; `WATTCAST_BLESS=1` rewrites them. Tolerance: a
+//! grey level within 1 on at least 99.9% of the pixels (the raster baseline: 99.5%, since
+//! rasterisation rules at edges are the driver's).
+
+use std::path::PathBuf;
+use std::sync::Mutex;
+use wattcast::accel::bvh::Bvh;
+use wattcast::accel::grid::Grid;
+use wattcast::accel::kdtree::KdTree;
+use wattcast::accel::{self, BuildParams, Kind};
+use wattcast::camera::{Camera, RayGen};
+use wattcast::error::Error;
+use wattcast::gpu::textures::TexLayout;
+use wattcast::gpu::{GpuFrame, GpuOptions, GpuSession, GpuTarget};
+use wattcast::intersect::moller_trumbore;
+use wattcast::output::Frame;
+use wattcast::scene::Mesh;
+
+static LOCK: Mutex<()> = Mutex::new(());
+
+/// Run `f` with a session, or print the skip message (or fail, under
+/// `WATTCAST_REQUIRE_GPU=1`) when this machine has no EGL device.
+fn with_gpu(f: impl FnOnce(&mut GpuSession)) {
+    let _g = LOCK.lock().unwrap_or_else(|e| e.into_inner());
+    match GpuSession::open() {
+        Ok(mut s) => f(&mut s),
+        Err(e) => {
+            if std::env::var("WATTCAST_REQUIRE_GPU").is_ok_and(|v| v == "1") {
+                panic!("WATTCAST_REQUIRE_GPU=1 but no GPU context could be opened: {e}");
+            }
+            eprintln!("SKIPPED: no EGL device: install libegl1 libegl-mesa0 libgl1-mesa-dri ({e})");
+        }
+    }
+}
+
+fn cam(mesh: &Mesh, w: u32, h: u32, deg: f64) -> RayGen {
+    Camera::default_for(&mesh.bounds)
+        .rotated(deg)
+        .raygen(w, h)
+        .unwrap()
+}
+
+fn bunny4() -> Mesh {
+    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenes/bun_zipper_res4.ply");
+    wattcast::scene::load::load_file(&p).unwrap()
+}
+
+/// The three structures of one mesh, built once.
+struct Built {
+    grid: Grid,
+    kd: KdTree,
+    bvh: Bvh,
+}
+
+impl Built {
+    fn new(mesh: &Mesh) -> Built {
+        let p = BuildParams::default();
+        Built {
+            grid: Grid::build(mesh, &p),
+            kd: KdTree::build(mesh, &p),
+            bvh: Bvh::build(mesh),
+        }
+    }
+
+    fn target(&self, kind: Kind) -> GpuTarget<'_> {
+        match kind {
+            Kind::Naive => GpuTarget::Naive,
+            Kind::Grid => GpuTarget::Grid(&self.grid),
+            Kind::Kd => GpuTarget::Kd(&self.kd),
+            Kind::Bvh => GpuTarget::Bvh(&self.bvh),
+        }
+    }
+}
+
+fn cpu_frame(mesh: &Mesh, kind: Kind, c: &RayGen) -> Frame {
+    let pool = wattcast::cpu::pool(None).unwrap();
+    let a = accel::build(kind, mesh, &BuildParams::default());
+    wattcast::cpu::render(a.as_ref(), &mesh.tris, c, &pool).frame
+}
+
+/// Pixels where `got` gives `want`'s answer: the same primitive, or (a float tie) another
+/// primitive that the pixel's ray really hits at exactly the same distance.
+fn prim_agreement(mesh: &Mesh, c: &RayGen, want: &Frame, got: &Frame) -> f64 {
+    let w = want.width;
+    let ok = (0..want.prim.len())
+        .filter(|&k| {
+            let (a, b) = (want.prim[k], got.prim[k]);
+            a == b
+                || (a != u32::MAX
+                    && b != u32::MAX
+                    && moller_trumbore(&c.ray(k as u32 % w, k as u32 / w), &mesh.tris[b as usize])
+                        == Some(want.depth[k]))
+        })
+        .count();
+    ok as f64 / want.prim.len() as f64
+}
+
+fn grey_agreement(a: &Frame, b: &Frame) -> f64 {
+    let ok = a
+        .rgba
+        .chunks(4)
+        .zip(b.rgba.chunks(4))
+        .filter(|(x, y)| (0..3).all(|ch| (x[ch] as i32 - y[ch] as i32).abs() <= 1) && x[3] == y[3])
+        .count();
+    ok as f64 / (a.rgba.len() / 4) as f64
+}
+
+fn depth_agreement(a: &Frame, b: &Frame) -> f64 {
+    let ok = a
+        .depth
+        .iter()
+        .zip(&b.depth)
+        .filter(|(x, y)| x.to_bits() == y.to_bits())
+        .count();
+    ok as f64 / a.depth.len() as f64
+}
+
+/// The GPU caster on `kind` against the CPU's: >= 99.99% of primitive ids (the rest float
+/// ties), every ray finished.
+fn check_against_cpu(
+    s: &mut GpuSession,
+    mesh: &Mesh,
+    built: &Built,
+    kind: Kind,
+    c: &RayGen,
+    opts: &GpuOptions,
+) -> GpuFrame {
+    let f = s.render(mesh, built.target(kind), c, opts).unwrap();
+    let cpu = cpu_frame(mesh, kind, c);
+    let (p, d, g) = (
+        prim_agreement(mesh, c, &cpu, &f.frame),
+        depth_agreement(&cpu, &f.frame),
+        grey_agreement(&cpu, &f.frame),
+    );
+    eprintln!(
+        "{} {}x{} {}: prim {p:.5} depth {d:.5} grey {g:.5}, {} passes, {:.1} ms",
+        mesh.name,
+        c.width,
+        c.height,
+        kind.name(),
+        f.passes,
+        f.wall_ms
+    );
+    assert_eq!(f.unfinished, 0, "{} {}", mesh.name, kind.name());
+    assert!(
+        p >= 0.9999,
+        "{} {}: primitive ids agree on {p}",
+        mesh.name,
+        kind.name()
+    );
+    assert!(
+        d >= 0.9999,
+        "{} {}: distances agree on {d}",
+        mesh.name,
+        kind.name()
+    );
+    assert!(
+        g >= 0.9999,
+        "{} {}: grey levels agree on {g}",
+        mesh.name,
+        kind.name()
+    );
+    f
+}
+
+#[test]
+fn info_names_the_device_and_every_program_compiles() {
+    with_gpu(|s| {
+        let info = s.info().clone();
+        eprintln!("{}\n{info}", s.renderer());
+        assert!(info.gl >= (3, 3));
+        assert!(info.max_texture_size >= 4096);
+        assert!(!info.renderer.is_empty() && !info.egl_device.is_empty());
+        s.compile_all().unwrap();
+        // A compile error names the file and the line, also inside an include.
+        let bad = "#include \"common.glsl\"\n\nvoid main() {\n    o_result = vec4(undeclared_thing);\n}\n";
+        let e = s.check_glsl("mark.frag", bad).unwrap_err().to_string();
+        eprintln!("{e}");
+        assert!(e.contains("glsl/mark.frag:4"), "{e}");
+        let good = "#include \"common.glsl\"\n\nvoid main() {\n    o_result = vec4(1.0);\n}\n";
+        s.check_glsl("mark.frag", good).unwrap();
+    });
+}
+
+#[test]
+fn gpu_matches_cpu_on_small_meshes() {
+    with_gpu(|s| {
+        let mut meshes = vec![bunny4()];
+        for (seed, n, size) in [(21, 1, 0.6), (22, 50, 0.3), (23, 1500, 0.1)] {
+            meshes.push(wattcast::soup::soup(seed, n, size));
+        }
+        for mesh in &meshes {
+            let built = Built::new(mesh);
+            for (deg, size) in [(0.0, 48), (123.0, 40)] {
+                let c = cam(mesh, size, size + 8, deg);
+                for kind in Kind::ALL {
+                    check_against_cpu(s, mesh, &built, kind, &c, &GpuOptions::default());
+                }
+            }
+        }
+        // A narrow texture width exercises Equation 3-1's second dimension.
+        let mesh = &meshes[0];
+        let built = Built::new(mesh);
+        let c = cam(mesh, 32, 32, 60.0);
+        let narrow = GpuOptions {
+            max_tex_width: 61,
+            ..Default::default()
+        };
+        for kind in Kind::ALL {
+            check_against_cpu(s, mesh, &built, kind, &c, &narrow);
+        }
+    });
+}
+
+#[test]
+fn sah_builds_cast_the_same_on_the_gpu() {
+    with_gpu(|s| {
+        let sah = BuildParams {
+            method: wattcast::accel::Method::Sah,
+            ..Default::default()
+        };
+        let pool = wattcast::cpu::pool(None).unwrap();
+        for mesh in [bunny4(), wattcast::scene::resolve("toys").unwrap()] {
+            let c = cam(&mesh, 48, 48, 250.0);
+            let kd = KdTree::build_with(&mesh, &sah);
+            let bvh = Bvh::build_with(&mesh, &sah);
+            for (name, target, cpu) in [
+                ("kd", GpuTarget::Kd(&kd), &kd as &dyn wattcast::accel::Accel),
+                (
+                    "bvh",
+                    GpuTarget::Bvh(&bvh),
+                    &bvh as &dyn wattcast::accel::Accel,
+                ),
+            ] {
+                let f = s.render(&mesh, target, &c, &GpuOptions::default()).unwrap();
+                let want = wattcast::cpu::render(cpu, &mesh.tris, &c, &pool).frame;
+                let p = prim_agreement(&mesh, &c, &want, &f.frame);
+                eprintln!("{} sah {name}: prim {p:.5}", mesh.name);
+                assert!(p >= 0.9999, "{} sah {name}: {p}", mesh.name);
+                assert_eq!(f.unfinished, 0);
+            }
+        }
+    });
+}
+
+#[test]
+fn gpu_matches_cpu_on_builtin_scenes() {
+    with_gpu(|s| {
+        for (name, size, naive) in [
+            ("triangle", 96, 96),
+            ("toys", 64, 32),
+            ("dragon", 64, 0),
+            ("bunny", 64, 16),
+            ("complex", 64, 0),
+        ] {
+            let mesh = wattcast::scene::resolve(name).unwrap();
+            let built = Built::new(&mesh);
+            let c = cam(&mesh, size, size, 30.0);
+            for kind in [Kind::Grid, Kind::Kd, Kind::Bvh] {
+                check_against_cpu(s, &mesh, &built, kind, &c, &GpuOptions::default());
+            }
+            if naive > 0 {
+                let c = cam(&mesh, naive, naive, 30.0);
+                check_against_cpu(s, &mesh, &built, Kind::Naive, &c, &GpuOptions::default());
+            }
+        }
+    });
+}
+
+/// Raster agreement: a pixel agrees when the raster baseline gives the ray caster's
+/// primitive or a triangle with the same three vertices (the scanned models hold duplicated
+/// faces, between which the ray caster's choice is a rounding and the rasteriser's its own).
+fn raster_agreement(mesh: &Mesh, ray: &Frame, raster: &Frame) -> f64 {
+    let same_surface = |a: u32, b: u32| {
+        let (ta, tb) = (&mesh.tris[a as usize], &mesh.tris[b as usize]);
+        ta.v.iter().all(|v| tb.v.contains(v))
+    };
+    let ok = ray
+        .prim
+        .iter()
+        .zip(&raster.prim)
+        .filter(|(&a, &b)| a == b || (a != u32::MAX && b != u32::MAX && same_surface(a, b)))
+        .count();
+    ok as f64 / ray.prim.len() as f64
+}
+
+#[test]
+fn raster_baseline_agrees_with_the_ray_caster() {
+    with_gpu(|s| {
+        for name in ["triangle", "toys", "dragon", "bunny", "complex"] {
+            let mesh = wattcast::scene::resolve(name).unwrap();
+            let c = cam(&mesh, 256, 256, 30.0);
+            let ray = cpu_frame(&mesh, Kind::Bvh, &c);
+            let f = s
+                .render(&mesh, GpuTarget::Raster, &c, &GpuOptions::default())
+                .unwrap();
+            let a = raster_agreement(&mesh, &ray, &f.frame);
+            let g = grey_agreement(&ray, &f.frame);
+            eprintln!(
+                "{name} 256x256 raster: prim {a:.5} grey {g:.5}, {:.1} ms",
+                f.wall_ms
+            );
+            assert_eq!((f.passes, f.unfinished), (1, 0));
+            assert!(a >= 0.999, "{name}: raster ids agree on {a}");
+            // Depth: the distance to the interpolated point, close to the ray's t.
+            for k in 0..ray.prim.len() {
+                if ray.prim[k] == f.frame.prim[k] && ray.prim[k] != u32::MAX {
+                    let (t0, t1) = (ray.depth[k], f.frame.depth[k]);
+                    assert!(
+                        (t0 - t1).abs() <= 1e-3 * t0,
+                        "{name}: pixel {k}: depth {t1} vs {t0}"
+                    );
+                }
+            }
+        }
+    });
+}
+
+#[test]
+fn small_iteration_budgets_give_the_same_frame_in_more_passes() {
+    with_gpu(|s| {
+        for mesh in [bunny4(), wattcast::scene::resolve("toys").unwrap()] {
+            let built = Built::new(&mesh);
+            let c = cam(&mesh, 40, 40, 45.0);
+            for kind in Kind::ALL {
+                if kind == Kind::Naive && mesh.active.len() > 2000 {
+                    continue;
+                }
+                let a = s
+                    .render(&mesh, built.target(kind), &c, &GpuOptions::default())
+                    .unwrap();
+                let b = s
+                    .render(
+                        &mesh,
+                        built.target(kind),
+                        &c,
+                        &GpuOptions {
+                            iters_per_pass: 8,
+                            ..Default::default()
+                        },
+                    )
+                    .unwrap();
+                let max_cost = *a.frame.cost.iter().max().unwrap() as u64;
+                eprintln!(
+                    "{} {}: {} passes at 2560 iterations, {} at 8 (max cost {max_cost})",
+                    mesh.name,
+                    kind.name(),
+                    a.passes,
+                    b.passes
+                );
+                assert_eq!((a.unfinished, b.unfinished), (0, 0));
+                // The pass count: the costliest ray needs ceil(cost / 8) passes.
+                assert_eq!(
+                    b.passes as u64,
+                    max_cost.div_ceil(8),
+                    "{} {}",
+                    mesh.name,
+                    kind.name()
+                );
+                assert!(b.passes > a.passes);
+                assert_eq!(a.frame.prim, b.frame.prim);
+                assert_eq!(a.frame.depth, b.frame.depth);
+                assert_eq!(a.frame.rgba, b.frame.rgba);
+                assert_eq!(a.frame.cost, b.frame.cost);
+            }
+        }
+    });
+}
+
+#[test]
+fn hundreds_of_passes_renumber_the_stencil_correctly() {
+    with_gpu(|s| {
+        // 948 triangles at 3 tests a pass: 316 passes, past the 8-bit stencil's 255.
+        let mesh = bunny4();
+        let c = cam(&mesh, 24, 20, 10.0);
+        let a = s
+            .render(&mesh, GpuTarget::Naive, &c, &GpuOptions::default())
+            .unwrap();
+        let b = s
+            .render(
+                &mesh,
+                GpuTarget::Naive,
+                &c,
+                &GpuOptions {
+                    iters_per_pass: 3,
+                    ..Default::default()
+                },
+            )
+            .unwrap();
+        assert_eq!(b.passes as usize, mesh.active.len().div_ceil(3));
+        assert_eq!((a.unfinished, b.unfinished), (0, 0));
+        assert_eq!(a.frame.prim, b.frame.prim);
+        assert_eq!(a.frame.cost, b.frame.cost);
+        assert!(a
+            .frame
+            .cost
+            .iter()
+            .all(|&k| k as usize == mesh.active.len()));
+    });
+}
+
+/// Per pixel, the iterations the CPU decoder of the packed textures needs.
+fn decoder_costs(mesh: &Mesh, built: &Built, kind: Kind, c: &RayGen) -> Vec<u64> {
+    let l = TexLayout::new(4096).unwrap();
+    let kd = wattcast::accel::kdtree::gpu::pack(&built.kd, &mesh.tris).unwrap();
+    let bvh = wattcast::accel::bvh::gpu::pack(&built.bvh, &mesh.tris).unwrap();
+    let grid = wattcast::accel::grid::gpu::pack(&built.grid, &mesh.tris).unwrap();
+    let naive = wattcast::gpu::naive::pack(mesh).unwrap();
+    let mut v = Vec::new();
+    for j in 0..c.height {
+        for i in 0..c.width {
+            let r = c.ray(i, j);
+            v.push(match kind {
+                Kind::Naive => naive.intersect(l, &r).1,
+                Kind::Grid => grid.intersect(l, &r, u32::MAX).1,
+                Kind::Kd => kd.intersect(l, &r, u32::MAX).1,
+                Kind::Bvh => bvh.intersect(l, &r, u32::MAX).1,
+            });
+        }
+    }
+    v
+}
+
+#[test]
+fn cost_map_counts_loop_iterations() {
+    with_gpu(|s| {
+        let mesh = bunny4();
+        let built = Built::new(&mesh);
+        let c = cam(&mesh, 40, 32, 200.0);
+        for kind in Kind::ALL {
+            let f = s
+                .render(&mesh, built.target(kind), &c, &GpuOptions::default())
+                .unwrap();
+            let want = decoder_costs(&mesh, &built, kind, &c);
+            let got: Vec<u64> = f.frame.cost.iter().map(|&k| k as u64).collect();
+            assert_eq!(got, want, "{}", kind.name());
+        }
+        // The grid's iterations are the CPU grid's work: voxels visited plus triangle tests.
+        let f = s
+            .render(&mesh, built.target(Kind::Grid), &c, &GpuOptions::default())
+            .unwrap();
+        assert_eq!(f.frame.cost, cpu_frame(&mesh, Kind::Grid, &c).cost);
+    });
+}
+
+#[test]
+fn no_resume_runs_one_pass_and_counts_the_unfinished_rays() {
+    with_gpu(|s| {
+        let mesh = bunny4();
+        let built = Built::new(&mesh);
+        let c = cam(&mesh, 48, 48, 75.0);
+        for kind in [Kind::Kd, Kind::Bvh, Kind::Grid] {
+            let costs = decoder_costs(&mesh, &built, kind, &c);
+            let iters = 24u32;
+            let want = costs.iter().filter(|&&k| k > iters as u64).count() as u64;
+            assert!(
+                want > 0,
+                "{}: no ray needs more than {iters} iterations",
+                kind.name()
+            );
+            let one = GpuOptions {
+                iters_per_pass: iters,
+                resume: false,
+                ..Default::default()
+            };
+            let f = s.render(&mesh, built.target(kind), &c, &one).unwrap();
+            eprintln!(
+                "{} --no-resume --iters-per-pass {iters}: {} of {} rays unfinished",
+                kind.name(),
+                f.unfinished,
+                costs.len()
+            );
+            assert_eq!(f.passes, 1);
+            assert_eq!(f.unfinished, want, "{}", kind.name());
+            // Each ray's cost is what it got to do: all of it, or the pass's budget.
+            for (k, &cost) in costs.iter().enumerate() {
+                assert_eq!(f.frame.cost[k] as u64, cost.min(iters as u64));
+            }
+            // Cut at two passes instead.
+            let two = GpuOptions {
+                iters_per_pass: iters,
+                max_passes: 2,
+                ..Default::default()
+            };
+            let f = s.render(&mesh, built.target(kind), &c, &two).unwrap();
+            let want2 = costs.iter().filter(|&&k| k > 2 * iters as u64).count() as u64;
+            assert_eq!(f.unfinished, want2);
+            assert_eq!(f.passes, if want > 0 { 2 } else { 1 });
+            // With resume, every ray finishes with the CPU's answer.
+            let f = check_against_cpu(
+                s,
+                &mesh,
+                &built,
+                kind,
+                &c,
+                &GpuOptions {
+                    iters_per_pass: iters,
+                    ..Default::default()
+                },
+            );
+            assert_eq!(f.unfinished, 0);
+        }
+    });
+}
+
+#[test]
+fn oversized_data_is_refused_with_the_limit() {
+    with_gpu(|s| {
+        let max = s.info().max_texture_size;
+        let mesh = wattcast::soup::soup(31, max as usize + 10, 0.05);
+        let c = cam(&mesh, 8, 8, 0.0);
+        // One texel per row: more rows than the texture size limit.
+        let e = s
+            .render(
+                &mesh,
+                GpuTarget::Naive,
+                &c,
+                &GpuOptions {
+                    max_tex_width: 1,
+                    ..Default::default()
+                },
+            )
+            .err()
+            .expect("too tall a texture must be refused");
+        assert!(matches!(e, Error::Unavailable(_)), "{e}");
+        assert!(e.to_string().contains(&max.to_string()), "{e}");
+        let e = s
+            .render(
+                &mesh,
+                GpuTarget::Naive,
+                &c,
+                &GpuOptions {
+                    max_tex_width: max + 1,
+                    ..Default::default()
+                },
+            )
+            .err()
+            .expect("too wide a texture must be refused");
+        assert!(matches!(e, Error::Unavailable(_)), "{e}");
+        let big = cam(&mesh, max + 1, 1, 0.0);
+        let e = s
+            .render(&mesh, GpuTarget::Naive, &big, &GpuOptions::default())
+            .err()
+            .expect("too wide an image");
+        assert!(matches!(e, Error::Unavailable(_)), "{e}");
+    });
+}
+
+#[test]
+fn golden_renders() {
+    with_gpu(|s| {
+        let mesh = bunny4();
+        let built = Built::new(&mesh);
+        let c = cam(&mesh, 64, 64, 30.0);
+        let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden");
+        let bless = std::env::var("WATTCAST_BLESS").is_ok_and(|v| v == "1");
+        let mut cases: Vec<(&str, GpuTarget<'_>, f64)> = Kind::ALL
+            .iter()
+            .map(|&k| (k.name(), built.target(k), 0.999))
+            .collect();
+        cases.push(("raster", GpuTarget::Raster, 0.995));
+        for (name, target, tol) in cases {
+            let f = s
+                .render(&mesh, target, &c, &GpuOptions::default())
+                .unwrap()
+                .frame;
+            let path = dir.join(format!("bunny4_{name}.png"));
+            if bless {
+                std::fs::create_dir_all(&dir).unwrap();
+                wattcast::output::write_png(&path, &f).unwrap();
+                eprintln!("blessed {}", path.display());
+                continue;
+            }
+            let gold = image::open(&path)
+                .unwrap_or_else(|e| {
+                    panic!(
+                        "{}: {e} (run with WATTCAST_BLESS=1 to create it)",
+                        path.display()
+                    )
+                })
+                .to_rgba8();
+            assert_eq!((gold.width(), gold.height()), (f.width, f.height));
+            let g = Frame {
+                rgba: gold.into_raw(),
+                ..f.clone()
+            };
+            let a = grey_agreement(&g, &f);
+            eprintln!("golden {name}: {a:.5} of pixels within 1 grey level");
+            assert!(
+                a >= tol,
+                "{}: only {a} of the pixels within 1 grey level (tolerance {tol})",
+                path.display()
+            );
+        }
+    });
+}
+
+/// Timings for the report (not a check): run with `--ignored --nocapture`.
+#[test]
+#[ignore]
+fn timing_survey() {
+    with_gpu(|s| {
+        let size: u32 = std::env::var("SURVEY_SIZE")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(512);
+        for name in ["bunny", "complex"] {
+            let mesh = wattcast::scene::resolve(name).unwrap();
+            let built = Built::new(&mesh);
+            let c = cam(&mesh, size, size, 0.0);
+            for kind in [Kind::Grid, Kind::Kd, Kind::Bvh] {
+                for (label, o) in [
+                    ("default", GpuOptions::default()),
+                    (
+                        "no-resume",
+                        GpuOptions {
+                            resume: false,
+                            ..Default::default()
+                        },
+                    ),
+                    (
+                        "iters 64",
+                        GpuOptions {
+                            iters_per_pass: 64,
+                            ..Default::default()
+                        },
+                    ),
+                ] {
+                    let _ = s.render(&mesh, built.target(kind), &c, &o).unwrap();
+                    let f = s.render(&mesh, built.target(kind), &c, &o).unwrap();
+                    eprintln!(
+                        "{name} {size} {} {label}: {} passes, {} unfinished, wall {:.1} ms, gpu {:?}",
+                        kind.name(),
+                        f.passes,
+                        f.unfinished,
+                        f.wall_ms,
+                        f.gpu_ms
+                    );
+                }
+            }
+            let _ = s
+                .render(&mesh, GpuTarget::Raster, &c, &GpuOptions::default())
+                .unwrap();
+            let f = s
+                .render(&mesh, GpuTarget::Raster, &c, &GpuOptions::default())
+                .unwrap();
+            eprintln!(
+                "{name} {size} raster: wall {:.1} ms, gpu {:?}",
+                f.wall_ms, f.gpu_ms
+            );
+        }
+    });
+}
+
+/// Agreement figures at a chosen size (not a check): `SURVEY_SIZE=256`, and with
+/// `WATTCAST_GPU_FP32_RAYS=1` to see what float32 ray generation costs.
+#[test]
+#[ignore]
+fn agreement_survey() {
+    with_gpu(|s| {
+        let size: u32 = std::env::var("SURVEY_SIZE")
+            .ok()
+            .and_then(|v| v.parse().ok())
+            .unwrap_or(256);
+        for name in ["triangle", "toys", "dragon", "bunny", "complex"] {
+            let mesh = wattcast::scene::resolve(name).unwrap();
+            let built = Built::new(&mesh);
+            let c = cam(&mesh, size, size, 30.0);
+            for kind in [Kind::Grid, Kind::Kd, Kind::Bvh] {
+                let f = s
+                    .render(&mesh, built.target(kind), &c, &GpuOptions::default())
+                    .unwrap();
+                let cpu = cpu_frame(&mesh, kind, &c);
+                eprintln!(
+                    "{name} {size} {}: prim {:.5} (exact ids {:.5}) depth {:.5} grey {:.5}",
+                    kind.name(),
+                    prim_agreement(&mesh, &c, &cpu, &f.frame),
+                    cpu.prim
+                        .iter()
+                        .zip(&f.frame.prim)
+                        .filter(|(a, b)| a == b)
+                        .count() as f64
+                        / cpu.prim.len() as f64,
+                    depth_agreement(&cpu, &f.frame),
+                    grey_agreement(&cpu, &f.frame)
+                );
+            }
+        }
+    });
+}
+
+/// The thesis' GPU Kd-tree failures (sections 6.1.4, 6.1.5) under `--no-resume`, for the
+/// report (not a check): rays left unfinished by one pass of 2560 and of 1024 iterations.
+#[test]
+#[ignore]
+fn kd_no_resume_survey() {
+    with_gpu(|s| {
+        for name in ["dragon", "bunny", "complex"] {
+            let mesh = wattcast::scene::resolve(name).unwrap();
+            let kd = KdTree::build(&mesh, &BuildParams::default());
+            for size in [128, 256, 512, 1024] {
+                let c = cam(&mesh, size, size, 0.0);
+                let mut line = format!("{name} {size}x{size} kd --no-resume:");
+                for iters in [2560, 1024] {
+                    let o = GpuOptions {
+                        iters_per_pass: iters,
+                        resume: false,
+                        ..Default::default()
+                    };
+                    let f = s.render(&mesh, GpuTarget::Kd(&kd), &c, &o).unwrap();
+                    let max = f.frame.cost.iter().max().copied().unwrap_or(0);
+                    line.push_str(&format!(
+                        " {} unfinished at {iters} (max {max} iterations);",
+                        f.unfinished
+                    ));
+                }
+                eprintln!("{line}");
+            }
+        }
+    });
+}
