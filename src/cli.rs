@@ -31,6 +31,10 @@ enum Cmd {
     Render(Box<RenderArgs>),
     /// Print the GL context the GPU unit would use (EGL device, version, renderer, limits).
     Info,
+    /// Error of every configuration against a float64 reference caster.
+    Accuracy(Box<crate::accuracy::AccuracyArgs>),
+    /// The catalogue of adversarial numerical cases on every configuration.
+    Stress(Box<crate::stress::StressArgs>),
 }
 
 /// The processing unit.
@@ -175,6 +179,8 @@ pub fn run() -> Result<()> {
         Cmd::Scenes => cmd_scenes(),
         Cmd::Render(a) => cmd_render(&a),
         Cmd::Info => cmd_info(),
+        Cmd::Accuracy(a) => crate::accuracy::accuracy(&a),
+        Cmd::Stress(a) => crate::stress::stress(&a),
     }
 }
 

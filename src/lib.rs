@@ -13,6 +13,7 @@
 //! - [`cli`]: the command line.
 
 pub mod accel;
+pub mod accuracy;
 pub mod camera;
 pub mod cli;
 pub mod cpu;
@@ -21,5 +22,7 @@ pub mod geom;
 pub mod gpu;
 pub mod intersect;
 pub mod output;
+pub mod reference;
 pub mod scene;
 pub mod soup;
+pub mod stress;
