@@ -1,4 +1,5 @@
-//! The command line: `wattcast scenes | render | info`.
+//! The command line: `wattcast scenes | render | info | view | bench | figures | reproduce |
+//! accuracy | stress`.
 
 use crate::accel::{self, BuildParams, Kind};
 use crate::camera::Camera;
@@ -31,6 +32,12 @@ enum Cmd {
     Render(Box<RenderArgs>),
     /// Print the GL context the GPU unit would use (EGL device, version, renderer, limits).
     Info,
+    /// Run the energy and time study: scenes x configurations x sizes (thesis chapter 5).
+    Bench(Box<crate::experiment::bench::BenchArgs>),
+    /// Draw the figures, Table 7-1 and the report of a bench run directory.
+    Figures(Box<crate::experiment::figures::FiguresArgs>),
+    /// The whole study on the built-in scenes with the thesis' settings (--quick: ~10 min).
+    Reproduce(Box<crate::experiment::reproduce::ReproduceArgs>),
     /// Error of every configuration against a float64 reference caster.
     Accuracy(Box<crate::accuracy::AccuracyArgs>),
     /// The catalogue of adversarial numerical cases on every configuration.
@@ -179,6 +186,9 @@ pub fn run() -> Result<()> {
         Cmd::Scenes => cmd_scenes(),
         Cmd::Render(a) => cmd_render(&a),
         Cmd::Info => cmd_info(),
+        Cmd::Bench(a) => crate::experiment::bench::bench(&a),
+        Cmd::Figures(a) => crate::experiment::figures::figures(&a),
+        Cmd::Reproduce(a) => crate::experiment::reproduce::reproduce(&a),
         Cmd::Accuracy(a) => crate::accuracy::accuracy(&a),
         Cmd::Stress(a) => crate::stress::stress(&a),
     }
