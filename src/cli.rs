@@ -32,6 +32,8 @@ enum Cmd {
     Render(Box<RenderArgs>),
     /// Print the GL context the GPU unit would use (EGL device, version, renderer, limits).
     Info,
+    /// Open a window that shows a configuration casting rays live (keys 1-9 switch).
+    View(Box<crate::view::ViewArgs>),
     /// Run the energy and time study: scenes x configurations x sizes (thesis chapter 5).
     Bench(Box<crate::experiment::bench::BenchArgs>),
     /// Draw the figures, Table 7-1 and the report of a bench run directory.
@@ -186,6 +188,7 @@ pub fn run() -> Result<()> {
         Cmd::Scenes => cmd_scenes(),
         Cmd::Render(a) => cmd_render(&a),
         Cmd::Info => cmd_info(),
+        Cmd::View(a) => crate::view::view(&a),
         Cmd::Bench(a) => crate::experiment::bench::bench(&a),
         Cmd::Figures(a) => crate::experiment::figures::figures(&a),
         Cmd::Reproduce(a) => crate::experiment::reproduce::reproduce(&a),

@@ -28,3 +28,4 @@ pub mod reference;
 pub mod scene;
 pub mod soup;
 pub mod stress;
+pub mod view;
