@@ -7,6 +7,7 @@ use crate::error::{Error, Result};
 use crate::geom::{Aabb, Triangle, MISS};
 use crate::output::{headlight, Frame};
 use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Instant;
 
 /// A rendered CPU frame with its totals.
@@ -68,6 +69,23 @@ pub fn render_with(
     pool: &rayon::ThreadPool,
     opts: &CpuOptions,
 ) -> CpuFrame {
+    render_interruptible(accel, tris, cam, pool, opts, &|| false, None)
+        .expect("a frame that is never stopped finishes")
+}
+
+/// [`render_with`] that can be abandoned: `stop` is asked before each row, and once it
+/// says yes no further row is cast and `None` is returned. `rows_done`, when given, counts
+/// finished rows (the viewer's progress).
+pub fn render_interruptible(
+    accel: &dyn Accel,
+    tris: &[Triangle],
+    cam: &RayGen,
+    pool: &rayon::ThreadPool,
+    opts: &CpuOptions,
+    stop: &(dyn Fn() -> bool + Sync),
+    rows_done: Option<&AtomicU64>,
+) -> Option<CpuFrame> {
+    let stopped = AtomicBool::new(false);
     let (w, h) = (cam.width as usize, cam.height as usize);
     let n = w * h;
     let mut prim = vec![MISS; n];
@@ -92,6 +110,13 @@ pub fn render_with(
                 let mut total = Counters::default();
                 for px in rgbrow.chunks_mut(4) {
                     px[3] = 255;
+                }
+                if stopped.load(Ordering::Relaxed) || stop() {
+                    stopped.store(true, Ordering::Relaxed);
+                    return total;
+                }
+                if let Some(r) = rows_done {
+                    r.fetch_add(1, Ordering::Relaxed);
                 }
                 if j < j0 || j >= j1 {
                     return total;
@@ -119,7 +144,10 @@ pub fn render_with(
             })
     });
     let trace_ms = start.elapsed().as_secs_f64() * 1e3;
-    CpuFrame {
+    if stopped.load(Ordering::Relaxed) {
+        return None;
+    }
+    Some(CpuFrame {
         frame: Frame {
             width: cam.width,
             height: cam.height,
@@ -130,5 +158,5 @@ pub fn render_with(
         },
         counters,
         trace_ms,
-    }
+    })
 }

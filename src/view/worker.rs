@@ -20,11 +20,10 @@ use crate::accel::{Accel, BuildParams, Counters, Kind};
 use crate::camera::{Camera, RayGen};
 use crate::cpu::{self, CpuFrame};
 use crate::error::{Error, Result};
-use crate::geom::{Triangle, MISS};
+use crate::geom::Triangle;
 use crate::gpu::{GpuOptions, GpuSession, GpuTarget};
-use crate::output::{headlight, Frame};
+use crate::output::Frame;
 use crate::scene::{self, Mesh};
-use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{channel, Receiver, Sender, TryRecvError};
 use std::sync::{Arc, OnceLock};
@@ -488,9 +487,8 @@ impl UnitThread {
     }
 }
 
-/// [`crate::cpu::render`] row for row (the same rays, intersections, work counts and shade,
-/// so the frames are identical), but checking `stop` before each row and counting finished
-/// rows in `rows_done`. `None` when stopped.
+/// The CPU frame of the viewer: [`cpu::render_interruptible`] without skipping, so that
+/// it is row for row the frame `wattcast render --faithful` casts.
 pub fn render_cpu(
     accel: &dyn Accel,
     tris: &[Triangle],
@@ -499,66 +497,15 @@ pub fn render_cpu(
     stop: &(dyn Fn() -> bool + Sync),
     rows_done: &AtomicU64,
 ) -> Option<CpuFrame> {
-    let (w, h) = (cam.width as usize, cam.height as usize);
-    let n = w * h;
-    let mut prim = vec![MISS; n];
-    let mut depth = vec![f32::INFINITY; n];
-    let mut cost = vec![0u32; n];
-    let mut rgba = vec![0u8; n * 4];
-    let stopped = AtomicBool::new(false);
-    let start = Instant::now();
-    let counters = pool.install(|| {
-        prim.par_chunks_mut(w)
-            .zip(depth.par_chunks_mut(w))
-            .zip(cost.par_chunks_mut(w))
-            .zip(rgba.par_chunks_mut(w * 4))
-            .enumerate()
-            .map(|(j, (((prow, drow), crow), rgbrow))| {
-                let mut total = Counters::default();
-                if stopped.load(Ordering::Relaxed) || stop() {
-                    stopped.store(true, Ordering::Relaxed);
-                    return total;
-                }
-                for i in 0..w {
-                    let ray = cam.ray(i as u32, j as u32);
-                    let mut c = Counters::default();
-                    let hit = accel.intersect(&ray, &mut c);
-                    crow[i] = c.work().min(u32::MAX as u64) as u32;
-                    total.add(&c);
-                    let px = &mut rgbrow[i * 4..i * 4 + 4];
-                    px[3] = 255;
-                    if let Some(hit) = hit {
-                        prow[i] = hit.prim;
-                        drow[i] = hit.t;
-                        let nrm = tris[hit.prim as usize].normal().normalize();
-                        let g = headlight(nrm.dot(ray.d));
-                        px[..3].fill(g);
-                    }
-                }
-                rows_done.fetch_add(1, Ordering::Relaxed);
-                total
-            })
-            .reduce(Counters::default, |mut a, b| {
-                a.add(&b);
-                a
-            })
-    });
-    let trace_ms = start.elapsed().as_secs_f64() * 1e3;
-    if stopped.load(Ordering::Relaxed) {
-        return None;
-    }
-    Some(CpuFrame {
-        frame: Frame {
-            width: cam.width,
-            height: cam.height,
-            prim,
-            depth,
-            cost,
-            rgba,
-        },
-        counters,
-        trace_ms,
-    })
+    cpu::render_interruptible(
+        accel,
+        tris,
+        cam,
+        pool,
+        &cpu::CpuOptions::faithful(),
+        stop,
+        Some(rows_done),
+    )
 }
 
 #[cfg(test)]
