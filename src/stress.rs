@@ -1175,6 +1175,13 @@ pub fn stress(args: &StressArgs) -> Result<()> {
         }
         return Ok(());
     }
+    if let Some(f) = args.case.as_deref() {
+        if !cases.iter().any(|c| c.name.contains(f)) {
+            return Err(Error::input(format!(
+                "--case: no case name contains '{f}' (wattcast stress --list shows them)"
+            )));
+        }
+    }
     let rows = pool.install(|| {
         run_all(
             &cases,

@@ -136,6 +136,14 @@ fn bad_options_exit_2_with_one_line() {
     run(r(&["--kd-leaf-size", "0"]), &["--kd-leaf-size"]);
     run(r(&["--grid-density", "-1"]), &["--grid-density"]);
     run(r(&["--frobnicate"]), &["--frobnicate"]);
+    bad(
+        &["stress", "--case", "no-such-case"],
+        &["--case", "no-such-case"],
+    );
+    bad(&["stress", "--budget-s", "0"], &["--budget-s"]);
+    bad(&["accuracy", "--scene", "teapot"], &["teapot"]);
+    bad(&["bench", "--sizes", "0"], &["--sizes"]);
+    bad(&["view", "--size", "0x0"], &["--size"]);
 }
 
 #[test]
