@@ -2,10 +2,14 @@
 // closest hit so far, the first-pass flag and the loop limit, and the outputs of Figure 3-5
 // (right): the result record every pass writes and the ping-ponged hit record.
 //
-// Ray textures (raygen.frag; one texel per pixel):
+// Ray textures (raygen.frag, one texel per pixel; or given rays written by
+// GpuSession::trace_rays, src/gpu/textures.rs ray_texels, one texel per ray):
 //   u_ray_o   = (origin xyz, parallel mask: bit a set when axis a does not move)
-//   u_ray_d   = (direction xyz, 0)
+//   u_ray_d   = (direction xyz, sign mask: bit a set when d[a] > 0 as the CPU sees it)
 //   u_ray_inv = (1 / direction xyz, 0): 0 on a parallel axis, never infinity
+// A parallel axis (|d| <= 2^-128, zeros of either sign included: the float32 reciprocal
+// would overflow) is decided by the origin alone in every traversal pass, in both
+// intersection variants, so no shader ever forms or uses a reciprocal of zero.
 // Hit record (HIT_*; src/gpu/passes.rs): (t, primitive id or -1, loop iterations, finished)
 
 #define INF uintBitsToFloat(0x7F800000u)
@@ -30,6 +34,8 @@ struct Ray {
     vec3 d;
     vec3 inv;
     bvec3 par;
+    // d[a] > 0 as on the CPU, also for a subnormal component the GPU may flush to zero.
+    bvec3 pos;
 };
 
 Ray load_ray(ivec2 px) {
@@ -37,9 +43,12 @@ Ray load_ray(ivec2 px) {
     int m = int(a.w);
     Ray r;
     r.o = a.xyz;
-    r.d = texelFetch(u_ray_d, px, 0).xyz;
+    vec4 dd = texelFetch(u_ray_d, px, 0);
+    int sm = int(dd.w);
+    r.d = dd.xyz;
     r.inv = texelFetch(u_ray_inv, px, 0).xyz;
     r.par = bvec3((m & 1) != 0, (m & 2) != 0, (m & 4) != 0);
+    r.pos = bvec3((sm & 1) != 0, (sm & 2) != 0, (sm & 4) != 0);
     return r;
 }
 

@@ -8,7 +8,9 @@
 // operation as RayGen::dir64 does, then rounded to float32 once: the rays are the CPU's,
 // bit for bit. Otherwise it is computed in float32 (rays may differ in the last bits).
 //
-// Outputs: see common.glsl (u_ray_o, u_ray_d, u_ray_inv). The reciprocal is 1/d rounded
+// Outputs: see common.glsl (u_ray_o, u_ray_d with its sign mask, u_ray_inv; a camera
+// ray's direction component is never subnormal in practice, so the mask's d[a] > 0 on the
+// GPU is the CPU's). The reciprocal is 1/d rounded
 // to float32 (computed in float64 where available, which rounds exactly as the CPU's
 // float32 division); an axis whose reciprocal would overflow (|d| <= 2^-128, zero
 // included) is flagged parallel and its reciprocal stored as 0.
@@ -74,6 +76,10 @@ void main() {
     }
 #endif
     o_ray_o = vec4(u_eye, float(mask));
-    o_ray_d = vec4(d, 0.0);
+    int pos = 0;
+    for (int a = 0; a < 3; ++a) {
+        pos |= (d[a] > 0.0) ? (1 << a) : 0;
+    }
+    o_ray_d = vec4(d, float(pos));
     o_ray_inv = vec4(inv, 0.0);
 }

@@ -4,6 +4,8 @@
 // hit goes to the next texel, a miss adds the escape offset; a triangle texel is
 // intersected. The ray is finished when the index reaches u_bvh_count. Resume state
 // (Figure 4-15): u_state0_in.BVH_NEXT. One loop iteration is one texel.
+// With WATERTIGHT (intersect.glsl) the box test is pbrt-v4's conservative one (exit distance
+// widened by 1 + 2 gamma(3)) and the triangle test the watertight one.
 
 #include "common.glsl"
 #include "texfetch.glsl"
@@ -36,7 +38,7 @@ void main() {
             }
         } else {
             vec4 t3 = texelFetch(u_bvh2, a, 0);
-            float t = moller_trumbore(r, t1.xyz, t2.xyz, t3.xyz);
+            float t = hit_triangle(r, t1.xyz, t2.xyz, t3.xyz);
             if (t > 0.0) {
                 keep_closer(b, t, int(t2.BVH_PRIM));
             }

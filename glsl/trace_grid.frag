@@ -3,6 +3,8 @@
 // two state textures of Figure 4-5 (layouts in src/accel/grid/gpu.rs, whose CPU decoder
 // runs this same state machine; the traversal is the CPU's, src/accel/grid/mod.rs). One
 // loop iteration is one triangle test or one voxel step.
+// With WATERTIGHT (intersect.glsl; the rules are in src/accel/grid/gpu.rs): the box test is
+// conservative and a voxel's hit ends the ray up to its exit distance times WT_WIDEN.
 
 #include "common.glsl"
 #include "texfetch.glsl"
@@ -42,7 +44,7 @@ void main() {
         if (r.par[a]) {
             continue;
         }
-        if (r.d[a] > 0.0) {
+        if (D_POS(r, a)) {
             stp[a] = 1;
             t_delta[a] = u_grid_voxel[a] * r.inv[a];
         } else {
@@ -83,7 +85,7 @@ void main() {
                     continue;
                 }
                 precise float lo = u_grid_min[a] + u_grid_voxel[a] * float(cell[a]);
-                if (r.d[a] > 0.0) {
+                if (D_POS(r, a)) {
                     t_max[a] = (lo + u_grid_voxel[a] - r.o[a]) * r.inv[a];
                 } else {
                     t_max[a] = (lo - r.o[a]) * r.inv[a];
@@ -109,7 +111,12 @@ void main() {
         }
         // The voxel is done: finish, or step across the nearest face(s).
         float t_next = min(min(t_max.x, t_max.y), t_max.z);
-        if ((b.prim >= 0 && b.t <= t_next) || t_next > t_exit) {
+#ifdef WATERTIGHT
+        precise float t_accept = t_next * WT_WIDEN;
+#else
+        float t_accept = t_next;
+#endif
+        if ((b.prim >= 0 && b.t <= t_accept) || t_next > t_exit) {
             status = GRID_DONE;
             break;
         }

@@ -2,6 +2,9 @@
 // 2005) over the node texels of Figure 4-8, resuming from the state of Figure 4-9 (layouts
 // and the restart rule in src/accel/kdtree/gpu.rs, whose CPU decoder runs this same state
 // machine). One loop iteration is one node visit or one triangle test.
+// With WATERTIGHT (intersect.glsl; the rules are in src/accel/kdtree/gpu.rs): the box test
+// is conservative, a split just beyond tMax (within the factor WT_WIDEN) sends the ray into
+// both children, and a leaf's hit ends the ray up to tMax WT_WIDEN.
 
 #include "common.glsl"
 #include "texfetch.glsl"
@@ -58,15 +61,19 @@ void main() {
                 float split = n.KD_SPLIT;
                 int left = int(n.KD_INDEX);
                 float o = r.o[a];
-                float d = r.d[a];
-                bool below = o < split || (o == split && d <= 0.0);
+                bool below = o < split || (o == split && !D_POS(r, a));
                 int near = below ? left : left + 1;
                 int far = below ? left + 1 : left;
                 if (r.par[a]) {
                     node = near;
                 } else {
                     precise float t_split = (split - o) * r.inv[a];
-                    if (t_split > t_max || t_split <= 0.0) {
+#ifdef WATERTIGHT
+                    precise float t_beyond = t_max * WT_WIDEN;
+#else
+                    float t_beyond = t_max;
+#endif
+                    if (t_split > t_beyond || t_split <= 0.0) {
                         node = near;
                     } else if (t_split <= t_min) {
                         node = far;
@@ -89,7 +96,12 @@ void main() {
         }
         if (leaf_done) {
             // End of a leaf: finish, or restart from the root past it.
-            if ((b.prim >= 0 && b.t <= t_max) || t_max >= t_exit) {
+#ifdef WATERTIGHT
+            precise float t_accept = t_max * WT_WIDEN;
+#else
+            float t_accept = t_max;
+#endif
+            if ((b.prim >= 0 && b.t <= t_accept) || t_max >= t_exit) {
                 node = int(KD_FINISHED);
             } else {
                 t_min = t_max;

@@ -6,13 +6,14 @@ uniform sampler2D u_tri0;
 uniform sampler2D u_tri1;
 uniform sampler2D u_tri2;
 
-// Intersect triangle texel k and keep the closer hit.
+// Intersect triangle texel k and keep the closer hit (hit_triangle: Möller–Trumbore, or the
+// watertight test; intersect.glsl).
 void test_tri(Ray r, int k, inout Best b) {
     ivec2 a = tex_addr(k);
     vec4 t0 = texelFetch(u_tri0, a, 0);
     vec4 t1 = texelFetch(u_tri1, a, 0);
     vec4 t2 = texelFetch(u_tri2, a, 0);
-    float t = moller_trumbore(r, t0.xyz, t1.xyz, t2.xyz);
+    float t = hit_triangle(r, t0.xyz, t1.xyz, t2.xyz);
     if (t > 0.0) {
         keep_closer(b, t, int(t0.TRI_PRIM));
     }

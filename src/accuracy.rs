@@ -16,7 +16,8 @@
 use crate::accel::{self, bvh::Bvh, grid::Grid, kdtree::KdTree, BuildParams, Kind, Method};
 use crate::camera::{Camera, RayGen};
 use crate::error::{Error, Result};
-use crate::geom::{Ray, MISS};
+use crate::geom::MISS;
+use crate::intersect::Intersect;
 use crate::output::Frame;
 use crate::reference::{self, mt_t_error_bound, Hit64, Ray64, Reference};
 use crate::scene::Mesh;
@@ -158,7 +159,7 @@ pub struct AccuracyArgs {
     /// all, faithful or sah.
     #[arg(long, default_value = "all")]
     pub build: String,
-    /// all, mt or watertight (watertight: the CPU's naive caster only, for now).
+    /// all, mt or watertight.
     #[arg(long, default_value = "all")]
     pub intersect: String,
     /// Frame number: the default view turned this many degrees about the up axis.
@@ -207,45 +208,6 @@ fn parse_size(s: &str) -> Result<(u32, u32)> {
         return Err(bad());
     }
     Ok((w, h))
-}
-
-/// The watertight test over every triangle (candidates from the float64 BVH, whose
-/// conservative boxes cull nothing the ray touches), as a frame.
-fn watertight_frame(mesh: &Mesh, cam: &RayGen) -> Frame {
-    use rayon::prelude::*;
-    let bvh = reference::RefBvh::build(mesh);
-    let (w, h) = (cam.width, cam.height);
-    let hits: Vec<Option<Hit64>> = (0..w * h)
-        .into_par_iter()
-        .map(|k| {
-            let ray = cam.ray(k % w, k / w);
-            wt_closest(&bvh, &ray)
-        })
-        .collect();
-    frame_from(w, h, &hits)
-}
-
-/// Closest watertight hit of a float32 ray (see [`watertight_frame`]).
-pub fn wt_closest(bvh: &reference::RefBvh, ray: &Ray) -> Option<Hit64> {
-    let r = Ray64::from_ray(ray);
-    bvh.closest_by(&r, reference::F32_SLACK, |_, tri| {
-        crate::intersect::watertight(ray, tri).map(|t| t as f64)
-    })
-}
-
-fn frame_from(w: u32, h: u32, hits: &[Option<Hit64>]) -> Frame {
-    let n = hits.len();
-    Frame {
-        width: w,
-        height: h,
-        prim: hits.iter().map(|h| h.map_or(MISS, |h| h.prim)).collect(),
-        depth: hits
-            .iter()
-            .map(|h| h.map_or(f32::INFINITY, |h| h.t as f32))
-            .collect(),
-        cost: vec![0; n],
-        rgba: vec![0; n * 4],
-    }
 }
 
 /// Run every selected configuration and return the table rows (printing skips and
@@ -308,19 +270,21 @@ pub fn run(args: &AccuracyArgs) -> Result<(Vec<Row>, String)> {
         }
     };
     let kind = |s: &str| Kind::parse(s).expect("known structure");
+    let intersect = |t: &str| Intersect::parse(t).expect("known test");
     if units.contains(&"cpu") {
-        if tests.contains(&"mt") {
+        for &t in &tests {
             for &s in &structs {
                 for &b in builds.iter().filter(|b| applies(s, b)) {
                     if s == "naive" && !naive_ok {
                         notes.push_str(&format!(
-                            "cpu naive mt: skipped: {} triangles x {} pixels = {:.2e} tests exceeds --naive-limit {:.1e}\n",
+                            "cpu naive {t}: skipped: {} triangles x {} pixels = {:.2e} tests exceeds --naive-limit {:.1e}\n",
                             mesh.active.len(), w * h, naive_cost, args.naive_limit
                         ));
                         continue;
                     }
                     let params = BuildParams {
                         method: method(b),
+                        intersect: intersect(t),
                         ..Default::default()
                     };
                     let a = accel::build(kind(s), &mesh, &params);
@@ -330,7 +294,7 @@ pub fn run(args: &AccuracyArgs) -> Result<(Vec<Row>, String)> {
                         "cpu",
                         kind(s).name(),
                         method(b).name(),
-                        "mt",
+                        intersect(t).name(),
                         &f.frame,
                         f.trace_ms,
                         0,
@@ -338,84 +302,67 @@ pub fn run(args: &AccuracyArgs) -> Result<(Vec<Row>, String)> {
                 }
             }
         }
-        if tests.contains(&"watertight")
-            && structs.contains(&"naive")
-            && builds.contains(&"faithful")
-        {
-            let t = Instant::now();
-            let f = pool.install(|| watertight_frame(&mesh, &cam));
-            let ms = t.elapsed().as_secs_f64() * 1e3;
-            push(
-                &mut rows,
-                "cpu",
-                "naive*",
-                "faithful",
-                "watertight",
-                &f,
-                ms,
-                0,
-            )?;
-            notes.push_str("cpu naive* watertight: the watertight test on every triangle the float64 BVH's conservative boxes do not cull (the same answers as a linear scan)\n");
-        }
-        if tests.contains(&"watertight") {
-            notes.push_str("cpu grid/kd/bvh watertight: not available yet (the structures call moller_trumbore directly)\n");
-        }
     }
-    if units.contains(&"gpu") && tests.contains(&"mt") {
+    if units.contains(&"gpu") {
         match crate::gpu::GpuSession::open() {
-            Err(e) => notes.push_str(&format!("gpu: unavailable: {e}\n")),
+            Err(e) => notes.push_str(&format!("gpu: UNAVAILABLE: {e}: no gpu rows\n")),
             Ok(mut sess) => {
                 notes.push_str(&format!("gpu: {}\n", sess.renderer()));
-                let opts = crate::gpu::GpuOptions::default();
-                for &s in &structs {
-                    for &b in builds.iter().filter(|b| applies(s, b)) {
-                        if s == "naive" && !naive_ok {
-                            notes.push_str(&format!(
-                                "gpu naive mt: skipped: {naive_cost:.2e} tests exceeds --naive-limit {:.1e}\n",
-                                args.naive_limit
-                            ));
-                            continue;
-                        }
-                        let params = BuildParams {
-                            method: method(b),
-                            ..Default::default()
-                        };
-                        let (g, k, v);
-                        let target = match s {
-                            "naive" => crate::gpu::GpuTarget::Naive,
-                            "grid" => {
-                                g = Grid::build(&mesh, &params);
-                                crate::gpu::GpuTarget::Grid(&g)
+                for &t in &tests {
+                    let opts = crate::gpu::GpuOptions {
+                        intersect: intersect(t),
+                        ..Default::default()
+                    };
+                    for &s in &structs {
+                        for &b in builds.iter().filter(|b| applies(s, b)) {
+                            if s == "naive" && !naive_ok {
+                                notes.push_str(&format!(
+                                    "gpu naive {t}: skipped: {naive_cost:.2e} tests exceeds --naive-limit {:.1e}\n",
+                                    args.naive_limit
+                                ));
+                                continue;
                             }
-                            "kd" => {
-                                k = KdTree::build_with(&mesh, &params);
-                                crate::gpu::GpuTarget::Kd(&k)
+                            let params = BuildParams {
+                                method: method(b),
+                                intersect: intersect(t),
+                                ..Default::default()
+                            };
+                            let (g, k, v);
+                            let target = match s {
+                                "naive" => crate::gpu::GpuTarget::Naive,
+                                "grid" => {
+                                    g = Grid::build(&mesh, &params);
+                                    crate::gpu::GpuTarget::Grid(&g)
+                                }
+                                "kd" => {
+                                    k = KdTree::build_with(&mesh, &params);
+                                    crate::gpu::GpuTarget::Kd(&k)
+                                }
+                                _ => {
+                                    v = Bvh::build_with(&mesh, &params);
+                                    crate::gpu::GpuTarget::Bvh(&v)
+                                }
+                            };
+                            match sess.render(&mesh, target, &cam, &opts) {
+                                Ok(f) => push(
+                                    &mut rows,
+                                    "gpu",
+                                    kind(s).name(),
+                                    method(b).name(),
+                                    intersect(t).name(),
+                                    &f.frame,
+                                    f.wall_ms,
+                                    f.unfinished,
+                                )?,
+                                Err(e) => {
+                                    notes.push_str(&format!("gpu {s} {b} {t}: failed: {e}\n"))
+                                }
                             }
-                            _ => {
-                                v = Bvh::build_with(&mesh, &params);
-                                crate::gpu::GpuTarget::Bvh(&v)
-                            }
-                        };
-                        match sess.render(&mesh, target, &cam, &opts) {
-                            Ok(f) => push(
-                                &mut rows,
-                                "gpu",
-                                kind(s).name(),
-                                method(b).name(),
-                                "mt",
-                                &f.frame,
-                                f.wall_ms,
-                                f.unfinished,
-                            )?,
-                            Err(e) => notes.push_str(&format!("gpu {s} {b}: failed: {e}\n")),
                         }
                     }
                 }
             }
         }
-    }
-    if units.contains(&"gpu") && tests.contains(&"watertight") {
-        notes.push_str("gpu watertight: not available yet (no GLSL watertight test)\n");
     }
     Ok((rows, notes))
 }

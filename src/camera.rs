@@ -195,6 +195,111 @@ impl RayGen {
     }
 }
 
+/// The float64 terms of [`RayGen::dir64`] that depend on the column alone (`right x_i`) and
+/// on the row alone (`up2 y_j`), computed once per frame so that a pixel's direction costs
+/// two additions, a normalisation and a rounding. The operations per pixel are those of
+/// `dir64` in the same order, `normalize(right x + up2 y + forward)` added left to right,
+/// so the directions are bit-identical to [`RayGen::ray`]'s (tested below).
+#[derive(Clone, Debug)]
+pub struct RayTable {
+    pub eye: Vec3,
+    /// `right * x_i` per column, split by component (structure of arrays).
+    cx: Vec<f64>,
+    cy: Vec<f64>,
+    cz: Vec<f64>,
+    /// `up2 * y_j` per row.
+    rows: Vec<DVec3>,
+    forward: DVec3,
+    pub width: u32,
+    pub height: u32,
+}
+
+impl RayGen {
+    /// The per-frame tables of [`RayTable`].
+    pub fn table(&self) -> RayTable {
+        let (w, h) = (self.width as f64, self.height as f64);
+        let mut t = RayTable {
+            eye: self.eye,
+            cx: Vec::with_capacity(self.width as usize),
+            cy: Vec::with_capacity(self.width as usize),
+            cz: Vec::with_capacity(self.width as usize),
+            rows: Vec::with_capacity(self.height as usize),
+            forward: self.forward,
+            width: self.width,
+            height: self.height,
+        };
+        for i in 0..self.width {
+            let x = (2.0 * (i as f64 + 0.5) / w - 1.0) * self.tan_half * w / h;
+            let c = self.right * x;
+            t.cx.push(c.x);
+            t.cy.push(c.y);
+            t.cz.push(c.z);
+        }
+        for j in 0..self.height {
+            let y = (1.0 - 2.0 * (j as f64 + 0.5) / h) * self.tan_half;
+            t.rows.push(self.up2 * y);
+        }
+        t
+    }
+}
+
+impl RayTable {
+    /// The float32 direction through pixel (i, j), equal to `RayGen::ray(i, j).d`.
+    #[inline]
+    pub fn dir(&self, i: u32, j: u32) -> Vec3 {
+        let (i, r) = (i as usize, self.rows[j as usize]);
+        (DVec3::new(self.cx[i], self.cy[i], self.cz[i]) + r + self.forward)
+            .normalize()
+            .as_vec3()
+    }
+
+    /// The directions of pixels `i0 .. i0 + dx.len()` of row `j` into `dx`, `dy`, `dz`
+    /// (each the same length), bit-identical to [`RayTable::dir`]. Written as one plain
+    /// loop over arrays so that it vectorises (four lanes of float64 with AVX2, whose
+    /// square root and division round exactly as the scalar ones do).
+    pub fn row(&self, j: u32, i0: u32, dx: &mut [f32], dy: &mut [f32], dz: &mut [f32]) {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the CPU supports AVX2 (checked just above).
+                unsafe { self.row_avx2(j, i0, dx, dy, dz) };
+                return;
+            }
+        }
+        self.row_plain(j, i0, dx, dy, dz);
+    }
+
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn row_avx2(&self, j: u32, i0: u32, dx: &mut [f32], dy: &mut [f32], dz: &mut [f32]) {
+        self.row_plain(j, i0, dx, dy, dz)
+    }
+
+    #[inline(always)]
+    fn row_plain(&self, j: u32, i0: u32, dx: &mut [f32], dy: &mut [f32], dz: &mut [f32]) {
+        let n = dx.len();
+        let i0 = i0 as usize;
+        let (dy, dz) = (&mut dy[..n], &mut dz[..n]);
+        let (cx, cy, cz) = (
+            &self.cx[i0..i0 + n],
+            &self.cy[i0..i0 + n],
+            &self.cz[i0..i0 + n],
+        );
+        let r = self.rows[j as usize];
+        let f = self.forward;
+        for k in 0..n {
+            // (right x + up2 y) + forward, then normalize: DVec3's own operations.
+            let x = cx[k] + r.x + f.x;
+            let y = cy[k] + r.y + f.y;
+            let z = cz[k] + r.z + f.z;
+            let inv = 1.0 / ((x * x + y * y) + z * z).sqrt();
+            dx[k] = (x * inv) as f32;
+            dy[k] = (y * inv) as f32;
+            dz[k] = (z * inv) as f32;
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -259,6 +364,50 @@ mod tests {
         let mut c = Camera::default_for(&b);
         c.target = c.eye + (c.eye - c.target);
         assert_eq!(c.raygen(8, 8).unwrap().screen_rect(&b), None);
+    }
+
+    #[test]
+    fn ray_table_is_bit_identical_to_ray() {
+        let b = Aabb::new(Vec3::new(-0.3, 0.1, -2.0), Vec3::new(0.7, 1.9, 0.4));
+        for (deg, fov, w, h) in [
+            (0.0, 45.0, 64, 48),
+            (37.0, 60.0, 33, 17),
+            (200.0, 10.0, 7, 130),
+            (91.0, 170.0, 1, 1),
+        ] {
+            let mut c = Camera::default_for(&b).rotated(deg);
+            c.fov = fov;
+            c.up = DVec3::new(0.1, 1.0, -0.2);
+            let g = c.raygen(w, h).unwrap();
+            let t = g.table();
+            for j in 0..h {
+                let (mut dx, mut dy, mut dz) = (
+                    vec![0.0; w as usize],
+                    vec![0.0; w as usize],
+                    vec![0.0; w as usize],
+                );
+                t.row(j, 0, &mut dx, &mut dy, &mut dz);
+                for i in 0..w {
+                    let want = g.ray(i, j).d;
+                    let k = i as usize;
+                    assert_eq!(
+                        t.dir(i, j).to_array().map(f32::to_bits),
+                        want.to_array().map(f32::to_bits)
+                    );
+                    assert_eq!(
+                        [dx[k], dy[k], dz[k]].map(f32::to_bits),
+                        want.to_array().map(f32::to_bits),
+                        "pixel ({i}, {j})"
+                    );
+                }
+                // A part of a row.
+                if w > 3 {
+                    let n = w as usize - 2;
+                    t.row(j, 2, &mut dx[..n], &mut dy[..n], &mut dz[..n]);
+                    assert_eq!(dx[0].to_bits(), g.ray(2, j).d.x.to_bits());
+                }
+            }
+        }
     }
 
     #[test]

@@ -1,5 +1,5 @@
 //! The command line: `wattcast scenes | render | info | view | bench | figures | reproduce |
-//! accuracy | stress`.
+//! accuracy | stress | tradeoff`.
 
 use crate::accel::{self, BuildParams, Kind};
 use crate::camera::Camera;
@@ -44,6 +44,8 @@ enum Cmd {
     Accuracy(Box<crate::accuracy::AccuracyArgs>),
     /// The catalogue of adversarial numerical cases on every configuration.
     Stress(Box<crate::stress::StressArgs>),
+    /// Run time against error: every configuration and knob, CSV and Pareto plots.
+    Tradeoff(Box<crate::experiment::tradeoff::TradeoffArgs>),
 }
 
 /// The processing unit.
@@ -83,7 +85,8 @@ struct RenderArgs {
     /// cpu, gpu or raster.
     #[arg(long, default_value = "cpu")]
     unit: String,
-    /// naive, grid, kd or bvh (ignored by --unit raster).
+    /// naive, grid, kd, bvh, or auto (picked per scene, size and unit, and says why;
+    /// ignored by --unit raster).
     #[arg(long, default_value = "bvh")]
     structure: String,
     /// Image size WxH.
@@ -117,7 +120,9 @@ struct RenderArgs {
     #[arg(long)]
     cost_out: Option<PathBuf>,
     /// Skip nothing (the thesis' caster): by default rays outside the scene's screen
-    /// rectangle are not cast on the CPU (same image, less work).
+    /// rectangle are not cast on the CPU and the GPU's passes are scissored to it (same
+    /// image, less work), the GPU runs the tuned --iters-per-pass and skips the shading
+    /// pass when only --prim-out/--depth-out/--cost-out are written.
     #[arg(long)]
     faithful: bool,
     /// Print the figures as one JSON object.
@@ -144,15 +149,32 @@ struct RenderArgs {
     /// GPU: maximum width of the data textures (Equation 3-1).
     #[arg(long, default_value_t = 4096)]
     max_tex_width: u32,
-    /// GPU: loop iterations per traversal pass (the thesis: 256 x 10).
-    #[arg(long, default_value_t = 2560)]
-    iters_per_pass: u32,
+    /// GPU: loop iterations per traversal pass (default: the thesis' 256 x 10 = 2560 with
+    /// --faithful, else the value tuned on llvmpipe, see GpuOptions::improved).
+    #[arg(long)]
+    iters_per_pass: Option<u32>,
     /// GPU: traversal passes per frame at most.
     #[arg(long, default_value_t = 10_000)]
     max_passes: u32,
     /// GPU: run one traversal pass only, as the thesis' measurements did.
     #[arg(long)]
     no_resume: bool,
+    /// Ray–triangle test: mt (the thesis' Möller–Trumbore) or watertight (Woop et al. 2013).
+    #[arg(long, default_value = "mt")]
+    intersect: String,
+    /// CPU traversal: scalar (the thesis', one ray at a time) or packet (8 rays at a time
+    /// through the BVH or Kd-tree, same hits; grid and naive stay scalar). Default: packet,
+    /// or scalar with --faithful.
+    #[arg(long)]
+    cpu_traversal: Option<String>,
+    /// CPU: cast the frame this many times and report the fastest (trace_ms, mrays_per_s).
+    #[arg(long, default_value_t = 1)]
+    repeat: u32,
+    /// GPU traversal: thesis (Kd-restart and the escape-index BVH, the default),
+    /// short-stack (kd), ordered (bvh, nearer child first), or restart / escape;
+    /// comma-separated to set both.
+    #[arg(long, default_value = "thesis")]
+    gpu_traversal: String,
 }
 
 /// Parse the command line and run it.
@@ -194,6 +216,7 @@ pub fn run() -> Result<()> {
         Cmd::Reproduce(a) => crate::experiment::reproduce::reproduce(&a),
         Cmd::Accuracy(a) => crate::accuracy::accuracy(&a),
         Cmd::Stress(a) => crate::stress::stress(&a),
+        Cmd::Tradeoff(a) => crate::experiment::tradeoff::tradeoff(&a),
     }
 }
 
@@ -300,18 +323,26 @@ fn camera_for(mesh: &Mesh, a: &RenderArgs) -> Result<Camera> {
 
 fn cmd_render(a: &RenderArgs) -> Result<()> {
     let unit = Unit::parse(&a.unit)?;
-    let kind = Kind::parse(&a.structure)?;
+    let auto = a.structure == "auto";
+    let kind = if auto {
+        Kind::Bvh
+    } else {
+        Kind::parse(&a.structure)?
+    };
     let (w, h) = parse_size(&a.size)?;
     let t0 = Instant::now();
     let mesh = scene::resolve(&a.scene)?;
     let load_ms = ms(t0);
     let cam = camera_for(&mesh, a)?.raygen(w, h)?;
+    let auto_why = auto.then(|| auto_structure(unit, &mesh, w, h));
+    let kind = auto_why.as_ref().map_or(kind, |(k, _)| *k);
     let params = BuildParams {
         method: accel::Method::parse(&a.build)?,
         sah_leaf_size: a.sah_leaf_size,
         grid_density: a.grid_density,
         kd_leaf_size: a.kd_leaf_size,
         kd_max_depth: a.kd_max_depth,
+        intersect: crate::intersect::Intersect::parse(&a.intersect)?,
     };
     if !(a.grid_density.is_finite() && a.grid_density > 0.0) {
         return Err(Error::input(format!(
@@ -341,21 +372,48 @@ fn cmd_render(a: &RenderArgs) -> Result<()> {
     let frame = match unit {
         Unit::Cpu => {
             let pool = cpu::pool(a.threads)?;
-            let t1 = Instant::now();
-            let acc = accel::build(kind, &mesh, &params);
-            let build_ms = ms(t1);
+            let traversal = cpu::Traversal::choose(a.cpu_traversal.as_deref(), a.faithful)?;
             let opts = if a.faithful {
                 cpu::CpuOptions::faithful()
             } else {
                 cpu::CpuOptions::skipping(mesh.bounds)
             };
-            let f = cpu::render_with(acc.as_ref(), &mesh.tris, &cam, &pool, &opts);
+            let t1 = Instant::now();
+            let (f, stats, build_ms, used) =
+                if traversal == cpu::Traversal::Packet && kind == Kind::Bvh {
+                    let bvh = accel::bvh::Bvh::build_with(&mesh, &params);
+                    let packets = accel::bvh::packet::PacketBvh::new(&bvh);
+                    let build_ms = ms(t1);
+                    let f = cpu::fastest(a.repeat, || {
+                        cpu::render_packets(&packets, &mesh.tris, &cam, &pool, &opts)
+                    });
+                    (f, accel::Accel::stats(&bvh), build_ms, packets.describe())
+                } else if traversal == cpu::Traversal::Packet && kind == Kind::Kd {
+                    let kd = accel::kdtree::KdTree::build_with(&mesh, &params);
+                    let packets = cpu::KdPackets::new(&kd);
+                    let build_ms = ms(t1);
+                    let f = cpu::fastest(a.repeat, || {
+                        cpu::render_kd_packets(&packets, &mesh.tris, &cam, &pool, &opts)
+                    });
+                    (f, accel::Accel::stats(&kd), build_ms, packets.describe())
+                } else {
+                    let acc = accel::build(kind, &mesh, &params);
+                    let build_ms = ms(t1);
+                    let f = cpu::fastest(a.repeat, || {
+                        cpu::render_with(acc.as_ref(), &mesh.tris, &cam, &pool, &opts)
+                    });
+                    (f, acc.stats(), build_ms, "scalar")
+                };
+            report["repeat"] = a.repeat.max(1).into();
+            report["eye"] = serde_json::json!(cam.eye64.to_array());
+            report["target"] = serde_json::json!(camera_for(&mesh, a)?.target.to_array());
             report["skipping"] = (!a.faithful).into();
+            report["cpu_traversal"] = used.into();
             let c = f.counters;
             report["structure"] = kind.name().into();
             report["method"] = params.method.name().into();
             report["build_ms"] = build_ms.into();
-            report["build"] = serde_json::to_value(acc.stats()).unwrap_or_default();
+            report["build"] = serde_json::to_value(stats).unwrap_or_default();
             report["threads"] = pool.current_num_threads().into();
             report["trace_ms"] = f.trace_ms.into();
             report["mrays_per_s"] = (rays / f.trace_ms / 1e3).into();
@@ -366,12 +424,37 @@ fn cmd_render(a: &RenderArgs) -> Result<()> {
         }
         Unit::Gpu | Unit::Raster => {
             let mut gpu = GpuSession::open()?;
+            let base = if a.faithful {
+                GpuOptions::default()
+            } else {
+                GpuOptions::improved()
+            };
+            let (kd_traversal, bvh_traversal) = gpu_traversal(&a.gpu_traversal, kind, unit)?;
             let opts = GpuOptions {
                 max_tex_width: a.max_tex_width,
-                iters_per_pass: a.iters_per_pass,
+                iters_per_pass: a.iters_per_pass.unwrap_or(base.iters_per_pass),
                 max_passes: a.max_passes,
                 resume: !a.no_resume,
+                intersect: params.intersect,
+                // No shading pass when only ids, depths or costs are written.
+                shade: a.faithful
+                    || a.output.is_some()
+                    || (a.prim_out.is_none() && a.depth_out.is_none() && a.cost_out.is_none()),
+                kd_traversal,
+                bvh_traversal,
+                ..base
             };
+            report["scissor"] = opts.scissor.into();
+            report["shaded"] = opts.shade.into();
+            report["iters_per_pass"] = opts.iters_per_pass.into();
+            report["gpu_traversal"] = match (kind, opts.kd_traversal, opts.bvh_traversal) {
+                (Kind::Kd, crate::gpu::KdTraversal::Restart, _) => "restart",
+                (Kind::Kd, crate::gpu::KdTraversal::ShortStack, _) => "short-stack",
+                (Kind::Bvh, _, crate::gpu::BvhTraversal::Escape) => "escape",
+                (Kind::Bvh, _, crate::gpu::BvhTraversal::Ordered) => "ordered",
+                _ => "-",
+            }
+            .into();
             let t1 = Instant::now();
             let (grid, kd, bvh);
             let target = match (unit, kind) {
@@ -407,6 +490,9 @@ fn cmd_render(a: &RenderArgs) -> Result<()> {
         }
     };
     report["hits"] = frame.hits().into();
+    if let Some((_, why)) = &auto_why {
+        report["structure_auto"] = why.clone().into();
+    }
 
     if let Some(p) = &a.output {
         output::write_png(p, &frame)?;
@@ -460,8 +546,19 @@ fn print_report(r: &serde_json::Value) {
     } else if r.get("build_ms").is_some() {
         println!("{what}: built in {:.1} ms", f("build_ms"));
     }
+    if let Some(why) = r["structure_auto"].as_str() {
+        println!("--structure auto: {why}");
+    }
     if let Some(renderer) = r["renderer"].as_str() {
         println!("GL renderer: {renderer}");
+        if let Some(it) = r["iters_per_pass"].as_u64() {
+            println!(
+                "GPU setup: traversal {}, {it} iterations per pass, scissor {}, shading pass {}",
+                r["gpu_traversal"].as_str().unwrap_or("-"),
+                if r["scissor"] == true { "on" } else { "off" },
+                if r["shaded"] == true { "on" } else { "off" }
+            );
+        }
         let gpu = r["gpu_ms"]
             .as_f64()
             .map_or("n/a".to_string(), |g| format!("{g:.2} ms"));
@@ -500,3 +597,103 @@ fn print_report(r: &serde_json::Value) {
         );
     }
 }
+
+/// `--gpu-traversal` for a render of `kind` on `unit`: thesis (Kd-restart, the escape-index
+/// BVH), restart or short-stack (kd), escape or ordered (bvh), comma-separated.
+fn gpu_traversal(
+    s: &str,
+    kind: Kind,
+    unit: Unit,
+) -> Result<(crate::gpu::KdTraversal, crate::gpu::BvhTraversal)> {
+    use crate::gpu::{BvhTraversal, KdTraversal};
+    let (mut kd, mut bvh) = (KdTraversal::Restart, BvhTraversal::Escape);
+    let mut applies = false;
+    for name in s.split(',').map(str::trim) {
+        match name {
+            "thesis" => applies = true,
+            "restart" | "short-stack" => {
+                kd = if name == "restart" {
+                    KdTraversal::Restart
+                } else {
+                    KdTraversal::ShortStack
+                };
+                applies |= kind == Kind::Kd;
+            }
+            "escape" | "ordered" => {
+                bvh = if name == "escape" {
+                    BvhTraversal::Escape
+                } else {
+                    BvhTraversal::Ordered
+                };
+                applies |= kind == Kind::Bvh;
+            }
+            _ => {
+                return Err(Error::input(format!(
+                    "--gpu-traversal: unknown traversal '{name}' (thesis, restart, short-stack, escape, ordered)"
+                )))
+            }
+        }
+    }
+    if !applies && unit == Unit::Gpu {
+        return Err(Error::input(format!(
+            "--gpu-traversal {s}: none of these is a traversal of --structure {} (kd: restart, short-stack; bvh: escape, ordered)",
+            kind.name()
+        )));
+    }
+    Ok((kd, bvh))
+}
+
+/// Scenes of at most this many triangles are cast naively by `--structure auto`.
+///
+/// The thesis' Single Triangle results (section 6.1.1) found the naive caster the most
+/// efficient there, every structure only adding box tests. Measured on llvmpipe at
+/// 512x512 (GPU, default view, fastest of 3 frames; random soups of the unit cube): with
+/// 1 to 4 triangles the naive caster is within the noise of the best structure (20-23 ms
+/// against 18-21 ms) and needs no build; at 8 it is 17 % slower than the BVH, at 16 40 %,
+/// at 64 3.3 times.
+pub const AUTO_NAIVE_MAX_TRIS: usize = 4;
+
+/// `--structure auto`: the structure for `mesh` at `w` x `h` on `unit`, and why.
+///
+/// Above [`AUTO_NAIVE_MAX_TRIS`] triangles, the fastest structure measured per unit (GPU:
+/// llvmpipe, 2 shared cores, improved mode, fastest of 2-3 frames, ms per frame):
+///
+/// | GPU, 512x512      | grid | kd  | bvh | kd short-stack | bvh ordered |
+/// |-------------------|------|-----|-----|----------------|-------------|
+/// | toys (11,141)     | 129  | 184 | 179 | 203            | 153         |
+/// | bunny (69,451)    | 494  | 554 | 322 | 276            | 214         |
+/// | dragon            | 277  | 401 | 205 | 191            | 131         |
+/// | complex (98,867)  | 166  | 137 | 57  | 82             | 52          |
+///
+/// and at 1024x1024 the BVH again on the bunny and the dragon. So the grid for the toys,
+/// the BVH for every other scene (the winner on three of the four measured scenes, and
+/// within 20 % of the grid on the fourth). The CPU: the BVH (see [`AUTO_CPU`]).
+fn auto_structure(unit: Unit, mesh: &Mesh, w: u32, h: u32) -> (Kind, String) {
+    let n = mesh.active.len();
+    if n <= AUTO_NAIVE_MAX_TRIS {
+        return (
+            Kind::Naive,
+            format!(
+                "naive: {n} triangles, at most {AUTO_NAIVE_MAX_TRIS}, where no structure pays for its box tests (measured; the thesis' Single Triangle results agree)"
+            ),
+        );
+    }
+    let toys = mesh.name == "toys" && mesh.source == builtin::describe("toys");
+    match unit {
+        Unit::Gpu | Unit::Raster if toys => (
+            Kind::Grid,
+            format!("grid: the fastest GPU structure measured on the toys ({n} triangles, llvmpipe, 512x512; {w}x{h} asked)"),
+        ),
+        Unit::Gpu | Unit::Raster => (
+            Kind::Bvh,
+            format!("bvh: the fastest GPU structure measured on the bunny, dragon and complex scenes (llvmpipe, 512x512 and 1024x1024); {n} triangles, {w}x{h}"),
+        ),
+        Unit::Cpu => (
+            Kind::Bvh,
+            format!("bvh: {AUTO_CPU}; {n} triangles, {w}x{h}"),
+        ),
+    }
+}
+
+/// Why `--structure auto` picks the BVH on the CPU.
+const AUTO_CPU: &str = "the fastest CPU structure measured";

@@ -6,7 +6,48 @@
 //!
 //! The GLSL versions in `glsl/intersect.glsl` perform the same operations in the same order.
 
+use crate::error::{Error, Result};
 use crate::geom::{Aabb, Ray, Triangle};
+
+/// Which ray–triangle test a unit uses (`--intersect mt|watertight`): the thesis'
+/// Möller–Trumbore (the default) or the watertight test of Woop, Benthin and Wald (2013)
+/// with pbrt-v4's conservative bounds.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, serde::Serialize)]
+pub enum Intersect {
+    #[default]
+    Mt,
+    Watertight,
+}
+
+impl Intersect {
+    pub const ALL: [Intersect; 2] = [Intersect::Mt, Intersect::Watertight];
+
+    pub fn parse(s: &str) -> Result<Intersect> {
+        match s {
+            "mt" => Ok(Intersect::Mt),
+            "watertight" | "wt" => Ok(Intersect::Watertight),
+            _ => Err(Error::input(format!(
+                "--intersect: unknown test '{s}' (mt, watertight)"
+            ))),
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Intersect::Mt => "mt",
+            Intersect::Watertight => "watertight",
+        }
+    }
+
+    /// The distance along `ray.d` at which `ray` crosses `tri` with this test, if it does.
+    #[inline(always)]
+    pub fn hit(self, ray: &Ray, tri: &Triangle) -> Option<f32> {
+        match self {
+            Intersect::Mt => moller_trumbore(ray, tri),
+            Intersect::Watertight => watertight(ray, tri),
+        }
+    }
+}
 
 /// Möller–Trumbore: the distance `t > 0` at which `ray` crosses `tri`, if it does.
 ///
@@ -162,6 +203,12 @@ pub const fn gamma32(n: i32) -> f32 {
     let u = f32::EPSILON * 0.5;
     (n as f32 * u) / (1.0 - n as f32 * u)
 }
+
+/// `1 + 2 gamma(3)`: pbrt-v4's factor for widening a float32 slab distance so that rounding
+/// never puts a point the ray really reaches beyond it (`Bounds3::IntersectP`). The
+/// watertight traversals apply it to every "is this hit within the node / voxel" and
+/// "does the ray reach this split" decision.
+pub const T_WIDEN: f32 = 1.0 + 2.0 * gamma32(3);
 
 /// The watertight ray–triangle test of Woop, Benthin and Wald (JCGT 2(1), 2013) with
 /// pbrt-v4's conservative bound on `t` (`IntersectTriangle`, pbrt-v4 `shapes.h`).

@@ -1,26 +1,36 @@
-//! `wattcast stress`: a catalogue of adversarial cases for the CPU structures and the two
+//! `wattcast stress`: a catalogue of adversarial cases for the structures and the two
 //! intersection tests, each with its construction, the failure it exposes and its expected
-//! outcome, marked "must" (for all configurations, or for the watertight ones only) or
-//! "report".
+//! outcome, marked "must" (for all configurations, for the watertight ones, or for the
+//! Möller–Trumbore ones) or "report".
 //!
-//! Configurations: `naive-mt` (Möller–Trumbore, every triangle), `naive-wt` (the watertight
-//! test of [`crate::intersect::watertight`], every triangle), `grid`, `kd`, `bvh` (faithful
-//! builds) and `kd-sah`, `bvh-sah`. The naive casters test every triangle when triangles x
-//! rays is small; above that they take their candidates from the float64 reference BVH,
-//! whose conservative boxes cull no triangle the ray touches (same answers, affordable on
-//! the 2M-triangle quads). The structures call Möller–Trumbore directly, so cases that need
-//! watertight traversal are "must" for `naive-wt` and "report" for the rest.
+//! Configurations: unit x structure x build x intersection test.
+//! - CPU: `naive`, `grid`, `kd`, `bvh` (faithful builds) and `kd` / `bvh` with the SAH
+//!   build, each with `mt` (the thesis' Möller–Trumbore) and `watertight` (every structure
+//!   honours [`BuildParams::intersect`]: the watertight test and conservative traversal
+//!   decisions, see [`crate::accel`]). The naive casters test every triangle when triangles x
+//!   rays is small; above that they take their candidates from the float64 reference BVH,
+//!   whose conservative boxes cull no triangle the ray touches (same answers, affordable on
+//!   the big quads).
+//! - CPU Kd-restart (case 12, `mt`, faithful tree): the stackless restart traversal the GPU
+//!   runs ([`KdRule::Restart`], a must configuration like the others) and three literal
+//!   readings of the thesis' rules ([`KdRule`]), reported to show what each gets wrong.
+//! - GPU: `naive`, `grid`, `kd`, `bvh` (faithful builds) x `mt` / `watertight`, the case's
+//!   rays through the traversal shaders (one GL session for the run; when it cannot open the
+//!   GPU rows are reported as unavailable, an error with `WATTCAST_REQUIRE_GPU=1`).
 //!
 //! A case's answer per ray is wrong when (check `reference`) it disagrees with the float64
 //! reference beyond a tie ([`crate::accuracy::judge`]), (check `all-hit`) it misses, or
-//! (check `no-hit`) it hits. Every (case, configuration) runs under a time budget: rays
-//! not cast when it runs out are "unfinished" and fail the row; a panic in a traversal
-//! counts as a wrong answer.
+//! (check `no-hit`) it hits; a hit at a non-finite or non-positive `t` is always wrong. Every
+//! (case, configuration) runs under a time budget: rays not cast when it runs out are
+//! "unfinished" and fail the row, as are rays a Kd-restart traversal stopped for not
+//! advancing, and rays a GPU frame left active; a panic in a traversal counts as a wrong
+//! answer.
 
-use crate::accel::{self, Accel, BuildParams, Counters, Kind, Method};
+use crate::accel::{self, kdtree::KdTree, Accel, BuildParams, Counters, Kind, Method};
 use crate::accuracy::{judge, Outcome};
 use crate::error::{Error, Result};
-use crate::geom::{Ray, Triangle, Vec3};
+use crate::geom::{keep_closer, Hit, Ray, Triangle, Vec3};
+use crate::intersect::{moller_trumbore, ray_box, Intersect};
 use crate::reference::{mt64, Hit64, Ray64, RefBvh};
 use crate::scene::Mesh;
 use crate::soup::Pcg;
@@ -61,41 +71,212 @@ pub struct Case {
     pub rays: Vec<Ray>,
 }
 
-/// The configurations a case runs on.
+/// The unit a configuration runs on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Config {
-    NaiveMt,
-    NaiveWt,
-    Grid,
-    Kd,
-    Bvh,
-    KdSah,
-    BvhSah,
+pub enum Unit {
+    Cpu,
+    Gpu,
 }
 
-impl Config {
-    pub const ALL: [Config; 7] = [
-        Config::NaiveMt,
-        Config::NaiveWt,
-        Config::Grid,
-        Config::Kd,
-        Config::Bvh,
-        Config::KdSah,
-        Config::BvhSah,
+impl Unit {
+    pub fn name(self) -> &'static str {
+        match self {
+            Unit::Cpu => "cpu",
+            Unit::Gpu => "gpu",
+        }
+    }
+    fn parse(s: &str) -> Result<Unit> {
+        match s {
+            "cpu" => Ok(Unit::Cpu),
+            "gpu" => Ok(Unit::Gpu),
+            _ => Err(Error::input(format!(
+                "--unit: unknown unit '{s}' (all, cpu, gpu)"
+            ))),
+        }
+    }
+}
+
+/// A CPU Kd-restart traversal (Foley and Sugerman 2005, the thesis' GPU traversal, section
+/// 4.2.3) over the faithful tree, with the thesis' rules read one way or another (case 12).
+///
+/// The thesis gives the rules in words (section 4.2.2): "If tSplit is the smallest of the
+/// three values (A), only the farthest node is traversed. If tSplit is the largest (C), the
+/// closest node is traversed. If tSplit is between tMin and tMax (B), both"; "if a
+/// ray-triangle intersection results in a positive hit in the closest node, then traversal
+/// of the far node can be skipped"; and for the restart (4.2.3) "the ray position is
+/// incremented" and the traversal restarts from the root.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum KdRule {
+    /// As the GPU shader runs it (`glsl/trace_kd.frag`, [`crate::accel::kdtree::gpu`]): near
+    /// only when `tSplit > tMax` or `tSplit <= 0` (the plane behind the origin), far only
+    /// when `tSplit <= tMin`; a leaf's hit ends the ray when `t <= tMax` of the leaf; else
+    /// restart with `tMin` = the leaf's `tMax`.
+    Restart,
+    /// Case A read literally: "tSplit is the smallest of the three" includes a plane
+    /// behind the origin (`tSplit < 0 < tMin`), which sends the ray to the far child, the
+    /// side it never enters: the near child's hits are lost.
+    LiteralBehind,
+    /// Case A read strictly (`tSplit < tMin`), `tSplit == tMin` being case B: after a
+    /// restart `tMin` equals the `tSplit` that ended the last leaf, so the descent takes
+    /// the near child, the same leaf, again: the ray never advances (stopped by the guard,
+    /// counted unfinished).
+    LiteralEqual,
+    /// The early exit read literally: any hit in the leaf ends the ray, also one beyond the
+    /// leaf's `tMax` (a triangle reaching into later nodes), though a nearer triangle may
+    /// lie in the next leaf: wrong primitives.
+    LiteralExit,
+}
+
+impl KdRule {
+    pub const ALL: [KdRule; 4] = [
+        KdRule::Restart,
+        KdRule::LiteralBehind,
+        KdRule::LiteralEqual,
+        KdRule::LiteralExit,
     ];
     pub fn name(self) -> &'static str {
         match self {
-            Config::NaiveMt => "naive-mt",
-            Config::NaiveWt => "naive-wt",
-            Config::Grid => "grid",
-            Config::Kd => "kd",
-            Config::Bvh => "bvh",
-            Config::KdSah => "kd-sah",
-            Config::BvhSah => "bvh-sah",
+            KdRule::Restart => "kd-restart",
+            KdRule::LiteralBehind => "kd-lit-behind",
+            KdRule::LiteralEqual => "kd-lit-equal",
+            KdRule::LiteralExit => "kd-lit-exit",
         }
     }
-    pub fn watertight(self) -> bool {
-        self == Config::NaiveWt
+    /// What the rule gets wrong, for the notes under the table.
+    pub fn explains(self) -> &'static str {
+        match self {
+            KdRule::Restart => "the restart as shipped on the GPU (far only when tSplit <= tMin, near only when the plane is beyond tMax or behind the origin, early exit only within the leaf's tMax): it must, and does when this reads 0 and 0, answer as the stack traversal",
+            KdRule::LiteralBehind => "\"tSplit is the smallest of the three -> far child\" taken literally also when the split plane is behind the origin (tSplit < 0): the ray is sent to the side it never enters and loses the near side's hits",
+            KdRule::LiteralEqual => "\"smallest\" read strictly (tSplit < tMin): after a restart tMin equals the tSplit that closed the last leaf, so case B sends the ray into the same leaf again and it never advances (unfinished: stopped by the guard; on the GPU it would run until --max-passes)",
+            KdRule::LiteralExit => "\"a positive hit in the closest node ends the traversal\" taken literally: a hit beyond the leaf's tMax (a triangle reaching into later nodes) ends the ray though a nearer triangle lies in the next leaf",
+        }
+    }
+}
+
+/// One configuration: unit x structure x build x intersection test (and, for the CPU
+/// Kd-restart rows of case 12, the restart rule).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Config {
+    pub unit: Unit,
+    pub kind: Kind,
+    pub method: Method,
+    pub intersect: Intersect,
+    /// `Some`: a CPU Kd-restart traversal with this rule instead of the Kd-tree's own.
+    pub kd_rule: Option<KdRule>,
+}
+
+impl Config {
+    /// Every configuration, CPU first.
+    pub fn all() -> Vec<Config> {
+        let mut v = Vec::new();
+        let cpu = [
+            (Kind::Naive, Method::Faithful),
+            (Kind::Grid, Method::Faithful),
+            (Kind::Kd, Method::Faithful),
+            (Kind::Bvh, Method::Faithful),
+            (Kind::Kd, Method::Sah),
+            (Kind::Bvh, Method::Sah),
+        ];
+        for intersect in Intersect::ALL {
+            for (kind, method) in cpu {
+                v.push(Config {
+                    unit: Unit::Cpu,
+                    kind,
+                    method,
+                    intersect,
+                    kd_rule: None,
+                });
+            }
+        }
+        for rule in KdRule::ALL {
+            v.push(Config {
+                unit: Unit::Cpu,
+                kind: Kind::Kd,
+                method: Method::Faithful,
+                intersect: Intersect::Mt,
+                kd_rule: Some(rule),
+            });
+        }
+        for intersect in Intersect::ALL {
+            for kind in Kind::ALL {
+                v.push(Config {
+                    unit: Unit::Gpu,
+                    kind,
+                    method: Method::Faithful,
+                    intersect,
+                    kd_rule: None,
+                });
+            }
+        }
+        v
+    }
+
+    /// The structure column: the structure's name, or the Kd-restart rule's.
+    pub fn structure(&self) -> &'static str {
+        self.kd_rule.map_or(self.kind.name(), KdRule::name)
+    }
+
+    /// `unit/structure/build/test`, e.g. `cpu/bvh/sah/watertight`.
+    pub fn name(&self) -> String {
+        format!(
+            "{}/{}/{}/{}",
+            self.unit.name(),
+            self.structure(),
+            self.method.name(),
+            self.intersect.name()
+        )
+    }
+
+    /// A literal reading of the thesis' Kd rules: reported, never a must.
+    pub fn literal(&self) -> bool {
+        matches!(self.kd_rule, Some(r) if r != KdRule::Restart)
+    }
+
+    /// Whether `must` makes this configuration's row a must.
+    pub fn must(&self, must: Must) -> bool {
+        !self.literal()
+            && match must {
+                Must::All => true,
+                Must::Watertight => self.intersect == Intersect::Watertight,
+                Must::MtOnly => self.intersect == Intersect::Mt,
+                Must::Report => false,
+            }
+    }
+}
+
+/// Which configurations and cases a run includes (`None`: all).
+#[derive(Clone, Debug, Default)]
+pub struct Selection {
+    /// Cases whose name contains this.
+    pub case: Option<String>,
+    pub unit: Option<Unit>,
+    /// The Kd-restart rows count as `kd`.
+    pub structure: Option<Kind>,
+    pub build: Option<Method>,
+    pub intersect: Option<Intersect>,
+}
+
+impl Selection {
+    /// The CPU configurations only (what the test suite runs where no GPU is wanted).
+    pub fn cpu() -> Selection {
+        Selection {
+            unit: Some(Unit::Cpu),
+            ..Default::default()
+        }
+    }
+
+    pub fn takes(&self, c: &Config) -> bool {
+        self.unit.is_none_or(|u| u == c.unit)
+            && self.structure.is_none_or(|k| k == c.kind)
+            && self.build.is_none_or(|m| m == c.method)
+            && self.intersect.is_none_or(|i| i == c.intersect)
+    }
+
+    pub fn configs(&self) -> Vec<Config> {
+        Config::all()
+            .into_iter()
+            .filter(|c| self.takes(c))
+            .collect()
     }
 }
 
@@ -103,7 +284,7 @@ impl Config {
 #[derive(Clone, Debug)]
 pub struct Row {
     pub case: String,
-    pub config: &'static str,
+    pub config: Config,
     pub rays: usize,
     pub wrong: usize,
     pub unfinished: usize,
@@ -663,7 +844,7 @@ pub fn catalogue(full: bool) -> Vec<Case> {
             name: "kd-split-planes".into(),
             construction: "triangles lying in the Kd-tree's first split planes (x = 0.5, y = 0.25, 0.75, z = 0.125, 0.5) among a soup; random rays and rays lying in the planes".into(),
             exposes: "a restart or stack traversal that skips a triangle in the split plane, or loops on tMin = tMax",
-            expected: "no hang, the reference's answers (the stack traversal here replaces the thesis' restart)",
+            expected: "no hang, the reference's answers on every configuration, the stackless kd-restart included; the kd-lit-* rows report what the thesis' rules, read literally, get wrong (see the notes)",
             must: Must::All,
             check: Check::Reference,
             rays,
@@ -959,17 +1140,14 @@ pub fn catalogue(full: bool) -> Vec<Case> {
 /// BVH instead of scanning every triangle.
 pub const NAIVE_SCAN_LIMIT: f64 = 5e7;
 
-fn naive_closest(
-    case: &Case,
-    bvh: &RefBvh,
-    ray: &Ray,
-    test: fn(&Ray, &Triangle) -> Option<f32>,
-) -> Option<(u32, f32)> {
+/// The closest hit by `test` over every triangle of the case (a linear scan, or the
+/// candidates of the float64 BVH when the scan would be too long; see the module docs).
+fn naive_closest(case: &Case, bvh: &RefBvh, ray: &Ray, test: Intersect) -> Option<(u32, f32)> {
     let scan = (case.mesh.active.len() as f64 * case.rays.len() as f64) <= NAIVE_SCAN_LIMIT;
     if scan {
         let mut best: Option<(u32, f32)> = None;
         for &id in &case.mesh.active {
-            if let Some(t) = test(ray, &case.mesh.tris[id as usize]) {
+            if let Some(t) = test.hit(ray, &case.mesh.tris[id as usize]) {
                 if best.is_none_or(|(p, bt)| t < bt || (t == bt && id < p)) {
                     best = Some((id, t));
                 }
@@ -979,89 +1157,120 @@ fn naive_closest(
     } else {
         let r = Ray64::from_ray(ray);
         bvh.closest_by(&r, crate::reference::F32_SLACK, |_, tri| {
-            test(ray, tri).map(|t| t as f64)
+            test.hit(ray, tri).map(|t| t as f64)
         })
         .map(|h| (h.prim, h.t as f32))
     }
 }
 
-/// Run one case on one configuration within `budget`.
-pub fn run_case(
-    case: &Case,
-    cfg: Config,
-    bvh: &RefBvh,
-    want: &[Option<Hit64>],
-    budget: Duration,
-) -> Row {
-    let start = Instant::now();
-    let deadline = start + budget;
-    let structure: Option<Box<dyn Accel>> = match cfg {
-        Config::NaiveMt | Config::NaiveWt => None,
-        _ => {
-            let (kind, method) = match cfg {
-                Config::Grid => (Kind::Grid, Method::Faithful),
-                Config::Kd => (Kind::Kd, Method::Faithful),
-                Config::Bvh => (Kind::Bvh, Method::Faithful),
-                Config::KdSah => (Kind::Kd, Method::Sah),
-                _ => (Kind::Bvh, Method::Sah),
-            };
-            let params = BuildParams {
-                method,
-                ..Default::default()
-            };
-            Some(accel::build(kind, &case.mesh, &params))
-        }
+/// Restarts in a row that may leave `tMin` where it was (flat leaves, or several leaves
+/// meeting at one point of the ray) before a Kd-restart ray counts as stuck.
+pub const RESTART_STALL: u32 = 66;
+/// Node visits and triangle tests one Kd-restart ray may make before it counts as stuck.
+pub const RESTART_GUARD: u64 = 1 << 22;
+
+/// The CPU Kd-restart traversal of `tree` with the rules `rule` reads (see [`KdRule`]) and
+/// Möller–Trumbore: the closest hit, or `None` when the ray stopped advancing (more than
+/// [`RESTART_STALL`] restarts in a row without `tMin` growing, or [`RESTART_GUARD`] steps).
+pub fn kd_restart(tree: &KdTree, ray: &Ray, rule: KdRule) -> Option<Option<Hit>> {
+    let Some((t_enter, t_exit)) = ray_box(ray, &tree.bounds, 0.0, f32::INFINITY) else {
+        return Some(None);
     };
-    // None: unfinished; Some(wrong).
-    let results: Vec<Option<bool>> = case
-        .rays
-        .par_iter()
-        .zip(want.par_iter())
-        .map(|(ray, w)| {
-            if Instant::now() > deadline {
+    // A NaN origin or a zero direction gets the interval (0, inf) from the slab test; the
+    // restart would never reach its exit. Such a ray is not cast (the stack traversal ends
+    // on its own; the shader needs this guard too).
+    if !t_exit.is_finite() {
+        return Some(None);
+    }
+    let (mut tmin, mut tmax) = (t_enter, t_exit);
+    let mut best: Option<Hit> = None;
+    let (mut node, mut steps, mut stalled) = (0usize, 0u64, 0u32);
+    loop {
+        steps += 1;
+        if steps > RESTART_GUARD {
+            return None;
+        }
+        let n = tree.nodes[node];
+        if !n.is_leaf() {
+            let a = n.axis as usize;
+            let (o, d) = (ray.o[a], ray.d[a]);
+            let l = n.index as usize;
+            let below = o < n.split || (o == n.split && d <= 0.0);
+            let (near, far) = if below { (l, l + 1) } else { (l + 1, l) };
+            if ray.parallel[a] {
+                node = near;
+                continue;
+            }
+            let ts = (n.split - o) * ray.inv_d[a];
+            let behind = ts <= 0.0 && rule != KdRule::LiteralBehind;
+            let far_only = if rule == KdRule::LiteralEqual {
+                ts < tmin
+            } else {
+                ts <= tmin
+            };
+            if ts > tmax || behind {
+                node = near; // case C
+            } else if far_only {
+                node = far; // case A
+            } else {
+                node = near; // case B: the far side is left to a restart
+                tmax = ts;
+            }
+            continue;
+        }
+        let first = n.index as usize;
+        for &id in &tree.leaf_tris[first..first + n.count as usize] {
+            steps += 1;
+            if let Some(t) = moller_trumbore(ray, &tree.tris[id as usize]) {
+                keep_closer(&mut best, Hit { t, prim: id });
+            }
+        }
+        let done = match rule {
+            KdRule::LiteralExit => best.is_some(),
+            _ => matches!(best, Some(h) if h.t <= tmax),
+        };
+        if done || tmax >= t_exit {
+            return Some(best);
+        }
+        // Not advanced (NaN included).
+        if tmax.partial_cmp(&tmin) != Some(std::cmp::Ordering::Greater) {
+            stalled += 1;
+            if stalled > RESTART_STALL {
                 return None;
             }
-            let got = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| match &structure {
-                Some(s) => s
-                    .intersect(ray, &mut Counters::default())
-                    .map(|h| (h.prim, h.t)),
-                None => {
-                    let test = if cfg == Config::NaiveWt {
-                        crate::intersect::watertight
-                    } else {
-                        crate::intersect::moller_trumbore
-                    };
-                    naive_closest(case, bvh, ray, test)
-                }
-            }));
-            let Ok(got) = got else {
-                return Some(true);
-            };
-            if matches!(got, Some((_, t)) if !t.is_finite() || t <= 0.0) {
-                return Some(true);
-            }
-            Some(match case.check {
-                Check::AllHit => got.is_none(),
-                Check::NoHit => got.is_some(),
-                Check::Reference => {
-                    let (o, _) = judge(&case.mesh, &Ray64::from_ray(ray), *w, got);
-                    matches!(o, Outcome::WrongPrim | Outcome::WrongHitMiss)
-                }
-            })
-        })
-        .collect();
+        } else {
+            stalled = 0;
+        }
+        tmin = tmax;
+        tmax = t_exit;
+        node = 0;
+    }
+}
+
+/// Whether `got` is a wrong answer for `ray` of `case` (`want`: the reference's).
+fn is_wrong(case: &Case, ray: &Ray, want: Option<Hit64>, got: Option<(u32, f32)>) -> bool {
+    if matches!(got, Some((_, t)) if !t.is_finite() || t <= 0.0) {
+        return true;
+    }
+    match case.check {
+        Check::AllHit => got.is_none(),
+        Check::NoHit => got.is_some(),
+        Check::Reference => {
+            let (o, _) = judge(&case.mesh, &Ray64::from_ray(ray), want, got);
+            matches!(o, Outcome::WrongPrim | Outcome::WrongHitMiss)
+        }
+    }
+}
+
+/// The row of `case` on `cfg` from per-ray results (`None`: unfinished; `Some(wrong)`).
+fn row(case: &Case, cfg: Config, results: &[Option<bool>], start: Instant) -> Row {
     let unfinished = results.iter().filter(|r| r.is_none()).count();
     let wrong = results.iter().filter(|r| **r == Some(true)).count();
-    let must = match case.must {
-        Must::All => true,
-        Must::Watertight => cfg.watertight(),
-        Must::MtOnly => !cfg.watertight(),
-        Must::Report => false,
-    };
+    let must = cfg.must(case.must);
     let ok = wrong == 0 && unfinished == 0;
     Row {
         case: case.name.clone(),
-        config: cfg.name(),
+        config: cfg,
         rays: case.rays.len(),
         wrong,
         unfinished,
@@ -1073,6 +1282,58 @@ pub fn run_case(
         must,
         ms: start.elapsed().as_secs_f64() * 1e3,
     }
+}
+
+/// Run one case on one CPU configuration within `budget`.
+pub fn run_case(
+    case: &Case,
+    cfg: Config,
+    bvh: &RefBvh,
+    want: &[Option<Hit64>],
+    budget: Duration,
+) -> Row {
+    assert_eq!(cfg.unit, Unit::Cpu, "run_case runs CPU configurations");
+    let start = Instant::now();
+    let deadline = start + budget;
+    let params = BuildParams {
+        method: cfg.method,
+        intersect: cfg.intersect,
+        ..Default::default()
+    };
+    let (structure, tree): (Option<Box<dyn Accel>>, Option<KdTree>) = match (cfg.kind, cfg.kd_rule)
+    {
+        (_, Some(_)) => (None, Some(KdTree::build_with(&case.mesh, &params))),
+        (Kind::Naive, None) => (None, None),
+        (kind, None) => (Some(accel::build(kind, &case.mesh, &params)), None),
+    };
+    let results: Vec<Option<bool>> = case
+        .rays
+        .par_iter()
+        .zip(want.par_iter())
+        .map(|(ray, w)| {
+            if Instant::now() > deadline {
+                return None;
+            }
+            let got = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                match (&structure, &tree, cfg.kd_rule) {
+                    (Some(s), _, _) => Some(
+                        s.intersect(ray, &mut Counters::default())
+                            .map(|h| (h.prim, h.t)),
+                    ),
+                    (None, Some(t), Some(rule)) => {
+                        kd_restart(t, ray, rule).map(|h| h.map(|h| (h.prim, h.t)))
+                    }
+                    _ => Some(naive_closest(case, bvh, ray, cfg.intersect)),
+                }
+            }));
+            match got {
+                Err(_) => Some(true),
+                Ok(None) => None,
+                Ok(Some(got)) => Some(is_wrong(case, ray, *w, got)),
+            }
+        })
+        .collect();
+    row(case, cfg, &results, start)
 }
 
 /// The reference answers of a case's rays (float64 Möller–Trumbore through the float64 BVH).
@@ -1089,41 +1350,279 @@ pub fn reference(case: &Case, bvh: &RefBvh) -> Vec<Option<Hit64>> {
         .collect()
 }
 
-/// Run the catalogue (cases whose name contains `filter`) on every configuration.
-pub fn run_all(cases: &[Case], filter: Option<&str>, budget: Duration) -> Vec<Row> {
-    let mut rows = Vec::new();
+/// A run's table rows and the notes printed under it.
+#[derive(Clone, Debug, Default)]
+pub struct Report {
+    pub rows: Vec<Row>,
+    pub notes: Vec<String>,
+}
+
+/// Run the selected cases on the selected configurations. GPU configurations need a GL
+/// session; where none opens they are left out with a note (an error when the environment
+/// sets `WATTCAST_REQUIRE_GPU=1`).
+pub fn run_all(cases: &[Case], sel: &Selection, budget: Duration) -> Result<Report> {
+    let configs = sel.configs();
+    let (cpu, gpu): (Vec<Config>, Vec<Config>) =
+        configs.into_iter().partition(|c| c.unit == Unit::Cpu);
+    let mut report = Report::default();
+    let mut session = None;
+    if !gpu.is_empty() {
+        match crate::gpu::GpuSession::open() {
+            Ok(s) => {
+                report.notes.push(format!("gpu: {}", s.renderer()));
+                session = Some(s);
+            }
+            Err(e) => {
+                if std::env::var("WATTCAST_REQUIRE_GPU").is_ok_and(|v| v == "1") {
+                    return Err(Error::unavailable(format!(
+                        "stress: WATTCAST_REQUIRE_GPU=1 but the GPU is unavailable: {e}"
+                    )));
+                }
+                report.notes.push(format!(
+                    "GPU UNAVAILABLE: {e}: the {} gpu configurations were not run",
+                    gpu.len()
+                ));
+            }
+        }
+    }
     for case in cases {
-        if filter.is_some_and(|f| !case.name.contains(f)) {
+        if sel.case.as_deref().is_some_and(|f| !case.name.contains(f)) {
             continue;
         }
         let bvh = RefBvh::build(&case.mesh);
         let want = reference(case, &bvh);
-        for cfg in Config::ALL {
-            rows.push(run_case(case, cfg, &bvh, &want, budget));
+        for &cfg in &cpu {
+            report.rows.push(run_case(case, cfg, &bvh, &want, budget));
+        }
+        if let Some(sess) = session.as_mut() {
+            for &cfg in &gpu {
+                let (row, err) = run_gpu_case(sess, case, cfg, &want);
+                if let Some(e) = err {
+                    report.notes.push(format!(
+                        "{}/{}: the gpu failed: {e} (all rays counted unfinished)",
+                        case.name,
+                        cfg.name()
+                    ));
+                }
+                report.rows.push(row);
+            }
         }
     }
-    rows
+    report.notes.extend(notes(&report.rows));
+    let slow: Vec<String> = report
+        .rows
+        .iter()
+        .filter(|r| {
+            r.config.unit == Unit::Cpu && r.unfinished > 0 && r.ms >= budget.as_secs_f64() * 1e3
+        })
+        .map(|r| format!("{}/{}", r.case, r.config.name()))
+        .collect();
+    if !slow.is_empty() {
+        report.notes.push(format!(
+            "ran out of the {:.0} s budget (their remaining rays are unfinished): {}",
+            budget.as_secs_f64(),
+            slow.join(", ")
+        ));
+    }
+    Ok(report)
+}
+
+/// Run one case on one GPU configuration: its rays through the traversal shaders in one
+/// [`crate::gpu::GpuSession::trace_rays`] call (not cut short by the time budget; the GPU's
+/// own `--max-passes` bounds it). The row's unfinished count is the rays the GPU left
+/// active; a GPU error makes every ray unfinished and is returned for the notes.
+pub fn run_gpu_case(
+    sess: &mut crate::gpu::GpuSession,
+    case: &Case,
+    cfg: Config,
+    want: &[Option<Hit64>],
+) -> (Row, Option<Error>) {
+    use crate::accel::{bvh::Bvh, grid::Grid};
+    use crate::gpu::{GpuOptions, GpuTarget};
+    let start = Instant::now();
+    let params = BuildParams {
+        method: cfg.method,
+        intersect: cfg.intersect,
+        ..Default::default()
+    };
+    let opts = GpuOptions {
+        intersect: cfg.intersect,
+        ..Default::default()
+    };
+    let (g, k, b);
+    let target = match cfg.kind {
+        Kind::Naive => GpuTarget::Naive,
+        Kind::Grid => {
+            g = Grid::build(&case.mesh, &params);
+            GpuTarget::Grid(&g)
+        }
+        Kind::Kd => {
+            k = KdTree::build_with(&case.mesh, &params);
+            GpuTarget::Kd(&k)
+        }
+        Kind::Bvh => {
+            b = Bvh::build_with(&case.mesh, &params);
+            GpuTarget::Bvh(&b)
+        }
+    };
+    match sess.trace_rays(&case.mesh, target, &case.rays, &opts) {
+        Ok(out) => {
+            let results: Vec<Option<bool>> = case
+                .rays
+                .iter()
+                .zip(want)
+                .zip(&out.hits)
+                .map(|((ray, w), h)| Some(is_wrong(case, ray, *w, h.map(|h| (h.prim, h.t)))))
+                .collect();
+            // The GPU reports how many rays it left active, not which: they are counted
+            // unfinished (and their answers, the closest hit found so far, still judged).
+            let mut row = row(case, cfg, &results, start);
+            row.unfinished = out.unfinished as usize;
+            if row.unfinished > 0 && row.verdict == "pass" {
+                row.verdict = if row.must { "FAIL" } else { "report" };
+            }
+            (row, None)
+        }
+        Err(e) => {
+            let results = vec![None; case.rays.len()];
+            (row(case, cfg, &results, start), Some(e))
+        }
+    }
+}
+
+/// The notes under the table: the Kd-restart readings (case 12) and where Möller–Trumbore
+/// fails what the watertight test must pass.
+pub fn notes(rows: &[Row]) -> Vec<String> {
+    let mut out = Vec::new();
+    // Each Kd-restart reading against the stack traversal on the same tree and test.
+    let stack_row = |case: &str| {
+        rows.iter().find(|r| {
+            r.case == case
+                && r.config.unit == Unit::Cpu
+                && r.config.kind == Kind::Kd
+                && r.config.method == Method::Faithful
+                && r.config.intersect == Intersect::Mt
+                && r.config.kd_rule.is_none()
+        })
+    };
+    for rule in KdRule::ALL {
+        let mine: Vec<&Row> = rows
+            .iter()
+            .filter(|r| r.config.kd_rule == Some(rule))
+            .collect();
+        if mine.is_empty() {
+            continue;
+        }
+        let rays: usize = mine.iter().map(|r| r.rays).sum();
+        // (case, wrong beyond the stack traversal's, unfinished beyond it)
+        let mut worse: Vec<(&str, usize, usize)> = mine
+            .iter()
+            .map(|r| {
+                let (w, u) = stack_row(&r.case).map_or((0, 0), |k| (k.wrong, k.unfinished));
+                (
+                    r.case.as_str(),
+                    r.wrong.saturating_sub(w),
+                    r.unfinished.saturating_sub(u),
+                )
+            })
+            .filter(|x| x.1 + x.2 > 0)
+            .collect();
+        let wrong: usize = worse.iter().map(|x| x.1).sum();
+        let unf: usize = worse.iter().map(|x| x.2).sum();
+        worse.sort_by_key(|x| std::cmp::Reverse(x.1 + x.2));
+        let most: Vec<String> = worse
+            .iter()
+            .take(4)
+            .map(|(c, w, u)| format!("{c} {w}+{u}"))
+            .collect();
+        out.push(format!(
+            "case 12, {}: {wrong} more wrong and {unf} more unfinished than the stack traversal (cpu/kd/faithful/mt) over {rays} rays, in {} of {} cases{}: {}",
+            rule.name(),
+            worse.len(),
+            mine.len(),
+            if most.is_empty() {
+                String::new()
+            } else {
+                format!(" (most: {})", most.join(", "))
+            },
+            rule.explains()
+        ));
+    }
+    // Must-watertight cases: how far the Möller–Trumbore configurations fall short.
+    let mut seen: Vec<&str> = Vec::new();
+    for r in rows {
+        // A Möller–Trumbore row that is not a must where the watertight ones are.
+        if r.config.intersect != Intersect::Mt
+            || r.config.kd_rule.is_some()
+            || r.must
+            || r.wrong == 0
+        {
+            continue;
+        }
+        let wt_must = rows
+            .iter()
+            .any(|w| w.case == r.case && w.config.intersect == Intersect::Watertight && w.must);
+        if !wt_must || seen.contains(&r.case.as_str()) {
+            continue;
+        }
+        seen.push(&r.case);
+        let per: Vec<String> = rows
+            .iter()
+            .filter(|m| {
+                m.case == r.case
+                    && m.config.intersect == Intersect::Mt
+                    && m.config.kd_rule.is_none()
+            })
+            .map(|m| {
+                format!(
+                    "{}/{}{} {:.3}%",
+                    m.config.unit.name(),
+                    m.config.structure(),
+                    if m.config.method == Method::Sah {
+                        "-sah"
+                    } else {
+                        ""
+                    },
+                    100.0 * m.wrong as f64 / m.rays.max(1) as f64
+                )
+            })
+            .collect();
+        out.push(format!(
+            "mt misses on watertight-must case {}: {}",
+            r.case,
+            per.join(", ")
+        ));
+    }
+    out
 }
 
 /// Format the table of `rows`.
 pub fn table(rows: &[Row]) -> String {
     let mut s = format!(
-        "{:<20} {:<9} {:>7} {:>7} {:>10} {:<7} {:>8}\n",
-        "case", "config", "rays", "wrong", "unfinished", "verdict", "ms"
+        "{:<20} {:<4} {:<13} {:<8} {:<10} {:>7} {:>7} {:>10} {:<7} {:>8}\n",
+        "case",
+        "unit",
+        "structure",
+        "build",
+        "intersect",
+        "rays",
+        "wrong",
+        "unfinished",
+        "verdict",
+        "ms"
     );
     for r in rows {
         s.push_str(&format!(
-            "{:<20} {:<9} {:>7} {:>7} {:>10} {:<7} {:>8.1}\n",
+            "{:<20} {:<4} {:<13} {:<8} {:<10} {:>7} {:>7} {:>10} {:<7} {:>8.1}\n",
             r.case,
-            r.config,
+            r.config.unit.name(),
+            r.config.structure(),
+            r.config.method.name(),
+            r.config.intersect.name(),
             r.rays,
             r.wrong,
             r.unfinished,
-            if r.verdict == "report" {
-                "report"
-            } else {
-                r.verdict
-            },
+            r.verdict,
             r.ms
         ));
     }
@@ -1139,6 +1638,18 @@ pub struct StressArgs {
     /// Run only the cases whose name contains this.
     #[arg(long)]
     pub case: Option<String>,
+    /// all, cpu or gpu.
+    #[arg(long, default_value = "all")]
+    pub unit: String,
+    /// all, naive, grid, kd (with the Kd-restart rows) or bvh.
+    #[arg(long, default_value = "all")]
+    pub structure: String,
+    /// all, faithful or sah.
+    #[arg(long, default_value = "all")]
+    pub build: String,
+    /// all, mt or watertight.
+    #[arg(long, default_value = "all")]
+    pub intersect: String,
     /// Seconds each (case, configuration) may run before its remaining rays count as
     /// unfinished.
     #[arg(long, default_value_t = 60.0)]
@@ -1151,11 +1662,53 @@ pub struct StressArgs {
     pub threads: Option<usize>,
 }
 
+impl StressArgs {
+    /// The selection the filters name (`all`: no filter).
+    pub fn selection(&self) -> Result<Selection> {
+        let opt = |s: &str| (s != "all").then(|| s.to_string());
+        Ok(Selection {
+            case: self.case.clone(),
+            unit: opt(&self.unit).map(|s| Unit::parse(&s)).transpose()?,
+            structure: opt(&self.structure)
+                .map(|s| {
+                    Kind::parse(&s).map_err(|_| {
+                        Error::input(format!(
+                            "--structure: unknown structure '{s}' (all, naive, grid, kd, bvh)"
+                        ))
+                    })
+                })
+                .transpose()?,
+            build: opt(&self.build)
+                .map(|s| {
+                    Method::parse(&s).map_err(|_| {
+                        Error::input(format!("--build: unknown build '{s}' (all, faithful, sah)"))
+                    })
+                })
+                .transpose()?,
+            intersect: opt(&self.intersect)
+                .map(|s| {
+                    Intersect::parse(&s).map_err(|_| {
+                        Error::input(format!(
+                            "--intersect: unknown test '{s}' (all, mt, watertight)"
+                        ))
+                    })
+                })
+                .transpose()?,
+        })
+    }
+}
+
 /// `wattcast stress`: print the table; fail (one line) when a "must" case fails.
 pub fn stress(args: &StressArgs) -> Result<()> {
     if !(args.budget_s > 0.0 && args.budget_s.is_finite()) {
         return Err(Error::input(
             "--budget-s: must be a positive number of seconds",
+        ));
+    }
+    let sel = args.selection()?;
+    if sel.configs().is_empty() {
+        return Err(Error::input(
+            "stress: the --unit/--structure/--build/--intersect filters leave no configuration (SAH builds exist for kd and bvh on the cpu)",
         ));
     }
     let pool = crate::cpu::pool(args.threads)?;
@@ -1182,16 +1735,12 @@ pub fn stress(args: &StressArgs) -> Result<()> {
             )));
         }
     }
-    let rows = pool.install(|| {
-        run_all(
-            &cases,
-            args.case.as_deref(),
-            Duration::from_secs_f64(args.budget_s),
-        )
-    });
-    print!("{}", table(&rows));
-    println!("note: the grid, kd and bvh rows use Möller–Trumbore (the structures cannot switch tests yet); watertight traversal is covered by naive-wt");
-    summarise(&rows)
+    let report = pool.install(|| run_all(&cases, &sel, Duration::from_secs_f64(args.budget_s)))?;
+    print!("{}", table(&report.rows));
+    for n in &report.notes {
+        println!("note: {n}");
+    }
+    summarise(&report.rows)
 }
 
 /// `Ok` when every "must" row passed, else one line naming the failures.
@@ -1202,7 +1751,10 @@ pub fn summarise(rows: &[Row]) -> Result<()> {
         .map(|r| {
             format!(
                 "{}/{} ({} wrong, {} unfinished)",
-                r.case, r.config, r.wrong, r.unfinished
+                r.case,
+                r.config.name(),
+                r.wrong,
+                r.unfinished
             )
         })
         .collect();

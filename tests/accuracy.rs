@@ -102,7 +102,25 @@ fn bunny_faithful_cpu_has_no_wrong_primitives() {
         }
     };
     writeln!(std::io::stderr(), "{notes}{}", accuracy::table(&rows)).unwrap();
-    assert!(rows.len() >= 6);
+    // Every CPU structure x build x test but the (skipped) naive caster.
+    assert_eq!(rows.len(), 10, "{notes}");
+    for intersect in ["mt", "watertight"] {
+        for (structure, build) in [
+            ("grid", "faithful"),
+            ("kd", "faithful"),
+            ("kd", "sah"),
+            ("bvh", "faithful"),
+            ("bvh", "sah"),
+        ] {
+            assert!(
+                rows.iter().any(|r| r.structure == structure
+                    && r.build == build
+                    && r.intersect == intersect),
+                "{structure} {build} {intersect}"
+            );
+        }
+    }
+    assert!(notes.contains("cpu naive watertight: skipped"));
     for r in &rows {
         assert_eq!(
             r.metrics.wrong_prim, 0,
@@ -111,6 +129,43 @@ fn bunny_faithful_cpu_has_no_wrong_primitives() {
         );
         assert!(r.metrics.wrong_hit_miss <= 1, "{} {}", r.structure, r.build);
         assert!(r.metrics.max_rel < 1e-5, "{} {}", r.structure, r.build);
+    }
+}
+
+#[test]
+fn every_cpu_structure_runs_watertight_on_a_soup() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("soup.obj");
+    let mesh = wattcast::soup::soup(9, 400, 0.2);
+    let mut obj = String::new();
+    for t in mesh.tris.iter() {
+        for v in &t.v {
+            obj.push_str(&format!("v {} {} {}\n", v.x, v.y, v.z));
+        }
+    }
+    for k in 0..mesh.tris.len() {
+        obj.push_str(&format!("f {} {} {}\n", 3 * k + 1, 3 * k + 2, 3 * k + 3));
+    }
+    std::fs::write(&path, obj).unwrap();
+    let args = accuracy::AccuracyArgs {
+        scene: path.to_string_lossy().into_owned(),
+        size: "48x48".into(),
+        unit: "cpu".into(),
+        structure: "all".into(),
+        build: "all".into(),
+        intersect: "watertight".into(),
+        frame: 0,
+        naive_limit: 4e9,
+        threads: None,
+    };
+    let (rows, notes) = accuracy::run(&args).unwrap();
+    writeln!(std::io::stderr(), "{notes}{}", accuracy::table(&rows)).unwrap();
+    // naive, grid, kd, kd-sah, bvh, bvh-sah: all watertight, all agreeing with the reference.
+    assert_eq!(rows.len(), 6);
+    for r in &rows {
+        assert_eq!(r.intersect, "watertight");
+        assert_eq!(r.metrics.wrong(), 0, "{} {}", r.structure, r.build);
+        assert!(r.metrics.rays == 48 * 48);
     }
 }
 

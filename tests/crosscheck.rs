@@ -1,25 +1,32 @@
 //! Every structure must return the naive caster's closest hit: on random rays through random
-//! triangle soups, and on the primary rays of every built-in scene. A different primitive is
-//! allowed only on an exact tie: both hits within a relative 1e-6 in t.
+//! triangle soups, and on the primary rays of every built-in scene, with either ray–triangle
+//! test (`mt`, `watertight`: the naive caster then uses the same test). A different
+//! primitive is allowed only on an exact tie: both hits within a relative 1e-6 in t.
 
 use proptest::prelude::*;
 use wattcast::accel::{self, naive::Naive, Accel, BuildParams, Counters, Kind, Method};
 use wattcast::camera::Camera;
 use wattcast::geom::{Hit, Ray};
-use wattcast::intersect::moller_trumbore;
+use wattcast::intersect::Intersect;
 use wattcast::scene::{self, Mesh};
 use wattcast::soup;
 
 const STRUCTURES: [Kind; 3] = [Kind::Grid, Kind::Kd, Kind::Bvh];
 
 /// `Ok` when `got` matches the reference `want` (same primitive, or a tie in t).
-fn agrees(mesh: &Mesh, ray: &Ray, want: Option<Hit>, got: Option<Hit>) -> Result<(), String> {
+fn agrees(
+    mesh: &Mesh,
+    ray: &Ray,
+    test: Intersect,
+    want: Option<Hit>,
+    got: Option<Hit>,
+) -> Result<(), String> {
     match (want, got) {
         (None, None) => Ok(()),
         (Some(w), Some(g)) if w.prim == g.prim && w.t == g.t => Ok(()),
         (Some(w), Some(g)) => {
             // A tie: the other primitive is really hit at (nearly) the same distance.
-            let tg = moller_trumbore(ray, &mesh.tris[g.prim as usize]);
+            let tg = test.hit(ray, &mesh.tris[g.prim as usize]);
             if tg == Some(g.t) && ((g.t - w.t).abs() <= 1e-6 * w.t.abs()) {
                 Ok(())
             } else {
@@ -31,7 +38,7 @@ fn agrees(mesh: &Mesh, ray: &Ray, want: Option<Hit>, got: Option<Hit>) -> Result
 }
 
 fn check_rays(mesh: &Mesh, rays: &[Ray], params: &BuildParams) -> Result<(), String> {
-    let naive = Naive::build(mesh);
+    let naive = Naive::build_with(mesh, params);
     let reference: Vec<Option<Hit>> = rays
         .iter()
         .map(|r| naive.intersect(r, &mut Counters::default()))
@@ -40,8 +47,14 @@ fn check_rays(mesh: &Mesh, rays: &[Ray], params: &BuildParams) -> Result<(), Str
         let acc = accel::build(kind, mesh, params);
         for (k, (ray, want)) in rays.iter().zip(&reference).enumerate() {
             let got = acc.intersect(ray, &mut Counters::default());
-            agrees(mesh, ray, *want, got)
-                .map_err(|e| format!("{}: {} ray {k} {ray:?}: {e}", mesh.name, kind.name()))?;
+            agrees(mesh, ray, params.intersect, *want, got).map_err(|e| {
+                format!(
+                    "{}: {} {} ray {k} {ray:?}: {e}",
+                    mesh.name,
+                    kind.name(),
+                    params.intersect.name()
+                )
+            })?;
         }
     }
     Ok(())
@@ -95,12 +108,71 @@ fn soups_agree_with_naive_under_other_parameters() {
     }
 }
 
+fn watertight(method: Method) -> BuildParams {
+    BuildParams {
+        method,
+        intersect: Intersect::Watertight,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn watertight_soups_agree_with_naive_watertight() {
+    for (seed, n, size) in [(1, 1, 0.5), (3, 200, 0.2), (4, 2000, 0.05), (5, 5000, 0.5)] {
+        let mesh = soup::soup(seed, n, size);
+        for method in [Method::Faithful, Method::Sah] {
+            check_rays(&mesh, &soup::rays(seed, 2000), &watertight(method)).unwrap();
+        }
+    }
+    // Other build parameters, watertight.
+    let mesh = soup::soup(7, 3000, 0.1);
+    for params in [
+        BuildParams {
+            kd_leaf_size: 1,
+            ..watertight(Method::Faithful)
+        },
+        BuildParams {
+            grid_density: 9.0,
+            ..watertight(Method::Faithful)
+        },
+        BuildParams {
+            sah_leaf_size: 1,
+            ..watertight(Method::Sah)
+        },
+    ] {
+        check_rays(&mesh, &soup::rays(7, 1500), &params).unwrap();
+    }
+}
+
+#[test]
+fn watertight_builtin_scenes_agree_with_naive_watertight() {
+    for name in scene::builtin::NAMES {
+        let mesh = scene::resolve(name).unwrap();
+        // Sparser than the Möller–Trumbore test: the naive watertight caster is slower.
+        let stride = if mesh.tris.len() > 1000 { 211 } else { 1 };
+        for method in [Method::Faithful, Method::Sah] {
+            check_rays(
+                &mesh,
+                &primary_rays(&mesh, 512, stride),
+                &watertight(method),
+            )
+            .unwrap();
+        }
+    }
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
     #[test]
     fn random_soups_agree(seed in 0u64..1_000_000, n in 1usize..400, size in 0.001f32..1.0) {
         let mesh = soup::soup(seed, n, size);
         prop_assert_eq!(check_rays(&mesh, &soup::rays(seed, 300), &BuildParams::default()), Ok(()));
+    }
+
+    #[test]
+    fn random_soups_agree_watertight(seed in 0u64..1_000_000, n in 1usize..400, size in 0.001f32..1.0) {
+        let mesh = soup::soup(seed, n, size);
+        prop_assert_eq!(check_rays(&mesh, &soup::rays(seed, 300), &watertight(Method::Faithful)), Ok(()));
     }
 }
 
@@ -157,7 +229,7 @@ fn builtin_scenes_structures_agree_at_512() {
                 .map(|a| a.intersect(ray, &mut Counters::default()))
                 .collect();
             for h in &hits[1..] {
-                if let Err(e) = agrees(&mesh, ray, hits[0], *h) {
+                if let Err(e) = agrees(&mesh, ray, Intersect::Mt, hits[0], *h) {
                     panic!("{name}: {e}");
                 }
                 if h.map(|h| h.prim) != hits[0].map(|h| h.prim) {

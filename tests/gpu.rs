@@ -727,3 +727,499 @@ fn kd_no_resume_survey() {
         }
     });
 }
+
+// ---------------------------------------------------------------------------------------
+// Given rays (`GpuSession::trace_rays`), the watertight variant, and the limits.
+
+use wattcast::geom::{Hit, Ray, Vec3};
+use wattcast::gpu::naive as gpu_naive;
+use wattcast::intersect::Intersect;
+
+/// Axis-parallel rays (one and two zero direction components, `+0.0` and `-0.0`), from
+/// random origins and from origins exactly on the planes `planes` (per axis: grid voxel
+/// planes, kd split planes, box faces).
+fn axis_rays(seed: u64, n: usize, planes: &[Vec<f32>; 3]) -> Vec<Ray> {
+    let mut rng = wattcast::soup::Pcg::new(seed);
+    let z = [0.0f32, -0.0];
+    let mut dirs = Vec::new();
+    for a in 0..3 {
+        for s in [1.0f32, -1.0] {
+            for &z0 in &z {
+                for &z1 in &z {
+                    // Two zero components.
+                    let mut d = [z0, z1, z1];
+                    d[a] = s;
+                    dirs.push(Vec3::from(d));
+                }
+                // One zero component.
+                let mut d = [0.6 * s, 0.8, 0.8];
+                d[a] = z0;
+                dirs.push(Vec3::from(d).normalize());
+            }
+        }
+    }
+    let mut rays = Vec::new();
+    for k in 0..n {
+        let d = dirs[k % dirs.len()];
+        let mut o = rng.vec_in(Vec3::splat(-0.2), Vec3::splat(1.2));
+        // Start outside the unit cube along the moving axes, so most rays reach the scene.
+        for a in 0..3 {
+            if d[a] != 0.0 {
+                o[a] = if d[a] > 0.0 { -0.5 } else { 1.5 };
+            }
+        }
+        // Every other ray: the fixed coordinates exactly on a plane of that axis.
+        if k % 2 == 1 {
+            for a in 0..3 {
+                if d[a] == 0.0 && !planes[a].is_empty() {
+                    o[a] = planes[a][rng.next_u32() as usize % planes[a].len()];
+                }
+            }
+        }
+        rays.push(Ray::new(o, d));
+    }
+    rays
+}
+
+/// `want` and `got` agree: the same hit, or hits at exactly the same distance on two
+/// primitives that both really are hit there with `mode`.
+fn agree(mesh: &Mesh, ray: &Ray, mode: Intersect, want: Option<Hit>, got: Option<Hit>) -> bool {
+    match (want, got) {
+        (None, None) => true,
+        (Some(w), Some(g)) if w == g => true,
+        (Some(w), Some(g)) => w.t == g.t && mode.hit(ray, &mesh.tris[g.prim as usize]) == Some(g.t),
+        _ => false,
+    }
+}
+
+/// The closest hit of `ray` over every active triangle with `mode` (the naive caster).
+fn naive_hit(mesh: &Mesh, ray: &Ray, mode: Intersect) -> Option<Hit> {
+    let mut best = None;
+    for &id in &mesh.active {
+        if let Some(t) = mode.hit(ray, &mesh.tris[id as usize]) {
+            wattcast::geom::keep_closer(&mut best, Hit { t, prim: id });
+        }
+    }
+    best
+}
+
+/// Every plane a structure decides on, per axis: the grid's voxel planes, the kd-tree's
+/// split planes and the BVH's box faces.
+fn structure_planes(grid: &Grid, kd: &KdTree, bvh: &Bvh) -> [Vec<f32>; 3] {
+    let mut p: [Vec<f32>; 3] = Default::default();
+    for (a, pa) in p.iter_mut().enumerate() {
+        for k in 0..=grid.res[a] {
+            pa.push(grid.bounds.min[a] + grid.voxel[a] * k as f32);
+        }
+    }
+    for n in kd.nodes.iter().filter(|n| !n.is_leaf()) {
+        p[n.axis as usize].push(n.split);
+    }
+    for n in bvh.nodes.iter().step_by(3) {
+        for (a, pa) in p.iter_mut().enumerate() {
+            pa.push(n.bounds.min[a]);
+            pa.push(n.bounds.max[a]);
+        }
+    }
+    p
+}
+
+#[test]
+fn trace_rays_equal_the_decoders_and_the_cpu_structures() {
+    with_gpu(|s| {
+        let mut meshes = vec![bunny4()];
+        for (seed, n, size) in [(41, 1, 0.6), (42, 300, 0.2), (43, 2000, 0.3)] {
+            meshes.push(wattcast::soup::soup(seed, n, size));
+        }
+        let l = TexLayout::new(4096).unwrap();
+        for mesh in &meshes {
+            for mode in Intersect::ALL {
+                let params = BuildParams {
+                    intersect: mode,
+                    ..Default::default()
+                };
+                let grid = Grid::build(mesh, &params);
+                let kd = KdTree::build_with(mesh, &params);
+                let bvh = Bvh::build_with(mesh, &params);
+                let planes = structure_planes(&grid, &kd, &bvh);
+                let mut rays = wattcast::soup::rays(5, 1500);
+                rays.extend(axis_rays(6, 1500, &planes));
+                let gp = wattcast::accel::grid::gpu::pack(&grid, &mesh.tris)
+                    .unwrap()
+                    .with_intersect(mode);
+                let kp = wattcast::accel::kdtree::gpu::pack(&kd, &mesh.tris)
+                    .unwrap()
+                    .with_intersect(mode);
+                let bp = wattcast::accel::bvh::gpu::pack(&bvh, &mesh.tris)
+                    .unwrap()
+                    .with_intersect(mode);
+                let np = gpu_naive::pack(mesh).unwrap().with_intersect(mode);
+                let opts = GpuOptions {
+                    intersect: mode,
+                    ..Default::default()
+                };
+                for kind in [Kind::Naive, Kind::Grid, Kind::Kd, Kind::Bvh] {
+                    let target = match kind {
+                        Kind::Naive => GpuTarget::Naive,
+                        Kind::Grid => GpuTarget::Grid(&grid),
+                        Kind::Kd => GpuTarget::Kd(&kd),
+                        Kind::Bvh => GpuTarget::Bvh(&bvh),
+                    };
+                    let got = s.trace_rays(mesh, target, &rays, &opts).unwrap();
+                    assert_eq!(got.hits.len(), rays.len());
+                    assert_eq!(got.unfinished, 0);
+                    assert!(got.passes >= 1);
+                    let naive_cpu = accel::build(Kind::Naive, mesh, &params);
+                    let cpu: &dyn accel::Accel = match kind {
+                        Kind::Naive => naive_cpu.as_ref(),
+                        Kind::Grid => &grid,
+                        Kind::Kd => &kd,
+                        Kind::Bvh => &bvh,
+                    };
+                    let mut cpu_ties = 0;
+                    for (k, ray) in rays.iter().enumerate() {
+                        // The shader is the decoder, bit for bit.
+                        let dec = match kind {
+                            Kind::Naive => np.intersect(l, ray).0,
+                            Kind::Grid => gp.intersect(l, ray, u32::MAX).0,
+                            Kind::Kd => kp.intersect(l, ray, u32::MAX).0,
+                            Kind::Bvh => bp.intersect(l, ray, u32::MAX).0,
+                        };
+                        assert_eq!(
+                            got.hits[k],
+                            dec,
+                            "{} {} {}: ray {k} {ray:?}: GPU vs decoder",
+                            mesh.name,
+                            kind.name(),
+                            mode.name()
+                        );
+                        // The naive answer: the same closest hit (a tie in t may name
+                        // either primitive).
+                        let want = naive_hit(mesh, ray, mode);
+                        assert!(
+                            agree(mesh, ray, mode, want, got.hits[k]),
+                            "{} {} {}: ray {k} {ray:?}: naive {want:?}, GPU {:?}",
+                            mesh.name,
+                            kind.name(),
+                            mode.name(),
+                            got.hits[k]
+                        );
+                        let c = cpu.intersect(ray, &mut accel::Counters::default());
+                        if c != got.hits[k] {
+                            assert!(
+                                agree(mesh, ray, mode, c, got.hits[k]),
+                                "{} {} {}: ray {k} {ray:?}: CPU structure {c:?}, GPU {:?}",
+                                mesh.name,
+                                kind.name(),
+                                mode.name(),
+                                got.hits[k]
+                            );
+                            cpu_ties += 1;
+                        }
+                    }
+                    eprintln!(
+                        "{} {} {}: {} rays, {} passes, {cpu_ties} ties named differently from the CPU structure",
+                        mesh.name,
+                        kind.name(),
+                        mode.name(),
+                        rays.len(),
+                        got.passes
+                    );
+                }
+            }
+        }
+    });
+}
+
+#[test]
+fn trace_rays_resume_batches_and_bad_rays() {
+    with_gpu(|s| {
+        let mesh = wattcast::soup::soup(44, 500, 0.2);
+        let kd = KdTree::build(&mesh, &BuildParams::default());
+        let mut rays = wattcast::soup::rays(9, 2999);
+        // Rays with non-finite components are not cast: no hit.
+        rays[17] = Ray::new(Vec3::new(f32::NAN, 0.5, 0.5), Vec3::X);
+        rays[18] = Ray::new(Vec3::splat(0.5), Vec3::new(f32::INFINITY, 0.0, 0.0));
+        let all = s
+            .trace_rays(&mesh, GpuTarget::Kd(&kd), &rays, &GpuOptions::default())
+            .unwrap();
+        assert_eq!(all.hits[17], None);
+        assert_eq!(all.hits[18], None);
+        assert!(all.hits.iter().filter(|h| h.is_some()).count() > 100);
+        // Eight iterations per pass: the same answers, in more passes.
+        let small = GpuOptions {
+            iters_per_pass: 8,
+            ..Default::default()
+        };
+        let few = s
+            .trace_rays(&mesh, GpuTarget::Kd(&kd), &rays, &small)
+            .unwrap();
+        assert_eq!(few.hits, all.hits);
+        assert_eq!(few.unfinished, 0);
+        assert!(few.passes > all.passes, "{} vs {}", few.passes, all.passes);
+        // One pass of eight: rays left unfinished, counted exactly.
+        let one = GpuOptions {
+            resume: false,
+            ..small
+        };
+        let cut = s
+            .trace_rays(&mesh, GpuTarget::Kd(&kd), &rays, &one)
+            .unwrap();
+        assert_eq!(cut.passes, 1);
+        let p = wattcast::accel::kdtree::gpu::pack(&kd, &mesh.tris).unwrap();
+        let l = TexLayout::new(4096).unwrap();
+        let want = rays
+            .iter()
+            .filter(|r| r.o.is_finite() && r.d.is_finite())
+            .filter(|r| {
+                let mut st = wattcast::accel::kdtree::gpu::KdState::default();
+                p.trace(l, r, &mut st, &mut None, 8);
+                !st.finished()
+            })
+            .count() as u64;
+        assert_eq!(cut.unfinished, want);
+        assert!(want > 0);
+        // An empty batch, and the raster baseline refused.
+        let none = s
+            .trace_rays(&mesh, GpuTarget::Naive, &[], &GpuOptions::default())
+            .unwrap();
+        assert!(none.hits.is_empty());
+        let e = s
+            .trace_rays(&mesh, GpuTarget::Raster, &rays, &GpuOptions::default())
+            .unwrap_err();
+        assert!(matches!(e, Error::Input(_)), "{e}");
+    });
+}
+
+/// The watertight GPU frames against the CPU's watertight naive caster (the test over
+/// every triangle), on the coarse bunny at 64 x 64: every structure, two views.
+#[test]
+fn watertight_renders_match_the_cpu_watertight_naive_caster() {
+    for f in [
+        "trace_naive.frag",
+        "trace_grid.frag",
+        "trace_kd.frag",
+        "trace_bvh.frag",
+    ] {
+        wattcast::gpu::passes::watertight_available(f).unwrap();
+    }
+    with_gpu(|s| {
+        let mesh = bunny4();
+        let params = BuildParams {
+            intersect: Intersect::Watertight,
+            ..Default::default()
+        };
+        let grid = Grid::build(&mesh, &params);
+        let kd = KdTree::build_with(&mesh, &params);
+        let bvh = Bvh::build_with(&mesh, &params);
+        let (grid_mt, kd_mt, bvh_mt) = {
+            let p = BuildParams::default();
+            (
+                Grid::build(&mesh, &p),
+                KdTree::build(&mesh, &p),
+                Bvh::build(&mesh),
+            )
+        };
+        let opts = GpuOptions {
+            intersect: Intersect::Watertight,
+            ..Default::default()
+        };
+        for deg in [0.0, 40.0] {
+            let c = cam(&mesh, 64, 64, deg);
+            let want: Vec<Option<Hit>> = (0..64 * 64)
+                .map(|k| naive_hit(&mesh, &c.ray(k % 64, k / 64), Intersect::Watertight))
+                .collect();
+            let mut hits = 0;
+            for target in [
+                GpuTarget::Naive,
+                GpuTarget::Grid(&grid),
+                GpuTarget::Kd(&kd),
+                GpuTarget::Bvh(&bvh),
+            ] {
+                let name = match target {
+                    GpuTarget::Naive => "naive",
+                    GpuTarget::Grid(_) => "grid",
+                    GpuTarget::Kd(_) => "kd",
+                    GpuTarget::Bvh(_) => "bvh",
+                    GpuTarget::Raster => "raster",
+                };
+                let mt_target = match target {
+                    GpuTarget::Grid(_) => GpuTarget::Grid(&grid_mt),
+                    GpuTarget::Kd(_) => GpuTarget::Kd(&kd_mt),
+                    GpuTarget::Bvh(_) => GpuTarget::Bvh(&bvh_mt),
+                    _ => GpuTarget::Naive,
+                };
+                let f = s.render(&mesh, target, &c, &opts).unwrap();
+                let mt = s
+                    .render(&mesh, mt_target, &c, &GpuOptions::default())
+                    .unwrap();
+                let work = |f: &GpuFrame| f.frame.cost.iter().map(|&x| x as u64).sum::<u64>();
+                eprintln!(
+                    "{name} {deg}: loop iterations, watertight {} vs Möller–Trumbore {}",
+                    work(&f),
+                    work(&mt)
+                );
+                assert_eq!(f.unfinished, 0);
+                hits = 0;
+                for (k, w) in want.iter().enumerate() {
+                    let got = (f.frame.prim[k] != u32::MAX).then(|| Hit {
+                        t: f.frame.depth[k],
+                        prim: f.frame.prim[k],
+                    });
+                    let ray = c.ray(k as u32 % 64, k as u32 / 64);
+                    assert!(
+                        agree(&mesh, &ray, Intersect::Watertight, *w, got),
+                        "pixel {k}: CPU watertight naive {w:?}, GPU {got:?}"
+                    );
+                    hits += got.is_some() as usize;
+                }
+            }
+            assert!(hits > 500, "{hits}");
+        }
+        // The Möller–Trumbore frame is the thesis' (unchanged by the variant's existence).
+        let c = cam(&mesh, 64, 64, 0.0);
+        let mt = s
+            .render(&mesh, GpuTarget::Naive, &c, &GpuOptions::default())
+            .unwrap();
+        assert_eq!(mt.frame.prim, cpu_frame(&mesh, Kind::Naive, &c).prim);
+    });
+}
+
+#[test]
+fn limits_are_checked_before_upload_with_the_size_needed() {
+    with_gpu(|s| {
+        let info = s.info().clone();
+        let max = info.max_texture_size;
+        let mesh = wattcast::soup::soup(45, max as usize + 10, 0.05);
+        let rays = wattcast::soup::rays(3, 10);
+        // Equation 3-1 at width 1: one row per triangle texel, more rows than allowed.
+        let narrow = GpuOptions {
+            max_tex_width: 1,
+            ..Default::default()
+        };
+        let e = s
+            .trace_rays(&mesh, GpuTarget::Naive, &rays, &narrow)
+            .unwrap_err();
+        let m = e.to_string();
+        assert!(matches!(e, Error::Unavailable(_)), "{m}");
+        assert!(m.contains("GL_MAX_TEXTURE_SIZE"), "{m}");
+        assert!(m.contains(&format!("1 x {}", max + 10)), "{m}");
+        assert!(!m.contains('\n'), "{m}");
+        // After the refusal the session still works.
+        let ok = s
+            .trace_rays(&mesh, GpuTarget::Naive, &rays, &GpuOptions::default())
+            .unwrap();
+        assert_eq!(ok.unfinished, 0);
+        // An image wider than every limit (`--size 100000x1`).
+        let wide = cam(&mesh, 100_000, 1, 0.0);
+        let e = s
+            .render(&mesh, GpuTarget::Naive, &wide, &GpuOptions::default())
+            .err()
+            .expect("a 100000 x 1 image must be refused");
+        let m = e.to_string();
+        assert!(matches!(e, Error::Unavailable(_)), "{m}");
+        assert!(m.contains("100000x1") && m.contains("GL_MAX_"), "{m}");
+        let (lw, lh) = info.max_image();
+        assert!(m.contains(&format!("{lw} x {lh}")), "{m}");
+        // The largest image the limits allow in one direction is accepted by the check.
+        info.check_image(lw, 1).unwrap();
+        assert!(info.check_image(lw + 1, 1).is_err());
+        assert!(info.check_image(1, lh + 1).is_err());
+        assert!(matches!(info.check_image(0, 5), Err(Error::Input(_))));
+    });
+}
+
+/// The stress catalogue's scenes and rays (quick sizes) on the GPU, every structure and
+/// both tests: the decoder's answers ray for ray (the shaders round as the CPU does), and
+/// for the naive caster the CPU's.
+#[test]
+fn stress_catalogue_rays_match_the_decoders() {
+    with_gpu(|s| {
+        let l = TexLayout::new(4096).unwrap();
+        for case in wattcast::stress::catalogue(false) {
+            let mesh = &case.mesh;
+            // The suite's time budget: the larger cases run in `wattcast stress`.
+            if mesh.active.is_empty() || case.rays.len() > 5000 || mesh.active.len() > 5000 {
+                continue;
+            }
+            let t0 = std::time::Instant::now();
+            for mode in Intersect::ALL {
+                let params = BuildParams {
+                    intersect: mode,
+                    ..Default::default()
+                };
+                let grid = Grid::build(mesh, &params);
+                let kd = KdTree::build_with(mesh, &params);
+                let bvh = Bvh::build_with(mesh, &params);
+                let gp = wattcast::accel::grid::gpu::pack(&grid, &mesh.tris)
+                    .unwrap()
+                    .with_intersect(mode);
+                let kp = wattcast::accel::kdtree::gpu::pack(&kd, &mesh.tris)
+                    .unwrap()
+                    .with_intersect(mode);
+                let bp = wattcast::accel::bvh::gpu::pack(&bvh, &mesh.tris)
+                    .unwrap()
+                    .with_intersect(mode);
+                let opts = GpuOptions {
+                    intersect: mode,
+                    ..Default::default()
+                };
+                for kind in [Kind::Naive, Kind::Grid, Kind::Kd, Kind::Bvh] {
+                    let target = match kind {
+                        Kind::Naive => GpuTarget::Naive,
+                        Kind::Grid => GpuTarget::Grid(&grid),
+                        Kind::Kd => GpuTarget::Kd(&kd),
+                        Kind::Bvh => GpuTarget::Bvh(&bvh),
+                    };
+                    let got = s.trace_rays(mesh, target, &case.rays, &opts).unwrap();
+                    let want = |r: &Ray| match kind {
+                        Kind::Naive => naive_hit(mesh, r, mode),
+                        Kind::Grid => gp.intersect(l, r, u32::MAX).0,
+                        Kind::Kd => kp.intersect(l, r, u32::MAX).0,
+                        Kind::Bvh => bp.intersect(l, r, u32::MAX).0,
+                    };
+                    // Rays trace_rays does not cast (non-finite, or moving along no axis) have
+                    // no hit; the decoders would wait for ever on the second kind.
+                    let cast = |r: &Ray| {
+                        r.o.is_finite() && r.d.is_finite() && !r.parallel.iter().all(|&p| p)
+                    };
+                    let bad: Vec<usize> = (0..case.rays.len())
+                        .filter(|&k| {
+                            let r = &case.rays[k];
+                            if cast(r) {
+                                got.hits[k] != want(r)
+                            } else {
+                                got.hits[k].is_some()
+                            }
+                        })
+                        .collect();
+                    for &k in bad.iter().take(3) {
+                        eprintln!(
+                            "{} {} {}: ray {k} {:?}: GPU {:?}",
+                            case.name,
+                            kind.name(),
+                            mode.name(),
+                            case.rays[k],
+                            got.hits[k]
+                        );
+                    }
+                    assert!(
+                        bad.is_empty(),
+                        "{} {} {}: {} rays differ",
+                        case.name,
+                        kind.name(),
+                        mode.name(),
+                        bad.len()
+                    );
+                }
+            }
+            eprintln!(
+                "{}: {} rays, {} triangles, {:.1} s",
+                case.name,
+                case.rays.len(),
+                mesh.active.len(),
+                t0.elapsed().as_secs_f64()
+            );
+        }
+    });
+}

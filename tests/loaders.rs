@@ -574,3 +574,43 @@ fn face_with_two_vertices() {
         &["face 3", "line 28", "2 vertices"],
     );
 }
+
+// ---------------------------------------------------------------------------------------
+// In-memory entry points (what the fuzz targets call)
+// ---------------------------------------------------------------------------------------
+
+#[test]
+fn byte_loaders_match_the_file_loader() {
+    use wattcast::scene::load::{load_bytes, load_obj_bytes, load_ply_bytes};
+    let dir = tempfile::tempdir().unwrap();
+    let obj: &[u8] = b"v 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0\nf 1 2 3 4\n";
+    let p = write(dir.path(), "quad.obj", obj);
+    let want = load_file(&p).unwrap();
+    let name = p.to_str().unwrap();
+    for got in [load_obj_bytes(name, obj), load_bytes(name, obj)] {
+        let got = got.unwrap();
+        assert_eq!(got.tris.to_vec(), want.tris.to_vec());
+        assert_eq!((got.name.as_str(), got.source.as_str()), ("quad", name));
+    }
+    let ply = cube_ascii();
+    let p = write(dir.path(), "cube.PLY", &ply);
+    let want = load_file(&p).unwrap();
+    let name = p.to_str().unwrap();
+    for got in [load_ply_bytes(name, &ply), load_bytes(name, &ply)] {
+        assert_eq!(got.unwrap().tris.to_vec(), want.tris.to_vec());
+    }
+    // By content when the name has no known extension; refused otherwise.
+    assert_eq!(
+        load_bytes("cube.txt", &ply).unwrap().tris.len(),
+        want.tris.len()
+    );
+    match load_bytes("quad.txt", obj) {
+        Err(Error::Input(m)) => assert!(m.starts_with("quad.txt: unsupported file type"), "{m}"),
+        other => panic!("{:?}", other.map(|m| m.tris.len())),
+    }
+    // Errors name the given name, as they name a path.
+    match load_obj_bytes("mem.obj", b"v 0 0\n") {
+        Err(Error::Input(m)) => assert!(m.starts_with("mem.obj: line 1: "), "{m}"),
+        other => panic!("{:?}", other.map(|m| m.tris.len())),
+    }
+}

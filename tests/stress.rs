@@ -1,8 +1,11 @@
-//! The stress catalogue at its quick sizes: every "must" row passes; the table is printed.
+//! The stress catalogue at its quick sizes: every "must" row passes on every CPU
+//! configuration (watertight on every structure and build included); the table is printed.
 
 use std::io::Write;
 use std::time::Duration;
-use wattcast::stress;
+use wattcast::accel::{Kind, Method};
+use wattcast::intersect::Intersect;
+use wattcast::stress::{self, Config, KdRule, Selection, Unit};
 
 #[test]
 fn catalogue_has_twenty_cases_with_descriptions() {
@@ -15,25 +18,130 @@ fn catalogue_has_twenty_cases_with_descriptions() {
 }
 
 #[test]
-fn stress_must_cases_pass() {
+fn configurations_cover_every_structure_build_and_test() {
+    let all = Config::all();
+    for intersect in Intersect::ALL {
+        for kind in Kind::ALL {
+            for unit in [Unit::Cpu, Unit::Gpu] {
+                assert!(all.iter().any(|c| c.unit == unit
+                    && c.kind == kind
+                    && c.intersect == intersect
+                    && c.kd_rule.is_none()));
+            }
+        }
+        for kind in [Kind::Kd, Kind::Bvh] {
+            assert!(all.iter().any(|c| c.unit == Unit::Cpu
+                && c.kind == kind
+                && c.method == Method::Sah
+                && c.intersect == intersect));
+        }
+    }
+    let sel = Selection {
+        structure: Some(Kind::Kd),
+        intersect: Some(Intersect::Watertight),
+        ..Selection::cpu()
+    };
+    let cfgs = sel.configs();
+    assert_eq!(cfgs.len(), 2, "{cfgs:?}");
+}
+
+#[test]
+fn stress_must_cases_pass_on_every_cpu_configuration() {
     let cases = stress::catalogue(false);
     let t = std::time::Instant::now();
-    let rows = stress::run_all(&cases, None, Duration::from_secs(20));
-    let table = stress::table(&rows);
+    let report = stress::run_all(&cases, &Selection::cpu(), Duration::from_secs(20)).unwrap();
+    let rows = &report.rows;
     writeln!(
         std::io::stderr(),
-        "{table}\n({:.1} s)",
+        "{}{}\n({:.1} s)",
+        stress::table(rows),
+        report.notes.join("\n"),
         t.elapsed().as_secs_f64()
     )
     .unwrap();
-    if let Err(e) = stress::summarise(&rows) {
+    // Every case ran on every CPU configuration, and the watertight rows of every
+    // structure and build were musts on the watertight cases.
+    let ncfg = Selection::cpu().configs().len();
+    assert_eq!(rows.len(), cases.len() * ncfg);
+    for kind in Kind::ALL {
+        for method in [Method::Faithful, Method::Sah] {
+            let musts = rows
+                .iter()
+                .filter(|r| {
+                    r.config.kind == kind
+                        && r.config.method == method
+                        && r.config.kd_rule.is_none()
+                        && r.config.intersect == Intersect::Watertight
+                        && r.must
+                })
+                .count();
+            let has = rows
+                .iter()
+                .any(|r| r.config.kind == kind && r.config.method == method);
+            assert!(
+                !has || musts >= 15,
+                "{kind:?} {method:?}: {musts} must rows"
+            );
+        }
+    }
+    // The literal readings of the thesis' Kd rules are shown to fail (case 12).
+    for rule in [
+        KdRule::LiteralBehind,
+        KdRule::LiteralEqual,
+        KdRule::LiteralExit,
+    ] {
+        let bad: usize = rows
+            .iter()
+            .filter(|r| r.config.kd_rule == Some(rule))
+            .map(|r| r.wrong + r.unfinished)
+            .sum();
+        assert!(bad > 0, "{rule:?} shows nothing wrong");
+    }
+    assert!(report.notes.iter().any(|n| n.contains("kd-lit-equal")));
+    if let Err(e) = stress::summarise(rows) {
         panic!("{e}");
     }
 }
 
 #[test]
+fn gpu_watertight_must_cases_pass() {
+    // The watertight-must cases (cracks) on every GPU structure, both tests (the
+    // Möller–Trumbore rows are reported). Small cases only: llvmpipe is slow.
+    let cases: Vec<_> = stress::catalogue(false)
+        .into_iter()
+        .filter(|c| {
+            c.must == stress::Must::Watertight
+                && (c.mesh.active.len() as f64 * c.rays.len() as f64) < 2e7
+        })
+        .collect();
+    assert!(cases.len() >= 4, "{} cases", cases.len());
+    let sel = Selection {
+        unit: Some(Unit::Gpu),
+        ..Default::default()
+    };
+    let report = stress::run_all(&cases, &sel, Duration::from_secs(60)).unwrap();
+    writeln!(
+        std::io::stderr(),
+        "{}{}",
+        stress::table(&report.rows),
+        report.notes.join("\n")
+    )
+    .unwrap();
+    if report.rows.is_empty() {
+        // No GL here (run_all fails instead under WATTCAST_REQUIRE_GPU=1).
+        assert!(report.notes.iter().any(|n| n.contains("GPU UNAVAILABLE")));
+        writeln!(std::io::stderr(), "SKIP gpu stress: {}", report.notes[0]).unwrap();
+        return;
+    }
+    assert_eq!(report.rows.len(), cases.len() * 8);
+    let musts = report.rows.iter().filter(|r| r.must).count();
+    assert_eq!(musts, cases.len() * 4);
+    stress::summarise(&report.rows).unwrap();
+}
+
+#[test]
 fn watertight_naive_equals_linear_scan() {
-    // naive-wt switches to BVH candidates on large cases; check the two agree on a quad.
+    // The naive casters switch to BVH candidates on large cases; check the two agree.
     use wattcast::reference::{Ray64, RefBvh};
     let cases = stress::catalogue(false);
     let case = cases.iter().find(|c| c.name == "quad-16").unwrap();
@@ -57,17 +165,40 @@ fn watertight_naive_equals_linear_scan() {
     }
 }
 
+#[test]
+fn kd_restart_matches_the_stack_traversal() {
+    use wattcast::accel::{kdtree::KdTree, Accel, BuildParams, Counters};
+    for (seed, n) in [(3u64, 300usize), (4, 2000)] {
+        let mesh = wattcast::soup::soup(seed, n, 0.1);
+        let tree = KdTree::build(&mesh, &BuildParams::default());
+        for ray in wattcast::soup::rays(seed, 2000) {
+            let want = tree.intersect(&ray, &mut Counters::default());
+            let got = stress::kd_restart(&tree, &ray, KdRule::Restart).expect("advances");
+            assert_eq!(got.map(|h| h.prim), want.map(|h| h.prim), "{ray:?}");
+        }
+    }
+}
+
 /// `WATTCAST_STRESS="full FILTER"` or `"quick FILTER"`: the catalogue at the sizes
-/// (the lead has not wired `wattcast stress` yet; run with `--ignored --nocapture`).
+/// (or run `wattcast stress --full`; here with `--ignored --nocapture`).
 #[test]
 #[ignore]
 fn stress_from_env() {
     let spec = std::env::var("WATTCAST_STRESS").unwrap_or_else(|_| "full".into());
     let mut it = spec.split_whitespace();
     let full = it.next() == Some("full");
-    let filter = it.next();
+    let sel = Selection {
+        case: it.next().map(String::from),
+        ..Default::default()
+    };
     let cases = stress::catalogue(full);
-    let rows = stress::run_all(&cases, filter, Duration::from_secs(120));
-    writeln!(std::io::stderr(), "{}", stress::table(&rows)).unwrap();
-    stress::summarise(&rows).unwrap();
+    let report = stress::run_all(&cases, &sel, Duration::from_secs(120)).unwrap();
+    writeln!(
+        std::io::stderr(),
+        "{}{}",
+        stress::table(&report.rows),
+        report.notes.join("\n")
+    )
+    .unwrap();
+    stress::summarise(&report.rows).unwrap();
 }

@@ -11,9 +11,23 @@
 //! its GPU form (`gpu.rs`: the texture packing of thesis sections 4.x.3 and a CPU decoder of
 //! the packed textures used by the round-trip tests).
 //!
-//! Every structure reports the same closest hit as [`naive::Naive`]: all use
-//! [`crate::intersect::moller_trumbore`] and break exact ties in `t` by the smaller primitive
-//! id ([`crate::geom::Hit::closer_than`]).
+//! Every structure reports the same closest hit as [`naive::Naive`] built with the same
+//! [`BuildParams::intersect`]: all break exact ties in `t` by the smaller primitive id
+//! ([`crate::geom::Hit::closer_than`]), and all use the ray–triangle test the build
+//! parameters name:
+//!
+//! - `mt` (the default, the thesis'): [`crate::intersect::moller_trumbore`], with the
+//!   traversals exactly as the thesis describes them;
+//! - `watertight`: [`crate::intersect::watertight`] (Woop, Benthin and Wald 2013 with
+//!   pbrt-v4's bound on `t`), and the traversals' own float decisions made conservative as
+//!   pbrt-v4 makes them: box tests by [`crate::intersect::ray_box_conservative`] (exit
+//!   distances widened by `1 + 2 gamma(3)`, [`crate::intersect::T_WIDEN`]); the grid accepts
+//!   a hit up to the voxel's exit times that factor; the Kd-tree widens its near / far / both
+//!   decision and its early exit by it.
+//!
+//! Each structure stores the test at build and dispatches on it once per ray, to a traversal
+//! compiled for that test (a `const WT: bool` parameter), so the default path is the thesis'
+//! code, unchanged.
 
 pub mod bvh;
 pub mod grid;
@@ -89,6 +103,8 @@ pub struct BuildParams {
     pub kd_leaf_size: usize,
     /// Kd-tree: maximum depth; `None` means `round(8 + 1.3 log2 n)` (pbrt's rule), capped at 64.
     pub kd_max_depth: Option<usize>,
+    /// The ray–triangle test the traversal uses (the thesis' Möller–Trumbore by default).
+    pub intersect: crate::intersect::Intersect,
 }
 
 impl Default for BuildParams {
@@ -99,6 +115,7 @@ impl Default for BuildParams {
             grid_density: 1.0,
             kd_leaf_size: 10,
             kd_max_depth: None,
+            intersect: crate::intersect::Intersect::Mt,
         }
     }
 }
@@ -173,7 +190,7 @@ pub fn check_method(kind: Kind, params: &BuildParams) -> Result<()> {
 /// build is refused earlier by [`check_method`]; here it falls back to the faithful build).
 pub fn build(kind: Kind, mesh: &Mesh, params: &BuildParams) -> Box<dyn Accel> {
     match kind {
-        Kind::Naive => Box::new(naive::Naive::build(mesh)),
+        Kind::Naive => Box::new(naive::Naive::build_with(mesh, params)),
         Kind::Grid => Box::new(grid::Grid::build(mesh, params)),
         Kind::Kd => Box::new(kdtree::KdTree::build_with(mesh, params)),
         Kind::Bvh => Box::new(bvh::Bvh::build_with(mesh, params)),

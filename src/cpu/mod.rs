@@ -1,11 +1,20 @@
-//! The CPU unit: one primary ray per pixel through any [`Accel`], rows spread over threads
-//! with rayon (thesis section 3.2, ray casting only).
+//! The CPU unit: one primary ray per pixel through any [`Accel`], bands of rows spread over
+//! threads with rayon (thesis section 3.2, ray casting only).
+//!
+//! Two traversals ([`Traversal`], `--cpu-traversal`): `scalar`, the structure's own
+//! one-ray traversal (the thesis', and the default with `--faithful`), and `packet`, eight
+//! rays of 4 x 2 pixels at a time through the BVH ([`PacketBvh`]) or the Kd-tree
+//! ([`KdPackets`]) with AVX2, giving the same hit for every ray (the default otherwise).
 
+pub mod kd_packet;
+
+use crate::accel::bvh::packet::{Packet, PacketBvh, LANES};
 use crate::accel::{Accel, Counters};
 use crate::camera::RayGen;
 use crate::error::{Error, Result};
-use crate::geom::{Aabb, Triangle, MISS};
+use crate::geom::{Aabb, Hit, Ray, Triangle, Vec3, MISS};
 use crate::output::{headlight, Frame};
+pub use kd_packet::KdPackets;
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Instant;
@@ -73,11 +82,126 @@ pub fn render_with(
         .expect("a frame that is never stopped finishes")
 }
 
-/// [`render_with`] that can be abandoned: `stop` is asked before each row, and once it
-/// says yes no further row is cast and `None` is returned. `rows_done`, when given, counts
-/// finished rows (the viewer's progress).
+/// How the CPU casts its primary rays (`--cpu-traversal`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Traversal {
+    /// One ray at a time through the structure's own traversal (the thesis'; the default
+    /// with `--faithful`).
+    #[default]
+    Scalar,
+    /// Eight rays (4 x 2 pixels) at a time through a BVH ([`PacketBvh`]) or a Kd-tree
+    /// ([`KdPackets`]), the same hits ray for ray; the grid and the naive caster cast one ray
+    /// at a time.
+    Packet,
+}
+
+impl Traversal {
+    pub fn parse(s: &str) -> Result<Traversal> {
+        match s {
+            "scalar" => Ok(Traversal::Scalar),
+            "packet" => Ok(Traversal::Packet),
+            _ => Err(Error::input(format!(
+                "--cpu-traversal: unknown traversal '{s}' (scalar, packet)"
+            ))),
+        }
+    }
+    /// `--cpu-traversal` as given, or the mode's default: scalar with `--faithful`, packet
+    /// otherwise.
+    pub fn choose(arg: Option<&str>, faithful: bool) -> Result<Traversal> {
+        match arg {
+            Some(s) => Traversal::parse(s),
+            None if faithful => Ok(Traversal::Scalar),
+            None => Ok(Traversal::Packet),
+        }
+    }
+    pub fn name(self) -> &'static str {
+        match self {
+            Traversal::Scalar => "scalar",
+            Traversal::Packet => "packet",
+        }
+    }
+}
+
+/// What the CPU casts through: any structure one ray at a time, or a BVH or Kd-tree in
+/// eight-ray packets.
+#[derive(Clone, Copy)]
+pub enum Caster<'a> {
+    Scalar(&'a dyn Accel),
+    Packet(&'a PacketBvh<'a>),
+    KdPacket(&'a KdPackets<'a>),
+}
+
+/// [`render_with`] that can be abandoned: `stop` is asked before each band of [`BAND`]
+/// rows, and once it says yes no further band is cast and `None` is returned. `rows_done`,
+/// when given, counts the rows of the bands taken up (the viewer's progress).
 pub fn render_interruptible(
     accel: &dyn Accel,
+    tris: &[Triangle],
+    cam: &RayGen,
+    pool: &rayon::ThreadPool,
+    opts: &CpuOptions,
+    stop: &(dyn Fn() -> bool + Sync),
+    rows_done: Option<&AtomicU64>,
+) -> Option<CpuFrame> {
+    render_caster(
+        Caster::Scalar(accel),
+        tris,
+        cam,
+        pool,
+        opts,
+        stop,
+        rows_done,
+    )
+}
+
+/// Cast one frame in eight-ray packets through a BVH (the same hits as [`render_with`] on
+/// the hierarchy itself).
+pub fn render_packets(
+    bvh: &PacketBvh,
+    tris: &[Triangle],
+    cam: &RayGen,
+    pool: &rayon::ThreadPool,
+    opts: &CpuOptions,
+) -> CpuFrame {
+    render_caster(Caster::Packet(bvh), tris, cam, pool, opts, &|| false, None)
+        .expect("a frame that is never stopped finishes")
+}
+
+/// The fastest of `n` (at least one) renders of the same frame (`render --repeat`).
+pub fn fastest(n: u32, mut render: impl FnMut() -> CpuFrame) -> CpuFrame {
+    let mut best = render();
+    for _ in 1..n {
+        let f = render();
+        if f.trace_ms < best.trace_ms {
+            best = f;
+        }
+    }
+    best
+}
+
+/// [`render_packets`] through a Kd-tree.
+pub fn render_kd_packets(
+    kd: &KdPackets,
+    tris: &[Triangle],
+    cam: &RayGen,
+    pool: &rayon::ThreadPool,
+    opts: &CpuOptions,
+) -> CpuFrame {
+    render_caster(Caster::KdPacket(kd), tris, cam, pool, opts, &|| false, None)
+        .expect("a frame that is never stopped finishes")
+}
+
+/// Rows per parallel task: a packet covers two rows.
+pub const BAND: usize = 2;
+
+/// Cast one frame through `caster`, ray by ray or in packets (the same hits either way).
+///
+/// The frame loop shared by every caster. The image is cut into bands of [`BAND`] rows,
+/// spread over the pool's threads; each band's directions come from the camera's
+/// [`crate::camera::RayTable`] (the same rays bit for bit as [`RayGen::ray`]).
+pub fn render_caster(
+    caster: Caster,
     tris: &[Triangle],
     cam: &RayGen,
     pool: &rayon::ThreadPool,
@@ -93,6 +217,7 @@ pub fn render_interruptible(
     let mut cost = vec![0u32; n];
     let mut rgba = vec![0u8; n * 4];
     let start = Instant::now();
+    let table = cam.table();
     let rect = match opts.skip_outside {
         None => Some((0, 0, cam.width, cam.height)),
         Some(b) => cam.screen_rect(&b),
@@ -101,12 +226,12 @@ pub fn render_interruptible(
         (a as usize, b as usize, c as usize, d as usize)
     });
     let counters = pool.install(|| {
-        prim.par_chunks_mut(w)
-            .zip(depth.par_chunks_mut(w))
-            .zip(cost.par_chunks_mut(w))
-            .zip(rgba.par_chunks_mut(w * 4))
+        prim.par_chunks_mut(w * BAND)
+            .zip(depth.par_chunks_mut(w * BAND))
+            .zip(cost.par_chunks_mut(w * BAND))
+            .zip(rgba.par_chunks_mut(w * 4 * BAND))
             .enumerate()
-            .map(|(j, (((prow, drow), crow), rgbrow))| {
+            .map(|(band, (((prow, drow), crow), rgbrow))| {
                 let mut total = Counters::default();
                 for px in rgbrow.chunks_mut(4) {
                     px[3] = 255;
@@ -115,25 +240,94 @@ pub fn render_interruptible(
                     stopped.store(true, Ordering::Relaxed);
                     return total;
                 }
+                let rows = prow.len() / w;
                 if let Some(r) = rows_done {
-                    r.fetch_add(1, Ordering::Relaxed);
+                    r.fetch_add(rows as u64, Ordering::Relaxed);
                 }
-                if j < j0 || j >= j1 {
+                let jb = band * BAND;
+                // The band's rows inside the rectangle, as offsets 0..rows.
+                let (ra, rb) = (j0.max(jb) - jb, j1.min(jb + rows).saturating_sub(jb));
+                if ra >= rb || i0 >= i1 {
                     return total;
                 }
-                for i in i0..i1 {
-                    let ray = cam.ray(i as u32, j as u32);
-                    let mut c = Counters::default();
-                    let hit = accel.intersect(&ray, &mut c);
-                    crow[i] = c.work().min(u32::MAX as u64) as u32;
-                    total.add(&c);
-                    let px = &mut rgbrow[i * 4..i * 4 + 4];
+                let m = i1 - i0;
+                let mut dirs = vec![0f32; 3 * BAND * m];
+                for r in ra..rb {
+                    let (dx, rest) = dirs[3 * r * m..3 * (r + 1) * m].split_at_mut(m);
+                    let (dy, dz) = rest.split_at_mut(m);
+                    table.row((jb + r) as u32, i0 as u32, dx, dy, dz);
+                }
+                let dir = |r: usize, i: usize| {
+                    let b = 3 * r * m + (i - i0);
+                    Vec3::new(dirs[b], dirs[b + m], dirs[b + 2 * m])
+                };
+                let mut put = |r: usize, i: usize, d: Vec3, hit: Option<Hit>, work: u64| {
+                    let k = r * w + i;
+                    crow[k] = work.min(u32::MAX as u64) as u32;
                     if let Some(hit) = hit {
-                        prow[i] = hit.prim;
-                        drow[i] = hit.t;
+                        prow[k] = hit.prim;
+                        drow[k] = hit.t;
                         let nrm = tris[hit.prim as usize].normal().normalize();
-                        let g = headlight(nrm.dot(ray.d));
-                        px[..3].fill(g);
+                        rgbrow[k * 4..k * 4 + 3].fill(headlight(nrm.dot(d)));
+                    }
+                };
+                match caster {
+                    Caster::Scalar(accel) => {
+                        for r in ra..rb {
+                            for i in i0..i1 {
+                                let d = dir(r, i);
+                                let ray = Ray::new(table.eye, d);
+                                let mut c = Counters::default();
+                                let hit = accel.intersect(&ray, &mut c);
+                                total.add(&c);
+                                put(r, i, d, hit, c.work());
+                            }
+                        }
+                    }
+                    Caster::Packet(_) | Caster::KdPacket(_) => {
+                        let trace = |p: &Packet| match caster {
+                            Caster::KdPacket(k) => k.intersect(p),
+                            Caster::Packet(b) => b.intersect(p),
+                            Caster::Scalar(_) => unreachable!("a packet caster"),
+                        };
+                        // 4 x 2 pixels per packet; lanes outside the rectangle carry no ray.
+                        for i in (i0..i1).step_by(4) {
+                            let mut p = Packet {
+                                o: table.eye,
+                                dx: [0.0; LANES],
+                                dy: [0.0; LANES],
+                                dz: [0.0; LANES],
+                                valid: 0,
+                            };
+                            for l in 0..LANES {
+                                let (r, x) = (ra + l / 4, i + l % 4);
+                                if r < rb && x < i1 {
+                                    let d = dir(r, x);
+                                    (p.dx[l], p.dy[l], p.dz[l]) = (d.x, d.y, d.z);
+                                    p.valid |= 1 << l;
+                                }
+                            }
+                            let res = trace(&p);
+                            for l in 0..LANES {
+                                if p.valid & (1 << l) == 0 {
+                                    continue;
+                                }
+                                let (r, x) = (ra + l / 4, i + l % 4);
+                                let c = Counters {
+                                    rays: 1,
+                                    nodes: res.nodes[l] as u64,
+                                    tri_tests: res.tri_tests[l] as u64,
+                                };
+                                total.add(&c);
+                                put(
+                                    r,
+                                    x,
+                                    Vec3::new(p.dx[l], p.dy[l], p.dz[l]),
+                                    res.hit(l),
+                                    c.work(),
+                                );
+                            }
+                        }
                     }
                 }
                 total

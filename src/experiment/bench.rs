@@ -887,6 +887,8 @@ fn run_cell(
         iters_per_pass: s.iters_per_pass,
         max_passes: s.max_passes,
         resume: s.gpu_resume,
+        intersect: Default::default(),
+        ..Default::default()
     };
     let base = Camera::default_for(&mesh.bounds);
     // Warm-up: unmeasured frames from the first view.

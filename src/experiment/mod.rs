@@ -18,6 +18,7 @@ pub mod report;
 pub mod reproduce;
 pub mod results;
 pub mod table;
+pub mod tradeoff;
 
 pub use bench::{bench, BenchArgs};
 pub use figures::{figures, FiguresArgs};

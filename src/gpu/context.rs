@@ -42,6 +42,8 @@ pub struct GlInfo {
     pub max_texture_size: u32,
     /// `GL_MAX_RENDERBUFFER_SIZE`.
     pub max_renderbuffer_size: u32,
+    /// `GL_MAX_VIEWPORT_DIMS` (width, height): the largest pass a quad can cover.
+    pub max_viewport_dims: (u32, u32),
     /// `GL_MAX_DRAW_BUFFERS` (the traversal passes need 4).
     pub max_draw_buffers: u32,
     /// Whether `GL_TIME_ELAPSED` timer queries work (core 3.3 or `GL_ARB_timer_query`, and a
@@ -58,6 +60,56 @@ pub struct GlInfo {
     pub early_fragment_tests: bool,
 }
 
+impl GlInfo {
+    /// The largest image (width, height) the passes can render: every render target is a
+    /// texture (`GL_MAX_TEXTURE_SIZE`) or a renderbuffer (`GL_MAX_RENDERBUFFER_SIZE`), and
+    /// the quad covers it through one viewport (`GL_MAX_VIEWPORT_DIMS`).
+    pub fn max_image(&self) -> (u32, u32) {
+        let side = self.max_texture_size.min(self.max_renderbuffer_size);
+        (
+            side.min(self.max_viewport_dims.0),
+            side.min(self.max_viewport_dims.1),
+        )
+    }
+
+    /// `Ok` when a `w` x `h` image fits [`GlInfo::max_image`], else a one-line error naming
+    /// the limit that is exceeded and the size needed.
+    pub fn check_image(&self, w: u32, h: u32) -> crate::error::Result<()> {
+        if w == 0 || h == 0 {
+            return Err(Error::input(format!(
+                "image size {w}x{h}: both sides must be at least 1"
+            )));
+        }
+        let limits = [
+            (
+                "GL_MAX_TEXTURE_SIZE",
+                self.max_texture_size,
+                self.max_texture_size,
+            ),
+            (
+                "GL_MAX_RENDERBUFFER_SIZE",
+                self.max_renderbuffer_size,
+                self.max_renderbuffer_size,
+            ),
+            (
+                "GL_MAX_VIEWPORT_DIMS",
+                self.max_viewport_dims.0,
+                self.max_viewport_dims.1,
+            ),
+        ];
+        for (name, mw, mh) in limits {
+            if w > mw || h > mh {
+                return Err(Error::unavailable(format!(
+                    "image size {w}x{h}: this GPU's {name} is {mw} x {mh}, so render targets of {w} x {h} cannot be made (largest image: {} x {})",
+                    self.max_image().0,
+                    self.max_image().1
+                )));
+            }
+        }
+        Ok(())
+    }
+}
+
 impl fmt::Display for GlInfo {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         let yn = |b: bool| if b { "yes" } else { "no" };
@@ -71,6 +123,12 @@ impl fmt::Display for GlInfo {
         writeln!(f, "GL vendor:         {}", self.vendor)?;
         writeln!(f, "GLSL version:      {}", self.glsl_version)?;
         writeln!(f, "max texture size:  {}", self.max_texture_size)?;
+        writeln!(
+            f,
+            "max image size:    {} x {} (render targets: texture, renderbuffer and viewport limits)",
+            self.max_image().0,
+            self.max_image().1
+        )?;
         writeln!(f, "timer queries:     {}", yn(self.timer_query))?;
         writeln!(f, "shader float64:    {}", yn(self.fp64))?;
         writeln!(f, "GLSL precise:      {}", yn(self.precise))?;
@@ -254,6 +312,11 @@ fn query_info(gl: &glow::Context) -> GlInfo {
             gl: v,
             max_texture_size: gl.get_parameter_i32(glow::MAX_TEXTURE_SIZE).max(0) as u32,
             max_renderbuffer_size: gl.get_parameter_i32(glow::MAX_RENDERBUFFER_SIZE).max(0) as u32,
+            max_viewport_dims: {
+                let mut d = [0i32; 2];
+                gl.get_parameter_i32_slice(glow::MAX_VIEWPORT_DIMS, &mut d);
+                (d[0].max(0) as u32, d[1].max(0) as u32)
+            },
             max_draw_buffers: gl.get_parameter_i32(glow::MAX_DRAW_BUFFERS).max(0) as u32,
             timer_query: timer_bits,
             fp64: v >= (4, 0) || has("GL_ARB_gpu_shader_fp64"),

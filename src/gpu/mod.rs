@@ -12,6 +12,15 @@
 //! mesh (keyed by the mesh's triangle array, which the session holds on to) and the packed
 //! textures of each structure (keyed by a hash of the structure's arrays), so repeated
 //! frames and image sizes reuse them. Upload happens before a frame's clock starts.
+//!
+//! [`GpuSession::render`] casts a camera's primary rays; [`GpuSession::trace_rays`] casts
+//! given rays through the same traversal passes (the stress and differential tests).
+//! `GpuOptions::intersect` picks the shaders' ray–triangle test: the thesis'
+//! Möller–Trumbore, or the watertight test with conservative traversal decisions
+//! (`glsl/intersect.glsl`). Sizes are checked against the GL limits before anything is
+//! uploaded: every data texture's rows at the chosen width (Equation 3-1) against
+//! `GL_MAX_TEXTURE_SIZE`, indices against 2^24, the image against
+//! [`GlInfo::max_image`]; each refusal is one line naming the limit and the size needed.
 
 pub mod context;
 pub mod naive;
@@ -23,7 +32,7 @@ pub mod textures;
 use crate::accel::{bvh::Bvh, grid::Grid, kdtree::KdTree};
 use crate::camera::RayGen;
 use crate::error::{Error, Result};
-use crate::geom::Triangle;
+use crate::geom::{Hit, Ray, Triangle};
 use crate::output::Frame;
 use crate::scene::Mesh;
 use context::GlContext;
@@ -53,6 +62,74 @@ pub struct GpuOptions {
     pub max_passes: u32,
     /// `false` for `--no-resume`: one traversal pass only, as the thesis measured.
     pub resume: bool,
+    /// The ray–triangle test of the traversal shaders (`--intersect`).
+    pub intersect: crate::intersect::Intersect,
+    /// Draw ray generation, traversal and shading only over the scene's screen rectangle
+    /// ([`RayGen::screen_rect`]), the rest cleared to a miss (same output). Off by default
+    /// and in `--faithful`, on in [`GpuOptions::improved`].
+    pub scissor: bool,
+    /// Run the shading pass (and upload the normals it reads); `false` when only ids,
+    /// depths or costs are wanted: the frame's `rgba` is then black.
+    pub shade: bool,
+    /// Kd-tree traversal (`--gpu-traversal`): the thesis' Kd-restart by default.
+    pub kd_traversal: KdTraversal,
+    /// BVH traversal (`--gpu-traversal`): the thesis' escape-index walk by default.
+    pub bvh_traversal: BvhTraversal,
+}
+
+/// The GPU Kd-tree traversals (`--gpu-traversal restart|short-stack`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum KdTraversal {
+    /// Kd-restart (Foley and Sugerman 2005), the thesis' (`glsl/trace_kd.frag`).
+    #[default]
+    Restart,
+    /// Kd-restart with a two-entry short stack (Horn et al. 2007), restarting only when the
+    /// stack underflows (`glsl/trace_kd_shortstack.frag`).
+    ShortStack,
+}
+
+/// The GPU BVH traversals (`--gpu-traversal escape|ordered`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum BvhTraversal {
+    /// The escape-index walk of Figure 4-14, the thesis' (`glsl/trace_bvh.frag`).
+    #[default]
+    Escape,
+    /// Stackless, nearer child first: the tree threaded once per ray-direction octant,
+    /// each thread walked as Figure 4-14 (`glsl/trace_bvh_ordered.frag`).
+    Ordered,
+}
+
+/// Loop iterations per traversal pass in the improved mode, picked from a measurement on
+/// llvmpipe (Mesa 22.3.6, LLVM 15, 2 shared cores; `cargo test --test gpu_traversal --
+/// --ignored measure`, bunny, default view, fastest of 2-3 frames, ms per frame):
+///
+/// | 512x512      | 16   | 64  | 256 | 1024 | 2560 | 16384 | 65536 |
+/// |--------------|------|-----|-----|------|------|-------|-------|
+/// | grid         | 837  | 576 | 546 | 578  | 494  | 613   | 546   |
+/// | kd (restart) | 1159 | 759 | 629 | 594  | 554  | 541   | 449   |
+/// | kd short-stack | 586 | 560 | 279 | 291 | 276  | 276   | 324   |
+/// | bvh (escape) | 579  | 335 | 380 | 303  | 322  | 340   | 302   |
+/// | bvh ordered  | 300  | 236 | 221 | 179  | 214  | 224   | 219   |
+///
+/// Below 256 the extra passes cost up to twice the frame; from about 1024 on every
+/// structure finishes the bunny in one or two passes and the cost is flat, within this
+/// machine's run-to-run noise (15-30 %). 2560 is the smallest value on that plateau with
+/// which every structure finishes the bunny and the dragon in one pass at 512 and 1024
+/// (Kd-restart needs two at 1024 iterations), so the measurement keeps the thesis' value:
+/// nothing above it was measurably faster, and a longer pass only risks a driver's
+/// watchdog on a real GPU.
+pub const IMPROVED_ITERS_PER_PASS: u32 = 2560;
+
+impl GpuOptions {
+    /// The improved mode's defaults (what `wattcast render` uses without `--faithful`):
+    /// scissoring on and the measured `--iters-per-pass`; the traversals stay the thesis'.
+    pub fn improved() -> GpuOptions {
+        GpuOptions {
+            scissor: true,
+            iters_per_pass: IMPROVED_ITERS_PER_PASS,
+            ..Default::default()
+        }
+    }
 }
 
 impl Default for GpuOptions {
@@ -62,9 +139,31 @@ impl Default for GpuOptions {
             iters_per_pass: 2560,
             max_passes: 10_000,
             resume: true,
+            intersect: crate::intersect::Intersect::Mt,
+            scissor: false,
+            shade: true,
+            kd_traversal: KdTraversal::Restart,
+            bvh_traversal: BvhTraversal::Escape,
         }
     }
 }
+
+/// The answers for given rays ([`GpuSession::trace_rays`]).
+#[derive(Clone, Debug, PartialEq)]
+pub struct GpuRays {
+    /// The closest hit of ray `k` (for a ray cut off by `--max-passes` or `--no-resume`, the
+    /// closest found so far), `None` for a miss or for a ray with a non-finite component.
+    pub hits: Vec<Option<Hit>>,
+    /// Rays still active after the last pass.
+    pub unfinished: u64,
+    /// Traversal passes run (the most any batch of rays needed; see
+    /// [`TRACE_RAYS_BATCH_SIDE`]).
+    pub passes: u32,
+}
+
+/// [`GpuSession::trace_rays`] casts at most this many rays squared in one batch (the ray
+/// textures and render targets are at most this many texels wide and high).
+pub const TRACE_RAYS_BATCH_SIDE: u32 = 1024;
 
 /// One GPU frame and what it cost.
 pub struct GpuFrame {
@@ -129,6 +228,12 @@ enum StructTex {
         max: [f32; 3],
     },
     Bvh {
+        tex: [GlTexture; 3],
+        count: i32,
+    },
+    /// The octant-threaded layout of the nearer-child-first walk
+    /// (src/accel/bvh/gpu_ordered.rs).
+    BvhOrdered {
         tex: [GlTexture; 3],
         count: i32,
     },
@@ -201,6 +306,15 @@ impl StructTex {
                 ];
                 d.ints.push(("u_bvh_count", *count));
             }
+            StructTex::BvhOrdered { tex, count } => {
+                d.program = "trace_bvh_ordered.frag";
+                d.textures = vec![
+                    ("u_bvh0", &tex[0]),
+                    ("u_bvh1", &tex[1]),
+                    ("u_bvh2", &tex[2]),
+                ];
+                d.ints.push(("u_bvh_count", *count));
+            }
         }
         d
     }
@@ -215,6 +329,7 @@ impl StructTex {
                 std::iter::once(nodes).chain(tris.iter()).collect()
             }
             StructTex::Bvh { tex, .. } => tex.iter().collect(),
+            StructTex::BvhOrdered { tex, .. } => tex.iter().collect(),
         }
     }
 }
@@ -222,7 +337,8 @@ impl StructTex {
 /// A mesh's uploads, kept while the session holds its triangle array.
 struct MeshEntry {
     tris: Arc<[Triangle]>,
-    normals: GlTexture,
+    /// Uploaded on the first frame that shades.
+    normals: Option<GlTexture>,
     raster: Option<RasterMesh>,
     layout: TexLayout,
     last_use: u64,
@@ -278,9 +394,14 @@ impl GpuSession {
 
     /// Compile every program of the GPU unit (a check; rendering compiles on first use).
     pub fn compile_all(&mut self) -> Result<()> {
-        for (v, f) in passes::ALL_PROGRAMS {
-            self.progs.get(&self.ctx.gl, &self.ctx.info, v, f)?;
+        // The traversal passes in both variants (Möller–Trumbore and watertight).
+        for mode in crate::intersect::Intersect::ALL {
+            self.progs.set_intersect(mode);
+            for (v, f) in passes::ALL_PROGRAMS {
+                self.progs.get(&self.ctx.gl, &self.ctx.info, v, f)?;
+            }
         }
+        self.progs.set_intersect(crate::intersect::Intersect::Mt);
         Ok(())
     }
 
@@ -332,6 +453,16 @@ impl GpuSession {
         if opts.max_passes == 0 {
             return Err(Error::input("--max-passes: must be at least 1"));
         }
+        let new_traversal = match target {
+            GpuTarget::Kd(_) => opts.kd_traversal != KdTraversal::Restart,
+            GpuTarget::Bvh(_) => opts.bvh_traversal != BvhTraversal::Escape,
+            _ => false,
+        };
+        if new_traversal && opts.intersect != crate::intersect::Intersect::Mt {
+            return Err(Error::input(
+                "--gpu-traversal short-stack/ordered: only with --intersect mt (the watertight rules are the thesis traversals' only)",
+            ));
+        }
         let layout = TexLayout::new(opts.max_tex_width)?;
         let max = self.ctx.info.max_texture_size;
         if layout.width > max {
@@ -340,9 +471,11 @@ impl GpuSession {
                 layout.width
             )));
         }
+        // The image size against the GL limits before anything is uploaded.
+        self.ctx.info.check_image(cam.width, cam.height)?;
         self.clock += 1;
         let raster = matches!(target, GpuTarget::Raster);
-        let mi = self.mesh_entry(mesh, layout, raster)?;
+        let mi = self.mesh_entry(mesh, layout, raster, opts.shade)?;
         self.ensure_targets(cam.width, cam.height)?;
         let gl = &self.ctx.gl;
         let info = &self.ctx.info;
@@ -354,22 +487,182 @@ impl GpuSession {
                 .expect("raster mesh uploaded");
             return raster::draw(gl, info, &mut self.progs, t, rm, mesh, cam);
         }
-        let si = self.struct_entry(mesh, &target, layout)?;
+        let ordered = opts.bvh_traversal == BvhTraversal::Ordered;
+        let si = self.struct_entry(mesh, &target, layout, ordered)?;
         let gl = &self.ctx.gl;
         let info = &self.ctx.info;
         let t = self.targets.as_ref().expect("targets were just made");
-        let data = self.structs[si].tex.trace_data();
+        let mut data = self.structs[si].tex.trace_data();
+        if data.program == "trace_kd.frag" && opts.kd_traversal == KdTraversal::ShortStack {
+            // The same node texels, another state machine (src/accel/kdtree/gpu_shortstack.rs).
+            data.program = "trace_kd_shortstack.frag";
+            data.states = 2;
+        }
+        let rect = if opts.scissor {
+            cam.screen_rect(&mesh.bounds)
+        } else {
+            Some((0, 0, cam.width, cam.height))
+        };
         passes::cast(
             gl,
             info,
             &mut self.progs,
             t,
             &data,
-            &self.meshes[mi].normals,
+            self.meshes[mi].normals.as_ref(),
             layout.width,
-            cam,
+            Some(cam),
             opts,
+            rect,
         )
+    }
+
+    /// Cast the given `rays` (any origins and directions, e.g. the stress and differential
+    /// tests' rays) through the traversal pass of `target`, exactly as [`GpuSession::render`]
+    /// casts a camera's: the rays are written into the ray textures in place of the ray
+    /// generation pass (layout: [`textures::ray_texels`]), then the same traversal passes
+    /// run with resume and masking; no shading. `opts.intersect` picks the triangle test.
+    /// Rays go in batches of at most [`TRACE_RAYS_BATCH_SIDE`] squared, each laid out as
+    /// an image of `w` x `h` texels with `w h - n < h` copies of the last ray as padding.
+    /// A ray with a non-finite origin or direction component, or whose direction moves along
+    /// no axis (every component zero or of magnitude at most 2^-128), is not cast: its
+    /// answer is `None` (what every CPU caster answers for it, but for a direction made of
+    /// subnormal components only, which the CPU's test may still find a hit along).
+    pub fn trace_rays(
+        &mut self,
+        mesh: &Mesh,
+        target: GpuTarget<'_>,
+        rays: &[Ray],
+        opts: &GpuOptions,
+    ) -> Result<GpuRays> {
+        if matches!(target, GpuTarget::Raster) {
+            return Err(Error::input(
+                "trace_rays: the raster baseline casts no given rays (use naive, grid, kd or bvh)",
+            ));
+        }
+        if opts.iters_per_pass == 0 {
+            return Err(Error::input("--iters-per-pass: must be at least 1"));
+        }
+        if opts.max_passes == 0 {
+            return Err(Error::input("--max-passes: must be at least 1"));
+        }
+        let layout = TexLayout::new(opts.max_tex_width)?;
+        let max = self.ctx.info.max_texture_size;
+        if layout.width > max {
+            return Err(Error::unavailable(format!(
+                "--max-tex-width {}: this GPU's GL_MAX_TEXTURE_SIZE is {max}",
+                layout.width
+            )));
+        }
+        let mut out = GpuRays {
+            hits: vec![None; rays.len()],
+            unfinished: 0,
+            passes: 0,
+        };
+        // Not cast: a non-finite ray, and one that moves along no axis (every component
+        // zero or below 2^-128): every traversal would wait for it for ever.
+        let finite = |r: &Ray| {
+            r.o.is_finite() && r.d.is_finite() && !(r.parallel[0] && r.parallel[1] && r.parallel[2])
+        };
+        let cast: Vec<usize> = (0..rays.len()).filter(|&k| finite(&rays[k])).collect();
+        if cast.is_empty() {
+            return Ok(out);
+        }
+        self.clock += 1;
+        let opts = GpuOptions {
+            shade: false,
+            scissor: false,
+            ..opts.clone()
+        };
+        let ordered = opts.bvh_traversal == BvhTraversal::Ordered;
+        let si = self.struct_entry(mesh, &target, layout, ordered)?;
+        let (lw, lh) = self.ctx.info.max_image();
+        let side = TRACE_RAYS_BATCH_SIDE.min(lw).min(lh).max(1) as usize;
+        for batch in cast.chunks(side * side) {
+            let n = batch.len();
+            let h = n.div_ceil(side);
+            let w = n.div_ceil(h);
+            self.ensure_targets(w as u32, h as u32)?;
+            let batch_rays: Vec<Ray> = batch.iter().map(|&k| rays[k]).collect();
+            let texels = textures::ray_texels(&batch_rays, w, h);
+            let gl = &self.ctx.gl;
+            let info = &self.ctx.info;
+            let t = self.targets.as_ref().expect("targets were just made");
+            // SAFETY: the ray textures are w x h RGBA32F targets of this context.
+            unsafe {
+                for (tex, data) in t.rays.iter().zip(&texels) {
+                    textures::write_rgba32f(gl, *tex, w as u32, h as u32, data);
+                }
+            }
+            let mut data = self.structs[si].tex.trace_data();
+            if data.program == "trace_kd.frag" && opts.kd_traversal == KdTraversal::ShortStack {
+                // As in `render`: the same node texels, another state machine.
+                data.program = "trace_kd_shortstack.frag";
+                data.states = 2;
+            }
+            let f = passes::cast(
+                gl,
+                info,
+                &mut self.progs,
+                t,
+                &data,
+                None,
+                layout.width,
+                None,
+                &opts,
+                Some((0, 0, w as u32, h as u32)),
+            )?;
+            out.passes = out.passes.max(f.passes);
+            // SAFETY: the result texture is attachment 0 of both traversal framebuffers.
+            let result = unsafe {
+                passes::read_f32(
+                    gl,
+                    t.trace_fbo[0],
+                    glow::COLOR_ATTACHMENT0,
+                    w as u32,
+                    h as u32,
+                    4,
+                )
+            };
+            for (j, &k) in batch.iter().enumerate() {
+                let r = &result[j * 4..j * 4 + 4];
+                if r[passes::HIT_PRIM] >= 0.0 {
+                    out.hits[k] = Some(Hit {
+                        t: r[passes::HIT_T],
+                        prim: r[passes::HIT_PRIM] as u32,
+                    });
+                }
+                if r[passes::HIT_DONE] == 0.0 {
+                    out.unfinished += 1;
+                }
+            }
+        }
+        Ok(out)
+    }
+
+    /// The texel count of each data texture `target` uploads (the layouts' sizes, computed
+    /// without packing), for the size check before upload.
+    fn texel_counts(mesh: &Mesh, target: &GpuTarget<'_>) -> Vec<(&'static str, usize)> {
+        match target {
+            GpuTarget::Naive => vec![("naive triangles", mesh.active.len())],
+            GpuTarget::Grid(g) => vec![
+                ("grid cells", g.cell_start.len().saturating_sub(1)),
+                ("grid triangles", g.cell_tris.len()),
+            ],
+            GpuTarget::Kd(k) => vec![
+                ("kd-tree nodes", k.nodes.len()),
+                ("kd-tree triangles", k.leaf_tris.len()),
+            ],
+            // One texel per inner node and per leaf triangle (Figure 4-13).
+            GpuTarget::Bvh(b) => vec![(
+                "bvh",
+                b.nodes
+                    .iter()
+                    .map(|n| if n.is_leaf() { n.count as usize } else { 1 })
+                    .sum(),
+            )],
+            GpuTarget::Raster => Vec::new(),
+        }
     }
 
     fn ensure_targets(&mut self, w: u32, h: u32) -> Result<()> {
@@ -403,7 +696,13 @@ impl GpuSession {
         ])
     }
 
-    fn mesh_entry(&mut self, mesh: &Mesh, layout: TexLayout, raster: bool) -> Result<usize> {
+    fn mesh_entry(
+        &mut self,
+        mesh: &Mesh,
+        layout: TexLayout,
+        raster: bool,
+        shade: bool,
+    ) -> Result<usize> {
         let clock = self.clock;
         let pos = self
             .meshes
@@ -419,17 +718,17 @@ impl GpuSession {
                     let m = self.meshes.swap_remove(old);
                     // SAFETY: objects of this context, dropped from the cache.
                     unsafe {
-                        m.normals.delete(&self.ctx.gl);
+                        if let Some(n) = &m.normals {
+                            n.delete(&self.ctx.gl);
+                        }
                         if let Some(r) = &m.raster {
                             r.delete(&self.ctx.gl);
                         }
                     }
                 }
-                let normals =
-                    self.upload(&textures::pack_normals(&mesh.tris)?, layout, "normals")?;
                 self.meshes.push(MeshEntry {
                     tris: mesh.tris.clone(),
-                    normals,
+                    normals: None,
                     raster: None,
                     layout,
                     last_use: clock,
@@ -438,6 +737,10 @@ impl GpuSession {
             }
         };
         self.meshes[k].last_use = clock;
+        if shade && !raster && self.meshes[k].normals.is_none() {
+            let n = self.upload(&textures::pack_normals(&mesh.tris)?, layout, "normals")?;
+            self.meshes[k].normals = Some(n);
+        }
         if raster && self.meshes[k].raster.is_none() {
             let rm = RasterMesh::upload(&self.ctx.gl, mesh)?;
             self.meshes[k].raster = Some(rm);
@@ -450,6 +753,7 @@ impl GpuSession {
         mesh: &Mesh,
         target: &GpuTarget<'_>,
         layout: TexLayout,
+        bvh_ordered: bool,
     ) -> Result<usize> {
         // The key: what the structure is and its arrays (and, compared apart, the mesh's
         // triangle array).
@@ -457,6 +761,7 @@ impl GpuSession {
             GpuTarget::Naive => 1,
             GpuTarget::Grid(_) => 2,
             GpuTarget::Kd(_) => 3,
+            GpuTarget::Bvh(_) if bvh_ordered => 6,
             GpuTarget::Bvh(_) => 4,
             GpuTarget::Raster => 5,
         });
@@ -503,6 +808,10 @@ impl GpuSession {
             GpuTarget::Raster => {}
         }
         let key = (f.0, layout.width);
+        // Every texture of the structure against GL_MAX_TEXTURE_SIZE before any is uploaded.
+        for (what, n) in Self::texel_counts(mesh, target) {
+            textures::check_fits(n, layout, self.ctx.info.max_texture_size, what)?;
+        }
         let clock = self.clock;
         if let Some(k) = self
             .structs
@@ -538,6 +847,17 @@ impl GpuSession {
                     tris: self.upload_tris(&p.tris, layout, "kd-tree triangles")?,
                     min: p.min.to_array(),
                     max: p.max.to_array(),
+                }
+            }
+            GpuTarget::Bvh(b) if bvh_ordered => {
+                let p = crate::accel::bvh::gpu_ordered::pack(b, &mesh.tris)?;
+                StructTex::BvhOrdered {
+                    count: p.count as i32,
+                    tex: [
+                        self.upload(&p.tex[0], layout, "bvh threads")?,
+                        self.upload(&p.tex[1], layout, "bvh threads")?,
+                        self.upload(&p.tex[2], layout, "bvh threads")?,
+                    ],
                 }
             }
             GpuTarget::Bvh(b) => {
@@ -582,7 +902,9 @@ impl Drop for GpuSession {
                 t.delete(gl);
             }
             for m in &self.meshes {
-                m.normals.delete(gl);
+                if let Some(n) = &m.normals {
+                    n.delete(gl);
+                }
                 if let Some(r) = &m.raster {
                     r.delete(gl);
                 }
@@ -601,8 +923,8 @@ impl Drop for GpuSession {
 #[cfg(test)]
 pub(crate) mod testkit {
     use crate::camera::Camera;
-    use crate::geom::{Hit, Ray};
-    use crate::intersect::moller_trumbore;
+    use crate::geom::{Hit, Ray, Vec3};
+    use crate::intersect::{moller_trumbore, Intersect};
     use crate::scene::Mesh;
 
     /// The coarse Stanford bunny shipped in `scenes/` and a few random soups.
@@ -652,5 +974,67 @@ pub(crate) mod testkit {
             }
             _ => false,
         }
+    }
+
+    /// As [`agree`], with the ray–triangle test `mode`.
+    pub fn agree_with(
+        mode: Intersect,
+        mesh: &Mesh,
+        ray: &Ray,
+        want: Option<Hit>,
+        got: Option<Hit>,
+    ) -> bool {
+        match (want, got) {
+            (None, None) => true,
+            (Some(w), Some(g)) if w == g => true,
+            (Some(w), Some(g)) => {
+                w.t == g.t && mode.hit(ray, &mesh.tris[g.prim as usize]) == Some(g.t)
+            }
+            _ => false,
+        }
+    }
+
+    /// The closest hit of `ray` over every active triangle of `mesh` with `mode`.
+    pub fn naive_hit(mode: Intersect, mesh: &Mesh, ray: &Ray) -> Option<Hit> {
+        let mut best = None;
+        for &id in &mesh.active {
+            if let Some(t) = mode.hit(ray, &mesh.tris[id as usize]) {
+                crate::geom::keep_closer(&mut best, Hit { t, prim: id });
+            }
+        }
+        best
+    }
+
+    /// [`rays`] plus axis-parallel rays (`+0.0` and `-0.0` components) through the unit
+    /// cube, half of them from origins exactly on one of `planes[a]` along their fixed axes.
+    pub fn axis_rays(planes: &[Vec<f32>; 3]) -> Vec<Ray> {
+        let mut rng = crate::soup::Pcg::new(77);
+        let mut dirs = Vec::new();
+        for a in 0..3 {
+            for s in [1.0f32, -1.0] {
+                for z in [0.0f32, -0.0] {
+                    let mut d = [z, -z, z];
+                    d[a] = s;
+                    dirs.push(Vec3::from(d));
+                    let mut d = [0.6 * s, 0.8, 0.8];
+                    d[a] = z;
+                    dirs.push(Vec3::from(d).normalize());
+                }
+            }
+        }
+        (0..600)
+            .map(|k| {
+                let d = dirs[k % dirs.len()];
+                let mut o = rng.vec_in(Vec3::splat(-0.2), Vec3::splat(1.2));
+                for a in 0..3 {
+                    if d[a] != 0.0 {
+                        o[a] = if d[a] > 0.0 { -0.5 } else { 1.5 };
+                    } else if k % 2 == 1 && !planes[a].is_empty() {
+                        o[a] = planes[a][rng.next_u32() as usize % planes[a].len()];
+                    }
+                }
+                Ray::new(o, d)
+            })
+            .collect()
     }
 }

@@ -4,11 +4,14 @@
 //!
 //! Resume state: one state texture, r (`NAIVE_NEXT`) the next triangle texel; g, b, a
 //! unused. One loop iteration is one triangle test. Uniform: `u_tri_count`.
+//!
+//! The triangle test is the shader variant's (`--intersect`): Möller–Trumbore, or the
+//! watertight test ([`NaivePack::with_intersect`] makes the decoder run the same).
 
 use crate::error::Result;
 use crate::geom::{keep_closer, Hit, Ray};
 use crate::gpu::textures::{TexLayout, TriTexels, CHANNELS};
-use crate::intersect::moller_trumbore;
+use crate::intersect::Intersect;
 use crate::scene::Mesh;
 
 /// State channel: the next triangle texel.
@@ -22,15 +25,24 @@ pub fn glsl_defines() -> String {
 #[derive(Clone, Debug)]
 pub struct NaivePack {
     pub tris: TriTexels,
+    /// The ray–triangle test the decoder runs (the shader's `--intersect` variant).
+    pub intersect: Intersect,
 }
 
 pub fn pack(mesh: &Mesh) -> Result<NaivePack> {
     Ok(NaivePack {
         tris: TriTexels::pack(&mesh.tris, &mesh.active, "naive triangles")?,
+        intersect: Intersect::Mt,
     })
 }
 
 impl NaivePack {
+    /// The decoder of the `mode` variant of the shader.
+    pub fn with_intersect(mut self, mode: Intersect) -> Self {
+        self.intersect = mode;
+        self
+    }
+
     /// One traversal pass from texel `*next`, at most `iters` tests; returns the iterations.
     pub fn trace(
         &self,
@@ -45,7 +57,7 @@ impl NaivePack {
         while it < iters && *next < n {
             it += 1;
             let (tri, prim) = self.tris.fetch(layout, *next);
-            if let Some(t) = moller_trumbore(ray, &tri) {
+            if let Some(t) = self.intersect.hit(ray, &tri) {
                 keep_closer(best, Hit { t, prim });
             }
             *next += 1;
@@ -85,6 +97,18 @@ mod tests {
                     );
                     assert_eq!(cost, mesh.active.len() as u64);
                 }
+            }
+        }
+    }
+
+    #[test]
+    fn watertight_decoder_is_the_watertight_test_over_every_triangle() {
+        for mesh in testkit::meshes() {
+            let p = pack(&mesh).unwrap().with_intersect(Intersect::Watertight);
+            let l = TexLayout::new(7).unwrap();
+            for ray in testkit::rays(&mesh) {
+                let want = testkit::naive_hit(Intersect::Watertight, &mesh, &ray);
+                assert_eq!(p.intersect(l, &ray).0, want, "{}: {ray:?}", mesh.name);
             }
         }
     }

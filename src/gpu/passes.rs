@@ -9,7 +9,16 @@
 //!    ray's resume state (Figures 4-5, 4-9, 4-15) and its closest hit so far. The CPU runs
 //!    it again while an occlusion query reports rays still active, up to `--max-passes`
 //!    (`--no-resume`: once, as the thesis measured).
-//! 3. **Shading** (`shade.frag`) writes the final colour from the result record.
+//! 3. **Shading** (`shade.frag`) writes the final colour from the result record; skipped
+//!    (and the normals never uploaded) when `GpuOptions::shade` is off, as when only ids or
+//!    depths are written.
+//!
+//! With `GpuOptions::scissor` (the improved mode) every pass above is drawn with the
+//! scissor test over the scene's screen rectangle (`RayGen::screen_rect`) only, and nothing
+//! outside it is touched: the read-back makes those pixels a finished miss (black), so the
+//! GPU's work follows the rectangle's area. A scene wholly off screen runs no pass. The
+//! frame is the unscissored one bit for bit, except that the cost map counts only the rays
+//! cast.
 //!
 //! ## Ping-pong, masking and the result record
 //!
@@ -47,6 +56,7 @@ use crate::camera::RayGen;
 use crate::error::{Error, Result};
 use crate::geom::MISS;
 use crate::gpu::textures::CHANNELS;
+use crate::intersect::Intersect;
 use crate::output::Frame;
 use glow::HasContext;
 use std::collections::HashMap;
@@ -77,7 +87,39 @@ pub fn all_defines() -> String {
     s.push_str(&crate::accel::grid::gpu::glsl_defines());
     s.push_str(&crate::accel::kdtree::gpu::glsl_defines());
     s.push_str(&crate::accel::bvh::gpu::glsl_defines());
+    s.push_str(&crate::accel::bvh::gpu_ordered::glsl_defines());
+    s.push_str(&crate::accel::kdtree::gpu_shortstack::glsl_defines());
     s
+}
+
+/// The float32 constants of the watertight variant as exact bit patterns: `GAMMA2`,
+/// `GAMMA3`, `GAMMA5` (`gamma32(n)`) and `WT_WIDEN` ([`crate::intersect::T_WIDEN`],
+/// `1 + 2 gamma32(3)`, pbrt-v4's widening of a far distance): the CPU's own constants.
+pub fn watertight_defines() -> String {
+    use crate::intersect::gamma32;
+    let bits = |x: f32| format!("uintBitsToFloat(0x{:08x}u)", x.to_bits());
+    format!(
+        "#define GAMMA2 {}\n#define GAMMA3 {}\n#define GAMMA5 {}\n#define WT_WIDEN {}\n",
+        bits(gamma32(2)),
+        bits(gamma32(3)),
+        bits(gamma32(5)),
+        bits(crate::intersect::T_WIDEN)
+    )
+}
+
+/// `Ok` when the traversal pass `frag` has a watertight variant: it tests triangles through
+/// `hit_triangle` (or `test_tri`), never by calling `moller_trumbore` itself.
+pub fn watertight_available(frag: &str) -> Result<()> {
+    let src = super::program::SOURCES
+        .iter()
+        .find(|(n, _)| *n == frag)
+        .map_or("", |(_, s)| s);
+    if src.contains("moller_trumbore(") {
+        return Err(Error::input(format!(
+            "--intersect watertight: glsl/{frag} calls moller_trumbore itself, so this traversal has no watertight variant (use the thesis' traversal)"
+        )));
+    }
+    Ok(())
 }
 
 /// What a traversal pass binds: its program, its data textures and uniforms.
@@ -208,17 +250,7 @@ unsafe fn new_rb(gl: &glow::Context, format: u32, w: u32, h: u32) -> Result<glow
 
 impl Targets {
     pub fn new(gl: &glow::Context, info: &GlInfo, w: u32, h: u32) -> Result<Targets> {
-        let lim = info.max_texture_size.min(info.max_renderbuffer_size);
-        if w == 0 || h == 0 {
-            return Err(Error::input(format!(
-                "image size {w}x{h}: both sides must be at least 1"
-            )));
-        }
-        if w > lim || h > lim {
-            return Err(Error::unavailable(format!(
-                "a {w}x{h} image needs render targets larger than this GPU's limit of {lim} x {lim}"
-            )));
-        }
+        info.check_image(w, h)?;
         // SAFETY: object creation on the current context; sizes checked above.
         unsafe {
             let f32tex =
@@ -307,9 +339,14 @@ impl Targets {
 
 /// Compiled programs (built on first use) and the empty vertex array the quad needs.
 pub struct Programs {
-    map: HashMap<&'static str, Program>,
+    map: HashMap<(&'static str, Intersect), Program>,
     defines: String,
     pub vao: glow::VertexArray,
+    /// The ray–triangle test the traversal programs (`trace_*.frag`) are built with:
+    /// `Intersect::Watertight` adds `#define WATERTIGHT 1` (see `glsl/intersect.glsl`); the
+    /// Möller–Trumbore programs are built from the unchanged sources. Set per frame by
+    /// [`Programs::set_intersect`]; other programs do not depend on it.
+    intersect: Intersect,
 }
 
 impl Programs {
@@ -321,7 +358,36 @@ impl Programs {
             map: HashMap::new(),
             defines: all_defines(),
             vao,
+            intersect: Intersect::Mt,
         })
+    }
+
+    /// Build (and look up) the traversal programs with ray–triangle test `mode` from now on.
+    pub fn set_intersect(&mut self, mode: Intersect) {
+        self.intersect = mode;
+    }
+
+    /// The variant key of `frag`: only the traversal passes include `intersect.glsl`.
+    fn key(&self, frag: &'static str) -> (&'static str, Intersect) {
+        if frag.starts_with("trace_") {
+            (frag, self.intersect)
+        } else {
+            (frag, Intersect::Mt)
+        }
+    }
+
+    /// The `#define`s `frag` is built with (the layout constants, plus the test's switch).
+    fn defines_for(&self, key: (&'static str, Intersect)) -> String {
+        match key.1 {
+            Intersect::Mt => self.defines.clone(),
+            Intersect::Watertight => {
+                format!(
+                    "{}#define WATERTIGHT 1\n{}",
+                    self.defines,
+                    watertight_defines()
+                )
+            }
+        }
     }
 
     /// The program with fragment shader `frag` (and `vert`), compiled on first use.
@@ -332,19 +398,29 @@ impl Programs {
         vert: &'static str,
         frag: &'static str,
     ) -> Result<&mut Program> {
-        if !self.map.contains_key(frag) {
-            let p = Program::build(gl, info, &self.defines, vert, frag)?;
-            self.map.insert(frag, p);
+        let key = self.key(frag);
+        if !self.map.contains_key(&key) {
+            let p = Program::build(gl, info, &self.defines_for(key), vert, frag)?;
+            self.map.insert(key, p);
         }
-        Ok(self.map.get_mut(frag).expect("just inserted"))
+        Ok(self.map.get_mut(&key).expect("just inserted"))
     }
 
     /// Compile `text` as the fragment shader `frag` (a file of `glsl/`) with `quad.vert`,
     /// and throw the program away: for checking edited GLSL.
+    /// A traversal pass is checked in both of its variants (Möller–Trumbore, watertight).
     pub fn check(&self, gl: &glow::Context, info: &GlInfo, frag: &str, text: &str) -> Result<()> {
-        let p = Program::build_text(gl, info, &self.defines, "quad.vert", frag, Some(text))?;
-        // SAFETY: the program was just built on this context.
-        unsafe { p.delete(gl) };
+        let modes: &[Intersect] = if frag.starts_with("trace_") {
+            &Intersect::ALL
+        } else {
+            &[Intersect::Mt]
+        };
+        for &m in modes {
+            let defines = self.defines_for(("", m));
+            let p = Program::build_text(gl, info, &defines, "quad.vert", frag, Some(text))?;
+            // SAFETY: the program was just built on this context.
+            unsafe { p.delete(gl) };
+        }
         Ok(())
     }
 
@@ -368,6 +444,8 @@ pub const ALL_PROGRAMS: &[(&str, &str)] = &[
     ("quad.vert", "trace_grid.frag"),
     ("quad.vert", "trace_kd.frag"),
     ("quad.vert", "trace_bvh.frag"),
+    ("quad.vert", "trace_kd_shortstack.frag"),
+    ("quad.vert", "trace_bvh_ordered.frag"),
     ("quad.vert", "mark.frag"),
     ("quad.vert", "fill.frag"),
     ("quad.vert", "shade.frag"),
@@ -495,7 +573,75 @@ pub fn assemble(w: u32, h: u32, result: &[f32], shade: &[u8], cost: Option<&[f32
     f
 }
 
-/// Cast one frame through the traversal pass `data` (see the module comment).
+/// The ray generation pass: the ray textures from the camera `cam`.
+///
+/// # Safety
+/// `t` must belong to `gl`; called inside [`cast`] with its GL state.
+unsafe fn raygen(
+    gl: &glow::Context,
+    info: &GlInfo,
+    progs: &mut Programs,
+    t: &Targets,
+    cam: &RayGen,
+) -> Result<()> {
+    let (w, h) = (t.width, t.height);
+    let vao = progs.vao;
+    unsafe {
+        gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, Some(t.ray_fbo));
+        let p = progs.get(gl, info, "quad.vert", "raygen.frag")?;
+        p.use_(gl);
+        p.set_vec3(gl, "u_eye", cam.eye.to_array());
+        p.set_ivec2(gl, "u_size", [w as i32, h as i32]);
+        let mut basis = Vec::with_capacity(20);
+        for v in [cam.right, cam.up2, cam.forward] {
+            for c in v.to_array() {
+                basis.extend_from_slice(&f64_words(c));
+            }
+        }
+        basis.extend_from_slice(&f64_words(cam.tan_half));
+        if info.fp64 {
+            p.set_uvec2_array(gl, "u_basis64", &basis);
+        }
+        p.set_vec3(gl, "u_right", cam.right.as_vec3().to_array());
+        p.set_vec3(gl, "u_up2", cam.up2.as_vec3().to_array());
+        p.set_vec3(gl, "u_forward", cam.forward.as_vec3().to_array());
+        p.set_f32(gl, "u_tan_half", cam.tan_half as f32);
+        quad(gl, vao);
+    }
+    Ok(())
+}
+
+/// Scissoring: the pixels outside `rect` (rows from the top; `None`: all of them) were not
+/// drawn this frame; their read-back texels (GL rows, bottom-up) become a finished miss at
+/// no cost, and black.
+fn outside_is_miss(
+    w: u32,
+    h: u32,
+    rect: Option<(u32, u32, u32, u32)>,
+    result: &mut [f32],
+    shade: &mut [u8],
+) {
+    let mut miss = [0.0f32; 4];
+    miss[HIT_T] = f32::INFINITY;
+    miss[HIT_PRIM] = -1.0;
+    miss[HIT_COST] = 0.0;
+    miss[HIT_DONE] = 1.0;
+    let (i0, j0, i1, j1) = rect.unwrap_or((0, 0, 0, 0));
+    for y in 0..h {
+        let j = h - 1 - y;
+        for i in 0..w {
+            if (j0..j1).contains(&j) && (i0..i1).contains(&i) {
+                continue;
+            }
+            let k = (y * w + i) as usize;
+            result[k * 4..k * 4 + 4].copy_from_slice(&miss);
+            shade[k * 4..k * 4 + 4].copy_from_slice(&[0, 0, 0, 255]);
+        }
+    }
+}
+
+/// Cast one frame through the traversal pass `data` (see the module comment). `cam: None`
+/// casts the rays already in the ray textures (`GpuSession::trace_rays`).
 #[allow(clippy::too_many_arguments)]
 pub fn cast(
     gl: &glow::Context,
@@ -503,10 +649,11 @@ pub fn cast(
     progs: &mut Programs,
     t: &Targets,
     data: &TraceData<'_>,
-    normals: &GlTexture,
+    normals: Option<&GlTexture>,
     tex_width: u32,
-    cam: &RayGen,
+    cam: Option<&RayGen>,
     opts: &GpuOptions,
+    rect: Option<(u32, u32, u32, u32)>,
 ) -> Result<GpuFrame> {
     let (w, h) = (t.width, t.height);
     let vao = progs.vao;
@@ -516,7 +663,11 @@ pub fn cast(
     } else {
         1
     };
-    // Compile everything before the clock starts.
+    // Compile everything before the clock starts (the traversal pass with `--intersect`).
+    progs.set_intersect(opts.intersect);
+    if opts.intersect == Intersect::Watertight {
+        watertight_available(data.program)?;
+    }
     for f in [
         "raygen.frag",
         data.program,
@@ -540,28 +691,32 @@ pub fn cast(
         gl.disable(glow::CULL_FACE);
         gl.disable(glow::STENCIL_TEST);
         gl.color_mask(true, true, true, true);
-
-        // Pass 1: ray generation.
-        gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, Some(t.ray_fbo));
-        let p = progs.get(gl, info, "quad.vert", "raygen.frag")?;
-        p.use_(gl);
-        p.set_vec3(gl, "u_eye", cam.eye.to_array());
-        p.set_ivec2(gl, "u_size", [w as i32, h as i32]);
-        let mut basis = Vec::with_capacity(20);
-        for v in [cam.right, cam.up2, cam.forward] {
-            for c in v.to_array() {
-                basis.extend_from_slice(&f64_words(c));
+        gl.disable(glow::SCISSOR_TEST);
+        if opts.scissor {
+            // Scissor: the passes below draw only over the scene's screen rectangle `rect`
+            // (half-open, rows from the top; GL counts rows from the bottom). Nothing is
+            // cleared: the read-back writes a finished miss outside it.
+            if let Some((i0, j0, i1, j1)) = rect {
+                gl.enable(glow::SCISSOR_TEST);
+                gl.scissor(
+                    i0 as i32,
+                    (h - j1) as i32,
+                    (i1 - i0) as i32,
+                    (j1 - j0) as i32,
+                );
+            } else {
+                // Nothing on screen: every draw below is clipped away.
+                gl.enable(glow::SCISSOR_TEST);
+                gl.scissor(0, 0, 0, 0);
             }
         }
-        basis.extend_from_slice(&f64_words(cam.tan_half));
-        if info.fp64 {
-            p.set_uvec2_array(gl, "u_basis64", &basis);
+        let visible = rect.is_some() || !opts.scissor;
+
+        // Pass 1: ray generation (none for given rays: `GpuSession::trace_rays` has written
+        // the ray textures).
+        if let Some(cam) = cam {
+            raygen(gl, info, progs, t, cam)?;
         }
-        p.set_vec3(gl, "u_right", cam.right.as_vec3().to_array());
-        p.set_vec3(gl, "u_up2", cam.up2.as_vec3().to_array());
-        p.set_vec3(gl, "u_forward", cam.forward.as_vec3().to_array());
-        p.set_f32(gl, "u_tan_half", cam.tan_half as f32);
-        quad(gl, vao);
 
         // Stencil: every ray active at value 0.
         gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, Some(t.mark_fbo));
@@ -572,7 +727,7 @@ pub fn cast(
 
         let mut cur: i32 = 0;
         let mut passes = 0u32;
-        let mut active = w as u64 * h as u64;
+        let mut active = if visible { w as u64 * h as u64 } else { 0 };
         let draw_bufs: Vec<u32> = (0..2 + data.states as u32)
             .map(|k| glow::COLOR_ATTACHMENT0 + k)
             .collect();
@@ -639,15 +794,18 @@ pub fn cast(
         }
         gl.disable(glow::STENCIL_TEST);
 
-        // Shading.
-        gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, Some(t.shade_fbo));
-        let p = progs.get(gl, info, "quad.vert", "shade.frag")?;
-        p.use_(gl);
-        p.set_texture(gl, "u_result", 0, t.result);
-        p.set_texture(gl, "u_ray_d", 1, t.rays[1]);
-        p.set_texture(gl, "u_normals", 2, normals.tex);
-        p.set_i32(gl, "u_tex_width", tex_width as i32);
-        quad(gl, vao);
+        // Shading (skipped when only ids, depths or costs are wanted).
+        if let (true, Some(normals)) = (opts.shade && visible, normals) {
+            gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, Some(t.shade_fbo));
+            let p = progs.get(gl, info, "quad.vert", "shade.frag")?;
+            p.use_(gl);
+            p.set_texture(gl, "u_result", 0, t.result);
+            p.set_texture(gl, "u_ray_d", 1, t.rays[1]);
+            p.set_texture(gl, "u_normals", 2, normals.tex);
+            p.set_i32(gl, "u_tex_width", tex_width as i32);
+            quad(gl, vao);
+        }
+        gl.disable(glow::SCISSOR_TEST);
         if let Some(tm) = &timer {
             tm.stop(gl);
         }
@@ -658,9 +816,16 @@ pub fn cast(
         gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, None);
         gl_check(gl, &format!("the {} passes", data.program))?;
 
-        let result = read_f32(gl, t.trace_fbo[0], glow::COLOR_ATTACHMENT0, w, h, 4);
-        let shade = read_rgba8(gl, t.shade_fbo, glow::COLOR_ATTACHMENT0, w, h);
+        let mut result = read_f32(gl, t.trace_fbo[0], glow::COLOR_ATTACHMENT0, w, h, 4);
+        let mut shade = if opts.shade && normals.is_some() {
+            read_rgba8(gl, t.shade_fbo, glow::COLOR_ATTACHMENT0, w, h)
+        } else {
+            [0u8, 0, 0, 255].repeat(w as usize * h as usize)
+        };
         gl_check(gl, "reading back the frame")?;
+        if opts.scissor {
+            outside_is_miss(w, h, rect, &mut result, &mut shade);
+        }
         Ok(GpuFrame {
             frame: assemble(w, h, &result, &shade, None),
             passes,

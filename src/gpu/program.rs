@@ -42,6 +42,14 @@ pub const SOURCES: &[(&str, &str)] = &[
         "raster_count.frag",
         include_str!("../../glsl/raster_count.frag"),
     ),
+    (
+        "trace_kd_shortstack.frag",
+        include_str!("../../glsl/trace_kd_shortstack.frag"),
+    ),
+    (
+        "trace_bvh_ordered.frag",
+        include_str!("../../glsl/trace_bvh_ordered.frag"),
+    ),
 ];
 
 fn source_number(name: &str) -> Option<usize> {

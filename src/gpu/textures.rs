@@ -212,6 +212,26 @@ pub fn pack_normals(tris: &[Triangle]) -> Result<Texels> {
     Ok(t)
 }
 
+/// `Ok` when `n` texels laid out `layout.width` wide (Equation 3-1) fit a texture of at most
+/// `max_size` (`GL_MAX_TEXTURE_SIZE`) texels per side; else a one-line error naming the
+/// limit and the texture size needed.
+pub fn check_fits(n: usize, layout: TexLayout, max_size: u32, what: &str) -> Result<()> {
+    let rows = layout.rows(n);
+    if layout.width <= max_size && rows <= max_size {
+        return Ok(());
+    }
+    let max = max_size as usize;
+    let hint = if n <= max * max {
+        format!("try --max-tex-width {max_size}")
+    } else {
+        format!("more than the {max} x {max} texels any texture can hold")
+    };
+    Err(Error::unavailable(format!(
+        "{what}: {n} texels need a {} x {rows} texture, beyond this GPU's GL_MAX_TEXTURE_SIZE of {max_size} ({hint})",
+        layout.width
+    )))
+}
+
 /// An uploaded RGBA32F texture (nearest filtering, read with `texelFetch`).
 pub struct GlTexture {
     pub tex: glow::Texture,
@@ -230,13 +250,7 @@ impl GlTexture {
         what: &str,
     ) -> Result<GlTexture> {
         let rows = layout.rows(texels.len());
-        if layout.width > max_size || rows > max_size {
-            return Err(Error::unavailable(format!(
-                "{what}: {} texels need a {} x {rows} texture, beyond this GPU's GL_MAX_TEXTURE_SIZE of {max_size} (try --max-tex-width {max_size})",
-                texels.len(),
-                layout.width
-            )));
-        }
+        check_fits(texels.len(), layout, max_size, what)?;
         let n = rows as usize * layout.width as usize;
         let mut flat: Vec<f32> = Vec::with_capacity(n * 4);
         for t in &texels.data {
@@ -283,6 +297,76 @@ impl GlTexture {
     /// The texture must belong to `gl` and not be used afterwards.
     pub unsafe fn delete(&self, gl: &glow::Context) {
         unsafe { gl.delete_texture(self.tex) };
+    }
+}
+
+/// The three ray textures of given rays (`GpuSession::trace_rays`), in the layout the ray
+/// generation pass writes (`glsl/common.glsl`, `glsl/raygen.frag`), one texel per ray, ray
+/// `k` at texel (k mod w, floor(k / w)), the rows past the last ray filled with copies of
+/// it:
+///
+/// | texture     | r, g, b                                  | a                                      |
+/// |-------------|------------------------------------------|----------------------------------------|
+/// | `u_ray_o`   | origin                                   | parallel mask: bit a set when axis a is parallel |
+/// | `u_ray_d`   | direction                                | sign mask: bit a set when `d[a] > 0`   |
+/// | `u_ray_inv` | `Ray::inv_d`, 0 on a parallel axis       | 0                                      |
+///
+/// An axis is parallel exactly when the CPU's [`Ray::parallel`](crate::geom::Ray) says so
+/// (its float32 reciprocal is not finite): the GPU gets the CPU's rays bit for bit and
+/// never a reciprocal of zero. The sign mask is the CPU's `d[a] > 0` for every axis, so
+/// that a GPU that flushes a subnormal direction component to zero still steps and picks
+/// children the CPU's way (the watertight variant reads it).
+pub fn ray_texels(rays: &[crate::geom::Ray], w: usize, h: usize) -> [Vec<f32>; 3] {
+    let n = w * h;
+    let mut out = [
+        Vec::with_capacity(n * 4),
+        Vec::with_capacity(n * 4),
+        Vec::with_capacity(n * 4),
+    ];
+    for k in 0..n {
+        let r = &rays[k.min(rays.len() - 1)];
+        let mut mask = 0u32;
+        let mut pos = 0u32;
+        let mut inv = [0.0f32; 3];
+        for (a, x) in inv.iter_mut().enumerate() {
+            if r.parallel[a] {
+                mask |= 1 << a;
+            } else {
+                *x = r.inv_d[a];
+            }
+            if r.d[a] > 0.0 {
+                pos |= 1 << a;
+            }
+        }
+        out[0].extend_from_slice(&[r.o.x, r.o.y, r.o.z, mask as f32]);
+        out[1].extend_from_slice(&[r.d.x, r.d.y, r.d.z, pos as f32]);
+        out[2].extend_from_slice(&[inv[0], inv[1], inv[2], 0.0]);
+    }
+    out
+}
+
+/// Overwrite the whole of the `w` x `h` RGBA32F texture `tex` with `data` (rows from the
+/// bottom, as GL stores them).
+///
+/// # Safety
+/// `tex` must be a `w` x `h` RGBA32F texture of the current context.
+pub unsafe fn write_rgba32f(gl: &glow::Context, tex: glow::Texture, w: u32, h: u32, data: &[f32]) {
+    debug_assert_eq!(data.len(), w as usize * h as usize * 4);
+    unsafe {
+        gl.bind_texture(glow::TEXTURE_2D, Some(tex));
+        gl.pixel_store_i32(glow::UNPACK_ALIGNMENT, 4);
+        gl.tex_sub_image_2d(
+            glow::TEXTURE_2D,
+            0,
+            0,
+            0,
+            w as i32,
+            h as i32,
+            glow::RGBA,
+            glow::FLOAT,
+            glow::PixelUnpackData::Slice(Some(as_bytes(data))),
+        );
+        gl.bind_texture(glow::TEXTURE_2D, None);
     }
 }
 
@@ -362,6 +446,31 @@ mod tests {
             Err(Error::Unavailable(_))
         ));
         assert!(TexLayout::new(0).is_err());
+    }
+
+    #[test]
+    fn sizes_beyond_the_texture_limit_name_the_limit_and_the_size() {
+        let l = TexLayout::new(4).unwrap();
+        check_fits(16, l, 4, "x").unwrap();
+        let e = check_fits(17, l, 4, "grid cells").unwrap_err().to_string();
+        assert!(matches!(
+            check_fits(17, l, 4, "grid cells"),
+            Err(Error::Unavailable(_))
+        ));
+        assert!(
+            e.contains("grid cells: 17 texels need a 4 x 5 texture")
+                && e.contains("GL_MAX_TEXTURE_SIZE of 4")
+                && e.contains("more than the 4 x 4 texels"),
+            "{e}"
+        );
+        let e = check_fits(9, TexLayout::new(2).unwrap(), 4, "bvh")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("2 x 5") && e.contains("try --max-tex-width 4"),
+            "{e}"
+        );
+        assert!(check_fits(1, TexLayout::new(5).unwrap(), 4, "x").is_err());
     }
 
     #[test]

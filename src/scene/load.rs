@@ -38,27 +38,47 @@ use std::path::Path;
 pub fn load_file(path: &Path) -> Result<Mesh> {
     let file = path.display().to_string();
     let bytes = std::fs::read(path).map_err(|e| bad(&file, "cannot read the file", e))?;
-    let name = path
-        .file_stem()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| file.clone());
-    let ext = path
+    load_bytes(&file, &bytes)
+}
+
+/// [`load_file`] on a file already in memory: `name` is its path or any name ending in
+/// `.obj` or `.ply` (it picks the format as [`load_file`]'s extension does, names the file in
+/// every message and becomes the mesh's source; its stem becomes the mesh's name).
+pub fn load_bytes(name: &str, bytes: &[u8]) -> Result<Mesh> {
+    let ext = Path::new(name)
         .extension()
         .and_then(|e| e.to_str())
         .map(|e| e.to_ascii_lowercase());
-    let tris = match ext.as_deref() {
-        Some("obj") => obj_triangles(&bytes, &file)?,
-        Some("ply") => ply_triangles(&bytes, &file)?,
-        _ if bytes.starts_with(b"ply") => ply_triangles(&bytes, &file)?,
-        _ => {
-            return Err(bad(
-                &file,
-                "unsupported file type",
-                "wattcast reads .obj and .ply files",
-            ))
-        }
-    };
-    Mesh::new(name, file, tris)
+    match ext.as_deref() {
+        Some("obj") => load_obj_bytes(name, bytes),
+        Some("ply") => load_ply_bytes(name, bytes),
+        _ if bytes.starts_with(b"ply") => load_ply_bytes(name, bytes),
+        _ => Err(bad(
+            name,
+            "unsupported file type",
+            "wattcast reads .obj and .ply files",
+        )),
+    }
+}
+
+/// A Wavefront OBJ file held in memory (`name` as in [`load_bytes`], whatever its extension).
+pub fn load_obj_bytes(name: &str, bytes: &[u8]) -> Result<Mesh> {
+    let tris = obj_triangles(bytes, name)?;
+    Mesh::new(stem(name), name, tris)
+}
+
+/// A PLY file held in memory (`name` as in [`load_bytes`], whatever its extension).
+pub fn load_ply_bytes(name: &str, bytes: &[u8]) -> Result<Mesh> {
+    let tris = ply_triangles(bytes, name)?;
+    Mesh::new(stem(name), name, tris)
+}
+
+/// The file stem of `name`, or `name` itself when it has none.
+fn stem(name: &str) -> String {
+    Path::new(name)
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| name.to_string())
 }
 
 // ---------------------------------------------------------------------------------------
@@ -392,6 +412,19 @@ fn obj_triangles(bytes: &[u8], file: &str) -> Result<Vec<Triangle>> {
 /// Triangles of a PLY file held in memory (a file, or a built-in scene embedded in the
 /// binary); `file` names it in messages.
 pub(crate) fn ply_triangles(bytes: &[u8], file: &str) -> Result<Vec<Triangle>> {
+    // ply-rs-bw's complaint about a missing magic line quotes its own parse of the line.
+    let first = bytes.split(|&b| b == b'\n').next().unwrap_or(b"");
+    let first = first.strip_suffix(b"\r").unwrap_or(first);
+    if first.trim_ascii() != b"ply" {
+        return Err(bad(
+            file,
+            "line 1",
+            format!(
+                "malformed PLY header: the file must start with the line 'ply' (the line reads {})",
+                quote_bytes(first)
+            ),
+        ));
+    }
     let parser = Parser::<Row>::new();
     let mut reader = Reader::new(bytes);
     let header = match parser.read_header(&mut reader) {
@@ -1007,8 +1040,8 @@ fn read_ascii(
                                 ),
                             )
                         })?;
-                        for _ in 0..n {
-                            let tok = next(&|| format!("{n} list values"))?;
+                        for k in 0..n {
+                            let tok = next(&|| format!("value {} of a {n}-value list", k + 1))?;
                             if *slot == Slot::Indices {
                                 let v = parse_str::<i64>(tok).ok_or_else(|| {
                                     bad(
@@ -1080,6 +1113,27 @@ mod tests {
         let t = ply_triangles(ply, "sq.ply").unwrap();
         assert_eq!(t.len(), 2);
         assert_eq!(t[1].v[1], Vec3::new(1.0, 1.0, 0.0));
+    }
+
+    /// Found by fuzzing: messages that quoted ply-rs-bw's debug output, or counted the
+    /// wrong values.
+    #[test]
+    fn fuzzed_messages_read_well() {
+        let msg = |b: &[u8]| match ply_triangles(b, "f.ply") {
+            Err(Error::Input(m)) => m,
+            other => panic!("{:?}", other.map(|t| t.len())),
+        };
+        let m = msg(b"element ce 1\nply\nend_header\n");
+        assert_eq!(
+            m,
+            "f.ply: line 1: malformed PLY header: the file must start with the line 'ply' (the line reads 'element ce 1')"
+        );
+        assert!(msg(b"").contains("the line reads ''"));
+        let ply = b"ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 1\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1\n";
+        assert_eq!(
+            msg(ply),
+            "f.ply: face 0 (line 13): expected value 3 of a 3-value list, found only 3 values on the line"
+        );
     }
 
     #[test]

@@ -30,12 +30,18 @@
 //!
 //! r (`BVH_NEXT`): the index of the next texel to visit; g, b, a unused. One loop iteration
 //! is one texel visited (a box test or a triangle test).
+//!
+//! ## Watertight (`--intersect watertight`, `WATERTIGHT` in the shader)
+//!
+//! The same texels and state; boxes are tested with [`ray_box_conservative`] (each exit
+//! distance widened by `1 + 2 gamma(3)`, pbrt-v4) and triangles with
+//! [`crate::intersect::watertight`].
 
 use super::Bvh;
 use crate::error::{Error, Result};
 use crate::geom::{keep_closer, Aabb, Hit, Ray, Triangle, Vec3};
 use crate::gpu::textures::{index_f32, TexLayout, Texels, CHANNELS, INDEX_LIMIT};
-use crate::intersect::{moller_trumbore, ray_box};
+use crate::intersect::{ray_box, ray_box_conservative, Intersect};
 
 /// Texture 1 alpha: what the texel is.
 pub const BVH_FLAG: usize = 3;
@@ -64,6 +70,9 @@ pub fn glsl_defines() -> String {
 #[derive(Clone, Debug)]
 pub struct BvhPack {
     pub tex: [Texels; 3],
+    /// The shader variant the decoder runs: `Intersect::Watertight` tests boxes with
+    /// [`ray_box_conservative`] and triangles with the watertight test.
+    pub intersect: Intersect,
 }
 
 /// Pack `bvh` built over `tris` (the mesh's triangles).
@@ -114,7 +123,10 @@ pub fn pack(bvh: &Bvh, tris: &[Triangle]) -> Result<BvhPack> {
         }
     }
     debug_assert_eq!(tex[0].len(), total);
-    Ok(BvhPack { tex })
+    Ok(BvhPack {
+        tex,
+        intersect: Intersect::Mt,
+    })
 }
 
 /// The resume state of one ray (Figure 4-15): the next texel.
@@ -124,6 +136,12 @@ pub struct BvhState {
 }
 
 impl BvhPack {
+    /// The decoder of the `mode` variant of the shader.
+    pub fn with_intersect(mut self, mode: Intersect) -> Self {
+        self.intersect = mode;
+        self
+    }
+
     /// Texels in the sequence (`u_bvh_count`).
     pub fn count(&self) -> usize {
         self.tex[0].len()
@@ -150,7 +168,11 @@ impl BvhPack {
                 // Step: test the box; enter it, or jump past the subtree.
                 let bx = Aabb::new(Vec3::new(a[0], a[1], a[2]), Vec3::new(b[0], b[1], b[2]));
                 let far = best.map_or(f32::INFINITY, |h| h.t);
-                if ray_box(ray, &bx, 0.0, far).is_some() {
+                let hit = match self.intersect {
+                    Intersect::Mt => ray_box(ray, &bx, 0.0, far),
+                    Intersect::Watertight => ray_box_conservative(ray, &bx, 0.0, far),
+                };
+                if hit.is_some() {
                     i += 1;
                 } else {
                     i += b[BVH_ESCAPE] as i32;
@@ -163,7 +185,7 @@ impl BvhPack {
                     Vec3::new(b[0], b[1], b[2]),
                     Vec3::new(c[0], c[1], c[2]),
                 );
-                if let Some(t) = moller_trumbore(ray, &tri) {
+                if let Some(t) = self.intersect.hit(ray, &tri) {
                     keep_closer(
                         best,
                         Hit {
@@ -263,6 +285,50 @@ mod tests {
             // The root's escape offset jumps to the end.
             if p.tex[0].data[0][BVH_FLAG] == BVH_BOX {
                 assert_eq!(p.tex[1].data[0][BVH_ESCAPE] as usize, p.count());
+            }
+        }
+    }
+
+    /// The watertight decoder against the CPU BVH's watertight traversal and the watertight
+    /// test over every triangle, axis-parallel rays from box faces included.
+    #[test]
+    fn watertight_decoder_matches_the_cpu_bvh_and_naive() {
+        for method in [crate::accel::Method::Faithful, crate::accel::Method::Sah] {
+            let params = crate::accel::BuildParams {
+                intersect: Intersect::Watertight,
+                method,
+                ..Default::default()
+            };
+            for mesh in testkit::meshes() {
+                let bvh = Bvh::build_with(&mesh, &params);
+                let p = pack(&bvh, &mesh.tris)
+                    .unwrap()
+                    .with_intersect(Intersect::Watertight);
+                let mut planes: [Vec<f32>; 3] = Default::default();
+                for n in &bvh.nodes {
+                    for (a, pa) in planes.iter_mut().enumerate() {
+                        pa.push(n.bounds.min[a]);
+                        pa.push(n.bounds.max[a]);
+                    }
+                }
+                let l = TexLayout::new(3).unwrap();
+                let mut rays = testkit::rays(&mesh);
+                rays.extend(testkit::axis_rays(&planes));
+                for ray in &rays {
+                    let (got, _) = p.intersect(l, ray, u32::MAX);
+                    let want = bvh.intersect(ray, &mut Counters::default());
+                    assert!(
+                        testkit::agree_with(Intersect::Watertight, &mesh, ray, want, got),
+                        "{}: {ray:?}: CPU {want:?} vs {got:?}",
+                        mesh.name
+                    );
+                    let naive = testkit::naive_hit(Intersect::Watertight, &mesh, ray);
+                    assert!(
+                        testkit::agree_with(Intersect::Watertight, &mesh, ray, naive, got),
+                        "{}: {ray:?}: naive {naive:?} vs {got:?}",
+                        mesh.name
+                    );
+                }
             }
         }
     }

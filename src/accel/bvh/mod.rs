@@ -13,12 +13,15 @@
 //! skipped (Figure 4-12), so traversal stops once the closest hit is nearer than every
 //! pending node.
 
+pub mod fast_build;
 pub mod gpu;
+pub mod gpu_ordered;
+pub mod packet;
 pub mod sah;
 
 use super::{Accel, BuildParams, BuildStats, Counters, Method};
 use crate::geom::{Aabb, Hit, Ray, Triangle, MISS};
-use crate::intersect::{moller_trumbore, ray_box};
+use crate::intersect::{moller_trumbore, ray_box, ray_box_conservative, watertight, Intersect};
 use crate::scene::Mesh;
 use std::sync::Arc;
 
@@ -52,6 +55,9 @@ pub struct Bvh {
     depth: usize,
     /// Most triangles a leaf may hold: 2 for the thesis' build, `--sah-leaf-size` for SAH.
     pub max_leaf: usize,
+    /// The ray–triangle test (`--intersect`); watertight also tests the boxes with
+    /// [`ray_box_conservative`].
+    pub intersect: Intersect,
 }
 
 /// A triangle while building: its id, bounds and the minimum vertex that decides its side.
@@ -63,11 +69,15 @@ struct Item {
 
 impl Bvh {
     /// The build `params.method` names: the thesis' or [`sah::build`].
+    /// The hierarchy keeps `params.intersect`.
     pub fn build_with(mesh: &Mesh, params: &BuildParams) -> Bvh {
-        match params.method {
+        let mut bvh = match params.method {
             Method::Faithful => Self::build(mesh),
-            Method::Sah => sah::build(mesh, params.sah_leaf_size),
-        }
+            // The same hierarchy as `sah::build`, built faster (tested in `fast_build`).
+            Method::Sah => fast_build::build(mesh, params.sah_leaf_size),
+        };
+        bvh.intersect = params.intersect;
+        bvh
     }
 
     /// The thesis' build (section 4.3.1).
@@ -149,6 +159,7 @@ impl Bvh {
             prims,
             depth: depth_max,
             max_leaf: 2,
+            intersect: Intersect::Mt,
         }
     }
 }
@@ -211,12 +222,11 @@ impl<T: Copy + Default> Stack<T> {
     }
 }
 
-impl Accel for Bvh {
-    fn name(&self) -> &'static str {
-        "bvh"
-    }
-
-    fn intersect(&self, ray: &Ray, c: &mut Counters) -> Option<Hit> {
+impl Bvh {
+    /// The traversal of [`Bvh::intersect`](Accel::intersect), its tests chosen at compile
+    /// time (`WT`).
+    #[inline(always)]
+    fn trace<const WT: bool>(&self, ray: &Ray, c: &mut Counters) -> Option<Hit> {
         c.rays += 1;
         // The root's own box is not tested: an inner node tests its children's boxes, and a
         // root that is a leaf (a one- or two-triangle scene) costs only its triangle tests,
@@ -237,7 +247,13 @@ impl Accel for Bvh {
                 let first = node.index as usize;
                 for &id in &self.prims[first..first + node.count as usize] {
                     c.tri_tests += 1;
-                    if let Some(t) = moller_trumbore(ray, &self.tris[id as usize]) {
+                    let tri = &self.tris[id as usize];
+                    let t = if WT {
+                        watertight(ray, tri)
+                    } else {
+                        moller_trumbore(ray, tri)
+                    };
+                    if let Some(t) = t {
                         if (Hit { t, prim: id }).closer_than(best.t, best.prim) {
                             best = Hit { t, prim: id };
                         }
@@ -247,8 +263,17 @@ impl Accel for Bvh {
                 // Step: test both children, visit the nearer, push the farther.
                 let (l, r) = (i + 1, node.index as usize);
                 c.nodes += 2;
-                let hl = ray_box(ray, &self.nodes[l].bounds, 0.0, best.t);
-                let hr = ray_box(ray, &self.nodes[r].bounds, 0.0, best.t);
+                let (hl, hr) = if WT {
+                    (
+                        ray_box_conservative(ray, &self.nodes[l].bounds, 0.0, best.t),
+                        ray_box_conservative(ray, &self.nodes[r].bounds, 0.0, best.t),
+                    )
+                } else {
+                    (
+                        ray_box(ray, &self.nodes[l].bounds, 0.0, best.t),
+                        ray_box(ray, &self.nodes[r].bounds, 0.0, best.t),
+                    )
+                };
                 match (hl, hr) {
                     (Some((tl, _)), Some((tr, _))) => {
                         let (near, far, tfar) = if tr < tl { (r, l, tl) } else { (l, r, tr) };
@@ -278,6 +303,23 @@ impl Accel for Bvh {
                     Some(_) => {}
                 }
             }
+        }
+    }
+}
+
+impl Accel for Bvh {
+    fn name(&self) -> &'static str {
+        "bvh"
+    }
+
+    /// With `--intersect watertight` the triangles are tested with
+    /// [`crate::intersect::watertight`] and the children's boxes with
+    /// [`ray_box_conservative`] (exit distances widened by pbrt-v4's `1 + 2 gamma(3)`), so
+    /// that rounding never culls a box holding a hit.
+    fn intersect(&self, ray: &Ray, c: &mut Counters) -> Option<Hit> {
+        match self.intersect {
+            Intersect::Mt => self.trace::<false>(ray, c),
+            Intersect::Watertight => self.trace::<true>(ray, c),
         }
     }
 

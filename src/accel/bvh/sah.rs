@@ -58,6 +58,7 @@ pub fn build(mesh: &Mesh, max_leaf: usize) -> Bvh {
         prims: sub.prims,
         depth: sub.depth,
         max_leaf,
+        intersect: Default::default(),
     }
 }
 

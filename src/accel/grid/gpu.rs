@@ -35,12 +35,20 @@
 //! One loop iteration is one triangle test or one voxel step (the end-of-voxel check that
 //! either finishes the ray or steps it), so a ray's iteration count equals the CPU's work
 //! count (voxels visited plus triangle tests).
+//!
+//! ## Watertight (`--intersect watertight`, `WATERTIGHT` in the shader)
+//!
+//! The same texels and state (a grid built for the watertight test lists a triangle in the
+//! voxels of its slightly padded box, `src/accel/grid/mod.rs`); triangles are tested with
+//! [`crate::intersect::watertight`], the scene box with [`ray_box_conservative`], and a
+//! voxel's hit ends the ray when `t <= tNext W`, `W` = [`T_WIDEN`] (pbrt-v4's
+//! `1 + 2 gamma(3)`), exactly as the CPU grid's watertight traversal decides.
 
 use super::Grid;
 use crate::error::{Error, Result};
 use crate::geom::{keep_closer, Hit, Ray, Triangle, Vec3};
 use crate::gpu::textures::{index_f32, TexLayout, Texels, TriTexels, CHANNELS, INDEX_LIMIT};
-use crate::intersect::{moller_trumbore, ray_box};
+use crate::intersect::{ray_box, ray_box_conservative, Intersect, T_WIDEN};
 
 /// Cell texel channels.
 pub const GRID_COUNT: usize = 0;
@@ -78,6 +86,8 @@ pub struct GridPack {
     pub voxel: Vec3,
     pub cells: Texels,
     pub tris: TriTexels,
+    /// The shader variant the decoder runs (see "Watertight" above).
+    pub intersect: Intersect,
 }
 
 /// Pack `grid` built over `tris` (the mesh's triangles).
@@ -105,6 +115,7 @@ pub fn pack(grid: &Grid, tris: &[Triangle]) -> Result<GridPack> {
         voxel: grid.voxel,
         cells,
         tris: TriTexels::pack(tris, &grid.cell_tris, "grid triangles")?,
+        intersect: Intersect::Mt,
     })
 }
 
@@ -129,6 +140,12 @@ impl Default for GridState {
 }
 
 impl GridPack {
+    /// The decoder of the `mode` variant of the shader.
+    pub fn with_intersect(mut self, mode: Intersect) -> Self {
+        self.intersect = mode;
+        self
+    }
+
     fn cell_of(&self, p: Vec3) -> [i32; 3] {
         let mut c = [0i32; 3];
         for a in 0..3 {
@@ -158,12 +175,13 @@ impl GridPack {
         iters: u32,
     ) -> u32 {
         // Recomputed on every pass: the box interval, step directions and tDelta.
-        let bx = ray_box(
-            ray,
-            &crate::geom::Aabb::new(self.min, self.max),
-            0.0,
-            f32::INFINITY,
-        );
+        let wt = self.intersect == Intersect::Watertight;
+        let root = crate::geom::Aabb::new(self.min, self.max);
+        let bx = if wt {
+            ray_box_conservative(ray, &root, 0.0, f32::INFINITY)
+        } else {
+            ray_box(ray, &root, 0.0, f32::INFINITY)
+        };
         let t_exit = bx.map_or(0.0, |b| b.1);
         let mut step = [0i32; 3];
         let mut t_delta = [f32::INFINITY; 3];
@@ -214,7 +232,7 @@ impl GridPack {
             if st.tri >= 0 && st.tri < count {
                 // Step: test the voxel's next triangle.
                 let (tri, prim) = self.tris.fetch(layout, (first + st.tri) as u32);
-                if let Some(t) = moller_trumbore(ray, &tri) {
+                if let Some(t) = self.intersect.hit(ray, &tri) {
                     keep_closer(best, Hit { t, prim });
                 }
                 st.tri += 1;
@@ -222,7 +240,8 @@ impl GridPack {
             }
             // Step: the voxel is done; finish, or step across the nearest face(s).
             let t_next = st.t_max[0].min(st.t_max[1]).min(st.t_max[2]);
-            if matches!(best, Some(h) if h.t <= t_next) || t_next > t_exit {
+            let t_accept = if wt { t_next * T_WIDEN } else { t_next };
+            if matches!(best, Some(h) if h.t <= t_accept) || t_next > t_exit {
                 st.status = GRID_DONE;
                 break;
             }
@@ -308,6 +327,44 @@ mod tests {
                         mesh.name
                     );
                 }
+            }
+        }
+    }
+
+    /// The watertight decoder against the CPU grid's watertight traversal and the watertight
+    /// test over every triangle, axis-parallel rays from voxel planes included; resuming
+    /// changes nothing.
+    #[test]
+    fn watertight_decoder_matches_the_cpu_grid_and_naive() {
+        let params = BuildParams {
+            intersect: Intersect::Watertight,
+            ..Default::default()
+        };
+        for mesh in testkit::meshes() {
+            let grid = Grid::build(&mesh, &params);
+            let p = pack(&grid, &mesh.tris)
+                .unwrap()
+                .with_intersect(Intersect::Watertight);
+            let mut planes: [Vec<f32>; 3] = Default::default();
+            for (a, pa) in planes.iter_mut().enumerate() {
+                pa.extend((0..=grid.res[a]).map(|k| grid.bounds.min[a] + grid.voxel[a] * k as f32));
+            }
+            let l = TexLayout::new(5).unwrap();
+            let mut rays = testkit::rays(&mesh);
+            rays.extend(testkit::axis_rays(&planes));
+            for ray in &rays {
+                let mut c = Counters::default();
+                let want = grid.intersect(ray, &mut c);
+                let (got, cost) = p.intersect(l, ray, u32::MAX);
+                assert_eq!(got, want, "{}: {ray:?}", mesh.name);
+                assert_eq!(cost, c.work(), "{}: {ray:?}", mesh.name);
+                let naive = testkit::naive_hit(Intersect::Watertight, &mesh, ray);
+                assert!(
+                    testkit::agree_with(Intersect::Watertight, &mesh, ray, naive, got),
+                    "{}: {ray:?}: naive {naive:?} vs {got:?}",
+                    mesh.name
+                );
+                assert_eq!(p.intersect(l, ray, 3), (got, cost));
             }
         }
     }

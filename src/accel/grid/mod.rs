@@ -4,7 +4,9 @@ pub mod gpu;
 
 use super::{Accel, BuildParams, BuildStats, Counters};
 use crate::geom::{keep_closer, Aabb, Hit, Ray, Triangle, Vec3};
-use crate::intersect::{moller_trumbore, ray_box};
+use crate::intersect::{
+    moller_trumbore, ray_box, ray_box_conservative, watertight, Intersect, T_WIDEN,
+};
 use crate::scene::Mesh;
 use std::sync::Arc;
 
@@ -20,6 +22,9 @@ pub struct Grid {
     pub cell_start: Vec<u32>,
     /// Primitive ids, voxel after voxel (a triangle appears in every voxel it overlaps).
     pub cell_tris: Vec<u32>,
+    /// The ray–triangle test (`--intersect`); watertight also makes the traversal's own
+    /// decisions conservative (see [`Grid::intersect`]).
+    pub intersect: Intersect,
 }
 
 impl Grid {
@@ -36,7 +41,11 @@ impl Grid {
     /// the voxels that an exact triangle–box overlap test (Akenine-Möller) confirms. The
     /// overlap test uses the voxel widened by 1e-5 of its size on each side, so that a
     /// triangle touching a voxel boundary is never lost to rounding (it may be listed once
-    /// more than strictly needed).
+    /// more than strictly needed). With `--intersect watertight` the voxels a triangle is
+    /// tested against are those its bounding box overlaps when padded the same way (the
+    /// thesis' unpadded range lists a triangle whose box ends exactly on a voxel face on one
+    /// side only, and a ray crossing that face where rounding puts it in the other voxel
+    /// misses it: the `fan-vertex` stress case).
     pub fn build(mesh: &Mesh, params: &BuildParams) -> Grid {
         let bounds = mesh.bounds;
         let s = Self::segments(mesh.active.len(), params.grid_density);
@@ -59,16 +68,23 @@ impl Grid {
             voxel,
             res,
         };
+        let pad = voxel * 1e-5;
+        // Watertight: the candidate voxels are those of the padded bounding box too, so that
+        // a triangle touching a voxel face is listed on both sides of it.
+        let range_pad = if params.intersect == Intersect::Watertight {
+            pad
+        } else {
+            Vec3::ZERO
+        };
         for &id in &mesh.active {
             let tri = &mesh.tris[id as usize];
             let tb = tri.bounds();
-            let lo = grid.cell_of(tb.min);
-            let hi = grid.cell_of(tb.max);
+            let lo = grid.cell_of(tb.min - range_pad);
+            let hi = grid.cell_of(tb.max + range_pad);
             for z in lo[2]..=hi[2] {
                 for y in lo[1]..=hi[1] {
                     for x in lo[0]..=hi[0] {
                         let vb = grid.voxel_bounds([x, y, z]);
-                        let pad = voxel * 1e-5;
                         let vb = Aabb::new(vb.min - pad, vb.max + pad);
                         if tri_box_overlap(tri, &vb) {
                             lists[grid.index([x, y, z])].push(id);
@@ -91,6 +107,7 @@ impl Grid {
             voxel,
             cell_start,
             cell_tris,
+            intersect: params.intersect,
         }
     }
 
@@ -106,6 +123,73 @@ impl Grid {
     pub fn cell(&self, c: [u32; 3]) -> &[u32] {
         let v = self.geom().index(c);
         &self.cell_tris[self.cell_start[v] as usize..self.cell_start[v + 1] as usize]
+    }
+
+    /// The traversal of [`Grid::intersect`], its test chosen at compile time (`WT`).
+    #[inline(always)]
+    fn trace<const WT: bool>(&self, ray: &Ray, c: &mut Counters) -> Option<Hit> {
+        c.rays += 1;
+        let (t_enter, t_exit) = if WT {
+            ray_box_conservative(ray, &self.bounds, 0.0, f32::INFINITY)?
+        } else {
+            ray_box(ray, &self.bounds, 0.0, f32::INFINITY)?
+        };
+        let g = self.geom();
+        let mut cell = g.cell_of(ray.at(t_enter));
+        let mut step = [0i32; 3];
+        let mut t_max = [f32::INFINITY; 3];
+        let mut t_delta = [f32::INFINITY; 3];
+        for a in 0..3 {
+            if ray.parallel[a] {
+                continue;
+            }
+            let lo = g.min[a] + g.voxel[a] * cell[a] as f32;
+            if ray.d[a] > 0.0 {
+                step[a] = 1;
+                t_max[a] = (lo + g.voxel[a] - ray.o[a]) * ray.inv_d[a];
+                t_delta[a] = g.voxel[a] * ray.inv_d[a];
+            } else {
+                step[a] = -1;
+                t_max[a] = (lo - ray.o[a]) * ray.inv_d[a];
+                t_delta[a] = -g.voxel[a] * ray.inv_d[a];
+            }
+        }
+        let mut best: Option<Hit> = None;
+        // Amanatides–Woo visits at most nx + ny + nz voxels; the cap guards against rounding.
+        let cap = g.res.iter().sum::<u32>() as usize + 3;
+        for _ in 0..cap {
+            c.nodes += 1;
+            let v = g.index(cell);
+            for &id in &self.cell_tris[self.cell_start[v] as usize..self.cell_start[v + 1] as usize]
+            {
+                c.tri_tests += 1;
+                let tri = &self.tris[id as usize];
+                let t = if WT {
+                    watertight(ray, tri)
+                } else {
+                    moller_trumbore(ray, tri)
+                };
+                if let Some(t) = t {
+                    keep_closer(&mut best, Hit { t, prim: id });
+                }
+            }
+            let t_next = t_max[0].min(t_max[1]).min(t_max[2]);
+            let t_accept = if WT { t_next * T_WIDEN } else { t_next };
+            if matches!(best, Some(h) if h.t <= t_accept) || t_next > t_exit {
+                return best;
+            }
+            for a in 0..3 {
+                if t_max[a] == t_next {
+                    let nc = cell[a] as i64 + step[a] as i64;
+                    if nc < 0 || nc >= g.res[a] as i64 {
+                        return best;
+                    }
+                    cell[a] = nc as u32;
+                    t_max[a] += t_delta[a];
+                }
+            }
+        }
+        best
     }
 }
 
@@ -155,58 +239,17 @@ impl Accel for Grid {
     /// when two or three faces are crossed at the same `t` (a voxel edge or corner) the ray
     /// steps along every tied axis at once, into the voxel further along the ray. A hit in a
     /// voxel ends the traversal when it lies no further than the voxel's exit.
+    ///
+    /// With `--intersect watertight` the triangles are tested with
+    /// [`crate::intersect::watertight`], the scene box with [`ray_box_conservative`], and a
+    /// hit ends the traversal when it lies no further than the voxel's exit widened by
+    /// [`T_WIDEN`] (pbrt-v4's `1 + 2 gamma(3)`): a hit on the exit face, whose float `t` may
+    /// round past the exit, ends the ray there instead of depending on the next voxel.
     fn intersect(&self, ray: &Ray, c: &mut Counters) -> Option<Hit> {
-        c.rays += 1;
-        let (t_enter, t_exit) = ray_box(ray, &self.bounds, 0.0, f32::INFINITY)?;
-        let g = self.geom();
-        let mut cell = g.cell_of(ray.at(t_enter));
-        let mut step = [0i32; 3];
-        let mut t_max = [f32::INFINITY; 3];
-        let mut t_delta = [f32::INFINITY; 3];
-        for a in 0..3 {
-            if ray.parallel[a] {
-                continue;
-            }
-            let lo = g.min[a] + g.voxel[a] * cell[a] as f32;
-            if ray.d[a] > 0.0 {
-                step[a] = 1;
-                t_max[a] = (lo + g.voxel[a] - ray.o[a]) * ray.inv_d[a];
-                t_delta[a] = g.voxel[a] * ray.inv_d[a];
-            } else {
-                step[a] = -1;
-                t_max[a] = (lo - ray.o[a]) * ray.inv_d[a];
-                t_delta[a] = -g.voxel[a] * ray.inv_d[a];
-            }
+        match self.intersect {
+            Intersect::Mt => self.trace::<false>(ray, c),
+            Intersect::Watertight => self.trace::<true>(ray, c),
         }
-        let mut best: Option<Hit> = None;
-        // Amanatides–Woo visits at most nx + ny + nz voxels; the cap guards against rounding.
-        let cap = g.res.iter().sum::<u32>() as usize + 3;
-        for _ in 0..cap {
-            c.nodes += 1;
-            let v = g.index(cell);
-            for &id in &self.cell_tris[self.cell_start[v] as usize..self.cell_start[v + 1] as usize]
-            {
-                c.tri_tests += 1;
-                if let Some(t) = moller_trumbore(ray, &self.tris[id as usize]) {
-                    keep_closer(&mut best, Hit { t, prim: id });
-                }
-            }
-            let t_next = t_max[0].min(t_max[1]).min(t_max[2]);
-            if matches!(best, Some(h) if h.t <= t_next) || t_next > t_exit {
-                return best;
-            }
-            for a in 0..3 {
-                if t_max[a] == t_next {
-                    let nc = cell[a] as i64 + step[a] as i64;
-                    if nc < 0 || nc >= g.res[a] as i64 {
-                        return best;
-                    }
-                    cell[a] = nc as u32;
-                    t_max[a] += t_delta[a];
-                }
-            }
-        }
-        best
     }
 
     fn stats(&self) -> BuildStats {
@@ -257,4 +300,50 @@ pub fn tri_box_overlap(tri: &Triangle, b: &Aabb) -> bool {
     let r = h.x * n.x.abs() + h.y * n.y.abs() + h.z * n.z.abs();
     let d = n.dot(v[0]);
     d.abs() <= r
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::accel::naive::Naive;
+
+    /// 64 triangles around the shared vertex (0.5, 0.5, 0.5), which lies exactly on a
+    /// voxel corner of the 4 x 4 x 1 grid (the stress case `fan-vertex`).
+    fn fan() -> Mesh {
+        let c = Vec3::splat(0.5);
+        let rim: Vec<Vec3> = (0..64)
+            .map(|j| {
+                let a = 2.0 * std::f32::consts::PI * j as f32 / 64.0;
+                c + Vec3::new(a.cos(), a.sin(), 0.0) * 0.4
+            })
+            .collect();
+        let tris = (0..64)
+            .map(|j| Triangle::new(c, rim[j], rim[(j + 1) % 64]))
+            .collect();
+        Mesh::new("fan", "test", tris).unwrap()
+    }
+
+    #[test]
+    fn watertight_grid_lists_triangles_touching_a_voxel_face_on_both_sides() {
+        let mesh = fan();
+        let wt = BuildParams {
+            intersect: Intersect::Watertight,
+            ..Default::default()
+        };
+        let grid = Grid::build(&mesh, &wt);
+        assert_eq!(grid.res, [4, 4, 1]);
+        // A ray through the shared vertex whose crossing rounds into voxel x = 1, while the
+        // triangle it hits starts exactly at x = 0.5, the face to voxel x = 2.
+        let ray = Ray::new(
+            Vec3::new(0.5541123, 1.3724239, 0.98574543),
+            Vec3::new(-0.054112308, -0.8724238, -0.4857454),
+        );
+        let naive = Naive::build_with(&mesh, &wt);
+        let want = naive.intersect(&ray, &mut Counters::default());
+        assert!(want.is_some());
+        assert_eq!(grid.intersect(&ray, &mut Counters::default()), want);
+        // The thesis' build lists the triangle on one side only: the faithful mode is kept.
+        let mt = Grid::build(&mesh, &BuildParams::default());
+        assert!(mt.cell_tris.len() < grid.cell_tris.len());
+    }
 }

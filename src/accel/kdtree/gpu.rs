@@ -34,12 +34,25 @@
 //!
 //! On the first pass the state is initialised from the box test (a ray that misses the box
 //! is finished at once). One loop iteration is one node visit or one triangle test.
+//!
+//! ## Watertight (`--intersect watertight`, `WATERTIGHT` in the shader)
+//!
+//! The same texels and state; triangles are tested with [`crate::intersect::watertight`],
+//! the tree's box with [`ray_box_conservative`], and two decisions are widened by
+//! [`T_WIDEN`] (pbrt-v4's `1 + 2 gamma(3)`) towards visiting more, as the CPU tree's
+//! watertight traversal does: near only when `tSplit > tMax W` (a split within rounding
+//! beyond `tMax` sends the ray into both children), and a leaf's hit ends the ray when
+//! `t <= tMax W`. The far-only rule stays the thesis' `tSplit <= tMin`: the CPU stack
+//! traversal's widened `tSplit W < tMin` cannot be used with restarts, because a restart
+//! sets `tMin` to a `tSplit`, and at that node the widened rule would send the ray into the
+//! near child again, for ever; with `tSplit <= tMin` every leaf still strictly advances
+//! `tMin`.
 
 use super::KdTree;
 use crate::error::{Error, Result};
 use crate::geom::{keep_closer, Aabb, Hit, Ray, Triangle, Vec3};
 use crate::gpu::textures::{index_f32, TexLayout, Texels, TriTexels, CHANNELS, INDEX_LIMIT};
-use crate::intersect::{moller_trumbore, ray_box};
+use crate::intersect::{ray_box, ray_box_conservative, Intersect, T_WIDEN};
 
 /// Node texel channels.
 pub const KD_INDEX: usize = 0;
@@ -83,6 +96,8 @@ pub struct KdPack {
     pub max: Vec3,
     pub nodes: Texels,
     pub tris: TriTexels,
+    /// The shader variant the decoder runs (see "Watertight" above).
+    pub intersect: Intersect,
 }
 
 /// Pack `tree` built over `tris` (the mesh's triangles).
@@ -112,6 +127,7 @@ pub fn pack(tree: &KdTree, tris: &[Triangle]) -> Result<KdPack> {
         max: tree.bounds.max,
         nodes,
         tris: TriTexels::pack(tris, &tree.leaf_tris, "kd-tree triangles")?,
+        intersect: Intersect::Mt,
     })
 }
 
@@ -144,6 +160,12 @@ impl KdState {
 }
 
 impl KdPack {
+    /// The decoder of the `mode` variant of the shader.
+    pub fn with_intersect(mut self, mode: Intersect) -> Self {
+        self.intersect = mode;
+        self
+    }
+
     /// One traversal pass of at most `iters` loop iterations, exactly as the shader runs it;
     /// returns the iterations used.
     pub fn trace(
@@ -154,7 +176,14 @@ impl KdPack {
         best: &mut Option<Hit>,
         iters: u32,
     ) -> u32 {
-        let bx = ray_box(ray, &Aabb::new(self.min, self.max), 0.0, f32::INFINITY);
+        let wt = self.intersect == Intersect::Watertight;
+        let widen = if wt { T_WIDEN } else { 1.0 };
+        let root = Aabb::new(self.min, self.max);
+        let bx = if wt {
+            ray_box_conservative(ray, &root, 0.0, f32::INFINITY)
+        } else {
+            ray_box(ray, &root, 0.0, f32::INFINITY)
+        };
         let t_exit = bx.map_or(0.0, |b| b.1);
         if st.first_pass {
             st.first_pass = false;
@@ -203,7 +232,8 @@ impl KdPack {
                         node = near;
                     } else {
                         let t_split = (split - o) * ray.inv_d[a];
-                        if t_split > t_max || t_split <= 0.0 {
+                        let t_beyond = if wt { t_max * widen } else { t_max };
+                        if t_split > t_beyond || t_split <= 0.0 {
                             node = near;
                         } else if t_split <= t_min {
                             node = far;
@@ -221,7 +251,7 @@ impl KdPack {
             } else {
                 // Step: test the leaf's next triangle.
                 let (tri, prim) = self.tris.fetch(layout, (first + flag) as u32);
-                if let Some(t) = moller_trumbore(ray, &tri) {
+                if let Some(t) = self.intersect.hit(ray, &tri) {
                     keep_closer(best, Hit { t, prim });
                 }
                 flag += 1;
@@ -229,7 +259,8 @@ impl KdPack {
             }
             if leaf_done {
                 // Step: end of a leaf: finish, or restart past it.
-                if matches!(best, Some(h) if h.t <= t_max) || t_max >= t_exit {
+                let t_accept = if wt { t_max * widen } else { t_max };
+                if matches!(best, Some(h) if h.t <= t_accept) || t_max >= t_exit {
                     node = KD_FINISHED as i32;
                 } else {
                     t_min = t_max;
@@ -334,6 +365,49 @@ mod tests {
                 assert_eq!(t[KD_TYPE], -2.0 - n.axis as f32);
                 assert_eq!(t[KD_SPLIT], n.split);
                 assert_eq!(t[KD_INDEX] as u32, n.index);
+            }
+        }
+    }
+
+    /// The watertight decoder against the watertight test over every triangle (the CPU
+    /// tree's stack traversal may name the other primitive of an exact tie), axis-parallel
+    /// rays from split planes included; resuming changes nothing.
+    #[test]
+    fn watertight_decoder_matches_naive() {
+        for mesh in testkit::meshes() {
+            for method in [crate::accel::Method::Faithful, crate::accel::Method::Sah] {
+                let params = BuildParams {
+                    intersect: Intersect::Watertight,
+                    method,
+                    ..Default::default()
+                };
+                let tree = KdTree::build_with(&mesh, &params);
+                let p = pack(&tree, &mesh.tris)
+                    .unwrap()
+                    .with_intersect(Intersect::Watertight);
+                let mut planes: [Vec<f32>; 3] = Default::default();
+                for n in tree.nodes.iter().filter(|n| !n.is_leaf()) {
+                    planes[n.axis as usize].push(n.split);
+                }
+                let l = TexLayout::new(3).unwrap();
+                let mut rays = testkit::rays(&mesh);
+                rays.extend(testkit::axis_rays(&planes));
+                for ray in &rays {
+                    let (got, cost) = p.intersect(l, ray, u32::MAX);
+                    let naive = testkit::naive_hit(Intersect::Watertight, &mesh, ray);
+                    assert!(
+                        testkit::agree_with(Intersect::Watertight, &mesh, ray, naive, got),
+                        "{}: {ray:?}: naive {naive:?} vs {got:?}",
+                        mesh.name
+                    );
+                    let cpu = tree.intersect(ray, &mut Counters::default());
+                    assert!(
+                        testkit::agree_with(Intersect::Watertight, &mesh, ray, cpu, got),
+                        "{}: {ray:?}: CPU tree {cpu:?} vs {got:?}",
+                        mesh.name
+                    );
+                    assert_eq!(p.intersect(l, ray, 2), (got, cost));
+                }
             }
         }
     }

@@ -1,11 +1,14 @@
 //! Kd-tree (thesis section 4.2), built and traversed as the thesis says.
 
 pub mod gpu;
+pub mod gpu_shortstack;
 pub mod sah;
 
 use super::{Accel, BuildParams, BuildStats, Counters, Method};
 use crate::geom::{keep_closer, Aabb, Hit, Ray, Triangle};
-use crate::intersect::{moller_trumbore, ray_box};
+use crate::intersect::{
+    moller_trumbore, ray_box, ray_box_conservative, watertight, Intersect, T_WIDEN,
+};
 use crate::scene::Mesh;
 use std::sync::Arc;
 
@@ -42,6 +45,9 @@ pub struct KdTree {
     pub leaf_tris: Vec<u32>,
     pub max_depth: usize,
     depth: usize,
+    /// The ray–triangle test (`--intersect`); watertight also makes the traversal's own
+    /// decisions conservative (see [`KdTree::intersect`]).
+    pub intersect: Intersect,
 }
 
 impl KdTree {
@@ -51,8 +57,9 @@ impl KdTree {
     }
 
     /// The build `params.method` names: the thesis' ([`KdTree::build`]) or [`sah::build`].
+    /// The tree keeps `params.intersect`.
     pub fn build_with(mesh: &Mesh, params: &BuildParams) -> KdTree {
-        match params.method {
+        let mut tree = match params.method {
             Method::Faithful => Self::build(mesh, params),
             Method::Sah => sah::build(
                 mesh,
@@ -61,7 +68,9 @@ impl KdTree {
                     .kd_max_depth
                     .unwrap_or_else(|| Self::default_max_depth(mesh.active.len())),
             ),
-        }
+        };
+        tree.intersect = params.intersect;
+        tree
     }
 
     /// Build as section 4.2.1 says: each node's box is split in equal halves, the axis chosen
@@ -137,23 +146,23 @@ impl KdTree {
             leaf_tris,
             max_depth,
             depth: depth_max,
+            intersect: params.intersect,
         }
     }
 }
 
-impl Accel for KdTree {
-    fn name(&self) -> &'static str {
-        "kd"
-    }
-
-    /// Stack traversal with the three cases of Figure 4-7 (tMin, tSplit, tMax): only the
-    /// far child (A), both, near first with the far one pushed (B), or only the near child
-    /// (C). A hit found in a leaf ends the traversal when it lies within that leaf's
-    /// interval (the thesis' early exit on a hit in the near child); a hit beyond it (a
-    /// triangle reaching into later nodes) is kept and checked again as nodes are popped.
-    fn intersect(&self, ray: &Ray, c: &mut Counters) -> Option<Hit> {
+impl KdTree {
+    /// The traversal of [`KdTree::intersect`], its test chosen at compile time (`WT`).
+    #[inline(always)]
+    fn trace<const WT: bool>(&self, ray: &Ray, c: &mut Counters) -> Option<Hit> {
         c.rays += 1;
-        let (mut tmin, mut tmax) = ray_box(ray, &self.bounds, 0.0, f32::INFINITY)?;
+        let (mut tmin, mut tmax) = if WT {
+            ray_box_conservative(ray, &self.bounds, 0.0, f32::INFINITY)?
+        } else {
+            ray_box(ray, &self.bounds, 0.0, f32::INFINITY)?
+        };
+        // The widening of the float decisions (1 in the thesis' mode).
+        let w = if WT { T_WIDEN } else { 1.0 };
         let mut best: Option<Hit> = None;
         let mut stack = [(0u32, 0f32, 0f32); 65];
         let mut sp = 0usize;
@@ -176,15 +185,22 @@ impl Accel for KdTree {
                     continue;
                 }
                 let tsplit = (node.split - o) * ray.inv_d[a];
-                if tsplit > tmax || tsplit <= 0.0 {
+                if tsplit > tmax * w || tsplit <= 0.0 {
                     i = near; // case C
-                } else if tsplit < tmin {
+                } else if tsplit * w < tmin {
                     i = far; // case A
                 } else {
-                    stack[sp] = (far as u32, tsplit, tmax); // case B
+                    // Case B. Watertight: `tsplit` may lie within rounding outside
+                    // [tmin, tmax]; clamped, the stack stays ordered by entry distance.
+                    let ts = if WT {
+                        tsplit.max(tmin).min(tmax)
+                    } else {
+                        tsplit
+                    };
+                    stack[sp] = (far as u32, ts, tmax);
                     sp += 1;
                     i = near;
-                    tmax = tsplit;
+                    tmax = ts;
                 }
                 continue;
             }
@@ -192,11 +208,17 @@ impl Accel for KdTree {
             let first = node.index as usize;
             for &id in &self.leaf_tris[first..first + node.count as usize] {
                 c.tri_tests += 1;
-                if let Some(t) = moller_trumbore(ray, &self.tris[id as usize]) {
+                let tri = &self.tris[id as usize];
+                let t = if WT {
+                    watertight(ray, tri)
+                } else {
+                    moller_trumbore(ray, tri)
+                };
+                if let Some(t) = t {
                     keep_closer(&mut best, Hit { t, prim: id });
                 }
             }
-            if matches!(best, Some(h) if h.t <= tmax) {
+            if matches!(best, Some(h) if h.t <= tmax * w) {
                 return best;
             }
             // Step: pop the next far child.
@@ -211,6 +233,32 @@ impl Accel for KdTree {
             i = n as usize;
             tmin = t0;
             tmax = t1;
+        }
+    }
+}
+
+impl Accel for KdTree {
+    fn name(&self) -> &'static str {
+        "kd"
+    }
+
+    /// Stack traversal with the three cases of Figure 4-7 (tMin, tSplit, tMax): only the
+    /// far child (A), both, near first with the far one pushed (B), or only the near child
+    /// (C). A hit found in a leaf ends the traversal when it lies within that leaf's
+    /// interval (the thesis' early exit on a hit in the near child); a hit beyond it (a
+    /// triangle reaching into later nodes) is kept and checked again as nodes are popped.
+    ///
+    /// With `--intersect watertight` the triangles are tested with
+    /// [`crate::intersect::watertight`], the root box with [`ray_box_conservative`], and every
+    /// float decision is widened by [`T_WIDEN`] (pbrt-v4's `1 + 2 gamma(3)`) towards visiting
+    /// more: near only when `tSplit > tMax W`, far only when `tSplit W < tMin` (a ray
+    /// crossing the split plane within rounding of a node's entry or exit visits both
+    /// children, so a hit on the plane, listed on one side only, is not lost), and a leaf's
+    /// hit ends the traversal when `t <= tMax W`.
+    fn intersect(&self, ray: &Ray, c: &mut Counters) -> Option<Hit> {
+        match self.intersect {
+            Intersect::Mt => self.trace::<false>(ray, c),
+            Intersect::Watertight => self.trace::<true>(ray, c),
         }
     }
 

@@ -44,6 +44,7 @@ pub fn build(mesh: &Mesh, max_leaf: usize, max_depth: usize) -> KdTree {
         leaf_tris: sub.leaf_tris,
         max_depth: ctx.max_depth,
         depth: sub.depth,
+        intersect: Default::default(),
     }
 }
 

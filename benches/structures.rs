@@ -1,0 +1,119 @@
+//! Build and trace of every structure x build (faithful, SAH) at about 1k, 10k and 100k
+//! triangles (issue 6), one thread, with criterion.
+//!
+//! Scenes: a random soup of 1,000 triangles ([`wattcast::soup::soup`], seed 1, edges up
+//! to 0.1 in the unit cube), the built-in toy scene (11,141 triangles) and the built-in
+//! Complex Scene (98,867 triangles). Trace: the primary rays of the scene's default camera
+//! at 128x128 (16,384 rays), cast one after the other on the calling thread; throughput
+//! is in rays (criterion prints `elem/s`). Build: throughput in triangles. The naive
+//! caster is traced on the 1k soup only (at 100k it would test 1.6e9 triangles per
+//! iteration).
+//!
+//! `cargo bench --bench structures` for the full run, `-- --quick` for a short one;
+//! `cargo test --all-targets` runs each benchmark once (a few seconds).
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
+use std::hint::black_box;
+use std::time::Duration;
+use wattcast::accel::{self, BuildParams, Counters, Kind, Method};
+use wattcast::camera::Camera;
+use wattcast::geom::Ray;
+use wattcast::scene::{builtin, Mesh};
+
+/// Image side of the traced frame.
+const SIDE: u32 = 128;
+
+fn scenes() -> Vec<(String, Mesh)> {
+    let load = |n: &str| builtin::load(n).unwrap().expect("built-in scene");
+    vec![
+        ("soup-1k".to_string(), wattcast::soup::soup(1, 1000, 0.1)),
+        ("toys-11k".to_string(), load("toys")),
+        ("complex-99k".to_string(), load("complex")),
+    ]
+}
+
+/// Every structure x build pair that exists.
+const CONFIGS: [(Kind, Method); 6] = [
+    (Kind::Naive, Method::Faithful),
+    (Kind::Grid, Method::Faithful),
+    (Kind::Kd, Method::Faithful),
+    (Kind::Kd, Method::Sah),
+    (Kind::Bvh, Method::Faithful),
+    (Kind::Bvh, Method::Sah),
+];
+
+fn name(kind: Kind, method: Method) -> String {
+    format!("{}-{}", kind.name(), method.name())
+}
+
+fn rays(mesh: &Mesh) -> Vec<Ray> {
+    let cam = Camera::default_for(&mesh.bounds)
+        .raygen(SIDE, SIDE)
+        .expect("a valid camera");
+    (0..SIDE * SIDE)
+        .map(|k| cam.ray(k % SIDE, k / SIDE))
+        .collect()
+}
+
+fn benches(c: &mut Criterion) {
+    let scenes = scenes();
+    // Build: every structure on one thread (the SAH builds use rayon inside; a
+    // one-thread pool keeps them to one core like the trace).
+    let one = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .expect("a one-thread pool");
+    let mut g = c.benchmark_group("build");
+    g.sample_size(10).measurement_time(Duration::from_secs(3));
+    for (scene, mesh) in &scenes {
+        g.throughput(Throughput::Elements(mesh.tris.len() as u64));
+        for (kind, method) in CONFIGS {
+            if kind == Kind::Naive {
+                continue;
+            }
+            let params = BuildParams {
+                method,
+                ..Default::default()
+            };
+            g.bench_with_input(BenchmarkId::new(name(kind, method), scene), mesh, |b, m| {
+                b.iter(|| one.install(|| black_box(accel::build(kind, m, &params))))
+            });
+        }
+    }
+    g.finish();
+
+    let mut g = c.benchmark_group("trace");
+    g.sample_size(10).measurement_time(Duration::from_secs(3));
+    for (scene, mesh) in &scenes {
+        let rays = rays(mesh);
+        g.throughput(Throughput::Elements(rays.len() as u64));
+        for (kind, method) in CONFIGS {
+            if kind == Kind::Naive && mesh.tris.len() > 2000 {
+                continue;
+            }
+            let params = BuildParams {
+                method,
+                ..Default::default()
+            };
+            let a = one.install(|| accel::build(kind, mesh, &params));
+            g.bench_with_input(
+                BenchmarkId::new(name(kind, method), scene),
+                &rays,
+                |b, rays| {
+                    b.iter(|| {
+                        let mut c = Counters::default();
+                        let mut hits = 0u32;
+                        for r in rays {
+                            hits += a.intersect(r, &mut c).is_some() as u32;
+                        }
+                        black_box((hits, c))
+                    })
+                },
+            );
+        }
+    }
+    g.finish();
+}
+
+criterion_group!(structures, benches);
+criterion_main!(structures);

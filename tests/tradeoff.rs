@@ -1,0 +1,290 @@
+//! `wattcast tradeoff` end to end: a tiny run writes a CSV with one sane row per
+//! configuration (the float64 reference with zero error, every configuration present,
+//! positive times) and a plot per scene and size; bad options are one-line input errors.
+
+use std::collections::BTreeSet;
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn wattcast(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_wattcast"))
+        .args(args)
+        .env("RUST_LOG", "error")
+        .output()
+        .expect("the binary runs")
+}
+
+fn require_gpu() -> bool {
+    std::env::var("WATTCAST_REQUIRE_GPU").is_ok_and(|v| v == "1")
+}
+
+type Record = std::collections::HashMap<String, String>;
+
+fn read_csv(path: &Path) -> Vec<Record> {
+    let mut r = csv::Reader::from_path(path).unwrap();
+    r.deserialize().map(|x| x.unwrap()).collect()
+}
+
+fn num(r: &Record, k: &str) -> f64 {
+    r[k].parse()
+        .unwrap_or_else(|_| panic!("column {k}: {:?} is not a number", r[k]))
+}
+
+/// (structure, build, intersect) of every float32 configuration, per unit.
+fn expected_configs() -> BTreeSet<(String, String, String)> {
+    let mut s = BTreeSet::new();
+    for (st, b) in [
+        ("naive", "faithful"),
+        ("grid", "faithful"),
+        ("kd", "faithful"),
+        ("kd", "sah"),
+        ("bvh", "faithful"),
+        ("bvh", "sah"),
+    ] {
+        for t in ["mt", "watertight"] {
+            s.insert((st.to_string(), b.to_string(), t.to_string()));
+        }
+    }
+    s
+}
+
+#[test]
+fn tiny_run_writes_a_sane_csv_and_the_plots() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("t");
+    let out_s = out.to_str().unwrap();
+    let run = wattcast(&[
+        "tradeoff",
+        "--scene",
+        "triangle,toys",
+        "--size",
+        "24x16",
+        "--quick",
+        "--iters-per-pass",
+        "64,2560",
+        "--out",
+        out_s,
+    ]);
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "status {:?}: {stderr}", run.status);
+    let gpu_skipped = stderr.contains("GPU ROWS SKIPPED");
+    if gpu_skipped {
+        assert!(!require_gpu(), "WATTCAST_REQUIRE_GPU=1 but: {stderr}");
+        eprintln!("SKIPPED (GPU rows): {stderr}");
+    }
+    let rows = read_csv(&out.join("tradeoff.csv"));
+    for scene in ["triangle", "toys"] {
+        let mine: Vec<&Record> = rows.iter().filter(|r| r["scene"] == scene).collect();
+        assert!(!mine.is_empty(), "no rows for {scene}");
+        for r in &mine {
+            assert_eq!(r["size"], "24x16");
+            assert_eq!(num(r, "rays"), 24.0 * 16.0, "{r:?}");
+            let s = num(r, "seconds_per_frame");
+            assert!(s.is_finite() && s > 0.0, "time {s}: {r:?}");
+            assert_eq!(num(r, "frames"), 1.0);
+            for k in [
+                "error_share",
+                "wrong_hit_miss_share",
+                "wrong_prim_share",
+                "max_rel_dist_err",
+                "mean_rel_dist_err",
+            ] {
+                let v = num(r, k);
+                assert!((0.0..=1.0).contains(&v) || k.contains("rel"), "{k} {v}");
+                assert!(v >= 0.0 && v.is_finite(), "{k} {v}: {r:?}");
+            }
+            let e = num(r, "error_share");
+            let parts = num(r, "wrong_hit_miss_share") + num(r, "wrong_prim_share");
+            assert!((e - parts).abs() < 1e-12, "{r:?}");
+        }
+        // The float64 reference against itself: no error at all.
+        let refs: Vec<&&Record> = mine.iter().filter(|r| r["precision"] == "f64").collect();
+        assert_eq!(refs.len(), 1, "{scene}: one reference row");
+        let r = refs[0];
+        assert_eq!(
+            (r["unit"].as_str(), r["structure"].as_str()),
+            ("cpu", "reference")
+        );
+        for k in [
+            "error_share",
+            "max_rel_dist_err",
+            "mean_rel_dist_err",
+            "unfinished",
+        ] {
+            assert_eq!(num(r, k), 0.0, "{scene} reference {k}");
+        }
+        // Every configuration, once per unit (and per iterations-per-pass on the GPU).
+        let cpu: Vec<(String, String, String)> = mine
+            .iter()
+            .filter(|r| r["unit"] == "cpu" && r["precision"] == "f32")
+            .map(|r| {
+                (
+                    r["structure"].clone(),
+                    r["build"].clone(),
+                    r["intersect"].clone(),
+                )
+            })
+            .collect();
+        assert_eq!(cpu.len(), 12, "{scene}: {cpu:?}");
+        assert_eq!(cpu.into_iter().collect::<BTreeSet<_>>(), expected_configs());
+        for r in mine.iter().filter(|r| r["unit"] == "cpu") {
+            assert!(num(r, "threads") >= 1.0);
+            assert_eq!(num(r, "unfinished"), 0.0);
+        }
+        // One triangle facing the camera: every float32 CPU configuration finds it.
+        if scene == "triangle" {
+            for r in mine.iter().filter(|r| r["unit"] == "cpu") {
+                assert!(num(r, "error_share") < 0.05, "{r:?}");
+            }
+        }
+        let gpu: Vec<&&Record> = mine.iter().filter(|r| r["unit"] == "gpu").collect();
+        if gpu_skipped {
+            assert!(gpu.is_empty());
+        } else {
+            assert_eq!(
+                gpu.len(),
+                24,
+                "{scene}: 12 configurations x 2 iteration counts"
+            );
+            for it in ["64", "2560"] {
+                let set: BTreeSet<_> = gpu
+                    .iter()
+                    .filter(|r| r["iters"] == it)
+                    .map(|r| {
+                        (
+                            r["structure"].clone(),
+                            r["build"].clone(),
+                            r["intersect"].clone(),
+                        )
+                    })
+                    .collect();
+                assert_eq!(set, expected_configs(), "iters {it}");
+            }
+            for r in &gpu {
+                assert!(!r["renderer"].is_empty(), "{r:?}");
+            }
+        }
+        // The plot: a PNG of the stated size.
+        let png = out.join(format!("tradeoff-{scene}-24x16.png"));
+        let img = image::open(&png).unwrap_or_else(|e| panic!("{}: {e}", png.display()));
+        assert!(img.width() >= 800 && img.height() >= 500);
+        // Something other than white was drawn.
+        let rgb = img.to_rgb8();
+        let ink = rgb.pixels().filter(|p| p.0 != [255, 255, 255]).count();
+        assert!(
+            ink > 10_000,
+            "{}: only {ink} non-white pixels",
+            png.display()
+        );
+        // The read-off lines.
+        for e in ["0 (no wrong pixel)", "0.01%", "1%"] {
+            let line = format!("{scene} 24x16: fastest configuration within error {e}: ");
+            assert!(stdout.contains(&line), "missing {line:?} in\n{stdout}");
+        }
+    }
+    assert!(stdout.contains("tradeoff.csv"));
+}
+
+/// Assert exit status 2 with a single stderr line containing `needle`.
+fn bad(args: &[&str], needle: &str) {
+    let out = wattcast(args);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+    let lines: Vec<&str> = err.lines().filter(|l| !l.trim().is_empty()).collect();
+    assert_eq!(lines.len(), 1, "{args:?}: {err}");
+    assert!(lines[0].contains(needle), "{args:?}: {err}");
+}
+
+#[test]
+fn bad_options_are_one_line_errors() {
+    let dir = tempfile::tempdir().unwrap();
+    let o = dir.path().to_str().unwrap();
+    bad(&["tradeoff", "--unit", "tpu", "--out", o], "--unit");
+    bad(&["tradeoff", "--frames", "0", "--out", o], "--frames");
+    bad(&["tradeoff", "--size", "0x5", "--out", o], "--size");
+    bad(
+        &["tradeoff", "--iters-per-pass", "0", "--out", o],
+        "--iters-per-pass",
+    );
+    bad(
+        &["tradeoff", "--scene", "no-such-scene", "--out", o],
+        "no-such-scene",
+    );
+}
+
+/// A tessellated quad over [-1, 1]^2 in z = 0 (n x n cells, each cut along its diagonal
+/// x = y), as OBJ. The default camera looks at its centre down -z, so at an odd image size
+/// the middle column, the middle row and the anti-diagonal of pixels cast rays lying exactly
+/// in the planes of shared edges (x = 0, y = 0, x = y) and through shared vertices.
+fn quad_obj(n: usize) -> String {
+    let mut s = String::new();
+    for j in 0..=n {
+        for i in 0..=n {
+            let c = |k: usize| -1.0 + 2.0 * k as f64 / n as f64;
+            s.push_str(&format!("v {} {} 0\n", c(i) as f32, c(j) as f32));
+        }
+    }
+    let id = |i: usize, j: usize| j * (n + 1) + i + 1;
+    for j in 0..n {
+        for i in 0..n {
+            let (a, b, c, d) = (id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1));
+            s.push_str(&format!("f {a} {b} {c}\nf {a} {c} {d}\n"));
+        }
+    }
+    s
+}
+
+/// The watertight knob is honoured by every structure on both units (the GPU where a GL
+/// context opens): on the tessellated quad its rows
+/// have no wrong hit/miss decision (the "must" for a shared-edge stress scene), and
+/// they differ from the Möller–Trumbore rows (another `t` formula: other distance errors).
+#[test]
+fn watertight_rows_have_no_cracks_on_a_tessellated_quad() {
+    let dir = tempfile::tempdir().unwrap();
+    let obj = dir.path().join("quad64.obj");
+    std::fs::write(&obj, quad_obj(64)).unwrap();
+    let out = dir.path().join("t");
+    let run = wattcast(&[
+        "tradeoff",
+        "--scene",
+        obj.to_str().unwrap(),
+        "--size",
+        "65x65",
+        "--iters-per-pass",
+        "64",
+        "--frames",
+        "1",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let gpu = !String::from_utf8_lossy(&run.stderr).contains("GPU ROWS SKIPPED");
+    assert!(gpu || !require_gpu());
+    let rows = read_csv(&out.join("tradeoff.csv"));
+    assert_eq!(rows.len(), if gpu { 13 + 12 } else { 13 });
+    let key = |r: &Record| {
+        (
+            r["unit"].clone(),
+            r["structure"].clone(),
+            r["build"].clone(),
+        )
+    };
+    for wt in rows.iter().filter(|r| r["intersect"] == "watertight") {
+        assert_eq!(num(wt, "wrong_hit_miss_share"), 0.0, "{wt:?}");
+        let mt = rows
+            .iter()
+            .find(|r| r["intersect"] == "mt" && r["precision"] == "f32" && key(r) == key(wt))
+            .expect("the mt row");
+        let fields = ["max_rel_dist_err", "mean_rel_dist_err", "error_share"];
+        assert!(
+            fields.iter().any(|f| mt[*f] != wt[*f]),
+            "{:?}: watertight and mt rows are identical: {wt:?}",
+            key(wt)
+        );
+    }
+}
