@@ -25,10 +25,8 @@
 //! counters (both checked in `tests/fast_cpu.rs`).
 
 use crate::accel::bvh::packet::PStack;
-use crate::accel::bvh::packet::{avx2, PTri, Packet, PacketHits, LANES};
+use crate::accel::bvh::packet::{avx2, cast_scalar, describe, PTri, Packet, PacketHits, LANES};
 use crate::accel::kdtree::KdTree;
-use crate::accel::{Accel, Counters};
-use crate::geom::{Ray, Vec3};
 use crate::intersect::Intersect;
 
 /// A [`KdTree`] with its leaves' triangle references laid out for the packet test.
@@ -57,13 +55,7 @@ impl<'a> KdPackets<'a> {
 
     /// What casts the packets: `packet`, or why every ray goes through the scalar path.
     pub fn describe(&self) -> &'static str {
-        if self.fast {
-            "packet"
-        } else if self.kd.intersect != Intersect::Mt {
-            "scalar (packets need --intersect mt)"
-        } else {
-            "scalar (packets need AVX2)"
-        }
+        describe(self.fast, self.kd.intersect)
     }
 
     /// The closest hits of the packet's rays.
@@ -80,21 +72,7 @@ impl<'a> KdPackets<'a> {
 
     /// The packet cast ray by ray through the thesis' traversal.
     pub fn intersect_scalar(&self, p: &Packet) -> PacketHits {
-        let mut out = PacketHits::default();
-        for k in 0..LANES {
-            if p.valid & (1 << k) == 0 {
-                continue;
-            }
-            let mut c = Counters::default();
-            let ray = Ray::new(p.o, Vec3::new(p.dx[k], p.dy[k], p.dz[k]));
-            if let Some(h) = self.kd.intersect(&ray, &mut c) {
-                out.t[k] = h.t;
-                out.prim[k] = h.prim;
-            }
-            out.nodes[k] = c.nodes.min(u32::MAX as u64) as u32;
-            out.tri_tests[k] = c.tri_tests.min(u32::MAX as u64) as u32;
-        }
-        out
+        cast_scalar(self.kd, p)
     }
 
     /// `None` when a lane has a zero or subnormal direction component, or the origin lies

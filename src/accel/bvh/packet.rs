@@ -139,13 +139,7 @@ impl<'a> PacketBvh<'a> {
 
     /// What casts the packets: `packet`, or why every ray goes through the scalar path.
     pub fn describe(&self) -> &'static str {
-        if self.fast {
-            "packet"
-        } else if self.bvh.intersect != Intersect::Mt {
-            "scalar (packets need --intersect mt)"
-        } else {
-            "scalar (packets need AVX2)"
-        }
+        describe(self.fast, self.bvh.intersect)
     }
 
     /// The closest hits of the packet's rays.
@@ -162,21 +156,7 @@ impl<'a> PacketBvh<'a> {
 
     /// The packet cast ray by ray through the thesis' traversal.
     pub fn intersect_scalar(&self, p: &Packet) -> PacketHits {
-        let mut out = PacketHits::default();
-        for k in 0..LANES {
-            if p.valid & (1 << k) == 0 {
-                continue;
-            }
-            let mut c = Counters::default();
-            let ray = Ray::new(p.o, Vec3::new(p.dx[k], p.dy[k], p.dz[k]));
-            if let Some(h) = self.bvh.intersect(&ray, &mut c) {
-                out.t[k] = h.t;
-                out.prim[k] = h.prim;
-            }
-            out.nodes[k] = c.nodes.min(u32::MAX as u64) as u32;
-            out.tri_tests[k] = c.tri_tests.min(u32::MAX as u64) as u32;
-        }
-        out
+        cast_scalar(self.bvh, p)
     }
 
     #[cfg(target_arch = "x86_64")]
@@ -469,6 +449,38 @@ struct Entry {
     node: u32,
     mask: [f32; LANES],
     te: [f32; LANES],
+}
+
+/// The packet's valid lanes cast one by one through `acc`'s scalar traversal (the path
+/// every packet caster falls back to).
+pub(crate) fn cast_scalar(acc: &impl Accel, p: &Packet) -> PacketHits {
+    let mut out = PacketHits::default();
+    for k in 0..LANES {
+        if p.valid & (1 << k) == 0 {
+            continue;
+        }
+        let mut c = Counters::default();
+        let ray = Ray::new(p.o, Vec3::new(p.dx[k], p.dy[k], p.dz[k]));
+        if let Some(h) = acc.intersect(&ray, &mut c) {
+            out.t[k] = h.t;
+            out.prim[k] = h.prim;
+        }
+        out.nodes[k] = c.nodes.min(u32::MAX as u64) as u32;
+        out.tri_tests[k] = c.tri_tests.min(u32::MAX as u64) as u32;
+    }
+    out
+}
+
+/// What casts a packet caster's packets: `packet`, or why every ray goes through the
+/// scalar path (`fast` is false).
+pub(crate) fn describe(fast: bool, intersect: Intersect) -> &'static str {
+    if fast {
+        "packet"
+    } else if intersect != Intersect::Mt {
+        "scalar (packets need --intersect mt)"
+    } else {
+        "scalar (packets need AVX2)"
+    }
 }
 
 /// Whether this CPU runs the eight-lane path.
