@@ -344,6 +344,9 @@ fn cmd_render(a: &RenderArgs) -> Result<()> {
         kd_max_depth: a.kd_max_depth,
         intersect: crate::intersect::Intersect::parse(&a.intersect)?,
     };
+    if a.repeat == 0 {
+        return Err(Error::input("--repeat: must be at least 1"));
+    }
     if !(a.grid_density.is_finite() && a.grid_density > 0.0) {
         return Err(Error::input(format!(
             "--grid-density: {} is not a positive number",
@@ -404,7 +407,7 @@ fn cmd_render(a: &RenderArgs) -> Result<()> {
                     });
                     (f, acc.stats(), build_ms, "scalar")
                 };
-            report["repeat"] = a.repeat.max(1).into();
+            report["repeat"] = a.repeat.into();
             report["eye"] = serde_json::json!(cam.eye64.to_array());
             report["target"] = serde_json::json!(camera_for(&mesh, a)?.target.to_array());
             report["skipping"] = (!a.faithful).into();

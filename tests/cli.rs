@@ -107,6 +107,12 @@ fn bad_options_exit_2_with_one_line() {
     bad(&["render", "--scene", "teapot"], &["teapot", "triangle"]);
     run(r(&["--structure", "octree"]), &["octree"]);
     run(r(&["--unit", "tpu"]), &["tpu"]);
+    run(r(&["--repeat", "0"]), &["--repeat", "at least 1"]);
+    run(r(&["--intersect", "exact"]), &["--intersect", "exact"]);
+    run(
+        r(&["--cpu-traversal", "simd"]),
+        &["--cpu-traversal", "simd"],
+    );
     for (size, why) in [
         ("0x8", "zero"),
         ("100000x100000", "too large"),
