@@ -80,6 +80,23 @@ bool ray_box(Ray r, vec3 bmin, vec3 bmax, float t_min, float t_max, out float t0
     return true;
 }
 
+// Woo's slab test without branches, for the faster traversals (trace_bvh_ordered.frag):
+// whether the ray meets box [bmin, bmax] within [0, t_max]. The same answer as ray_box for
+// every ray the ray textures hold: the reciprocal is finite (0 on a parallel axis, which
+// the origin decides), so no slab distance is NaN and min/max pick what ray_box's swaps
+// and comparisons pick; the interval only shrinks, so one test at the end decides as the
+// per-axis early exits do. A SIMD driver (llvmpipe) runs it without masking.
+bool ray_box_hit(Ray r, vec3 bmin, vec3 bmax, float t_max) {
+    precise vec3 tn = (bmin - r.o) * r.inv;
+    precise vec3 tf = (bmax - r.o) * r.inv;
+    vec3 lo = mix(min(tn, tf), vec3(-INF), r.par);
+    vec3 hi = mix(max(tn, tf), vec3(INF), r.par);
+    float a0 = max(0.0, max(lo.x, max(lo.y, lo.z)));
+    float a1 = min(t_max, min(hi.x, min(hi.y, hi.z)));
+    bool outside = any(bvec3(uvec3(r.par) & (uvec3(lessThan(r.o, bmin)) | uvec3(greaterThan(r.o, bmax)))));
+    return a0 <= a1 && !outside;
+}
+
 // ---------------------------------------------------------------------------------------
 // The watertight variant (`--intersect watertight`; the program compiler defines WATERTIGHT
 // and the float32 constants GAMMA2, GAMMA3, GAMMA5 = gamma32(n) and WT_WIDEN = 1 + 2

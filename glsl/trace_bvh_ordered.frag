@@ -33,9 +33,8 @@ void main() {
         vec4 t1 = texelFetch(u_bvh0, a, 0);
         vec4 t2 = texelFetch(u_bvh1, a, 0);
         if (t1.BVH_FLAG == BVH_BOX) {
-            float t0, tx;
             float far = (b.prim >= 0) ? b.t : INF;
-            if (ray_box(r, t1.xyz, t2.xyz, 0.0, far, t0, tx)) {
+            if (ray_box_hit(r, t1.xyz, t2.xyz, far)) {
                 i += 1;
             } else {
                 i += int(t2.BVH_ESCAPE);
