@@ -603,7 +603,7 @@ fn print_report(r: &serde_json::Value) {
 
 /// `--gpu-traversal` for a render of `kind` on `unit`: thesis (Kd-restart, the escape-index
 /// BVH), restart or short-stack (kd), escape or ordered (bvh), comma-separated.
-fn gpu_traversal(
+pub(crate) fn gpu_traversal(
     s: &str,
     kind: Kind,
     unit: Unit,

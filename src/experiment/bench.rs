@@ -20,6 +20,11 @@
 //! record the passes and unfinished rays; `--no-resume` runs one pass only, as the thesis
 //! measured, and so reproduces its GPU Kd-tree failures.
 //!
+//! The thesis' builds and traversals are the defaults; faster ones are options beside them,
+//! recorded in settings.json and in every row: `--build sah` (bvh and kd), `--cpu-traversal
+//! packet` (bvh and kd), `--gpu-traversal short-stack|ordered|...`, and `--skip` (the CPU
+//! casts no ray outside the scene's screen rectangle, the GPU scissors its passes to it).
+//!
 //! Cells are written as they finish; `--resume DIR` skips the finished ones, and Ctrl-C
 //! stops after the current frame, leaving the unfinished cell to be run again.
 
@@ -27,12 +32,14 @@ use super::results::{
     self, cell_id, FrameRecord, GlSummary, Idle, Machine, Row, RunDir, SampleRecord, Settings,
 };
 use super::{parse_size, size_name, Config, THESIS_SIZES};
+use crate::accel::bvh::packet::PacketBvh;
 use crate::accel::{bvh::Bvh, grid::Grid, kdtree::KdTree, naive::Naive, Accel, BuildParams};
-use crate::accel::{Counters, Kind};
+use crate::accel::{Counters, Kind, Method};
 use crate::camera::Camera;
+use crate::cpu::{Caster, CpuOptions, KdPackets, Traversal};
 use crate::energy::{self, model, Meter, MeterChoice, Meters, Roots, Sample, Sampler};
 use crate::error::{Error, Result};
-use crate::gpu::{GpuOptions, GpuSession, GpuTarget};
+use crate::gpu::{BvhTraversal, GpuOptions, GpuSession, GpuTarget, KdTraversal};
 use crate::scene::{self, builtin, Mesh};
 use std::collections::BTreeSet;
 use std::io::Write;
@@ -127,6 +134,23 @@ pub struct BenchArgs {
     /// writes them later).
     #[arg(long)]
     pub no_figures: bool,
+    /// Structure build: faithful (the thesis', the default) or sah (the surface-area
+    /// heuristic, for bvh and kd; the grid and the naive caster keep the faithful build).
+    #[arg(long, default_value = "faithful")]
+    pub build: String,
+    /// CPU traversal: scalar (the thesis', one ray at a time, the default) or packet (8 rays
+    /// at a time through the BVH or Kd-tree, same hits; grid and naive stay scalar).
+    #[arg(long, default_value = "scalar")]
+    pub cpu_traversal: String,
+    /// GPU traversal: thesis (Kd-restart and the escape-index BVH, the default),
+    /// short-stack (kd), ordered (bvh, nearer child first), or restart / escape;
+    /// comma-separated to set both.
+    #[arg(long, default_value = "thesis")]
+    pub gpu_traversal: String,
+    /// Skip what cannot hit: the CPU casts no ray outside the scene's screen rectangle and
+    /// the GPU scissors its passes to it (same images, less work). Off: the thesis' casters.
+    #[arg(long)]
+    pub skip: bool,
 }
 
 #[derive(clap::Parser)]
@@ -342,6 +366,10 @@ pub fn settings_from(args: &BenchArgs, label: &str) -> Result<Settings> {
     if args.kd_leaf_size == 0 {
         return Err(Error::input("--kd-leaf-size: must be at least 1"));
     }
+    let build = Method::parse(args.build.trim())?;
+    let cpu_traversal = Traversal::parse(args.cpu_traversal.trim())?;
+    let gpu_traversal = args.gpu_traversal.trim().to_string();
+    gpu_traversals(&gpu_traversal)?;
     let duration_s = match (args.duration, args.frames) {
         (None, None) => Some(DEFAULT_DURATION_S),
         (d, _) => d,
@@ -370,7 +398,19 @@ pub fn settings_from(args: &BenchArgs, label: &str) -> Result<Settings> {
         naive_budget: args.naive_budget,
         figures: !args.no_figures,
         created: results::now(),
+        build: build.name().into(),
+        cpu_traversal: cpu_traversal.name().into(),
+        gpu_traversal,
+        skip: args.skip,
     })
+}
+
+/// `--gpu-traversal` for a whole matrix, with `wattcast render`'s parser: each value must
+/// be a traversal of the Kd-tree or of the BVH (the other structure's cells keep the
+/// thesis' traversal).
+fn gpu_traversals(s: &str) -> Result<(KdTraversal, BvhTraversal)> {
+    use crate::cli::{gpu_traversal, Unit};
+    gpu_traversal(s, Kind::Kd, Unit::Gpu).or_else(|_| gpu_traversal(s, Kind::Bvh, Unit::Gpu))
 }
 
 /// One cell of the matrix: the scene as given, the configuration, the size.
@@ -426,8 +466,9 @@ impl Built {
         match kind {
             Kind::Naive => Built::Naive(Naive::build(mesh)),
             Kind::Grid => Built::Grid(Grid::build(mesh, p)),
-            Kind::Kd => Built::Kd(KdTree::build(mesh, p)),
-            Kind::Bvh => Built::Bvh(Bvh::build(mesh)),
+            // `params.method`: the thesis' build, or SAH.
+            Kind::Kd => Built::Kd(KdTree::build_with(mesh, p)),
+            Kind::Bvh => Built::Bvh(Bvh::build_with(mesh, p)),
         }
     }
     fn accel(&self) -> &dyn Accel {
@@ -460,7 +501,24 @@ struct Ctx {
     cpu_label: String,
     pool: rayon::ThreadPool,
     params: BuildParams,
+    cpu_traversal: Traversal,
+    kd_traversal: KdTraversal,
+    bvh_traversal: BvhTraversal,
     stop: Arc<AtomicBool>,
+}
+
+/// What a cell casts through: its structure (the GPU's target, the sizes) and, on the CPU,
+/// the caster over it (the structure itself, or its packet layout).
+#[derive(Clone, Copy)]
+struct Through<'a> {
+    built: Option<&'a Built>,
+    caster: Option<Caster<'a>>,
+}
+
+/// How a cell's frames are cast, from the settings.
+struct FrameOpts {
+    gpu: GpuOptions,
+    cpu: CpuOptions,
 }
 
 /// Run (or continue) a bench. `wattcast bench` and `wattcast reproduce` call this.
@@ -495,6 +553,9 @@ pub fn run(args: &BenchArgs, opts: &RunOptions) -> Result<Outcome> {
     };
     let cells = plan(&settings)?;
     let order = planned_ids(&settings)?;
+    let method = Method::parse(&settings.build)?;
+    let cpu_traversal = Traversal::parse(&settings.cpu_traversal)?;
+    let (kd_traversal, bvh_traversal) = gpu_traversals(&settings.gpu_traversal)?;
     let done: BTreeSet<String> = dir.done()?;
     let already_done = order.iter().filter(|id| done.contains(*id)).count();
     let pending = order.len() - already_done;
@@ -567,6 +628,38 @@ pub fn run(args: &BenchArgs, opts: &RunOptions) -> Result<Outcome> {
                 }
                 _ => {}
             }
+            if (
+                method,
+                cpu_traversal,
+                settings.gpu_traversal.as_str(),
+                settings.skip,
+            ) != (Method::Faithful, Traversal::Scalar, "thesis", false)
+            {
+                let _ = writeln!(
+                    e,
+                    "options: --build {} --cpu-traversal {} --gpu-traversal {}{}",
+                    method.name(),
+                    cpu_traversal.name(),
+                    settings.gpu_traversal,
+                    if settings.skip { " --skip" } else { "" }
+                );
+                let faithful_only: Vec<&str> = cells
+                    .iter()
+                    .filter_map(|(_, c, _)| c.kind())
+                    .filter(|k| matches!(k, Kind::Grid | Kind::Naive))
+                    .map(|k| k.name())
+                    .collect::<BTreeSet<_>>()
+                    .into_iter()
+                    .collect();
+                if method == Method::Sah && !faithful_only.is_empty() {
+                    let _ = writeln!(
+                        e,
+                        "  --build sah: {} {} the faithful build (SAH is implemented for bvh and kd)",
+                        faithful_only.join(" and "),
+                        if faithful_only.len() == 1 { "keeps" } else { "keep" }
+                    );
+                }
+            }
             if meters.active.is_empty() {
                 let _ = writeln!(e, "energy: unavailable, time only ({why_no_meter})");
             } else {
@@ -583,6 +676,7 @@ pub fn run(args: &BenchArgs, opts: &RunOptions) -> Result<Outcome> {
         grid_density: settings.grid_density,
         kd_leaf_size: settings.kd_leaf_size,
         kd_max_depth: settings.kd_max_depth,
+        method,
         ..BuildParams::default()
     };
     let mut ctx = Ctx {
@@ -597,6 +691,9 @@ pub fn run(args: &BenchArgs, opts: &RunOptions) -> Result<Outcome> {
         cpu_label,
         pool,
         params,
+        cpu_traversal,
+        kd_traversal,
+        bvh_traversal,
         stop: opts.stop.clone(),
     };
 
@@ -628,13 +725,14 @@ pub fn run(args: &BenchArgs, opts: &RunOptions) -> Result<Outcome> {
             scene_cache = Some((scene_spec.clone(), mesh, Vec::new()));
         }
         let (_, mesh, builds) = scene_cache.as_mut().expect("loaded above");
+        let mut row = base_row(&ctx, mesh, *config, *w, *h);
         bar.set_message(format!(
-            "{} {} {}",
+            "{} {} {} [{}]",
             mesh.name,
             config.name(),
-            size_name(*w, *h)
+            size_name(*w, *h),
+            options_of(&row)
         ));
-        let mut row = base_row(&ctx, mesh, *config, *w, *h);
         let mut frames = Vec::new();
         let mut samples = Vec::new();
         if let Some(reason) = skip_reason(&ctx, mesh, *config, *w, *h) {
@@ -652,15 +750,34 @@ pub fn run(args: &BenchArgs, opts: &RunOptions) -> Result<Outcome> {
             }
             let built = kind.and_then(|k| builds.iter().find(|b| b.0 == k));
             row.build_ms = built.map(|b| b.2);
-            match run_cell(
-                &mut ctx,
-                mesh,
-                *config,
-                built.map(|b| &b.1),
-                (*w, *h),
-                &bar,
-                &mut row,
-            ) {
+            // The CPU's caster: the packet layout only where this cell casts packets, its
+            // time added to the build's.
+            let t = Instant::now();
+            let (packet_bvh, packet_kd);
+            let caster = match (config, built) {
+                (Config::Cpu(_), Some((_, b, _))) => Some(match (b, ctx.cpu_traversal) {
+                    (Built::Bvh(bvh), Traversal::Packet) => {
+                        packet_bvh = PacketBvh::new(bvh);
+                        row.cpu_traversal = packet_bvh.describe().into();
+                        Caster::Packet(&packet_bvh)
+                    }
+                    (Built::Kd(kd), Traversal::Packet) => {
+                        packet_kd = KdPackets::new(kd);
+                        row.cpu_traversal = packet_kd.describe().into();
+                        Caster::KdPacket(&packet_kd)
+                    }
+                    (b, _) => Caster::Scalar(b.accel()),
+                }),
+                _ => None,
+            };
+            if matches!(caster, Some(Caster::Packet(_) | Caster::KdPacket(_))) {
+                row.build_ms = row.build_ms.map(|b| b + t.elapsed().as_secs_f64() * 1e3);
+            }
+            let through = Through {
+                built: built.map(|b| &b.1),
+                caster,
+            };
+            match run_cell(&mut ctx, mesh, *config, through, (*w, *h), &bar, &mut row) {
                 Ok(CellEnd::Done(f, s)) => {
                     frames = f;
                     samples = s;
@@ -744,13 +861,34 @@ fn progress_bar(n: u64, show: bool) -> indicatif::ProgressBar {
     bar
 }
 
+/// The cell's build, traversal and skipping, as its row records them: "sah, packet, skip".
+fn options_of(r: &Row) -> String {
+    let mut v: Vec<String> = [&r.build, &r.cpu_traversal, &r.gpu_traversal]
+        .into_iter()
+        .filter(|s| !s.is_empty())
+        .cloned()
+        .collect();
+    match r.skip {
+        Some(true) => v.push("skip".into()),
+        Some(false) => v.push("no skip".into()),
+        None => {}
+    }
+    v.join(", ")
+}
+
 fn cell_line(r: &Row) -> String {
-    let what = format!("{} {} {}x{}", r.scene, r.config, r.width, r.height);
+    let opts = options_of(r);
+    let what = if opts.is_empty() {
+        format!("{} {} {}x{}", r.scene, r.config, r.width, r.height)
+    } else {
+        format!("{} {} {}x{} [{opts}]", r.scene, r.config, r.width, r.height)
+    };
     match r.status.as_str() {
         "ok" => format!(
-            "{what}: {} frames, {:.4} s/frame{}{}",
+            "{what}: {} frames, {:.4} s/frame, {:.2} Mrays/s{}{}",
             r.frames,
             r.s_per_frame.unwrap_or(f64::NAN),
+            r.mrays_per_s.unwrap_or(f64::NAN),
             match r.joules_per_frame {
                 Some(j) => format!(", {j:.3} J/frame"),
                 None => String::new(),
@@ -765,6 +903,29 @@ fn cell_line(r: &Row) -> String {
 }
 
 fn base_row(ctx: &Ctx, mesh: &Mesh, c: Config, w: u32, h: u32) -> Row {
+    let build = match c.kind() {
+        Some(Kind::Bvh | Kind::Kd) => ctx.params.method.name(),
+        Some(Kind::Grid | Kind::Naive) => Method::Faithful.name(),
+        None => "",
+    };
+    let cpu_traversal = match c {
+        // A packet cell's entry is replaced by what its packet layout says it casts.
+        Config::Cpu(Kind::Bvh | Kind::Kd) => ctx.cpu_traversal.name(),
+        Config::Cpu(_) => Traversal::Scalar.name(),
+        _ => "",
+    };
+    let gpu_traversal = match c {
+        Config::Gpu(Kind::Kd) => match ctx.kd_traversal {
+            KdTraversal::Restart => "restart",
+            KdTraversal::ShortStack => "short-stack",
+        },
+        Config::Gpu(Kind::Bvh) => match ctx.bvh_traversal {
+            BvhTraversal::Escape => "escape",
+            BvhTraversal::Ordered => "ordered",
+        },
+        Config::Gpu(_) => "thesis",
+        _ => "",
+    };
     Row {
         scene: mesh.name.clone(),
         triangles: mesh.tris.len() as u64,
@@ -784,6 +945,11 @@ fn base_row(ctx: &Ctx, mesh: &Mesh, c: Config, w: u32, h: u32) -> Row {
         },
         threads: (!c.on_gpu()).then(|| ctx.pool.current_num_threads() as u64),
         gpu_resume: matches!(c, Config::Gpu(_)).then_some(ctx.settings.gpu_resume),
+        build: build.into(),
+        cpu_traversal: cpu_traversal.into(),
+        gpu_traversal: gpu_traversal.into(),
+        // The raster baseline is not scissored.
+        skip: c.casts_rays().then_some(ctx.settings.skip),
         started: results::now(),
         ..Row::default()
     }
@@ -830,14 +996,21 @@ fn render_one(
     ctx: &mut Ctx,
     mesh: &Mesh,
     c: Config,
-    built: Option<&Built>,
+    through: Through,
     cam: &crate::camera::RayGen,
-    opts: &GpuOptions,
+    opts: &FrameOpts,
 ) -> Result<Rendered> {
     match c {
         Config::Cpu(_) => {
-            let b = built.ok_or_else(|| Error::other("CPU cell without a structure"))?;
-            let f = crate::cpu::render(b.accel(), &mesh.tris, cam, &ctx.pool);
+            let caster = through
+                .caster
+                .ok_or_else(|| Error::other("CPU cell without a structure"))?;
+            let (tris, pool, o) = (&mesh.tris, &ctx.pool, &opts.cpu);
+            let f = match caster {
+                Caster::Scalar(a) => crate::cpu::render_with(a, tris, cam, pool, o),
+                Caster::Packet(p) => crate::cpu::render_packets(p, tris, cam, pool, o),
+                Caster::KdPacket(k) => crate::cpu::render_kd_packets(k, tris, cam, pool, o),
+            };
             Ok(Rendered {
                 trace_ms: f.trace_ms,
                 gpu_ms: None,
@@ -853,12 +1026,12 @@ fn render_one(
                 .gpu
                 .as_mut()
                 .ok_or_else(|| Error::unavailable("no GL context"))?;
-            let target = match (c, built) {
+            let target = match (c, through.built) {
                 (Config::OpenGl, _) => GpuTarget::Raster,
                 (_, Some(b)) => b.target(),
                 (_, None) => return Err(Error::other("GPU cell without a structure")),
             };
-            let f = gpu.render(mesh, target, cam, opts)?;
+            let f = gpu.render(mesh, target, cam, &opts.gpu)?;
             Ok(Rendered {
                 trace_ms: f.wall_ms,
                 gpu_ms: f.gpu_ms,
@@ -876,25 +1049,35 @@ fn run_cell(
     ctx: &mut Ctx,
     mesh: &Mesh,
     c: Config,
-    built: Option<&Built>,
+    through: Through,
     (w, h): (u32, u32),
     bar: &indicatif::ProgressBar,
     row: &mut Row,
 ) -> Result<CellEnd> {
     let s = ctx.settings.clone();
-    let opts = GpuOptions {
-        max_tex_width: s.max_tex_width,
-        iters_per_pass: s.iters_per_pass,
-        max_passes: s.max_passes,
-        resume: s.gpu_resume,
-        intersect: Default::default(),
-        ..Default::default()
+    let opts = FrameOpts {
+        gpu: GpuOptions {
+            max_tex_width: s.max_tex_width,
+            iters_per_pass: s.iters_per_pass,
+            max_passes: s.max_passes,
+            resume: s.gpu_resume,
+            intersect: Default::default(),
+            scissor: s.skip,
+            kd_traversal: ctx.kd_traversal,
+            bvh_traversal: ctx.bvh_traversal,
+            ..Default::default()
+        },
+        cpu: if s.skip {
+            CpuOptions::skipping(mesh.bounds)
+        } else {
+            CpuOptions::faithful()
+        },
     };
     let base = Camera::default_for(&mesh.bounds);
     // Warm-up: unmeasured frames from the first view.
     let cam0 = base.raygen(w, h)?;
     for _ in 0..s.warmup {
-        render_one(ctx, mesh, c, built, &cam0, &opts)?;
+        render_one(ctx, mesh, c, through, &cam0, &opts)?;
         if stopping(&ctx.stop) {
             return Ok(CellEnd::Interrupted);
         }
@@ -917,7 +1100,7 @@ fn run_cell(
             }
         };
         let f0 = Instant::now();
-        let r = match render_one(ctx, mesh, c, built, &cam, &opts) {
+        let r = match render_one(ctx, mesh, c, through, &cam, &opts) {
             Ok(r) => r,
             Err(e) => {
                 failure = Some(e);
@@ -998,7 +1181,7 @@ fn run_cell(
         Config::Cpu(kind) => {
             row.nodes_per_ray = Some(total.nodes as f64 / rays);
             row.tri_tests_per_ray = Some(total.tri_tests as f64 / rays);
-            let bytes = built.map(|b| b.accel().stats().bytes).unwrap_or(0)
+            let bytes = through.built.map(|b| b.accel().stats().bytes).unwrap_or(0)
                 + mesh.tris.len() * std::mem::size_of::<crate::geom::Triangle>();
             row.model_joules_per_frame = Some(model::joules(kind, &total, bytes) / nf as f64);
         }

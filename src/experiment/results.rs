@@ -48,7 +48,8 @@ pub struct Row {
     pub mrays_per_s: Option<f64>,
     pub frame_ms_min: Option<f64>,
     pub frame_ms_max: Option<f64>,
-    /// Structure build time (not in the frame figures).
+    /// Structure build time (not in the frame figures); CPU packet cells add the time of
+    /// the packet layout over the structure.
     pub build_ms: Option<f64>,
     /// CPU: nodes (or voxels) visited per ray.
     pub nodes_per_ray: Option<f64>,
@@ -84,6 +85,22 @@ pub struct Row {
     pub threads: Option<u64>,
     /// GPU: whether rays resumed in further passes (false: `--no-resume`, the thesis).
     pub gpu_resume: Option<bool>,
+    /// The structure's build (`--build`): `faithful` or `sah` (bvh and kd; the grid and
+    /// the naive caster have the faithful build only); empty for OpenGL.
+    #[serde(default)]
+    pub build: String,
+    /// CPU: the traversal that ran (`--cpu-traversal`): `scalar`, `packet`, or
+    /// `scalar (why)` where packets were asked for but could not run; empty on the GPU.
+    #[serde(default)]
+    pub cpu_traversal: String,
+    /// GPU: the traversal that ran (`--gpu-traversal`): `restart` or `short-stack` (kd),
+    /// `escape` or `ordered` (bvh), `thesis` (grid, naive); empty on the CPU and OpenGL.
+    #[serde(default)]
+    pub gpu_traversal: String,
+    /// Whether rays outside the scene's screen rectangle were skipped (`--skip`: the CPU
+    /// casts none there, the GPU scissors its passes to it); empty for OpenGL.
+    #[serde(default)]
+    pub skip: Option<bool>,
     /// UTC start of the cell.
     pub started: String,
 }
@@ -178,6 +195,36 @@ pub struct Settings {
     pub naive_budget: u64,
     pub figures: bool,
     pub created: String,
+    /// `--build`: `faithful` (the thesis') or `sah` (bvh and kd). Runs written before the
+    /// option existed read as `faithful`.
+    #[serde(default = "default_build")]
+    pub build: String,
+    /// `--cpu-traversal`: `scalar` (the thesis') or `packet`.
+    #[serde(default = "default_cpu_traversal")]
+    pub cpu_traversal: String,
+    /// `--gpu-traversal`: `thesis`, or `restart`, `short-stack`, `escape`, `ordered`,
+    /// comma-separated.
+    #[serde(default = "default_gpu_traversal")]
+    pub gpu_traversal: String,
+    /// `--skip`: the CPU casts no ray outside the scene's screen rectangle and the GPU
+    /// scissors to it (off: the thesis' casters).
+    #[serde(default)]
+    pub skip: bool,
+}
+
+/// [`Settings::build`] of a run that does not say: the thesis' build.
+pub fn default_build() -> String {
+    "faithful".into()
+}
+
+/// [`Settings::cpu_traversal`] of a run that does not say: the thesis' traversal.
+pub fn default_cpu_traversal() -> String {
+    "scalar".into()
+}
+
+/// [`Settings::gpu_traversal`] of a run that does not say: the thesis' traversals.
+pub fn default_gpu_traversal() -> String {
+    "thesis".into()
 }
 
 /// The GL context the GPU cells ran on.
