@@ -46,6 +46,8 @@ enum Cmd {
     Stress(Box<crate::stress::StressArgs>),
     /// Run time against error: every configuration and knob, CSV and Pareto plots.
     Tradeoff(Box<crate::experiment::tradeoff::TradeoffArgs>),
+    /// Frame cost against screen coverage, skipping on and off (the field of view widened).
+    Coverage(Box<crate::experiment::coverage::CoverageArgs>),
 }
 
 /// The processing unit.
@@ -217,6 +219,7 @@ pub fn run() -> Result<()> {
         Cmd::Accuracy(a) => crate::accuracy::accuracy(&a),
         Cmd::Stress(a) => crate::stress::stress(&a),
         Cmd::Tradeoff(a) => crate::experiment::tradeoff::tradeoff(&a),
+        Cmd::Coverage(a) => crate::experiment::coverage::coverage_cmd(&a),
     }
 }
 

@@ -10,9 +10,12 @@
 //!   figures DIR`).
 //! - [`table`]: Equation 6-1, the structure choice of section 6.2 and Table 7-1.
 //! - [`report`]: `report.md`, with the thesis' published findings side by side.
+//! - [`coverage`]: frame cost against screen coverage, skipping on and off (`wattcast
+//!   coverage`).
 //! - [`reproduce`]: the whole study with the thesis' settings (`wattcast reproduce`).
 
 pub mod bench;
+pub mod coverage;
 pub mod figures;
 pub mod report;
 pub mod reproduce;
