@@ -234,13 +234,27 @@ pub fn render_caster(
     let (i0, j0, i1, j1) = rect.map_or((0, 0, 0, 0), |(a, b, c, d)| {
         (a as usize, b as usize, c as usize, d as usize)
     });
+    // Only the bands that meet the rectangle are handed to the threads (all of them without
+    // skipping), so the rows above and below it cost nothing, not even a task each.
+    let (b0, b1) = if i0 < i1 && j0 < j1 {
+        (j0 / BAND, j1.div_ceil(BAND))
+    } else {
+        (0, 0)
+    };
+    let rows = |b: usize| (b * BAND).min(h);
+    if let Some(r) = rows_done {
+        r.fetch_add((h - (rows(b1) - rows(b0))) as u64, Ordering::Relaxed);
+    }
+    let span = |px: usize| rows(b0) * w * px..rows(b1) * w * px;
     let counters = pool.install(|| {
-        prim.par_chunks_mut(w * BAND)
-            .zip(depth.par_chunks_mut(w * BAND))
-            .zip(cost.par_chunks_mut(w * BAND))
-            .zip(rgba.par_chunks_mut(w * 4 * BAND))
+        prim[span(1)]
+            .par_chunks_mut(w * BAND)
+            .zip(depth[span(1)].par_chunks_mut(w * BAND))
+            .zip(cost[span(1)].par_chunks_mut(w * BAND))
+            .zip(rgba[span(4)].par_chunks_mut(w * 4 * BAND))
             .enumerate()
-            .map(|(band, (((prow, drow), crow), rgbrow))| {
+            .map(|(k, (((prow, drow), crow), rgbrow))| {
+                let band = b0 + k;
                 let mut total = Counters::default();
                 if stopped.load(Ordering::Relaxed) || stop() {
                     stopped.store(true, Ordering::Relaxed);
@@ -359,4 +373,49 @@ pub fn render_caster(
         counters,
         trace_ms,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::accel::bvh::Bvh;
+    use crate::camera::Camera;
+
+    /// Skipping casts only the rectangle's bands, yet reports every row done (the viewer's
+    /// progress) and gives the frame the unskipped caster gives.
+    #[test]
+    fn skipping_counts_every_row_and_changes_no_pixel() {
+        let mesh = crate::scene::resolve("bunny").unwrap();
+        let bvh = Bvh::build(&mesh);
+        let pool = pool(Some(2)).unwrap();
+        for (w, h) in [(61, 37), (64, 64), (9, 100)] {
+            // The default view and one widened so that whole bands lie outside.
+            for widen in [1.0, 3.0] {
+                let mut c = Camera::default_for(&mesh.bounds);
+                c.fov = (2.0 * ((c.fov.to_radians() * 0.5).tan() * widen).atan()).to_degrees();
+                let cam = c.raygen(w, h).unwrap();
+                let rows = AtomicU64::new(0);
+                let skip = CpuOptions::skipping(mesh.bounds);
+                let a = render_caster(
+                    Caster::Scalar(&bvh),
+                    &mesh.tris,
+                    &cam,
+                    &pool,
+                    &skip,
+                    &|| false,
+                    Some(&rows),
+                )
+                .unwrap();
+                assert_eq!(rows.load(Ordering::Relaxed), h as u64, "{w}x{h} x{widen}");
+                let b = render_with(&bvh, &mesh.tris, &cam, &pool, &CpuOptions::faithful());
+                assert_eq!(a.frame.prim, b.frame.prim, "{w}x{h} x{widen}");
+                assert_eq!(a.frame.rgba, b.frame.rgba, "{w}x{h} x{widen}");
+                assert!(a.frame.hits() > 0);
+                let (i0, j0, i1, j1) = cam.screen_rect(&mesh.bounds).unwrap();
+                let inside = ((i1 - i0) * (j1 - j0)) as u64;
+                assert_eq!(a.counters.rays, inside, "only the rectangle's rays are cast");
+                assert_eq!(b.counters.rays, (w * h) as u64);
+            }
+        }
+    }
 }
