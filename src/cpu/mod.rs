@@ -413,7 +413,10 @@ mod tests {
                 assert!(a.frame.hits() > 0);
                 let (i0, j0, i1, j1) = cam.screen_rect(&mesh.bounds).unwrap();
                 let inside = ((i1 - i0) * (j1 - j0)) as u64;
-                assert_eq!(a.counters.rays, inside, "only the rectangle's rays are cast");
+                assert_eq!(
+                    a.counters.rays, inside,
+                    "only the rectangle's rays are cast"
+                );
                 assert_eq!(b.counters.rays, (w * h) as u64);
             }
         }
