@@ -138,6 +138,20 @@ fn cpu_bench_records_sah_packet_and_skip() {
         assert!(line.contains("packet"), "{line}");
         assert!(line.contains("Mrays/s"), "{line}");
     }
+
+    // The report says the run was not the thesis' casters.
+    let f = wattcast(&["figures", out.to_str().unwrap()]);
+    assert!(f.status.success(), "{}", String::from_utf8_lossy(&f.stderr));
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    let line = report
+        .lines()
+        .find(|l| l.starts_with("| builds and traversals |"))
+        .unwrap_or_else(|| panic!("report.md lacks the builds and traversals row"));
+    assert!(line.contains("NOT the thesis'"), "{line}");
+    assert!(
+        line.contains("--build sah") && line.contains("--skip"),
+        "{line}"
+    );
 }
 
 #[test]
@@ -145,6 +159,13 @@ fn default_bench_records_the_thesis_options() {
     let t = tempfile::tempdir().unwrap();
     let out = t.path().join("run");
     tiny_bench(&out, "cpu-bvh,cpu-kd,cpu-grid", &[]);
+    let f = wattcast(&["figures", out.to_str().unwrap()]);
+    assert!(f.status.success(), "{}", String::from_utf8_lossy(&f.stderr));
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(
+        report.contains("| builds and traversals | the thesis': --build faithful, --cpu-traversal scalar, --gpu-traversal thesis, every pixel cast |"),
+        "{report}"
+    );
     let s = settings(&out);
     assert_eq!(
         (s.build.as_str(), s.cpu_traversal.as_str()),

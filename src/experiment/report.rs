@@ -1043,6 +1043,27 @@ pub fn write(run: &Run, figs: &[FigureInfo], table71: &[TableRow]) -> Result<Pat
         "| naive caster | only where triangles x pixels <= {} ray-triangle tests per frame |",
         s.naive_budget
     );
+    let thesis = s.build == "faithful"
+        && s.cpu_traversal == "scalar"
+        && s.gpu_traversal == "thesis"
+        && !s.skip;
+    let _ = writeln!(
+        o,
+        "| builds and traversals | {}: --build {}, --cpu-traversal {}, --gpu-traversal {}, {} |",
+        if thesis {
+            "the thesis'"
+        } else {
+            "NOT the thesis' (faster options beside it; the thesis' findings below were measured with its own)"
+        },
+        s.build,
+        s.cpu_traversal,
+        s.gpu_traversal,
+        if s.skip {
+            "--skip (no ray outside the scene's screen rectangle)"
+        } else {
+            "every pixel cast"
+        }
+    );
     let _ = writeln!(o);
 
     // Machine.
