@@ -1,5 +1,6 @@
 //! Build and trace of every structure x build (faithful, SAH) at about 1k, 10k and 100k
-//! triangles (issue 6), one thread, with criterion.
+//! triangles (issue 6), one thread, with criterion; the SAH builds also on every core
+//! (group `build-N-threads`).
 //!
 //! Scenes: a random soup of 1,000 triangles ([`wattcast::soup::soup`], seed 1, edges up
 //! to 0.1 in the unit cube), the built-in toy scene (11,141 triangles) and the built-in
@@ -77,6 +78,30 @@ fn benches(c: &mut Criterion) {
             };
             g.bench_with_input(BenchmarkId::new(name(kind, method), scene), mesh, |b, m| {
                 b.iter(|| one.install(|| black_box(accel::build(kind, m, &params))))
+            });
+        }
+    }
+    g.finish();
+
+    // The SAH builds again on every core (rayon's default pool): the issue's "under 50 ms
+    // on two cores" figure for the complex scene.
+    let all = rayon::ThreadPoolBuilder::new()
+        .build()
+        .expect("a pool of one thread per core");
+    let mut g = c.benchmark_group(format!("build-{}-threads", all.current_num_threads()));
+    g.sample_size(10).measurement_time(Duration::from_secs(3));
+    for (scene, mesh) in &scenes {
+        g.throughput(Throughput::Elements(mesh.tris.len() as u64));
+        for (kind, method) in CONFIGS {
+            if method != Method::Sah {
+                continue;
+            }
+            let params = BuildParams {
+                method,
+                ..Default::default()
+            };
+            g.bench_with_input(BenchmarkId::new(name(kind, method), scene), mesh, |b, m| {
+                b.iter(|| all.install(|| black_box(accel::build(kind, m, &params))))
             });
         }
     }
