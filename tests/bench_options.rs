@@ -7,17 +7,12 @@
 //! The GPU test needs an EGL device (Mesa's llvmpipe will do). Without one it prints a loud
 //! SKIPPED line to stderr and passes, unless `WATTCAST_REQUIRE_GPU=1`, when it fails.
 
-use std::path::Path;
-use std::process::{Command, Output};
-use wattcast::experiment::results::{self, Row, RunDir, Settings};
+mod common;
 
-fn wattcast(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_wattcast"))
-        .args(args)
-        .env("RUST_LOG", "error")
-        .output()
-        .expect("the binary runs")
-}
+use common::{skip_gpu, wattcast};
+use std::path::Path;
+use std::process::Output;
+use wattcast::experiment::results::{self, Row, RunDir, Settings};
 
 /// A tiny bench of the Single Triangle at 16x16, one frame per cell, into `out`.
 fn tiny_bench(out: &Path, configs: &str, extra: &[&str]) -> Output {
@@ -187,12 +182,7 @@ fn gpu_bench_records_the_ordered_traversal() {
     match wattcast::gpu::GpuSession::open() {
         Ok(g) => eprintln!("GPU cells on {}", g.renderer()),
         Err(e) => {
-            if std::env::var("WATTCAST_REQUIRE_GPU").is_ok_and(|v| v == "1") {
-                panic!("WATTCAST_REQUIRE_GPU=1 but no GPU context could be opened: {e}");
-            }
-            eprintln!(
-                "SKIPPED: gpu_bench_records_the_ordered_traversal: no EGL device: install libegl1 libegl-mesa0 libgl1-mesa-dri ({e})"
-            );
+            skip_gpu("gpu_bench_records_the_ordered_traversal", &e.to_string());
             return;
         }
     }

@@ -1,16 +1,10 @@
 //! The command line end to end: every bad input gives exit status 2 and one clear line on
 //! stderr (never a panic), and `render` writes what it is asked for.
 
-use std::path::Path;
-use std::process::{Command, Output};
+mod common;
 
-fn wattcast(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_wattcast"))
-        .args(args)
-        .env("RUST_LOG", "error")
-        .output()
-        .expect("the binary runs")
-}
+use common::wattcast;
+use std::path::Path;
 
 /// Assert exit status 2 with a single stderr line containing every `needle`.
 fn bad(args: &[&str], needles: &[&str]) {

@@ -3,6 +3,9 @@
 //! is measured by the command itself. GPU rows are skipped loudly (a `SKIPPED` line) when
 //! no EGL device can be opened, unless `WATTCAST_REQUIRE_GPU=1`, when that fails the test.
 
+mod common;
+
+use common::{skip_gpu, wattcast};
 use wattcast::experiment::coverage::{run, CoverageArgs, Row};
 
 fn args(csv: &std::path::Path, units: &str, hold: &str) -> CoverageArgs {
@@ -96,20 +99,13 @@ fn gpu_rows_name_their_renderer() {
     let csv = dir.path().join("gpu.csv");
     let rows = run(&args(&csv, "gpu", "rays")).unwrap();
     if rows.is_empty() {
-        if std::env::var("WATTCAST_REQUIRE_GPU").is_ok_and(|v| v == "1") {
-            panic!("WATTCAST_REQUIRE_GPU=1 but coverage wrote no GPU rows (no GL context)");
-        }
-        eprintln!("SKIPPED: coverage GPU rows: no EGL device could be opened");
+        skip_gpu(
+            "gpu_rows_name_their_renderer",
+            "coverage wrote no GPU rows: no GL context",
+        );
         return;
     }
     check_rows(&rows, "gpu", true);
-}
-
-fn wattcast(args: &[&str]) -> std::process::Output {
-    std::process::Command::new(env!("CARGO_BIN_EXE_wattcast"))
-        .args(args)
-        .output()
-        .unwrap()
 }
 
 #[test]

@@ -10,8 +10,10 @@
 //! grey level within 1 on at least 99.9% of the pixels (the raster baseline: 99.5%, since
 //! rasterisation rules at edges are the driver's).
 
+mod common;
+
+use common::with_gpu;
 use std::path::PathBuf;
-use std::sync::Mutex;
 use wattcast::accel::bvh::Bvh;
 use wattcast::accel::grid::Grid;
 use wattcast::accel::kdtree::KdTree;
@@ -23,23 +25,6 @@ use wattcast::gpu::{GpuFrame, GpuOptions, GpuSession, GpuTarget};
 use wattcast::intersect::moller_trumbore;
 use wattcast::output::Frame;
 use wattcast::scene::Mesh;
-
-static LOCK: Mutex<()> = Mutex::new(());
-
-/// Run `f` with a session, or print the skip message (or fail, under
-/// `WATTCAST_REQUIRE_GPU=1`) when this machine has no EGL device.
-fn with_gpu(f: impl FnOnce(&mut GpuSession)) {
-    let _g = LOCK.lock().unwrap_or_else(|e| e.into_inner());
-    match GpuSession::open() {
-        Ok(mut s) => f(&mut s),
-        Err(e) => {
-            if std::env::var("WATTCAST_REQUIRE_GPU").is_ok_and(|v| v == "1") {
-                panic!("WATTCAST_REQUIRE_GPU=1 but no GPU context could be opened: {e}");
-            }
-            eprintln!("SKIPPED: no EGL device: install libegl1 libegl-mesa0 libgl1-mesa-dri ({e})");
-        }
-    }
-}
 
 fn cam(mesh: &Mesh, w: u32, h: u32, deg: f64) -> RayGen {
     Camera::default_for(&mesh.bounds)

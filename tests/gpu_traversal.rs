@@ -12,31 +12,18 @@
 //! With no EGL device every test prints a loud SKIPPED line to stderr and passes, unless
 //! `WATTCAST_REQUIRE_GPU=1`.
 
+mod common;
+
+use common::{wattcast, with_gpu};
 use glam::DVec3;
-use std::sync::Mutex;
 use wattcast::accel::bvh::Bvh;
 use wattcast::accel::kdtree::KdTree;
 use wattcast::accel::{self, BuildParams, Kind};
 use wattcast::camera::{Camera, RayGen};
 use wattcast::gpu::textures::TexLayout;
-use wattcast::gpu::{BvhTraversal, GpuOptions, GpuSession, GpuTarget, KdTraversal};
+use wattcast::gpu::{BvhTraversal, GpuOptions, GpuTarget, KdTraversal};
 use wattcast::output::Frame;
 use wattcast::scene::Mesh;
-
-static LOCK: Mutex<()> = Mutex::new(());
-
-fn with_gpu(f: impl FnOnce(&mut GpuSession)) {
-    let _g = LOCK.lock().unwrap_or_else(|e| e.into_inner());
-    match GpuSession::open() {
-        Ok(mut s) => f(&mut s),
-        Err(e) => {
-            if std::env::var("WATTCAST_REQUIRE_GPU").is_ok_and(|v| v == "1") {
-                panic!("WATTCAST_REQUIRE_GPU=1 but no GPU context could be opened: {e}");
-            }
-            eprintln!("SKIPPED: no EGL device: install libegl1 libegl-mesa0 libgl1-mesa-dri ({e})");
-        }
-    }
-}
 
 fn cpu_frame(mesh: &Mesh, kind: Kind, c: &RayGen) -> Frame {
     let pool = wattcast::cpu::pool(None).unwrap();
@@ -376,13 +363,6 @@ fn measure() {
             }
         }
     });
-}
-
-fn wattcast(args: &[&str]) -> std::process::Output {
-    std::process::Command::new(env!("CARGO_BIN_EXE_wattcast"))
-        .args(args)
-        .output()
-        .unwrap()
 }
 
 #[test]

@@ -2,21 +2,11 @@
 //! configuration (the float64 reference with zero error, every configuration present,
 //! positive times) and a plot per scene and size; bad options are one-line input errors.
 
+mod common;
+
+use common::{gpu_required, wattcast};
 use std::collections::BTreeSet;
 use std::path::Path;
-use std::process::{Command, Output};
-
-fn wattcast(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_wattcast"))
-        .args(args)
-        .env("RUST_LOG", "error")
-        .output()
-        .expect("the binary runs")
-}
-
-fn require_gpu() -> bool {
-    std::env::var("WATTCAST_REQUIRE_GPU").is_ok_and(|v| v == "1")
-}
 
 type Record = std::collections::HashMap<String, String>;
 
@@ -70,7 +60,7 @@ fn tiny_run_writes_a_sane_csv_and_the_plots() {
     assert!(run.status.success(), "status {:?}: {stderr}", run.status);
     let gpu_skipped = stderr.contains("GPU ROWS SKIPPED");
     if gpu_skipped {
-        assert!(!require_gpu(), "WATTCAST_REQUIRE_GPU=1 but: {stderr}");
+        assert!(!gpu_required(), "WATTCAST_REQUIRE_GPU=1 but: {stderr}");
         eprintln!("SKIPPED (GPU rows): {stderr}");
     }
     let rows = read_csv(&out.join("tradeoff.csv"));
@@ -264,7 +254,7 @@ fn watertight_rows_have_no_cracks_on_a_tessellated_quad() {
         String::from_utf8_lossy(&run.stderr)
     );
     let gpu = !String::from_utf8_lossy(&run.stderr).contains("GPU ROWS SKIPPED");
-    assert!(gpu || !require_gpu());
+    assert!(gpu || !gpu_required());
     let rows = read_csv(&out.join("tradeoff.csv"));
     assert_eq!(rows.len(), if gpu { 13 + 12 } else { 13 });
     let key = |r: &Record| {
