@@ -385,31 +385,22 @@ fn cmd_render(a: &RenderArgs) -> Result<()> {
                 cpu::CpuOptions::skipping(mesh.bounds)
             };
             let t1 = Instant::now();
-            let (f, stats, build_ms, used) =
-                if traversal == cpu::Traversal::Packet && kind == Kind::Bvh {
-                    let bvh = accel::bvh::Bvh::build_with(&mesh, &params);
-                    let packets = accel::bvh::packet::PacketBvh::new(&bvh);
-                    let build_ms = ms(t1);
-                    let f = cpu::fastest(a.repeat, || {
-                        cpu::render_packets(&packets, &mesh.tris, &cam, &pool, &opts)
-                    });
-                    (f, accel::Accel::stats(&bvh), build_ms, packets.describe())
-                } else if traversal == cpu::Traversal::Packet && kind == Kind::Kd {
-                    let kd = accel::kdtree::KdTree::build_with(&mesh, &params);
-                    let packets = cpu::KdPackets::new(&kd);
-                    let build_ms = ms(t1);
-                    let f = cpu::fastest(a.repeat, || {
-                        cpu::render_kd_packets(&packets, &mesh.tris, &cam, &pool, &opts)
-                    });
-                    (f, accel::Accel::stats(&kd), build_ms, packets.describe())
-                } else {
-                    let acc = accel::build(kind, &mesh, &params);
-                    let build_ms = ms(t1);
-                    let f = cpu::fastest(a.repeat, || {
-                        cpu::render_with(acc.as_ref(), &mesh.tris, &cam, &pool, &opts)
-                    });
-                    (f, acc.stats(), build_ms, "scalar")
-                };
+            let built = accel::Built::new(kind, &mesh, &params);
+            let caster = cpu::CpuCaster::new(&built, traversal);
+            let build_ms = ms(t1);
+            let f = cpu::fastest(a.repeat, || {
+                cpu::render_caster(
+                    caster.caster(),
+                    &mesh.tris,
+                    &cam,
+                    &pool,
+                    &opts,
+                    &|| false,
+                    None,
+                )
+                .expect("a frame that is never stopped finishes")
+            });
+            let (stats, used) = (built.accel().stats(), caster.describe());
             report["repeat"] = a.repeat.into();
             report["eye"] = serde_json::json!(cam.eye64.to_array());
             report["target"] = serde_json::json!(camera_for(&mesh, a)?.target.to_array());
@@ -462,23 +453,8 @@ fn cmd_render(a: &RenderArgs) -> Result<()> {
             }
             .into();
             let t1 = Instant::now();
-            let (grid, kd, bvh);
-            let target = match (unit, kind) {
-                (Unit::Raster, _) => GpuTarget::Raster,
-                (_, Kind::Naive) => GpuTarget::Naive,
-                (_, Kind::Grid) => {
-                    grid = accel::grid::Grid::build(&mesh, &params);
-                    GpuTarget::Grid(&grid)
-                }
-                (_, Kind::Kd) => {
-                    kd = accel::kdtree::KdTree::build_with(&mesh, &params);
-                    GpuTarget::Kd(&kd)
-                }
-                (_, Kind::Bvh) => {
-                    bvh = accel::bvh::Bvh::build_with(&mesh, &params);
-                    GpuTarget::Bvh(&bvh)
-                }
-            };
+            let built = (unit == Unit::Gpu).then(|| accel::Built::new(kind, &mesh, &params));
+            let target = built.as_ref().map_or(GpuTarget::Raster, GpuTarget::from);
             let build_ms = ms(t1);
             let f = gpu.render(&mesh, target, &cam, &opts)?;
             if unit == Unit::Gpu {

@@ -186,6 +186,44 @@ pub fn check_method(kind: Kind, params: &BuildParams) -> Result<()> {
     }
 }
 
+/// One structure of any kind, built: what the commands cast through on either unit. The
+/// GPU takes it as `GpuTarget::from(&built)`, the CPU's packet traversal as
+/// `cpu::CpuCaster::new(&built, traversal)`.
+pub enum Built {
+    Naive(naive::Naive),
+    Grid(grid::Grid),
+    Kd(kdtree::KdTree),
+    Bvh(bvh::Bvh),
+}
+
+impl Built {
+    /// Build `kind` over `mesh`, as [`build`] does.
+    pub fn new(kind: Kind, mesh: &Mesh, params: &BuildParams) -> Built {
+        match kind {
+            Kind::Naive => Built::Naive(naive::Naive::build_with(mesh, params)),
+            Kind::Grid => Built::Grid(grid::Grid::build(mesh, params)),
+            Kind::Kd => Built::Kd(kdtree::KdTree::build_with(mesh, params)),
+            Kind::Bvh => Built::Bvh(bvh::Bvh::build_with(mesh, params)),
+        }
+    }
+    pub fn accel(&self) -> &dyn Accel {
+        match self {
+            Built::Naive(a) => a,
+            Built::Grid(a) => a,
+            Built::Kd(a) => a,
+            Built::Bvh(a) => a,
+        }
+    }
+    pub fn kind(&self) -> Kind {
+        match self {
+            Built::Naive(_) => Kind::Naive,
+            Built::Grid(_) => Kind::Grid,
+            Built::Kd(_) => Kind::Kd,
+            Built::Bvh(_) => Kind::Bvh,
+        }
+    }
+}
+
 /// Build the structure `kind` over `mesh` (an SAH request for a structure without an SAH
 /// build is refused earlier by [`check_method`]; here it falls back to the faithful build).
 pub fn build(kind: Kind, mesh: &Mesh, params: &BuildParams) -> Box<dyn Accel> {

@@ -9,7 +9,7 @@
 pub mod kd_packet;
 
 use crate::accel::bvh::packet::{Packet, PacketBvh, LANES};
-use crate::accel::{Accel, Counters};
+use crate::accel::{Accel, Built, Counters};
 use crate::camera::RayGen;
 use crate::error::{Error, Result};
 use crate::geom::{Aabb, Hit, Ray, Triangle, Vec3, MISS};
@@ -130,6 +130,49 @@ pub enum Caster<'a> {
     Scalar(&'a dyn Accel),
     Packet(&'a PacketBvh<'a>),
     KdPacket(&'a KdPackets<'a>),
+}
+
+/// A built structure with the packet layout that `traversal` needs: the BVH's and the
+/// Kd-tree's for [`Traversal::Packet`]; the grid and the naive caster (and every structure
+/// with [`Traversal::Scalar`]) cast one ray at a time.
+pub struct CpuCaster<'a> {
+    built: &'a Built,
+    bvh: Option<PacketBvh<'a>>,
+    kd: Option<KdPackets<'a>>,
+}
+
+impl<'a> CpuCaster<'a> {
+    pub fn new(built: &'a Built, traversal: Traversal) -> CpuCaster<'a> {
+        let packet = traversal == Traversal::Packet;
+        CpuCaster {
+            built,
+            bvh: match built {
+                Built::Bvh(b) if packet => Some(PacketBvh::new(b)),
+                _ => None,
+            },
+            kd: match built {
+                Built::Kd(k) if packet => Some(KdPackets::new(k)),
+                _ => None,
+            },
+        }
+    }
+    /// What [`render_caster`] casts through.
+    pub fn caster(&self) -> Caster<'_> {
+        match (&self.bvh, &self.kd) {
+            (Some(b), _) => Caster::Packet(b),
+            (_, Some(k)) => Caster::KdPacket(k),
+            _ => Caster::Scalar(self.built.accel()),
+        }
+    }
+    /// The traversal that runs: `scalar`, or the packet path's own description (which
+    /// says when it falls back to one ray at a time).
+    pub fn describe(&self) -> &'static str {
+        match (&self.bvh, &self.kd) {
+            (Some(b), _) => b.describe(),
+            (_, Some(k)) => k.describe(),
+            _ => "scalar",
+        }
+    }
 }
 
 /// [`render_with`] that can be abandoned: `stop` is asked before each band of [`BAND`]

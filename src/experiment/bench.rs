@@ -32,11 +32,9 @@ use super::results::{
     self, cell_id, FrameRecord, GlSummary, Idle, Machine, Row, RunDir, SampleRecord, Settings,
 };
 use super::{parse_size, size_name, Config, THESIS_SIZES};
-use crate::accel::bvh::packet::PacketBvh;
-use crate::accel::{bvh::Bvh, grid::Grid, kdtree::KdTree, naive::Naive, Accel, BuildParams};
-use crate::accel::{Counters, Kind, Method};
+use crate::accel::{BuildParams, Built, Counters, Kind, Method};
 use crate::camera::Camera;
-use crate::cpu::{Caster, CpuOptions, KdPackets, Traversal};
+use crate::cpu::{Caster, CpuCaster, CpuOptions, Traversal};
 use crate::energy::{self, model, Meter, MeterChoice, Meters, Roots, Sample, Sampler};
 use crate::error::{Error, Result};
 use crate::gpu::{BvhTraversal, GpuOptions, GpuSession, GpuTarget, KdTraversal};
@@ -453,42 +451,6 @@ pub fn planned_ids(s: &Settings) -> Result<Vec<String>> {
 /// The scene being run (as given), its mesh, and its structures with their build times.
 type SceneCache = (String, Mesh, Vec<(Kind, Built, f64)>);
 
-/// A structure built over one scene, shared by its CPU and GPU cells.
-enum Built {
-    Naive(Naive),
-    Grid(Grid),
-    Kd(KdTree),
-    Bvh(Bvh),
-}
-
-impl Built {
-    fn build(kind: Kind, mesh: &Mesh, p: &BuildParams) -> Built {
-        match kind {
-            Kind::Naive => Built::Naive(Naive::build(mesh)),
-            Kind::Grid => Built::Grid(Grid::build(mesh, p)),
-            // `params.method`: the thesis' build, or SAH.
-            Kind::Kd => Built::Kd(KdTree::build_with(mesh, p)),
-            Kind::Bvh => Built::Bvh(Bvh::build_with(mesh, p)),
-        }
-    }
-    fn accel(&self) -> &dyn Accel {
-        match self {
-            Built::Naive(a) => a,
-            Built::Grid(a) => a,
-            Built::Kd(a) => a,
-            Built::Bvh(a) => a,
-        }
-    }
-    fn target(&self) -> GpuTarget<'_> {
-        match self {
-            Built::Naive(_) => GpuTarget::Naive,
-            Built::Grid(g) => GpuTarget::Grid(g),
-            Built::Kd(k) => GpuTarget::Kd(k),
-            Built::Bvh(b) => GpuTarget::Bvh(b),
-        }
-    }
-}
-
 struct Ctx {
     settings: Settings,
     dir: RunDir,
@@ -744,7 +706,7 @@ pub fn run(args: &BenchArgs, opts: &RunOptions) -> Result<Outcome> {
             if let Some(k) = kind {
                 if !builds.iter().any(|b| b.0 == k) {
                     let t = Instant::now();
-                    let b = Built::build(k, mesh, &ctx.params);
+                    let b = Built::new(k, mesh, &ctx.params);
                     builds.push((k, b, t.elapsed().as_secs_f64() * 1e3));
                 }
             }
@@ -753,29 +715,20 @@ pub fn run(args: &BenchArgs, opts: &RunOptions) -> Result<Outcome> {
             // The CPU's caster: the packet layout only where this cell casts packets, its
             // time added to the build's.
             let t = Instant::now();
-            let (packet_bvh, packet_kd);
             let caster = match (config, built) {
-                (Config::Cpu(_), Some((_, b, _))) => Some(match (b, ctx.cpu_traversal) {
-                    (Built::Bvh(bvh), Traversal::Packet) => {
-                        packet_bvh = PacketBvh::new(bvh);
-                        row.cpu_traversal = packet_bvh.describe().into();
-                        Caster::Packet(&packet_bvh)
+                (Config::Cpu(_), Some((_, b, _))) => {
+                    let c = CpuCaster::new(b, ctx.cpu_traversal);
+                    row.cpu_traversal = c.describe().into();
+                    if !matches!(c.caster(), Caster::Scalar(_)) {
+                        row.build_ms = row.build_ms.map(|b| b + t.elapsed().as_secs_f64() * 1e3);
                     }
-                    (Built::Kd(kd), Traversal::Packet) => {
-                        packet_kd = KdPackets::new(kd);
-                        row.cpu_traversal = packet_kd.describe().into();
-                        Caster::KdPacket(&packet_kd)
-                    }
-                    (b, _) => Caster::Scalar(b.accel()),
-                }),
+                    Some(c)
+                }
                 _ => None,
             };
-            if matches!(caster, Some(Caster::Packet(_) | Caster::KdPacket(_))) {
-                row.build_ms = row.build_ms.map(|b| b + t.elapsed().as_secs_f64() * 1e3);
-            }
             let through = Through {
                 built: built.map(|b| &b.1),
-                caster,
+                caster: caster.as_ref().map(|c| c.caster()),
             };
             match run_cell(&mut ctx, mesh, *config, through, (*w, *h), &bar, &mut row) {
                 Ok(CellEnd::Done(f, s)) => {
@@ -1006,11 +959,8 @@ fn render_one(
                 .caster
                 .ok_or_else(|| Error::other("CPU cell without a structure"))?;
             let (tris, pool, o) = (&mesh.tris, &ctx.pool, &opts.cpu);
-            let f = match caster {
-                Caster::Scalar(a) => crate::cpu::render_with(a, tris, cam, pool, o),
-                Caster::Packet(p) => crate::cpu::render_packets(p, tris, cam, pool, o),
-                Caster::KdPacket(k) => crate::cpu::render_kd_packets(k, tris, cam, pool, o),
-            };
+            let f = crate::cpu::render_caster(caster, tris, cam, pool, o, &|| false, None)
+                .expect("a frame that is never stopped finishes");
             Ok(Rendered {
                 trace_ms: f.trace_ms,
                 gpu_ms: None,
@@ -1028,7 +978,7 @@ fn render_one(
                 .ok_or_else(|| Error::unavailable("no GL context"))?;
             let target = match (c, through.built) {
                 (Config::OpenGl, _) => GpuTarget::Raster,
-                (_, Some(b)) => b.target(),
+                (_, Some(b)) => GpuTarget::from(b),
                 (_, None) => return Err(Error::other("GPU cell without a structure")),
             };
             let f = gpu.render(mesh, target, cam, &opts.gpu)?;

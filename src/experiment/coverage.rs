@@ -36,13 +36,9 @@
 //! the CSV as they are measured, so an interrupted run keeps what it measured.
 
 use super::parse_size;
-use crate::accel::bvh::packet::PacketBvh;
-use crate::accel::bvh::Bvh;
-use crate::accel::grid::Grid;
-use crate::accel::kdtree::KdTree;
-use crate::accel::{Accel, BuildParams, Kind, Method};
+use crate::accel::{BuildParams, Built, Kind, Method};
 use crate::camera::{Camera, RayGen};
-use crate::cpu::{self, Caster, CpuOptions, KdPackets};
+use crate::cpu::{self, CpuCaster, CpuOptions, Traversal};
 use crate::error::{Error, Result};
 use crate::gpu::{GpuOptions, GpuSession, GpuTarget};
 use crate::scene::{self, Mesh};
@@ -177,39 +173,6 @@ fn coverage(mesh: &Mesh, cam: &RayGen) -> (f64, u64) {
     (px as f64 / (cam.width as f64 * cam.height as f64), px)
 }
 
-/// The structures one scene needs, built once.
-struct Built {
-    grid: Option<Grid>,
-    kd: Option<KdTree>,
-    bvh: Option<Bvh>,
-}
-
-impl Built {
-    fn new(kind: Kind, mesh: &Mesh, p: &BuildParams) -> Built {
-        Built {
-            grid: (kind == Kind::Grid).then(|| Grid::build(mesh, p)),
-            kd: (kind == Kind::Kd).then(|| KdTree::build_with(mesh, p)),
-            bvh: (kind == Kind::Bvh).then(|| Bvh::build_with(mesh, p)),
-        }
-    }
-    fn accel(&self) -> &dyn Accel {
-        match (&self.grid, &self.kd, &self.bvh) {
-            (Some(g), _, _) => g,
-            (_, Some(k), _) => k,
-            (_, _, Some(b)) => b,
-            _ => unreachable!("one structure is built"),
-        }
-    }
-    fn target(&self) -> GpuTarget<'_> {
-        match (&self.grid, &self.kd, &self.bvh) {
-            (Some(g), _, _) => GpuTarget::Grid(g),
-            (_, Some(k), _) => GpuTarget::Kd(k),
-            (_, _, Some(b)) => GpuTarget::Bvh(b),
-            _ => unreachable!("one structure is built"),
-        }
-    }
-}
-
 /// Run the sweep: every row is printed and appended to the CSV as it is measured.
 pub fn coverage_cmd(a: &CoverageArgs) -> Result<()> {
     let rows = run(a)?;
@@ -328,8 +291,8 @@ pub fn run(a: &CoverageArgs) -> Result<Vec<Row>> {
     for name in &scenes {
         let mesh = scene::resolve(name)?;
         let built = Built::new(kind, &mesh, &params);
-        let packets = built.bvh.as_ref().map(PacketBvh::new);
-        let kd_packets = built.kd.as_ref().map(KdPackets::new);
+        let packets = CpuCaster::new(&built, Traversal::Packet);
+        let scalar = CpuCaster::new(&built, Traversal::Scalar);
         for unit in &units {
             if unit == "gpu" && gpu.is_none() {
                 continue;
@@ -342,12 +305,12 @@ pub fn run(a: &CoverageArgs) -> Result<Vec<Row>> {
                     let cam = view.raygen(w, h)?;
                     let (cover, rect_px) = coverage(&mesh, &cam);
                     let (ms, rays, caster, renderer) = if unit == "cpu" {
-                        let packet = mode != "faithful";
-                        let caster = match (packet, &packets, &kd_packets) {
-                            (true, Some(p), _) => Caster::Packet(p),
-                            (true, _, Some(k)) => Caster::KdPacket(k),
-                            _ => Caster::Scalar(built.accel()),
+                        let c = if mode == "faithful" {
+                            &scalar
+                        } else {
+                            &packets
                         };
+                        let caster = c.caster();
                         let opts = if mode == "skip" {
                             CpuOptions::skipping(mesh.bounds)
                         } else {
@@ -367,11 +330,7 @@ pub fn run(a: &CoverageArgs) -> Result<Vec<Row>> {
                         };
                         frame();
                         let f = cpu::fastest(a.frames, frame);
-                        let what = match caster {
-                            Caster::Scalar(_) => "scalar".to_string(),
-                            Caster::Packet(p) => p.describe().to_string(),
-                            Caster::KdPacket(k) => k.describe().to_string(),
-                        };
+                        let what = c.describe();
                         let what = format!("{what} {} threads", pool.current_num_threads());
                         (f.trace_ms, f.counters.rays, what, String::new())
                     } else {
@@ -388,10 +347,13 @@ pub fn run(a: &CoverageArgs) -> Result<Vec<Row>> {
                             },
                             _ => GpuOptions::default(),
                         };
-                        g.render(&mesh, built.target(), &cam, &opts)?;
+                        g.render(&mesh, GpuTarget::from(&built), &cam, &opts)?;
                         let mut best = f64::INFINITY;
                         for _ in 0..a.frames {
-                            best = best.min(g.render(&mesh, built.target(), &cam, &opts)?.wall_ms);
+                            best = best.min(
+                                g.render(&mesh, GpuTarget::from(&built), &cam, &opts)?
+                                    .wall_ms,
+                            );
                         }
                         let rays = if opts.scissor {
                             rect_px

@@ -27,7 +27,7 @@
 //! both as fast and as accurate, one strictly better) drawn as a line and labelled.
 //! The table and "fastest configuration within error E" lines go to standard output.
 
-use crate::accel::{self, bvh::Bvh, grid::Grid, kdtree::KdTree, Accel, BuildParams, Kind, Method};
+use crate::accel::{Accel, BuildParams, Built, Kind, Method};
 use crate::accuracy::{compare, Metrics};
 use crate::camera::{Camera, RayGen};
 use crate::error::{Error, Result};
@@ -298,41 +298,6 @@ const STRUCTURES: [(Kind, Method); 6] = [
     (Kind::Bvh, Method::Sah),
 ];
 
-/// A built structure in the form both units take.
-enum Built {
-    Naive(Box<dyn Accel>),
-    Grid(Grid),
-    Kd(KdTree),
-    Bvh(Bvh),
-}
-
-impl Built {
-    fn new(kind: Kind, mesh: &Mesh, params: &BuildParams) -> Built {
-        match kind {
-            Kind::Naive => Built::Naive(accel::build(Kind::Naive, mesh, params)),
-            Kind::Grid => Built::Grid(Grid::build(mesh, params)),
-            Kind::Kd => Built::Kd(KdTree::build_with(mesh, params)),
-            Kind::Bvh => Built::Bvh(Bvh::build_with(mesh, params)),
-        }
-    }
-    fn accel(&self) -> &dyn Accel {
-        match self {
-            Built::Naive(a) => a.as_ref(),
-            Built::Grid(g) => g,
-            Built::Kd(k) => k,
-            Built::Bvh(b) => b,
-        }
-    }
-    fn target(&self) -> GpuTarget<'_> {
-        match self {
-            Built::Naive(_) => GpuTarget::Naive,
-            Built::Grid(g) => GpuTarget::Grid(g),
-            Built::Kd(k) => GpuTarget::Kd(k),
-            Built::Bvh(b) => GpuTarget::Bvh(b),
-        }
-    }
-}
-
 /// The measurements of one scene at one size.
 struct Case<'a> {
     mesh: &'a Mesh,
@@ -481,12 +446,16 @@ fn gpu_config(
     sess: &mut GpuSession,
     opts: &GpuOptions,
 ) -> Result<(f64, Metrics)> {
-    let f = sess.render(c.mesh, b.target(), &c.cam, opts)?;
+    let f = sess.render(c.mesh, GpuTarget::from(b), &c.cam, opts)?;
     let mut metrics = compare(c.mesh, &c.cam, &c.want, &f.frame)?;
     metrics.unfinished = f.unfinished;
     let mut times = Vec::with_capacity(c.frames);
     for _ in 0..c.frames {
-        times.push(sess.render(c.mesh, b.target(), &c.cam, opts)?.wall_ms * 1e-3);
+        times.push(
+            sess.render(c.mesh, GpuTarget::from(b), &c.cam, opts)?
+                .wall_ms
+                * 1e-3,
+        );
     }
     Ok((median(&mut times), metrics))
 }

@@ -52,6 +52,18 @@ pub enum GpuTarget<'a> {
     Raster,
 }
 
+impl<'a> From<&'a crate::accel::Built> for GpuTarget<'a> {
+    fn from(b: &'a crate::accel::Built) -> GpuTarget<'a> {
+        use crate::accel::Built;
+        match b {
+            Built::Naive(_) => GpuTarget::Naive,
+            Built::Grid(g) => GpuTarget::Grid(g),
+            Built::Kd(k) => GpuTarget::Kd(k),
+            Built::Bvh(b) => GpuTarget::Bvh(b),
+        }
+    }
+}
+
 #[derive(Clone, Debug)]
 pub struct GpuOptions {
     /// Maximum texture width for the data textures (Equation 3-1); default 4096.
