@@ -934,6 +934,8 @@ impl Drop for GpuSession {
 /// Shared by the packing round-trip tests: meshes, rays, and the agreement rule.
 #[cfg(test)]
 pub(crate) mod testkit {
+    use super::TexLayout;
+    use crate::accel::{Accel, BuildParams, Counters, Method};
     use crate::camera::Camera;
     use crate::geom::{Hit, Ray, Vec3};
     use crate::intersect::{moller_trumbore, Intersect};
@@ -985,6 +987,107 @@ pub(crate) mod testkit {
                 w.t == g.t && moller_trumbore(ray, &mesh.tris[g.prim as usize]) == Some(g.t)
             }
             _ => false,
+        }
+    }
+
+    /// The BVH builds the decoder checks run over: the faithful (default) and the SAH build.
+    pub fn bvh_builds() -> [BuildParams; 2] {
+        [
+            BuildParams::default(),
+            BuildParams {
+                method: Method::Sah,
+                ..Default::default()
+            },
+        ]
+    }
+
+    /// The kd-tree builds the decoder checks run over: the faithful (default) build, the
+    /// faithful build with leaves of 2, and the SAH build.
+    pub fn kd_builds() -> [BuildParams; 3] {
+        [
+            BuildParams::default(),
+            BuildParams {
+                kd_leaf_size: 2,
+                ..Default::default()
+            },
+            BuildParams {
+                method: Method::Sah,
+                ..Default::default()
+            },
+        ]
+    }
+
+    /// What [`check_decoder`] demands of a decoder's iteration count besides the hit.
+    pub enum Cost {
+        /// Nothing.
+        Unchecked,
+        /// The CPU structure's work ([`Counters::work`]) on the same ray.
+        CpuWork,
+        /// One iteration per active triangle of the mesh.
+        ActiveTriangles,
+    }
+
+    /// The "decoder matches the CPU structure" check. For every mesh of [`meshes`] and every
+    /// build of `builds` (inner loop), `build(mesh, params)` makes the CPU structure and its
+    /// packing (it may assert on the packing too). At every width of `widths`, for every ray
+    /// of [`rays`], the decoder's hit from `got(packing, layout, ray)` (in one pass) must
+    /// [`agree`] with the CPU structure's, and its iteration count must be as `cost` says.
+    pub fn check_decoder<B, C: Accel, P>(
+        builds: &[B],
+        widths: &[u32],
+        cost: Cost,
+        build: impl Fn(&Mesh, &B) -> (C, P),
+        got: impl Fn(&P, TexLayout, &Ray) -> (Option<Hit>, u64),
+    ) {
+        for mesh in meshes() {
+            for params in builds {
+                let (cpu, p) = build(&mesh, params);
+                for &width in widths {
+                    let l = TexLayout::new(width).unwrap();
+                    for ray in rays(&mesh) {
+                        let mut c = Counters::default();
+                        let want = cpu.intersect(&ray, &mut c);
+                        let (got, it) = got(&p, l, &ray);
+                        assert!(
+                            agree(&mesh, &ray, want, got),
+                            "{}: {ray:?}: {want:?} vs {got:?}",
+                            mesh.name
+                        );
+                        match cost {
+                            Cost::Unchecked => {}
+                            Cost::CpuWork => assert_eq!(it, c.work(), "{}: {ray:?}", mesh.name),
+                            Cost::ActiveTriangles => {
+                                assert_eq!(it, mesh.active.len() as u64, "{}: {ray:?}", mesh.name)
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+
+    /// The "resuming gives the same answer and cost" check. For every mesh of [`meshes`],
+    /// `build(mesh)` makes the packing `S`; at width 64, for every seventh ray of [`rays`],
+    /// `intersect(s, layout, ray, iters)` in passes of 1, 2 and 5 iterations must give the same
+    /// hit and iteration count as in one pass of `u32::MAX`.
+    pub fn check_resume<S>(
+        build: impl Fn(&Mesh) -> S,
+        intersect: impl Fn(&S, TexLayout, &Ray, u32) -> (Option<Hit>, u64),
+    ) {
+        for mesh in meshes() {
+            let s = build(&mesh);
+            let l = TexLayout::new(64).unwrap();
+            for ray in rays(&mesh).iter().step_by(7) {
+                let all = intersect(&s, l, ray, u32::MAX);
+                for iters in [1, 2, 5] {
+                    assert_eq!(
+                        intersect(&s, l, ray, iters),
+                        all,
+                        "{}: iters {iters}: {ray:?}",
+                        mesh.name
+                    );
+                }
+            }
         }
     }
 

@@ -77,28 +77,18 @@ impl NaivePack {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::accel::{naive::Naive, Accel, Counters};
+    use crate::accel::naive::Naive;
     use crate::gpu::testkit;
 
     #[test]
     fn decoder_matches_the_cpu_naive_caster() {
-        for mesh in testkit::meshes() {
-            let p = pack(&mesh).unwrap();
-            let cpu = Naive::build(&mesh);
-            for width in [4096, 7] {
-                let l = TexLayout::new(width).unwrap();
-                for ray in testkit::rays(&mesh) {
-                    let want = cpu.intersect(&ray, &mut Counters::default());
-                    let (got, cost) = p.intersect(l, &ray);
-                    assert!(
-                        testkit::agree(&mesh, &ray, want, got),
-                        "{}: {ray:?}: {want:?} vs {got:?}",
-                        mesh.name
-                    );
-                    assert_eq!(cost, mesh.active.len() as u64);
-                }
-            }
-        }
+        testkit::check_decoder(
+            &[()],
+            &[4096, 7],
+            testkit::Cost::ActiveTriangles,
+            |mesh, ()| (Naive::build(mesh), pack(mesh).unwrap()),
+            |p, l, ray| p.intersect(l, ray),
+        );
     }
 
     #[test]

@@ -226,54 +226,29 @@ impl BvhOrderedPack {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::accel::{Accel, Counters};
     use crate::gpu::testkit;
 
     #[test]
     fn decoder_matches_the_cpu_bvh() {
-        let sah = crate::accel::BuildParams {
-            method: crate::accel::Method::Sah,
-            ..Default::default()
-        };
-        for (mesh, params) in testkit::meshes()
-            .into_iter()
-            .flat_map(|m| [(m.clone(), Default::default()), (m, sah.clone())])
-        {
-            let bvh = Bvh::build_with(&mesh, &params);
-            let p = pack(&bvh, &mesh.tris).unwrap();
-            for width in [4096, 3] {
-                let l = TexLayout::new(width).unwrap();
-                for ray in testkit::rays(&mesh) {
-                    let want = bvh.intersect(&ray, &mut Counters::default());
-                    let (got, _) = p.intersect(l, &ray, u32::MAX);
-                    assert!(
-                        testkit::agree(&mesh, &ray, want, got),
-                        "{}: {ray:?}: {want:?} vs {got:?}",
-                        mesh.name
-                    );
-                }
-            }
-        }
+        testkit::check_decoder(
+            &testkit::bvh_builds(),
+            &[4096, 3],
+            testkit::Cost::Unchecked,
+            |mesh, params| {
+                let bvh = Bvh::build_with(mesh, params);
+                let p = pack(&bvh, &mesh.tris).unwrap();
+                (bvh, p)
+            },
+            |p, l, ray| p.intersect(l, ray, u32::MAX),
+        );
     }
 
     #[test]
     fn resuming_gives_the_same_answer_and_cost() {
-        for mesh in testkit::meshes() {
-            let bvh = Bvh::build(&mesh);
-            let p = pack(&bvh, &mesh.tris).unwrap();
-            let l = TexLayout::new(64).unwrap();
-            for ray in testkit::rays(&mesh).iter().step_by(7) {
-                let all = p.intersect(l, ray, u32::MAX);
-                for iters in [1, 2, 5] {
-                    assert_eq!(
-                        p.intersect(l, ray, iters),
-                        all,
-                        "{}: iters {iters}: {ray:?}",
-                        mesh.name
-                    );
-                }
-            }
-        }
+        testkit::check_resume(
+            |mesh| pack(&Bvh::build(mesh), &mesh.tris).unwrap(),
+            |p, l, ray, iters| p.intersect(l, ray, iters),
+        );
     }
 
     #[test]

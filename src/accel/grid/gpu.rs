@@ -289,46 +289,27 @@ mod tests {
 
     #[test]
     fn decoder_matches_the_cpu_grid() {
-        for mesh in testkit::meshes() {
-            let grid = Grid::build(&mesh, &BuildParams::default());
-            let p = pack(&grid, &mesh.tris).unwrap();
-            assert_eq!(p.cells.len(), grid.cell_start.len() - 1);
-            for width in [4096, 5] {
-                let l = TexLayout::new(width).unwrap();
-                for ray in testkit::rays(&mesh) {
-                    let mut c = Counters::default();
-                    let want = grid.intersect(&ray, &mut c);
-                    let (got, cost) = p.intersect(l, &ray, u32::MAX);
-                    assert!(
-                        testkit::agree(&mesh, &ray, want, got),
-                        "{}: {ray:?}: {want:?} vs {got:?}",
-                        mesh.name
-                    );
-                    // One iteration per voxel step and per triangle test: the CPU's work.
-                    assert_eq!(cost, c.work(), "{}: {ray:?}", mesh.name);
-                }
-            }
-        }
+        // One iteration per voxel step and per triangle test: the CPU's work.
+        testkit::check_decoder(
+            &[BuildParams::default()],
+            &[4096, 5],
+            testkit::Cost::CpuWork,
+            |mesh, params| {
+                let grid = Grid::build(mesh, params);
+                let p = pack(&grid, &mesh.tris).unwrap();
+                assert_eq!(p.cells.len(), grid.cell_start.len() - 1);
+                (grid, p)
+            },
+            |p, l, ray| p.intersect(l, ray, u32::MAX),
+        );
     }
 
     #[test]
     fn resuming_gives_the_same_answer_and_cost() {
-        for mesh in testkit::meshes() {
-            let grid = Grid::build(&mesh, &BuildParams::default());
-            let p = pack(&grid, &mesh.tris).unwrap();
-            let l = TexLayout::new(64).unwrap();
-            for ray in testkit::rays(&mesh).iter().step_by(7) {
-                let all = p.intersect(l, ray, u32::MAX);
-                for iters in [1, 2, 5] {
-                    assert_eq!(
-                        p.intersect(l, ray, iters),
-                        all,
-                        "{}: iters {iters}: {ray:?}",
-                        mesh.name
-                    );
-                }
-            }
-        }
+        testkit::check_resume(
+            |mesh| pack(&Grid::build(mesh, &BuildParams::default()), &mesh.tris).unwrap(),
+            |p, l, ray, iters| p.intersect(l, ray, iters),
+        );
     }
 
     /// The watertight decoder against the CPU grid's watertight traversal and the watertight

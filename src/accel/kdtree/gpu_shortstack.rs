@@ -209,60 +209,30 @@ mod tests {
     use super::super::gpu::pack;
     use super::super::KdTree;
     use super::*;
-    use crate::accel::{Accel, BuildParams, Counters};
+    use crate::accel::BuildParams;
     use crate::gpu::testkit;
 
     #[test]
     fn decoder_matches_the_cpu_kd_tree() {
-        let sah = BuildParams {
-            method: crate::accel::Method::Sah,
-            ..Default::default()
-        };
-        for mesh in testkit::meshes() {
-            for params in [
-                BuildParams::default(),
-                BuildParams {
-                    kd_leaf_size: 2,
-                    ..Default::default()
-                },
-                sah.clone(),
-            ] {
-                let tree = KdTree::build_with(&mesh, &params);
+        testkit::check_decoder(
+            &testkit::kd_builds(),
+            &[4096, 3],
+            testkit::Cost::Unchecked,
+            |mesh, params| {
+                let tree = KdTree::build_with(mesh, params);
                 let p = pack(&tree, &mesh.tris).unwrap();
-                for width in [4096, 3] {
-                    let l = TexLayout::new(width).unwrap();
-                    for ray in testkit::rays(&mesh) {
-                        let want = tree.intersect(&ray, &mut Counters::default());
-                        let (got, _) = p.intersect_short_stack(l, &ray, u32::MAX);
-                        assert!(
-                            testkit::agree(&mesh, &ray, want, got),
-                            "{}: {ray:?}: {want:?} vs {got:?}",
-                            mesh.name
-                        );
-                    }
-                }
-            }
-        }
+                (tree, p)
+            },
+            |p, l, ray| p.intersect_short_stack(l, ray, u32::MAX),
+        );
     }
 
     #[test]
     fn resuming_gives_the_same_answer_and_cost() {
-        for mesh in testkit::meshes() {
-            let tree = KdTree::build(&mesh, &BuildParams::default());
-            let p = pack(&tree, &mesh.tris).unwrap();
-            let l = TexLayout::new(64).unwrap();
-            for ray in testkit::rays(&mesh).iter().step_by(7) {
-                let all = p.intersect_short_stack(l, ray, u32::MAX);
-                for iters in [1, 2, 5] {
-                    assert_eq!(
-                        p.intersect_short_stack(l, ray, iters),
-                        all,
-                        "{}: iters {iters}: {ray:?}",
-                        mesh.name
-                    );
-                }
-            }
-        }
+        testkit::check_resume(
+            |mesh| pack(&KdTree::build(mesh, &BuildParams::default()), &mesh.tris).unwrap(),
+            |p, l, ray, iters| p.intersect_short_stack(l, ray, iters),
+        );
     }
 
     #[test]
