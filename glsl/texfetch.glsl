@@ -5,8 +5,14 @@
 
 uniform int u_tex_width;
 
+// With TEX_SHIFT defined (the width is 2^TEX_SHIFT; src/gpu/passes.rs Programs) the same
+// x and y come from a mask and a shift: llvmpipe has no vector integer division.
 ivec2 tex_addr(int index) {
+#ifdef TEX_SHIFT
+    return ivec2(index & ((1 << TEX_SHIFT) - 1), index >> TEX_SHIFT);
+#else
     return ivec2(index % u_tex_width, index / u_tex_width);
+#endif
 }
 
 vec4 fetch(sampler2D s, int index) {

@@ -406,11 +406,15 @@ impl GpuSession {
 
     /// Compile every program of the GPU unit (a check; rendering compiles on first use).
     pub fn compile_all(&mut self) -> Result<()> {
-        // The traversal passes in both variants (Möller–Trumbore and watertight).
-        for mode in crate::intersect::Intersect::ALL {
-            self.progs.set_intersect(mode);
-            for (v, f) in passes::ALL_PROGRAMS {
-                self.progs.get(&self.ctx.gl, &self.ctx.info, v, f)?;
+        // The traversal passes in both variants (Möller–Trumbore and watertight), each with
+        // both texel addressings (a power-of-two width, and any other).
+        for width in [4096, 3] {
+            self.progs.set_tex_width(width);
+            for mode in crate::intersect::Intersect::ALL {
+                self.progs.set_intersect(mode);
+                for (v, f) in passes::ALL_PROGRAMS {
+                    self.progs.get(&self.ctx.gl, &self.ctx.info, v, f)?;
+                }
             }
         }
         self.progs.set_intersect(crate::intersect::Intersect::Mt);

@@ -339,7 +339,7 @@ impl Targets {
 
 /// Compiled programs (built on first use) and the empty vertex array the quad needs.
 pub struct Programs {
-    map: HashMap<(&'static str, Intersect), Program>,
+    map: HashMap<Key, Program>,
     defines: String,
     pub vao: glow::VertexArray,
     /// The ray–triangle test the traversal programs (`trace_*.frag`) are built with:
@@ -347,7 +347,15 @@ pub struct Programs {
     /// Möller–Trumbore programs are built from the unchanged sources. Set per frame by
     /// [`Programs::set_intersect`]; other programs do not depend on it.
     intersect: Intersect,
+    /// log2 of the data textures' width when it is a power of two: the programs are then
+    /// built with `#define TEX_SHIFT` and address texels with a mask and a shift instead
+    /// of an integer modulo and division (`glsl/texfetch.glsl`; the same texel, and
+    /// llvmpipe has no vector integer division). Set per frame by [`Programs::set_tex_width`].
+    tex_shift: Option<u32>,
 }
+
+/// A program variant: the fragment shader, its ray–triangle test, its texel addressing.
+type Key = (&'static str, Intersect, Option<u32>);
 
 impl Programs {
     pub fn new(gl: &glow::Context) -> Result<Programs> {
@@ -359,7 +367,13 @@ impl Programs {
             defines: all_defines(),
             vao,
             intersect: Intersect::Mt,
+            tex_shift: None,
         })
+    }
+
+    /// Build (and look up) the programs for data textures `width` texels wide from now on.
+    pub fn set_tex_width(&mut self, width: u32) {
+        self.tex_shift = width.is_power_of_two().then(|| width.trailing_zeros());
     }
 
     /// Build (and look up) the traversal programs with ray–triangle test `mode` from now on.
@@ -368,21 +382,26 @@ impl Programs {
     }
 
     /// The variant key of `frag`: only the traversal passes include `intersect.glsl`.
-    fn key(&self, frag: &'static str) -> (&'static str, Intersect) {
+    fn key(&self, frag: &'static str) -> Key {
         if frag.starts_with("trace_") {
-            (frag, self.intersect)
+            (frag, self.intersect, self.tex_shift)
         } else {
-            (frag, Intersect::Mt)
+            (frag, Intersect::Mt, self.tex_shift)
         }
     }
 
-    /// The `#define`s `frag` is built with (the layout constants, plus the test's switch).
-    fn defines_for(&self, key: (&'static str, Intersect)) -> String {
+    /// The `#define`s `frag` is built with (the layout constants, plus the test's switch
+    /// and the texel addressing).
+    fn defines_for(&self, key: Key) -> String {
+        let shift = key
+            .2
+            .map(|s| format!("#define TEX_SHIFT {s}\n"))
+            .unwrap_or_default();
         match key.1 {
-            Intersect::Mt => self.defines.clone(),
+            Intersect::Mt => format!("{}{shift}", self.defines),
             Intersect::Watertight => {
                 format!(
-                    "{}#define WATERTIGHT 1\n{}",
+                    "{}{shift}#define WATERTIGHT 1\n{}",
                     self.defines,
                     watertight_defines()
                 )
@@ -416,7 +435,7 @@ impl Programs {
             &[Intersect::Mt]
         };
         for &m in modes {
-            let defines = self.defines_for(("", m));
+            let defines = self.defines_for(("", m, self.tex_shift));
             let p = Program::build_text(gl, info, &defines, "quad.vert", frag, Some(text))?;
             // SAFETY: the program was just built on this context.
             unsafe { p.delete(gl) };
@@ -665,6 +684,7 @@ pub fn cast(
     };
     // Compile everything before the clock starts (the traversal pass with `--intersect`).
     progs.set_intersect(opts.intersect);
+    progs.set_tex_width(tex_width);
     if opts.intersect == Intersect::Watertight {
         watertight_available(data.program)?;
     }
