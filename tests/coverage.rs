@@ -19,6 +19,7 @@ fn args(csv: &std::path::Path, units: &str, hold: &str) -> CoverageArgs {
         modes: "skip,no-skip,faithful".into(),
         hold: hold.into(),
         frames: 1,
+        rounds: 2,
         threads: Some(2),
         tolerance: 0.1,
         csv: csv.to_path_buf(),
@@ -121,6 +122,7 @@ fn bad_options_are_one_line_errors() {
         (vec!["--units", "tpu"], "--units"),
         (vec!["--structure", "naive"], "--structure"),
         (vec!["--frames", "0"], "--frames"),
+        (vec!["--rounds", "0"], "--rounds"),
         (vec!["--widen", "1,1000"], "179 degrees"),
     ] {
         let mut a = vec!["coverage", "--scenes", "triangle", "--csv", csv];

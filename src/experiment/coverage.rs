@@ -31,9 +31,11 @@
 //! - `faithful`: the thesis' caster (`--faithful`: scalar CPU traversal; GPU thesis
 //!   passes with the thesis' settings), which skips nothing either.
 //!
-//! Each cost is the fastest of `--frames` frames after one unmeasured frame: the CPU's
-//! `trace_ms`, the GPU's wall time of its passes (read-back excluded). Rows are written to
-//! the CSV as they are measured, so an interrupted run keeps what it measured.
+//! Each cost is the fastest frame of `--rounds` rounds over the factors in turn, each round
+//! casting `--frames` frames per factor after one unmeasured frame (so that a slow spell of
+//! a shared machine falls on every factor alike): the CPU's `trace_ms`, the GPU's wall
+//! time of its passes (read-back excluded). The rows of one scene, unit and mode are written
+//! to the CSV as soon as they are measured, so an interrupted run keeps what it finished.
 
 use super::parse_size;
 use crate::accel::{BuildParams, Built, Kind, Method};
@@ -75,9 +77,12 @@ pub struct CoverageArgs {
     /// frame keeps its size, so the scene's image shrinks.
     #[arg(long, default_value = "rays")]
     pub hold: String,
-    /// Timed frames per row (the fastest is kept), after one unmeasured frame.
+    /// Timed frames per row and round (the fastest is kept), after one unmeasured frame.
     #[arg(long, default_value_t = 5)]
     pub frames: u32,
+    /// Rounds over the factors in turn; each row keeps its fastest frame of all rounds.
+    #[arg(long, default_value_t = 3)]
+    pub rounds: u32,
     /// CPU threads (default: one per core).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -203,6 +208,9 @@ pub fn run(a: &CoverageArgs) -> Result<Vec<Row>> {
     if a.frames == 0 {
         return Err(Error::input("--frames: must be at least 1"));
     }
+    if a.rounds == 0 {
+        return Err(Error::input("--rounds: must be at least 1"));
+    }
     let modes = list(&a.modes);
     for m in &modes {
         if !MODES.contains(&m.as_str()) {
@@ -299,75 +307,88 @@ pub fn run(a: &CoverageArgs) -> Result<Vec<Row>> {
             }
             for mode in &modes {
                 let mode: &'static str = MODES.iter().find(|m| **m == mode.as_str()).unwrap();
+                // Rounds over every factor in turn, each keeping the fastest of its frames,
+                // so that a slow spell of the machine falls on every factor alike.
+                let mut best: Vec<Option<(f64, u64, String, String)>> = vec![None; frames.len()];
+                for _ in 0..a.rounds {
+                    for (k, &(s, w, h)) in frames.iter().enumerate() {
+                        let cam = widened(&mesh, s).raygen(w, h)?;
+                        let (_, rect_px) = coverage(&mesh, &cam);
+                        let m = if unit == "cpu" {
+                            let c = if mode == "faithful" {
+                                &scalar
+                            } else {
+                                &packets
+                            };
+                            let caster = c.caster();
+                            let opts = if mode == "skip" {
+                                CpuOptions::skipping(mesh.bounds)
+                            } else {
+                                CpuOptions::faithful()
+                            };
+                            let frame = || {
+                                cpu::render_caster(
+                                    caster,
+                                    &mesh.tris,
+                                    &cam,
+                                    &pool,
+                                    &opts,
+                                    &|| false,
+                                    None,
+                                )
+                                .expect("a frame that is never stopped finishes")
+                            };
+                            frame();
+                            let f = cpu::fastest(a.frames, frame);
+                            let what = c.describe();
+                            let what = format!("{what} {} threads", pool.current_num_threads());
+                            (f.trace_ms, f.counters.rays, what, String::new())
+                        } else {
+                            let g = gpu.as_mut().expect("a GPU session");
+                            let opts = match mode {
+                                "skip" => GpuOptions {
+                                    shade: false,
+                                    ..GpuOptions::improved()
+                                },
+                                "no-skip" => GpuOptions {
+                                    shade: false,
+                                    scissor: false,
+                                    ..GpuOptions::improved()
+                                },
+                                _ => GpuOptions::default(),
+                            };
+                            g.render(&mesh, GpuTarget::from(&built), &cam, &opts)?;
+                            let mut fastest = f64::INFINITY;
+                            for _ in 0..a.frames {
+                                fastest = fastest.min(
+                                    g.render(&mesh, GpuTarget::from(&built), &cam, &opts)?
+                                        .wall_ms,
+                                );
+                            }
+                            let rays = if opts.scissor {
+                                rect_px
+                            } else {
+                                w as u64 * h as u64
+                            };
+                            let what = format!(
+                                "{} iters/pass, scissor {}, shading {}",
+                                opts.iters_per_pass,
+                                if opts.scissor { "on" } else { "off" },
+                                if opts.shade { "on" } else { "off" }
+                            );
+                            (fastest, rays, what, g.renderer())
+                        };
+                        if best[k].as_ref().is_none_or(|b| m.0 < b.0) {
+                            best[k] = Some(m);
+                        }
+                    }
+                }
                 let mut first: Option<(f64, u64)> = None;
-                for &(s, w, h) in &frames {
+                for (&(s, w, h), m) in frames.iter().zip(best) {
+                    let (ms, rays, caster, renderer) = m.expect("at least one round");
                     let view = widened(&mesh, s);
                     let cam = view.raygen(w, h)?;
                     let (cover, rect_px) = coverage(&mesh, &cam);
-                    let (ms, rays, caster, renderer) = if unit == "cpu" {
-                        let c = if mode == "faithful" {
-                            &scalar
-                        } else {
-                            &packets
-                        };
-                        let caster = c.caster();
-                        let opts = if mode == "skip" {
-                            CpuOptions::skipping(mesh.bounds)
-                        } else {
-                            CpuOptions::faithful()
-                        };
-                        let frame = || {
-                            cpu::render_caster(
-                                caster,
-                                &mesh.tris,
-                                &cam,
-                                &pool,
-                                &opts,
-                                &|| false,
-                                None,
-                            )
-                            .expect("a frame that is never stopped finishes")
-                        };
-                        frame();
-                        let f = cpu::fastest(a.frames, frame);
-                        let what = c.describe();
-                        let what = format!("{what} {} threads", pool.current_num_threads());
-                        (f.trace_ms, f.counters.rays, what, String::new())
-                    } else {
-                        let g = gpu.as_mut().expect("a GPU session");
-                        let opts = match mode {
-                            "skip" => GpuOptions {
-                                shade: false,
-                                ..GpuOptions::improved()
-                            },
-                            "no-skip" => GpuOptions {
-                                shade: false,
-                                scissor: false,
-                                ..GpuOptions::improved()
-                            },
-                            _ => GpuOptions::default(),
-                        };
-                        g.render(&mesh, GpuTarget::from(&built), &cam, &opts)?;
-                        let mut best = f64::INFINITY;
-                        for _ in 0..a.frames {
-                            best = best.min(
-                                g.render(&mesh, GpuTarget::from(&built), &cam, &opts)?
-                                    .wall_ms,
-                            );
-                        }
-                        let rays = if opts.scissor {
-                            rect_px
-                        } else {
-                            w as u64 * h as u64
-                        };
-                        let what = format!(
-                            "{} iters/pass, scissor {}, shading {}",
-                            opts.iters_per_pass,
-                            if opts.scissor { "on" } else { "off" },
-                            if opts.shade { "on" } else { "off" }
-                        );
-                        (best, rays, what, g.renderer())
-                    };
                     let (ms0, rect0) = *first.get_or_insert((ms, rect_px));
                     let rel_cost = ms / ms0;
                     let rel_rect = if rect0 > 0 {
