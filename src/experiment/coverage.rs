@@ -57,7 +57,7 @@ pub struct CoverageArgs {
     /// Units, comma-separated: cpu, gpu.
     #[arg(long, default_value = "cpu,gpu")]
     pub units: String,
-    /// Structure: grid, kd or bvh.
+    /// Structure: naive, grid, kd or bvh.
     #[arg(long, default_value = "bvh")]
     pub structure: String,
     /// Build: faithful or sah (bvh and kd).
@@ -188,17 +188,19 @@ pub fn coverage_cmd(a: &CoverageArgs) -> Result<()> {
 /// The sweep itself (also used by the tests).
 pub fn run(a: &CoverageArgs) -> Result<Vec<Row>> {
     let kind = Kind::parse(&a.structure)?;
-    if kind == Kind::Naive {
-        return Err(Error::input(
-            "--structure: coverage takes grid, kd or bvh (the naive caster has no skipping of its own to measure)",
-        ));
-    }
     let params = BuildParams {
         method: Method::parse(&a.build)?,
         ..BuildParams::default()
     };
     crate::accel::check_method(kind, &params)?;
-    let (w, h) = parse_size(&a.size).map_err(|e| Error::input(format!("--size: {e}")))?;
+    // parse_size names the option --sizes (bench's); this command's is --size.
+    let (w, h) = parse_size(&a.size).map_err(|e| {
+        let m = e.to_string();
+        Error::input(
+            m.strip_prefix("--sizes: ")
+                .map_or(m.clone(), |r| format!("--size: {r}")),
+        )
+    })?;
     if a.widen.is_empty() || a.widen.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
         return Err(Error::input(format!(
             "--widen: factors must be positive numbers, got {:?}",
