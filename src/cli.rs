@@ -385,9 +385,13 @@ fn cmd_render(a: &RenderArgs) -> Result<()> {
                 cpu::CpuOptions::skipping(mesh.bounds)
             };
             let t1 = Instant::now();
-            let built = accel::Built::new(kind, &mesh, &params);
-            let caster = cpu::CpuCaster::new(&built, traversal);
+            // On the pool the frame runs on: --threads governs the (parallel) SAH builds too.
+            let built = pool.install(|| accel::Built::new(kind, &mesh, &params));
             let build_ms = ms(t1);
+            // The packet layout is timed apart from the structure's build.
+            let t2 = Instant::now();
+            let caster = cpu::CpuCaster::new(&built, traversal);
+            let layout_ms = ms(t2);
             let f = cpu::fastest(a.repeat, || {
                 cpu::render_caster(
                     caster.caster(),
@@ -410,6 +414,7 @@ fn cmd_render(a: &RenderArgs) -> Result<()> {
             report["structure"] = kind.name().into();
             report["method"] = params.method.name().into();
             report["build_ms"] = build_ms.into();
+            report["layout_ms"] = layout_ms.into();
             report["build"] = serde_json::to_value(stats).unwrap_or_default();
             report["threads"] = pool.current_num_threads().into();
             report["trace_ms"] = f.trace_ms.into();
@@ -518,12 +523,18 @@ fn print_report(r: &serde_json::Value) {
     };
     if let Some(b) = r.get("build") {
         println!(
-            "{what}: built in {:.1} ms ({} nodes, {} leaves, {} triangle references, depth {})",
+            "{what}: built in {:.1} ms ({} nodes, {} leaves, {} triangle references, depth {}){}",
             f("build_ms"),
             b["nodes"],
             b["leaves"],
             b["refs"],
-            b["depth"]
+            b["depth"],
+            match r["layout_ms"].as_f64() {
+                Some(l) if r["cpu_traversal"].as_str() != Some("scalar") => {
+                    format!(", packet layout {l:.1} ms")
+                }
+                _ => String::new(),
+            }
         );
     } else if r.get("build_ms").is_some() {
         println!("{what}: built in {:.1} ms", f("build_ms"));

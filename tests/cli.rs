@@ -217,3 +217,35 @@ fn scenes_lists_every_builtin() {
         assert!(line.split_whitespace().nth(1) == Some(n), "{line}");
     }
 }
+
+#[test]
+fn render_json_times_the_build_and_the_packet_layout_apart() {
+    for (traversal, layout) in [("packet", true), ("scalar", false)] {
+        let out = wattcast(&[
+            "render",
+            "--scene",
+            "toys",
+            "--size",
+            "32x32",
+            "--build",
+            "sah",
+            "--threads",
+            "1",
+            "--cpu-traversal",
+            traversal,
+            "--json",
+        ]);
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        assert!(r["build_ms"].as_f64().is_some_and(|b| b > 0.0), "{r}");
+        assert!(r["layout_ms"].as_f64().is_some_and(|l| l >= 0.0), "{r}");
+        assert_eq!(r["threads"], 1, "{r}");
+        // "packet", or the packet path's own fallback ("scalar (packets need AVX2)").
+        let used = r["cpu_traversal"].as_str().unwrap();
+        assert_eq!(used != "scalar", layout, "{used}");
+    }
+}

@@ -706,7 +706,8 @@ pub fn run(args: &BenchArgs, opts: &RunOptions) -> Result<Outcome> {
             if let Some(k) = kind {
                 if !builds.iter().any(|b| b.0 == k) {
                     let t = Instant::now();
-                    let b = Built::new(k, mesh, &ctx.params);
+                    // On the CPU cells' pool: --threads governs the SAH builds too.
+                    let b = ctx.pool.install(|| Built::new(k, mesh, &ctx.params));
                     builds.push((k, b, t.elapsed().as_secs_f64() * 1e3));
                 }
             }

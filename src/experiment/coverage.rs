@@ -300,7 +300,7 @@ pub fn run(a: &CoverageArgs) -> Result<Vec<Row>> {
     let mut rows = Vec::new();
     for name in &scenes {
         let mesh = scene::resolve(name)?;
-        let built = Built::new(kind, &mesh, &params);
+        let built = pool.install(|| Built::new(kind, &mesh, &params));
         let packets = CpuCaster::new(&built, Traversal::Packet);
         let scalar = CpuCaster::new(&built, Traversal::Scalar);
         for unit in &units {

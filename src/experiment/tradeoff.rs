@@ -387,7 +387,7 @@ fn measure(
                 ..Default::default()
             };
             let t = Instant::now();
-            let built = Built::new(kind, mesh, &params);
+            let built = pool.install(|| Built::new(kind, mesh, &params));
             let build_s = t.elapsed().as_secs_f64();
             if units.cpu {
                 let mut r = row("cpu", kind.name(), method.name(), test.name(), "f32");
