@@ -214,14 +214,6 @@ impl Built {
             Built::Bvh(a) => a,
         }
     }
-    pub fn kind(&self) -> Kind {
-        match self {
-            Built::Naive(_) => Kind::Naive,
-            Built::Grid(_) => Kind::Grid,
-            Built::Kd(_) => Kind::Kd,
-            Built::Bvh(_) => Kind::Bvh,
-        }
-    }
 }
 
 /// Build the structure `kind` over `mesh` (an SAH request for a structure without an SAH
