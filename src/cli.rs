@@ -393,16 +393,7 @@ fn cmd_render(a: &RenderArgs) -> Result<()> {
             let caster = cpu::CpuCaster::new(&built, traversal);
             let layout_ms = ms(t2);
             let f = cpu::fastest(a.repeat, || {
-                cpu::render_caster(
-                    caster.caster(),
-                    &mesh.tris,
-                    &cam,
-                    &pool,
-                    &opts,
-                    &|| false,
-                    None,
-                )
-                .expect("a frame that is never stopped finishes")
+                cpu::render_frame(caster.caster(), &mesh.tris, &cam, &pool, &opts)
             });
             let (stats, used) = (built.accel().stats(), caster.describe());
             report["repeat"] = a.repeat.into();

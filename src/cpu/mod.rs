@@ -78,8 +78,7 @@ pub fn render_with(
     pool: &rayon::ThreadPool,
     opts: &CpuOptions,
 ) -> CpuFrame {
-    render_interruptible(accel, tris, cam, pool, opts, &|| false, None)
-        .expect("a frame that is never stopped finishes")
+    render_frame(Caster::Scalar(accel), tris, cam, pool, opts)
 }
 
 /// How the CPU casts its primary rays (`--cpu-traversal`).
@@ -198,6 +197,18 @@ pub fn render_interruptible(
     )
 }
 
+/// Cast one frame through `caster` to the end (see [`render_caster`]).
+pub fn render_frame(
+    caster: Caster,
+    tris: &[Triangle],
+    cam: &RayGen,
+    pool: &rayon::ThreadPool,
+    opts: &CpuOptions,
+) -> CpuFrame {
+    render_caster(caster, tris, cam, pool, opts, &|| false, None)
+        .expect("a frame that is never stopped finishes")
+}
+
 /// Cast one frame in eight-ray packets through a BVH (the same hits as [`render_with`] on
 /// the hierarchy itself).
 pub fn render_packets(
@@ -207,8 +218,7 @@ pub fn render_packets(
     pool: &rayon::ThreadPool,
     opts: &CpuOptions,
 ) -> CpuFrame {
-    render_caster(Caster::Packet(bvh), tris, cam, pool, opts, &|| false, None)
-        .expect("a frame that is never stopped finishes")
+    render_frame(Caster::Packet(bvh), tris, cam, pool, opts)
 }
 
 /// The fastest of `n` (at least one) renders of the same frame (`render --repeat`).
@@ -231,8 +241,7 @@ pub fn render_kd_packets(
     pool: &rayon::ThreadPool,
     opts: &CpuOptions,
 ) -> CpuFrame {
-    render_caster(Caster::KdPacket(kd), tris, cam, pool, opts, &|| false, None)
-        .expect("a frame that is never stopped finishes")
+    render_frame(Caster::KdPacket(kd), tris, cam, pool, opts)
 }
 
 /// Rows per parallel task: a packet covers two rows.

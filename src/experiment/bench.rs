@@ -960,8 +960,7 @@ fn render_one(
                 .caster
                 .ok_or_else(|| Error::other("CPU cell without a structure"))?;
             let (tris, pool, o) = (&mesh.tris, &ctx.pool, &opts.cpu);
-            let f = crate::cpu::render_caster(caster, tris, cam, pool, o, &|| false, None)
-                .expect("a frame that is never stopped finishes");
+            let f = crate::cpu::render_frame(caster, tris, cam, pool, o);
             Ok(Rendered {
                 trace_ms: f.trace_ms,
                 gpu_ms: None,

@@ -328,18 +328,8 @@ pub fn run(a: &CoverageArgs) -> Result<Vec<Row>> {
                             } else {
                                 CpuOptions::faithful()
                             };
-                            let frame = || {
-                                cpu::render_caster(
-                                    caster,
-                                    &mesh.tris,
-                                    &cam,
-                                    &pool,
-                                    &opts,
-                                    &|| false,
-                                    None,
-                                )
-                                .expect("a frame that is never stopped finishes")
-                            };
+                            let frame =
+                                || cpu::render_frame(caster, &mesh.tris, &cam, &pool, &opts);
                             frame();
                             let f = cpu::fastest(a.frames, frame);
                             let what = c.describe();
