@@ -301,6 +301,14 @@ pub fn run(a: &CoverageArgs) -> Result<Vec<Row>> {
     for name in &scenes {
         let mesh = scene::resolve(name)?;
         let built = pool.install(|| Built::new(kind, &mesh, &params));
+        // Each view's camera and rectangle, once per scene.
+        let mut views = Vec::new();
+        for &(s, w, h) in &frames {
+            let view = widened(&mesh, s);
+            let cam = view.raygen(w, h)?;
+            let (cover, rect_px) = coverage(&mesh, &cam);
+            views.push((s, view.fov, cam, cover, rect_px));
+        }
         let packets = CpuCaster::new(&built, Traversal::Packet);
         let scalar = CpuCaster::new(&built, Traversal::Scalar);
         for unit in &units {
@@ -311,11 +319,11 @@ pub fn run(a: &CoverageArgs) -> Result<Vec<Row>> {
                 let mode: &'static str = MODES.iter().find(|m| **m == mode.as_str()).unwrap();
                 // Rounds over every factor in turn, each keeping the fastest of its frames,
                 // so that a slow spell of the machine falls on every factor alike.
-                let mut best: Vec<Option<(f64, u64, String, String)>> = vec![None; frames.len()];
+                let mut best: Vec<Option<(f64, u64, String, String)>> = vec![None; views.len()];
                 for _ in 0..a.rounds {
-                    for (k, &(s, w, h)) in frames.iter().enumerate() {
-                        let cam = widened(&mesh, s).raygen(w, h)?;
-                        let (_, rect_px) = coverage(&mesh, &cam);
+                    for (k, (_, _, cam, _, rect_px)) in views.iter().enumerate() {
+                        let (cam, rect_px) = (cam, *rect_px);
+                        let (w, h) = (cam.width, cam.height);
                         let m = if unit == "cpu" {
                             let c = if mode == "faithful" {
                                 &scalar
@@ -328,8 +336,7 @@ pub fn run(a: &CoverageArgs) -> Result<Vec<Row>> {
                             } else {
                                 CpuOptions::faithful()
                             };
-                            let frame =
-                                || cpu::render_frame(caster, &mesh.tris, &cam, &pool, &opts);
+                            let frame = || cpu::render_frame(caster, &mesh.tris, cam, &pool, &opts);
                             frame();
                             let f = cpu::fastest(a.frames, frame);
                             let what = c.describe();
@@ -349,11 +356,11 @@ pub fn run(a: &CoverageArgs) -> Result<Vec<Row>> {
                                 },
                                 _ => GpuOptions::default(),
                             };
-                            g.render(&mesh, GpuTarget::from(&built), &cam, &opts)?;
+                            g.render(&mesh, GpuTarget::from(&built), cam, &opts)?;
                             let mut fastest = f64::INFINITY;
                             for _ in 0..a.frames {
                                 fastest = fastest.min(
-                                    g.render(&mesh, GpuTarget::from(&built), &cam, &opts)?
+                                    g.render(&mesh, GpuTarget::from(&built), cam, &opts)?
                                         .wall_ms,
                                 );
                             }
@@ -376,11 +383,9 @@ pub fn run(a: &CoverageArgs) -> Result<Vec<Row>> {
                     }
                 }
                 let mut first: Option<(f64, u64)> = None;
-                for (&(s, w, h), m) in frames.iter().zip(best) {
+                for (&(s, fov, cam, cover, rect_px), m) in views.iter().zip(best) {
                     let (ms, rays, caster, renderer) = m.expect("at least one round");
-                    let view = widened(&mesh, s);
-                    let cam = view.raygen(w, h)?;
-                    let (cover, rect_px) = coverage(&mesh, &cam);
+                    let (w, h) = (cam.width, cam.height);
                     let (ms0, rect0) = *first.get_or_insert((ms, rect_px));
                     let rel_cost = ms / ms0;
                     let rel_rect = if rect0 > 0 {
@@ -395,7 +400,7 @@ pub fn run(a: &CoverageArgs) -> Result<Vec<Row>> {
                         widen: s,
                         width: w,
                         height: h,
-                        fov: view.fov,
+                        fov,
                         coverage: cover,
                         rect_px,
                         rays,

@@ -309,17 +309,13 @@ impl StructTex {
                 ];
                 d.vec3s = vec![("u_kd_min", *min), ("u_kd_max", *max)];
             }
-            StructTex::Bvh { tex, count } => {
-                d.program = "trace_bvh.frag";
-                d.textures = vec![
-                    ("u_bvh0", &tex[0]),
-                    ("u_bvh1", &tex[1]),
-                    ("u_bvh2", &tex[2]),
-                ];
-                d.ints.push(("u_bvh_count", *count));
-            }
-            StructTex::BvhOrdered { tex, count } => {
-                d.program = "trace_bvh_ordered.frag";
+            // The ordered BVH has the escape-index layout, once per octant.
+            StructTex::Bvh { tex, count } | StructTex::BvhOrdered { tex, count } => {
+                d.program = if matches!(self, StructTex::Bvh { .. }) {
+                    "trace_bvh.frag"
+                } else {
+                    "trace_bvh_ordered.frag"
+                };
                 d.textures = vec![
                     ("u_bvh0", &tex[0]),
                     ("u_bvh1", &tex[1]),

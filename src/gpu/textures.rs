@@ -37,7 +37,7 @@
 //! float32, exactly the vector the CPU renderer shades with.
 
 use crate::error::{Error, Result};
-use crate::geom::{Triangle, Vec3};
+use crate::geom::{Hit, Triangle, Vec3};
 use glow::HasContext;
 
 /// Integers stored in float32 texels are exact below this.
@@ -77,6 +77,25 @@ impl TexLayout {
     /// Rows needed for `n` texels (at least one).
     pub fn rows(&self, n: usize) -> u32 {
         n.div_ceil(self.width as usize).max(1) as u32
+    }
+}
+
+/// How every CPU decoder of a traversal pass answers a ray: `pass(state, best)` runs one
+/// pass of the shader's state machine (resuming from `state`) and returns its loop
+/// iterations, repeated, as the GPU re-runs the pass, until `done(state)`. The closest hit
+/// and the iterations over all passes.
+pub fn in_passes<S: Default>(
+    mut pass: impl FnMut(&mut S, &mut Option<Hit>) -> u32,
+    done: impl Fn(&S) -> bool,
+) -> (Option<Hit>, u64) {
+    let mut st = S::default();
+    let mut best = None;
+    let mut cost = 0u64;
+    loop {
+        cost += pass(&mut st, &mut best) as u64;
+        if done(&st) {
+            return (best, cost);
+        }
     }
 }
 

@@ -41,7 +41,7 @@ use super::gpu::{BvhState, BVH_BOX, BVH_ESCAPE, BVH_FLAG, BVH_PRIM, BVH_TRI};
 use super::Bvh;
 use crate::error::{Error, Result};
 use crate::geom::{keep_closer, Aabb, Hit, Ray, Triangle, Vec3};
-use crate::gpu::textures::{index_f32, TexLayout, Texels, INDEX_LIMIT};
+use crate::gpu::textures::{in_passes, index_f32, TexLayout, Texels, INDEX_LIMIT};
 use crate::intersect::{moller_trumbore, ray_box};
 
 /// Threads, one per direction octant.
@@ -211,15 +211,10 @@ impl BvhOrderedPack {
 
     /// The closest hit and the iteration count, in passes of `iters` iterations.
     pub fn intersect(&self, layout: TexLayout, ray: &Ray, iters: u32) -> (Option<Hit>, u64) {
-        let mut st = BvhState::default();
-        let mut best = None;
-        let mut cost = 0u64;
-        loop {
-            cost += self.trace(layout, ray, &mut st, &mut best, iters) as u64;
-            if st.next as usize >= self.count {
-                return (best, cost);
-            }
-        }
+        in_passes(
+            |st, best| self.trace(layout, ray, st, best, iters),
+            |st: &BvhState| st.next as usize >= self.count,
+        )
     }
 }
 

@@ -47,7 +47,9 @@
 use super::Grid;
 use crate::error::{Error, Result};
 use crate::geom::{keep_closer, Hit, Ray, Triangle, Vec3};
-use crate::gpu::textures::{index_f32, TexLayout, Texels, TriTexels, CHANNELS, INDEX_LIMIT};
+use crate::gpu::textures::{
+    in_passes, index_f32, TexLayout, Texels, TriTexels, CHANNELS, INDEX_LIMIT,
+};
 use crate::intersect::{ray_box, ray_box_conservative, Intersect, T_WIDEN};
 
 /// Cell texel channels.
@@ -269,15 +271,10 @@ impl GridPack {
 
     /// The closest hit and the iteration count, in passes of `iters` iterations.
     pub fn intersect(&self, layout: TexLayout, ray: &Ray, iters: u32) -> (Option<Hit>, u64) {
-        let mut st = GridState::default();
-        let mut best = None;
-        let mut cost = 0u64;
-        loop {
-            cost += self.trace(layout, ray, &mut st, &mut best, iters) as u64;
-            if st.status == GRID_DONE {
-                return (best, cost);
-            }
-        }
+        in_passes(
+            |st, best| self.trace(layout, ray, st, best, iters),
+            |st: &GridState| st.status == GRID_DONE,
+        )
     }
 }
 

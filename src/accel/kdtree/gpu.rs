@@ -51,7 +51,9 @@
 use super::KdTree;
 use crate::error::{Error, Result};
 use crate::geom::{keep_closer, Aabb, Hit, Ray, Triangle, Vec3};
-use crate::gpu::textures::{index_f32, TexLayout, Texels, TriTexels, CHANNELS, INDEX_LIMIT};
+use crate::gpu::textures::{
+    in_passes, index_f32, TexLayout, Texels, TriTexels, CHANNELS, INDEX_LIMIT,
+};
 use crate::intersect::{ray_box, ray_box_conservative, Intersect, T_WIDEN};
 
 /// Node texel channels.
@@ -279,15 +281,10 @@ impl KdPack {
 
     /// The closest hit and the iteration count, in passes of `iters` iterations.
     pub fn intersect(&self, layout: TexLayout, ray: &Ray, iters: u32) -> (Option<Hit>, u64) {
-        let mut st = KdState::default();
-        let mut best = None;
-        let mut cost = 0u64;
-        loop {
-            cost += self.trace(layout, ray, &mut st, &mut best, iters) as u64;
-            if st.finished() {
-                return (best, cost);
-            }
-        }
+        in_passes(
+            |st, best| self.trace(layout, ray, st, best, iters),
+            KdState::finished,
+        )
     }
 }
 

@@ -31,7 +31,7 @@
 
 use super::gpu::{KdPack, KdState, KD_FINISHED, KD_INDEX, KD_SPLIT, KD_TRAVERSE, KD_TYPE};
 use crate::geom::{keep_closer, Aabb, Hit, Ray};
-use crate::gpu::textures::{TexLayout, CHANNELS};
+use crate::gpu::textures::{in_passes, TexLayout, CHANNELS};
 use crate::intersect::{moller_trumbore, ray_box};
 
 /// State 1 channels.
@@ -190,17 +190,12 @@ impl KdPack {
         ray: &Ray,
         iters: u32,
     ) -> (Option<Hit>, u64) {
-        let mut st = KdState::default();
-        let mut stack = ShortStack::default();
-        let mut best = None;
-        let mut cost = 0u64;
-        loop {
-            cost +=
-                self.trace_short_stack(layout, ray, &mut st, &mut stack, &mut best, iters) as u64;
-            if st.finished() {
-                return (best, cost);
-            }
-        }
+        in_passes(
+            |(st, stack): &mut (KdState, ShortStack), best| {
+                self.trace_short_stack(layout, ray, st, stack, best, iters)
+            },
+            |(st, _)| st.finished(),
+        )
     }
 }
 
