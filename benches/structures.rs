@@ -2,7 +2,7 @@
 //! triangles (issue 6), one thread, with criterion; the SAH builds also on every core
 //! (group `build-N-threads`).
 //!
-//! Scenes: a random soup of 1,000 triangles ([`wattcast::soup::soup`], seed 1, edges up
+//! Scenes: a random soup of 1,000 triangles ([`wattcast::scene::soup::soup`], seed 1, edges up
 //! to 0.1 in the unit cube), the built-in toy scene (11,141 triangles) and the built-in
 //! Complex Scene (98,867 triangles). Trace: the primary rays of the scene's default camera
 //! at 128x128 (16,384 rays), cast one after the other on the calling thread; throughput
@@ -17,8 +17,8 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Through
 use std::hint::black_box;
 use std::time::Duration;
 use wattcast::accel::{self, BuildParams, Counters, Kind, Method};
-use wattcast::camera::Camera;
-use wattcast::geom::Ray;
+use wattcast::base::camera::Camera;
+use wattcast::base::geom::Ray;
 use wattcast::scene::{builtin, Mesh};
 
 /// Image side of the traced frame.
@@ -27,7 +27,10 @@ const SIDE: u32 = 128;
 fn scenes() -> Vec<(String, Mesh)> {
     let load = |n: &str| builtin::load(n).unwrap().expect("built-in scene");
     vec![
-        ("soup-1k".to_string(), wattcast::soup::soup(1, 1000, 0.1)),
+        (
+            "soup-1k".to_string(),
+            wattcast::scene::soup::soup(1, 1000, 0.1),
+        ),
         ("toys-11k".to_string(), load("toys")),
         ("complex-99k".to_string(), load("complex")),
     ]

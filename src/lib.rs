@@ -2,30 +2,36 @@
 //! acceleration structures of the thesis (uniform grid, Kd-tree, BVH) plus the naive caster,
 //! measured in seconds (and, where a meter can be read, joules) per frame.
 //!
-//! Module map:
-//! - [`geom`]: rays, boxes, triangles, hits; [`intersect`]: Möller–Trumbore and the Woo slab test.
-//! - [`camera`]: the pinhole camera convention every unit shares.
-//! - [`scene`]: OBJ/PLY loaders and the thesis' five built-in scenes.
-//! - [`accel`]: the four structures behind one trait, one file each.
-//! - [`cpu`]: the multithreaded CPU renderer and its per-frame work counters.
-//! - [`gpu`]: the EGL context and the multipass fragment-shader ray caster.
-//! - [`output`]: PNG, `.npy` and cost-map writers.
-//! - [`cli`]: the command line.
+//! The modules are layers, each importing only from the layers listed before it (the table
+//! is [`LAYERS`], checked by `tests/layers.rs`):
+//! - [`base`]: errors, geometry, intersection tests, the camera, the float64 reference and
+//!   the image writers.
+//! - [`scene`]: the mesh, the OBJ and PLY loaders, the thesis' built-in scenes and random
+//!   soups.
+//! - [`accel`]: the four CPU structures behind one trait, their builds and packet traversals.
+//! - [`cpu`], [`gpu`], [`energy`]: the CPU renderer; the GPU unit (EGL context, programs,
+//!   passes and every structure's texture layout); the energy meters. None imports another.
+//! - [`study`]: the configuration vocabulary and the studies: bench, figures, report,
+//!   coverage, tradeoff, accuracy and stress.
+//! - [`app`]: the command line, its commands and the viewer.
 
 pub mod accel;
-pub mod accuracy;
-pub mod camera;
-pub mod cli;
+pub mod app;
+pub mod base;
 pub mod cpu;
 pub mod energy;
-pub mod error;
-pub mod experiment;
-pub mod geom;
 pub mod gpu;
-pub mod intersect;
-pub mod output;
-pub mod reference;
 pub mod scene;
-pub mod soup;
-pub mod stress;
-pub mod view;
+pub mod study;
+
+/// The layer table: each entry is a rank and the top-level modules of that rank. A module
+/// may import from modules of a lower rank and from itself, never from a higher rank or
+/// from another module of its own rank.
+pub const LAYERS: &[(u8, &[&str])] = &[
+    (0, &["base"]),
+    (1, &["scene"]),
+    (2, &["accel"]),
+    (3, &["cpu", "gpu", "energy"]),
+    (4, &["study"]),
+    (5, &["app"]),
+];

@@ -1,27 +1,27 @@
 //! The float64 reference and the error metrics.
 
 use std::io::Write;
-use wattcast::accuracy::{self, judge, Metrics, Outcome};
-use wattcast::camera::Camera;
-use wattcast::geom::MISS;
-use wattcast::reference::{self, Ray64, RefBvh};
+use wattcast::base::camera::Camera;
+use wattcast::base::geom::MISS;
+use wattcast::base::reference::{self, Ray64, RefBvh};
+use wattcast::study::accuracy::{self, judge, Metrics, Outcome};
 
 #[test]
 fn reference_bvh_matches_exhaustive() {
     for (seed, n, size) in [(1u64, 50usize, 0.5f32), (2, 800, 0.1), (3, 3000, 0.05)] {
-        let mesh = wattcast::soup::soup(seed, n, size);
-        let bvh = RefBvh::build(&mesh);
-        for ray in wattcast::soup::rays(seed + 100, 1500) {
+        let mesh = wattcast::scene::soup::soup(seed, n, size);
+        let bvh = RefBvh::build(mesh.tris.clone(), &mesh.active);
+        for ray in wattcast::scene::soup::rays(seed + 100, 1500) {
             let r = Ray64::from_ray(&ray);
             assert_eq!(
                 bvh.closest(&r),
-                reference::exhaustive(&mesh, &r),
+                reference::exhaustive(&mesh.tris, &mesh.active, &r),
                 "seed {seed}"
             );
         }
         let cam = Camera::default_for(&mesh.bounds).raygen(24, 16).unwrap();
-        let a = reference::render(&mesh, &cam);
-        let b = reference::render_exhaustive(&mesh, &cam);
+        let a = reference::render(mesh.tris.clone(), &mesh.active, &cam);
+        let b = reference::render_exhaustive(&mesh.tris, &mesh.active, &cam);
         assert_eq!(a.prim, b.prim);
         assert_eq!(a.t, b.t);
     }
@@ -29,10 +29,10 @@ fn reference_bvh_matches_exhaustive() {
 
 #[test]
 fn metrics_count_a_known_wrong_pixel() {
-    let mesh = wattcast::soup::soup(5, 300, 0.3);
+    let mesh = wattcast::scene::soup::soup(5, 300, 0.3);
     let cam = Camera::default_for(&mesh.bounds).raygen(32, 32).unwrap();
-    let want = reference::render(&mesh, &cam);
-    let mut frame = wattcast::output::Frame {
+    let want = reference::render(mesh.tris.clone(), &mesh.active, &cam);
+    let mut frame = wattcast::base::output::Frame {
         width: 32,
         height: 32,
         prim: want.prim.clone(),
@@ -66,8 +66,8 @@ fn metrics_count_a_known_wrong_pixel() {
 
 #[test]
 fn judge_and_metrics_basics() {
-    let mesh = wattcast::soup::soup(6, 10, 0.3);
-    let r = Ray64::from_ray(&wattcast::soup::rays(1, 1)[0]);
+    let mesh = wattcast::scene::soup::soup(6, 10, 0.3);
+    let r = Ray64::from_ray(&wattcast::scene::soup::rays(1, 1)[0]);
     assert_eq!(judge(&mesh, &r, None, None).0, Outcome::Agree);
     assert_eq!(
         judge(&mesh, &r, None, Some((0, 1.0))).0,
@@ -136,7 +136,7 @@ fn bunny_faithful_cpu_has_no_wrong_primitives() {
 fn every_cpu_structure_runs_watertight_on_a_soup() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("soup.obj");
-    let mesh = wattcast::soup::soup(9, 400, 0.2);
+    let mesh = wattcast::scene::soup::soup(9, 400, 0.2);
     let mut obj = String::new();
     for t in mesh.tris.iter() {
         for v in &t.v {

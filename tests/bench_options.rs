@@ -12,7 +12,7 @@ mod common;
 use common::{skip_gpu, wattcast};
 use std::path::Path;
 use std::process::Output;
-use wattcast::experiment::results::{self, Row, RunDir, Settings};
+use wattcast::study::results::{self, Row, RunDir, Settings};
 
 /// A tiny bench of the Single Triangle at 16x16, one frame per cell, into `out`.
 fn tiny_bench(out: &Path, configs: &str, extra: &[&str]) -> Output {

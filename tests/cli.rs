@@ -178,13 +178,13 @@ fn render_writes_every_output() {
     assert_eq!(json["height"], 24);
     assert_eq!(json["structure"], "grid");
     assert!(json["hits"].as_u64().unwrap() > 32 * 24 / 8);
-    let (prim, shape) = wattcast::output::read_npy::<u32>(Path::new(&p("p.npy"))).unwrap();
+    let (prim, shape) = wattcast::base::output::read_npy::<u32>(Path::new(&p("p.npy"))).unwrap();
     assert_eq!(shape, vec![24, 32]);
     assert_eq!(
         prim.iter().filter(|&&x| x == 0).count() as u64,
         json["hits"].as_u64().unwrap()
     );
-    let (depth, _) = wattcast::output::read_npy::<f32>(Path::new(&p("d.npy"))).unwrap();
+    let (depth, _) = wattcast::base::output::read_npy::<f32>(Path::new(&p("d.npy"))).unwrap();
     assert!(prim
         .iter()
         .zip(&depth)
@@ -194,7 +194,7 @@ fn render_writes_every_output() {
     let cost = image::open(p("c.png")).unwrap();
     assert_eq!(
         (cost.width(), cost.height()),
-        (32, 24 + wattcast::output::COST_BAR)
+        (32, 24 + wattcast::base::output::COST_BAR)
     );
 }
 

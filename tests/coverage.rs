@@ -6,7 +6,7 @@
 mod common;
 
 use common::{skip_gpu, wattcast};
-use wattcast::experiment::coverage::{run, CoverageArgs, Row};
+use wattcast::study::coverage::{run, CoverageArgs, Row};
 
 fn args(csv: &std::path::Path, units: &str, hold: &str) -> CoverageArgs {
     CoverageArgs {

@@ -5,11 +5,11 @@
 
 use proptest::prelude::*;
 use wattcast::accel::{self, naive::Naive, Accel, BuildParams, Counters, Kind, Method};
-use wattcast::camera::Camera;
-use wattcast::geom::{Hit, Ray};
-use wattcast::intersect::Intersect;
+use wattcast::base::camera::Camera;
+use wattcast::base::geom::{Hit, Ray};
+use wattcast::base::intersect::Intersect;
+use wattcast::scene::soup;
 use wattcast::scene::{self, Mesh};
-use wattcast::soup;
 
 const STRUCTURES: [Kind; 3] = [Kind::Grid, Kind::Kd, Kind::Bvh];
 

@@ -11,10 +11,10 @@
 use std::path::PathBuf;
 use std::process::Command;
 use wattcast::accel::{self, BuildParams, Kind};
-use wattcast::camera::Camera;
+use wattcast::base::camera::Camera;
+use wattcast::base::geom::MISS;
+use wattcast::base::output::read_npy;
 use wattcast::cpu;
-use wattcast::geom::MISS;
-use wattcast::output::read_npy;
 use wattcast::scene::{self, Mesh};
 
 fn script() -> Option<PathBuf> {
@@ -100,7 +100,7 @@ fn structures_agree_with_embree() {
     );
     // And an OBJ file: a random soup written out and read back through the OBJ loader.
     let soup_obj = dir.path().join("soup.obj");
-    scene::write_obj(&wattcast::soup::soup(11, 3000, 0.15), &soup_obj).unwrap();
+    scene::write_obj(&wattcast::scene::soup::soup(11, 3000, 0.15), &soup_obj).unwrap();
     meshes.push(scene::resolve(soup_obj.to_str().unwrap()).unwrap());
     for mesh in &meshes {
         let (eprim, edepth) = embree(&script, mesh, size, dir.path());

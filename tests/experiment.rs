@@ -9,10 +9,10 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 use wattcast::energy::Roots;
-use wattcast::experiment::bench::{self, BenchArgs, RunOptions};
-use wattcast::experiment::report::{self, Verdict};
-use wattcast::experiment::results::{self, Machine, Row, Run, RunDir, Settings};
-use wattcast::experiment::table;
+use wattcast::study::bench::{self, BenchArgs, RunOptions};
+use wattcast::study::report::{self, Verdict};
+use wattcast::study::results::{self, Machine, Row, Run, RunDir, Settings};
+use wattcast::study::table;
 
 const BUNNY: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/bun_zipper_res4.ply");
 
@@ -522,7 +522,7 @@ fn tiny_bench_end_to_end_writes_figures_table_and_report() {
     assert_eq!(table.lines().count(), 9, "a header and eight devices");
 
     // `wattcast figures DIR` again: the same files, from the run directory alone.
-    let w = wattcast::experiment::figures::write_all(&out).unwrap();
+    let w = wattcast::study::figures::write_all(&out).unwrap();
     assert_eq!(w.figures.len(), 8);
 }
 
@@ -564,7 +564,7 @@ fn without_a_meter_the_figures_come_from_time_and_say_so() {
         report.contains("naive: 948 triangles"),
         "skipped cells listed with the reason"
     );
-    let w = wattcast::experiment::figures::write_all(&out).unwrap();
+    let w = wattcast::study::figures::write_all(&out).unwrap();
     let total = w
         .figures
         .iter()

@@ -10,12 +10,12 @@ use wattcast::accel::bvh::packet::{Packet, PacketBvh, LANES};
 use wattcast::accel::bvh::{fast_build, sah, Bvh};
 use wattcast::accel::kdtree::KdTree;
 use wattcast::accel::{naive::Naive, Accel, BuildParams, Counters, Method};
-use wattcast::camera::{Camera, RayGen};
+use wattcast::base::camera::{Camera, RayGen};
+use wattcast::base::geom::{Hit, Ray, Vec3};
+use wattcast::base::intersect::moller_trumbore;
 use wattcast::cpu::{self, CpuOptions, KdPackets};
-use wattcast::geom::{Hit, Ray, Vec3};
-use wattcast::intersect::moller_trumbore;
+use wattcast::scene::soup;
 use wattcast::scene::{self, Mesh};
-use wattcast::soup;
 
 fn bvh(mesh: &Mesh, method: Method, leaf: usize) -> Bvh {
     Bvh::build_with(

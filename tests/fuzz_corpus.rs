@@ -4,7 +4,7 @@
 //! fuzz targets (`fuzz/fuzz_targets/{obj,ply}.rs`).
 
 use std::path::{Path, PathBuf};
-use wattcast::error::Error;
+use wattcast::base::error::Error;
 use wattcast::scene::load::{load_obj_bytes, load_ply_bytes};
 
 fn corpus(kind: &str) -> Vec<PathBuf> {
@@ -23,7 +23,7 @@ fn corpus(kind: &str) -> Vec<PathBuf> {
 /// Load every corpus file of `kind`; returns (loaded, refused).
 fn replay(
     kind: &str,
-    load: fn(&str, &[u8]) -> wattcast::error::Result<wattcast::scene::Mesh>,
+    load: fn(&str, &[u8]) -> wattcast::base::error::Result<wattcast::scene::Mesh>,
 ) -> (usize, usize) {
     let files = corpus(kind);
     assert!(

@@ -8,7 +8,7 @@
 
 use std::path::PathBuf;
 use wattcast::accel::{self, BuildParams, Kind};
-use wattcast::camera::Camera;
+use wattcast::base::camera::Camera;
 use wattcast::cpu;
 use wattcast::scene;
 
@@ -39,15 +39,15 @@ fn cpu_renders_match_golden() {
         let ids = golden_dir().join(format!("cpu-{name}-prim.npy"));
         if bless {
             std::fs::create_dir_all(golden_dir()).unwrap();
-            wattcast::output::write_png(&png, &frames[2]).unwrap();
-            wattcast::output::write_prim_npy(&ids, &frames[2]).unwrap();
+            wattcast::base::output::write_png(&png, &frames[2]).unwrap();
+            wattcast::base::output::write_prim_npy(&ids, &frames[2]).unwrap();
             eprintln!("blessed {}", png.display());
             continue;
         }
         let want = image::open(&png)
             .unwrap_or_else(|e| panic!("{}: {e} (bless with WATTCAST_BLESS=1)", png.display()))
             .to_rgba8();
-        let (want_ids, _) = wattcast::output::read_npy::<u32>(&ids).unwrap();
+        let (want_ids, _) = wattcast::base::output::read_npy::<u32>(&ids).unwrap();
         for (k, f) in frames.iter().enumerate() {
             let n = f.pixels();
             let id_diff = f.prim.iter().zip(&want_ids).filter(|(a, b)| a != b).count();

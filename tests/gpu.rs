@@ -18,12 +18,12 @@ use wattcast::accel::bvh::Bvh;
 use wattcast::accel::grid::Grid;
 use wattcast::accel::kdtree::KdTree;
 use wattcast::accel::{self, BuildParams, Kind};
-use wattcast::camera::{Camera, RayGen};
-use wattcast::error::Error;
-use wattcast::gpu::textures::TexLayout;
+use wattcast::base::camera::{Camera, RayGen};
+use wattcast::base::error::Error;
+use wattcast::base::intersect::moller_trumbore;
+use wattcast::base::output::Frame;
+use wattcast::gpu::layout::texels::TexLayout;
 use wattcast::gpu::{GpuFrame, GpuOptions, GpuSession, GpuTarget};
-use wattcast::intersect::moller_trumbore;
-use wattcast::output::Frame;
 use wattcast::scene::Mesh;
 
 fn cam(mesh: &Mesh, w: u32, h: u32, deg: f64) -> RayGen {
@@ -180,7 +180,7 @@ fn gpu_matches_cpu_on_small_meshes() {
     with_gpu(|s| {
         let mut meshes = vec![bunny4()];
         for (seed, n, size) in [(21, 1, 0.6), (22, 50, 0.3), (23, 1500, 0.1)] {
-            meshes.push(wattcast::soup::soup(seed, n, size));
+            meshes.push(wattcast::scene::soup::soup(seed, n, size));
         }
         for mesh in &meshes {
             let built = Built::new(mesh);
@@ -395,10 +395,10 @@ fn hundreds_of_passes_renumber_the_stencil_correctly() {
 /// Per pixel, the iterations the CPU decoder of the packed textures needs.
 fn decoder_costs(mesh: &Mesh, built: &Built, kind: Kind, c: &RayGen) -> Vec<u64> {
     let l = TexLayout::new(4096).unwrap();
-    let kd = wattcast::accel::kdtree::gpu::pack(&built.kd, &mesh.tris).unwrap();
-    let bvh = wattcast::accel::bvh::gpu::pack(&built.bvh, &mesh.tris).unwrap();
-    let grid = wattcast::accel::grid::gpu::pack(&built.grid, &mesh.tris).unwrap();
-    let naive = wattcast::gpu::naive::pack(mesh).unwrap();
+    let kd = wattcast::gpu::layout::kd::pack(&built.kd, &mesh.tris).unwrap();
+    let bvh = wattcast::gpu::layout::bvh::pack(&built.bvh, &mesh.tris).unwrap();
+    let grid = wattcast::gpu::layout::grid::pack(&built.grid, &mesh.tris).unwrap();
+    let naive = wattcast::gpu::layout::naive::pack(mesh).unwrap();
     let mut v = Vec::new();
     for j in 0..c.height {
         for i in 0..c.width {
@@ -500,7 +500,7 @@ fn no_resume_runs_one_pass_and_counts_the_unfinished_rays() {
 fn oversized_data_is_refused_with_the_limit() {
     with_gpu(|s| {
         let max = s.info().max_texture_size;
-        let mesh = wattcast::soup::soup(31, max as usize + 10, 0.05);
+        let mesh = wattcast::scene::soup::soup(31, max as usize + 10, 0.05);
         let c = cam(&mesh, 8, 8, 0.0);
         // One texel per row: more rows than the texture size limit.
         let e = s
@@ -560,7 +560,7 @@ fn golden_renders() {
             let path = dir.join(format!("bunny4_{name}.png"));
             if bless {
                 std::fs::create_dir_all(&dir).unwrap();
-                wattcast::output::write_png(&path, &f).unwrap();
+                wattcast::base::output::write_png(&path, &f).unwrap();
                 eprintln!("blessed {}", path.display());
                 continue;
             }
@@ -716,15 +716,15 @@ fn kd_no_resume_survey() {
 // ---------------------------------------------------------------------------------------
 // Given rays (`GpuSession::trace_rays`), the watertight variant, and the limits.
 
-use wattcast::geom::{Hit, Ray, Vec3};
-use wattcast::gpu::naive as gpu_naive;
-use wattcast::intersect::Intersect;
+use wattcast::base::geom::{Hit, Ray, Vec3};
+use wattcast::base::intersect::Intersect;
+use wattcast::gpu::layout::naive as gpu_naive;
 
 /// Axis-parallel rays (one and two zero direction components, `+0.0` and `-0.0`), from
 /// random origins and from origins exactly on the planes `planes` (per axis: grid voxel
 /// planes, kd split planes, box faces).
 fn axis_rays(seed: u64, n: usize, planes: &[Vec<f32>; 3]) -> Vec<Ray> {
-    let mut rng = wattcast::soup::Pcg::new(seed);
+    let mut rng = wattcast::scene::soup::Pcg::new(seed);
     let z = [0.0f32, -0.0];
     let mut dirs = Vec::new();
     for a in 0..3 {
@@ -782,7 +782,7 @@ fn naive_hit(mesh: &Mesh, ray: &Ray, mode: Intersect) -> Option<Hit> {
     let mut best = None;
     for &id in &mesh.active {
         if let Some(t) = mode.hit(ray, &mesh.tris[id as usize]) {
-            wattcast::geom::keep_closer(&mut best, Hit { t, prim: id });
+            wattcast::base::geom::keep_closer(&mut best, Hit { t, prim: id });
         }
     }
     best
@@ -814,7 +814,7 @@ fn trace_rays_equal_the_decoders_and_the_cpu_structures() {
     with_gpu(|s| {
         let mut meshes = vec![bunny4()];
         for (seed, n, size) in [(41, 1, 0.6), (42, 300, 0.2), (43, 2000, 0.3)] {
-            meshes.push(wattcast::soup::soup(seed, n, size));
+            meshes.push(wattcast::scene::soup::soup(seed, n, size));
         }
         let l = TexLayout::new(4096).unwrap();
         for mesh in &meshes {
@@ -827,15 +827,15 @@ fn trace_rays_equal_the_decoders_and_the_cpu_structures() {
                 let kd = KdTree::build_with(mesh, &params);
                 let bvh = Bvh::build_with(mesh, &params);
                 let planes = structure_planes(&grid, &kd, &bvh);
-                let mut rays = wattcast::soup::rays(5, 1500);
+                let mut rays = wattcast::scene::soup::rays(5, 1500);
                 rays.extend(axis_rays(6, 1500, &planes));
-                let gp = wattcast::accel::grid::gpu::pack(&grid, &mesh.tris)
+                let gp = wattcast::gpu::layout::grid::pack(&grid, &mesh.tris)
                     .unwrap()
                     .with_intersect(mode);
-                let kp = wattcast::accel::kdtree::gpu::pack(&kd, &mesh.tris)
+                let kp = wattcast::gpu::layout::kd::pack(&kd, &mesh.tris)
                     .unwrap()
                     .with_intersect(mode);
-                let bp = wattcast::accel::bvh::gpu::pack(&bvh, &mesh.tris)
+                let bp = wattcast::gpu::layout::bvh::pack(&bvh, &mesh.tris)
                     .unwrap()
                     .with_intersect(mode);
                 let np = gpu_naive::pack(mesh).unwrap().with_intersect(mode);
@@ -919,9 +919,9 @@ fn trace_rays_equal_the_decoders_and_the_cpu_structures() {
 #[test]
 fn trace_rays_resume_batches_and_bad_rays() {
     with_gpu(|s| {
-        let mesh = wattcast::soup::soup(44, 500, 0.2);
+        let mesh = wattcast::scene::soup::soup(44, 500, 0.2);
         let kd = KdTree::build(&mesh, &BuildParams::default());
-        let mut rays = wattcast::soup::rays(9, 2999);
+        let mut rays = wattcast::scene::soup::rays(9, 2999);
         // Rays with non-finite components are not cast: no hit.
         rays[17] = Ray::new(Vec3::new(f32::NAN, 0.5, 0.5), Vec3::X);
         rays[18] = Ray::new(Vec3::splat(0.5), Vec3::new(f32::INFINITY, 0.0, 0.0));
@@ -951,13 +951,13 @@ fn trace_rays_resume_batches_and_bad_rays() {
             .trace_rays(&mesh, GpuTarget::Kd(&kd), &rays, &one)
             .unwrap();
         assert_eq!(cut.passes, 1);
-        let p = wattcast::accel::kdtree::gpu::pack(&kd, &mesh.tris).unwrap();
+        let p = wattcast::gpu::layout::kd::pack(&kd, &mesh.tris).unwrap();
         let l = TexLayout::new(4096).unwrap();
         let want = rays
             .iter()
             .filter(|r| r.o.is_finite() && r.d.is_finite())
             .filter(|r| {
-                let mut st = wattcast::accel::kdtree::gpu::KdState::default();
+                let mut st = wattcast::gpu::layout::kd::KdState::default();
                 p.trace(l, r, &mut st, &mut None, 8);
                 !st.finished()
             })
@@ -1075,8 +1075,8 @@ fn limits_are_checked_before_upload_with_the_size_needed() {
     with_gpu(|s| {
         let info = s.info().clone();
         let max = info.max_texture_size;
-        let mesh = wattcast::soup::soup(45, max as usize + 10, 0.05);
-        let rays = wattcast::soup::rays(3, 10);
+        let mesh = wattcast::scene::soup::soup(45, max as usize + 10, 0.05);
+        let rays = wattcast::scene::soup::rays(3, 10);
         // Equation 3-1 at width 1: one row per triangle texel, more rows than allowed.
         let narrow = GpuOptions {
             max_tex_width: 1,
@@ -1121,7 +1121,7 @@ fn limits_are_checked_before_upload_with_the_size_needed() {
 fn stress_catalogue_rays_match_the_decoders() {
     with_gpu(|s| {
         let l = TexLayout::new(4096).unwrap();
-        for case in wattcast::stress::catalogue(false) {
+        for case in wattcast::study::stress::catalogue(false) {
             let mesh = &case.mesh;
             // The suite's time budget: the larger cases run in `wattcast stress`.
             if mesh.active.is_empty() || case.rays.len() > 5000 || mesh.active.len() > 5000 {
@@ -1136,13 +1136,13 @@ fn stress_catalogue_rays_match_the_decoders() {
                 let grid = Grid::build(mesh, &params);
                 let kd = KdTree::build_with(mesh, &params);
                 let bvh = Bvh::build_with(mesh, &params);
-                let gp = wattcast::accel::grid::gpu::pack(&grid, &mesh.tris)
+                let gp = wattcast::gpu::layout::grid::pack(&grid, &mesh.tris)
                     .unwrap()
                     .with_intersect(mode);
-                let kp = wattcast::accel::kdtree::gpu::pack(&kd, &mesh.tris)
+                let kp = wattcast::gpu::layout::kd::pack(&kd, &mesh.tris)
                     .unwrap()
                     .with_intersect(mode);
-                let bp = wattcast::accel::bvh::gpu::pack(&bvh, &mesh.tris)
+                let bp = wattcast::gpu::layout::bvh::pack(&bvh, &mesh.tris)
                     .unwrap()
                     .with_intersect(mode);
                 let opts = GpuOptions {

@@ -19,10 +19,10 @@ use glam::DVec3;
 use wattcast::accel::bvh::Bvh;
 use wattcast::accel::kdtree::KdTree;
 use wattcast::accel::{self, BuildParams, Kind};
-use wattcast::camera::{Camera, RayGen};
-use wattcast::gpu::textures::TexLayout;
+use wattcast::base::camera::{Camera, RayGen};
+use wattcast::base::output::Frame;
+use wattcast::gpu::layout::texels::TexLayout;
 use wattcast::gpu::{BvhTraversal, GpuOptions, GpuTarget, KdTraversal};
-use wattcast::output::Frame;
 use wattcast::scene::Mesh;
 
 fn cpu_frame(mesh: &Mesh, kind: Kind, c: &RayGen) -> Frame {
@@ -152,8 +152,8 @@ fn the_shaders_count_what_their_cpu_decoders_count() {
         let mesh = wattcast::scene::load::load_file(&p).unwrap();
         let kd = KdTree::build(&mesh, &BuildParams::default());
         let bvh = Bvh::build(&mesh);
-        let kp = wattcast::accel::kdtree::gpu::pack(&kd, &mesh.tris).unwrap();
-        let bp = wattcast::accel::bvh::gpu_ordered::pack(&bvh, &mesh.tris).unwrap();
+        let kp = wattcast::gpu::layout::kd::pack(&kd, &mesh.tris).unwrap();
+        let bp = wattcast::gpu::layout::bvh_ordered::pack(&bvh, &mesh.tris).unwrap();
         let l = TexLayout::new(4096).unwrap();
         let c = Camera::default_for(&mesh.bounds)
             .rotated(30.0)
@@ -299,7 +299,7 @@ fn measure() {
         for name in list("MEASURE_SCENES", "bunny,dragon") {
             // "soup:N": N random triangles of the unit cube (the naive threshold).
             let mesh = match name.strip_prefix("soup:") {
-                Some(n) => wattcast::soup::soup(1, n.parse().unwrap(), 0.3),
+                Some(n) => wattcast::scene::soup::soup(1, n.parse().unwrap(), 0.3),
                 None => wattcast::scene::resolve(&name).unwrap(),
             };
             let p = BuildParams::default();

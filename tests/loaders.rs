@@ -3,8 +3,8 @@
 //! the file and the line or element at fault).
 
 use std::path::{Path, PathBuf};
-use wattcast::error::Error;
-use wattcast::geom::{Triangle, Vec3};
+use wattcast::base::error::Error;
+use wattcast::base::geom::{Triangle, Vec3};
 use wattcast::scene::{builtin, load::load_file};
 
 fn write(dir: &Path, name: &str, bytes: &[u8]) -> PathBuf {

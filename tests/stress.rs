@@ -4,8 +4,8 @@
 use std::io::Write;
 use std::time::Duration;
 use wattcast::accel::{Kind, Method};
-use wattcast::intersect::Intersect;
-use wattcast::stress::{self, Config, KdRule, Selection, Unit};
+use wattcast::base::intersect::Intersect;
+use wattcast::study::stress::{self, Config, KdRule, Selection, Unit};
 
 #[test]
 fn catalogue_has_twenty_cases_with_descriptions() {
@@ -142,20 +142,22 @@ fn gpu_watertight_must_cases_pass() {
 #[test]
 fn watertight_naive_equals_linear_scan() {
     // The naive casters switch to BVH candidates on large cases; check the two agree.
-    use wattcast::reference::{Ray64, RefBvh};
+    use wattcast::base::reference::{Ray64, RefBvh};
     let cases = stress::catalogue(false);
     let case = cases.iter().find(|c| c.name == "quad-16").unwrap();
-    let bvh = RefBvh::build(&case.mesh);
+    let bvh = RefBvh::build(case.mesh.tris.clone(), &case.mesh.active);
     for ray in &case.rays {
         let r = Ray64::from_ray(ray);
         let a = bvh
-            .closest_by(&r, wattcast::reference::F32_SLACK, |_, t| {
-                wattcast::intersect::watertight(ray, t).map(|t| t as f64)
+            .closest_by(&r, wattcast::base::reference::F32_SLACK, |_, t| {
+                wattcast::base::intersect::watertight(ray, t).map(|t| t as f64)
             })
             .map(|h| h.prim);
         let mut best: Option<(u32, f32)> = None;
         for &id in &case.mesh.active {
-            if let Some(t) = wattcast::intersect::watertight(ray, &case.mesh.tris[id as usize]) {
+            if let Some(t) =
+                wattcast::base::intersect::watertight(ray, &case.mesh.tris[id as usize])
+            {
                 if best.is_none_or(|(p, bt)| t < bt || (t == bt && id < p)) {
                     best = Some((id, t));
                 }
@@ -169,9 +171,9 @@ fn watertight_naive_equals_linear_scan() {
 fn kd_restart_matches_the_stack_traversal() {
     use wattcast::accel::{kdtree::KdTree, Accel, BuildParams, Counters};
     for (seed, n) in [(3u64, 300usize), (4, 2000)] {
-        let mesh = wattcast::soup::soup(seed, n, 0.1);
+        let mesh = wattcast::scene::soup::soup(seed, n, 0.1);
         let tree = KdTree::build(&mesh, &BuildParams::default());
-        for ray in wattcast::soup::rays(seed, 2000) {
+        for ray in wattcast::scene::soup::rays(seed, 2000) {
             let want = tree.intersect(&ray, &mut Counters::default());
             let got = stress::kd_restart(&tree, &ray, KdRule::Restart).expect("advances");
             assert_eq!(got.map(|h| h.prim), want.map(|h| h.prim), "{ray:?}");

@@ -3,7 +3,7 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use wattcast::error::Error;
+use wattcast::base::error::Error;
 
 fuzz_target!(|data: &[u8]| {
     match wattcast::scene::load::load_ply_bytes("fuzz.ply", data) {

@@ -13,15 +13,15 @@
 //!
 //! Every structure reports the same closest hit as [`naive::Naive`] built with the same
 //! [`BuildParams::intersect`]: all break exact ties in `t` by the smaller primitive id
-//! ([`crate::geom::Hit::closer_than`]), and all use the ray–triangle test the build
+//! ([`crate::base::geom::Hit::closer_than`]), and all use the ray–triangle test the build
 //! parameters name:
 //!
-//! - `mt` (the default, the thesis'): [`crate::intersect::moller_trumbore`], with the
+//! - `mt` (the default, the thesis'): [`crate::base::intersect::moller_trumbore`], with the
 //!   traversals exactly as the thesis describes them;
-//! - `watertight`: [`crate::intersect::watertight`] (Woop, Benthin and Wald 2013 with
+//! - `watertight`: [`crate::base::intersect::watertight`] (Woop, Benthin and Wald 2013 with
 //!   pbrt-v4's bound on `t`), and the traversals' own float decisions made conservative as
-//!   pbrt-v4 makes them: box tests by [`crate::intersect::ray_box_conservative`] (exit
-//!   distances widened by `1 + 2 gamma(3)`, [`crate::intersect::T_WIDEN`]); the grid accepts
+//!   pbrt-v4 makes them: box tests by [`crate::base::intersect::ray_box_conservative`] (exit
+//!   distances widened by `1 + 2 gamma(3)`, [`crate::base::intersect::T_WIDEN`]); the grid accepts
 //!   a hit up to the voxel's exit times that factor; the Kd-tree widens its near / far / both
 //!   decision and its early exit by it.
 //!
@@ -34,8 +34,8 @@ pub mod grid;
 pub mod kdtree;
 pub mod naive;
 
-use crate::error::{Error, Result};
-use crate::geom::{Hit, Ray};
+use crate::base::error::{Error, Result};
+use crate::base::geom::{Hit, Ray};
 use crate::scene::Mesh;
 
 /// Work done while casting: summed over the rays of a frame, or per pixel for cost maps.
@@ -62,7 +62,17 @@ impl Counters {
 }
 
 /// How a structure is built: as the thesis says, or with the surface-area heuristic.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Default, serde::Serialize)]
+#[derive(
+    Clone,
+    Copy,
+    Debug,
+    PartialEq,
+    Eq,
+    Default,
+    clap::ValueEnum,
+    serde::Serialize,
+    serde::Deserialize,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum Method {
     /// The thesis' rules (chapter 4): the default, kept reproducible.
@@ -104,7 +114,7 @@ pub struct BuildParams {
     /// Kd-tree: maximum depth; `None` means `round(8 + 1.3 log2 n)` (pbrt's rule), capped at 64.
     pub kd_max_depth: Option<usize>,
     /// The ray–triangle test the traversal uses (the thesis' Möller–Trumbore by default).
-    pub intersect: crate::intersect::Intersect,
+    pub intersect: crate::base::intersect::Intersect,
 }
 
 impl Default for BuildParams {
@@ -115,7 +125,7 @@ impl Default for BuildParams {
             grid_density: 1.0,
             kd_leaf_size: 10,
             kd_max_depth: None,
-            intersect: crate::intersect::Intersect::Mt,
+            intersect: crate::base::intersect::Intersect::Mt,
         }
     }
 }

@@ -1,8 +1,8 @@
 //! The naive caster, the thesis' "BasicAS": every ray against every triangle with area.
 
 use super::{Accel, BuildParams, BuildStats, Counters};
-use crate::geom::{keep_closer, Hit, Ray, Triangle};
-use crate::intersect::{moller_trumbore, watertight, Intersect};
+use crate::base::geom::{keep_closer, Hit, Ray, Triangle};
+use crate::base::intersect::{moller_trumbore, watertight, Intersect};
 use crate::scene::Mesh;
 use std::sync::Arc;
 

@@ -6,15 +6,13 @@
 //! rays of 4 x 2 pixels at a time through the BVH ([`PacketBvh`]) or the Kd-tree
 //! ([`KdPackets`]) with AVX2, giving the same hit for every ray (the default otherwise).
 
-pub mod kd_packet;
-
 use crate::accel::bvh::packet::{Packet, PacketBvh, LANES};
+pub use crate::accel::kdtree::packet::KdPackets;
 use crate::accel::{Accel, Built, Counters};
-use crate::camera::RayGen;
-use crate::error::{Error, Result};
-use crate::geom::{Aabb, Hit, Ray, Triangle, Vec3, MISS};
-use crate::output::{headlight, Frame};
-pub use kd_packet::KdPackets;
+use crate::base::camera::RayGen;
+use crate::base::error::{Error, Result};
+use crate::base::geom::{Aabb, Hit, Ray, Triangle, Vec3, MISS};
+use crate::base::output::{headlight, Frame};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Instant;
@@ -251,7 +249,7 @@ pub const BAND: usize = 2;
 ///
 /// The frame loop shared by every caster. The image is cut into bands of [`BAND`] rows,
 /// spread over the pool's threads; each band's directions come from the camera's
-/// [`crate::camera::RayTable`] (the same rays bit for bit as [`RayGen::ray`]).
+/// [`crate::base::camera::RayTable`] (the same rays bit for bit as [`RayGen::ray`]).
 pub fn render_caster(
     caster: Caster,
     tris: &[Triangle],
@@ -431,7 +429,7 @@ pub fn render_caster(
 mod tests {
     use super::*;
     use crate::accel::bvh::Bvh;
-    use crate::camera::Camera;
+    use crate::base::camera::Camera;
 
     /// Skipping casts only the rectangle's bands, yet reports every row done (the viewer's
     /// progress) and gives the frame the unskipped caster gives.

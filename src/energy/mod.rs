@@ -24,7 +24,7 @@ pub mod nvml;
 pub mod perf;
 pub mod rapl;
 
-use crate::error::{Error, Result};
+use crate::base::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::path::PathBuf;

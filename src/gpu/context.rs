@@ -7,7 +7,7 @@
 //! `EGL_MESA_device_software` is a software rasteriser, tried last. `WATTCAST_EGL_DEVICE=N`
 //! picks the N-th device (0-based, in EGL's order) instead.
 
-use crate::error::{Error, Result};
+use crate::base::error::{Error, Result};
 use glow::HasContext;
 use glutin::api::egl::{context::PossiblyCurrentContext, device::Device, display::Display};
 use glutin::config::{Api, ConfigSurfaceTypes, ConfigTemplateBuilder};
@@ -74,7 +74,7 @@ impl GlInfo {
 
     /// `Ok` when a `w` x `h` image fits [`GlInfo::max_image`], else a one-line error naming
     /// the limit that is exceeded and the size needed.
-    pub fn check_image(&self, w: u32, h: u32) -> crate::error::Result<()> {
+    pub fn check_image(&self, w: u32, h: u32) -> crate::base::error::Result<()> {
         if w == 0 || h == 0 {
             return Err(Error::input(format!(
                 "image size {w}x{h}: both sides must be at least 1"

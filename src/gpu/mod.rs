@@ -23,24 +23,23 @@
 //! [`GlInfo::max_image`]; each refusal is one line naming the limit and the size needed.
 
 pub mod context;
-pub mod naive;
+pub mod layout;
 pub mod passes;
 pub mod program;
 pub mod raster;
-pub mod textures;
 
 use crate::accel::{bvh::Bvh, grid::Grid, kdtree::KdTree};
-use crate::camera::RayGen;
-use crate::error::{Error, Result};
-use crate::geom::{Hit, Ray, Triangle};
-use crate::output::Frame;
+use crate::base::camera::RayGen;
+use crate::base::error::{Error, Result};
+use crate::base::geom::{Hit, Ray, Triangle};
+use crate::base::output::Frame;
 use crate::scene::Mesh;
 use context::GlContext;
 pub use context::GlInfo;
+use layout::texels::{GlTexture, TexLayout, Texels, TriTexels};
 use passes::{Programs, Targets, TraceData};
 use raster::RasterMesh;
 use std::sync::Arc;
-use textures::{GlTexture, TexLayout, Texels, TriTexels};
 
 /// What the GPU casts with.
 pub enum GpuTarget<'a> {
@@ -75,7 +74,7 @@ pub struct GpuOptions {
     /// `false` for `--no-resume`: one traversal pass only, as the thesis measured.
     pub resume: bool,
     /// The ray–triangle test of the traversal shaders (`--intersect`).
-    pub intersect: crate::intersect::Intersect,
+    pub intersect: crate::base::intersect::Intersect,
     /// Draw ray generation, traversal and shading only over the scene's screen rectangle
     /// ([`RayGen::screen_rect`]), the rest cleared to a miss (same output). Off by default
     /// and in `--faithful`, on in [`GpuOptions::improved`].
@@ -151,7 +150,7 @@ impl Default for GpuOptions {
             iters_per_pass: 2560,
             max_passes: 10_000,
             resume: true,
-            intersect: crate::intersect::Intersect::Mt,
+            intersect: crate::base::intersect::Intersect::Mt,
             scissor: false,
             shade: true,
             kd_traversal: KdTraversal::Restart,
@@ -244,7 +243,7 @@ enum StructTex {
         count: i32,
     },
     /// The octant-threaded layout of the nearer-child-first walk
-    /// (src/accel/bvh/gpu_ordered.rs).
+    /// (src/gpu/layout/bvh_ordered.rs).
     BvhOrdered {
         tex: [GlTexture; 3],
         count: i32,
@@ -406,14 +405,15 @@ impl GpuSession {
         // both texel addressings (a power-of-two width, and any other).
         for width in [4096, 3] {
             self.progs.set_tex_width(width);
-            for mode in crate::intersect::Intersect::ALL {
+            for mode in crate::base::intersect::Intersect::ALL {
                 self.progs.set_intersect(mode);
                 for (v, f) in passes::ALL_PROGRAMS {
                     self.progs.get(&self.ctx.gl, &self.ctx.info, v, f)?;
                 }
             }
         }
-        self.progs.set_intersect(crate::intersect::Intersect::Mt);
+        self.progs
+            .set_intersect(crate::base::intersect::Intersect::Mt);
         Ok(())
     }
 
@@ -434,17 +434,17 @@ impl GpuSession {
         let layout = TexLayout::new(max_tex_width)?;
         let tri = |t: &TriTexels| t.v.iter().map(|x| x.bytes(layout)).sum::<usize>();
         Ok(match target {
-            GpuTarget::Naive => Some(tri(&naive::pack(mesh)?.tris)),
+            GpuTarget::Naive => Some(tri(&layout::naive::pack(mesh)?.tris)),
             GpuTarget::Grid(g) => {
-                let p = crate::accel::grid::gpu::pack(g, &mesh.tris)?;
+                let p = crate::gpu::layout::grid::pack(g, &mesh.tris)?;
                 Some(p.cells.bytes(layout) + tri(&p.tris))
             }
             GpuTarget::Kd(k) => {
-                let p = crate::accel::kdtree::gpu::pack(k, &mesh.tris)?;
+                let p = crate::gpu::layout::kd::pack(k, &mesh.tris)?;
                 Some(p.nodes.bytes(layout) + tri(&p.tris))
             }
             GpuTarget::Bvh(b) => {
-                let p = crate::accel::bvh::gpu::pack(b, &mesh.tris)?;
+                let p = crate::gpu::layout::bvh::pack(b, &mesh.tris)?;
                 Some(p.tex.iter().map(|t| t.bytes(layout)).sum())
             }
             GpuTarget::Raster => None,
@@ -470,7 +470,7 @@ impl GpuSession {
             GpuTarget::Bvh(_) => opts.bvh_traversal != BvhTraversal::Escape,
             _ => false,
         };
-        if new_traversal && opts.intersect != crate::intersect::Intersect::Mt {
+        if new_traversal && opts.intersect != crate::base::intersect::Intersect::Mt {
             return Err(Error::input(
                 "--gpu-traversal short-stack/ordered: only with --intersect mt (the watertight rules are the thesis traversals' only)",
             ));
@@ -506,7 +506,7 @@ impl GpuSession {
         let t = self.targets.as_ref().expect("targets were just made");
         let mut data = self.structs[si].tex.trace_data();
         if data.program == "trace_kd.frag" && opts.kd_traversal == KdTraversal::ShortStack {
-            // The same node texels, another state machine (src/accel/kdtree/gpu_shortstack.rs).
+            // The same node texels, another state machine (src/gpu/layout/kd_shortstack.rs).
             data.program = "trace_kd_shortstack.frag";
             data.states = 2;
         }
@@ -532,7 +532,7 @@ impl GpuSession {
     /// Cast the given `rays` (any origins and directions, e.g. the stress and differential
     /// tests' rays) through the traversal pass of `target`, exactly as [`GpuSession::render`]
     /// casts a camera's: the rays are written into the ray textures in place of the ray
-    /// generation pass (layout: [`textures::ray_texels`]), then the same traversal passes
+    /// generation pass (layout: [`layout::texels::ray_texels`]), then the same traversal passes
     /// run with resume and masking; no shading. `opts.intersect` picks the triangle test.
     /// Rays go in batches of at most [`TRACE_RAYS_BATCH_SIDE`] squared, each laid out as
     /// an image of `w` x `h` texels with `w h - n < h` copies of the last ray as padding.
@@ -596,14 +596,14 @@ impl GpuSession {
             let w = n.div_ceil(h);
             self.ensure_targets(w as u32, h as u32)?;
             let batch_rays: Vec<Ray> = batch.iter().map(|&k| rays[k]).collect();
-            let texels = textures::ray_texels(&batch_rays, w, h);
+            let texels = layout::texels::ray_texels(&batch_rays, w, h);
             let gl = &self.ctx.gl;
             let info = &self.ctx.info;
             let t = self.targets.as_ref().expect("targets were just made");
             // SAFETY: the ray textures are w x h RGBA32F targets of this context.
             unsafe {
                 for (tex, data) in t.rays.iter().zip(&texels) {
-                    textures::write_rgba32f(gl, *tex, w as u32, h as u32, data);
+                    layout::texels::write_rgba32f(gl, *tex, w as u32, h as u32, data);
                 }
             }
             let mut data = self.structs[si].tex.trace_data();
@@ -750,7 +750,11 @@ impl GpuSession {
         };
         self.meshes[k].last_use = clock;
         if shade && !raster && self.meshes[k].normals.is_none() {
-            let n = self.upload(&textures::pack_normals(&mesh.tris)?, layout, "normals")?;
+            let n = self.upload(
+                &layout::texels::pack_normals(&mesh.tris)?,
+                layout,
+                "normals",
+            )?;
             self.meshes[k].normals = Some(n);
         }
         if raster && self.meshes[k].raster.is_none() {
@@ -822,7 +826,7 @@ impl GpuSession {
         let key = (f.0, layout.width);
         // Every texture of the structure against GL_MAX_TEXTURE_SIZE before any is uploaded.
         for (what, n) in Self::texel_counts(mesh, target) {
-            textures::check_fits(n, layout, self.ctx.info.max_texture_size, what)?;
+            layout::texels::check_fits(n, layout, self.ctx.info.max_texture_size, what)?;
         }
         let clock = self.clock;
         if let Some(k) = self
@@ -835,14 +839,14 @@ impl GpuSession {
         }
         let tex = match target {
             GpuTarget::Naive => {
-                let p = naive::pack(mesh)?;
+                let p = layout::naive::pack(mesh)?;
                 StructTex::Naive {
                     count: p.tris.len() as i32,
                     tris: self.upload_tris(&p.tris, layout, "naive triangles")?,
                 }
             }
             GpuTarget::Grid(g) => {
-                let p = crate::accel::grid::gpu::pack(g, &mesh.tris)?;
+                let p = crate::gpu::layout::grid::pack(g, &mesh.tris)?;
                 StructTex::Grid {
                     cells: self.upload(&p.cells, layout, "grid cells")?,
                     tris: self.upload_tris(&p.tris, layout, "grid triangles")?,
@@ -853,7 +857,7 @@ impl GpuSession {
                 }
             }
             GpuTarget::Kd(k) => {
-                let p = crate::accel::kdtree::gpu::pack(k, &mesh.tris)?;
+                let p = crate::gpu::layout::kd::pack(k, &mesh.tris)?;
                 StructTex::Kd {
                     nodes: self.upload(&p.nodes, layout, "kd-tree nodes")?,
                     tris: self.upload_tris(&p.tris, layout, "kd-tree triangles")?,
@@ -862,7 +866,7 @@ impl GpuSession {
                 }
             }
             GpuTarget::Bvh(b) if bvh_ordered => {
-                let p = crate::accel::bvh::gpu_ordered::pack(b, &mesh.tris)?;
+                let p = crate::gpu::layout::bvh_ordered::pack(b, &mesh.tris)?;
                 StructTex::BvhOrdered {
                     count: p.count as i32,
                     tex: [
@@ -873,7 +877,7 @@ impl GpuSession {
                 }
             }
             GpuTarget::Bvh(b) => {
-                let p = crate::accel::bvh::gpu::pack(b, &mesh.tris)?;
+                let p = crate::gpu::layout::bvh::pack(b, &mesh.tris)?;
                 StructTex::Bvh {
                     count: p.count() as i32,
                     tex: [
@@ -936,9 +940,9 @@ impl Drop for GpuSession {
 pub(crate) mod testkit {
     use super::TexLayout;
     use crate::accel::{Accel, BuildParams, Counters, Method};
-    use crate::camera::Camera;
-    use crate::geom::{Hit, Ray, Vec3};
-    use crate::intersect::{moller_trumbore, Intersect};
+    use crate::base::camera::Camera;
+    use crate::base::geom::{Hit, Ray, Vec3};
+    use crate::base::intersect::{moller_trumbore, Intersect};
     use crate::scene::Mesh;
 
     /// The coarse Stanford bunny shipped in `scenes/` and a few random soups.
@@ -954,7 +958,7 @@ pub(crate) mod testkit {
             (14, 600, 0.1),
             (15, 3000, 0.4),
         ] {
-            v.push(crate::soup::soup(seed, n, size));
+            v.push(crate::scene::soup::soup(seed, n, size));
         }
         v
     }
@@ -962,7 +966,7 @@ pub(crate) mod testkit {
     /// The primary rays of a 40 x 40 image from the default view and two turned views, and
     /// random rays through the unit cube.
     pub fn rays(mesh: &Mesh) -> Vec<Ray> {
-        let mut rays = crate::soup::rays(7, 1500);
+        let mut rays = crate::scene::soup::rays(7, 1500);
         for deg in [0.0, 33.0, 90.0] {
             let g = Camera::default_for(&mesh.bounds)
                 .rotated(deg)
@@ -1114,7 +1118,7 @@ pub(crate) mod testkit {
         let mut best = None;
         for &id in &mesh.active {
             if let Some(t) = mode.hit(ray, &mesh.tris[id as usize]) {
-                crate::geom::keep_closer(&mut best, Hit { t, prim: id });
+                crate::base::geom::keep_closer(&mut best, Hit { t, prim: id });
             }
         }
         best
@@ -1123,7 +1127,7 @@ pub(crate) mod testkit {
     /// [`rays`] plus axis-parallel rays (`+0.0` and `-0.0` components) through the unit
     /// cube, half of them from origins exactly on one of `planes[a]` along their fixed axes.
     pub fn axis_rays(planes: &[Vec<f32>; 3]) -> Vec<Ray> {
-        let mut rng = crate::soup::Pcg::new(77);
+        let mut rng = crate::scene::soup::Pcg::new(77);
         let mut dirs = Vec::new();
         for a in 0..3 {
             for s in [1.0f32, -1.0] {

@@ -49,15 +49,15 @@
 //! summed over passes, `HIT_DONE` a = 1 when the ray has finished, else 0.
 
 use super::context::{query_u64, GlInfo, GpuTimer};
+use super::layout::texels::{as_bytes_mut, set_nearest, GlTexture};
 use super::program::Program;
-use super::textures::{as_bytes_mut, set_nearest, GlTexture};
 use super::{GpuFrame, GpuOptions};
-use crate::camera::RayGen;
-use crate::error::{Error, Result};
-use crate::geom::MISS;
-use crate::gpu::textures::CHANNELS;
-use crate::intersect::Intersect;
-use crate::output::Frame;
+use crate::base::camera::RayGen;
+use crate::base::error::{Error, Result};
+use crate::base::geom::MISS;
+use crate::base::intersect::Intersect;
+use crate::base::output::Frame;
+use crate::gpu::layout::texels::CHANNELS;
 use glow::HasContext;
 use std::collections::HashMap;
 use std::time::Instant;
@@ -81,29 +81,29 @@ pub fn glsl_defines() -> String {
 /// Every layout constant of the crate, as GLSL `#define`s.
 pub fn all_defines() -> String {
     let mut s = String::new();
-    s.push_str(&super::textures::glsl_defines());
+    s.push_str(&super::layout::texels::glsl_defines());
     s.push_str(&glsl_defines());
-    s.push_str(&super::naive::glsl_defines());
-    s.push_str(&crate::accel::grid::gpu::glsl_defines());
-    s.push_str(&crate::accel::kdtree::gpu::glsl_defines());
-    s.push_str(&crate::accel::bvh::gpu::glsl_defines());
-    s.push_str(&crate::accel::bvh::gpu_ordered::glsl_defines());
-    s.push_str(&crate::accel::kdtree::gpu_shortstack::glsl_defines());
+    s.push_str(&super::layout::naive::glsl_defines());
+    s.push_str(&crate::gpu::layout::grid::glsl_defines());
+    s.push_str(&crate::gpu::layout::kd::glsl_defines());
+    s.push_str(&crate::gpu::layout::bvh::glsl_defines());
+    s.push_str(&crate::gpu::layout::bvh_ordered::glsl_defines());
+    s.push_str(&crate::gpu::layout::kd_shortstack::glsl_defines());
     s
 }
 
 /// The float32 constants of the watertight variant as exact bit patterns: `GAMMA2`,
-/// `GAMMA3`, `GAMMA5` (`gamma32(n)`) and `WT_WIDEN` ([`crate::intersect::T_WIDEN`],
+/// `GAMMA3`, `GAMMA5` (`gamma32(n)`) and `WT_WIDEN` ([`crate::base::intersect::T_WIDEN`],
 /// `1 + 2 gamma32(3)`, pbrt-v4's widening of a far distance): the CPU's own constants.
 pub fn watertight_defines() -> String {
-    use crate::intersect::gamma32;
+    use crate::base::intersect::gamma32;
     let bits = |x: f32| format!("uintBitsToFloat(0x{:08x}u)", x.to_bits());
     format!(
         "#define GAMMA2 {}\n#define GAMMA3 {}\n#define GAMMA5 {}\n#define WT_WIDEN {}\n",
         bits(gamma32(2)),
         bits(gamma32(3)),
         bits(gamma32(5)),
-        bits(crate::intersect::T_WIDEN)
+        bits(crate::base::intersect::T_WIDEN)
     )
 }
 

@@ -10,7 +10,7 @@
 //! (Mesa), `0(12) : error` (NVIDIA) or `ERROR: 0:12:` (AMD) is rewritten to
 //! `glsl/trace_kd.frag:12: error`.
 
-use crate::error::{Error, Result};
+use crate::base::error::{Error, Result};
 use crate::gpu::context::GlInfo;
 use glow::HasContext;
 use std::collections::HashMap;

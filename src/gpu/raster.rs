@@ -12,11 +12,11 @@
 //! untimed draw with additive blending.
 
 use super::context::{GlInfo, GpuTimer};
+use super::layout::texels::INDEX_LIMIT;
 use super::passes::{assemble, read_f32, read_rgba8, Programs, Targets};
-use super::textures::INDEX_LIMIT;
 use super::GpuFrame;
-use crate::camera::RayGen;
-use crate::error::{Error, Result};
+use crate::base::camera::RayGen;
+use crate::base::error::{Error, Result};
 use crate::scene::Mesh;
 use glam::{DMat4, DVec3, DVec4};
 use glow::HasContext;

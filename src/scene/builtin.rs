@@ -14,8 +14,8 @@
 //! through its signed volume). y is up in every model.
 
 use super::{load, Mesh};
-use crate::error::Result;
-use crate::geom::{Triangle, Vec3};
+use crate::base::error::Result;
+use crate::base::geom::{Triangle, Vec3};
 use glam::{DAffine3, DQuat, DVec3};
 use std::f64::consts::{FRAC_PI_2, PI, TAU};
 

@@ -23,8 +23,8 @@
 //! file declares beyond what the file's size allows, and no input makes the loader panic.
 
 use super::Mesh;
-use crate::error::{Error, Result};
-use crate::geom::{Triangle, Vec3};
+use crate::base::error::{Error, Result};
+use crate::base::geom::{Triangle, Vec3};
 use ply_rs_bw::parser::{Parser, Reader};
 use ply_rs_bw::ply::{
     ElementDef, Encoding, Header, PropertyAccess, PropertyAccessResult, PropertyType, ScalarType,

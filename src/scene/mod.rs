@@ -8,9 +8,10 @@
 
 pub mod builtin;
 pub mod load;
+pub mod soup;
 
-use crate::error::{Error, Result};
-use crate::geom::{Aabb, Triangle};
+use crate::base::error::{Error, Result};
+use crate::base::geom::{Aabb, Triangle};
 use std::sync::Arc;
 
 #[derive(Clone, Debug)]

@@ -17,7 +17,7 @@
 
 use super::sah::{BINS, C_ISECT, C_TRAV, MAX_SAH_DEPTH};
 use super::{Bvh, BvhNode};
-use crate::geom::{Aabb, Vec3};
+use crate::base::geom::{Aabb, Vec3};
 use crate::scene::Mesh;
 use glam::Vec3A;
 use rayon::prelude::*;
@@ -402,7 +402,7 @@ fn choose(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::geom::Triangle;
+    use crate::base::geom::Triangle;
 
     fn same(mesh: &Mesh, leaf: usize) {
         let a = super::super::sah::build(mesh, leaf);

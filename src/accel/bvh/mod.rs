@@ -14,14 +14,14 @@
 //! pending node.
 
 pub mod fast_build;
-pub mod gpu;
-pub mod gpu_ordered;
 pub mod packet;
 pub mod sah;
 
 use super::{Accel, BuildParams, BuildStats, Counters, Method};
-use crate::geom::{Aabb, Hit, Ray, Triangle, MISS};
-use crate::intersect::{moller_trumbore, ray_box, ray_box_conservative, watertight, Intersect};
+use crate::base::geom::{Aabb, Hit, Ray, Triangle, MISS};
+use crate::base::intersect::{
+    moller_trumbore, ray_box, ray_box_conservative, watertight, Intersect,
+};
 use crate::scene::Mesh;
 use std::sync::Arc;
 
@@ -313,7 +313,7 @@ impl Accel for Bvh {
     }
 
     /// With `--intersect watertight` the triangles are tested with
-    /// [`crate::intersect::watertight`] and the children's boxes with
+    /// [`crate::base::intersect::watertight`] and the children's boxes with
     /// [`ray_box_conservative`] (exit distances widened by pbrt-v4's `1 + 2 gamma(3)`), so
     /// that rounding never culls a box holding a hit.
     fn intersect(&self, ray: &Ray, c: &mut Counters) -> Option<Hit> {

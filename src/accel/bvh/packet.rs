@@ -15,9 +15,9 @@
 //! `(side - o) / d` as `(side - o) * (1 / d)`, the per-axis near and far sides picked by
 //! the sign of the direction (here as the min and max of the two products, which is the
 //! same value: the products are ordered as `1 / d` is signed, and no NaN arises), and
-//! [`crate::intersect::moller_trumbore`]'s vector form, `s = o - v0` and `q = s x e1` being
+//! [`crate::base::intersect::moller_trumbore`]'s vector form, `s = o - v0` and `q = s x e1` being
 //! shared by the eight lanes because the origin is. A lane's hit is the least
-//! `(t, prim id)` ([`crate::geom::Hit::closer_than`]) over the triangles tested for it, as
+//! `(t, prim id)` ([`crate::base::geom::Hit::closer_than`]) over the triangles tested for it, as
 //! in the scalar traversal; both test every triangle whose box the ray's slab interval up
 //! to its closest hit reaches, so they agree (checked against the scalar traversal and the
 //! naive caster in `tests/fast_cpu.rs`). Where a lane cannot take this path the whole packet
@@ -30,8 +30,8 @@
 
 use super::Bvh;
 use crate::accel::{Accel, Counters};
-use crate::geom::{Hit, Ray, Vec3, MISS};
-use crate::intersect::Intersect;
+use crate::base::geom::{Hit, Ray, Vec3, MISS};
+use crate::base::intersect::Intersect;
 use std::mem::MaybeUninit;
 
 /// Rays per packet.
@@ -93,7 +93,7 @@ pub(crate) struct PTri {
 }
 
 impl PTri {
-    pub(crate) fn new(t: &crate::geom::Triangle, id: u32) -> PTri {
+    pub(crate) fn new(t: &crate::base::geom::Triangle, id: u32) -> PTri {
         PTri {
             v0: t.v[0],
             e1: t.v[1] - t.v[0],
@@ -196,7 +196,7 @@ impl<'a> PacketBvh<'a> {
         let mut ct = _mm256_setzero_si256();
 
         // Slab test of one box for the active lanes: (lanes hit, entry distances).
-        let slab = |b: &crate::geom::Aabb, act: __m256, tb: __m256| -> (__m256, __m256) {
+        let slab = |b: &crate::base::geom::Aabb, act: __m256, tb: __m256| -> (__m256, __m256) {
             let ax = _mm256_mul_ps(_mm256_set1_ps(b.min.x - o.x), ix);
             let bx = _mm256_mul_ps(_mm256_set1_ps(b.max.x - o.x), ix);
             let ay = _mm256_mul_ps(_mm256_set1_ps(b.min.y - o.y), iy);
@@ -325,7 +325,7 @@ pub(crate) unsafe fn regular(
 }
 
 /// Möller–Trumbore for the lanes of `act`, the operations of
-/// [`crate::intersect::moller_trumbore`] lane by lane (`s = o - v0`, `q = s x e1` and
+/// [`crate::base::intersect::moller_trumbore`] lane by lane (`s = o - v0`, `q = s x e1` and
 /// `e2 . q` shared, the origin being), keeping in `(tb, pb)` the least `(t, id)` per lane.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
@@ -515,9 +515,13 @@ mod tests {
             let c = Vec3::new(r(), r(), r());
             let a = c + Vec3::new(r(), r(), r()) * 0.2 - 0.1;
             let b = c + Vec3::new(r(), r(), r()) * 0.2 - 0.1;
-            tris.push(crate::geom::Triangle::new(c, a, b));
+            tris.push(crate::base::geom::Triangle::new(c, a, b));
             if r() < 0.3 {
-                tris.push(crate::geom::Triangle::new(a, b, c + Vec3::splat(0.05)));
+                tris.push(crate::base::geom::Triangle::new(
+                    a,
+                    b,
+                    c + Vec3::splat(0.05),
+                ));
             }
         }
         Mesh::new("soup", "test", tris).unwrap()

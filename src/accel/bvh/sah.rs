@@ -10,7 +10,7 @@
 //! depth [`MAX_SAH_DEPTH`], the node is halved by count instead, which bounds the depth.
 
 use super::{Bvh, BvhNode};
-use crate::geom::{Aabb, Vec3};
+use crate::base::geom::{Aabb, Vec3};
 use crate::scene::Mesh;
 
 /// Bins per axis.

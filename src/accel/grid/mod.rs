@@ -1,10 +1,8 @@
 //! Uniform grid (thesis section 4.1), built and traversed as the thesis says.
 
-pub mod gpu;
-
 use super::{Accel, BuildParams, BuildStats, Counters};
-use crate::geom::{keep_closer, Aabb, Hit, Ray, Triangle, Vec3};
-use crate::intersect::{
+use crate::base::geom::{keep_closer, Aabb, Hit, Ray, Triangle, Vec3};
+use crate::base::intersect::{
     moller_trumbore, ray_box, ray_box_conservative, watertight, Intersect, T_WIDEN,
 };
 use crate::scene::Mesh;
@@ -241,7 +239,7 @@ impl Accel for Grid {
     /// voxel ends the traversal when it lies no further than the voxel's exit.
     ///
     /// With `--intersect watertight` the triangles are tested with
-    /// [`crate::intersect::watertight`], the scene box with [`ray_box_conservative`], and a
+    /// [`crate::base::intersect::watertight`], the scene box with [`ray_box_conservative`], and a
     /// hit ends the traversal when it lies no further than the voxel's exit widened by
     /// [`T_WIDEN`] (pbrt-v4's `1 + 2 gamma(3)`): a hit on the exit face, whose float `t` may
     /// round past the exit, ends the ray there instead of depending on the next voxel.

@@ -1,12 +1,11 @@
 //! Kd-tree (thesis section 4.2), built and traversed as the thesis says.
 
-pub mod gpu;
-pub mod gpu_shortstack;
+pub mod packet;
 pub mod sah;
 
 use super::{Accel, BuildParams, BuildStats, Counters, Method};
-use crate::geom::{keep_closer, Aabb, Hit, Ray, Triangle};
-use crate::intersect::{
+use crate::base::geom::{keep_closer, Aabb, Hit, Ray, Triangle};
+use crate::base::intersect::{
     moller_trumbore, ray_box, ray_box_conservative, watertight, Intersect, T_WIDEN,
 };
 use crate::scene::Mesh;
@@ -249,7 +248,7 @@ impl Accel for KdTree {
     /// triangle reaching into later nodes) is kept and checked again as nodes are popped.
     ///
     /// With `--intersect watertight` the triangles are tested with
-    /// [`crate::intersect::watertight`], the root box with [`ray_box_conservative`], and every
+    /// [`crate::base::intersect::watertight`], the root box with [`ray_box_conservative`], and every
     /// float decision is widened by [`T_WIDEN`] (pbrt-v4's `1 + 2 gamma(3)`) towards visiting
     /// more: near only when `tSplit > tMax W`, far only when `tSplit W < tMin` (a ray
     /// crossing the split plane within rounding of a node's entry or exit visits both

@@ -10,7 +10,7 @@
 //! [`BAD_REFINES`] times along a path, as in pbrt, before the node becomes a leaf.
 
 use super::{KdNode, KdTree, LEAF};
-use crate::geom::Aabb;
+use crate::base::geom::Aabb;
 use crate::scene::Mesh;
 
 pub const C_TRAV: f32 = 1.0;

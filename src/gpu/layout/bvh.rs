@@ -1,0 +1,306 @@
+//! The BVH on the GPU (thesis section 4.3.3, after Thrane and Simonsen 2005): its texture
+//! packing (Figure 4-13), the stackless escape-index traversal (Figure 4-14) with its resume
+//! state (Figure 4-15), and a CPU decoder that walks the packed texels step for step as
+//! `glsl/trace_bvh.frag` does.
+//!
+//! ## Packing (Figure 4-13): three textures, one texel sequence
+//!
+//! The tree is written in depth-first order, left subtree before right (the order of
+//! [`Bvh::nodes`]): an inner node takes one texel, a leaf takes one texel per triangle
+//! (one or two) and has no texel of its own; its triangles are stored inline.
+//!
+//! | texel     | texture 1 (`u_bvh0`)          | texture 2 (`u_bvh1`)                          | texture 3 (`u_bvh2`) |
+//! |-----------|-------------------------------|-----------------------------------------------|----------------------|
+//! | inner     | box min xyz, `BVH_FLAG` = `BVH_BOX` (1) | box max xyz, `BVH_ESCAPE`: texels in the subtree | unused (0) |
+//! | triangle  | v0 xyz, `BVH_FLAG` = `BVH_TRI` (0)      | v1 xyz, `BVH_PRIM`: primitive id       | v2 xyz, unused (0)   |
+//!
+//! (`BVH_ESCAPE` and `BVH_PRIM` are the same channel, alpha of texture 2, read according to
+//! the flag.) The escape offset of an inner node is the number of texels of its subtree
+//! (`2N - 1` for N triangles when every leaf holds one): added to the node's index it jumps
+//! past the subtree. Uniform: `u_bvh_count`, the number of texels.
+//!
+//! ## Traversal
+//!
+//! From texel 0: at an inner node the ray is tested against the box (Woo's slab test over
+//! `[0, closest hit so far]`); a hit goes to the next texel (the left child), a miss jumps
+//! by the escape offset. A triangle texel is intersected and the ray goes to the next texel.
+//! The ray is finished when the index reaches `u_bvh_count`.
+//!
+//! ## Resume state (Figure 4-15): one state texture
+//!
+//! r (`BVH_NEXT`): the index of the next texel to visit; g, b, a unused. One loop iteration
+//! is one texel visited (a box test or a triangle test).
+//!
+//! ## Watertight (`--intersect watertight`, `WATERTIGHT` in the shader)
+//!
+//! The same texels and state; boxes are tested with [`ray_box_conservative`] (each exit
+//! distance widened by `1 + 2 gamma(3)`, pbrt-v4) and triangles with
+//! [`crate::base::intersect::watertight`].
+
+use crate::accel::bvh::Bvh;
+use crate::base::error::{Error, Result};
+use crate::base::geom::{keep_closer, Aabb, Hit, Ray, Triangle, Vec3};
+use crate::base::intersect::{ray_box, ray_box_conservative, Intersect};
+use crate::gpu::layout::texels::{in_passes, index_f32, TexLayout, Texels, CHANNELS, INDEX_LIMIT};
+
+/// Texture 1 alpha: what the texel is.
+pub const BVH_FLAG: usize = 3;
+pub const BVH_TRI: f32 = 0.0;
+pub const BVH_BOX: f32 = 1.0;
+/// Texture 2 alpha: the escape offset (inner node) or the primitive id (triangle).
+pub const BVH_ESCAPE: usize = 3;
+pub const BVH_PRIM: usize = 3;
+/// State channel: the next texel.
+pub const BVH_NEXT: usize = 0;
+
+/// The GLSL constants of this layout.
+pub fn glsl_defines() -> String {
+    format!(
+        "#define BVH_FLAG {}\n#define BVH_TRI {:.1}\n#define BVH_BOX {:.1}\n#define BVH_ESCAPE {}\n#define BVH_PRIM {}\n#define BVH_NEXT {}\n",
+        CHANNELS[BVH_FLAG],
+        BVH_TRI,
+        BVH_BOX,
+        CHANNELS[BVH_ESCAPE],
+        CHANNELS[BVH_PRIM],
+        CHANNELS[BVH_NEXT]
+    )
+}
+
+/// A BVH packed into its three textures.
+#[derive(Clone, Debug)]
+pub struct BvhPack {
+    pub tex: [Texels; 3],
+    /// The shader variant the decoder runs: `Intersect::Watertight` tests boxes with
+    /// [`ray_box_conservative`] and triangles with the watertight test.
+    pub intersect: Intersect,
+}
+
+/// Pack `bvh` built over `tris` (the mesh's triangles).
+pub fn pack(bvh: &Bvh, tris: &[Triangle]) -> Result<BvhPack> {
+    let n = bvh.nodes.len();
+    // Texels per subtree, children after their parent in depth-first order.
+    let mut size = vec![0usize; n];
+    for i in (0..n).rev() {
+        let node = &bvh.nodes[i];
+        size[i] = if node.is_leaf() {
+            node.count as usize
+        } else {
+            1 + size[i + 1] + size[node.index as usize]
+        };
+    }
+    let total = size.first().copied().unwrap_or(0);
+    if total >= INDEX_LIMIT {
+        return Err(Error::unavailable(format!(
+            "bvh: {total} texels are more than a float32 index can address exactly (2^24 = {INDEX_LIMIT})"
+        )));
+    }
+    let mut tex = [
+        Texels::with_capacity(total),
+        Texels::with_capacity(total),
+        Texels::with_capacity(total),
+    ];
+    for (i, node) in bvh.nodes.iter().enumerate() {
+        if node.is_leaf() {
+            for &id in &bvh.prims[node.index as usize..(node.index + node.count) as usize] {
+                let t = &tris[id as usize];
+                let mut a = [t.v[0].x, t.v[0].y, t.v[0].z, 0.0];
+                let mut b = [t.v[1].x, t.v[1].y, t.v[1].z, 0.0];
+                a[BVH_FLAG] = BVH_TRI;
+                b[BVH_PRIM] = index_f32(id as usize, "bvh primitive id")?;
+                tex[0].push(a);
+                tex[1].push(b);
+                tex[2].push([t.v[2].x, t.v[2].y, t.v[2].z, 0.0]);
+            }
+        } else {
+            let (lo, hi) = (node.bounds.min, node.bounds.max);
+            let mut a = [lo.x, lo.y, lo.z, 0.0];
+            let mut b = [hi.x, hi.y, hi.z, 0.0];
+            a[BVH_FLAG] = BVH_BOX;
+            b[BVH_ESCAPE] = index_f32(size[i], "bvh escape offset")?;
+            tex[0].push(a);
+            tex[1].push(b);
+            tex[2].push([0.0; 4]);
+        }
+    }
+    debug_assert_eq!(tex[0].len(), total);
+    Ok(BvhPack {
+        tex,
+        intersect: Intersect::Mt,
+    })
+}
+
+/// The resume state of one ray (Figure 4-15): the next texel.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct BvhState {
+    pub next: f32,
+}
+
+impl BvhPack {
+    /// The decoder of the `mode` variant of the shader.
+    pub fn with_intersect(mut self, mode: Intersect) -> Self {
+        self.intersect = mode;
+        self
+    }
+
+    /// Texels in the sequence (`u_bvh_count`).
+    pub fn count(&self) -> usize {
+        self.tex[0].len()
+    }
+
+    /// One traversal pass of at most `iters` loop iterations, exactly as the shader runs it;
+    /// returns the iterations used. The ray is finished when `st.next` reaches the count.
+    pub fn trace(
+        &self,
+        layout: TexLayout,
+        ray: &Ray,
+        st: &mut BvhState,
+        best: &mut Option<Hit>,
+        iters: u32,
+    ) -> u32 {
+        let count = self.count() as i32;
+        let mut i = st.next as i32;
+        let mut it = 0;
+        while it < iters && i < count {
+            it += 1;
+            let a = self.tex[0].fetch(layout, i as u32);
+            let b = self.tex[1].fetch(layout, i as u32);
+            if a[BVH_FLAG] == BVH_BOX {
+                // Step: test the box; enter it, or jump past the subtree.
+                let bx = Aabb::new(Vec3::new(a[0], a[1], a[2]), Vec3::new(b[0], b[1], b[2]));
+                let far = best.map_or(f32::INFINITY, |h| h.t);
+                let hit = match self.intersect {
+                    Intersect::Mt => ray_box(ray, &bx, 0.0, far),
+                    Intersect::Watertight => ray_box_conservative(ray, &bx, 0.0, far),
+                };
+                if hit.is_some() {
+                    i += 1;
+                } else {
+                    i += b[BVH_ESCAPE] as i32;
+                }
+            } else {
+                // Step: intersect the inline triangle.
+                let c = self.tex[2].fetch(layout, i as u32);
+                let tri = Triangle::new(
+                    Vec3::new(a[0], a[1], a[2]),
+                    Vec3::new(b[0], b[1], b[2]),
+                    Vec3::new(c[0], c[1], c[2]),
+                );
+                if let Some(t) = self.intersect.hit(ray, &tri) {
+                    keep_closer(
+                        best,
+                        Hit {
+                            t,
+                            prim: b[BVH_PRIM] as u32,
+                        },
+                    );
+                }
+                i += 1;
+            }
+        }
+        st.next = i as f32;
+        it
+    }
+
+    /// The closest hit and the iteration count, in passes of `iters` iterations.
+    pub fn intersect(&self, layout: TexLayout, ray: &Ray, iters: u32) -> (Option<Hit>, u64) {
+        in_passes(
+            |st, best| self.trace(layout, ray, st, best, iters),
+            |st: &BvhState| st.next as usize >= self.count(),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::accel::{Accel, Counters};
+    use crate::gpu::testkit;
+
+    #[test]
+    fn decoder_matches_the_cpu_bvh() {
+        testkit::check_decoder(
+            &testkit::bvh_builds(),
+            &[4096, 3],
+            testkit::Cost::Unchecked,
+            |mesh, params| {
+                let bvh = Bvh::build_with(mesh, params);
+                let p = pack(&bvh, &mesh.tris).unwrap();
+                (bvh, p)
+            },
+            |p, l, ray| p.intersect(l, ray, u32::MAX),
+        );
+    }
+
+    #[test]
+    fn resuming_gives_the_same_answer_and_cost() {
+        testkit::check_resume(
+            |mesh| pack(&Bvh::build(mesh), &mesh.tris).unwrap(),
+            |p, l, ray, iters| p.intersect(l, ray, iters),
+        );
+    }
+
+    #[test]
+    fn texel_sequence_follows_figures_4_13_and_4_14() {
+        for mesh in testkit::meshes() {
+            let bvh = Bvh::build(&mesh);
+            let p = pack(&bvh, &mesh.tris).unwrap();
+            // One texel per inner node and per triangle; every triangle exactly once.
+            let inner = bvh.nodes.iter().filter(|n| !n.is_leaf()).count();
+            assert_eq!(p.count(), inner + mesh.active.len());
+            let mut prims: Vec<u32> = (0..p.count())
+                .filter(|&k| p.tex[0].data[k][BVH_FLAG] == BVH_TRI)
+                .map(|k| p.tex[1].data[k][BVH_PRIM] as u32)
+                .collect();
+            prims.sort_unstable();
+            assert_eq!(prims, mesh.active);
+            // The root's escape offset jumps to the end.
+            if p.tex[0].data[0][BVH_FLAG] == BVH_BOX {
+                assert_eq!(p.tex[1].data[0][BVH_ESCAPE] as usize, p.count());
+            }
+        }
+    }
+
+    /// The watertight decoder against the CPU BVH's watertight traversal and the watertight
+    /// test over every triangle, axis-parallel rays from box faces included.
+    #[test]
+    fn watertight_decoder_matches_the_cpu_bvh_and_naive() {
+        for method in [crate::accel::Method::Faithful, crate::accel::Method::Sah] {
+            let params = crate::accel::BuildParams {
+                intersect: Intersect::Watertight,
+                method,
+                ..Default::default()
+            };
+            for mesh in testkit::meshes() {
+                let bvh = Bvh::build_with(&mesh, &params);
+                let p = pack(&bvh, &mesh.tris)
+                    .unwrap()
+                    .with_intersect(Intersect::Watertight);
+                let mut planes: [Vec<f32>; 3] = Default::default();
+                for n in &bvh.nodes {
+                    for (a, pa) in planes.iter_mut().enumerate() {
+                        pa.push(n.bounds.min[a]);
+                        pa.push(n.bounds.max[a]);
+                    }
+                }
+                let l = TexLayout::new(3).unwrap();
+                let mut rays = testkit::rays(&mesh);
+                rays.extend(testkit::axis_rays(&planes));
+                for ray in &rays {
+                    let (got, _) = p.intersect(l, ray, u32::MAX);
+                    let want = bvh.intersect(ray, &mut Counters::default());
+                    assert!(
+                        testkit::agree_with(Intersect::Watertight, &mesh, ray, want, got),
+                        "{}: {ray:?}: CPU {want:?} vs {got:?}",
+                        mesh.name
+                    );
+                    let naive = testkit::naive_hit(Intersect::Watertight, &mesh, ray);
+                    assert!(
+                        testkit::agree_with(Intersect::Watertight, &mesh, ray, naive, got),
+                        "{}: {ray:?}: naive {naive:?} vs {got:?}",
+                        mesh.name
+                    );
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,20 @@
+//! Every structure's texture layout in one place (thesis chapter 4): how the triangles, grid
+//! cells, Kd-tree nodes and BVH nodes are packed into float textures, each documented in the
+//! module that writes it, with a CPU decoder that walks the packed texels as the shader does.
+//!
+//! - [`texels`]: Equation 3-1's linear index to texel mapping, the triangle, normal and ray
+//!   textures every pass shares, and the GL upload helpers.
+//! - [`naive`]: the triangle list alone (the thesis' BasicAS).
+//! - [`grid`]: the uniform grid's cell and list textures (Figures 4-2 to 4-4).
+//! - [`kd`]: the Kd-tree's node texels (Figure 4-8) and Kd-restart's resume state.
+//! - [`kd_shortstack`]: the same nodes under a short-stack traversal.
+//! - [`bvh`]: the BVH's node texels with escape indices (Figure 4-13).
+//! - [`bvh_ordered`]: the same nodes walked nearer child first.
+
+pub mod bvh;
+pub mod bvh_ordered;
+pub mod grid;
+pub mod kd;
+pub mod kd_shortstack;
+pub mod naive;
+pub mod texels;

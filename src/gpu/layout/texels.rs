@@ -1,0 +1,508 @@
+//! Data in textures (thesis section 3.3, Figure 3-6): every array the shaders read is laid
+//! out as RGBA32F texels, four floats to a texel, and addressed in two dimensions with a
+//! fixed maximum width as in Equation 3-1:
+//!
+//! ```text
+//! x = index mod W,  y = floor(index / W)        (W = --max-tex-width, default 4096)
+//! ```
+//!
+//! Every data texture is exactly `W` texels wide (the last row padded with zeros), so one
+//! uniform `u_tex_width` serves them all; the GLSL side is `tex_addr()` and `fetch()` in
+//! `glsl/texfetch.glsl`.
+//!
+//! Integers (triangle and node indices, counts, primitive ids) are stored as floats, which
+//! is exact below 2^24 = 16,777,216 ([`INDEX_LIMIT`]); packing checks this and fails with
+//! [`Error::Unavailable`] rather than round an index.
+//!
+//! ## The triangle vertex textures (section 3.3)
+//!
+//! Three textures hold the three vertices of triangle texel `k` at the same texel `k`, so
+//! one index and one use of Equation 3-1 reach the whole triangle:
+//!
+//! | texture  | r   | g   | b   | a                         |
+//! |----------|-----|-----|-----|---------------------------|
+//! | `TRI_V0` | v0x | v0y | v0z | primitive id (`TRI_PRIM`) |
+//! | `TRI_V1` | v1x | v1y | v1z | unused (0)                |
+//! | `TRI_V2` | v2x | v2y | v2z | unused (0)                |
+//!
+//! Each structure packs its own triangle list into them: the naive caster the active
+//! triangles once each, the grid its voxel lists and the Kd-tree its leaf lists (triangles
+//! repeated, section 4.1.3), so that a voxel or leaf names its first triangle texel and a
+//! count. The BVH stores its triangles inline with its nodes instead (Figure 4-13).
+//!
+//! ## The normal texture
+//!
+//! Only the shading pass reads it: texel `prim` (the primitive id, not a triangle texel)
+//! holds the unit geometric normal `normalize((v1 - v0) x (v2 - v0))` computed on the CPU in
+//! float32, exactly the vector the CPU renderer shades with.
+
+use crate::base::error::{Error, Result};
+use crate::base::geom::{Hit, Triangle, Vec3};
+use glow::HasContext;
+
+/// Integers stored in float32 texels are exact below this.
+pub const INDEX_LIMIT: usize = 1 << 24;
+
+/// Channel names in GLSL swizzle order.
+pub const CHANNELS: [&str; 4] = ["r", "g", "b", "a"];
+
+/// Triangle vertex textures: the channel of `TRI_V0` holding the primitive id.
+pub const TRI_PRIM: usize = 3;
+
+/// The GLSL constants of this module's layouts (prepended to every program).
+pub fn glsl_defines() -> String {
+    format!("#define TRI_PRIM {}\n", CHANNELS[TRI_PRIM])
+}
+
+/// Equation 3-1: a linear texel index to 2D texel coordinates for textures `width` wide.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct TexLayout {
+    pub width: u32,
+}
+
+impl TexLayout {
+    pub fn new(width: u32) -> Result<TexLayout> {
+        if width == 0 {
+            return Err(Error::input("--max-tex-width: must be at least 1"));
+        }
+        Ok(TexLayout { width })
+    }
+
+    /// `(index mod W, floor(index / W))`.
+    #[inline]
+    pub fn addr(&self, index: u32) -> (u32, u32) {
+        (index % self.width, index / self.width)
+    }
+
+    /// Rows needed for `n` texels (at least one).
+    pub fn rows(&self, n: usize) -> u32 {
+        n.div_ceil(self.width as usize).max(1) as u32
+    }
+}
+
+/// How every CPU decoder of a traversal pass answers a ray: `pass(state, best)` runs one
+/// pass of the shader's state machine (resuming from `state`) and returns its loop
+/// iterations, repeated, as the GPU re-runs the pass, until `done(state)`. The closest hit
+/// and the iterations over all passes.
+pub fn in_passes<S: Default>(
+    mut pass: impl FnMut(&mut S, &mut Option<Hit>) -> u32,
+    done: impl Fn(&S) -> bool,
+) -> (Option<Hit>, u64) {
+    let mut st = S::default();
+    let mut best = None;
+    let mut cost = 0u64;
+    loop {
+        cost += pass(&mut st, &mut best) as u64;
+        if done(&st) {
+            return (best, cost);
+        }
+    }
+}
+
+/// A float value that stands for the integer `i` in a texel, checked against [`INDEX_LIMIT`].
+pub fn index_f32(i: usize, what: &str) -> Result<f32> {
+    if i >= INDEX_LIMIT {
+        return Err(Error::unavailable(format!(
+            "{what}: index {i} does not fit a float32 texel exactly (limit 2^24 = {INDEX_LIMIT})"
+        )));
+    }
+    Ok(i as f32)
+}
+
+/// The integer a texel float stands for (the inverse of [`index_f32`], as the shaders do it
+/// with `int(x)`).
+#[inline]
+pub fn f32_index(x: f32) -> i64 {
+    x as i64
+}
+
+/// One RGBA32F data texture on the CPU side: `data[k]` is texel `k` (before padding).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Texels {
+    pub data: Vec<[f32; 4]>,
+}
+
+impl Texels {
+    pub fn with_capacity(n: usize) -> Texels {
+        Texels {
+            data: Vec::with_capacity(n),
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.data.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.data.is_empty()
+    }
+
+    pub fn push(&mut self, t: [f32; 4]) {
+        self.data.push(t);
+    }
+
+    /// Texel `index` read as the shader reads it: Equation 3-1 to (x, y), then row y,
+    /// column x of the padded `layout.width`-wide image. Out of range reads give zeros, as
+    /// the padding does.
+    pub fn fetch(&self, layout: TexLayout, index: u32) -> [f32; 4] {
+        let (x, y) = layout.addr(index);
+        let k = y as usize * layout.width as usize + x as usize;
+        self.data.get(k).copied().unwrap_or([0.0; 4])
+    }
+
+    /// Bytes of the padded image.
+    pub fn bytes(&self, layout: TexLayout) -> usize {
+        layout.rows(self.len()) as usize * layout.width as usize * 16
+    }
+}
+
+/// The three triangle vertex textures of one structure's triangle list (section 3.3).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct TriTexels {
+    pub v: [Texels; 3],
+}
+
+impl TriTexels {
+    /// Texel `k` holds triangle `ids[k]`.
+    pub fn pack(tris: &[Triangle], ids: &[u32], what: &str) -> Result<TriTexels> {
+        if ids.len() > INDEX_LIMIT {
+            return Err(Error::unavailable(format!(
+                "{what}: {} triangle texels are more than a float32 index can address exactly (2^24 = {INDEX_LIMIT})",
+                ids.len()
+            )));
+        }
+        let mut v = [
+            Texels::with_capacity(ids.len()),
+            Texels::with_capacity(ids.len()),
+            Texels::with_capacity(ids.len()),
+        ];
+        for &id in ids {
+            let t = &tris[id as usize];
+            let prim = index_f32(id as usize, what)?;
+            v[0].push([t.v[0].x, t.v[0].y, t.v[0].z, prim]);
+            v[1].push([t.v[1].x, t.v[1].y, t.v[1].z, 0.0]);
+            v[2].push([t.v[2].x, t.v[2].y, t.v[2].z, 0.0]);
+        }
+        Ok(TriTexels { v })
+    }
+
+    pub fn len(&self) -> usize {
+        self.v[0].len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.v[0].is_empty()
+    }
+
+    /// Triangle texel `k` decoded as the shader does: the triangle and its primitive id.
+    pub fn fetch(&self, layout: TexLayout, k: u32) -> (Triangle, u32) {
+        let a = self.v[0].fetch(layout, k);
+        let b = self.v[1].fetch(layout, k);
+        let c = self.v[2].fetch(layout, k);
+        (
+            Triangle::new(
+                Vec3::new(a[0], a[1], a[2]),
+                Vec3::new(b[0], b[1], b[2]),
+                Vec3::new(c[0], c[1], c[2]),
+            ),
+            f32_index(a[TRI_PRIM]) as u32,
+        )
+    }
+}
+
+/// The normal texture: texel `prim` is the unit normal of triangle `prim` (zero when
+/// degenerate).
+pub fn pack_normals(tris: &[Triangle]) -> Result<Texels> {
+    if tris.len() > INDEX_LIMIT {
+        return Err(Error::unavailable(format!(
+            "normals: {} triangles are more than a float32 index can address exactly (2^24 = {INDEX_LIMIT})",
+            tris.len()
+        )));
+    }
+    let mut t = Texels::with_capacity(tris.len());
+    for tri in tris {
+        let n = if tri.is_degenerate() {
+            Vec3::ZERO
+        } else {
+            tri.normal().normalize()
+        };
+        t.push([n.x, n.y, n.z, 0.0]);
+    }
+    Ok(t)
+}
+
+/// `Ok` when `n` texels laid out `layout.width` wide (Equation 3-1) fit a texture of at most
+/// `max_size` (`GL_MAX_TEXTURE_SIZE`) texels per side; else a one-line error naming the
+/// limit and the texture size needed.
+pub fn check_fits(n: usize, layout: TexLayout, max_size: u32, what: &str) -> Result<()> {
+    let rows = layout.rows(n);
+    if layout.width <= max_size && rows <= max_size {
+        return Ok(());
+    }
+    let max = max_size as usize;
+    let hint = if n <= max * max {
+        format!("try --max-tex-width {max_size}")
+    } else {
+        format!("more than the {max} x {max} texels any texture can hold")
+    };
+    Err(Error::unavailable(format!(
+        "{what}: {n} texels need a {} x {rows} texture, beyond this GPU's GL_MAX_TEXTURE_SIZE of {max_size} ({hint})",
+        layout.width
+    )))
+}
+
+/// An uploaded RGBA32F texture (nearest filtering, read with `texelFetch`).
+pub struct GlTexture {
+    pub tex: glow::Texture,
+    pub width: u32,
+    pub height: u32,
+}
+
+impl GlTexture {
+    /// Upload `texels` as a `layout.width`-wide RGBA32F texture, checking the size against
+    /// `max_size` (`GL_MAX_TEXTURE_SIZE`).
+    pub fn upload(
+        gl: &glow::Context,
+        texels: &Texels,
+        layout: TexLayout,
+        max_size: u32,
+        what: &str,
+    ) -> Result<GlTexture> {
+        let rows = layout.rows(texels.len());
+        check_fits(texels.len(), layout, max_size, what)?;
+        let n = rows as usize * layout.width as usize;
+        let mut flat: Vec<f32> = Vec::with_capacity(n * 4);
+        for t in &texels.data {
+            flat.extend_from_slice(t);
+        }
+        flat.resize(n * 4, 0.0);
+        // SAFETY: `flat` holds exactly width x rows RGBA float texels.
+        unsafe {
+            let tex = gl
+                .create_texture()
+                .map_err(|e| Error::other(format!("{what}: cannot create a texture: {e}")))?;
+            gl.bind_texture(glow::TEXTURE_2D, Some(tex));
+            set_nearest(gl);
+            gl.pixel_store_i32(glow::UNPACK_ALIGNMENT, 4);
+            gl.tex_image_2d(
+                glow::TEXTURE_2D,
+                0,
+                glow::RGBA32F as i32,
+                layout.width as i32,
+                rows as i32,
+                0,
+                glow::RGBA,
+                glow::FLOAT,
+                glow::PixelUnpackData::Slice(Some(as_bytes(&flat))),
+            );
+            gl.bind_texture(glow::TEXTURE_2D, None);
+            let err = gl.get_error();
+            if err != glow::NO_ERROR {
+                gl.delete_texture(tex);
+                return Err(Error::other(format!(
+                    "{what}: uploading a {} x {rows} RGBA32F texture failed (GL error 0x{err:04x})",
+                    layout.width
+                )));
+            }
+            Ok(GlTexture {
+                tex,
+                width: layout.width,
+                height: rows,
+            })
+        }
+    }
+
+    /// # Safety
+    /// The texture must belong to `gl` and not be used afterwards.
+    pub unsafe fn delete(&self, gl: &glow::Context) {
+        unsafe { gl.delete_texture(self.tex) };
+    }
+}
+
+/// The three ray textures of given rays (`GpuSession::trace_rays`), in the layout the ray
+/// generation pass writes (`glsl/common.glsl`, `glsl/raygen.frag`), one texel per ray, ray
+/// `k` at texel (k mod w, floor(k / w)), the rows past the last ray filled with copies of
+/// it:
+///
+/// | texture     | r, g, b                                  | a                                      |
+/// |-------------|------------------------------------------|----------------------------------------|
+/// | `u_ray_o`   | origin                                   | parallel mask: bit a set when axis a is parallel |
+/// | `u_ray_d`   | direction                                | sign mask: bit a set when `d[a] > 0`   |
+/// | `u_ray_inv` | `Ray::inv_d`, 0 on a parallel axis       | 0                                      |
+///
+/// An axis is parallel exactly when the CPU's [`Ray::parallel`](crate::base::geom::Ray) says so
+/// (its float32 reciprocal is not finite): the GPU gets the CPU's rays bit for bit and
+/// never a reciprocal of zero. The sign mask is the CPU's `d[a] > 0` for every axis, so
+/// that a GPU that flushes a subnormal direction component to zero still steps and picks
+/// children the CPU's way (the watertight variant reads it).
+pub fn ray_texels(rays: &[crate::base::geom::Ray], w: usize, h: usize) -> [Vec<f32>; 3] {
+    let n = w * h;
+    let mut out = [
+        Vec::with_capacity(n * 4),
+        Vec::with_capacity(n * 4),
+        Vec::with_capacity(n * 4),
+    ];
+    for k in 0..n {
+        let r = &rays[k.min(rays.len() - 1)];
+        let mut mask = 0u32;
+        let mut pos = 0u32;
+        let mut inv = [0.0f32; 3];
+        for (a, x) in inv.iter_mut().enumerate() {
+            if r.parallel[a] {
+                mask |= 1 << a;
+            } else {
+                *x = r.inv_d[a];
+            }
+            if r.d[a] > 0.0 {
+                pos |= 1 << a;
+            }
+        }
+        out[0].extend_from_slice(&[r.o.x, r.o.y, r.o.z, mask as f32]);
+        out[1].extend_from_slice(&[r.d.x, r.d.y, r.d.z, pos as f32]);
+        out[2].extend_from_slice(&[inv[0], inv[1], inv[2], 0.0]);
+    }
+    out
+}
+
+/// Overwrite the whole of the `w` x `h` RGBA32F texture `tex` with `data` (rows from the
+/// bottom, as GL stores them).
+///
+/// # Safety
+/// `tex` must be a `w` x `h` RGBA32F texture of the current context.
+pub unsafe fn write_rgba32f(gl: &glow::Context, tex: glow::Texture, w: u32, h: u32, data: &[f32]) {
+    debug_assert_eq!(data.len(), w as usize * h as usize * 4);
+    unsafe {
+        gl.bind_texture(glow::TEXTURE_2D, Some(tex));
+        gl.pixel_store_i32(glow::UNPACK_ALIGNMENT, 4);
+        gl.tex_sub_image_2d(
+            glow::TEXTURE_2D,
+            0,
+            0,
+            0,
+            w as i32,
+            h as i32,
+            glow::RGBA,
+            glow::FLOAT,
+            glow::PixelUnpackData::Slice(Some(as_bytes(data))),
+        );
+        gl.bind_texture(glow::TEXTURE_2D, None);
+    }
+}
+
+/// Nearest filtering and edge clamping on the bound 2D texture (texelFetch ignores both, but
+/// a texture must be complete to be read at all).
+///
+/// # Safety
+/// A 2D texture must be bound on the current context.
+pub unsafe fn set_nearest(gl: &glow::Context) {
+    unsafe {
+        gl.tex_parameter_i32(
+            glow::TEXTURE_2D,
+            glow::TEXTURE_MIN_FILTER,
+            glow::NEAREST as i32,
+        );
+        gl.tex_parameter_i32(
+            glow::TEXTURE_2D,
+            glow::TEXTURE_MAG_FILTER,
+            glow::NEAREST as i32,
+        );
+        gl.tex_parameter_i32(
+            glow::TEXTURE_2D,
+            glow::TEXTURE_WRAP_S,
+            glow::CLAMP_TO_EDGE as i32,
+        );
+        gl.tex_parameter_i32(
+            glow::TEXTURE_2D,
+            glow::TEXTURE_WRAP_T,
+            glow::CLAMP_TO_EDGE as i32,
+        );
+        gl.tex_parameter_i32(glow::TEXTURE_2D, glow::TEXTURE_MAX_LEVEL, 0);
+    }
+}
+
+/// The bytes of a float slice.
+pub fn as_bytes(v: &[f32]) -> &[u8] {
+    // SAFETY: f32 has no padding and any byte pattern is a valid u8.
+    unsafe { std::slice::from_raw_parts(v.as_ptr() as *const u8, std::mem::size_of_val(v)) }
+}
+
+/// The bytes of a float slice, mutably (for read-backs).
+pub fn as_bytes_mut(v: &mut [f32]) -> &mut [u8] {
+    // SAFETY: as above; every byte pattern is a valid f32.
+    unsafe { std::slice::from_raw_parts_mut(v.as_mut_ptr() as *mut u8, std::mem::size_of_val(v)) }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn equation_3_1_addresses() {
+        let l = TexLayout::new(4096).unwrap();
+        assert_eq!(l.addr(0), (0, 0));
+        assert_eq!(l.addr(4095), (4095, 0));
+        assert_eq!(l.addr(4096), (0, 1));
+        assert_eq!(l.addr(10_000), (10_000 - 8192, 2));
+        assert_eq!(l.rows(0), 1);
+        assert_eq!(l.rows(4096), 1);
+        assert_eq!(l.rows(4097), 2);
+        let l = TexLayout::new(7).unwrap();
+        let mut t = Texels::default();
+        for k in 0..20 {
+            t.push([k as f32, 0.0, 0.0, 0.0]);
+        }
+        for k in 0..20 {
+            assert_eq!(t.fetch(l, k)[0], k as f32);
+        }
+        assert_eq!(t.fetch(l, 25), [0.0; 4]);
+    }
+
+    #[test]
+    fn indices_beyond_2_24_are_refused() {
+        assert_eq!(index_f32(INDEX_LIMIT - 1, "x").unwrap(), 16_777_215.0);
+        assert!(matches!(
+            index_f32(INDEX_LIMIT, "x"),
+            Err(Error::Unavailable(_))
+        ));
+        assert!(TexLayout::new(0).is_err());
+    }
+
+    #[test]
+    fn sizes_beyond_the_texture_limit_name_the_limit_and_the_size() {
+        let l = TexLayout::new(4).unwrap();
+        check_fits(16, l, 4, "x").unwrap();
+        let e = check_fits(17, l, 4, "grid cells").unwrap_err().to_string();
+        assert!(matches!(
+            check_fits(17, l, 4, "grid cells"),
+            Err(Error::Unavailable(_))
+        ));
+        assert!(
+            e.contains("grid cells: 17 texels need a 4 x 5 texture")
+                && e.contains("GL_MAX_TEXTURE_SIZE of 4")
+                && e.contains("more than the 4 x 4 texels"),
+            "{e}"
+        );
+        let e = check_fits(9, TexLayout::new(2).unwrap(), 4, "bvh")
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("2 x 5") && e.contains("try --max-tex-width 4"),
+            "{e}"
+        );
+        assert!(check_fits(1, TexLayout::new(5).unwrap(), 4, "x").is_err());
+    }
+
+    #[test]
+    fn triangle_texels_round_trip() {
+        let tris = vec![
+            Triangle::new(Vec3::ZERO, Vec3::X, Vec3::Y),
+            Triangle::new(Vec3::Z, Vec3::X, Vec3::ONE),
+        ];
+        let l = TexLayout::new(1).unwrap();
+        let t = TriTexels::pack(&tris, &[1, 0, 1], "test").unwrap();
+        assert_eq!(t.len(), 3);
+        assert_eq!(t.fetch(l, 0), (tris[1], 1));
+        assert_eq!(t.fetch(l, 1), (tris[0], 0));
+        assert_eq!(t.fetch(l, 2), (tris[1], 1));
+    }
+}

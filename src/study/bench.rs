@@ -1,0 +1,1241 @@
+//! `wattcast bench`: the matrix of cells (thesis section 5.2).
+//!
+//! A cell is one scene, one configuration and one viewport size. For each cell the
+//! structure is built once (its build time recorded, not counted in the frame figures:
+//! "the acceleration structure is only built once prior to the start of testing"), then
+//! `--warmup` frames are rendered unmeasured, then frames with the camera turning 1 degree
+//! per frame for `--duration` seconds (the thesis: 300) or `--frames N`, whichever ends
+//! first, and at least `--min-frames`. The meters are sampled on their own thread during
+//! the measured frames and their readings processed after the cell. An idle baseline is
+//! taken before and after the run (thesis Figure 5-6).
+//!
+//! The naive caster runs only where a frame can finish: where active triangles x pixels is
+//! at most `--naive-budget` ray-triangle tests per frame. The default, 2 x 10^7, is about a
+//! tenth of a second per frame on two 2020s cores and admits the Single Triangle at every
+//! size and no other built-in scene (the thesis ran its BasicAS on the Single Triangle
+//! only: on the 11k-triangle Toy Scene it "would not finish ... during the five minute
+//! test duration"). Skipped cells are written with the reason.
+//!
+//! GPU cells resume unfinished rays in further passes by default (correct images), and
+//! record the passes and unfinished rays; `--no-resume` runs one pass only, as the thesis
+//! measured, and so reproduces its GPU Kd-tree failures.
+//!
+//! The thesis' builds and traversals are the defaults; faster ones are options beside them,
+//! recorded in settings.json and in every row: `--build sah` (bvh and kd), `--cpu-traversal
+//! packet` (bvh and kd), `--gpu-traversal short-stack|ordered|...`, and `--skip` (the CPU
+//! casts no ray outside the scene's screen rectangle, the GPU scissors its passes to it).
+//!
+//! Cells are written as they finish; `--resume DIR` skips the finished ones, and Ctrl-C
+//! stops after the current frame, leaving the unfinished cell to be run again.
+
+use super::results::{
+    self, cell_id, FrameRecord, GlSummary, Idle, Machine, Row, RunDir, SampleRecord, Settings,
+};
+use super::{parse_size, size_name, Config, THESIS_SIZES};
+use crate::accel::{BuildParams, Built, Counters, Kind, Method};
+use crate::base::camera::Camera;
+use crate::base::error::{Error, Result};
+use crate::cpu::{Caster, CpuCaster, CpuOptions, Traversal};
+use crate::energy::{self, model, Meter, MeterChoice, Meters, Roots, Sample, Sampler};
+use crate::gpu::{BvhTraversal, GpuOptions, GpuSession, GpuTarget, KdTraversal};
+use crate::scene::{self, builtin, Mesh};
+use std::collections::BTreeSet;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, OnceLock};
+use std::time::{Duration, Instant};
+
+/// Naive cells run where active triangles x pixels is at most this (see the module docs).
+pub const DEFAULT_NAIVE_BUDGET: u64 = 20_000_000;
+
+/// `--duration` when neither it nor `--frames` is given.
+pub const DEFAULT_DURATION_S: f64 = 10.0;
+
+/// `wattcast bench`: run a matrix of cells and write figures, Table 7-1 and the report.
+#[derive(clap::Args, Debug, Clone)]
+pub struct BenchArgs {
+    /// Scenes, comma-separated: built-in names (triangle, toys, dragon, bunny, complex) or
+    /// .obj/.ply paths; "all" is the five built-in scenes.
+    #[arg(long, default_value = "all")]
+    pub scenes: String,
+    /// Configurations, comma-separated: cpu-grid, cpu-kd, cpu-bvh, gpu-grid, gpu-kd,
+    /// gpu-bvh, opengl, cpu-naive, gpu-naive; "thesis" is the first seven, "all" adds the
+    /// naive caster where a frame can finish (--naive-budget).
+    #[arg(long, default_value = "all")]
+    pub configs: String,
+    /// Viewport sizes, comma-separated: N for NxN, or WxH.
+    #[arg(long, default_value = "128,256,512,768,1024")]
+    pub sizes: String,
+    /// Seconds of measured frames per cell (the thesis: 300). Default 10 unless --frames is
+    /// given; with both, a cell ends at whichever comes first.
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Measured frames per cell.
+    #[arg(long)]
+    pub frames: Option<u64>,
+    /// At least this many measured frames per cell, whatever --duration says.
+    #[arg(long, default_value_t = 1)]
+    pub min_frames: u64,
+    /// Unmeasured frames before each cell's measured ones.
+    #[arg(long, default_value_t = 1)]
+    pub warmup: u64,
+    /// Energy meter: auto, rapl, perf, nvml, battery or none.
+    #[arg(long, default_value = "auto")]
+    pub meter: String,
+    /// Meter readings per second (the thesis: 1; it found more than 2 disturbed the run).
+    #[arg(long, default_value_t = 1.0)]
+    pub sample_hz: f64,
+    /// Seconds of idle baseline before and after the run (0: none).
+    #[arg(long, default_value_t = 10.0)]
+    pub idle: f64,
+    /// Subtract the idle baseline's power from the energy in figures, Table 7-1 and the report.
+    #[arg(long)]
+    pub subtract_idle: bool,
+    /// Run directory (default runs/<UTC time>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Continue the interrupted run in DIR with the settings saved there: finished cells are
+    /// kept, the others run.
+    #[arg(long, value_name = "DIR")]
+    pub resume: Option<PathBuf>,
+    /// CPU threads (default: one per core; 1 reproduces the thesis' single core).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// GPU: one traversal pass per frame, as the thesis measured (rays left unfinished are
+    /// counted, and their cells left out of Table 7-1).
+    #[arg(long)]
+    pub no_resume: bool,
+    /// GPU: loop iterations per traversal pass (the thesis: 256 x 10).
+    #[arg(long, default_value_t = 2560)]
+    pub iters_per_pass: u32,
+    /// GPU: traversal passes per frame at most.
+    #[arg(long, default_value_t = 10_000)]
+    pub max_passes: u32,
+    /// GPU: maximum width of the data textures (Equation 3-1).
+    #[arg(long, default_value_t = 4096)]
+    pub max_tex_width: u32,
+    /// Grid: Havran's scene density d.
+    #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
+    pub grid_density: f32,
+    /// Kd-tree: triangles per leaf at most.
+    #[arg(long, default_value_t = 10)]
+    pub kd_leaf_size: usize,
+    /// Kd-tree: maximum depth (default round(8 + 1.3 log2 n), at most 64).
+    #[arg(long)]
+    pub kd_max_depth: Option<usize>,
+    /// Naive cells only where active triangles x pixels is at most this many ray-triangle
+    /// tests per frame.
+    #[arg(long, default_value_t = DEFAULT_NAIVE_BUDGET)]
+    pub naive_budget: u64,
+    /// Do not write figures, Table 7-1 and the report at the end (`wattcast figures DIR`
+    /// writes them later).
+    #[arg(long)]
+    pub no_figures: bool,
+    /// Structure build: faithful (the thesis', the default) or sah (the surface-area
+    /// heuristic, for bvh and kd; the grid and the naive caster keep the faithful build).
+    #[arg(long, default_value = "faithful")]
+    pub build: String,
+    /// CPU traversal: scalar (the thesis', one ray at a time, the default) or packet (8 rays
+    /// at a time through the BVH or Kd-tree, same hits; grid and naive stay scalar).
+    #[arg(long, default_value = "scalar")]
+    pub cpu_traversal: String,
+    /// GPU traversal: thesis (Kd-restart and the escape-index BVH, the default),
+    /// short-stack (kd), ordered (bvh, nearer child first), or restart / escape;
+    /// comma-separated to set both.
+    #[arg(long, default_value = "thesis")]
+    pub gpu_traversal: String,
+    /// Skip what cannot hit: the CPU casts no ray outside the scene's screen rectangle and
+    /// the GPU scissors its passes to it (same images, less work). Off: the thesis' casters.
+    #[arg(long)]
+    pub skip: bool,
+}
+
+#[derive(clap::Parser)]
+struct Defaults {
+    #[command(flatten)]
+    args: BenchArgs,
+}
+
+impl Default for BenchArgs {
+    /// The command line's defaults.
+    fn default() -> Self {
+        <Defaults as clap::Parser>::parse_from(["bench"]).args
+    }
+}
+
+/// How a run is carried out, beyond its settings.
+#[derive(Clone)]
+pub struct RunOptions {
+    /// `bench`, `reproduce`, `reproduce --quick`: recorded in settings.json.
+    pub label: String,
+    /// Set to stop after the current frame (Ctrl-C sets it too).
+    pub stop: Arc<AtomicBool>,
+    /// Where the meters look.
+    pub roots: Roots,
+    /// How long a meter is watched for movement when opened.
+    pub probe: Duration,
+    /// Show a progress bar (on a terminal) or a line per cell (otherwise).
+    pub progress: bool,
+}
+
+impl RunOptions {
+    pub fn new(label: &str) -> RunOptions {
+        RunOptions {
+            label: label.into(),
+            stop: Arc::new(AtomicBool::new(false)),
+            roots: Roots::default(),
+            probe: Duration::from_millis(300),
+            progress: true,
+        }
+    }
+}
+
+/// What a run did.
+#[derive(Clone, Debug)]
+pub struct Outcome {
+    pub dir: PathBuf,
+    /// Cells in the matrix.
+    pub planned: usize,
+    /// Cells found finished when the run started (resume).
+    pub already_done: usize,
+    /// Cells written by this run (ok, skipped or failed).
+    pub written: usize,
+    pub interrupted: bool,
+    /// Whether figures, Table 7-1 and the report were written.
+    pub figures: bool,
+    pub seconds: f64,
+}
+
+static CTRL_C: AtomicBool = AtomicBool::new(false);
+static HANDLER: OnceLock<bool> = OnceLock::new();
+
+/// Install the Ctrl-C handler once: the first Ctrl-C stops after the current frame, a
+/// second one ends the process at once (files are written atomically, so nothing is torn).
+pub fn install_ctrl_c() {
+    HANDLER.get_or_init(|| {
+        ctrlc::set_handler(|| {
+            if CTRL_C.swap(true, Ordering::SeqCst) {
+                let _ = writeln!(std::io::stderr(), "\nwattcast: stopped at once");
+                std::process::exit(130);
+            }
+            let _ = writeln!(
+                std::io::stderr(),
+                "\nwattcast: stopping after this frame (Ctrl-C again to stop at once)"
+            );
+        })
+        .is_ok()
+    });
+}
+
+fn stopping(stop: &AtomicBool) -> bool {
+    stop.load(Ordering::SeqCst) || CTRL_C.load(Ordering::SeqCst)
+}
+
+/// The entry point of `wattcast bench`.
+pub fn bench(args: &BenchArgs) -> Result<()> {
+    install_ctrl_c();
+    let out = run(args, &RunOptions::new("bench"))?;
+    finish_message(&out)
+}
+
+/// Print where the results are, or how to resume; an interrupted run is an error (exit 1).
+pub fn finish_message(out: &Outcome) -> Result<()> {
+    if out.interrupted {
+        return Err(Error::other(format!(
+            "interrupted: {} of {} cells finished in {}; continue with: wattcast bench --resume {}",
+            out.already_done + out.written,
+            out.planned,
+            out.dir.display(),
+            out.dir.display()
+        )));
+    }
+    println!(
+        "{} cells in {} ({} run now, {:.0} s): results.csv{}",
+        out.planned,
+        out.dir.display(),
+        out.written,
+        out.seconds,
+        if out.figures {
+            ", figures/, table7-1.csv, report.md"
+        } else {
+            " (figures with: wattcast figures DIR)"
+        }
+    );
+    Ok(())
+}
+
+/// Resolve and check the settings of `args`.
+pub fn settings_from(args: &BenchArgs, label: &str) -> Result<Settings> {
+    let scenes: Vec<String> = if args.scenes.trim() == "all" {
+        builtin::NAMES.iter().map(|s| s.to_string()).collect()
+    } else {
+        let v: Vec<String> = args
+            .scenes
+            .split(',')
+            .map(|s| s.trim().to_string())
+            .filter(|s| !s.is_empty())
+            .collect();
+        for s in &v {
+            if !builtin::NAMES.contains(&s.as_str()) && !Path::new(s).is_file() {
+                return Err(Error::input(format!(
+                    "--scenes: '{s}' is neither a built-in scene ({}) nor a file",
+                    builtin::NAMES.join(", ")
+                )));
+            }
+        }
+        v
+    };
+    if scenes.is_empty() {
+        return Err(Error::input("--scenes: no scene given"));
+    }
+    let mut configs: Vec<String> = Vec::new();
+    for c in args
+        .configs
+        .split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+    {
+        let add: Vec<Config> = match c {
+            "all" => Config::ALL.to_vec(),
+            "thesis" => Config::ALL[..7].to_vec(),
+            _ => vec![Config::parse(c)?],
+        };
+        for a in add {
+            if !configs.contains(&a.name()) {
+                configs.push(a.name());
+            }
+        }
+    }
+    if configs.is_empty() {
+        return Err(Error::input("--configs: no configuration given"));
+    }
+    let mut sizes = Vec::new();
+    for s in args.sizes.split(',').filter(|s| !s.trim().is_empty()) {
+        let (w, h) = parse_size(s).map_err(|e| Error::input(format!("--sizes: {e}")))?;
+        if !sizes.contains(&[w, h]) {
+            sizes.push([w, h]);
+        }
+    }
+    if sizes.is_empty() {
+        return Err(Error::input("--sizes: no size given"));
+    }
+    if let Some(d) = args.duration {
+        if !(d.is_finite() && d > 0.0) {
+            return Err(Error::input(format!(
+                "--duration: {d} is not a positive number of seconds"
+            )));
+        }
+    }
+    if args.frames == Some(0) {
+        return Err(Error::input("--frames: must be at least 1"));
+    }
+    if args.min_frames == 0 {
+        return Err(Error::input("--min-frames: must be at least 1"));
+    }
+    MeterChoice::parse(&args.meter)?;
+    if !(args.sample_hz.is_finite() && args.sample_hz > 0.0 && args.sample_hz <= 100.0) {
+        return Err(Error::input(format!(
+            "--sample-hz: {} is not between 0 and 100 readings per second",
+            args.sample_hz
+        )));
+    }
+    if !(args.idle.is_finite() && args.idle >= 0.0) {
+        return Err(Error::input(format!(
+            "--idle: {} is not a number of seconds",
+            args.idle
+        )));
+    }
+    if args.threads == Some(0) {
+        return Err(Error::input("--threads: must be at least 1"));
+    }
+    if args.iters_per_pass == 0 {
+        return Err(Error::input("--iters-per-pass: must be at least 1"));
+    }
+    if args.max_passes == 0 {
+        return Err(Error::input("--max-passes: must be at least 1"));
+    }
+    if !(args.grid_density.is_finite() && args.grid_density > 0.0) {
+        return Err(Error::input(format!(
+            "--grid-density: {} is not a positive number",
+            args.grid_density
+        )));
+    }
+    if args.kd_leaf_size == 0 {
+        return Err(Error::input("--kd-leaf-size: must be at least 1"));
+    }
+    let build = Method::parse(args.build.trim())?;
+    let cpu_traversal = Traversal::parse(args.cpu_traversal.trim())?;
+    let gpu_traversal = args.gpu_traversal.trim().to_string();
+    gpu_traversals(&gpu_traversal)?;
+    let duration_s = match (args.duration, args.frames) {
+        (None, None) => Some(DEFAULT_DURATION_S),
+        (d, _) => d,
+    };
+    Ok(Settings {
+        label: label.into(),
+        scenes,
+        configs,
+        sizes,
+        duration_s,
+        frames: args.frames,
+        min_frames: args.min_frames,
+        warmup: args.warmup,
+        meter: args.meter.clone(),
+        sample_hz: args.sample_hz,
+        idle_s: args.idle,
+        subtract_idle: args.subtract_idle,
+        threads: args.threads,
+        gpu_resume: !args.no_resume,
+        iters_per_pass: args.iters_per_pass,
+        max_passes: args.max_passes,
+        max_tex_width: args.max_tex_width,
+        grid_density: args.grid_density,
+        kd_leaf_size: args.kd_leaf_size,
+        kd_max_depth: args.kd_max_depth,
+        naive_budget: args.naive_budget,
+        figures: !args.no_figures,
+        created: results::now(),
+        build: build.name().into(),
+        cpu_traversal: cpu_traversal.name().into(),
+        gpu_traversal,
+        skip: args.skip,
+    })
+}
+
+/// `--gpu-traversal` for a whole matrix, with `wattcast render`'s parser: each value must
+/// be a traversal of the Kd-tree or of the BVH (the other structure's cells keep the
+/// thesis' traversal).
+fn gpu_traversals(s: &str) -> Result<(KdTraversal, BvhTraversal)> {
+    use clap::ValueEnum;
+    let list = s
+        .split(',')
+        .map(|n| {
+            super::config::GpuTraversal::from_str(n.trim(), false).map_err(|_| {
+                Error::input(format!(
+                    "--gpu-traversal: unknown traversal '{n}' (thesis, restart, short-stack, escape, ordered)"
+                ))
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok(super::config::gpu_traversals(&list))
+}
+
+/// One cell of the matrix: the scene as given, the configuration, the size.
+pub type CellSpec = (String, Config, (u32, u32));
+
+/// The cells of a run in the order they run: scene, configuration, size.
+pub fn plan(s: &Settings) -> Result<Vec<CellSpec>> {
+    let mut v = Vec::new();
+    for scene in &s.scenes {
+        for c in &s.configs {
+            let c = Config::parse(c)?;
+            for &[w, h] in &s.sizes {
+                v.push((scene.clone(), c, (w, h)));
+            }
+        }
+    }
+    Ok(v)
+}
+
+fn scene_key(scene: &str) -> String {
+    // The name a mesh will carry: the built-in name, or the file stem.
+    if builtin::NAMES.contains(&scene) {
+        scene.to_string()
+    } else {
+        Path::new(scene)
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| scene.to_string())
+    }
+}
+
+/// The cell ids of a run's matrix, in run order.
+pub fn planned_ids(s: &Settings) -> Result<Vec<String>> {
+    Ok(plan(s)?
+        .into_iter()
+        .map(|(scene, c, (w, h))| cell_id(&scene_key(&scene), &c.name(), w, h))
+        .collect())
+}
+
+/// The scene being run (as given), its mesh, and its structures with their build times.
+type SceneCache = (String, Mesh, Vec<(Kind, Built, f64)>);
+
+struct Ctx {
+    settings: Settings,
+    dir: RunDir,
+    meters: Vec<Box<dyn Meter>>,
+    meter_label: String,
+    why_no_meter: String,
+    gpu: Option<GpuSession>,
+    gpu_reason: Option<String>,
+    renderer: String,
+    cpu_label: String,
+    pool: rayon::ThreadPool,
+    params: BuildParams,
+    cpu_traversal: Traversal,
+    kd_traversal: KdTraversal,
+    bvh_traversal: BvhTraversal,
+    stop: Arc<AtomicBool>,
+}
+
+/// What a cell casts through: its structure (the GPU's target, the sizes) and, on the CPU,
+/// the caster over it (the structure itself, or its packet layout).
+#[derive(Clone, Copy)]
+struct Through<'a> {
+    built: Option<&'a Built>,
+    caster: Option<Caster<'a>>,
+}
+
+/// How a cell's frames are cast, from the settings.
+struct FrameOpts {
+    gpu: GpuOptions,
+    cpu: CpuOptions,
+}
+
+/// Run (or continue) a bench. `wattcast bench` and `wattcast reproduce` call this.
+pub fn run(args: &BenchArgs, opts: &RunOptions) -> Result<Outcome> {
+    let started = Instant::now();
+    let (settings, dir) = match &args.resume {
+        Some(d) => {
+            if args.out.is_some() {
+                return Err(Error::input(
+                    "--resume and --out: give one (a resumed run stays in its directory)",
+                ));
+            }
+            let dir = RunDir::open(d)?;
+            let s = dir.settings()?;
+            let _ = writeln!(
+                std::io::stderr(),
+                "wattcast: continuing {} with the settings saved in its settings.json",
+                d.display()
+            );
+            (s, dir)
+        }
+        None => {
+            let s = settings_from(args, &opts.label)?;
+            let path = args.out.clone().unwrap_or_else(|| {
+                let t = results::now().replace([':', '-'], "");
+                PathBuf::from("runs").join(t.trim_end_matches('Z'))
+            });
+            let dir = RunDir::create(&path)?;
+            dir.write_settings(&s)?;
+            (s, dir)
+        }
+    };
+    let cells = plan(&settings)?;
+    let order = planned_ids(&settings)?;
+    let method = Method::parse(&settings.build)?;
+    let cpu_traversal = Traversal::parse(&settings.cpu_traversal)?;
+    let (kd_traversal, bvh_traversal) = gpu_traversals(&settings.gpu_traversal)?;
+    let done: BTreeSet<String> = dir.done()?;
+    let already_done = order.iter().filter(|id| done.contains(*id)).count();
+    let pending = order.len() - already_done;
+
+    // The machine, the GL context and the meters.
+    let mut machine = machine_snapshot(&dir);
+    let any_gpu = cells.iter().any(|(_, c, _)| c.on_gpu());
+    let (gpu, gpu_reason) = if any_gpu && pending > 0 {
+        match GpuSession::open() {
+            Ok(g) => (Some(g), None),
+            Err(e) => (None, Some(e.to_string())),
+        }
+    } else {
+        (None, None)
+    };
+    let renderer = match &gpu {
+        Some(g) => {
+            let i = g.info();
+            machine.gl = Some(GlSummary {
+                vendor: i.vendor.clone(),
+                renderer: i.renderer.clone(),
+                version: i.gl_version.clone(),
+                glsl: i.glsl_version.clone(),
+                egl_device: i.egl_device.clone(),
+            });
+            g.renderer()
+        }
+        None => String::new(),
+    };
+    if let Some(r) = &gpu_reason {
+        machine.gl_unavailable = Some(r.clone());
+    }
+    let choice = MeterChoice::parse(&settings.meter)?;
+    let meters: Meters = if pending > 0 {
+        energy::select(choice, &opts.roots, opts.probe)
+    } else {
+        Meters {
+            active: Vec::new(),
+            status: Vec::new(),
+        }
+    };
+    if pending > 0 {
+        machine.meters = meters.status.clone();
+        dir.write_machine(&machine)?;
+    }
+    let meter_label = meters.label();
+    let why_no_meter = meters.why_none();
+    let pool = crate::cpu::pool(settings.threads)?;
+    let cpu_label = format!(
+        "CPU: {}, {} threads",
+        machine.cpu_model,
+        pool.current_num_threads()
+    );
+    {
+        let mut e = std::io::stderr();
+        let _ = writeln!(
+            e,
+            "wattcast bench: {} cells ({} already done) in {}",
+            order.len(),
+            already_done,
+            dir.path.display()
+        );
+        if pending > 0 {
+            match (&gpu, &gpu_reason) {
+                (Some(_), _) => {
+                    let _ = writeln!(e, "GL renderer: {renderer}");
+                }
+                (None, Some(r)) => {
+                    let _ = writeln!(e, "GPU cells skipped: no GL context ({r})");
+                }
+                _ => {}
+            }
+            if (
+                method,
+                cpu_traversal,
+                settings.gpu_traversal.as_str(),
+                settings.skip,
+            ) != (Method::Faithful, Traversal::Scalar, "thesis", false)
+            {
+                let _ = writeln!(
+                    e,
+                    "options: --build {} --cpu-traversal {} --gpu-traversal {}{}",
+                    method.name(),
+                    cpu_traversal.name(),
+                    settings.gpu_traversal,
+                    if settings.skip { " --skip" } else { "" }
+                );
+                let faithful_only: Vec<&str> = cells
+                    .iter()
+                    .filter_map(|(_, c, _)| c.kind())
+                    .filter(|k| matches!(k, Kind::Grid | Kind::Naive))
+                    .map(|k| k.name())
+                    .collect::<BTreeSet<_>>()
+                    .into_iter()
+                    .collect();
+                if method == Method::Sah && !faithful_only.is_empty() {
+                    let _ = writeln!(
+                        e,
+                        "  --build sah: {} {} the faithful build (SAH is implemented for bvh and kd)",
+                        faithful_only.join(" and "),
+                        if faithful_only.len() == 1 { "keeps" } else { "keep" }
+                    );
+                }
+            }
+            if meters.active.is_empty() {
+                let _ = writeln!(e, "energy: unavailable, time only ({why_no_meter})");
+            } else {
+                for s in meters.status.iter().filter(|s| s.used) {
+                    let _ = writeln!(e, "energy: {} ({})", s.name, s.description);
+                    for c in &s.caveats {
+                        let _ = writeln!(e, "  caveat: {c}");
+                    }
+                }
+            }
+        }
+    }
+    let params = BuildParams {
+        grid_density: settings.grid_density,
+        kd_leaf_size: settings.kd_leaf_size,
+        kd_max_depth: settings.kd_max_depth,
+        method,
+        ..BuildParams::default()
+    };
+    let mut ctx = Ctx {
+        settings,
+        dir,
+        meters: meters.active,
+        meter_label,
+        why_no_meter,
+        gpu,
+        gpu_reason,
+        renderer,
+        cpu_label,
+        pool,
+        params,
+        cpu_traversal,
+        kd_traversal,
+        bvh_traversal,
+        stop: opts.stop.clone(),
+    };
+
+    // Idle before.
+    let mut idle = ctx.dir.idle()?;
+    if pending > 0 && !ctx.meters.is_empty() && ctx.settings.idle_s > 0.0 {
+        let i = measure_idle(&mut ctx, "before");
+        idle.push(i);
+        ctx.dir.write_idle(&idle)?;
+    }
+
+    let bar = progress_bar(pending as u64, opts.progress);
+    let mut written = 0usize;
+    let mut interrupted = false;
+    let mut scene_cache: Option<SceneCache> = None;
+    for (scene_spec, config, (w, h)) in &cells {
+        let id = cell_id(&scene_key(scene_spec), &config.name(), *w, *h);
+        if done.contains(&id) {
+            continue;
+        }
+        if stopping(&ctx.stop) {
+            interrupted = true;
+            break;
+        }
+        // The scene, loaded once for its cells.
+        if scene_cache.as_ref().map(|c| &c.0) != Some(scene_spec) {
+            drop(scene_cache.take());
+            let mesh = scene::resolve(scene_spec)?;
+            scene_cache = Some((scene_spec.clone(), mesh, Vec::new()));
+        }
+        let (_, mesh, builds) = scene_cache.as_mut().expect("loaded above");
+        let mut row = base_row(&ctx, mesh, *config, *w, *h);
+        bar.set_message(format!(
+            "{} {} {} [{}]",
+            mesh.name,
+            config.name(),
+            size_name(*w, *h),
+            options_of(&row)
+        ));
+        let mut frames = Vec::new();
+        let mut samples = Vec::new();
+        if let Some(reason) = skip_reason(&ctx, mesh, *config, *w, *h) {
+            row.status = "skipped".into();
+            row.reason = reason;
+            row.energy = "not measured: cell skipped".into();
+        } else {
+            let kind = config.kind();
+            if let Some(k) = kind {
+                if !builds.iter().any(|b| b.0 == k) {
+                    let t = Instant::now();
+                    // On the CPU cells' pool: --threads governs the SAH builds too.
+                    let b = ctx.pool.install(|| Built::new(k, mesh, &ctx.params));
+                    builds.push((k, b, t.elapsed().as_secs_f64() * 1e3));
+                }
+            }
+            let built = kind.and_then(|k| builds.iter().find(|b| b.0 == k));
+            row.build_ms = built.map(|b| b.2);
+            // The CPU's caster: the packet layout only where this cell casts packets, its
+            // time added to the build's.
+            let t = Instant::now();
+            let caster = match (config, built) {
+                (Config::Cpu(_), Some((_, b, _))) => {
+                    let c = CpuCaster::new(b, ctx.cpu_traversal);
+                    row.cpu_traversal = c.describe().into();
+                    if !matches!(c.caster(), Caster::Scalar(_)) {
+                        row.build_ms = row.build_ms.map(|b| b + t.elapsed().as_secs_f64() * 1e3);
+                    }
+                    Some(c)
+                }
+                _ => None,
+            };
+            let through = Through {
+                built: built.map(|b| &b.1),
+                caster: caster.as_ref().map(|c| c.caster()),
+            };
+            match run_cell(&mut ctx, mesh, *config, through, (*w, *h), &bar, &mut row) {
+                Ok(CellEnd::Done(f, s)) => {
+                    frames = f;
+                    samples = s;
+                }
+                Ok(CellEnd::Interrupted) => {
+                    interrupted = true;
+                    break;
+                }
+                Err(e) => {
+                    row.status = "failed".into();
+                    row.reason = e.to_string();
+                    if row.energy.is_empty() {
+                        row.energy = "not measured: cell failed".into();
+                    }
+                }
+            }
+        }
+        ctx.dir.write_cell(&row, &frames, &samples)?;
+        ctx.dir.write_results(&order)?;
+        written += 1;
+        bar.inc(1);
+        if bar.is_hidden() && opts.progress {
+            let _ = writeln!(
+                std::io::stderr(),
+                "[{}/{}] {}",
+                already_done + written,
+                order.len(),
+                cell_line(&row)
+            );
+        }
+    }
+    bar.finish_and_clear();
+
+    if !interrupted && pending > 0 && !ctx.meters.is_empty() && ctx.settings.idle_s > 0.0 {
+        let i = measure_idle(&mut ctx, "after");
+        idle.push(i);
+        ctx.dir.write_idle(&idle)?;
+    }
+    ctx.dir.write_results(&order)?;
+    let figures = !interrupted && ctx.settings.figures;
+    if figures {
+        super::figures::write_all(&ctx.dir.path)?;
+    }
+    Ok(Outcome {
+        dir: ctx.dir.path.clone(),
+        planned: order.len(),
+        already_done,
+        written,
+        interrupted,
+        figures,
+        seconds: started.elapsed().as_secs_f64(),
+    })
+}
+
+fn machine_snapshot(dir: &RunDir) -> Machine {
+    let mut m = results::machine_info();
+    if let Ok(old) = dir.machine() {
+        if old.cpu_model != m.cpu_model || old.kernel != m.kernel {
+            let _ = writeln!(
+                std::io::stderr(),
+                "wattcast: warning: this run started on another machine ({}, {}); its cells will mix two machines",
+                old.cpu_model,
+                old.kernel
+            );
+        }
+        m.recorded = format!("{} (resumed; first recorded {})", m.recorded, old.recorded);
+    }
+    m
+}
+
+fn progress_bar(n: u64, show: bool) -> indicatif::ProgressBar {
+    if !show {
+        return indicatif::ProgressBar::hidden();
+    }
+    let bar = indicatif::ProgressBar::new(n);
+    if let Ok(style) = indicatif::ProgressStyle::with_template(
+        "{bar:24} {pos}/{len} cells  {msg}  [{elapsed_precise}, about {eta} left]",
+    ) {
+        bar.set_style(style);
+    }
+    bar
+}
+
+/// The cell's build, traversal and skipping, as its row records them: "sah, packet, skip".
+fn options_of(r: &Row) -> String {
+    let mut v: Vec<String> = [&r.build, &r.cpu_traversal, &r.gpu_traversal]
+        .into_iter()
+        .filter(|s| !s.is_empty())
+        .cloned()
+        .collect();
+    match r.skip {
+        Some(true) => v.push("skip".into()),
+        Some(false) => v.push("no skip".into()),
+        None => {}
+    }
+    v.join(", ")
+}
+
+fn cell_line(r: &Row) -> String {
+    let opts = options_of(r);
+    let what = if opts.is_empty() {
+        format!("{} {} {}x{}", r.scene, r.config, r.width, r.height)
+    } else {
+        format!("{} {} {}x{} [{opts}]", r.scene, r.config, r.width, r.height)
+    };
+    match r.status.as_str() {
+        "ok" => format!(
+            "{what}: {} frames, {:.4} s/frame, {:.2} Mrays/s{}{}",
+            r.frames,
+            r.s_per_frame.unwrap_or(f64::NAN),
+            r.mrays_per_s.unwrap_or(f64::NAN),
+            match r.joules_per_frame {
+                Some(j) => format!(", {j:.3} J/frame"),
+                None => String::new(),
+            },
+            match r.unfinished {
+                Some(u) if u > 0 => format!(", {u} rays unfinished"),
+                _ => String::new(),
+            }
+        ),
+        s => format!("{what}: {s}: {}", r.reason),
+    }
+}
+
+fn base_row(ctx: &Ctx, mesh: &Mesh, c: Config, w: u32, h: u32) -> Row {
+    let build = match c.kind() {
+        Some(Kind::Bvh | Kind::Kd) => ctx.params.method.name(),
+        Some(Kind::Grid | Kind::Naive) => Method::Faithful.name(),
+        None => "",
+    };
+    let cpu_traversal = match c {
+        // A packet cell's entry is replaced by what its packet layout says it casts.
+        Config::Cpu(Kind::Bvh | Kind::Kd) => ctx.cpu_traversal.name(),
+        Config::Cpu(_) => Traversal::Scalar.name(),
+        _ => "",
+    };
+    let gpu_traversal = match c {
+        Config::Gpu(Kind::Kd) => match ctx.kd_traversal {
+            KdTraversal::Restart => "restart",
+            KdTraversal::ShortStack => "short-stack",
+        },
+        Config::Gpu(Kind::Bvh) => match ctx.bvh_traversal {
+            BvhTraversal::Escape => "escape",
+            BvhTraversal::Ordered => "ordered",
+        },
+        Config::Gpu(_) => "thesis",
+        _ => "",
+    };
+    Row {
+        scene: mesh.name.clone(),
+        triangles: mesh.tris.len() as u64,
+        config: c.name(),
+        unit: c.unit().study_name().into(),
+        structure: c.structure().into(),
+        width: w,
+        height: h,
+        pixels: w as u64 * h as u64,
+        status: "ok".into(),
+        warmup: ctx.settings.warmup,
+        meter: ctx.meter_label.clone(),
+        renderer: if c.on_gpu() {
+            ctx.renderer.clone()
+        } else {
+            ctx.cpu_label.clone()
+        },
+        threads: (!c.on_gpu()).then(|| ctx.pool.current_num_threads() as u64),
+        gpu_resume: matches!(c, Config::Gpu(_)).then_some(ctx.settings.gpu_resume),
+        build: build.into(),
+        cpu_traversal: cpu_traversal.into(),
+        gpu_traversal: gpu_traversal.into(),
+        // The raster baseline is not scissored.
+        skip: c.casts_rays().then_some(ctx.settings.skip),
+        started: results::now(),
+        ..Row::default()
+    }
+}
+
+fn skip_reason(ctx: &Ctx, mesh: &Mesh, c: Config, w: u32, h: u32) -> Option<String> {
+    if c.on_gpu() && ctx.gpu.is_none() {
+        return Some(format!(
+            "no GL context: {}",
+            ctx.gpu_reason.as_deref().unwrap_or("not opened")
+        ));
+    }
+    if c.kind() == Some(Kind::Naive) {
+        let tests = mesh.active.len() as u64 * w as u64 * h as u64;
+        if tests > ctx.settings.naive_budget {
+            return Some(format!(
+                "naive: {} triangles x {} pixels = {tests} ray-triangle tests per frame, over --naive-budget {} (the thesis' BasicAS did not finish the 11k-triangle Toy Scene in its 5 minutes)",
+                mesh.active.len(),
+                w as u64 * h as u64,
+                ctx.settings.naive_budget
+            ));
+        }
+    }
+    None
+}
+
+enum CellEnd {
+    Done(Vec<FrameRecord>, Vec<SampleRecord>),
+    Interrupted,
+}
+
+/// One rendered frame of any unit.
+struct Rendered {
+    trace_ms: f64,
+    gpu_ms: Option<f64>,
+    counters: Option<Counters>,
+    work: u64,
+    passes: Option<u32>,
+    unfinished: Option<u64>,
+    hits: u64,
+}
+
+fn render_one(
+    ctx: &mut Ctx,
+    mesh: &Mesh,
+    c: Config,
+    through: Through,
+    cam: &crate::base::camera::RayGen,
+    opts: &FrameOpts,
+) -> Result<Rendered> {
+    match c {
+        Config::Cpu(_) => {
+            let caster = through
+                .caster
+                .ok_or_else(|| Error::other("CPU cell without a structure"))?;
+            let (tris, pool, o) = (&mesh.tris, &ctx.pool, &opts.cpu);
+            let f = crate::cpu::render_frame(caster, tris, cam, pool, o);
+            Ok(Rendered {
+                trace_ms: f.trace_ms,
+                gpu_ms: None,
+                counters: Some(f.counters),
+                work: f.frame.cost.iter().map(|&x| x as u64).sum(),
+                passes: None,
+                unfinished: None,
+                hits: f.frame.hits() as u64,
+            })
+        }
+        Config::Gpu(_) | Config::Raster => {
+            let gpu = ctx
+                .gpu
+                .as_mut()
+                .ok_or_else(|| Error::unavailable("no GL context"))?;
+            let target = match (c, through.built) {
+                (Config::Raster, _) => GpuTarget::Raster,
+                (_, Some(b)) => GpuTarget::from(b),
+                (_, None) => return Err(Error::other("GPU cell without a structure")),
+            };
+            let f = gpu.render(mesh, target, cam, &opts.gpu)?;
+            Ok(Rendered {
+                trace_ms: f.wall_ms,
+                gpu_ms: f.gpu_ms,
+                counters: None,
+                work: f.frame.cost.iter().map(|&x| x as u64).sum(),
+                passes: Some(f.passes),
+                unfinished: Some(f.unfinished),
+                hits: f.frame.hits() as u64,
+            })
+        }
+    }
+}
+
+fn run_cell(
+    ctx: &mut Ctx,
+    mesh: &Mesh,
+    c: Config,
+    through: Through,
+    (w, h): (u32, u32),
+    bar: &indicatif::ProgressBar,
+    row: &mut Row,
+) -> Result<CellEnd> {
+    let s = ctx.settings.clone();
+    let opts = FrameOpts {
+        gpu: GpuOptions {
+            max_tex_width: s.max_tex_width,
+            iters_per_pass: s.iters_per_pass,
+            max_passes: s.max_passes,
+            resume: s.gpu_resume,
+            intersect: Default::default(),
+            scissor: s.skip,
+            kd_traversal: ctx.kd_traversal,
+            bvh_traversal: ctx.bvh_traversal,
+            ..Default::default()
+        },
+        cpu: if s.skip {
+            CpuOptions::skipping(mesh.bounds)
+        } else {
+            CpuOptions::faithful()
+        },
+    };
+    let base = Camera::default_for(&mesh.bounds);
+    // Warm-up: unmeasured frames from the first view.
+    let cam0 = base.raygen(w, h)?;
+    for _ in 0..s.warmup {
+        render_one(ctx, mesh, c, through, &cam0, &opts)?;
+        if stopping(&ctx.stop) {
+            return Ok(CellEnd::Interrupted);
+        }
+    }
+    let sampler = (!ctx.meters.is_empty())
+        .then(|| Sampler::start(std::mem::take(&mut ctx.meters), s.sample_hz));
+    let t0 = Instant::now();
+    let mut frames: Vec<FrameRecord> = Vec::new();
+    let mut total = Counters::default();
+    let mut interrupted = false;
+    let mut failure = None;
+    let mut last_msg = Instant::now();
+    loop {
+        let n = frames.len() as u64;
+        let cam = match base.rotated(n as f64).raygen(w, h) {
+            Ok(c) => c,
+            Err(e) => {
+                failure = Some(e);
+                break;
+            }
+        };
+        let f0 = Instant::now();
+        let r = match render_one(ctx, mesh, c, through, &cam, &opts) {
+            Ok(r) => r,
+            Err(e) => {
+                failure = Some(e);
+                break;
+            }
+        };
+        let wall_ms = f0.elapsed().as_secs_f64() * 1e3;
+        if let Some(k) = &r.counters {
+            total.add(k);
+        }
+        frames.push(FrameRecord {
+            frame: n,
+            degrees: n as f64,
+            wall_ms,
+            trace_ms: r.trace_ms,
+            gpu_ms: r.gpu_ms,
+            rays: w as u64 * h as u64,
+            nodes: r.counters.map(|k| k.nodes),
+            tri_tests: r.counters.map(|k| k.tri_tests),
+            work: r.work,
+            passes: r.passes,
+            unfinished: r.unfinished,
+            hits: r.hits,
+        });
+        let done = frames.len() as u64;
+        let el = t0.elapsed().as_secs_f64();
+        if last_msg.elapsed() > Duration::from_millis(200) {
+            bar.set_message(format!(
+                "{} {} {}x{}: frame {done}, {:.1} fps",
+                mesh.name,
+                c.name(),
+                w,
+                h,
+                done as f64 / el
+            ));
+            last_msg = Instant::now();
+        }
+        if stopping(&ctx.stop) {
+            interrupted = true;
+            break;
+        }
+        let by_frames = s.frames.is_some_and(|f| done >= f);
+        let by_time = s.duration_s.is_some_and(|d| el >= d) && done >= s.min_frames;
+        if by_frames || by_time {
+            break;
+        }
+    }
+    let seconds = t0.elapsed().as_secs_f64();
+    let traces = match sampler {
+        Some(sm) => {
+            let (meters, traces) = sm.stop();
+            ctx.meters = meters;
+            traces
+        }
+        None => Vec::new(),
+    };
+    if interrupted {
+        return Ok(CellEnd::Interrupted);
+    }
+    if let Some(e) = failure {
+        return Err(e);
+    }
+
+    // The cell's figures.
+    let nf = frames.len() as u64;
+    let pixels = row.pixels;
+    let rays = (nf * pixels) as f64;
+    row.frames = nf;
+    row.seconds = Some(seconds);
+    row.s_per_frame = Some(seconds / nf as f64);
+    row.fps = Some(nf as f64 / seconds);
+    row.mrays_per_s = Some(rays / seconds / 1e6);
+    row.frame_ms_min = frames.iter().map(|f| f.wall_ms).reduce(f64::min);
+    row.frame_ms_max = frames.iter().map(|f| f.wall_ms).reduce(f64::max);
+    row.hits_per_frame = Some(frames.iter().map(|f| f.hits as f64).sum::<f64>() / nf as f64);
+    let work: u64 = frames.iter().map(|f| f.work).sum();
+    match c {
+        Config::Cpu(kind) => {
+            row.nodes_per_ray = Some(total.nodes as f64 / rays);
+            row.tri_tests_per_ray = Some(total.tri_tests as f64 / rays);
+            let bytes = through.built.map(|b| b.accel().stats().bytes).unwrap_or(0)
+                + mesh.tris.len() * std::mem::size_of::<crate::base::geom::Triangle>();
+            row.model_joules_per_frame = Some(model::joules(kind, &total, bytes) / nf as f64);
+        }
+        Config::Gpu(_) | Config::Raster => {
+            row.iterations_per_ray = Some(work as f64 / rays);
+            let passes: Vec<u32> = frames.iter().filter_map(|f| f.passes).collect();
+            row.passes_mean =
+                Some(passes.iter().map(|&p| p as f64).sum::<f64>() / passes.len().max(1) as f64);
+            row.passes_max = passes.iter().copied().max();
+            row.unfinished = Some(frames.iter().filter_map(|f| f.unfinished).sum());
+            row.unfinished_frames = Some(
+                frames
+                    .iter()
+                    .filter(|f| f.unfinished.unwrap_or(0) > 0)
+                    .count() as u64,
+            );
+        }
+    }
+    // Energy, from the whole cell.
+    if traces.is_empty() {
+        row.energy = format!("unavailable: {}", ctx.why_no_meter);
+    } else {
+        match energy::total(&traces) {
+            Ok(e) => {
+                row.energy = "measured".into();
+                row.joules = Some(e.joules);
+                row.joules_per_frame = Some(e.joules / nf as f64);
+                row.watts = Some(e.watts());
+                row.joules_per_pixel = Some(e.joules / nf as f64 / pixels as f64);
+                row.energy_samples = Some(e.samples as u64);
+            }
+            Err(r) => row.energy = format!("unavailable: {r}"),
+        }
+    }
+    Ok(CellEnd::Done(frames, sample_records(&traces)))
+}
+
+fn sample_records(traces: &[energy::Trace]) -> Vec<SampleRecord> {
+    let mut v = Vec::new();
+    for t in traces {
+        for (s, r) in &t.readings {
+            let (kind, value, error) = match r {
+                Ok(Sample::Joules(j)) => ("joules", Some(*j), String::new()),
+                Ok(Sample::Watts(w)) => ("watts", Some(*w), String::new()),
+                Err(e) => ("error", None, e.clone()),
+            };
+            v.push(SampleRecord {
+                seconds: *s,
+                meter: t.meter.clone(),
+                kind: kind.into(),
+                value,
+                error,
+            });
+        }
+    }
+    v
+}
+
+/// Sample the meters with nothing running for `idle_s` seconds.
+fn measure_idle(ctx: &mut Ctx, when: &str) -> Idle {
+    let started = results::now();
+    let sampler = Sampler::start(std::mem::take(&mut ctx.meters), ctx.settings.sample_hz);
+    let t0 = Instant::now();
+    let want = Duration::from_secs_f64(ctx.settings.idle_s);
+    let _ = writeln!(
+        std::io::stderr(),
+        "idle baseline ({when}): {:.0} s with nothing running",
+        ctx.settings.idle_s
+    );
+    while t0.elapsed() < want && !stopping(&ctx.stop) {
+        std::thread::sleep(Duration::from_millis(50).min(want.saturating_sub(t0.elapsed())));
+    }
+    let (meters, traces) = sampler.stop();
+    ctx.meters = meters;
+    let seconds = t0.elapsed().as_secs_f64();
+    match energy::total(&traces) {
+        Ok(e) => Idle {
+            when: when.into(),
+            started,
+            seconds,
+            watts: Some(e.watts()),
+            reason: None,
+        },
+        Err(r) => Idle {
+            when: when.into(),
+            started,
+            seconds,
+            watts: None,
+            reason: Some(r),
+        },
+    }
+}
+
+/// The thesis' sizes, for callers that build settings by hand.
+pub fn thesis_sizes() -> String {
+    THESIS_SIZES.map(|s| s.to_string()).join(",")
+}

@@ -1,0 +1,445 @@
+//! The one vocabulary of the study and the commands: the processing [`Unit`], the
+//! [`Config`] (a unit and a structure, or the raster baseline), image [`Size`]s, and the
+//! option groups that every command taking them flattens into its own arguments
+//! ([`BuildArgs`], [`GpuArgs`]). clap parses every value here into these types; the rest
+//! of the crate never parses a name.
+
+use crate::accel::{BuildParams, Kind, Method};
+use crate::base::error::{Error, Result};
+use crate::base::intersect::Intersect;
+use crate::gpu::{BvhTraversal, KdTraversal};
+use std::fmt;
+use std::str::FromStr;
+
+/// The processing unit: the CPU, the GPU's fragment shaders, or the OpenGL raster baseline
+/// (the thesis' seventh configuration). On the command line `raster` (or `opengl`); in
+/// result rows `opengl`, as the thesis names it.
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, Hash, clap::ValueEnum, serde::Serialize, serde::Deserialize,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum Unit {
+    Cpu,
+    Gpu,
+    #[value(alias = "opengl")]
+    #[serde(rename = "opengl")]
+    Raster,
+}
+
+impl Unit {
+    /// The command-line name: `cpu`, `gpu`, `raster`.
+    pub fn name(self) -> &'static str {
+        match self {
+            Unit::Cpu => "cpu",
+            Unit::Gpu => "gpu",
+            Unit::Raster => "raster",
+        }
+    }
+
+    /// The name in result rows and the figures: `cpu`, `gpu`, `opengl`.
+    pub fn study_name(self) -> &'static str {
+        match self {
+            Unit::Raster => "opengl",
+            u => u.name(),
+        }
+    }
+
+    /// Whether it needs the GL context.
+    pub fn on_gpu(self) -> bool {
+        self != Unit::Cpu
+    }
+}
+
+/// One configuration: a processing unit and a structure, or the OpenGL raster baseline.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Config {
+    Cpu(Kind),
+    Gpu(Kind),
+    /// The OpenGL raster baseline.
+    Raster,
+}
+
+impl Config {
+    /// Every configuration in the order of the figures' legends: the thesis' seven, then the
+    /// naive caster on both units.
+    pub const ALL: [Config; 9] = [
+        Config::Cpu(Kind::Grid),
+        Config::Cpu(Kind::Kd),
+        Config::Cpu(Kind::Bvh),
+        Config::Gpu(Kind::Grid),
+        Config::Gpu(Kind::Kd),
+        Config::Gpu(Kind::Bvh),
+        Config::Raster,
+        Config::Cpu(Kind::Naive),
+        Config::Gpu(Kind::Naive),
+    ];
+
+    /// The configuration of `unit` with `kind` (the raster baseline has no structure).
+    pub fn new(unit: Unit, kind: Kind) -> Config {
+        match unit {
+            Unit::Cpu => Config::Cpu(kind),
+            Unit::Gpu => Config::Gpu(kind),
+            Unit::Raster => Config::Raster,
+        }
+    }
+
+    /// `cpu-grid`, `gpu-bvh`, `opengl`.
+    pub fn name(self) -> String {
+        match self.kind() {
+            Some(k) => format!("{}-{}", self.unit().name(), k.name()),
+            None => "opengl".into(),
+        }
+    }
+
+    /// "CPU uniform grid", "GPU BVH", "OpenGL": the thesis' words.
+    pub fn label(self) -> String {
+        let s = |k: Kind| match k {
+            Kind::Naive => "BasicAS (naive)",
+            Kind::Grid => "uniform grid",
+            Kind::Kd => "Kd-tree",
+            Kind::Bvh => "BVH",
+        };
+        match self {
+            Config::Cpu(k) => format!("CPU {}", s(k)),
+            Config::Gpu(k) => format!("GPU {}", s(k)),
+            Config::Raster => "OpenGL".into(),
+        }
+    }
+
+    pub fn unit(self) -> Unit {
+        match self {
+            Config::Cpu(_) => Unit::Cpu,
+            Config::Gpu(_) => Unit::Gpu,
+            Config::Raster => Unit::Raster,
+        }
+    }
+
+    /// The structure's name, or `raster` for OpenGL.
+    pub fn structure(self) -> &'static str {
+        self.kind().map_or("raster", Kind::name)
+    }
+
+    pub fn kind(self) -> Option<Kind> {
+        match self {
+            Config::Cpu(k) | Config::Gpu(k) => Some(k),
+            Config::Raster => None,
+        }
+    }
+
+    /// Whether it needs the GL context.
+    pub fn on_gpu(self) -> bool {
+        self.unit().on_gpu()
+    }
+
+    /// A ray caster (everything but the raster baseline).
+    pub fn casts_rays(self) -> bool {
+        self != Config::Raster
+    }
+}
+
+impl Config {
+    /// A configuration's name as in [`Config::name`], for `--configs`.
+    pub fn parse(s: &str) -> Result<Config> {
+        s.parse()
+            .map_err(|e: String| Error::input(format!("--configs: {e}")))
+    }
+}
+
+impl fmt::Display for Config {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.name())
+    }
+}
+
+impl FromStr for Config {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Config, String> {
+        Config::ALL
+            .into_iter()
+            .find(|c| c.name() == s)
+            .ok_or_else(|| {
+                let all = Config::ALL.map(|c| c.name()).join(", ");
+                format!("unknown configuration '{s}' ({all})")
+            })
+    }
+}
+
+impl serde::Serialize for Config {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.serialize_str(&self.name())
+    }
+}
+
+impl<'de> serde::Deserialize<'de> for Config {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Config, D::Error> {
+        let s = String::deserialize(d)?;
+        s.parse().map_err(serde::de::Error::custom)
+    }
+}
+
+/// The largest image side and pixel count wattcast accepts (GL's own limits are checked
+/// again when a GPU frame is set up).
+pub const MAX_SIDE: u32 = 16384;
+pub const MAX_PIXELS: u64 = 1 << 26;
+
+/// An image size: `WxH`, or `N` for `NxN`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct Size {
+    pub w: u32,
+    pub h: u32,
+}
+
+impl Size {
+    pub const fn square(n: u32) -> Size {
+        Size { w: n, h: n }
+    }
+    pub fn pixels(self) -> u64 {
+        self.w as u64 * self.h as u64
+    }
+    pub fn pair(self) -> (u32, u32) {
+        (self.w, self.h)
+    }
+}
+
+impl fmt::Display for Size {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}x{}", self.w, self.h)
+    }
+}
+
+impl FromStr for Size {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Size, String> {
+        parse_size(s).map(|(w, h)| Size { w, h })
+    }
+}
+
+/// "WxH" or "N" (for NxN) within [`MAX_SIDE`] per side and [`MAX_PIXELS`] pixels. The error
+/// names the value, not the option: clap (or the caller) says which option it was.
+pub fn parse_size(s: &str) -> std::result::Result<(u32, u32), String> {
+    let t = s.trim().to_ascii_lowercase();
+    let bad = |why: &str| format!("'{s}' {why}");
+    let (w, h) = t.split_once('x').unwrap_or((&t, &t));
+    let num = |v: &str| {
+        v.trim()
+            .parse::<u32>()
+            .map_err(|_| bad("is not N or WxH with whole numbers"))
+    };
+    let (w, h) = (num(w)?, num(h)?);
+    if w == 0 || h == 0 {
+        return Err(bad("has a zero side"));
+    }
+    if w > MAX_SIDE || h > MAX_SIDE || w as u64 * h as u64 > MAX_PIXELS {
+        return Err(bad(&format!(
+            "is too large (at most {MAX_SIDE} per side and {MAX_PIXELS} pixels)"
+        )));
+    }
+    Ok((w, h))
+}
+
+/// A GPU traversal name of `--gpu-traversal`: `thesis` (Kd-restart and the escape-index
+/// BVH), or one structure's traversal.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum GpuTraversal {
+    Thesis,
+    Restart,
+    ShortStack,
+    Escape,
+    Ordered,
+}
+
+impl GpuTraversal {
+    /// The structure this traversal belongs to (`None` for `thesis`).
+    fn kind(self) -> Option<Kind> {
+        match self {
+            GpuTraversal::Thesis => None,
+            GpuTraversal::Restart | GpuTraversal::ShortStack => Some(Kind::Kd),
+            GpuTraversal::Escape | GpuTraversal::Ordered => Some(Kind::Bvh),
+        }
+    }
+}
+
+/// The Kd-tree and BVH traversals that `list` picks (the thesis' where it does not say).
+pub fn gpu_traversals(list: &[GpuTraversal]) -> (KdTraversal, BvhTraversal) {
+    let (mut kd, mut bvh) = (KdTraversal::Restart, BvhTraversal::Escape);
+    for t in list {
+        match t {
+            GpuTraversal::Thesis => {}
+            GpuTraversal::Restart => kd = KdTraversal::Restart,
+            GpuTraversal::ShortStack => kd = KdTraversal::ShortStack,
+            GpuTraversal::Escape => bvh = BvhTraversal::Escape,
+            GpuTraversal::Ordered => bvh = BvhTraversal::Ordered,
+        }
+    }
+    (kd, bvh)
+}
+
+/// Check that `list` names a traversal of `kind` (or `thesis`), for a GPU render of one
+/// structure.
+pub fn check_gpu_traversals(list: &[GpuTraversal], kind: Kind) -> Result<()> {
+    if list.iter().any(|t| t.kind().is_none_or(|k| k == kind)) {
+        return Ok(());
+    }
+    let names: Vec<String> = list.iter().map(|t| traversal_name(*t)).collect();
+    Err(Error::input(format!(
+        "--gpu-traversal {}: none of these is a traversal of --structure {} (kd: restart, short-stack; bvh: escape, ordered)",
+        names.join(","),
+        kind.name()
+    )))
+}
+
+/// The name of the traversal the GPU uses for `kind` under `list`.
+pub fn gpu_traversal_used(kind: Kind, kd: KdTraversal, bvh: BvhTraversal) -> &'static str {
+    match (kind, kd, bvh) {
+        (Kind::Kd, KdTraversal::Restart, _) => "restart",
+        (Kind::Kd, KdTraversal::ShortStack, _) => "short-stack",
+        (Kind::Bvh, _, BvhTraversal::Escape) => "escape",
+        (Kind::Bvh, _, BvhTraversal::Ordered) => "ordered",
+        _ => "-",
+    }
+}
+
+/// The command-line name of one traversal.
+pub fn traversal_name(t: GpuTraversal) -> String {
+    use clap::ValueEnum;
+    t.to_possible_value()
+        .map_or_else(String::new, |v| v.get_name().to_string())
+}
+
+/// A whole number of at least 1, for clap (`value_parser = at_least_one`).
+pub fn at_least_one(s: &str) -> std::result::Result<usize, String> {
+    match s.trim().parse::<usize>() {
+        Ok(n) if n >= 1 => Ok(n),
+        _ => Err(format!("'{s}' is not a whole number of at least 1")),
+    }
+}
+
+/// A finite number above 0, for clap.
+pub fn positive_f32(s: &str) -> std::result::Result<f32, String> {
+    match s.trim().parse::<f32>() {
+        Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
+        _ => Err(format!("'{s}' is not a positive number")),
+    }
+}
+
+/// The structure build options every command that builds a structure takes.
+#[derive(clap::Args, Debug, Clone, PartialEq)]
+pub struct BuildArgs {
+    /// Structure build: faithful (the thesis', the default) or sah (the surface-area
+    /// heuristic, for bvh and kd; the grid and the naive caster keep the faithful build).
+    #[arg(long, value_enum, default_value_t = Method::Faithful)]
+    pub build: Method,
+    /// SAH BVH: triangles per leaf at most.
+    #[arg(long, default_value_t = 4, value_parser = at_least_one)]
+    pub sah_leaf_size: usize,
+    /// Kd-tree: triangles per leaf at most.
+    #[arg(long, default_value_t = 10, value_parser = at_least_one)]
+    pub kd_leaf_size: usize,
+    /// Kd-tree: maximum depth (default round(8 + 1.3 log2 n), at most 64).
+    #[arg(long)]
+    pub kd_max_depth: Option<usize>,
+    /// Grid: Havran's scene density d.
+    #[arg(long, default_value_t = 1.0, value_parser = positive_f32, allow_hyphen_values = true)]
+    pub grid_density: f32,
+    /// Ray–triangle test: mt (the thesis' Möller–Trumbore) or watertight (Woop et al. 2013).
+    #[arg(long, value_enum, default_value_t = Intersect::Mt)]
+    pub intersect: Intersect,
+}
+
+impl Default for BuildArgs {
+    fn default() -> Self {
+        let p = BuildParams::default();
+        BuildArgs {
+            build: p.method,
+            sah_leaf_size: p.sah_leaf_size,
+            kd_leaf_size: p.kd_leaf_size,
+            kd_max_depth: p.kd_max_depth,
+            grid_density: p.grid_density,
+            intersect: p.intersect,
+        }
+    }
+}
+
+impl BuildArgs {
+    pub fn params(&self) -> BuildParams {
+        BuildParams {
+            method: self.build,
+            sah_leaf_size: self.sah_leaf_size,
+            grid_density: self.grid_density,
+            kd_leaf_size: self.kd_leaf_size,
+            kd_max_depth: self.kd_max_depth,
+            intersect: self.intersect,
+        }
+    }
+}
+
+/// The GPU unit's options every command that runs it takes.
+#[derive(clap::Args, Debug, Clone, PartialEq)]
+pub struct GpuArgs {
+    /// GPU: maximum width of the data textures (Equation 3-1).
+    #[arg(long, default_value_t = 4096, value_parser = clap::value_parser!(u32).range(1..))]
+    pub max_tex_width: u32,
+    /// GPU: traversal passes per frame at most.
+    #[arg(long, default_value_t = 10_000, value_parser = clap::value_parser!(u32).range(1..))]
+    pub max_passes: u32,
+    /// GPU: run one traversal pass only, as the thesis' measurements did (rays left
+    /// unfinished are counted).
+    #[arg(long)]
+    pub no_resume: bool,
+    /// GPU traversal: thesis (Kd-restart and the escape-index BVH, the default),
+    /// short-stack (kd), ordered (bvh, nearer child first), or restart / escape;
+    /// comma-separated to set both.
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "thesis")]
+    pub gpu_traversal: Vec<GpuTraversal>,
+}
+
+impl Default for GpuArgs {
+    fn default() -> Self {
+        GpuArgs {
+            max_tex_width: 4096,
+            max_passes: 10_000,
+            no_resume: false,
+            gpu_traversal: vec![GpuTraversal::Thesis],
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn configs_round_trip_through_their_names() {
+        for c in Config::ALL {
+            assert_eq!(c.name().parse::<Config>(), Ok(c));
+            let json = serde_json::to_string(&c).unwrap();
+            assert_eq!(serde_json::from_str::<Config>(&json).unwrap(), c);
+        }
+        assert!("cpu-octree".parse::<Config>().is_err());
+    }
+
+    #[test]
+    fn sizes_parse_square_and_rectangular_within_limits() {
+        assert_eq!(parse_size("128"), Ok((128, 128)));
+        assert_eq!(parse_size(" 240X320 "), Ok((240, 320)));
+        for bad in ["0x5", "x", "12xq", "", "16385x1", "9000x9000"] {
+            assert!(parse_size(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn gpu_traversals_pick_per_structure() {
+        use GpuTraversal::*;
+        assert_eq!(
+            gpu_traversals(&[Thesis]),
+            (KdTraversal::Restart, BvhTraversal::Escape)
+        );
+        assert_eq!(
+            gpu_traversals(&[ShortStack, Ordered]),
+            (KdTraversal::ShortStack, BvhTraversal::Ordered)
+        );
+        assert!(check_gpu_traversals(&[Ordered], Kind::Kd).is_err());
+        assert!(check_gpu_traversals(&[Ordered], Kind::Bvh).is_ok());
+        assert!(check_gpu_traversals(&[Thesis], Kind::Grid).is_ok());
+    }
+}

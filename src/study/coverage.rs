@@ -1,0 +1,554 @@
+//! `wattcast coverage`: frame cost against screen coverage, skipping on and off.
+//!
+//! The claim under test (the improved mode's skipping, `CpuOptions::skipping` and
+//! `GpuOptions::scissor`): a frame costs in proportion to the part of the screen the scene
+//! covers, because no ray is cast outside the scene's screen rectangle.
+//!
+//! The camera stays where the default view puts it and only the field of view widens:
+//! `tan(fov / 2)` grows by each `--widen` factor `s`, so the scene's rectangle covers about
+//! `1 / s²` of what it covered. Two ways to do that (`--hold`):
+//! - `rays` (the default): the frame grows with the view, `s` times as many pixels along
+//!   each axis (rounded so that the frame grows by an even number of pixels). The pixels
+//!   of the original frame then sit in its middle with the same rays, bit for bit up to
+//!   float64 rounding of the pixel positions, and their neighbours are the same, so the
+//!   rays that reach the scene, their order and their coherence are unchanged: only the
+//!   pixels outside the rectangle are added. With skipping the frame cost should not move
+//!   while the coverage falls as `1 / s²`.
+//! - `size`: the frame keeps its size, so the scene's rectangle holds `1 / s²` as many
+//!   pixels: a coarser sample of the same rays from the same eye. The work per ray stays
+//!   the same only in expectation; eight-ray packets and SIMD fragment blocks lose
+//!   coherence as the scene's image shrinks, which this mode shows.
+//!
+//! In both, `vs_proportional` is `(ms / ms at the first factor) / (pixels in the
+//! rectangle / pixels in it at the first factor)`: 1 is exactly proportional to the
+//! rectangle, i.e. to the screen coverage times the frame's pixels. Moving the camera away
+//! instead would change what each ray does (a smaller, farther scene is traversed
+//! differently), so that experiment would not isolate the skipping.
+//!
+//! Three modes per unit and factor:
+//! - `skip`: the improved mode (CPU packets where the structure has them, GPU scissor);
+//! - `no-skip`: the same caster with skipping off, every pixel cast;
+//! - `faithful`: the thesis' caster (`--faithful`: scalar CPU traversal; GPU thesis
+//!   passes with the thesis' settings), which skips nothing either.
+//!
+//! Each cost is the fastest frame of `--rounds` rounds over the factors in turn, each round
+//! casting `--frames` frames per factor after one unmeasured frame (so that a slow spell of
+//! a shared machine falls on every factor alike): the CPU's `trace_ms`, the GPU's wall
+//! time of its passes (read-back excluded). The rows of one scene, unit and mode are written
+//! to the CSV as soon as they are measured, so an interrupted run keeps what it finished.
+
+use super::parse_size;
+use crate::accel::{BuildParams, Built, Kind, Method};
+use crate::base::camera::{Camera, RayGen};
+use crate::base::error::{Error, Result};
+use crate::cpu::{self, CpuCaster, CpuOptions, Traversal};
+use crate::gpu::{GpuOptions, GpuSession, GpuTarget};
+use crate::scene::{self, Mesh};
+use std::io::Write;
+use std::path::PathBuf;
+
+/// `wattcast coverage`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct CoverageArgs {
+    /// Scenes, comma-separated: built-in names or .obj/.ply paths; "all" is the five
+    /// built-in scenes.
+    #[arg(long, default_value = "all")]
+    pub scenes: String,
+    /// Units, comma-separated: cpu, gpu.
+    #[arg(long, default_value = "cpu,gpu")]
+    pub units: String,
+    /// Structure: naive, grid, kd or bvh.
+    #[arg(long, default_value = "bvh")]
+    pub structure: String,
+    /// Build: faithful or sah (bvh and kd).
+    #[arg(long, default_value = "faithful")]
+    pub build: String,
+    /// Image size: N for NxN, or WxH.
+    #[arg(long, default_value = "1024")]
+    pub size: String,
+    /// Factors by which tan(fov / 2) grows from the default view, comma-separated (the
+    /// first is the reference; coverage falls about as 1 / factor²).
+    #[arg(long, value_delimiter = ',', default_values_t = [1.0, std::f64::consts::SQRT_2, 2.0])]
+    pub widen: Vec<f64>,
+    /// Modes, comma-separated: skip, no-skip, faithful.
+    #[arg(long, default_value = "skip,no-skip,faithful")]
+    pub modes: String,
+    /// rays: the frame grows with the view, so the scene's rays stay the same; size: the
+    /// frame keeps its size, so the scene's image shrinks.
+    #[arg(long, default_value = "rays")]
+    pub hold: String,
+    /// Timed frames per row and round (the fastest is kept), after one unmeasured frame.
+    #[arg(long, default_value_t = 5)]
+    pub frames: u32,
+    /// Rounds over the factors in turn; each row keeps its fastest frame of all rounds.
+    #[arg(long, default_value_t = 3)]
+    pub rounds: u32,
+    /// CPU threads (default: one per core).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// How far from proportional a `skip` row may be and still count as proportional.
+    #[arg(long, default_value_t = 0.10)]
+    pub tolerance: f64,
+    /// CSV written row by row.
+    #[arg(long, default_value = "coverage.csv")]
+    pub csv: PathBuf,
+}
+
+/// One measured row.
+#[derive(Clone, Debug)]
+pub struct Row {
+    pub scene: String,
+    pub unit: &'static str,
+    pub mode: &'static str,
+    pub widen: f64,
+    pub fov: f64,
+    pub width: u32,
+    pub height: u32,
+    /// The scene's screen rectangle as a fraction of the frame.
+    pub coverage: f64,
+    /// Pixels in the scene's screen rectangle.
+    pub rect_px: u64,
+    /// Rays cast.
+    pub rays: u64,
+    /// Fastest frame, milliseconds.
+    pub ms: f64,
+    /// `ms` over the same mode's `ms` at the first factor.
+    pub rel_cost: f64,
+    /// `rect_px` over its value at the first factor.
+    pub rel_rect: f64,
+    /// `rel_cost / rel_rect`: 1 is exactly proportional.
+    pub vs_proportional: f64,
+    /// The traversal and settings that ran.
+    pub caster: String,
+    /// The GL renderer (GPU rows).
+    pub renderer: String,
+}
+
+const HEADER: &str = "scene,unit,mode,widen,width,height,fov_deg,coverage,rect_px,rays,ms,rel_cost,rel_rect,vs_proportional,caster,renderer";
+
+impl Row {
+    fn csv(&self) -> String {
+        format!(
+            "{},{},{},{:.4},{},{},{:.3},{:.5},{},{},{:.3},{:.4},{:.4},{:.4},{},\"{}\"",
+            self.scene,
+            self.unit,
+            self.mode,
+            self.widen,
+            self.width,
+            self.height,
+            self.fov,
+            self.coverage,
+            self.rect_px,
+            self.rays,
+            self.ms,
+            self.rel_cost,
+            self.rel_rect,
+            self.vs_proportional,
+            self.caster,
+            self.renderer.replace('"', "'"),
+        )
+    }
+}
+
+const MODES: [&str; 3] = ["skip", "no-skip", "faithful"];
+
+fn list(s: &str) -> Vec<String> {
+    s.split(',')
+        .map(|x| x.trim().to_string())
+        .filter(|x| !x.is_empty())
+        .collect()
+}
+
+/// The default view of `mesh` with tan(fov / 2) multiplied by `s` (the vertical field of
+/// view: the horizontal one follows the frame's aspect).
+pub fn widened(mesh: &Mesh, s: f64) -> Camera {
+    let c = Camera::default_for(&mesh.bounds);
+    let half = (c.fov.to_radians() * 0.5).tan() * s;
+    Camera {
+        fov: (2.0 * half.atan()).to_degrees(),
+        ..c
+    }
+}
+
+/// The scene's screen rectangle as a fraction of the frame, and its pixel count.
+fn coverage(mesh: &Mesh, cam: &RayGen) -> (f64, u64) {
+    let px = cam
+        .screen_rect(&mesh.bounds)
+        .map_or(0, |(i0, j0, i1, j1)| (i1 - i0) as u64 * (j1 - j0) as u64);
+    (px as f64 / (cam.width as f64 * cam.height as f64), px)
+}
+
+/// Run the sweep: every row is printed and appended to the CSV as it is measured.
+pub fn coverage_cmd(a: &CoverageArgs) -> Result<()> {
+    let rows = run(a)?;
+    summarize(&rows, a.tolerance);
+    Ok(())
+}
+
+/// The sweep itself (also used by the tests).
+pub fn run(a: &CoverageArgs) -> Result<Vec<Row>> {
+    let kind = Kind::parse(&a.structure)?;
+    let params = BuildParams {
+        method: Method::parse(&a.build)?,
+        ..BuildParams::default()
+    };
+    crate::accel::check_method(kind, &params)?;
+    // parse_size names the option --sizes (bench's); this command's is --size.
+    let (w, h) = parse_size(&a.size).map_err(|e| {
+        let m = e.to_string();
+        Error::input(
+            m.strip_prefix("--sizes: ")
+                .map_or(m.clone(), |r| format!("--size: {r}")),
+        )
+    })?;
+    if a.widen.is_empty() || a.widen.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+        return Err(Error::input(format!(
+            "--widen: factors must be positive numbers, got {:?}",
+            a.widen
+        )));
+    }
+    if a.frames == 0 {
+        return Err(Error::input("--frames: must be at least 1"));
+    }
+    if a.rounds == 0 {
+        return Err(Error::input("--rounds: must be at least 1"));
+    }
+    let modes = list(&a.modes);
+    for m in &modes {
+        if !MODES.contains(&m.as_str()) {
+            return Err(Error::input(format!(
+                "--modes: unknown mode '{m}' (skip, no-skip, faithful)"
+            )));
+        }
+    }
+    let units = list(&a.units);
+    for u in &units {
+        if u != "cpu" && u != "gpu" {
+            return Err(Error::input(format!(
+                "--units: unknown unit '{u}' (cpu, gpu)"
+            )));
+        }
+    }
+    let scenes: Vec<String> = if a.scenes.trim() == "all" {
+        scene::builtin::NAMES
+            .iter()
+            .map(|s| s.to_string())
+            .collect()
+    } else {
+        list(&a.scenes)
+    };
+    let hold_rays = match a.hold.as_str() {
+        "rays" => true,
+        "size" => false,
+        h => return Err(Error::input(format!("--hold: unknown '{h}' (rays, size)"))),
+    };
+    // Every frame is worked out (and checked) before anything runs: (factor, width, height).
+    let mut frames = Vec::new();
+    for &f in &a.widen {
+        let (fw, fh, s) = if hold_rays {
+            // Grow by an even number of pixels along each axis, by the same factor.
+            let fh = h + 2 * ((f - 1.0) * h as f64 / 2.0).round().max(0.0) as u32;
+            let s = fh as f64 / h as f64;
+            let fw = w as f64 * s;
+            if f < 1.0 || fw.fract() != 0.0 || (fw as u32 - w) % 2 != 0 {
+                return Err(Error::input(format!(
+                    "--widen {f} with --hold rays: needs a factor of at least 1 that grows {w}x{h} by an even number of pixels along both axes (use --hold size)"
+                )));
+            }
+            (fw as u32, fh, s)
+        } else {
+            (w, h, f)
+        };
+        let half = (Camera::DEFAULT_FOV.to_radians() * 0.5).tan() * s;
+        if (2.0 * half.atan()).to_degrees() >= 179.0 {
+            return Err(Error::input(format!(
+                "--widen: {f} widens the view past 179 degrees"
+            )));
+        }
+        frames.push((s, fw, fh));
+    }
+    let pool = cpu::pool(a.threads)?;
+    let mut gpu = if units.iter().any(|u| u == "gpu") {
+        match GpuSession::open() {
+            Ok(g) => Some(g),
+            Err(e) => {
+                eprintln!("coverage: GPU ROWS SKIPPED: no GL context could be opened: {e}");
+                None
+            }
+        }
+    } else {
+        None
+    };
+    let mut csv = std::fs::File::create(&a.csv)
+        .map_err(|e| Error::other(format!("{}: cannot create: {e}", a.csv.display())))?;
+    writeln!(csv, "{HEADER}")
+        .map_err(|e| Error::other(format!("{}: cannot write: {e}", a.csv.display())))?;
+    println!(
+        "{:<8} {:<4} {:<8} {:>6} {:>9} {:>8} {:>9} {:>9} {:>8} {:>8} {:>7}  caster",
+        "scene",
+        "unit",
+        "mode",
+        "widen",
+        "frame",
+        "coverage",
+        "rays",
+        "ms",
+        "rel.cost",
+        "rel.rect",
+        "vs prop"
+    );
+    let mut rows = Vec::new();
+    for name in &scenes {
+        let mesh = scene::resolve(name)?;
+        let built = pool.install(|| Built::new(kind, &mesh, &params));
+        // Each view's camera and rectangle, once per scene.
+        let mut views = Vec::new();
+        for &(s, w, h) in &frames {
+            let view = widened(&mesh, s);
+            let cam = view.raygen(w, h)?;
+            let (cover, rect_px) = coverage(&mesh, &cam);
+            views.push((s, view.fov, cam, cover, rect_px));
+        }
+        let packets = CpuCaster::new(&built, Traversal::Packet);
+        let scalar = CpuCaster::new(&built, Traversal::Scalar);
+        for unit in &units {
+            if unit == "gpu" && gpu.is_none() {
+                continue;
+            }
+            for mode in &modes {
+                let mode: &'static str = MODES.iter().find(|m| **m == mode.as_str()).unwrap();
+                // Rounds over every factor in turn, each keeping the fastest of its frames,
+                // so that a slow spell of the machine falls on every factor alike.
+                let mut best: Vec<Option<(f64, u64, String, String)>> = vec![None; views.len()];
+                for _ in 0..a.rounds {
+                    for (k, (_, _, cam, _, rect_px)) in views.iter().enumerate() {
+                        let (cam, rect_px) = (cam, *rect_px);
+                        let (w, h) = (cam.width, cam.height);
+                        let m = if unit == "cpu" {
+                            let c = if mode == "faithful" {
+                                &scalar
+                            } else {
+                                &packets
+                            };
+                            let caster = c.caster();
+                            let opts = if mode == "skip" {
+                                CpuOptions::skipping(mesh.bounds)
+                            } else {
+                                CpuOptions::faithful()
+                            };
+                            let frame = || cpu::render_frame(caster, &mesh.tris, cam, &pool, &opts);
+                            frame();
+                            let f = cpu::fastest(a.frames, frame);
+                            let what = c.describe();
+                            let what = format!("{what} {} threads", pool.current_num_threads());
+                            (f.trace_ms, f.counters.rays, what, String::new())
+                        } else {
+                            let g = gpu.as_mut().expect("a GPU session");
+                            let opts = match mode {
+                                "skip" => GpuOptions {
+                                    shade: false,
+                                    ..GpuOptions::improved()
+                                },
+                                "no-skip" => GpuOptions {
+                                    shade: false,
+                                    scissor: false,
+                                    ..GpuOptions::improved()
+                                },
+                                _ => GpuOptions::default(),
+                            };
+                            g.render(&mesh, GpuTarget::from(&built), cam, &opts)?;
+                            let mut fastest = f64::INFINITY;
+                            for _ in 0..a.frames {
+                                fastest = fastest.min(
+                                    g.render(&mesh, GpuTarget::from(&built), cam, &opts)?
+                                        .wall_ms,
+                                );
+                            }
+                            let rays = if opts.scissor {
+                                rect_px
+                            } else {
+                                w as u64 * h as u64
+                            };
+                            let what = format!(
+                                "{} iters/pass, scissor {}, shading {}",
+                                opts.iters_per_pass,
+                                if opts.scissor { "on" } else { "off" },
+                                if opts.shade { "on" } else { "off" }
+                            );
+                            (fastest, rays, what, g.renderer())
+                        };
+                        if best[k].as_ref().is_none_or(|b| m.0 < b.0) {
+                            best[k] = Some(m);
+                        }
+                    }
+                }
+                let mut first: Option<(f64, u64)> = None;
+                for (&(s, fov, cam, cover, rect_px), m) in views.iter().zip(best) {
+                    let (ms, rays, caster, renderer) = m.expect("at least one round");
+                    let (w, h) = (cam.width, cam.height);
+                    let (ms0, rect0) = *first.get_or_insert((ms, rect_px));
+                    let rel_cost = ms / ms0;
+                    let rel_rect = if rect0 > 0 {
+                        rect_px as f64 / rect0 as f64
+                    } else {
+                        f64::NAN
+                    };
+                    let row = Row {
+                        scene: mesh.name.clone(),
+                        unit: if unit == "cpu" { "cpu" } else { "gpu" },
+                        mode,
+                        widen: s,
+                        width: w,
+                        height: h,
+                        fov,
+                        coverage: cover,
+                        rect_px,
+                        rays,
+                        ms,
+                        rel_cost,
+                        rel_rect,
+                        vs_proportional: rel_cost / rel_rect,
+                        caster,
+                        renderer,
+                    };
+                    println!(
+                        "{:<8} {:<4} {:<8} {:>6.3} {:>9} {:>8.4} {:>9} {:>9.2} {:>8.3} {:>8.3} {:>7.3}  {}",
+                        row.scene,
+                        row.unit,
+                        row.mode,
+                        row.widen,
+                        format!("{}x{}", row.width, row.height),
+                        row.coverage,
+                        row.rays,
+                        row.ms,
+                        row.rel_cost,
+                        row.rel_rect,
+                        row.vs_proportional,
+                        row.caster
+                    );
+                    writeln!(csv, "{}", row.csv())
+                        .and_then(|_| csv.flush())
+                        .map_err(|e| {
+                            Error::other(format!("{}: cannot write: {e}", a.csv.display()))
+                        })?;
+                    rows.push(row);
+                }
+            }
+        }
+    }
+    if let Some(g) = &gpu {
+        println!("GPU rows ran on: {}", g.renderer());
+    }
+    println!("rows written to {}", a.csv.display());
+    Ok(rows)
+}
+
+/// The `skip` rows past the first factor (coverage below the first's), and how many of
+/// them cost within `tol` of proportional.
+fn judged(rows: &[Row]) -> Vec<&Row> {
+    let mut firsts: Vec<(String, &str, f64)> = Vec::new();
+    for r in rows.iter().filter(|r| r.mode == "skip") {
+        if !firsts.iter().any(|(s, u, _)| *s == r.scene && *u == r.unit) {
+            firsts.push((r.scene.clone(), r.unit, r.coverage));
+        }
+    }
+    rows.iter()
+        .filter(|r| {
+            r.mode == "skip"
+                && firsts
+                    .iter()
+                    .any(|(s, u, c)| *s == r.scene && *u == r.unit && r.coverage < *c)
+        })
+        .collect()
+}
+
+/// Of the judged `skip` rows, how many cost within `tol` of proportional, and how many.
+pub fn proportional(rows: &[Row], tol: f64) -> (usize, usize) {
+    let judged = judged(rows);
+    let ok = judged
+        .iter()
+        .filter(|r| (r.vs_proportional - 1.0).abs() <= tol)
+        .count();
+    (ok, judged.len())
+}
+
+fn summarize(rows: &[Row], tol: f64) {
+    for unit in ["cpu", "gpu"] {
+        let these: Vec<Row> = rows.iter().filter(|r| r.unit == unit).cloned().collect();
+        if these.is_empty() {
+            continue;
+        }
+        let (ok, n) = proportional(&these, tol);
+        let worst =
+            judged(&these)
+                .iter()
+                .map(|r| r.vs_proportional)
+                .fold(None, |w: Option<f64>, v| {
+                    Some(w.map_or(v, |w| {
+                        if (v - 1.0).abs() > (w - 1.0).abs() {
+                            v
+                        } else {
+                            w
+                        }
+                    }))
+                });
+        println!(
+            "{unit}: skip: {ok} of {n} wider views cost within {:.0}% of proportional to the scene's rectangle{}",
+            tol * 100.0,
+            worst.map_or(String::new(), |w| format!(" (furthest: {w:.3}x)"))
+        );
+        for mode in ["no-skip", "faithful"] {
+            let r: Vec<f64> = these
+                .iter()
+                .filter(|r| r.mode == mode && r.widen > 1.0)
+                .map(|r| r.vs_proportional)
+                .collect();
+            if let (Some(lo), Some(hi)) = (
+                r.iter().cloned().reduce(f64::min),
+                r.iter().cloned().reduce(f64::max),
+            ) {
+                println!(
+                    "{unit}: {mode}: the wider views cost {lo:.2}x to {hi:.2}x of proportional to the scene's rectangle"
+                );
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// With `--hold rays` the original frame's pixels sit in the middle of the grown one
+    /// with the same rays: every direction equal, or within one float32 ulp where the
+    /// float64 pixel positions round differently.
+    #[test]
+    fn grown_frame_keeps_the_rays_of_the_original() {
+        let mesh = scene::resolve("bunny").unwrap();
+        let (w, h) = (64u32, 48u32);
+        let small = widened(&mesh, 1.0).raygen(w, h).unwrap();
+        let (gw, gh) = (96u32, 72u32);
+        let big = widened(&mesh, gh as f64 / h as f64).raygen(gw, gh).unwrap();
+        let (di, dj) = ((gw - w) / 2, (gh - h) / 2);
+        let mut same = 0;
+        for j in 0..h {
+            for i in 0..w {
+                let a = small.ray(i, j).d;
+                let b = big.ray(i + di, j + dj).d;
+                if a == b {
+                    same += 1;
+                }
+                for k in 0..3 {
+                    let ulps = (a[k].to_bits() as i64 - b[k].to_bits() as i64).abs();
+                    assert!(ulps <= 1, "pixel ({i}, {j}): {a:?} against {b:?}");
+                }
+            }
+        }
+        assert!(
+            same as f64 >= 0.99 * (w * h) as f64,
+            "{same} of {} equal",
+            w * h
+        );
+        assert_eq!(small.eye, big.eye);
+    }
+}

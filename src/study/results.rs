@@ -1,0 +1,651 @@
+//! The run directory and what is written in it.
+//!
+//! ```text
+//! RUN/settings.json        what was asked for (a resumed run reads it back)
+//! RUN/machine.json         CPU, cores, kernel, GL vendor/renderer/version, meters, commit
+//! RUN/idle.json            the idle baselines (thesis Figure 5-6), before and after
+//! RUN/cells/ID.json        one finished cell (its row of results.csv): written last, so
+//!                          its presence means the cell is complete
+//! RUN/frames/ID.csv        the cell's per-frame records
+//! RUN/samples/ID.csv       the meters' raw readings during the cell
+//! RUN/results.csv          one row per cell, rebuilt from cells/ after each cell
+//! RUN/figures/, RUN/table7-1.csv, RUN/report.md   from `wattcast figures RUN`
+//! ```
+//!
+//! Every file is written to a temporary name and renamed into place, so an interrupted run
+//! leaves whole files or none; a cell is either finished (its JSON exists) or run again.
+
+use crate::base::error::{Error, Result};
+use crate::energy::MeterStatus;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// One cell of the matrix: a row of `results.csv`.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Row {
+    pub scene: String,
+    pub triangles: u64,
+    /// `cpu-grid`, `gpu-bvh`, `opengl`.
+    pub config: String,
+    /// `cpu`, `gpu`, `opengl`.
+    pub unit: String,
+    /// `naive`, `grid`, `kd`, `bvh`, `raster`.
+    pub structure: String,
+    pub width: u32,
+    pub height: u32,
+    pub pixels: u64,
+    /// `ok`, `skipped` or `failed`.
+    pub status: String,
+    /// Why a cell was skipped or failed; empty when ok.
+    pub reason: String,
+    /// Measured frames (warm-up excluded).
+    pub frames: u64,
+    pub warmup: u64,
+    /// Wall time of the measured frames, first start to last end.
+    pub seconds: Option<f64>,
+    pub s_per_frame: Option<f64>,
+    pub fps: Option<f64>,
+    pub mrays_per_s: Option<f64>,
+    pub frame_ms_min: Option<f64>,
+    pub frame_ms_max: Option<f64>,
+    /// Structure build time (not in the frame figures); CPU packet cells add the time of
+    /// the packet layout over the structure.
+    pub build_ms: Option<f64>,
+    /// CPU: nodes (or voxels) visited per ray.
+    pub nodes_per_ray: Option<f64>,
+    /// CPU: ray-triangle tests per ray.
+    pub tri_tests_per_ray: Option<f64>,
+    /// GPU: shader loop iterations per ray summed over passes (OpenGL: fragments per pixel).
+    pub iterations_per_ray: Option<f64>,
+    /// GPU: traversal passes per frame.
+    pub passes_mean: Option<f64>,
+    pub passes_max: Option<u32>,
+    /// GPU: rays left unfinished, summed over the frames, and frames with any.
+    pub unfinished: Option<u64>,
+    pub unfinished_frames: Option<u64>,
+    pub hits_per_frame: Option<f64>,
+    /// The meters read, `rapl+nvml`, or `none`.
+    pub meter: String,
+    /// `measured`, or `unavailable: why`.
+    pub energy: String,
+    pub joules: Option<f64>,
+    pub joules_per_frame: Option<f64>,
+    pub watts: Option<f64>,
+    pub joules_per_pixel: Option<f64>,
+    pub energy_samples: Option<u64>,
+    /// The mean idle baseline of the run (filled in results.csv from idle.json).
+    pub idle_watts: Option<f64>,
+    /// Joules per frame less the idle power over the frame's time.
+    pub net_joules_per_frame: Option<f64>,
+    /// A modelled energy per frame ([`crate::energy::model`]), CPU cells only: a model,
+    /// never a measurement.
+    pub model_joules_per_frame: Option<f64>,
+    /// What ran the cell: the GL renderer (GPU, OpenGL) or the CPU model and threads.
+    pub renderer: String,
+    pub threads: Option<u64>,
+    /// GPU: whether rays resumed in further passes (false: `--no-resume`, the thesis).
+    pub gpu_resume: Option<bool>,
+    /// The structure's build (`--build`): `faithful` or `sah` (bvh and kd; the grid and
+    /// the naive caster have the faithful build only); empty for OpenGL.
+    #[serde(default)]
+    pub build: String,
+    /// CPU: the traversal that ran (`--cpu-traversal`): `scalar`, `packet`, or
+    /// `scalar (why)` where packets were asked for but could not run; empty on the GPU.
+    #[serde(default)]
+    pub cpu_traversal: String,
+    /// GPU: the traversal that ran (`--gpu-traversal`): `restart` or `short-stack` (kd),
+    /// `escape` or `ordered` (bvh), `thesis` (grid, naive); empty on the CPU and OpenGL.
+    #[serde(default)]
+    pub gpu_traversal: String,
+    /// Whether rays outside the scene's screen rectangle were skipped (`--skip`: the CPU
+    /// casts none there, the GPU scissors its passes to it); empty for OpenGL.
+    #[serde(default)]
+    pub skip: Option<bool>,
+    /// UTC start of the cell.
+    pub started: String,
+}
+
+impl Row {
+    pub fn id(&self) -> String {
+        cell_id(&self.scene, &self.config, self.width, self.height)
+    }
+    pub fn ok(&self) -> bool {
+        self.status == "ok"
+    }
+    /// Measured, with every ray finished (a GPU cell cut off by `--no-resume` or
+    /// `--max-passes` did not fully render its frames).
+    pub fn complete(&self) -> bool {
+        self.ok() && self.unfinished.unwrap_or(0) == 0
+    }
+}
+
+/// The cell's file name: `bunny_gpu-bvh_512x512`.
+pub fn cell_id(scene: &str, config: &str, w: u32, h: u32) -> String {
+    let clean: String = scene
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' {
+                c
+            } else {
+                '-'
+            }
+        })
+        .collect();
+    format!("{clean}_{config}_{w}x{h}")
+}
+
+/// One measured frame.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct FrameRecord {
+    pub frame: u64,
+    pub degrees: f64,
+    /// Wall time around the unit's render call (buffers and read-back included).
+    pub wall_ms: f64,
+    /// CPU: the trace time; GPU: first pass to glFinish.
+    pub trace_ms: f64,
+    /// GPU: `GL_TIME_ELAPSED` where supported.
+    pub gpu_ms: Option<f64>,
+    pub rays: u64,
+    /// CPU counters.
+    pub nodes: Option<u64>,
+    pub tri_tests: Option<u64>,
+    /// Per-pixel work summed: CPU nodes + tests, GPU loop iterations, OpenGL fragments.
+    pub work: u64,
+    pub passes: Option<u32>,
+    pub unfinished: Option<u64>,
+    pub hits: u64,
+}
+
+/// One raw meter reading.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct SampleRecord {
+    pub seconds: f64,
+    pub meter: String,
+    /// `joules` (cumulative) or `watts`.
+    pub kind: String,
+    pub value: Option<f64>,
+    pub error: String,
+}
+
+/// What was asked for.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Settings {
+    /// What made the run: `bench`, `reproduce`, `reproduce --quick`.
+    pub label: String,
+    pub scenes: Vec<String>,
+    pub configs: Vec<String>,
+    pub sizes: Vec<[u32; 2]>,
+    pub duration_s: Option<f64>,
+    pub frames: Option<u64>,
+    pub min_frames: u64,
+    pub warmup: u64,
+    pub meter: String,
+    pub sample_hz: f64,
+    pub idle_s: f64,
+    pub subtract_idle: bool,
+    pub threads: Option<usize>,
+    pub gpu_resume: bool,
+    pub iters_per_pass: u32,
+    pub max_passes: u32,
+    pub max_tex_width: u32,
+    pub grid_density: f32,
+    pub kd_leaf_size: usize,
+    pub kd_max_depth: Option<usize>,
+    /// Naive cells run only where triangles x pixels is at most this.
+    pub naive_budget: u64,
+    pub figures: bool,
+    pub created: String,
+    /// `--build`: `faithful` (the thesis') or `sah` (bvh and kd). Runs written before the
+    /// option existed read as `faithful`.
+    #[serde(default = "default_build")]
+    pub build: String,
+    /// `--cpu-traversal`: `scalar` (the thesis') or `packet`.
+    #[serde(default = "default_cpu_traversal")]
+    pub cpu_traversal: String,
+    /// `--gpu-traversal`: `thesis`, or `restart`, `short-stack`, `escape`, `ordered`,
+    /// comma-separated.
+    #[serde(default = "default_gpu_traversal")]
+    pub gpu_traversal: String,
+    /// `--skip`: the CPU casts no ray outside the scene's screen rectangle and the GPU
+    /// scissors to it (off: the thesis' casters).
+    #[serde(default)]
+    pub skip: bool,
+}
+
+/// [`Settings::build`] of a run that does not say: the thesis' build.
+pub fn default_build() -> String {
+    "faithful".into()
+}
+
+/// [`Settings::cpu_traversal`] of a run that does not say: the thesis' traversal.
+pub fn default_cpu_traversal() -> String {
+    "scalar".into()
+}
+
+/// [`Settings::gpu_traversal`] of a run that does not say: the thesis' traversals.
+pub fn default_gpu_traversal() -> String {
+    "thesis".into()
+}
+
+/// The GL context the GPU cells ran on.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct GlSummary {
+    pub vendor: String,
+    pub renderer: String,
+    pub version: String,
+    pub glsl: String,
+    pub egl_device: String,
+}
+
+/// The machine.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Machine {
+    pub cpu_model: String,
+    pub logical_cpus: usize,
+    pub memory_gib: Option<f64>,
+    pub kernel: String,
+    pub os: String,
+    pub crate_version: String,
+    pub git_commit: String,
+    /// The GL context, when one opened.
+    pub gl: Option<GlSummary>,
+    /// Why no GL context opened (GPU cells are then skipped).
+    pub gl_unavailable: Option<String>,
+    pub meters: Vec<MeterStatus>,
+    pub recorded: String,
+}
+
+/// One idle baseline (the thesis' before and after samples of Figure 5-6).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Idle {
+    /// `before` or `after`.
+    pub when: String,
+    pub started: String,
+    pub seconds: f64,
+    pub watts: Option<f64>,
+    pub reason: Option<String>,
+}
+
+/// The mean idle power over the baselines that were measured.
+pub fn idle_mean(idle: &[Idle]) -> Option<f64> {
+    let w: Vec<f64> = idle.iter().filter_map(|i| i.watts).collect();
+    (!w.is_empty()).then(|| w.iter().sum::<f64>() / w.len() as f64)
+}
+
+/// Write `bytes` to `path` atomically: a temporary file beside it, flushed, renamed.
+pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<()> {
+    use std::io::Write;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir)
+        .map_err(|e| Error::other(format!("{}: cannot create: {e}", dir.display())))?;
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    let res = (|| -> std::io::Result<()> {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+        std::fs::rename(&tmp, path)
+    })();
+    res.map_err(|e| {
+        let _ = std::fs::remove_file(&tmp);
+        Error::other(format!("{}: cannot write: {e}", path.display()))
+    })
+}
+
+/// Rows as CSV text (header from the field names).
+pub fn to_csv<T: Serialize>(rows: &[T]) -> Result<Vec<u8>> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    for r in rows {
+        w.serialize(r)
+            .map_err(|e| Error::other(format!("CSV: {e}")))?;
+    }
+    w.into_inner()
+        .map_err(|e| Error::other(format!("CSV: {e}")))
+}
+
+/// Rows from CSV text; errors name the file and line.
+pub fn from_csv<T: for<'de> Deserialize<'de>>(bytes: &[u8], what: &Path) -> Result<Vec<T>> {
+    let mut r = csv::Reader::from_reader(bytes);
+    let mut v = Vec::new();
+    for (k, rec) in r.deserialize().enumerate() {
+        v.push(rec.map_err(|e| Error::input(format!("{}: line {}: {e}", what.display(), k + 2)))?);
+    }
+    Ok(v)
+}
+
+/// A run directory.
+#[derive(Clone, Debug)]
+pub struct RunDir {
+    pub path: PathBuf,
+}
+
+impl RunDir {
+    /// A new run directory (it may exist, but must hold no run yet).
+    pub fn create(path: &Path) -> Result<RunDir> {
+        if path.join("settings.json").exists() {
+            return Err(Error::input(format!(
+                "{}: already holds a run (continue it with --resume {0})",
+                path.display()
+            )));
+        }
+        for sub in ["cells", "frames", "samples"] {
+            std::fs::create_dir_all(path.join(sub)).map_err(|e| {
+                Error::other(format!("{}: cannot create: {e}", path.join(sub).display()))
+            })?;
+        }
+        Ok(RunDir {
+            path: path.to_path_buf(),
+        })
+    }
+
+    /// An existing run directory.
+    pub fn open(path: &Path) -> Result<RunDir> {
+        if !path.join("settings.json").is_file() {
+            return Err(Error::input(format!(
+                "{}: not a wattcast run directory (no settings.json)",
+                path.display()
+            )));
+        }
+        for sub in ["cells", "frames", "samples"] {
+            std::fs::create_dir_all(path.join(sub)).map_err(|e| {
+                Error::other(format!("{}: cannot create: {e}", path.join(sub).display()))
+            })?;
+        }
+        Ok(RunDir {
+            path: path.to_path_buf(),
+        })
+    }
+
+    fn write_json<T: Serialize>(&self, name: &str, v: &T) -> Result<()> {
+        let s =
+            serde_json::to_string_pretty(v).map_err(|e| Error::other(format!("{name}: {e}")))?;
+        atomic_write(&self.path.join(name), (s + "\n").as_bytes())
+    }
+
+    fn read_json<T: for<'de> Deserialize<'de>>(&self, name: &str) -> Result<T> {
+        let p = self.path.join(name);
+        let s = std::fs::read_to_string(&p)
+            .map_err(|e| Error::input(format!("{}: cannot read: {e}", p.display())))?;
+        serde_json::from_str(&s).map_err(|e| Error::input(format!("{}: {e}", p.display())))
+    }
+
+    pub fn write_settings(&self, s: &Settings) -> Result<()> {
+        self.write_json("settings.json", s)
+    }
+    pub fn settings(&self) -> Result<Settings> {
+        self.read_json("settings.json")
+    }
+    pub fn write_machine(&self, m: &Machine) -> Result<()> {
+        self.write_json("machine.json", m)
+    }
+    pub fn machine(&self) -> Result<Machine> {
+        self.read_json("machine.json")
+    }
+    pub fn write_idle(&self, i: &[Idle]) -> Result<()> {
+        self.write_json("idle.json", &i)
+    }
+    pub fn idle(&self) -> Result<Vec<Idle>> {
+        if self.path.join("idle.json").exists() {
+            self.read_json("idle.json")
+        } else {
+            Ok(Vec::new())
+        }
+    }
+
+    /// Write a finished cell: its frames and samples first, its row last.
+    pub fn write_cell(
+        &self,
+        row: &Row,
+        frames: &[FrameRecord],
+        samples: &[SampleRecord],
+    ) -> Result<()> {
+        let id = row.id();
+        if !frames.is_empty() {
+            atomic_write(
+                &self.path.join("frames").join(format!("{id}.csv")),
+                &to_csv(frames)?,
+            )?;
+        }
+        if !samples.is_empty() {
+            atomic_write(
+                &self.path.join("samples").join(format!("{id}.csv")),
+                &to_csv(samples)?,
+            )?;
+        }
+        self.write_json(&format!("cells/{id}.json"), row)
+    }
+
+    /// The ids of the finished cells.
+    pub fn done(&self) -> Result<std::collections::BTreeSet<String>> {
+        let dir = self.path.join("cells");
+        let rd = std::fs::read_dir(&dir)
+            .map_err(|e| Error::other(format!("{}: cannot list: {e}", dir.display())))?;
+        Ok(rd
+            .filter_map(|e| e.ok())
+            .filter_map(|e| {
+                let n = e.file_name().to_string_lossy().into_owned();
+                n.strip_suffix(".json")
+                    .filter(|_| !n.starts_with('.'))
+                    .map(str::to_string)
+            })
+            .collect())
+    }
+
+    /// The finished cells' rows, in id order.
+    pub fn cells(&self) -> Result<Vec<Row>> {
+        let mut v = Vec::new();
+        for id in self.done()? {
+            v.push(self.read_json::<Row>(&format!("cells/{id}.json"))?);
+        }
+        Ok(v)
+    }
+
+    /// One cell's per-frame records.
+    pub fn frames(&self, id: &str) -> Result<Vec<FrameRecord>> {
+        let p = self.path.join("frames").join(format!("{id}.csv"));
+        let b = std::fs::read(&p)
+            .map_err(|e| Error::input(format!("{}: cannot read: {e}", p.display())))?;
+        from_csv(&b, &p)
+    }
+
+    /// Rebuild results.csv from the finished cells (in `order`, then any others), with the
+    /// run's idle baseline beside each row.
+    pub fn write_results(&self, order: &[String]) -> Result<Vec<Row>> {
+        let mut rows = self.cells()?;
+        let rank = |r: &Row| {
+            order
+                .iter()
+                .position(|id| *id == r.id())
+                .unwrap_or(usize::MAX)
+        };
+        rows.sort_by_key(|r| (rank(r), r.id()));
+        let idle = idle_mean(&self.idle()?);
+        for r in &mut rows {
+            r.idle_watts = idle;
+            r.net_joules_per_frame = match (r.joules_per_frame, idle, r.s_per_frame) {
+                (Some(j), Some(w), Some(s)) => Some(j - w * s),
+                _ => None,
+            };
+        }
+        atomic_write(&self.path.join("results.csv"), &to_csv(&rows)?)?;
+        Ok(rows)
+    }
+
+    /// results.csv as written.
+    pub fn results(&self) -> Result<Vec<Row>> {
+        let p = self.path.join("results.csv");
+        let b = std::fs::read(&p)
+            .map_err(|e| Error::input(format!("{}: cannot read: {e}", p.display())))?;
+        from_csv(&b, &p)
+    }
+}
+
+/// A run as the figures, Table 7-1 and the report read it.
+#[derive(Clone, Debug)]
+pub struct Run {
+    pub dir: PathBuf,
+    pub settings: Settings,
+    pub machine: Machine,
+    pub idle: Vec<Idle>,
+    pub rows: Vec<Row>,
+}
+
+impl Run {
+    /// Load the run in `path`, rebuilding results.csv from its finished cells.
+    pub fn load(path: &Path) -> Result<Run> {
+        let d = RunDir::open(path)?;
+        let settings = d.settings()?;
+        let machine = if path.join("machine.json").exists() {
+            d.machine()?
+        } else {
+            Machine::default()
+        };
+        let idle = d.idle()?;
+        let rows = if !d.done()?.is_empty() {
+            d.write_results(&super::bench::planned_ids(&settings)?)?
+        } else if path.join("results.csv").exists() {
+            d.results()?
+        } else {
+            Vec::new()
+        };
+        Ok(Run {
+            dir: path.to_path_buf(),
+            settings,
+            machine,
+            idle,
+            rows,
+        })
+    }
+}
+
+/// Seconds since the Unix epoch as "2025-01-31T12:34:56Z".
+pub fn utc(t: std::time::SystemTime) -> String {
+    let s = t
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0) as i64;
+    let (days, rem) = (s.div_euclid(86_400), s.rem_euclid(86_400));
+    // Civil date from days (H. Hinnant's algorithm).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let y = yoe + era * 400;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = if m <= 2 { y + 1 } else { y };
+    format!(
+        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z",
+        rem / 3600,
+        rem % 3600 / 60,
+        rem % 60
+    )
+}
+
+pub fn now() -> String {
+    utc(std::time::SystemTime::now())
+}
+
+/// What this machine is.
+pub fn machine_info() -> Machine {
+    let cpuinfo = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+    let field = |k: &str| {
+        cpuinfo.lines().find_map(|l| {
+            let (a, b) = l.split_once(':')?;
+            (a.trim() == k).then(|| b.trim().to_string())
+        })
+    };
+    let cpu_model = field("model name")
+        .or_else(|| field("Model"))
+        .or_else(|| field("Hardware"))
+        .unwrap_or_else(|| "unknown".into());
+    let logical_cpus = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    let memory_gib = std::fs::read_to_string("/proc/meminfo").ok().and_then(|m| {
+        m.lines().find_map(|l| {
+            let rest = l.strip_prefix("MemTotal:")?;
+            let kb: f64 = rest.trim().trim_end_matches("kB").trim().parse().ok()?;
+            Some(kb / (1024.0 * 1024.0))
+        })
+    });
+    let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease")
+        .map(|s| format!("Linux {}", s.trim()))
+        .unwrap_or_else(|_| std::env::consts::OS.to_string());
+    let os = std::fs::read_to_string("/etc/os-release")
+        .ok()
+        .and_then(|s| {
+            s.lines().find_map(|l| {
+                l.strip_prefix("PRETTY_NAME=")
+                    .map(|v| v.trim_matches('"').to_string())
+            })
+        })
+        .unwrap_or_else(|| std::env::consts::OS.to_string());
+    Machine {
+        cpu_model,
+        logical_cpus,
+        memory_gib,
+        kernel,
+        os,
+        crate_version: env!("CARGO_PKG_VERSION").to_string(),
+        git_commit: git_commit(),
+        gl: None,
+        gl_unavailable: None,
+        meters: Vec::new(),
+        recorded: now(),
+    }
+}
+
+/// The commit of the source tree this binary was built from (`git rev-parse HEAD` there, or
+/// in the current directory), with "-dirty" for uncommitted changes; "unknown" without git.
+pub fn git_commit() -> String {
+    let run = |dir: &str, args: &[&str]| {
+        std::process::Command::new("git")
+            .arg("-C")
+            .arg(dir)
+            .args(args)
+            .stderr(std::process::Stdio::null())
+            .output()
+            .ok()
+            .filter(|o| o.status.success())
+            .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+    };
+    for dir in [env!("CARGO_MANIFEST_DIR"), "."] {
+        if let Some(c) = run(dir, &["rev-parse", "HEAD"]).filter(|c| !c.is_empty()) {
+            let dirty = run(dir, &["status", "--porcelain", "--untracked-files=no"])
+                .is_some_and(|s| !s.is_empty());
+            return if dirty { format!("{c}-dirty") } else { c };
+        }
+    }
+    "unknown".into()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn utc_dates() {
+        let t = |s| utc(std::time::UNIX_EPOCH + std::time::Duration::from_secs(s));
+        assert_eq!(t(0), "1970-01-01T00:00:00Z");
+        assert_eq!(t(951_782_400), "2000-02-29T00:00:00Z");
+        assert_eq!(t(1_735_689_599), "2024-12-31T23:59:59Z");
+    }
+
+    #[test]
+    fn cell_ids_are_file_names() {
+        assert_eq!(
+            cell_id("bunny", "gpu-bvh", 512, 512),
+            "bunny_gpu-bvh_512x512"
+        );
+        assert_eq!(
+            cell_id("my scene.v2", "cpu-kd", 16, 32),
+            "my-scene-v2_cpu-kd_16x32"
+        );
+    }
+}

@@ -1,0 +1,946 @@
+//! `wattcast tradeoff`: run time against error (issue 5).
+//!
+//! For each scene and image size, every configuration is measured in one run, from the
+//! default camera: seconds per frame and its error against the float64 reference
+//! ([`crate::base::reference`], metrics of [`crate::study::accuracy`]). The configurations are every
+//! knob that can trade one for the other:
+//!
+//! - unit (CPU, GPU) x structure (naive, grid, kd, bvh) x build (faithful; sah for kd and
+//!   bvh) x ray–triangle test (`mt`, `watertight`);
+//! - on the GPU, the loop iterations per traversal pass (`--iters-per-pass`, default 64,
+//!   256 and 2560);
+//! - float32 against float64 on the CPU: the float64 reference caster itself is timed as a
+//!   configuration (structure `reference`, precision `f64`; its error is measured by
+//!   comparing a timed frame with the frame the others are judged against, so it is zero
+//!   unless the reference were not deterministic).
+//!
+//! Seconds per frame are the median of `--frames` frames after one warm-up frame (the
+//! warm-up's answers are the ones judged: every frame of a configuration is the same
+//! camera). CPU frames count the trace only (not the build, reported apart); GPU frames
+//! count the traversal passes to a `glFinish` (textures are uploaded before the warm-up).
+//! Frames cast every pixel (no screen-rectangle skipping), as the reference does.
+//!
+//! Output in `--out`: `tradeoff.csv` (one row per configuration and scene and size) and,
+//! per scene and size, `tradeoff-<scene>-<W>x<H>.png`: a scatter of seconds per frame (log
+//! x) against the error share (wrong hit/miss plus wrong primitive, log y; a share of 0
+//! is drawn at a floor the legend states), with the Pareto front (no other configuration
+//! both as fast and as accurate, one strictly better) drawn as a line and labelled.
+//! The table and "fastest configuration within error E" lines go to standard output.
+
+use crate::accel::{Accel, BuildParams, Built, Kind, Method};
+use crate::base::camera::{Camera, RayGen};
+use crate::base::error::{Error, Result};
+use crate::base::intersect::Intersect;
+use crate::base::reference::{Ray64, RefBvh, Reference};
+use crate::gpu::{GpuOptions, GpuSession, GpuTarget};
+use crate::scene::{builtin, Mesh};
+use crate::study::accuracy::{compare, Metrics};
+use crate::study::results::atomic_write;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// `wattcast tradeoff`.
+#[derive(clap::Args, Debug, Clone)]
+pub struct TradeoffArgs {
+    /// Scenes: built-in names or .obj/.ply files, space- or comma-separated (default:
+    /// every built-in scene).
+    #[arg(long, num_args = 1.., value_delimiter = ',')]
+    pub scene: Vec<String>,
+    /// Image sizes WxH (default 256x256; with --quick 64x64).
+    #[arg(long, num_args = 1.., value_delimiter = ',')]
+    pub size: Vec<String>,
+    /// Output directory for tradeoff.csv and the plots.
+    #[arg(long, default_value = "tradeoff")]
+    pub out: PathBuf,
+    /// all, cpu or gpu (the float64 reference always runs: everything is judged against it).
+    #[arg(long, default_value = "all")]
+    pub unit: String,
+    /// Timed frames per configuration after one warm-up frame (default 5; with --quick 1).
+    #[arg(long)]
+    pub frames: Option<usize>,
+    /// GPU loop iterations per traversal pass to try.
+    #[arg(long, num_args = 1.., value_delimiter = ',', default_values_t = [64u32, 256, 2560])]
+    pub iters_per_pass: Vec<u32>,
+    /// CPU threads (default: one per core).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Naive casters run only when triangles x pixels is at most this (both units).
+    #[arg(long, default_value_t = 1e9)]
+    pub naive_limit: f64,
+    /// Small and fast: 64x64 unless --size is given, one timed frame unless --frames is.
+    #[arg(long)]
+    pub quick: bool,
+}
+
+/// One measured configuration.
+#[derive(Clone, Debug)]
+pub struct Row {
+    pub scene: String,
+    pub width: u32,
+    pub height: u32,
+    /// `cpu` or `gpu`.
+    pub unit: &'static str,
+    /// `naive`, `grid`, `kd`, `bvh`, or `reference` (the float64 caster).
+    pub structure: &'static str,
+    /// `faithful`, `sah`, or `median` (the reference's own BVH build).
+    pub build: &'static str,
+    /// `mt` or `watertight`.
+    pub intersect: &'static str,
+    /// `f32` (every unit) or `f64` (the reference).
+    pub precision: &'static str,
+    /// GPU loop iterations per traversal pass.
+    pub iters: Option<u32>,
+    /// The GL renderer string (GPU rows); empty on the CPU.
+    pub renderer: String,
+    /// CPU threads (CPU rows).
+    pub threads: Option<usize>,
+    /// Median seconds per frame.
+    pub seconds: f64,
+    /// Timed frames behind the median.
+    pub frames: usize,
+    /// Seconds to build the structure (0 for the naive casters).
+    pub build_s: f64,
+    pub metrics: Metrics,
+}
+
+impl Row {
+    /// The error of the plot and of "fastest within E": wrong hit/miss decisions plus wrong
+    /// primitives (ties excluded), as a share of the rays.
+    pub fn error(&self) -> f64 {
+        self.metrics.wrong() as f64 / self.metrics.rays.max(1) as f64
+    }
+
+    /// "cpu bvh sah mt", "gpu kd faithful watertight i64", "cpu reference f64".
+    pub fn label(&self) -> String {
+        if self.precision == "f64" {
+            return format!("{} {} f64", self.unit, self.structure);
+        }
+        let mut s = format!(
+            "{} {} {} {}",
+            self.unit, self.structure, self.build, self.intersect
+        );
+        if let Some(i) = self.iters {
+            s.push_str(&format!(" i{i}"));
+        }
+        s
+    }
+
+    fn share(&self, n: usize) -> f64 {
+        n as f64 / self.metrics.rays.max(1) as f64
+    }
+}
+
+/// One line of `tradeoff.csv` (the column names are the field names).
+#[derive(serde::Serialize)]
+struct CsvRow<'a> {
+    scene: &'a str,
+    size: String,
+    unit: &'a str,
+    structure: &'a str,
+    build: &'a str,
+    intersect: &'a str,
+    precision: &'a str,
+    iters: String,
+    renderer: &'a str,
+    threads: String,
+    seconds_per_frame: f64,
+    frames: usize,
+    build_s: f64,
+    rays: usize,
+    error_share: f64,
+    wrong_hit_miss_share: f64,
+    wrong_prim_share: f64,
+    ties: usize,
+    max_rel_dist_err: f64,
+    mean_rel_dist_err: f64,
+    unfinished: u64,
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n == 0 {
+        f64::NAN
+    } else if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+/// Indices of the points on the Pareto front of `(seconds, error)`, both minimised: a point
+/// is on it when no other point is at least as good in both and strictly better in one.
+/// Returned fastest first. NaN points are never on it.
+pub fn pareto_front(points: &[(f64, f64)]) -> Vec<usize> {
+    let mut order: Vec<usize> = (0..points.len())
+        .filter(|&k| !points[k].0.is_nan() && !points[k].1.is_nan())
+        .collect();
+    order.sort_by(|&a, &b| {
+        points[a]
+            .0
+            .total_cmp(&points[b].0)
+            .then(points[a].1.total_cmp(&points[b].1))
+    });
+    let mut front = Vec::new();
+    let mut best = f64::INFINITY;
+    for k in order {
+        // Sorted by time then error: a point is dominated exactly when an earlier point
+        // (no slower) has an error no larger.
+        if points[k].1 < best {
+            best = points[k].1;
+            front.push(k);
+        }
+    }
+    front
+}
+
+/// The fastest row with [`Row::error`] at most `e`.
+pub fn fastest_within(rows: &[&Row], e: f64) -> Option<usize> {
+    (0..rows.len())
+        .filter(|&k| rows[k].error() <= e)
+        .min_by(|&a, &b| rows[a].seconds.total_cmp(&rows[b].seconds))
+}
+
+/// The error thresholds of the "fastest within" lines.
+pub const THRESHOLDS: [f64; 4] = [0.0, 1e-4, 1e-3, 1e-2];
+
+/// The float64 reference frame from a built [`RefBvh`] (the same answers as
+/// [`crate::base::reference::render`], with the build left out of the timing).
+fn reference_frame(bvh: &RefBvh, cam: &RayGen, pool: &rayon::ThreadPool) -> Reference {
+    use rayon::prelude::*;
+    let (w, h) = (cam.width, cam.height);
+    let hits: Vec<_> = pool.install(|| {
+        (0..w * h)
+            .into_par_iter()
+            .map(|k| bvh.closest(&Ray64::from_ray(&cam.ray(k % w, k / w))))
+            .collect()
+    });
+    Reference {
+        width: w,
+        height: h,
+        prim: hits
+            .iter()
+            .map(|h| h.map_or(crate::base::geom::MISS, |h| h.prim))
+            .collect(),
+        t: hits
+            .iter()
+            .map(|h| h.map_or(f64::INFINITY, |h| h.t))
+            .collect(),
+    }
+}
+
+/// Metrics of a float64 frame against the reference frame: the same rules as
+/// [`crate::study::accuracy::judge`], in float64 (a different primitive counts as wrong: there is
+/// no float32 rounding to excuse it).
+fn compare64(want: &Reference, got: &Reference) -> Metrics {
+    use crate::study::accuracy::Outcome;
+    let mut m = Metrics::default();
+    for k in 0..want.prim.len() {
+        let (wp, gp) = (want.prim[k], got.prim[k]);
+        let miss = crate::base::geom::MISS;
+        match (wp == miss, gp == miss) {
+            (true, true) => m.add(Outcome::Agree, None),
+            (true, false) | (false, true) => m.add(Outcome::WrongHitMiss, None),
+            (false, false) => {
+                let rel = (got.t[k] - want.t[k]).abs() / want.t[k].abs().max(f64::MIN_POSITIVE);
+                let o = if wp == gp {
+                    Outcome::Agree
+                } else {
+                    Outcome::WrongPrim
+                };
+                m.add(o, Some(rel));
+            }
+        }
+    }
+    m
+}
+
+/// Which units to run.
+struct Units {
+    cpu: bool,
+    gpu: bool,
+}
+
+fn units(s: &str) -> Result<Units> {
+    match s {
+        "all" => Ok(Units {
+            cpu: true,
+            gpu: true,
+        }),
+        "cpu" => Ok(Units {
+            cpu: true,
+            gpu: false,
+        }),
+        "gpu" => Ok(Units {
+            cpu: false,
+            gpu: true,
+        }),
+        _ => Err(Error::input(format!(
+            "--unit: unknown unit '{s}' (all, cpu, gpu)"
+        ))),
+    }
+}
+
+/// The GPU session, or why there is none.
+enum Gpu {
+    Open(Box<GpuSession>, String),
+    Unavailable(String),
+    NotAsked,
+}
+
+/// Every (structure, build) pair: the faithful build of each structure, SAH for kd and bvh.
+const STRUCTURES: [(Kind, Method); 6] = [
+    (Kind::Naive, Method::Faithful),
+    (Kind::Grid, Method::Faithful),
+    (Kind::Kd, Method::Faithful),
+    (Kind::Kd, Method::Sah),
+    (Kind::Bvh, Method::Faithful),
+    (Kind::Bvh, Method::Sah),
+];
+
+/// The measurements of one scene at one size.
+struct Case<'a> {
+    mesh: &'a Mesh,
+    cam: RayGen,
+    want: Reference,
+    frames: usize,
+}
+
+/// Measure every configuration of `mesh` at `w x h`; `log` gets one line per skipped
+/// configuration or failure.
+#[allow(clippy::too_many_arguments)]
+fn measure(
+    mesh: &Mesh,
+    (w, h): (u32, u32),
+    args: &TradeoffArgs,
+    frames: usize,
+    units: &Units,
+    pool: &rayon::ThreadPool,
+    gpu: &mut Gpu,
+    log: &mut dyn FnMut(String),
+) -> Result<Vec<Row>> {
+    let cam = Camera::default_for(&mesh.bounds).raygen(w, h)?;
+    let threads = pool.current_num_threads();
+    let mut rows = Vec::new();
+    let mut gpu_rows = Vec::new();
+    let row = |unit, kind: &'static str, build, test, precision| Row {
+        scene: mesh.name.clone(),
+        width: w,
+        height: h,
+        unit,
+        structure: kind,
+        build,
+        intersect: test,
+        precision,
+        iters: None,
+        renderer: String::new(),
+        threads: None,
+        seconds: f64::NAN,
+        frames,
+        build_s: 0.0,
+        metrics: Metrics::default(),
+    };
+
+    // The float64 reference: built once, its warm-up frame is what everything is judged by.
+    let t0 = Instant::now();
+    let bvh = RefBvh::build(mesh.tris.clone(), &mesh.active);
+    let ref_build = t0.elapsed().as_secs_f64();
+    let want = reference_frame(&bvh, &cam, pool);
+    let mut times = Vec::with_capacity(frames);
+    let mut last = None;
+    for _ in 0..frames {
+        let t = Instant::now();
+        let f = reference_frame(&bvh, &cam, pool);
+        times.push(t.elapsed().as_secs_f64());
+        last = Some(f);
+    }
+    let mut r = row("cpu", "reference", "median", "mt", "f64");
+    r.threads = Some(threads);
+    r.seconds = median(&mut times);
+    r.build_s = ref_build;
+    r.metrics = compare64(&want, last.as_ref().unwrap_or(&want));
+    rows.push(r);
+    drop(bvh);
+    let case = Case {
+        mesh,
+        cam,
+        want,
+        frames,
+    };
+
+    let naive_cost = mesh.active.len() as f64 * w as f64 * h as f64;
+    for (kind, method) in STRUCTURES {
+        if kind == Kind::Naive && naive_cost > args.naive_limit {
+            log(format!(
+                "{} {w}x{h}: naive casters skipped: {} triangles x {} pixels = {naive_cost:.2e} tests per frame exceeds --naive-limit {:.1e}",
+                mesh.name,
+                mesh.active.len(),
+                w * h,
+                args.naive_limit
+            ));
+            continue;
+        }
+        for test in Intersect::ALL {
+            let params = BuildParams {
+                method,
+                intersect: test,
+                ..Default::default()
+            };
+            let t = Instant::now();
+            let built = pool.install(|| Built::new(kind, mesh, &params));
+            let build_s = t.elapsed().as_secs_f64();
+            if units.cpu {
+                let mut r = row("cpu", kind.name(), method.name(), test.name(), "f32");
+                r.threads = Some(threads);
+                r.build_s = build_s;
+                (r.seconds, r.metrics) = cpu_config(&case, built.accel(), pool)?;
+                rows.push(r);
+            }
+            if let Gpu::Open(sess, renderer) = gpu {
+                for &iters in &args.iters_per_pass {
+                    let opts = GpuOptions {
+                        iters_per_pass: iters,
+                        intersect: test,
+                        ..Default::default()
+                    };
+                    match gpu_config(&case, &built, sess, &opts) {
+                        Ok((seconds, metrics)) => {
+                            let mut r = row("gpu", kind.name(), method.name(), test.name(), "f32");
+                            r.iters = Some(iters);
+                            r.renderer = renderer.clone();
+                            r.build_s = build_s;
+                            r.seconds = seconds;
+                            r.metrics = metrics;
+                            gpu_rows.push(r);
+                        }
+                        Err(e) => log(format!(
+                            "{} {w}x{h}: gpu {} {} {} iters {iters}: failed: {e}",
+                            mesh.name,
+                            kind.name(),
+                            method.name(),
+                            test.name()
+                        )),
+                    }
+                }
+            }
+        }
+    }
+    rows.append(&mut gpu_rows);
+    Ok(rows)
+}
+
+/// Warm-up frame (judged), then the median of the timed frames' trace times.
+fn cpu_config(c: &Case, a: &dyn Accel, pool: &rayon::ThreadPool) -> Result<(f64, Metrics)> {
+    let f = crate::cpu::render(a, &c.mesh.tris, &c.cam, pool);
+    let metrics = compare(c.mesh, &c.cam, &c.want, &f.frame)?;
+    let mut times: Vec<f64> = (0..c.frames)
+        .map(|_| crate::cpu::render(a, &c.mesh.tris, &c.cam, pool).trace_ms * 1e-3)
+        .collect();
+    Ok((median(&mut times), metrics))
+}
+
+/// As [`cpu_config`] on the GPU (wall time of the passes to a `glFinish`).
+fn gpu_config(
+    c: &Case,
+    b: &Built,
+    sess: &mut GpuSession,
+    opts: &GpuOptions,
+) -> Result<(f64, Metrics)> {
+    let f = sess.render(c.mesh, GpuTarget::from(b), &c.cam, opts)?;
+    let mut metrics = compare(c.mesh, &c.cam, &c.want, &f.frame)?;
+    metrics.unfinished = f.unfinished;
+    let mut times = Vec::with_capacity(c.frames);
+    for _ in 0..c.frames {
+        times.push(
+            sess.render(c.mesh, GpuTarget::from(b), &c.cam, opts)?
+                .wall_ms
+                * 1e-3,
+        );
+    }
+    Ok((median(&mut times), metrics))
+}
+
+/// The whole measurement: every scene x size x configuration (what [`tradeoff`] writes).
+pub fn run(args: &TradeoffArgs, log: &mut dyn FnMut(String)) -> Result<Vec<Row>> {
+    let units = units(&args.unit)?;
+    let scenes: Vec<String> = if args.scene.is_empty() {
+        builtin::NAMES.iter().map(|s| s.to_string()).collect()
+    } else {
+        args.scene.clone()
+    };
+    let sizes: Vec<(u32, u32)> = if args.size.is_empty() {
+        vec![if args.quick { (64, 64) } else { (256, 256) }]
+    } else {
+        args.size
+            .iter()
+            .map(|s| super::parse_size(s).map_err(|e| Error::input(format!("--size: {e}"))))
+            .collect::<Result<_>>()?
+    };
+    let frames = args.frames.unwrap_or(if args.quick { 1 } else { 5 });
+    if frames == 0 {
+        return Err(Error::input("--frames: must be at least 1"));
+    }
+    if args.iters_per_pass.contains(&0) {
+        return Err(Error::input("--iters-per-pass: must be at least 1"));
+    }
+    if args.naive_limit.is_nan() || args.naive_limit < 0.0 {
+        return Err(Error::input(format!(
+            "--naive-limit: {} is not a non-negative number",
+            args.naive_limit
+        )));
+    }
+    let pool = crate::cpu::pool(args.threads)?;
+    // Every scene is loaded before anything is measured, so that a bad path fails at once.
+    let meshes: Vec<Mesh> = scenes
+        .iter()
+        .map(|s| crate::scene::resolve(s))
+        .collect::<Result<_>>()?;
+    let mut gpu = if units.gpu {
+        match GpuSession::open() {
+            Ok(s) => {
+                let r = s.renderer();
+                Gpu::Open(Box::new(s), r)
+            }
+            Err(e) => Gpu::Unavailable(e.to_string()),
+        }
+    } else {
+        Gpu::NotAsked
+    };
+    if let Gpu::Unavailable(why) = &gpu {
+        if std::env::var("WATTCAST_REQUIRE_GPU").is_ok_and(|v| v == "1") {
+            return Err(Error::Unavailable(format!(
+                "tradeoff: WATTCAST_REQUIRE_GPU=1 but no GL context could be opened: {why}"
+            )));
+        }
+        log(format!(
+            "tradeoff: GPU ROWS SKIPPED: no GL context could be opened: {why}"
+        ));
+    }
+    let mut rows = Vec::new();
+    for mesh in &meshes {
+        for &size in &sizes {
+            rows.extend(measure(
+                mesh, size, args, frames, &units, &pool, &mut gpu, log,
+            )?);
+        }
+    }
+    Ok(rows)
+}
+
+/// Write `rows` as CSV.
+pub fn write_csv(rows: &[Row], path: &Path) -> Result<()> {
+    let err = |e: &dyn std::fmt::Display| Error::other(format!("{}: {e}", path.display()));
+    let mut w = csv::Writer::from_writer(Vec::new());
+    for r in rows {
+        let m = &r.metrics;
+        w.serialize(CsvRow {
+            scene: &r.scene,
+            size: format!("{}x{}", r.width, r.height),
+            unit: r.unit,
+            structure: r.structure,
+            build: r.build,
+            intersect: r.intersect,
+            precision: r.precision,
+            iters: r.iters.map(|i| i.to_string()).unwrap_or_default(),
+            renderer: &r.renderer,
+            threads: r.threads.map(|i| i.to_string()).unwrap_or_default(),
+            seconds_per_frame: r.seconds,
+            frames: r.frames,
+            build_s: r.build_s,
+            rays: m.rays,
+            error_share: r.error(),
+            wrong_hit_miss_share: r.share(m.wrong_hit_miss),
+            wrong_prim_share: r.share(m.wrong_prim),
+            ties: m.ties,
+            max_rel_dist_err: m.max_rel,
+            mean_rel_dist_err: m.mean_rel(),
+            unfinished: m.unfinished,
+        })
+        .map_err(|e| err(&e))?;
+    }
+    let bytes = w.into_inner().map_err(|e| err(&e))?;
+    atomic_write(path, &bytes)
+}
+
+/// The printed table (rows as given).
+pub fn table(rows: &[Row]) -> String {
+    let mut s = format!(
+        "{:<9} {:>9} {:<34} {:>12} {:>10} {:>10} {:>10} {:>9} {:>9} {:>10}\n",
+        "scene",
+        "size",
+        "configuration",
+        "s/frame",
+        "error %",
+        "hit/miss %",
+        "prim %",
+        "max rel",
+        "mean rel",
+        "unfinished"
+    );
+    for r in rows {
+        let m = &r.metrics;
+        s.push_str(&format!(
+            "{:<9} {:>9} {:<34} {:>12.6} {:>10.4} {:>10.4} {:>10.4} {:>9.1e} {:>9.1e} {:>10}\n",
+            r.scene,
+            format!("{}x{}", r.width, r.height),
+            r.label(),
+            r.seconds,
+            100.0 * r.error(),
+            100.0 * r.share(m.wrong_hit_miss),
+            100.0 * r.share(m.wrong_prim),
+            m.max_rel,
+            m.mean_rel(),
+            m.unfinished
+        ));
+    }
+    s
+}
+
+/// The rows of each (scene, size), in order of first appearance.
+fn groups(rows: &[Row]) -> Vec<Vec<&Row>> {
+    let mut out: Vec<Vec<&Row>> = Vec::new();
+    for r in rows {
+        match out
+            .iter_mut()
+            .find(|g| g[0].scene == r.scene && g[0].width == r.width && g[0].height == r.height)
+        {
+            Some(g) => g.push(r),
+            None => out.push(vec![r]),
+        }
+    }
+    out
+}
+
+/// "fastest configuration within error E" lines, per scene and size.
+pub fn fastest_lines(rows: &[Row]) -> String {
+    let mut s = String::new();
+    for g in groups(rows) {
+        for e in THRESHOLDS {
+            let what = match fastest_within(&g, e) {
+                Some(k) => {
+                    let r = g[k];
+                    format!(
+                        "{} at {:.6} s/frame (error {:.4}%: {} wrong of {} rays)",
+                        r.label(),
+                        r.seconds,
+                        100.0 * r.error(),
+                        r.metrics.wrong(),
+                        r.metrics.rays
+                    )
+                }
+                None => "none".to_string(),
+            };
+            s.push_str(&format!(
+                "{} {}x{}: fastest configuration within error {}: {what}\n",
+                g[0].scene,
+                g[0].width,
+                g[0].height,
+                if e == 0.0 {
+                    "0 (no wrong pixel)".to_string()
+                } else {
+                    format!("{}%", 100.0 * e)
+                }
+            ));
+        }
+    }
+    s
+}
+
+/// A file-name-safe form of a scene name.
+fn file_part(s: &str) -> String {
+    s.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
+/// The plot file of one scene and size.
+pub fn plot_name(scene: &str, w: u32, h: u32) -> String {
+    format!("tradeoff-{}-{w}x{h}.png", file_part(scene))
+}
+
+/// The error share at which a zero error is drawn: the power of ten at or below half of
+/// one pixel's share.
+pub fn error_floor(rays: usize) -> f64 {
+    10f64.powf((0.5 / rays.max(1) as f64).log10().floor())
+}
+
+const PLOT_W: u32 = 1100;
+const PLOT_H: u32 = 720;
+
+fn fonts() {
+    static ONCE: std::sync::OnceLock<()> = std::sync::OnceLock::new();
+    ONCE.get_or_init(|| {
+        use plotters::style::FontStyle;
+        // DejaVu Sans (Bitstream Vera licence), embedded by the `dejavu` crate.
+        let _ = plotters::style::register_font(
+            "sans-serif",
+            FontStyle::Normal,
+            dejavu::sans::regular(),
+        );
+        let _ = plotters::style::register_font("sans-serif", FontStyle::Bold, dejavu::sans::bold());
+    });
+}
+
+/// Draw one scene and size's scatter into `root`.
+fn draw<DB: plotters::prelude::DrawingBackend>(
+    root: &plotters::prelude::DrawingArea<DB, plotters::coord::Shift>,
+    g: &[&Row],
+) -> std::result::Result<(), String> {
+    use plotters::prelude::*;
+    let e = |x: &dyn std::fmt::Display| x.to_string();
+    root.fill(&WHITE).map_err(|x| e(&x))?;
+    let rays = g.iter().map(|r| r.metrics.rays).max().unwrap_or(1);
+    let floor = error_floor(rays);
+    let y = |r: &Row| r.error().max(floor);
+    let xs: Vec<f64> = g
+        .iter()
+        .map(|r| r.seconds)
+        .filter(|s| s.is_finite() && *s > 0.0)
+        .collect();
+    let x_lo = xs.iter().cloned().fold(f64::INFINITY, f64::min);
+    let x_hi = xs.iter().cloned().fold(f64::NEG_INFINITY, f64::max);
+    let (x_lo, x_hi) = if x_lo.is_finite() {
+        (x_lo / 2.0, x_hi * 2.0)
+    } else {
+        (1e-3, 1.0)
+    };
+    let y_hi = g.iter().map(|r| y(r)).fold(floor * 10.0, f64::max) * 3.0;
+    let renderer = g
+        .iter()
+        .find(|r| !r.renderer.is_empty())
+        .map(|r| r.renderer.clone());
+    let threads = g.iter().find_map(|r| r.threads);
+    let title = format!(
+        "{} {}x{}: seconds per frame against error (float64 reference)",
+        g[0].scene, g[0].width, g[0].height
+    );
+    let mut chart = ChartBuilder::on(root)
+        .caption(title, ("sans-serif", 22))
+        .margin(16)
+        .x_label_area_size(48)
+        .y_label_area_size(80)
+        .build_cartesian_2d((x_lo..x_hi).log_scale(), (floor / 2.0..y_hi).log_scale())
+        .map_err(|x| e(&x))?;
+    chart
+        .configure_mesh()
+        .x_desc("seconds per frame (median, log scale)")
+        .y_desc("wrong hit/miss + wrong primitive share (log scale)")
+        .x_label_formatter(&|v| format!("{v:.1e}"))
+        .y_label_formatter(&|v| format!("{v:.0e}"))
+        .label_style(("sans-serif", 14))
+        .light_line_style(WHITE)
+        .draw()
+        .map_err(|x| e(&x))?;
+    let cpu_c = RGBColor(0, 90, 200);
+    let gpu_c = RGBColor(230, 110, 0);
+    let ref_c = BLACK;
+    // 0: CPU float32, 1: GPU float32, 2: the float64 reference.
+    let class = |r: &Row| {
+        if r.precision == "f64" {
+            2
+        } else if r.unit == "gpu" {
+            1
+        } else {
+            0
+        }
+    };
+    let finite: Vec<&Row> = g
+        .iter()
+        .copied()
+        .filter(|r| r.seconds.is_finite() && r.seconds > 0.0)
+        .collect();
+    let gpu_name = format!("GPU float32 ({})", renderer.as_deref().unwrap_or(""));
+    let classes = [
+        ("CPU float32".to_string(), cpu_c),
+        (gpu_name, gpu_c),
+        ("CPU float64 reference".to_string(), ref_c),
+    ];
+    // Points: circles for Möller–Trumbore, triangles for the watertight test.
+    for (n, (name, c)) in classes.iter().enumerate() {
+        let c = *c;
+        let of = |test: &str| -> Vec<(f64, f64)> {
+            finite
+                .iter()
+                .filter(|r| class(r) == n && r.intersect == test)
+                .map(|r| (r.seconds, y(r)))
+                .collect()
+        };
+        let (mt, wt) = (of("mt"), of("watertight"));
+        if mt.is_empty() && wt.is_empty() {
+            continue;
+        }
+        chart
+            .draw_series(mt.iter().map(|&p| Circle::new(p, 5, c.stroke_width(2))))
+            .map_err(|x| e(&x))?
+            .label(name.clone())
+            .legend(move |(x, y)| Circle::new((x + 10, y), 5, c.stroke_width(2)));
+        chart
+            .draw_series(
+                wt.iter()
+                    .map(|&p| TriangleMarker::new(p, 6, c.stroke_width(2))),
+            )
+            .map_err(|x| e(&x))?;
+    }
+    // The Pareto front, fastest first, as a step line with labels.
+    let pts: Vec<(f64, f64)> = finite.iter().map(|r| (r.seconds, r.error())).collect();
+    let front = pareto_front(&pts);
+    let mut line = Vec::new();
+    for (n, &k) in front.iter().enumerate() {
+        let p = (finite[k].seconds, y(finite[k]));
+        if n > 0 {
+            line.push((p.0, line.last().map_or(p.1, |q: &(f64, f64)| q.1)));
+        }
+        line.push(p);
+    }
+    let red = RGBColor(200, 0, 0);
+    chart
+        .draw_series(LineSeries::new(line, red.stroke_width(2)))
+        .map_err(|x| e(&x))?
+        .label("Pareto front (nothing both faster and more accurate)")
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], red.stroke_width(2)));
+    for &k in &front {
+        let r = finite[k];
+        let p = (r.seconds, y(r));
+        chart
+            .draw_series(std::iter::once(Circle::new(p, 7, red.stroke_width(2))))
+            .map_err(|x| e(&x))?;
+        let label = EmptyElement::at(p)
+            + Text::new(
+                r.label(),
+                (9, -16),
+                ("sans-serif", 13).into_font().color(&red),
+            );
+        chart
+            .draw_series(std::iter::once(label))
+            .map_err(|x| e(&x))?;
+    }
+    // Legend-only entries for the marker shapes and the floor.
+    let grey = RGBColor(90, 90, 90);
+    chart
+        .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
+        .map_err(|x| e(&x))?
+        .label("circle: Möller–Trumbore, triangle: watertight test")
+        .legend(move |(x, y)| TriangleMarker::new((x + 10, y), 6, grey.stroke_width(2)));
+    chart
+        .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
+        .map_err(|x| e(&x))?
+        .label(format!(
+            "error 0 drawn at {floor:.0e} ({rays} rays; one wrong ray = {:.1e}){}",
+            1.0 / rays.max(1) as f64,
+            threads.map_or(String::new(), |t| format!("; CPU: {t} threads"))
+        ))
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey));
+    chart
+        .configure_series_labels()
+        .position(SeriesLabelPosition::UpperRight)
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .label_font(("sans-serif", 13))
+        .draw()
+        .map_err(|x| e(&x))?;
+    root.present().map_err(|x| e(&x))?;
+    Ok(())
+}
+
+/// Draw the plot of every (scene, size) into `dir`; returns the files written.
+pub fn write_plots(rows: &[Row], dir: &Path) -> Result<Vec<PathBuf>> {
+    fonts();
+    let mut written = Vec::new();
+    for g in groups(rows) {
+        let path = dir.join(plot_name(&g[0].scene, g[0].width, g[0].height));
+        let fail = |m: String| Error::other(format!("{}: {m}", path.display()));
+        let mut buf = vec![0u8; (PLOT_W * PLOT_H * 3) as usize];
+        {
+            use plotters::prelude::*;
+            let root = BitMapBackend::with_buffer(&mut buf, (PLOT_W, PLOT_H)).into_drawing_area();
+            draw(&root, &g).map_err(fail)?;
+        }
+        let mut png = Vec::new();
+        {
+            use image::ImageEncoder;
+            image::codecs::png::PngEncoder::new(&mut png)
+                .write_image(&buf, PLOT_W, PLOT_H, image::ExtendedColorType::Rgb8)
+                .map_err(|m| fail(m.to_string()))?;
+        }
+        atomic_write(&path, &png)?;
+        written.push(path);
+    }
+    Ok(written)
+}
+
+/// `wattcast tradeoff`.
+pub fn tradeoff(args: &TradeoffArgs) -> Result<()> {
+    std::fs::create_dir_all(&args.out)
+        .map_err(|e| Error::input(format!("--out: cannot create {}: {e}", args.out.display())))?;
+    let rows = run(args, &mut |line| eprintln!("{line}"))?;
+    let csv = args.out.join("tradeoff.csv");
+    write_csv(&rows, &csv)?;
+    let plots = write_plots(&rows, &args.out)?;
+    println!("tradeoff: every configuration against the float64 reference; error = wrong hit/miss + wrong primitive (ties within the float32 error bound excluded)");
+    print!("{}", table(&rows));
+    print!("{}", fastest_lines(&rows));
+    println!("wrote {}", csv.display());
+    for p in plots {
+        println!("wrote {}", p.display());
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn pareto_front_keeps_the_undominated() {
+        // (time, error)
+        let p = [
+            (1.0, 0.5),
+            (2.0, 0.5), // dominated by 0
+            (2.0, 0.1),
+            (3.0, 0.0),
+            (4.0, 0.0), // dominated by 3
+            (0.5, 0.9),
+            (f64::NAN, 0.0),
+        ];
+        assert_eq!(pareto_front(&p), vec![5, 0, 2, 3]);
+        assert_eq!(pareto_front(&[]), Vec::<usize>::new());
+        // Equal points: the first in sort order only.
+        assert_eq!(pareto_front(&[(1.0, 1.0), (1.0, 1.0)]).len(), 1);
+    }
+
+    #[test]
+    fn median_and_floor() {
+        assert_eq!(median(&mut [3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(&mut [4.0, 1.0, 2.0, 3.0]), 2.5);
+        assert!(median(&mut []).is_nan());
+        assert_eq!(error_floor(65536), 1e-6);
+        assert_eq!(error_floor(1024 * 1024), 1e-7);
+        assert!(error_floor(1) <= 0.5);
+    }
+
+    #[test]
+    fn compare64_counts_disagreements() {
+        let want = Reference {
+            width: 4,
+            height: 1,
+            prim: vec![0, 1, crate::base::geom::MISS, 2],
+            t: vec![1.0, 2.0, f64::INFINITY, 4.0],
+        };
+        let m = compare64(&want, &want);
+        assert_eq!((m.rays, m.wrong(), m.max_rel), (4, 0, 0.0));
+        let mut got = want.clone();
+        got.prim[1] = 5;
+        got.prim[2] = 3;
+        got.t[2] = 1.0;
+        got.t[3] = 4.4;
+        let m = compare64(&want, &got);
+        assert_eq!((m.wrong_prim, m.wrong_hit_miss), (1, 1));
+        assert!((m.max_rel - 0.1).abs() < 1e-12);
+    }
+}
