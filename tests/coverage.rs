@@ -6,18 +6,20 @@
 mod common;
 
 use common::{skip_gpu, wattcast};
-use wattcast::study::coverage::{run, CoverageArgs, Row};
+use wattcast::accel::{Kind, Method};
+use wattcast::study::config::{Size, Unit};
+use wattcast::study::coverage::{run, CoverageArgs, Hold, Mode, Row};
 
-fn args(csv: &std::path::Path, units: &str, hold: &str) -> CoverageArgs {
+fn args(csv: &std::path::Path, units: &[Unit], hold: Hold) -> CoverageArgs {
     CoverageArgs {
         scenes: "triangle,toys".into(),
-        units: units.into(),
-        structure: "bvh".into(),
-        build: "faithful".into(),
-        size: "32".into(),
+        units: units.to_vec(),
+        structure: Kind::Bvh,
+        build: Method::Faithful,
+        size: Size::square(32),
         widen: vec![1.0, 1.5, 2.0],
-        modes: "skip,no-skip,faithful".into(),
-        hold: hold.into(),
+        modes: vec![Mode::Skip, Mode::NoSkip, Mode::Faithful],
+        hold,
         frames: 1,
         rounds: 2,
         threads: Some(2),
@@ -26,10 +28,10 @@ fn args(csv: &std::path::Path, units: &str, hold: &str) -> CoverageArgs {
     }
 }
 
-fn check_rows(rows: &[Row], unit: &str, hold_rays: bool) {
+fn check_rows(rows: &[Row], unit: Unit, hold_rays: bool) {
     let these: Vec<&Row> = rows.iter().filter(|r| r.unit == unit).collect();
     // 2 scenes x 3 modes x 3 factors.
-    assert_eq!(these.len(), 18, "{unit}: {these:?}");
+    assert_eq!(these.len(), 18, "{unit:?}: {these:?}");
     for r in &these {
         let px = r.width as u64 * r.height as u64;
         assert!(r.ms > 0.0 && r.ms.is_finite(), "{r:?}");
@@ -40,7 +42,7 @@ fn check_rows(rows: &[Row], unit: &str, hold_rays: bool) {
         );
         match r.mode {
             // Skipping casts exactly the rectangle's rays; the others every pixel's.
-            "skip" => assert_eq!(r.rays, r.rect_px, "{r:?}"),
+            Mode::Skip => assert_eq!(r.rays, r.rect_px, "{r:?}"),
             _ => assert_eq!(r.rays, px, "{r:?}"),
         }
         if hold_rays {
@@ -53,14 +55,14 @@ fn check_rows(rows: &[Row], unit: &str, hold_rays: bool) {
             (r.vs_proportional - r.rel_cost / r.rel_rect).abs() < 1e-12,
             "{r:?}"
         );
-        if unit == "gpu" {
+        if unit == Unit::Gpu {
             assert!(!r.renderer.is_empty(), "a GPU row names its renderer");
         }
     }
     for scene in ["triangle", "toys"] {
         let skip: Vec<&&Row> = these
             .iter()
-            .filter(|r| r.scene == scene && r.mode == "skip")
+            .filter(|r| r.scene == scene && r.mode == Mode::Skip)
             .collect();
         assert_eq!(skip.len(), 3);
         // Coverage falls as the view widens.
@@ -82,10 +84,10 @@ fn check_rows(rows: &[Row], unit: &str, hold_rays: bool) {
 #[test]
 fn cpu_rows_hold_rays_and_hold_size() {
     let dir = tempfile::tempdir().unwrap();
-    for hold in ["rays", "size"] {
-        let csv = dir.path().join(format!("{hold}.csv"));
-        let rows = run(&args(&csv, "cpu", hold)).unwrap();
-        check_rows(&rows, "cpu", hold == "rays");
+    for hold in [Hold::Rays, Hold::Size] {
+        let csv = dir.path().join(format!("{hold:?}.csv"));
+        let rows = run(&args(&csv, &[Unit::Cpu], hold)).unwrap();
+        check_rows(&rows, Unit::Cpu, hold == Hold::Rays);
         let text = std::fs::read_to_string(&csv).unwrap();
         let lines: Vec<&str> = text.lines().collect();
         assert!(lines[0].starts_with("scene,unit,mode,widen,width,height"));
@@ -98,7 +100,7 @@ fn cpu_rows_hold_rays_and_hold_size() {
 fn gpu_rows_name_their_renderer() {
     let dir = tempfile::tempdir().unwrap();
     let csv = dir.path().join("gpu.csv");
-    let rows = run(&args(&csv, "gpu", "rays")).unwrap();
+    let rows = run(&args(&csv, &[Unit::Gpu], Hold::Rays)).unwrap();
     if rows.is_empty() {
         skip_gpu(
             "gpu_rows_name_their_renderer",
@@ -106,7 +108,7 @@ fn gpu_rows_name_their_renderer() {
         );
         return;
     }
-    check_rows(&rows, "gpu", true);
+    check_rows(&rows, Unit::Gpu, true);
 }
 
 #[test]
@@ -121,7 +123,8 @@ fn bad_options_are_one_line_errors() {
         (vec!["--modes", "skip,fast"], "--modes"),
         (vec!["--units", "tpu"], "--units"),
         (vec!["--structure", "octree"], "octree"),
-        (vec!["--size", "0x5"], "--size: '0x5' has a zero side"),
+        (vec!["--size", "0x5"], "'0x5' has a zero side"),
+        (vec!["--units", "raster"], "--units"),
         (vec!["--frames", "0"], "--frames"),
         (vec!["--rounds", "0"], "--rounds"),
         (vec!["--widen", "1,1000"], "179 degrees"),

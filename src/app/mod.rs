@@ -2,4 +2,5 @@
 //! that are not a study of their own ([`commands`]) and the desktop viewer ([`view`]).
 
 pub mod cli;
+pub mod commands;
 pub mod view;

@@ -306,10 +306,14 @@ pub fn traversal_name(t: GpuTraversal) -> String {
         .map_or_else(String::new, |v| v.get_name().to_string())
 }
 
-/// A whole number of at least 1, for clap (`value_parser = at_least_one`).
-pub fn at_least_one(s: &str) -> std::result::Result<usize, String> {
-    match s.trim().parse::<usize>() {
-        Ok(n) if n >= 1 => Ok(n),
+/// A whole number of at least 1, for clap (`value_parser = at_least_one::<u32>`; the type
+/// defaults to `usize` where clap infers it).
+pub fn at_least_one<T>(s: &str) -> std::result::Result<T, String>
+where
+    T: FromStr + PartialOrd + From<u8>,
+{
+    match s.trim().parse::<T>() {
+        Ok(n) if n >= T::from(1) => Ok(n),
         _ => Err(format!("'{s}' is not a whole number of at least 1")),
     }
 }
@@ -330,10 +334,10 @@ pub struct BuildArgs {
     #[arg(long, value_enum, default_value_t = Method::Faithful)]
     pub build: Method,
     /// SAH BVH: triangles per leaf at most.
-    #[arg(long, default_value_t = 4, value_parser = at_least_one)]
+    #[arg(long, default_value_t = 4, value_parser = at_least_one::<usize>)]
     pub sah_leaf_size: usize,
     /// Kd-tree: triangles per leaf at most.
-    #[arg(long, default_value_t = 10, value_parser = at_least_one)]
+    #[arg(long, default_value_t = 10, value_parser = at_least_one::<usize>)]
     pub kd_leaf_size: usize,
     /// Kd-tree: maximum depth (default round(8 + 1.3 log2 n), at most 64).
     #[arg(long)]
@@ -377,10 +381,10 @@ impl BuildArgs {
 #[derive(clap::Args, Debug, Clone, PartialEq)]
 pub struct GpuArgs {
     /// GPU: maximum width of the data textures (Equation 3-1).
-    #[arg(long, default_value_t = 4096, value_parser = clap::value_parser!(u32).range(1..))]
+    #[arg(long, default_value_t = 4096, value_parser = at_least_one::<u32>)]
     pub max_tex_width: u32,
     /// GPU: traversal passes per frame at most.
-    #[arg(long, default_value_t = 10_000, value_parser = clap::value_parser!(u32).range(1..))]
+    #[arg(long, default_value_t = 10_000, value_parser = at_least_one::<u32>)]
     pub max_passes: u32,
     /// GPU: run one traversal pass only, as the thesis' measurements did (rays left
     /// unfinished are counted).

@@ -37,15 +37,43 @@
 //! time of its passes (read-back excluded). The rows of one scene, unit and mode are written
 //! to the CSV as soon as they are measured, so an interrupted run keeps what it finished.
 
-use super::parse_size;
+use super::config::{at_least_one, Size, Unit};
 use crate::accel::{BuildParams, Built, Kind, Method};
 use crate::base::camera::{Camera, RayGen};
 use crate::base::error::{Error, Result};
 use crate::cpu::{self, CpuCaster, CpuOptions, Traversal};
 use crate::gpu::{GpuOptions, GpuSession, GpuTarget};
 use crate::scene::{self, Mesh};
+use std::fmt;
 use std::io::Write;
 use std::path::PathBuf;
+
+/// How a row casts: skipping on, skipping off, or the thesis' caster.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Mode {
+    Skip,
+    NoSkip,
+    Faithful,
+}
+
+impl fmt::Display for Mode {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Mode::Skip => "skip",
+            Mode::NoSkip => "no-skip",
+            Mode::Faithful => "faithful",
+        })
+    }
+}
+
+/// What stays fixed while the view widens.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Hold {
+    /// The frame grows with the view, so the scene's rays stay the same.
+    Rays,
+    /// The frame keeps its size, so the scene's image shrinks.
+    Size,
+}
 
 /// `wattcast coverage`.
 #[derive(clap::Args, Debug, Clone)]
@@ -55,36 +83,40 @@ pub struct CoverageArgs {
     #[arg(long, default_value = "all")]
     pub scenes: String,
     /// Units, comma-separated: cpu, gpu.
-    #[arg(long, default_value = "cpu,gpu")]
-    pub units: String,
-    /// Structure: naive, grid, kd or bvh.
-    #[arg(long, default_value = "bvh")]
-    pub structure: String,
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "cpu,gpu")]
+    pub units: Vec<Unit>,
+    /// The structure.
+    #[arg(long, value_enum, default_value_t = Kind::Bvh)]
+    pub structure: Kind,
     /// Build: faithful or sah (bvh and kd).
-    #[arg(long, default_value = "faithful")]
-    pub build: String,
+    #[arg(long, value_enum, default_value_t = Method::Faithful)]
+    pub build: Method,
     /// Image size: N for NxN, or WxH.
     #[arg(long, default_value = "1024")]
-    pub size: String,
+    pub size: Size,
     /// Factors by which tan(fov / 2) grows from the default view, comma-separated (the
     /// first is the reference; coverage falls about as 1 / factor²).
     #[arg(long, value_delimiter = ',', default_values_t = [1.0, std::f64::consts::SQRT_2, 2.0])]
     pub widen: Vec<f64>,
-    /// Modes, comma-separated: skip, no-skip, faithful.
-    #[arg(long, default_value = "skip,no-skip,faithful")]
-    pub modes: String,
-    /// rays: the frame grows with the view, so the scene's rays stay the same; size: the
-    /// frame keeps its size, so the scene's image shrinks.
-    #[arg(long, default_value = "rays")]
-    pub hold: String,
+    /// Modes, comma-separated.
+    #[arg(
+        long,
+        value_enum,
+        value_delimiter = ',',
+        default_value = "skip,no-skip,faithful"
+    )]
+    pub modes: Vec<Mode>,
+    /// What stays fixed while the view widens.
+    #[arg(long, value_enum, default_value_t = Hold::Rays)]
+    pub hold: Hold,
     /// Timed frames per row and round (the fastest is kept), after one unmeasured frame.
-    #[arg(long, default_value_t = 5)]
+    #[arg(long, default_value_t = 5, value_parser = at_least_one::<u32>)]
     pub frames: u32,
     /// Rounds over the factors in turn; each row keeps its fastest frame of all rounds.
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = 3, value_parser = at_least_one::<u32>)]
     pub rounds: u32,
     /// CPU threads (default: one per core).
-    #[arg(long)]
+    #[arg(long, value_parser = at_least_one::<usize>)]
     pub threads: Option<usize>,
     /// How far from proportional a `skip` row may be and still count as proportional.
     #[arg(long, default_value_t = 0.10)]
@@ -98,8 +130,8 @@ pub struct CoverageArgs {
 #[derive(Clone, Debug)]
 pub struct Row {
     pub scene: String,
-    pub unit: &'static str,
-    pub mode: &'static str,
+    pub unit: Unit,
+    pub mode: Mode,
     pub widen: f64,
     pub fov: f64,
     pub width: u32,
@@ -131,7 +163,7 @@ impl Row {
         format!(
             "{},{},{},{:.4},{},{},{:.3},{:.5},{},{},{:.3},{:.4},{:.4},{:.4},{},\"{}\"",
             self.scene,
-            self.unit,
+            self.unit.name(),
             self.mode,
             self.widen,
             self.width,
@@ -148,15 +180,6 @@ impl Row {
             self.renderer.replace('"', "'"),
         )
     }
-}
-
-const MODES: [&str; 3] = ["skip", "no-skip", "faithful"];
-
-fn list(s: &str) -> Vec<String> {
-    s.split(',')
-        .map(|x| x.trim().to_string())
-        .filter(|x| !x.is_empty())
-        .collect()
 }
 
 /// The default view of `mesh` with tan(fov / 2) multiplied by `s` (the vertical field of
@@ -185,79 +208,33 @@ pub fn coverage_cmd(a: &CoverageArgs) -> Result<()> {
     Ok(())
 }
 
-/// The sweep itself (also used by the tests).
-pub fn run(a: &CoverageArgs) -> Result<Vec<Row>> {
-    let kind = Kind::parse(&a.structure)?;
-    let params = BuildParams {
-        method: Method::parse(&a.build)?,
-        ..BuildParams::default()
-    };
-    crate::accel::check_method(kind, &params)?;
-    // parse_size names the option --sizes (bench's); this command's is --size.
-    let (w, h) = parse_size(&a.size).map_err(|e| {
-        let m = e.to_string();
-        Error::input(
-            m.strip_prefix("--sizes: ")
-                .map_or(m.clone(), |r| format!("--size: {r}")),
-        )
-    })?;
+/// One view of the sweep: its factor, field of view, camera and the scene's rectangle.
+struct View {
+    widen: f64,
+    fov: f64,
+    cam: RayGen,
+    coverage: f64,
+    rect_px: u64,
+}
+
+/// One measurement: the fastest frame (ms), the rays cast, the caster and the renderer.
+type Measured = (f64, u64, String, String);
+
+/// Every frame of the sweep worked out (and checked) before anything runs: (factor,
+/// width, height) per `--widen` factor.
+fn frames_of(a: &CoverageArgs) -> Result<Vec<(f64, u32, u32)>> {
+    let (w, h) = a.size.pair();
     if a.widen.is_empty() || a.widen.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
         return Err(Error::input(format!(
             "--widen: factors must be positive numbers, got {:?}",
             a.widen
         )));
     }
-    if a.frames == 0 {
-        return Err(Error::input("--frames: must be at least 1"));
-    }
-    if a.rounds == 0 {
-        return Err(Error::input("--rounds: must be at least 1"));
-    }
-    let modes = list(&a.modes);
-    for m in &modes {
-        if !MODES.contains(&m.as_str()) {
-            return Err(Error::input(format!(
-                "--modes: unknown mode '{m}' (skip, no-skip, faithful)"
-            )));
-        }
-    }
-    let units = list(&a.units);
-    for u in &units {
-        if u != "cpu" && u != "gpu" {
-            return Err(Error::input(format!(
-                "--units: unknown unit '{u}' (cpu, gpu)"
-            )));
-        }
-    }
-    let scenes: Vec<String> = if a.scenes.trim() == "all" {
-        scene::builtin::NAMES
-            .iter()
-            .map(|s| s.to_string())
-            .collect()
-    } else {
-        list(&a.scenes)
-    };
-    let hold_rays = match a.hold.as_str() {
-        "rays" => true,
-        "size" => false,
-        h => return Err(Error::input(format!("--hold: unknown '{h}' (rays, size)"))),
-    };
-    // Every frame is worked out (and checked) before anything runs: (factor, width, height).
     let mut frames = Vec::new();
     for &f in &a.widen {
-        let (fw, fh, s) = if hold_rays {
-            // Grow by an even number of pixels along each axis, by the same factor.
-            let fh = h + 2 * ((f - 1.0) * h as f64 / 2.0).round().max(0.0) as u32;
-            let s = fh as f64 / h as f64;
-            let fw = w as f64 * s;
-            if f < 1.0 || fw.fract() != 0.0 || (fw as u32 - w) % 2 != 0 {
-                return Err(Error::input(format!(
-                    "--widen {f} with --hold rays: needs a factor of at least 1 that grows {w}x{h} by an even number of pixels along both axes (use --hold size)"
-                )));
-            }
-            (fw as u32, fh, s)
-        } else {
-            (w, h, f)
+        let (fw, fh, s) = match a.hold {
+            Hold::Rays => grown(f, w, h)?,
+            Hold::Size => (w, h, f),
         };
         let half = (Camera::DEFAULT_FOV.to_radians() * 0.5).tan() * s;
         if (2.0 * half.atan()).to_degrees() >= 179.0 {
@@ -267,22 +244,232 @@ pub fn run(a: &CoverageArgs) -> Result<Vec<Row>> {
         }
         frames.push((s, fw, fh));
     }
-    let pool = cpu::pool(a.threads)?;
-    let mut gpu = if units.iter().any(|u| u == "gpu") {
-        match GpuSession::open() {
-            Ok(g) => Some(g),
-            Err(e) => {
-                eprintln!("coverage: GPU ROWS SKIPPED: no GL context could be opened: {e}");
-                None
+    Ok(frames)
+}
+
+/// `--hold rays`: `w` x `h` grown by an even number of pixels along each axis, by the same
+/// factor, about `f`; the frame and the factor it really grew by.
+fn grown(f: f64, w: u32, h: u32) -> Result<(u32, u32, f64)> {
+    let fh = h + 2 * ((f - 1.0) * h as f64 / 2.0).round().max(0.0) as u32;
+    let s = fh as f64 / h as f64;
+    let fw = w as f64 * s;
+    if f < 1.0 || fw.fract() != 0.0 || (fw as u32 - w) % 2 != 0 {
+        return Err(Error::input(format!(
+            "--widen {f} with --hold rays: needs a factor of at least 1 that grows {w}x{h} by an even number of pixels along both axes (use --hold size)"
+        )));
+    }
+    Ok((fw as u32, fh, s))
+}
+
+/// What the sweep runs on and writes to.
+struct Sweep<'a> {
+    a: &'a CoverageArgs,
+    pool: rayon::ThreadPool,
+    gpu: Option<GpuSession>,
+    csv: std::fs::File,
+    rows: Vec<Row>,
+}
+
+impl Sweep<'_> {
+    /// The fastest CPU frame of `view` in `mode`.
+    fn cpu(&self, mesh: &Mesh, built: &Built, mode: Mode, cam: &RayGen) -> Measured {
+        let traversal = if mode == Mode::Faithful {
+            Traversal::Scalar
+        } else {
+            Traversal::Packet
+        };
+        let c = CpuCaster::new(built, traversal);
+        let caster = c.caster();
+        let opts = if mode == Mode::Skip {
+            CpuOptions::skipping(mesh.bounds)
+        } else {
+            CpuOptions::faithful()
+        };
+        let frame = || cpu::render_frame(caster, &mesh.tris, cam, &self.pool, &opts);
+        frame();
+        let f = cpu::fastest(self.a.frames, frame);
+        let what = format!(
+            "{} {} threads",
+            c.describe(),
+            self.pool.current_num_threads()
+        );
+        (f.trace_ms, f.counters.rays, what, String::new())
+    }
+
+    /// The fastest GPU frame of `view` in `mode`.
+    fn gpu(&mut self, mesh: &Mesh, built: &Built, mode: Mode, v: &View) -> Result<Measured> {
+        let opts = match mode {
+            Mode::Skip => GpuOptions {
+                shade: false,
+                ..GpuOptions::improved()
+            },
+            Mode::NoSkip => GpuOptions {
+                shade: false,
+                scissor: false,
+                ..GpuOptions::improved()
+            },
+            Mode::Faithful => GpuOptions::default(),
+        };
+        let g = self.gpu.as_mut().expect("a GPU session");
+        g.render(mesh, GpuTarget::from(built), &v.cam, &opts)?;
+        let mut fastest = f64::INFINITY;
+        for _ in 0..self.a.frames {
+            let f = g.render(mesh, GpuTarget::from(built), &v.cam, &opts)?;
+            fastest = fastest.min(f.wall_ms);
+        }
+        let rays = if opts.scissor {
+            v.rect_px
+        } else {
+            v.cam.width as u64 * v.cam.height as u64
+        };
+        let on = |b: bool| if b { "on" } else { "off" };
+        let what = format!(
+            "{} iters/pass, scissor {}, shading {}",
+            opts.iters_per_pass,
+            on(opts.scissor),
+            on(opts.shade)
+        );
+        Ok((fastest, rays, what, g.renderer()))
+    }
+
+    /// Rounds over every view in turn, each keeping the fastest of its frames, so that a
+    /// slow spell of the machine falls on every view alike.
+    fn measure(
+        &mut self,
+        mesh: &Mesh,
+        built: &Built,
+        unit: Unit,
+        mode: Mode,
+        views: &[View],
+    ) -> Result<Vec<Measured>> {
+        let mut best: Vec<Option<Measured>> = vec![None; views.len()];
+        for _ in 0..self.a.rounds {
+            for (k, v) in views.iter().enumerate() {
+                let m = match unit {
+                    Unit::Cpu => self.cpu(mesh, built, mode, &v.cam),
+                    _ => self.gpu(mesh, built, mode, v)?,
+                };
+                if best[k].as_ref().is_none_or(|b| m.0 < b.0) {
+                    best[k] = Some(m);
+                }
             }
         }
-    } else {
-        None
-    };
-    let mut csv = std::fs::File::create(&a.csv)
-        .map_err(|e| Error::other(format!("{}: cannot create: {e}", a.csv.display())))?;
-    writeln!(csv, "{HEADER}")
-        .map_err(|e| Error::other(format!("{}: cannot write: {e}", a.csv.display())))?;
+        Ok(best.into_iter().flatten().collect())
+    }
+
+    /// The rows of one scene, unit and mode, each relative to the first view's.
+    fn rows(
+        &mut self,
+        scene: &str,
+        unit: Unit,
+        mode: Mode,
+        views: &[View],
+        m: Vec<Measured>,
+    ) -> Result<()> {
+        let mut first: Option<(f64, u64)> = None;
+        for (v, (ms, rays, caster, renderer)) in views.iter().zip(m) {
+            let (ms0, rect0) = *first.get_or_insert((ms, v.rect_px));
+            let rel_cost = ms / ms0;
+            let rel_rect = if rect0 > 0 {
+                v.rect_px as f64 / rect0 as f64
+            } else {
+                f64::NAN
+            };
+            self.emit(Row {
+                scene: scene.to_string(),
+                unit,
+                mode,
+                widen: v.widen,
+                width: v.cam.width,
+                height: v.cam.height,
+                fov: v.fov,
+                coverage: v.coverage,
+                rect_px: v.rect_px,
+                rays,
+                ms,
+                rel_cost,
+                rel_rect,
+                vs_proportional: rel_cost / rel_rect,
+                caster,
+                renderer,
+            })?;
+        }
+        Ok(())
+    }
+
+    /// Print `row`, append it to the CSV and keep it.
+    fn emit(&mut self, row: Row) -> Result<()> {
+        println!(
+            "{:<8} {:<4} {:<8} {:>6.3} {:>9} {:>8.4} {:>9} {:>9.2} {:>8.3} {:>8.3} {:>7.3}  {}",
+            row.scene,
+            row.unit.name(),
+            row.mode,
+            row.widen,
+            format!("{}x{}", row.width, row.height),
+            row.coverage,
+            row.rays,
+            row.ms,
+            row.rel_cost,
+            row.rel_rect,
+            row.vs_proportional,
+            row.caster
+        );
+        let path = &self.a.csv;
+        writeln!(self.csv, "{}", row.csv())
+            .and_then(|_| self.csv.flush())
+            .map_err(|e| Error::other(format!("{}: cannot write: {e}", path.display())))?;
+        self.rows.push(row);
+        Ok(())
+    }
+
+    /// Every unit and mode over one scene.
+    fn scene(
+        &mut self,
+        name: &str,
+        kind: Kind,
+        params: &BuildParams,
+        frames: &[(f64, u32, u32)],
+    ) -> Result<()> {
+        let mesh = scene::resolve(name)?;
+        let built = self.pool.install(|| Built::new(kind, &mesh, params));
+        // Each view's camera and rectangle, once per scene.
+        let mut views = Vec::new();
+        for &(widen, w, h) in frames {
+            let view = widened(&mesh, widen);
+            let cam = view.raygen(w, h)?;
+            let (coverage, rect_px) = coverage(&mesh, &cam);
+            views.push(View {
+                widen,
+                fov: view.fov,
+                cam,
+                coverage,
+                rect_px,
+            });
+        }
+        for &unit in &self.a.units {
+            if unit == Unit::Gpu && self.gpu.is_none() {
+                continue;
+            }
+            for &mode in &self.a.modes {
+                let m = self.measure(&mesh, &built, unit, mode, &views)?;
+                self.rows(&mesh.name, unit, mode, &views, m)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A GL session where the sweep has GPU rows (a loud skip where none can be opened).
+fn gpu_session(units: &[Unit]) -> Option<GpuSession> {
+    if !units.contains(&Unit::Gpu) {
+        return None;
+    }
+    GpuSession::open()
+        .map_err(|e| eprintln!("coverage: GPU ROWS SKIPPED: no GL context could be opened: {e}"))
+        .ok()
+}
+
+fn print_header() {
     println!(
         "{:<8} {:<4} {:<8} {:>6} {:>9} {:>8} {:>9} {:>9} {:>8} {:>8} {:>7}  caster",
         "scene",
@@ -297,164 +484,69 @@ pub fn run(a: &CoverageArgs) -> Result<Vec<Row>> {
         "rel.rect",
         "vs prop"
     );
-    let mut rows = Vec::new();
-    for name in &scenes {
-        let mesh = scene::resolve(name)?;
-        let built = pool.install(|| Built::new(kind, &mesh, &params));
-        // Each view's camera and rectangle, once per scene.
-        let mut views = Vec::new();
-        for &(s, w, h) in &frames {
-            let view = widened(&mesh, s);
-            let cam = view.raygen(w, h)?;
-            let (cover, rect_px) = coverage(&mesh, &cam);
-            views.push((s, view.fov, cam, cover, rect_px));
-        }
-        let packets = CpuCaster::new(&built, Traversal::Packet);
-        let scalar = CpuCaster::new(&built, Traversal::Scalar);
-        for unit in &units {
-            if unit == "gpu" && gpu.is_none() {
-                continue;
-            }
-            for mode in &modes {
-                let mode: &'static str = MODES.iter().find(|m| **m == mode.as_str()).unwrap();
-                // Rounds over every factor in turn, each keeping the fastest of its frames,
-                // so that a slow spell of the machine falls on every factor alike.
-                let mut best: Vec<Option<(f64, u64, String, String)>> = vec![None; views.len()];
-                for _ in 0..a.rounds {
-                    for (k, (_, _, cam, _, rect_px)) in views.iter().enumerate() {
-                        let (cam, rect_px) = (cam, *rect_px);
-                        let (w, h) = (cam.width, cam.height);
-                        let m = if unit == "cpu" {
-                            let c = if mode == "faithful" {
-                                &scalar
-                            } else {
-                                &packets
-                            };
-                            let caster = c.caster();
-                            let opts = if mode == "skip" {
-                                CpuOptions::skipping(mesh.bounds)
-                            } else {
-                                CpuOptions::faithful()
-                            };
-                            let frame = || cpu::render_frame(caster, &mesh.tris, cam, &pool, &opts);
-                            frame();
-                            let f = cpu::fastest(a.frames, frame);
-                            let what = c.describe();
-                            let what = format!("{what} {} threads", pool.current_num_threads());
-                            (f.trace_ms, f.counters.rays, what, String::new())
-                        } else {
-                            let g = gpu.as_mut().expect("a GPU session");
-                            let opts = match mode {
-                                "skip" => GpuOptions {
-                                    shade: false,
-                                    ..GpuOptions::improved()
-                                },
-                                "no-skip" => GpuOptions {
-                                    shade: false,
-                                    scissor: false,
-                                    ..GpuOptions::improved()
-                                },
-                                _ => GpuOptions::default(),
-                            };
-                            g.render(&mesh, GpuTarget::from(&built), cam, &opts)?;
-                            let mut fastest = f64::INFINITY;
-                            for _ in 0..a.frames {
-                                fastest = fastest.min(
-                                    g.render(&mesh, GpuTarget::from(&built), cam, &opts)?
-                                        .wall_ms,
-                                );
-                            }
-                            let rays = if opts.scissor {
-                                rect_px
-                            } else {
-                                w as u64 * h as u64
-                            };
-                            let what = format!(
-                                "{} iters/pass, scissor {}, shading {}",
-                                opts.iters_per_pass,
-                                if opts.scissor { "on" } else { "off" },
-                                if opts.shade { "on" } else { "off" }
-                            );
-                            (fastest, rays, what, g.renderer())
-                        };
-                        if best[k].as_ref().is_none_or(|b| m.0 < b.0) {
-                            best[k] = Some(m);
-                        }
-                    }
-                }
-                let mut first: Option<(f64, u64)> = None;
-                for (&(s, fov, cam, cover, rect_px), m) in views.iter().zip(best) {
-                    let (ms, rays, caster, renderer) = m.expect("at least one round");
-                    let (w, h) = (cam.width, cam.height);
-                    let (ms0, rect0) = *first.get_or_insert((ms, rect_px));
-                    let rel_cost = ms / ms0;
-                    let rel_rect = if rect0 > 0 {
-                        rect_px as f64 / rect0 as f64
-                    } else {
-                        f64::NAN
-                    };
-                    let row = Row {
-                        scene: mesh.name.clone(),
-                        unit: if unit == "cpu" { "cpu" } else { "gpu" },
-                        mode,
-                        widen: s,
-                        width: w,
-                        height: h,
-                        fov,
-                        coverage: cover,
-                        rect_px,
-                        rays,
-                        ms,
-                        rel_cost,
-                        rel_rect,
-                        vs_proportional: rel_cost / rel_rect,
-                        caster,
-                        renderer,
-                    };
-                    println!(
-                        "{:<8} {:<4} {:<8} {:>6.3} {:>9} {:>8.4} {:>9} {:>9.2} {:>8.3} {:>8.3} {:>7.3}  {}",
-                        row.scene,
-                        row.unit,
-                        row.mode,
-                        row.widen,
-                        format!("{}x{}", row.width, row.height),
-                        row.coverage,
-                        row.rays,
-                        row.ms,
-                        row.rel_cost,
-                        row.rel_rect,
-                        row.vs_proportional,
-                        row.caster
-                    );
-                    writeln!(csv, "{}", row.csv())
-                        .and_then(|_| csv.flush())
-                        .map_err(|e| {
-                            Error::other(format!("{}: cannot write: {e}", a.csv.display()))
-                        })?;
-                    rows.push(row);
-                }
-            }
-        }
+}
+
+/// The sweep itself (also used by the tests).
+pub fn run(a: &CoverageArgs) -> Result<Vec<Row>> {
+    let params = BuildParams {
+        method: a.build,
+        ..BuildParams::default()
+    };
+    crate::accel::check_method(a.structure, &params)?;
+    if a.units.contains(&Unit::Raster) {
+        return Err(Error::input(
+            "--units: the raster baseline has no coverage sweep (cpu, gpu)",
+        ));
     }
-    if let Some(g) = &gpu {
+    let scenes: Vec<String> = if a.scenes.trim() == "all" {
+        scene::builtin::NAMES
+            .iter()
+            .map(|s| s.to_string())
+            .collect()
+    } else {
+        a.scenes
+            .split(',')
+            .map(|x| x.trim().to_string())
+            .filter(|x| !x.is_empty())
+            .collect()
+    };
+    let frames = frames_of(a)?;
+    let pool = cpu::pool(a.threads)?;
+    let gpu = gpu_session(&a.units);
+    let mut csv = std::fs::File::create(&a.csv)
+        .map_err(|e| Error::other(format!("{}: cannot create: {e}", a.csv.display())))?;
+    writeln!(csv, "{HEADER}")
+        .map_err(|e| Error::other(format!("{}: cannot write: {e}", a.csv.display())))?;
+    print_header();
+    let mut sweep = Sweep {
+        a,
+        pool,
+        gpu,
+        csv,
+        rows: Vec::new(),
+    };
+    for name in &scenes {
+        sweep.scene(name, a.structure, &params, &frames)?;
+    }
+    if let Some(g) = &sweep.gpu {
         println!("GPU rows ran on: {}", g.renderer());
     }
     println!("rows written to {}", a.csv.display());
-    Ok(rows)
+    Ok(sweep.rows)
 }
 
 /// The `skip` rows past the first factor (coverage below the first's), and how many of
 /// them cost within `tol` of proportional.
 fn judged(rows: &[Row]) -> Vec<&Row> {
-    let mut firsts: Vec<(String, &str, f64)> = Vec::new();
-    for r in rows.iter().filter(|r| r.mode == "skip") {
+    let mut firsts: Vec<(String, Unit, f64)> = Vec::new();
+    for r in rows.iter().filter(|r| r.mode == Mode::Skip) {
         if !firsts.iter().any(|(s, u, _)| *s == r.scene && *u == r.unit) {
             firsts.push((r.scene.clone(), r.unit, r.coverage));
         }
     }
     rows.iter()
         .filter(|r| {
-            r.mode == "skip"
+            r.mode == Mode::Skip
                 && firsts
                     .iter()
                     .any(|(s, u, c)| *s == r.scene && *u == r.unit && r.coverage < *c)
@@ -473,8 +565,9 @@ pub fn proportional(rows: &[Row], tol: f64) -> (usize, usize) {
 }
 
 fn summarize(rows: &[Row], tol: f64) {
-    for unit in ["cpu", "gpu"] {
+    for unit in [Unit::Cpu, Unit::Gpu] {
         let these: Vec<Row> = rows.iter().filter(|r| r.unit == unit).cloned().collect();
+        let unit = unit.name();
         if these.is_empty() {
             continue;
         }
@@ -497,7 +590,7 @@ fn summarize(rows: &[Row], tol: f64) {
             tol * 100.0,
             worst.map_or(String::new(), |w| format!(" (furthest: {w:.3}x)"))
         );
-        for mode in ["no-skip", "faithful"] {
+        for mode in [Mode::NoSkip, Mode::Faithful] {
             let r: Vec<f64> = these
                 .iter()
                 .filter(|r| r.mode == mode && r.widen > 1.0)

@@ -35,6 +35,7 @@ use crate::base::reference::{Ray64, RefBvh, Reference};
 use crate::gpu::{GpuOptions, GpuSession, GpuTarget};
 use crate::scene::{builtin, Mesh};
 use crate::study::accuracy::{compare, Metrics};
+use crate::study::config::{at_least_one, Size, Unit};
 use crate::study::results::atomic_write;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -48,21 +49,22 @@ pub struct TradeoffArgs {
     pub scene: Vec<String>,
     /// Image sizes WxH (default 256x256; with --quick 64x64).
     #[arg(long, num_args = 1.., value_delimiter = ',')]
-    pub size: Vec<String>,
+    pub size: Vec<Size>,
     /// Output directory for tradeoff.csv and the plots.
     #[arg(long, default_value = "tradeoff")]
     pub out: PathBuf,
-    /// all, cpu or gpu (the float64 reference always runs: everything is judged against it).
-    #[arg(long, default_value = "all")]
-    pub unit: String,
+    /// Units, comma-separated: cpu, gpu, or all (the float64 reference always runs:
+    /// everything is judged against it).
+    #[arg(long = "unit", value_delimiter = ',', default_value = "all", value_parser = parse_units)]
+    pub units: Vec<Vec<Unit>>,
     /// Timed frames per configuration after one warm-up frame (default 5; with --quick 1).
-    #[arg(long)]
+    #[arg(long, value_parser = at_least_one::<usize>)]
     pub frames: Option<usize>,
     /// GPU loop iterations per traversal pass to try.
-    #[arg(long, num_args = 1.., value_delimiter = ',', default_values_t = [64u32, 256, 2560])]
+    #[arg(long, num_args = 1.., value_delimiter = ',', default_values_t = [64u32, 256, 2560], value_parser = at_least_one::<u32>)]
     pub iters_per_pass: Vec<u32>,
     /// CPU threads (default: one per core).
-    #[arg(long)]
+    #[arg(long, value_parser = at_least_one::<usize>)]
     pub threads: Option<usize>,
     /// Naive casters run only when triangles x pixels is at most this (both units).
     #[arg(long, default_value_t = 1e9)]
@@ -72,22 +74,37 @@ pub struct TradeoffArgs {
     pub quick: bool,
 }
 
+/// `--unit`: `all`, or one ray-casting unit (the raster baseline has no primitive ids to
+/// judge).
+fn parse_units(s: &str) -> std::result::Result<Vec<Unit>, String> {
+    match s.trim() {
+        "all" => Ok(vec![Unit::Cpu, Unit::Gpu]),
+        "cpu" => Ok(vec![Unit::Cpu]),
+        "gpu" => Ok(vec![Unit::Gpu]),
+        u => Err(format!("unknown unit '{u}' (all, cpu, gpu)")),
+    }
+}
+
+/// What cast a row's rays: the float64 reference, or a structure on a unit.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Caster {
+    /// The float64 reference BVH (its own median build, Möller–Trumbore in float64).
+    Reference,
+    Structure {
+        kind: Kind,
+        build: Method,
+        intersect: Intersect,
+    },
+}
+
 /// One measured configuration.
 #[derive(Clone, Debug)]
 pub struct Row {
     pub scene: String,
     pub width: u32,
     pub height: u32,
-    /// `cpu` or `gpu`.
-    pub unit: &'static str,
-    /// `naive`, `grid`, `kd`, `bvh`, or `reference` (the float64 caster).
-    pub structure: &'static str,
-    /// `faithful`, `sah`, or `median` (the reference's own BVH build).
-    pub build: &'static str,
-    /// `mt` or `watertight`.
-    pub intersect: &'static str,
-    /// `f32` (every unit) or `f64` (the reference).
-    pub precision: &'static str,
+    pub unit: Unit,
+    pub caster: Caster,
     /// GPU loop iterations per traversal pass.
     pub iters: Option<u32>,
     /// The GL renderer string (GPU rows); empty on the CPU.
@@ -110,14 +127,48 @@ impl Row {
         self.metrics.wrong() as f64 / self.metrics.rays.max(1) as f64
     }
 
+    /// `naive`, `grid`, `kd`, `bvh`, or `reference` (the float64 caster).
+    pub fn structure(&self) -> &'static str {
+        match self.caster {
+            Caster::Reference => "reference",
+            Caster::Structure { kind, .. } => kind.name(),
+        }
+    }
+
+    /// `faithful`, `sah`, or `median` (the reference's own BVH build).
+    pub fn build(&self) -> &'static str {
+        match self.caster {
+            Caster::Reference => "median",
+            Caster::Structure { build, .. } => build.name(),
+        }
+    }
+
+    pub fn intersect(&self) -> Intersect {
+        match self.caster {
+            Caster::Reference => Intersect::Mt,
+            Caster::Structure { intersect, .. } => intersect,
+        }
+    }
+
+    /// `f32` (every unit) or `f64` (the reference).
+    pub fn precision(&self) -> &'static str {
+        match self.caster {
+            Caster::Reference => "f64",
+            Caster::Structure { .. } => "f32",
+        }
+    }
+
     /// "cpu bvh sah mt", "gpu kd faithful watertight i64", "cpu reference f64".
     pub fn label(&self) -> String {
-        if self.precision == "f64" {
-            return format!("{} {} f64", self.unit, self.structure);
+        let unit = self.unit.name();
+        if self.caster == Caster::Reference {
+            return format!("{unit} {} f64", self.structure());
         }
         let mut s = format!(
-            "{} {} {} {}",
-            self.unit, self.structure, self.build, self.intersect
+            "{unit} {} {} {}",
+            self.structure(),
+            self.build(),
+            self.intersect().name()
         );
         if let Some(i) = self.iters {
             s.push_str(&format!(" i{i}"));
@@ -255,32 +306,6 @@ fn compare64(want: &Reference, got: &Reference) -> Metrics {
     m
 }
 
-/// Which units to run.
-struct Units {
-    cpu: bool,
-    gpu: bool,
-}
-
-fn units(s: &str) -> Result<Units> {
-    match s {
-        "all" => Ok(Units {
-            cpu: true,
-            gpu: true,
-        }),
-        "cpu" => Ok(Units {
-            cpu: true,
-            gpu: false,
-        }),
-        "gpu" => Ok(Units {
-            cpu: false,
-            gpu: true,
-        }),
-        _ => Err(Error::input(format!(
-            "--unit: unknown unit '{s}' (all, cpu, gpu)"
-        ))),
-    }
-}
-
 /// The GPU session, or why there is none.
 enum Gpu {
     Open(Box<GpuSession>, String),
@@ -314,7 +339,7 @@ fn measure(
     (w, h): (u32, u32),
     args: &TradeoffArgs,
     frames: usize,
-    units: &Units,
+    units: &[Unit],
     pool: &rayon::ThreadPool,
     gpu: &mut Gpu,
     log: &mut dyn FnMut(String),
@@ -323,15 +348,12 @@ fn measure(
     let threads = pool.current_num_threads();
     let mut rows = Vec::new();
     let mut gpu_rows = Vec::new();
-    let row = |unit, kind: &'static str, build, test, precision| Row {
+    let row = |unit, caster| Row {
         scene: mesh.name.clone(),
         width: w,
         height: h,
         unit,
-        structure: kind,
-        build,
-        intersect: test,
-        precision,
+        caster,
         iters: None,
         renderer: String::new(),
         threads: None,
@@ -354,7 +376,7 @@ fn measure(
         times.push(t.elapsed().as_secs_f64());
         last = Some(f);
     }
-    let mut r = row("cpu", "reference", "median", "mt", "f64");
+    let mut r = row(Unit::Cpu, Caster::Reference);
     r.threads = Some(threads);
     r.seconds = median(&mut times);
     r.build_s = ref_build;
@@ -389,8 +411,13 @@ fn measure(
             let t = Instant::now();
             let built = pool.install(|| Built::new(kind, mesh, &params));
             let build_s = t.elapsed().as_secs_f64();
-            if units.cpu {
-                let mut r = row("cpu", kind.name(), method.name(), test.name(), "f32");
+            let caster = Caster::Structure {
+                kind,
+                build: method,
+                intersect: test,
+            };
+            if units.contains(&Unit::Cpu) {
+                let mut r = row(Unit::Cpu, caster);
                 r.threads = Some(threads);
                 r.build_s = build_s;
                 (r.seconds, r.metrics) = cpu_config(&case, built.accel(), pool)?;
@@ -405,7 +432,7 @@ fn measure(
                     };
                     match gpu_config(&case, &built, sess, &opts) {
                         Ok((seconds, metrics)) => {
-                            let mut r = row("gpu", kind.name(), method.name(), test.name(), "f32");
+                            let mut r = row(Unit::Gpu, caster);
                             r.iters = Some(iters);
                             r.renderer = renderer.clone();
                             r.build_s = build_s;
@@ -462,7 +489,8 @@ fn gpu_config(
 
 /// The whole measurement: every scene x size x configuration (what [`tradeoff`] writes).
 pub fn run(args: &TradeoffArgs, log: &mut dyn FnMut(String)) -> Result<Vec<Row>> {
-    let units = units(&args.unit)?;
+    let mut units: Vec<Unit> = args.units.concat();
+    units.dedup();
     let scenes: Vec<String> = if args.scene.is_empty() {
         builtin::NAMES.iter().map(|s| s.to_string()).collect()
     } else {
@@ -471,18 +499,9 @@ pub fn run(args: &TradeoffArgs, log: &mut dyn FnMut(String)) -> Result<Vec<Row>>
     let sizes: Vec<(u32, u32)> = if args.size.is_empty() {
         vec![if args.quick { (64, 64) } else { (256, 256) }]
     } else {
-        args.size
-            .iter()
-            .map(|s| super::parse_size(s).map_err(|e| Error::input(format!("--size: {e}"))))
-            .collect::<Result<_>>()?
+        args.size.iter().map(|s| s.pair()).collect()
     };
     let frames = args.frames.unwrap_or(if args.quick { 1 } else { 5 });
-    if frames == 0 {
-        return Err(Error::input("--frames: must be at least 1"));
-    }
-    if args.iters_per_pass.contains(&0) {
-        return Err(Error::input("--iters-per-pass: must be at least 1"));
-    }
     if args.naive_limit.is_nan() || args.naive_limit < 0.0 {
         return Err(Error::input(format!(
             "--naive-limit: {} is not a non-negative number",
@@ -495,7 +514,7 @@ pub fn run(args: &TradeoffArgs, log: &mut dyn FnMut(String)) -> Result<Vec<Row>>
         .iter()
         .map(|s| crate::scene::resolve(s))
         .collect::<Result<_>>()?;
-    let mut gpu = if units.gpu {
+    let mut gpu = if units.contains(&Unit::Gpu) {
         match GpuSession::open() {
             Ok(s) => {
                 let r = s.renderer();
@@ -536,11 +555,11 @@ pub fn write_csv(rows: &[Row], path: &Path) -> Result<()> {
         w.serialize(CsvRow {
             scene: &r.scene,
             size: format!("{}x{}", r.width, r.height),
-            unit: r.unit,
-            structure: r.structure,
-            build: r.build,
-            intersect: r.intersect,
-            precision: r.precision,
+            unit: r.unit.name(),
+            structure: r.structure(),
+            build: r.build(),
+            intersect: r.intersect().name(),
+            precision: r.precision(),
             iters: r.iters.map(|i| i.to_string()).unwrap_or_default(),
             renderer: &r.renderer,
             threads: r.threads.map(|i| i.to_string()).unwrap_or_default(),
@@ -741,14 +760,10 @@ fn draw<DB: plotters::prelude::DrawingBackend>(
     let gpu_c = RGBColor(230, 110, 0);
     let ref_c = BLACK;
     // 0: CPU float32, 1: GPU float32, 2: the float64 reference.
-    let class = |r: &Row| {
-        if r.precision == "f64" {
-            2
-        } else if r.unit == "gpu" {
-            1
-        } else {
-            0
-        }
+    let class = |r: &Row| match (r.caster, r.unit) {
+        (Caster::Reference, _) => 2,
+        (_, Unit::Gpu) => 1,
+        _ => 0,
     };
     let finite: Vec<&Row> = g
         .iter()
@@ -764,14 +779,14 @@ fn draw<DB: plotters::prelude::DrawingBackend>(
     // Points: circles for Möller–Trumbore, triangles for the watertight test.
     for (n, (name, c)) in classes.iter().enumerate() {
         let c = *c;
-        let of = |test: &str| -> Vec<(f64, f64)> {
+        let of = |test: Intersect| -> Vec<(f64, f64)> {
             finite
                 .iter()
-                .filter(|r| class(r) == n && r.intersect == test)
+                .filter(|r| class(r) == n && r.intersect() == test)
                 .map(|r| (r.seconds, y(r)))
                 .collect()
         };
-        let (mt, wt) = (of("mt"), of("watertight"));
+        let (mt, wt) = (of(Intersect::Mt), of(Intersect::Watertight));
         if mt.is_empty() && wt.is_empty() {
             continue;
         }
@@ -787,7 +802,30 @@ fn draw<DB: plotters::prelude::DrawingBackend>(
             )
             .map_err(|x| e(&x))?;
     }
-    // The Pareto front, fastest first, as a step line with labels.
+    draw_front(&mut chart, &finite, &y)?;
+    draw_notes(&mut chart, floor, rays, threads)?;
+    root.present().map_err(|x| e(&x))?;
+    Ok(())
+}
+
+/// The chart of one scene and size: seconds against error, both on log axes.
+type Chart<'a, DB> = plotters::prelude::ChartContext<
+    'a,
+    DB,
+    plotters::prelude::Cartesian2d<
+        plotters::coord::combinators::LogCoord<f64>,
+        plotters::coord::combinators::LogCoord<f64>,
+    >,
+>;
+
+/// The Pareto front, fastest first, as a step line with each point labelled.
+fn draw_front<'a, DB: plotters::prelude::DrawingBackend + 'a>(
+    chart: &mut Chart<'a, DB>,
+    finite: &[&Row],
+    y: &dyn Fn(&Row) -> f64,
+) -> std::result::Result<(), String> {
+    use plotters::prelude::*;
+    let e = |x: &dyn std::fmt::Display| x.to_string();
     let pts: Vec<(f64, f64)> = finite.iter().map(|r| (r.seconds, r.error())).collect();
     let front = pareto_front(&pts);
     let mut line = Vec::new();
@@ -820,7 +858,18 @@ fn draw<DB: plotters::prelude::DrawingBackend>(
             .draw_series(std::iter::once(label))
             .map_err(|x| e(&x))?;
     }
-    // Legend-only entries for the marker shapes and the floor.
+    Ok(())
+}
+
+/// Legend-only entries for the marker shapes and the error floor, then the legend.
+fn draw_notes<'a, DB: plotters::prelude::DrawingBackend + 'a>(
+    chart: &mut Chart<'a, DB>,
+    floor: f64,
+    rays: usize,
+    threads: Option<usize>,
+) -> std::result::Result<(), String> {
+    use plotters::prelude::*;
+    let e = |x: &dyn std::fmt::Display| x.to_string();
     let grey = RGBColor(90, 90, 90);
     chart
         .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
@@ -844,7 +893,6 @@ fn draw<DB: plotters::prelude::DrawingBackend>(
         .label_font(("sans-serif", 13))
         .draw()
         .map_err(|x| e(&x))?;
-    root.present().map_err(|x| e(&x))?;
     Ok(())
 }
 

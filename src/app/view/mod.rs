@@ -19,8 +19,10 @@ pub mod text;
 pub mod window;
 pub mod worker;
 
+use crate::accel::Kind;
 use crate::base::error::{Error, Result};
 use crate::scene::{self, builtin};
+use crate::study::config::{at_least_one, Size, Unit};
 use state::{Config, ViewState};
 use std::path::PathBuf;
 use worker::SceneSlot;
@@ -42,17 +44,17 @@ pub struct ViewArgs {
     /// file (n and b step through it and the built-in scenes).
     #[arg(long, default_value = "bunny")]
     pub scene: String,
-    /// cpu, gpu or raster: the first configuration shown.
-    #[arg(long, default_value = "cpu")]
-    pub unit: String,
-    /// naive, grid, kd or bvh (ignored by --unit raster).
-    #[arg(long, default_value = "bvh")]
-    pub structure: String,
+    /// The unit of the first configuration shown (raster: the OpenGL baseline).
+    #[arg(long, value_enum, default_value_t = Unit::Cpu)]
+    pub unit: Unit,
+    /// The structure of the first configuration shown (ignored by --unit raster).
+    #[arg(long, value_enum, default_value_t = Kind::Bvh)]
+    pub structure: Kind,
     /// Internal (ray-cast) image size WxH, drawn scaled to the window.
     #[arg(long, default_value = "512x512")]
-    pub size: String,
+    pub size: Size,
     /// Render this many frames, then exit (for scripted checks).
-    #[arg(long)]
+    #[arg(long, value_parser = at_least_one::<u64>)]
     pub frames: Option<u64>,
     /// With --frames: save the last frame's ray-cast image here (PNG) before exiting, and
     /// print its frame number and the `wattcast render` command that draws the same image.
@@ -62,7 +64,7 @@ pub struct ViewArgs {
     #[arg(long)]
     pub no_rotate: bool,
     /// CPU threads (default: one per core).
-    #[arg(long)]
+    #[arg(long, value_parser = at_least_one::<usize>)]
     pub threads: Option<usize>,
     /// Energy meters for the status line: auto, rapl, perf, nvml, battery or none (as for
     /// the bench).
@@ -85,16 +87,10 @@ pub fn scene_list(spec: &str) -> (Vec<String>, usize) {
 
 /// Run `wattcast view`.
 pub fn view(args: &ViewArgs) -> Result<()> {
-    let config = Config::from_args(&args.unit, &args.structure)?;
-    let (w, h) = crate::app::cli::parse_size(&args.size)?;
-    if args.frames == Some(0) {
-        return Err(Error::input("--frames: must be at least 1"));
-    }
+    let config = Config::new(args.unit, args.structure);
+    let (w, h) = args.size.pair();
     if args.screenshot.is_some() && args.frames.is_none() {
         return Err(Error::input("--screenshot: needs --frames N"));
-    }
-    if args.threads == Some(0) {
-        return Err(Error::input("--threads: must be at least 1"));
     }
     let meter = crate::energy::MeterChoice::parse(&args.meter)?;
     let (names, first) = scene_list(&args.scene);
@@ -146,13 +142,19 @@ mod tests {
             a: ViewArgs,
         }
         let parse = |v: &[&str]| T::try_parse_from(std::iter::once("t").chain(v.iter().copied()));
+        // clap refuses these (the command line turns its errors into exit 2)...
         for bad in [
             &["--unit", "tpu"][..],
             &["--structure", "octree"],
             &["--size", "0x4"],
             &["--frames", "0"],
-            &["--scene", "no-such-scene"],
             &["--threads", "0"],
+        ] {
+            assert!(parse(bad).is_err(), "{bad:?}");
+        }
+        // ...and the viewer these, before any window opens.
+        for bad in [
+            &["--scene", "no-such-scene"][..],
             &["--meter", "joulemeter"],
         ] {
             let t = parse(bad).unwrap();

@@ -8,17 +8,8 @@
 
 use crate::accel::Kind;
 use crate::base::camera::Camera;
+pub use crate::study::config::Config;
 use glam::DVec3;
-
-/// One of the nine configurations the number keys pick (thesis section 5.3: three structures
-/// on two units plus the raster baseline, and the naive caster on both units).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum Config {
-    Cpu(Kind),
-    Gpu(Kind),
-    /// The OpenGL raster baseline.
-    Raster,
-}
 
 /// Keys 1 to 9, in order.
 pub const CONFIGS: [Config; 9] = [
@@ -36,57 +27,20 @@ pub const CONFIGS: [Config; 9] = [
 /// The thesis' image sizes (square), stepped through by `s` and `shift+s`.
 pub const SIZES: [u32; 5] = [128, 256, 512, 768, 1024];
 
-impl Config {
-    /// The number key (1 to 9) of this configuration.
-    pub fn key(self) -> u8 {
-        CONFIGS
-            .iter()
-            .position(|&c| c == self)
-            .map_or(0, |k| k as u8 + 1)
-    }
+/// The number key (1 to 9) of a configuration (thesis section 5.3: three structures on
+/// two units plus the raster baseline, and the naive caster on both units).
+pub fn key(c: Config) -> u8 {
+    CONFIGS
+        .iter()
+        .position(|&k| k == c)
+        .map_or(0, |k| k as u8 + 1)
+}
 
-    /// The `--unit` name.
-    pub fn unit(self) -> &'static str {
-        match self {
-            Config::Cpu(_) => "cpu",
-            Config::Gpu(_) => "gpu",
-            Config::Raster => "raster",
-        }
-    }
-
-    /// The structure, `None` for the raster baseline.
-    pub fn kind(self) -> Option<Kind> {
-        match self {
-            Config::Cpu(k) | Config::Gpu(k) => Some(k),
-            Config::Raster => None,
-        }
-    }
-
-    /// "cpu bvh", "gpu naive", "raster".
-    pub fn label(self) -> String {
-        match self.kind() {
-            Some(k) => format!("{} {}", self.unit(), k.name()),
-            None => "raster".to_string(),
-        }
-    }
-
-    /// From `--unit` and `--structure` (the structure is ignored for the raster unit).
-    pub fn from_args(unit: &str, structure: &str) -> crate::base::error::Result<Config> {
-        let kind = Kind::parse(structure)
-            .map_err(|e| crate::base::error::Error::input(format!("--structure: {e}")))?;
-        match unit {
-            "cpu" => Ok(Config::Cpu(kind)),
-            "gpu" => Ok(Config::Gpu(kind)),
-            "raster" => Ok(Config::Raster),
-            _ => Err(crate::base::error::Error::input(format!(
-                "--unit: unknown unit '{unit}' (cpu, gpu, raster)"
-            ))),
-        }
-    }
-
-    /// Whether this configuration runs on the GPU unit (its frames cannot be interrupted).
-    pub fn on_gpu(self) -> bool {
-        !matches!(self, Config::Cpu(_))
+/// "cpu bvh", "gpu naive", "raster": a configuration as the status line names it.
+pub fn label(c: Config) -> String {
+    match c.kind() {
+        Some(k) => format!("{} {}", c.unit().name(), k.name()),
+        None => "raster".to_string(),
     }
 }
 
@@ -452,11 +406,11 @@ mod tests {
             let c = char::from(b'1' + k as u8);
             let acts = s.handle(key(c));
             assert_eq!(s.config, *want, "key {c}");
-            assert_eq!(want.key() as usize, k + 1);
+            assert_eq!(super::key(*want) as usize, k + 1);
             assert_eq!(acts, vec![Action::Render], "key {c}");
         }
-        assert_eq!(CONFIGS[8].label(), "raster");
-        assert_eq!(CONFIGS[6].label(), "gpu bvh");
+        assert_eq!(label(CONFIGS[8]), "raster");
+        assert_eq!(label(CONFIGS[6]), "gpu bvh");
         assert_eq!(s.handle(key('0')), vec![]);
     }
 
@@ -664,14 +618,7 @@ mod tests {
     }
 
     #[test]
-    fn config_from_args() {
-        assert_eq!(
-            Config::from_args("gpu", "bvh").unwrap(),
-            Config::Gpu(Kind::Bvh)
-        );
-        assert_eq!(Config::from_args("raster", "kd").unwrap(), Config::Raster);
-        assert!(Config::from_args("tpu", "bvh").is_err());
-        assert!(Config::from_args("cpu", "octree").is_err());
+    fn the_raster_configuration_runs_on_the_gl_context() {
         assert!(Config::Raster.on_gpu() && !Config::Cpu(Kind::Kd).on_gpu());
     }
 }

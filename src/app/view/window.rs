@@ -5,7 +5,7 @@
 //! [`Worker`] thread, so nothing here waits for a frame.
 
 use super::meter::PowerWindow;
-use super::state::{bindings_text, Action, Config, Input, Key, ViewState, BINDINGS};
+use super::state::{bindings_text, key, label, Action, Config, Input, Key, ViewState, BINDINGS};
 use super::text::{self, TextImage};
 use super::worker::{Finished, Reply, Request, SceneSlot, Worker};
 use crate::base::error::{Error, Result};
@@ -663,7 +663,7 @@ impl App {
             None => PathBuf::from(format!(
                 "wattcast-{}-{}-{}x{}-frame{}{}.png",
                 f.scene,
-                r.config.label().replace(' ', "-"),
+                label(r.config).replace(' ', "-"),
                 w,
                 h,
                 r.frame_no,
@@ -675,7 +675,7 @@ impl App {
         let mut cmd = format!(
             "wattcast render --scene {} --unit {}",
             self.scenes[r.scene],
-            r.config.unit()
+            r.config.unit().name()
         );
         if let Some(k) = r.config.kind() {
             cmd.push_str(&format!(" --structure {}", k.name()));
@@ -693,7 +693,7 @@ impl App {
             "screenshot {}: frame {} ({}, {} {}x{}, rotation {} degrees{}); {}: {cmd}",
             path.display(),
             r.frame_no,
-            r.config.label(),
+            label(r.config),
             f.scene,
             w,
             h,
@@ -829,8 +829,8 @@ impl App {
         let mut lines = vec![];
         let mut l1 = format!(
             "{} {} | {} | {}x{} | frame {} rot {} {}",
-            s.config.key(),
-            s.config.label(),
+            key(s.config),
+            label(s.config),
             self.scenes.get(s.scene).map_or("?", |x| x.as_str()),
             s.width,
             s.height,
@@ -851,7 +851,7 @@ impl App {
                 let px = f.frame.pixels() as f64;
                 let mut l2 = String::new();
                 if !(r.config == s.config && r.scene == s.scene) {
-                    l2.push_str(&format!("showing {} {} | ", f.scene, r.config.label()));
+                    l2.push_str(&format!("showing {} {} | ", f.scene, label(r.config)));
                 }
                 match self.fps.fps() {
                     Some(fps) => l2.push_str(&format!("{fps:.1} fps | ")),

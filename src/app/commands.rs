@@ -1,0 +1,540 @@
+//! The commands that are not a study of their own: `scenes`, `info` and `render` (one
+//! frame of one configuration, with its figures as text or JSON and its images).
+
+use crate::accel::{self, Built, Kind};
+use crate::base::camera::{Camera, RayGen};
+use crate::base::error::Result;
+use crate::base::output::{self, Frame};
+use crate::cpu;
+use crate::gpu::{GpuOptions, GpuSession, GpuTarget};
+use crate::scene::{self, builtin, Mesh};
+use crate::study::config::{self, at_least_one, BuildArgs, GpuArgs, Size, Unit};
+use clap::Args;
+use glam::DVec3;
+use serde_json::{json, Value};
+use std::path::PathBuf;
+use std::time::Instant;
+
+/// `--structure`: one structure, or `auto` (picked per scene, size and unit).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Pick {
+    Auto,
+    Kind(Kind),
+}
+
+fn parse_pick(s: &str) -> std::result::Result<Pick, String> {
+    use clap::ValueEnum;
+    if s == "auto" {
+        return Ok(Pick::Auto);
+    }
+    Kind::from_str(s, false)
+        .map(Pick::Kind)
+        .map_err(|_| format!("unknown structure '{s}' (naive, grid, kd, bvh, auto)"))
+}
+
+/// "x,y,z": three finite numbers.
+pub fn parse_vec3(s: &str) -> std::result::Result<DVec3, String> {
+    let parts: Vec<&str> = s.split(',').map(str::trim).collect();
+    let bad = || format!("'{s}' is not three finite numbers x,y,z");
+    if parts.len() != 3 {
+        return Err(bad());
+    }
+    let mut v = [0.0; 3];
+    for (k, p) in parts.iter().enumerate() {
+        v[k] = p.parse::<f64>().map_err(|_| bad())?;
+        if !v[k].is_finite() {
+            return Err(bad());
+        }
+    }
+    Ok(DVec3::from_array(v))
+}
+
+/// A field of view in degrees, strictly between 0 and 180.
+fn parse_fov(s: &str) -> std::result::Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(f) if f.is_finite() && f > 0.0 && f < 180.0 => Ok(f),
+        _ => Err(format!("{s} is not between 0 and 180 degrees")),
+    }
+}
+
+/// The camera options of `render`.
+#[derive(Args, Debug, Clone)]
+pub struct CameraArgs {
+    /// Camera position x,y,z (default: framing the bounding sphere from +z).
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3)]
+    pub eye: Option<DVec3>,
+    /// Point looked at x,y,z (default: the bounding-box centre).
+    #[arg(long, allow_hyphen_values = true, value_parser = parse_vec3)]
+    pub target: Option<DVec3>,
+    /// Up vector x,y,z.
+    #[arg(long, allow_hyphen_values = true, default_value = "0,1,0", value_parser = parse_vec3)]
+    pub up: DVec3,
+    /// Vertical field of view in degrees.
+    #[arg(long, default_value_t = 45.0, allow_hyphen_values = true, value_parser = parse_fov)]
+    pub fov: f64,
+    /// Frame number: the view turned this many degrees about the up axis.
+    #[arg(long, default_value_t = 0)]
+    pub frame: u32,
+}
+
+impl CameraArgs {
+    /// The camera over the mesh's default view, before the frame's turn.
+    fn unturned(&self, mesh: &Mesh) -> Camera {
+        let mut cam = Camera::default_for(&mesh.bounds);
+        if self.fov != cam.fov {
+            // Keep the bounding sphere framed at the new field of view.
+            let b = &mesh.bounds;
+            let r = (b.max.as_dvec3() - b.min.as_dvec3()).length() * 0.5;
+            cam.eye = cam.target + DVec3::new(0.0, 0.0, r / (self.fov.to_radians() * 0.5).sin());
+            cam.fov = self.fov;
+        }
+        cam.target = self.target.unwrap_or(cam.target);
+        cam.eye = self.eye.unwrap_or(cam.eye);
+        cam.up = self.up;
+        cam
+    }
+
+    /// The camera of these options over `mesh`.
+    pub fn camera(&self, mesh: &Mesh) -> Camera {
+        self.unturned(mesh).rotated(self.frame as f64)
+    }
+}
+
+#[derive(Args, Debug)]
+pub struct RenderArgs {
+    /// A built-in scene (triangle, toys, dragon, bunny, complex) or a path to an .obj/.ply file.
+    #[arg(long, default_value = "bunny")]
+    scene: String,
+    /// The processing unit (raster: the OpenGL baseline).
+    #[arg(long, value_enum, default_value_t = Unit::Cpu)]
+    unit: Unit,
+    /// naive, grid, kd, bvh, or auto (picked per scene, size and unit, and says why;
+    /// ignored by --unit raster).
+    #[arg(long, default_value = "bvh", value_parser = parse_pick)]
+    structure: Pick,
+    /// Image size WxH.
+    #[arg(long, default_value = "512x512")]
+    size: Size,
+    #[command(flatten)]
+    camera: CameraArgs,
+    /// Shaded image (PNG).
+    #[arg(short = 'o', long)]
+    output: Option<PathBuf>,
+    /// Primitive ids, uint32 (H, W), 0xFFFFFFFF on a miss (.npy).
+    #[arg(long)]
+    prim_out: Option<PathBuf>,
+    /// Distances t, float32 (H, W), inf on a miss (.npy).
+    #[arg(long)]
+    depth_out: Option<PathBuf>,
+    /// Heat map of per-pixel work with its scale bar (PNG).
+    #[arg(long)]
+    cost_out: Option<PathBuf>,
+    /// Skip nothing (the thesis' caster): by default rays outside the scene's screen
+    /// rectangle are not cast on the CPU and the GPU's passes are scissored to it (same
+    /// image, less work), the GPU runs the tuned --iters-per-pass and skips the shading
+    /// pass when only --prim-out/--depth-out/--cost-out are written.
+    #[arg(long)]
+    faithful: bool,
+    /// Print the figures as one JSON object.
+    #[arg(long)]
+    json: bool,
+    /// CPU threads (default: one per core; 1 reproduces the thesis' single core).
+    #[arg(long, value_parser = at_least_one::<usize>)]
+    threads: Option<usize>,
+    #[command(flatten)]
+    build: BuildArgs,
+    #[command(flatten)]
+    gpu: GpuArgs,
+    /// GPU: loop iterations per traversal pass (default: the thesis' 256 x 10 = 2560 with
+    /// --faithful, else the value tuned on llvmpipe, see GpuOptions::improved).
+    #[arg(long, value_parser = at_least_one::<u32>)]
+    iters_per_pass: Option<u32>,
+    /// CPU traversal: scalar (the thesis', one ray at a time) or packet (8 rays at a time
+    /// through the BVH or Kd-tree, same hits; grid and naive stay scalar). Default: packet,
+    /// or scalar with --faithful.
+    #[arg(long, value_enum)]
+    cpu_traversal: Option<cpu::Traversal>,
+    /// CPU: cast the frame this many times and report the fastest (trace_ms, mrays_per_s).
+    #[arg(long, default_value_t = 1, value_parser = at_least_one::<u32>)]
+    repeat: u32,
+}
+
+/// `wattcast scenes`: the built-in scenes with their triangle counts, bounds and sources.
+pub fn scenes() -> Result<()> {
+    println!(
+        "{:<9} {:>9}  {:<58}  source",
+        "scene", "triangles", "bounds"
+    );
+    for name in builtin::NAMES {
+        let m = builtin::load(name)?.expect("built-in scene");
+        let b = m.bounds;
+        let bounds = format!(
+            "({:.3}, {:.3}, {:.3}) - ({:.3}, {:.3}, {:.3})",
+            b.min.x, b.min.y, b.min.z, b.max.x, b.max.y, b.max.z
+        );
+        println!(
+            "{:<9} {:>9}  {:<58}  {}",
+            name,
+            m.tris.len(),
+            bounds,
+            builtin::describe(name)
+        );
+    }
+    Ok(())
+}
+
+/// `wattcast info`: the GL context the GPU unit would use.
+pub fn info() -> Result<()> {
+    let gpu = GpuSession::open()?;
+    println!("{}", gpu.info());
+    Ok(())
+}
+
+/// What one render needs once its arguments are resolved.
+struct Job<'a> {
+    a: &'a RenderArgs,
+    mesh: Mesh,
+    cam: RayGen,
+    kind: Kind,
+    params: accel::BuildParams,
+    rays: f64,
+}
+
+/// `wattcast render`: one frame of one configuration.
+pub fn render(a: &RenderArgs) -> Result<()> {
+    let t0 = Instant::now();
+    let mesh = scene::resolve(&a.scene)?;
+    let load_ms = ms(t0);
+    let (w, h) = a.size.pair();
+    let cam = a.camera.camera(&mesh).raygen(w, h)?;
+    let auto_why = (a.structure == Pick::Auto).then(|| auto_structure(a.unit, &mesh, w, h));
+    let kind = match (a.structure, &auto_why) {
+        (Pick::Kind(k), _) => k,
+        (Pick::Auto, Some((k, _))) => *k,
+        (Pick::Auto, None) => Kind::Bvh,
+    };
+    let params = a.build.params();
+    accel::check_method(kind, &params)?;
+    let mut report = json!({
+        "scene": mesh.name,
+        "source": mesh.source,
+        "triangles": mesh.tris.len(),
+        "zero_area": mesh.degenerate(),
+        "unit": a.unit.name(),
+        "width": w,
+        "height": h,
+        "load_ms": load_ms,
+    });
+    let rays = w as f64 * h as f64;
+    let job = Job {
+        a,
+        mesh,
+        cam,
+        kind,
+        params,
+        rays,
+    };
+    let frame = match a.unit {
+        Unit::Cpu => render_cpu(&job, &mut report)?,
+        Unit::Gpu | Unit::Raster => render_gpu(&job, &mut report)?,
+    };
+    report["hits"] = frame.hits().into();
+    if let Some((_, why)) = &auto_why {
+        report["structure_auto"] = why.clone().into();
+    }
+    write_outputs(a, &frame, &mut report)?;
+    if a.json {
+        println!("{report}");
+    } else {
+        print_report(&report);
+    }
+    Ok(())
+}
+
+/// The frame on the CPU, its figures added to `report`.
+fn render_cpu(job: &Job, report: &mut Value) -> Result<Frame> {
+    let a = job.a;
+    let pool = cpu::pool(a.threads)?;
+    let traversal = a.cpu_traversal.unwrap_or(if a.faithful {
+        cpu::Traversal::Scalar
+    } else {
+        cpu::Traversal::Packet
+    });
+    let opts = if a.faithful {
+        cpu::CpuOptions::faithful()
+    } else {
+        cpu::CpuOptions::skipping(job.mesh.bounds)
+    };
+    let t1 = Instant::now();
+    // On the pool the frame runs on: --threads governs the (parallel) SAH builds too.
+    let built = pool.install(|| Built::new(job.kind, &job.mesh, &job.params));
+    let build_ms = ms(t1);
+    // The packet layout is timed apart from the structure's build.
+    let t2 = Instant::now();
+    let caster = cpu::CpuCaster::new(&built, traversal);
+    let layout_ms = ms(t2);
+    let f = cpu::fastest(a.repeat, || {
+        cpu::render_frame(caster.caster(), &job.mesh.tris, &job.cam, &pool, &opts)
+    });
+    let c = f.counters;
+    let fields = json!({
+        "repeat": a.repeat,
+        "eye": job.cam.eye64.to_array(),
+        "target": a.camera.camera(&job.mesh).target.to_array(),
+        "skipping": !a.faithful,
+        "cpu_traversal": caster.describe(),
+        "structure": job.kind.name(),
+        "method": job.params.method.name(),
+        "build_ms": build_ms,
+        "layout_ms": layout_ms,
+        "build": serde_json::to_value(built.accel().stats()).unwrap_or_default(),
+        "threads": pool.current_num_threads(),
+        "trace_ms": f.trace_ms,
+        "mrays_per_s": job.rays / f.trace_ms / 1e3,
+        "counters": serde_json::to_value(c).unwrap_or_default(),
+        "nodes_per_ray": c.nodes as f64 / job.rays,
+        "tri_tests_per_ray": c.tri_tests as f64 / job.rays,
+    });
+    merge(report, fields);
+    Ok(f.frame)
+}
+
+/// The GPU options of a render: the thesis' with `--faithful`, else the improved mode.
+fn gpu_options(a: &RenderArgs, job: &Job) -> Result<GpuOptions> {
+    let base = if a.faithful {
+        GpuOptions::default()
+    } else {
+        GpuOptions::improved()
+    };
+    if a.unit == Unit::Gpu {
+        config::check_gpu_traversals(&a.gpu.gpu_traversal, job.kind)?;
+    }
+    let (kd_traversal, bvh_traversal) = config::gpu_traversals(&a.gpu.gpu_traversal);
+    Ok(GpuOptions {
+        max_tex_width: a.gpu.max_tex_width,
+        iters_per_pass: a.iters_per_pass.unwrap_or(base.iters_per_pass),
+        max_passes: a.gpu.max_passes,
+        resume: !a.gpu.no_resume,
+        intersect: job.params.intersect,
+        // No shading pass when only ids, depths or costs are written.
+        shade: a.faithful
+            || a.output.is_some()
+            || (a.prim_out.is_none() && a.depth_out.is_none() && a.cost_out.is_none()),
+        kd_traversal,
+        bvh_traversal,
+        ..base
+    })
+}
+
+/// The frame on the GPU unit (a structure's traversal, or the raster baseline).
+fn render_gpu(job: &Job, report: &mut Value) -> Result<Frame> {
+    let unit = job.a.unit;
+    let mut gpu = GpuSession::open()?;
+    let opts = gpu_options(job.a, job)?;
+    let used = config::gpu_traversal_used(job.kind, opts.kd_traversal, opts.bvh_traversal);
+    merge(
+        report,
+        json!({
+            "scissor": opts.scissor,
+            "shaded": opts.shade,
+            "iters_per_pass": opts.iters_per_pass,
+            "gpu_traversal": used,
+        }),
+    );
+    let t1 = Instant::now();
+    let built = (unit == Unit::Gpu).then(|| Built::new(job.kind, &job.mesh, &job.params));
+    let target = built.as_ref().map_or(GpuTarget::Raster, GpuTarget::from);
+    let build_ms = ms(t1);
+    let f = gpu.render(&job.mesh, target, &job.cam, &opts)?;
+    if unit == Unit::Gpu {
+        merge(
+            report,
+            json!({
+                "structure": job.kind.name(),
+                "method": job.params.method.name(),
+                "build_ms": build_ms,
+            }),
+        );
+    }
+    merge(
+        report,
+        json!({
+            "renderer": gpu.renderer(),
+            "passes": f.passes,
+            "unfinished": f.unfinished,
+            "gpu_ms": f.gpu_ms,
+            "wall_ms": f.wall_ms,
+            "mrays_per_s": job.rays / f.wall_ms / 1e3,
+        }),
+    );
+    Ok(f.frame)
+}
+
+/// Add every field of the object `fields` to the object `report`.
+fn merge(report: &mut Value, fields: Value) {
+    if let (Some(r), Value::Object(f)) = (report.as_object_mut(), fields) {
+        r.extend(f);
+    }
+}
+
+/// The images and arrays asked for.
+fn write_outputs(a: &RenderArgs, frame: &Frame, report: &mut Value) -> Result<()> {
+    if let Some(p) = &a.output {
+        output::write_png(p, frame)?;
+    }
+    if let Some(p) = &a.prim_out {
+        output::write_prim_npy(p, frame)?;
+    }
+    if let Some(p) = &a.depth_out {
+        output::write_depth_npy(p, frame)?;
+    }
+    if let Some(p) = &a.cost_out {
+        let max = output::write_cost_png(p, frame, None)?;
+        report["cost_scale_max"] = max.into();
+    }
+    Ok(())
+}
+
+fn ms(t: Instant) -> f64 {
+    t.elapsed().as_secs_f64() * 1e3
+}
+
+fn print_report(r: &serde_json::Value) {
+    let f = |k: &str| r[k].as_f64().unwrap_or(f64::NAN);
+    println!(
+        "scene {}: {} triangles ({} of zero area), loaded in {:.1} ms",
+        r["scene"].as_str().unwrap_or(""),
+        r["triangles"],
+        r["zero_area"],
+        f("load_ms")
+    );
+    let unit = r["unit"].as_str().unwrap_or("");
+    let what = match (r["structure"].as_str(), r["method"].as_str()) {
+        (Some(s), Some("sah")) => format!("{unit} {s} (SAH build)"),
+        (Some(s), _) => format!("{unit} {s}"),
+        _ => unit.to_string(),
+    };
+    if let Some(b) = r.get("build") {
+        println!(
+            "{what}: built in {:.1} ms ({} nodes, {} leaves, {} triangle references, depth {}){}",
+            f("build_ms"),
+            b["nodes"],
+            b["leaves"],
+            b["refs"],
+            b["depth"],
+            match r["layout_ms"].as_f64() {
+                Some(l) if r["cpu_traversal"].as_str() != Some("scalar") => {
+                    format!(", packet layout {l:.1} ms")
+                }
+                _ => String::new(),
+            }
+        );
+    } else if r.get("build_ms").is_some() {
+        println!("{what}: built in {:.1} ms", f("build_ms"));
+    }
+    if let Some(why) = r["structure_auto"].as_str() {
+        println!("--structure auto: {why}");
+    }
+    if let Some(renderer) = r["renderer"].as_str() {
+        println!("GL renderer: {renderer}");
+        if let Some(it) = r["iters_per_pass"].as_u64() {
+            println!(
+                "GPU setup: traversal {}, {it} iterations per pass, scissor {}, shading pass {}",
+                r["gpu_traversal"].as_str().unwrap_or("-"),
+                if r["scissor"] == true { "on" } else { "off" },
+                if r["shaded"] == true { "on" } else { "off" }
+            );
+        }
+        let gpu = r["gpu_ms"]
+            .as_f64()
+            .map_or("n/a".to_string(), |g| format!("{g:.2} ms"));
+        println!(
+            "{}x{}: wall {:.2} ms (GPU {gpu}), {:.2} Mrays/s, {} passes, {} rays unfinished",
+            r["width"],
+            r["height"],
+            f("wall_ms"),
+            f("mrays_per_s"),
+            r["passes"],
+            r["unfinished"]
+        );
+    } else {
+        println!(
+            "{}x{}: trace {:.2} ms on {} threads, {:.2} Mrays/s",
+            r["width"],
+            r["height"],
+            f("trace_ms"),
+            r["threads"],
+            f("mrays_per_s")
+        );
+        println!(
+            "per ray: {:.2} nodes or voxels visited, {:.2} triangle tests",
+            f("nodes_per_ray"),
+            f("tri_tests_per_ray")
+        );
+    }
+    println!(
+        "hits: {} of {} pixels",
+        r["hits"],
+        r["width"].as_u64().unwrap_or(0) * r["height"].as_u64().unwrap_or(0)
+    );
+    if let Some(m) = r.get("cost_scale_max") {
+        println!(
+            "cost map scale: 0 (black, left of the bar) to {m} (white, right) operations per pixel"
+        );
+    }
+}
+
+/// Scenes of at most this many triangles are cast naively by `--structure auto`.
+///
+/// The thesis' Single Triangle results (section 6.1.1) found the naive caster the most
+/// efficient there, every structure only adding box tests. Measured on llvmpipe at
+/// 512x512 (GPU, default view, fastest of 3 frames; random soups of the unit cube): with
+/// 1 to 4 triangles the naive caster is within the noise of the best structure (20-23 ms
+/// against 18-21 ms) and needs no build; at 8 it is 17 % slower than the BVH, at 16 40 %,
+/// at 64 3.3 times.
+pub const AUTO_NAIVE_MAX_TRIS: usize = 4;
+
+/// `--structure auto`: the structure for `mesh` at `w` x `h` on `unit`, and why.
+///
+/// Above [`AUTO_NAIVE_MAX_TRIS`] triangles, the fastest structure measured per unit (GPU:
+/// llvmpipe, 2 shared cores, improved mode, fastest of 2-3 frames, ms per frame):
+///
+/// | GPU, 512x512      | grid | kd  | bvh | kd short-stack | bvh ordered |
+/// |-------------------|------|-----|-----|----------------|-------------|
+/// | toys (11,141)     | 129  | 184 | 179 | 203            | 153         |
+/// | bunny (69,451)    | 494  | 554 | 322 | 276            | 214         |
+/// | dragon            | 277  | 401 | 205 | 191            | 131         |
+/// | complex (98,867)  | 166  | 137 | 57  | 82             | 52          |
+///
+/// and at 1024x1024 the BVH again on the bunny and the dragon. So the grid for the toys,
+/// the BVH for every other scene (the winner on three of the four measured scenes, and
+/// within 20 % of the grid on the fourth). The CPU: the BVH (see [`AUTO_CPU`]).
+fn auto_structure(unit: Unit, mesh: &Mesh, w: u32, h: u32) -> (Kind, String) {
+    let n = mesh.active.len();
+    if n <= AUTO_NAIVE_MAX_TRIS {
+        return (
+            Kind::Naive,
+            format!(
+                "naive: {n} triangles, at most {AUTO_NAIVE_MAX_TRIS}, where no structure pays for its box tests (measured; the thesis' Single Triangle results agree)"
+            ),
+        );
+    }
+    let toys = mesh.name == "toys" && mesh.source == builtin::describe("toys");
+    match unit {
+        Unit::Gpu | Unit::Raster if toys => (
+            Kind::Grid,
+            format!("grid: the fastest GPU structure measured on the toys ({n} triangles, llvmpipe, 512x512; {w}x{h} asked)"),
+        ),
+        Unit::Gpu | Unit::Raster => (
+            Kind::Bvh,
+            format!("bvh: the fastest GPU structure measured on the bunny, dragon and complex scenes (llvmpipe, 512x512 and 1024x1024); {n} triangles, {w}x{h}"),
+        ),
+        Unit::Cpu => (
+            Kind::Bvh,
+            format!("bvh: {AUTO_CPU}; {n} triangles, {w}x{h}"),
+        ),
+    }
+}
+
+/// Why `--structure auto` picks the BVH on the CPU.
+const AUTO_CPU: &str = "the fastest CPU structure measured";
