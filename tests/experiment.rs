@@ -8,42 +8,37 @@ use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
 use std::time::Duration;
+use wattcast::accel::Kind;
 use wattcast::energy::Roots;
 use wattcast::study::bench::{self, BenchArgs, RunOptions};
 use wattcast::study::report::{self, Verdict};
-use wattcast::study::results::{self, Machine, Row, Run, RunDir, Settings};
-use wattcast::study::table;
+use wattcast::study::results::{self, Energy, Machine, Row, Run, RunDir, Settings, Status};
+use wattcast::study::{table, Config, Unit};
 
 const BUNNY: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/bun_zipper_res4.ply");
 
 fn row(scene: &str, tris: u64, config: &str, n: u32, jpf: Option<f64>, spf: f64) -> Row {
-    let (unit, structure) = match config.split_once('-') {
-        Some((u, s)) => (u.to_string(), s.to_string()),
-        None => ("opengl".to_string(), "raster".to_string()),
-    };
+    let config: Config = config.parse().unwrap();
     Row {
         scene: scene.into(),
         triangles: tris,
-        config: config.into(),
-        unit,
-        structure,
         width: n,
         height: n,
         pixels: n as u64 * n as u64,
-        status: "ok".into(),
+        status: Status::Ok,
         frames: 10,
         seconds: Some(spf * 10.0),
         s_per_frame: Some(spf),
         fps: Some(1.0 / spf),
         joules_per_frame: jpf,
         energy: if jpf.is_some() {
-            "measured".into()
+            Energy::Measured
         } else {
-            "unavailable: no meter".into()
+            Energy::Unavailable("no meter".into())
         },
         unfinished: Some(0),
         passes_max: Some(1),
-        ..Row::default()
+        ..Row::new(config)
     }
 }
 
@@ -81,7 +76,7 @@ fn csv_round_trip() {
     a.passes_mean = Some(1.0 / 3.0);
     a.renderer = "OpenGL 4.5 (Core Profile) Mesa 22.3.6, llvmpipe (LLVM 15.0.6, 256 bits)".into();
     let mut b = row("triangle", 1, "cpu-naive", 1024, None, 7.0);
-    b.status = "skipped".into();
+    b.status = Status::Skipped;
     b.seconds = None;
     b.s_per_frame = None;
     b.fps = None;
@@ -147,7 +142,7 @@ fn equation_6_1_and_the_worst_case_choice() {
     }
     let ch = table::choose(&rows, (128, 128), &|_| true, false);
     assert!(ch.energy);
-    let order: Vec<&str> = ch.ranking.iter().map(|r| r.config.as_str()).collect();
+    let order: Vec<String> = ch.ranking.iter().map(|r| r.config.name()).collect();
     assert_eq!(
         order,
         ["cpu-bvh", "cpu-kd", "cpu-grid"],
@@ -162,7 +157,7 @@ fn equation_6_1_and_the_worst_case_choice() {
     assert!(ch
         .excluded
         .iter()
-        .any(|(c, why)| c == "gpu-bvh" && why.contains("unfinished")));
+        .any(|(c, why)| *c == Config::Gpu(Kind::Bvh) && why.contains("unfinished")));
 
     // Table 7-1 from these rows: the 128x160 phone picks cpu-bvh and scales its mean.
     let run = run_of(rows.clone());
@@ -189,7 +184,7 @@ fn equation_6_1_and_the_worst_case_choice() {
     let ch = table::choose(&timed, (128, 128), &|_| true, false);
     assert!(!ch.energy);
     assert_eq!(ch.measure, "s/frame");
-    assert_eq!(ch.best().unwrap().config, "cpu-bvh");
+    assert_eq!(ch.best().unwrap().config, Config::Cpu(Kind::Bvh));
     let t = table::table_7_1(&run_of(timed));
     assert!(t[0].joules_per_frame.is_none() && t[0].note.contains("on time"));
 }
@@ -255,19 +250,21 @@ fn findings_are_judged_from_the_numbers() {
             .unwrap_or_else(|| panic!("no finding '{needle}'"))
             .clone()
     };
+    let verdicts = |f: &[report::Finding], needles: &[&str], want: Verdict| {
+        for needle in needles {
+            assert_eq!(get(f, needle).verdict, want, "{needle}");
+        }
+    };
     let f = report::findings(&run_of(thesis_like()));
-    assert_eq!(
-        get(&f, "CPU Kd-tree is the most efficient at 128x128").verdict,
-        Verdict::Agrees
-    );
-    assert_eq!(get(&f, "could not fully traverse").verdict, Verdict::Agrees);
-    assert_eq!(
-        get(&f, "20% of the CPU grid's energy at 256x256").verdict,
-        Verdict::Agrees
-    );
-    assert_eq!(
-        get(&f, "GPU BVH is the most efficient at 256x256").verdict,
-        Verdict::Agrees
+    verdicts(
+        &f,
+        &[
+            "CPU Kd-tree is the most efficient at 128x128",
+            "could not fully traverse",
+            "20% of the CPU grid's energy at 256x256",
+            "GPU BVH is the most efficient at 256x256",
+        ],
+        Verdict::Agrees,
     );
     // No Single Triangle in this run: those findings are not measured, never guessed.
     assert!(matches!(
@@ -279,7 +276,7 @@ fn findings_are_judged_from_the_numbers() {
     let flipped: Vec<Row> = thesis_like()
         .into_iter()
         .map(|mut r| {
-            if r.config == "cpu-grid" {
+            if r.config == Config::Cpu(Kind::Grid) {
                 r.joules_per_frame = Some(1e-3);
             }
             r.passes_max = Some(1);
@@ -287,17 +284,14 @@ fn findings_are_judged_from_the_numbers() {
         })
         .collect();
     let f = report::findings(&run_of(flipped));
-    assert_eq!(
-        get(&f, "CPU Kd-tree is the most efficient at 128x128").verdict,
-        Verdict::Differs
-    );
-    assert_eq!(
-        get(&f, "could not fully traverse").verdict,
-        Verdict::Differs
-    );
-    assert_eq!(
-        get(&f, "GPU BVH is the most efficient at 256x256").verdict,
-        Verdict::Differs
+    verdicts(
+        &f,
+        &[
+            "CPU Kd-tree is the most efficient at 128x128",
+            "could not fully traverse",
+            "GPU BVH is the most efficient at 256x256",
+        ],
+        Verdict::Differs,
     );
 
     // Without energy the same findings are judged on time, and say so.
@@ -434,7 +428,7 @@ fn tiny_bench_end_to_end_writes_figures_table_and_report() {
     let run = Run::load(&out).unwrap();
     assert_eq!(run.rows.len(), planned);
     for r in &run.rows {
-        assert_eq!(r.status, "ok", "{}: {}", r.id(), r.reason);
+        assert_eq!(r.status, Status::Ok, "{}: {}", r.id(), r.reason);
         assert_eq!(r.frames, 2);
         assert_eq!(r.meter, "battery");
         let w = r
@@ -452,7 +446,7 @@ fn tiny_bench_end_to_end_writes_figures_table_and_report() {
             r.net_joules_per_frame.is_some(),
             "idle baseline subtracted beside"
         );
-        if r.unit == "cpu" {
+        if r.unit == Unit::Cpu {
             assert!(r.tri_tests_per_ray.unwrap() > 0.0);
             assert!(r.model_joules_per_frame.unwrap() > 0.0);
             assert!(r.renderer.starts_with("CPU: "));
@@ -547,12 +541,12 @@ fn without_a_meter_the_figures_come_from_time_and_say_so() {
             r.joules.is_none() && r.joules_per_frame.is_none(),
             "never zero joules"
         );
-        if r.config == "cpu-naive" {
-            assert_eq!(r.status, "skipped");
+        if r.config == Config::Cpu(Kind::Naive) {
+            assert_eq!(r.status, Status::Skipped);
             assert!(r.reason.contains("--naive-budget"), "{}", r.reason);
         } else {
             assert!(
-                r.energy.starts_with("unavailable: ") && r.energy.contains("rapl"),
+                matches!(&r.energy, Energy::Unavailable(why) if why.contains("rapl")),
                 "{}",
                 r.energy
             );
@@ -568,7 +562,7 @@ fn without_a_meter_the_figures_come_from_time_and_say_so() {
     let total = w
         .figures
         .iter()
-        .find(|f| f.png.ends_with("fig5-7_total.png"))
+        .find(|f| f.png().ends_with("fig5-7_total.png"))
         .unwrap();
     assert!(
         total.from_time && total.title.contains("energy unavailable"),
@@ -576,7 +570,7 @@ fn without_a_meter_the_figures_come_from_time_and_say_so() {
         total.title
     );
     assert!(
-        !w.figures.iter().any(|f| f.png.ends_with("_energy.png")),
+        !w.figures.iter().any(|f| f.png().ends_with("_energy.png")),
         "no energy figure without energy"
     );
 }

@@ -19,7 +19,7 @@
 //! (GPU with `--no-resume`) are left out, as the thesis left out its unrenderable ones.
 
 use super::results::{atomic_write, Row, Run};
-use super::table;
+use super::table::{self, Measure};
 use super::{report, size_name, Config};
 use crate::accel::Kind;
 use crate::base::error::{Error, Result};
@@ -58,15 +58,28 @@ pub struct Written {
 /// One figure written.
 #[derive(Clone, Debug)]
 pub struct FigureInfo {
-    /// `figures/bunny_energy.png` (the SVG beside it).
-    pub png: String,
-    pub svg: String,
+    /// The file's path relative to the run directory, less `.png` and `.svg` (both are
+    /// written): `figures/bunny_energy`.
+    pub file: String,
+    /// The title drawn above the plot (and the report's heading for it).
     pub title: String,
     /// "Figure 6-13", when the thesis has one.
     pub thesis: Option<String>,
     /// Drawn from time because energy was not measured.
     pub from_time: bool,
+    /// The lines drawn under the title: triangle counts, cells left out.
     pub notes: Vec<String>,
+}
+
+impl FigureInfo {
+    /// `figures/bunny_energy.png`.
+    pub fn png(&self) -> String {
+        format!("{}.png", self.file)
+    }
+    /// `figures/bunny_energy.svg`.
+    pub fn svg(&self) -> String {
+        format!("{}.svg", self.file)
+    }
 }
 
 /// Write every figure, Table 7-1 (`table7-1.csv`) and `report.md` of the run in `dir`.
@@ -171,7 +184,9 @@ fn marker_color(c: Config) -> RGBColor {
     }
 }
 
-fn fonts() {
+/// Register the embedded fonts as plotters' "sans-serif" (once): every plot of the study
+/// is drawn with them, whatever fonts the machine has.
+pub(crate) fn register_fonts() {
     static ONCE: OnceLock<()> = OnceLock::new();
     ONCE.get_or_init(|| {
         // DejaVu Sans (Bitstream Vera licence), embedded by the `dejavu` crate.
@@ -272,71 +287,14 @@ fn wrap(s: &str, width: usize) -> Vec<String> {
     lines
 }
 
-fn draw<DB: DrawingBackend>(
-    root: &DrawingArea<DB, Shift>,
-    c: &Chart,
-) -> std::result::Result<(), String> {
-    root.fill(&WHITE).map_err(e)?;
-    let mut note_lines: Vec<String> = Vec::new();
-    for n in &c.notes {
-        note_lines.extend(wrap(n, 130));
-    }
-    let title_lines = wrap(&c.title, 80);
-    let head = 16 + 28 * title_lines.len() as u32 + 18 * note_lines.len() as u32 + 6;
-    let (top, rest) = root.split_vertically(head);
-    for (k, l) in title_lines.iter().enumerate() {
-        top.draw(&Text::new(
-            l.clone(),
-            (20, 12 + 28 * k as i32),
-            ("sans-serif", 22)
-                .into_font()
-                .style(FontStyle::Bold)
-                .color(&BLACK),
-        ))
-        .map_err(e)?;
-    }
-    let y0 = 14 + 28 * title_lines.len() as i32;
-    for (k, l) in note_lines.iter().enumerate() {
-        top.draw(&Text::new(
-            l.clone(),
-            (20, y0 + 18 * k as i32),
-            ("sans-serif", 14).into_font().color(&RGBColor(90, 90, 90)),
-        ))
-        .map_err(e)?;
-    }
-    let (plot, legend) = rest.split_horizontally(W - LEGEND_W);
+/// The drawing's error: plotters' message.
+type Drawn = std::result::Result<(), String>;
 
-    // Ranges.
-    let ys: Vec<f64> = c
-        .series
-        .iter()
-        .flat_map(|s| s.points.iter().map(|p| p.1))
-        .chain(c.reference.iter().map(|r| r.0))
-        .filter(|y| y.is_finite() && (!c.y_log || *y > 0.0))
-        .collect();
-    let (ylo, yhi) = if ys.is_empty() {
-        if c.y_log {
-            (0.1, 10.0)
-        } else {
-            (0.0, 1.0)
-        }
-    } else {
-        let lo = ys.iter().copied().fold(f64::INFINITY, f64::min);
-        let hi = ys.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-        if c.y_log && c.bars {
-            // Bars stand on the decade below the smallest.
-            (10f64.powf(lo.log10().floor()), hi * 1.25)
-        } else if c.y_log {
-            let (lo, hi) = if hi / lo < 1.5 {
-                (lo / 1.5, hi * 1.5)
-            } else {
-                (lo, hi)
-            };
-            (lo / 1.25, hi * 1.25)
-        } else {
-            (0.0f64.min(lo), if hi > 0.0 { hi * 1.12 } else { 1.0 })
-        }
-    };
+fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, c: &Chart) -> Drawn {
+    root.fill(&WHITE).map_err(e)?;
+    let rest = draw_head(root, c)?;
+    let (plot, legend) = rest.split_horizontally(W - LEGEND_W);
+    let (ylo, yhi) = y_range(c);
     let ty = |y: f64| if c.y_log { y.log10() } else { y };
     let (xlo, xhi) = match &c.x {
         XAxis::Categories(v) => (-0.5, v.len() as f64 - 0.5),
@@ -361,64 +319,8 @@ fn draw<DB: DrawingBackend>(
         .axis_desc_style(("sans-serif", 16))
         .draw()
         .map_err(e)?;
-    let grid = RGBColor(225, 225, 225);
-    let label_font = ("sans-serif", 14).into_font().color(&BLACK);
-    let yt = if c.y_log {
-        log_ticks(ylo, yhi)
-    } else {
-        lin_ticks(ylo, yhi)
-    };
-    for t in yt {
-        chart
-            .draw_series(LineSeries::new(
-                [(xlo, ty(t)), (xhi, ty(t))],
-                grid.stroke_width(1),
-            ))
-            .map_err(e)?;
-        let (px, py) = chart.backend_coord(&(xlo, ty(t)));
-        root.draw(&Text::new(
-            fmt_num(t),
-            (px - 8, py),
-            label_font.clone().pos(Pos::new(HPos::Right, VPos::Center)),
-        ))
-        .map_err(e)?;
-    }
-    match &c.x {
-        XAxis::Categories(v) => {
-            for (i, l) in v.iter().enumerate() {
-                let (px, py) = chart.backend_coord(&(i as f64, ty(ylo)));
-                if c.bars {
-                    // Long configuration names: stacked words.
-                    for (k, part) in l.split(' ').enumerate() {
-                        root.draw(&Text::new(
-                            part.to_string(),
-                            (px, py + 8 + 16 * k as i32),
-                            label_font.clone().pos(Pos::new(HPos::Center, VPos::Top)),
-                        ))
-                        .map_err(e)?;
-                    }
-                } else {
-                    root.draw(&Text::new(
-                        l.clone(),
-                        (px, py + 8),
-                        label_font.clone().pos(Pos::new(HPos::Center, VPos::Top)),
-                    ))
-                    .map_err(e)?;
-                }
-            }
-        }
-        XAxis::Linear { max } => {
-            for t in lin_ticks(0.0, *max) {
-                let (px, py) = chart.backend_coord(&(t, ty(ylo)));
-                root.draw(&Text::new(
-                    fmt_num(t),
-                    (px, py + 8),
-                    label_font.clone().pos(Pos::new(HPos::Center, VPos::Top)),
-                ))
-                .map_err(e)?;
-            }
-        }
-    }
+    draw_y_ticks(root, &mut chart, c, (xlo, xhi), (ylo, yhi))?;
+    draw_x_labels(root, &chart, c, ty(ylo))?;
     if let Some((y, _)) = &c.reference {
         chart
             .draw_series(DashedLineSeries::new(
@@ -429,48 +331,234 @@ fn draw<DB: DrawingBackend>(
             ))
             .map_err(e)?;
     }
-    let ms = 7;
     if c.bars {
-        for s in &c.series {
-            for &(x, y) in &s.points {
-                if !(y.is_finite() && (!c.y_log || y > 0.0)) {
-                    continue;
+        draw_bars(&mut chart, c, ty(ylo))?;
+    } else {
+        draw_lines(&mut chart, c)?;
+    }
+    draw_legend(&legend, c)?;
+    root.present().map_err(e)?;
+    Ok(())
+}
+
+/// The title and the notes above the plot; the area left below them.
+fn draw_head<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    c: &Chart,
+) -> std::result::Result<DrawingArea<DB, Shift>, String> {
+    let note_lines: Vec<String> = c.notes.iter().flat_map(|n| wrap(n, 130)).collect();
+    let title_lines = wrap(&c.title, 80);
+    let head = 16 + 28 * title_lines.len() as u32 + 18 * note_lines.len() as u32 + 6;
+    let (top, rest) = root.split_vertically(head);
+    for (k, l) in title_lines.iter().enumerate() {
+        top.draw(&Text::new(
+            l.clone(),
+            (20, 12 + 28 * k as i32),
+            ("sans-serif", 22)
+                .into_font()
+                .style(FontStyle::Bold)
+                .color(&BLACK),
+        ))
+        .map_err(e)?;
+    }
+    let y0 = 14 + 28 * title_lines.len() as i32;
+    for (k, l) in note_lines.iter().enumerate() {
+        top.draw(&Text::new(
+            l.clone(),
+            (20, y0 + 18 * k as i32),
+            ("sans-serif", 14).into_font().color(&RGBColor(90, 90, 90)),
+        ))
+        .map_err(e)?;
+    }
+    Ok(rest)
+}
+
+/// Whether `y` can be drawn on the chart's axis (a log axis has no place for 0).
+fn drawable(c: &Chart, y: f64) -> bool {
+    y.is_finite() && (!c.y_log || y > 0.0)
+}
+
+/// The y range: the values and the reference line with some room, bars on a log axis
+/// standing on the decade below the smallest.
+fn y_range(c: &Chart) -> (f64, f64) {
+    let ys: Vec<f64> = c
+        .series
+        .iter()
+        .flat_map(|s| s.points.iter().map(|p| p.1))
+        .chain(c.reference.iter().map(|r| r.0))
+        .filter(|&y| drawable(c, y))
+        .collect();
+    if ys.is_empty() {
+        return if c.y_log { (0.1, 10.0) } else { (0.0, 1.0) };
+    }
+    let lo = ys.iter().copied().fold(f64::INFINITY, f64::min);
+    let hi = ys.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    if c.y_log && c.bars {
+        (10f64.powf(lo.log10().floor()), hi * 1.25)
+    } else if c.y_log {
+        let (lo, hi) = if hi / lo < 1.5 {
+            (lo / 1.5, hi * 1.5)
+        } else {
+            (lo, hi)
+        };
+        (lo / 1.25, hi * 1.25)
+    } else {
+        (0.0f64.min(lo), if hi > 0.0 { hi * 1.12 } else { 1.0 })
+    }
+}
+
+fn label_font() -> TextStyle<'static> {
+    ("sans-serif", 14).into_font().color(&BLACK)
+}
+
+/// Grid lines across the plot at the y ticks, their labels left of the axis.
+fn draw_y_ticks<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    chart: &mut Ctx2d<'_, DB>,
+    c: &Chart,
+    (xlo, xhi): (f64, f64),
+    (ylo, yhi): (f64, f64),
+) -> Drawn {
+    let ty = |y: f64| if c.y_log { y.log10() } else { y };
+    let grid = RGBColor(225, 225, 225);
+    let ticks = if c.y_log {
+        log_ticks(ylo, yhi)
+    } else {
+        lin_ticks(ylo, yhi)
+    };
+    for t in ticks {
+        chart
+            .draw_series(LineSeries::new(
+                [(xlo, ty(t)), (xhi, ty(t))],
+                grid.stroke_width(1),
+            ))
+            .map_err(e)?;
+        let (px, py) = chart.backend_coord(&(xlo, ty(t)));
+        root.draw(&Text::new(
+            fmt_num(t),
+            (px - 8, py),
+            label_font().pos(Pos::new(HPos::Right, VPos::Center)),
+        ))
+        .map_err(e)?;
+    }
+    Ok(())
+}
+
+/// The x axis' labels under the plot: categories (a bar chart's stacked a word a line),
+/// or linear ticks.
+fn draw_x_labels<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    chart: &Ctx2d<'_, DB>,
+    c: &Chart,
+    y_axis: f64,
+) -> Drawn {
+    let below = |text: &str, x: f64, line: i32| {
+        let (px, py) = chart.backend_coord(&(x, y_axis));
+        root.draw(&Text::new(
+            text.to_string(),
+            (px, py + 8 + 16 * line),
+            label_font().pos(Pos::new(HPos::Center, VPos::Top)),
+        ))
+        .map_err(e)
+    };
+    match &c.x {
+        XAxis::Categories(v) => {
+            for (i, l) in v.iter().enumerate() {
+                if c.bars {
+                    // Long configuration names: stacked words.
+                    for (k, part) in l.split(' ').enumerate() {
+                        below(part, i as f64, k as i32)?;
+                    }
+                } else {
+                    below(l, i as f64, 0)?;
                 }
-                let base = if c.y_log { ty(ylo) } else { 0.0 };
-                chart
-                    .draw_series(std::iter::once(Rectangle::new(
-                        [(x - 0.32, base), (x + 0.32, ty(y))],
-                        line_color(s.config).filled(),
-                    )))
-                    .map_err(e)?;
-                draw_marker(&mut chart, s.config, (x, ty(y)), ms)?;
             }
         }
-    } else {
-        for s in &c.series {
-            let pts: Vec<(f64, f64)> = s
-                .points
-                .iter()
-                .filter(|p| p.1.is_finite() && (!c.y_log || p.1 > 0.0))
-                .map(|p| (p.0, ty(p.1)))
-                .collect();
-            let style = line_color(s.config).stroke_width(3);
-            if s.config == Config::Raster {
-                chart
-                    .draw_series(DashedLineSeries::new(pts.clone(), 10, 4, style))
-                    .map_err(e)?;
-            } else {
-                chart
-                    .draw_series(LineSeries::new(pts.clone(), style))
-                    .map_err(e)?;
-            }
-            for p in pts {
-                draw_marker(&mut chart, s.config, p, ms)?;
+        XAxis::Linear { max } => {
+            for t in lin_ticks(0.0, *max) {
+                below(&fmt_num(t), t, 0)?;
             }
         }
     }
+    Ok(())
+}
 
-    // The legend: line colour for the structure, marker for the unit.
+const MARKER: i32 = 7;
+
+/// A bar per point, its unit's marker on top.
+fn draw_bars<DB: DrawingBackend>(chart: &mut Ctx2d<'_, DB>, c: &Chart, base: f64) -> Drawn {
+    let ty = |y: f64| if c.y_log { y.log10() } else { y };
+    let base = if c.y_log { base } else { 0.0 };
+    for s in &c.series {
+        for &(x, y) in s.points.iter().filter(|p| drawable(c, p.1)) {
+            chart
+                .draw_series(std::iter::once(Rectangle::new(
+                    [(x - 0.32, base), (x + 0.32, ty(y))],
+                    line_color(s.config).filled(),
+                )))
+                .map_err(e)?;
+            draw_marker(chart, s.config, (x, ty(y)), MARKER)?;
+        }
+    }
+    Ok(())
+}
+
+/// A line per series (OpenGL's dashed), its unit's marker at each point.
+fn draw_lines<DB: DrawingBackend>(chart: &mut Ctx2d<'_, DB>, c: &Chart) -> Drawn {
+    let ty = |y: f64| if c.y_log { y.log10() } else { y };
+    for s in &c.series {
+        let pts: Vec<(f64, f64)> = s
+            .points
+            .iter()
+            .filter(|p| drawable(c, p.1))
+            .map(|p| (p.0, ty(p.1)))
+            .collect();
+        let style = line_color(s.config).stroke_width(3);
+        if s.config == Config::Raster {
+            chart
+                .draw_series(DashedLineSeries::new(pts.clone(), 10, 4, style))
+                .map_err(e)?;
+        } else {
+            chart
+                .draw_series(LineSeries::new(pts.clone(), style))
+                .map_err(e)?;
+        }
+        for p in pts {
+            draw_marker(chart, s.config, p, MARKER)?;
+        }
+    }
+    Ok(())
+}
+
+/// Three short dashes from x = 14 at height `y`: a dashed line's legend.
+fn legend_dashes<DB: DrawingBackend>(
+    legend: &DrawingArea<DB, Shift>,
+    y: i32,
+    dash: i32,
+    style: ShapeStyle,
+) -> Drawn {
+    for k in 0..3 {
+        let x0 = 14 + 13 * k;
+        legend
+            .draw(&PathElement::new(vec![(x0, y), (x0 + dash, y)], style))
+            .map_err(e)?;
+    }
+    Ok(())
+}
+
+/// A legend entry's text right of its symbol.
+fn legend_text<DB: DrawingBackend>(legend: &DrawingArea<DB, Shift>, text: String, y: i32) -> Drawn {
+    legend
+        .draw(&Text::new(
+            text,
+            (60, y),
+            label_font().pos(Pos::new(HPos::Left, VPos::Center)),
+        ))
+        .map_err(e)
+}
+
+/// The legend: line colour for the structure, marker for the unit.
+fn draw_legend<DB: DrawingBackend>(legend: &DrawingArea<DB, Shift>, c: &Chart) -> Drawn {
     legend.fill(&WHITE).map_err(e)?;
     let mut y = 24;
     legend
@@ -491,15 +579,7 @@ fn draw<DB: DrawingBackend>(
                 .draw(&Rectangle::new([(14, y - 7), (50, y + 7)], col.filled()))
                 .map_err(e)?;
         } else if s.config == Config::Raster {
-            for k in 0..3 {
-                let x0 = 14 + 13 * k;
-                legend
-                    .draw(&PathElement::new(
-                        vec![(x0, y), (x0 + 9, y)],
-                        col.stroke_width(3),
-                    ))
-                    .map_err(e)?;
-            }
+            legend_dashes(legend, y, 9, col.stroke_width(3))?;
         } else {
             legend
                 .draw(&PathElement::new(
@@ -508,45 +588,18 @@ fn draw<DB: DrawingBackend>(
                 ))
                 .map_err(e)?;
         }
-        legend_marker(&legend, s.config, (32, y), ms)?;
+        legend_marker(legend, s.config, (32, y), MARKER)?;
         let mut label = s.config.label();
         if s.points.is_empty() {
             label.push_str(" (no data)");
         }
-        legend
-            .draw(&Text::new(
-                label,
-                (60, y),
-                ("sans-serif", 14)
-                    .into_font()
-                    .color(&BLACK)
-                    .pos(Pos::new(HPos::Left, VPos::Center)),
-            ))
-            .map_err(e)?;
+        legend_text(legend, label, y)?;
     }
     if let Some((_, l)) = &c.reference {
         y += 30;
-        for k in 0..3 {
-            let x0 = 14 + 13 * k;
-            legend
-                .draw(&PathElement::new(
-                    vec![(x0, y), (x0 + 8, y)],
-                    RGBColor(110, 110, 110).stroke_width(2),
-                ))
-                .map_err(e)?;
-        }
-        legend
-            .draw(&Text::new(
-                l.clone(),
-                (60, y),
-                ("sans-serif", 14)
-                    .into_font()
-                    .color(&BLACK)
-                    .pos(Pos::new(HPos::Left, VPos::Center)),
-            ))
-            .map_err(e)?;
+        legend_dashes(legend, y, 8, RGBColor(110, 110, 110).stroke_width(2))?;
+        legend_text(legend, l.clone(), y)?;
     }
-    root.present().map_err(e)?;
     Ok(())
 }
 
@@ -612,7 +665,7 @@ fn legend_marker<DB: DrawingBackend>(
 
 /// Render `c` to `dir/stem.png` and `dir/stem.svg`.
 fn save(c: &Chart, dir: &Path, stem: &str) -> Result<()> {
-    fonts();
+    register_fonts();
     let mut buf = vec![0u8; (W * H * 3) as usize];
     {
         let root = BitMapBackend::with_buffer(&mut buf, (W, H)).into_drawing_area();
@@ -638,349 +691,381 @@ fn save(c: &Chart, dir: &Path, stem: &str) -> Result<()> {
 pub fn draw_all(run: &Run, dir: &Path) -> Result<Vec<FigureInfo>> {
     std::fs::create_dir_all(dir)
         .map_err(|m| Error::other(format!("{}: cannot create: {m}", dir.display())))?;
-    let rows = &run.rows;
-    let net = run.settings.subtract_idle;
-    let configs = table::configs(rows);
-    let sizes = table::sizes(rows);
-    let scenes = table::scenes(rows);
-    let size_labels: Vec<String> = sizes.iter().map(|s| size_name(s.0, s.1)).collect();
-    let mut out = Vec::new();
-    let incomplete = |rs: &[&Row]| rs.iter().filter(|r| r.ok() && !r.complete()).count();
-    let skipped_note = |rs: &[&Row]| {
-        let n = incomplete(rs);
-        (n > 0).then(|| {
-            format!("{n} GPU cell(s) with unfinished rays (one pass, --no-resume) left out, as the thesis left out what it could not render")
-        })
+    let d = Data::of(run);
+    let mut out = Out {
+        dir,
+        figs: Vec::new(),
     };
-    let mut emit = |c: Chart, stem: &str, thesis: Option<&str>, from_time: bool| -> Result<()> {
-        save(&c, dir, stem)?;
-        out.push(FigureInfo {
-            png: format!("figures/{stem}.png"),
-            svg: format!("figures/{stem}.svg"),
-            title: c.title.clone(),
+    totals(&mut out, &d)?;
+    for (scene, tris) in &d.scenes {
+        let v = SceneView::new(&d, scene, *tris);
+        power(&mut out, &v)?;
+        energy_and_time(&mut out, &v)?;
+        relative(&mut out, &v)?;
+    }
+    for &sz in &d.sizes {
+        against_triangles(&mut out, &d, sz)?;
+    }
+    Ok(out.figs)
+}
+
+/// The figures written so far, and where.
+struct Out<'a> {
+    dir: &'a Path,
+    figs: Vec<FigureInfo>,
+}
+
+impl Out<'_> {
+    /// Save `c` as `figures/stem.png` and `.svg`, and list it.
+    fn emit(&mut self, c: Chart, stem: &str, thesis: Option<&str>, from_time: bool) -> Result<()> {
+        save(&c, self.dir, stem)?;
+        self.figs.push(FigureInfo {
+            file: format!("figures/{stem}"),
+            title: c.title,
             thesis: thesis.map(str::to_string),
             from_time,
-            notes: c.notes.clone(),
+            notes: c.notes,
         });
         Ok(())
-    };
+    }
+}
 
-    // Figures 5-7 and 5-8: totals per configuration.
-    let all: Vec<&Row> = rows.iter().collect();
-    let m = table::measure_for(all.iter().copied(), net);
-    let why = table::short_reason(&table::energy_reason(all.iter().copied()));
-    let cats: Vec<String> = configs.iter().map(|c| c.label()).collect();
-    let total = |c: Config, f: &dyn Fn(&Row) -> Option<f64>| -> Option<f64> {
-        let v: Vec<f64> = rows
-            .iter()
-            .filter(|r| r.config == c.name() && r.complete())
-            .filter_map(f)
-            .collect();
-        (!v.is_empty()).then(|| v.iter().sum())
-    };
-    let cells_of = |c: Config| {
-        rows.iter()
-            .filter(|r| r.config == c.name() && r.complete())
-            .count()
-    };
+/// The run's rows and what the figures are drawn over.
+struct Data<'a> {
+    rows: &'a [Row],
+    net: bool,
+    configs: Vec<Config>,
+    sizes: Vec<(u32, u32)>,
+    scenes: Vec<(String, u64)>,
+}
+
+impl<'a> Data<'a> {
+    fn of(run: &'a Run) -> Data<'a> {
+        let rows = &run.rows;
+        Data {
+            rows,
+            net: run.settings.subtract_idle,
+            configs: table::configs(rows),
+            sizes: table::sizes(rows),
+            scenes: table::scenes(rows),
+        }
+    }
+    /// The measure of `rows` and, where it is time, why energy is not used (short).
+    fn measure(&self, rows: &[&Row]) -> (Measure, String) {
+        let m = table::measure_for(rows.iter().copied(), self.net);
+        let why = table::short_reason(&table::energy_reason(rows.iter().copied()));
+        (m, why)
+    }
+    /// The complete cell of `scene`, `c` and `size`.
+    fn complete(&self, scene: &str, c: Config, size: (u32, u32)) -> Option<&'a Row> {
+        table::find(self.rows, scene, c, size).filter(|r| r.complete())
+    }
+}
+
+/// The note on cells left out for unfinished rays, where there are any.
+fn skipped_note(rs: &[&Row]) -> Option<String> {
+    let n = rs.iter().filter(|r| r.ok() && !r.complete()).count();
+    (n > 0).then(|| {
+        format!("{n} GPU cell(s) with unfinished rays (one pass, --no-resume) left out, as the thesis left out what it could not render")
+    })
+}
+
+/// "Figure 6-3: ", or "Figure 6-3 (from time): ", or nothing where the thesis has no
+/// such figure.
+fn numbered(t: Option<&str>, from_time: bool) -> String {
+    match (t, from_time) {
+        (Some(t), false) => format!("{t}: "),
+        (Some(t), true) => format!("{t} (from time): "),
+        (None, _) => String::new(),
+    }
+}
+
+/// Figures 5-7 and 5-8: totals per configuration.
+fn totals(out: &mut Out, d: &Data) -> Result<()> {
+    let all: Vec<&Row> = d.rows.iter().collect();
+    let (m, why) = d.measure(&all);
+    let cats: Vec<String> = d.configs.iter().map(|c| c.label()).collect();
+    let complete = |c: Config| d.rows.iter().filter(move |r| r.config == c && r.complete());
     let per_cfg = |f: &dyn Fn(&Row) -> Option<f64>| -> Vec<Series> {
-        configs
+        let total = |c: Config| {
+            let v: Vec<f64> = complete(c).filter_map(f).collect();
+            (!v.is_empty()).then(|| v.iter().sum())
+        };
+        d.configs
             .iter()
             .enumerate()
             .map(|(i, &c)| Series {
                 config: c,
-                points: total(c, f).map(|v| vec![(i as f64, v)]).unwrap_or_default(),
+                points: total(c).map(|v| vec![(i as f64, v)]).unwrap_or_default(),
             })
             .collect()
     };
-    let counts = configs
+    let counts: Vec<String> = d
+        .configs
         .iter()
-        .map(|&c| format!("{} {}", c.name(), cells_of(c)))
-        .collect::<Vec<_>>()
-        .join(", ");
-    let (series, title, y_desc, from_time) = if m.is_energy() {
+        .map(|&c| format!("{} {}", c.name(), complete(c).count()))
+        .collect();
+    let counts = counts.join(", ");
+    let (series, title, y_desc) = if m.is_energy() {
         (
             per_cfg(&|r| r.joules),
             "Figure 5-7: total energy of each configuration over its cells".to_string(),
-            "joules (sum over the cells)".to_string(),
-            false,
+            "joules (sum over the cells)",
         )
     } else {
         (
             per_cfg(&|r| r.seconds),
             format!("Figure 5-7 (from time): total seconds of measured frames per configuration (energy unavailable: {why})"),
-            "seconds (sum over the cells)".to_string(),
-            true,
+            "seconds (sum over the cells)",
         )
     };
     let mut notes = vec![format!("cells per configuration: {counts}")];
     notes.extend(skipped_note(&all));
-    emit(
-        Chart {
-            title,
-            notes,
-            x: XAxis::Categories(cats.clone()),
-            x_desc: String::new(),
-            y_desc,
-            y_log: false,
-            series,
-            bars: true,
-            reference: None,
-        },
+    let bars = |title: String, notes: Vec<String>, y_desc: &str, y_log: bool, series| Chart {
+        title,
+        notes,
+        x: XAxis::Categories(cats.clone()),
+        x_desc: String::new(),
+        y_desc: y_desc.into(),
+        y_log,
+        series,
+        bars: true,
+        reference: None,
+    };
+    out.emit(
+        bars(title, notes, y_desc, false, series),
         "fig5-7_total",
         Some("Figure 5-7"),
-        from_time,
+        !m.is_energy(),
     )?;
-    emit(
-        Chart {
-            title: "Figure 5-8: frames rendered by each configuration (logarithmic scale)".into(),
-            notes: vec![format!(
-                "measured frames summed over the cells; cells per configuration: {counts}"
-            )],
-            x: XAxis::Categories(cats),
-            x_desc: String::new(),
-            y_desc: "frames rendered".into(),
-            y_log: true,
-            series: per_cfg(&|r| Some(r.frames as f64)),
-            bars: true,
-            reference: None,
-        },
+    let notes = vec![format!(
+        "measured frames summed over the cells; cells per configuration: {counts}"
+    )];
+    out.emit(
+        bars(
+            "Figure 5-8: frames rendered by each configuration (logarithmic scale)".into(),
+            notes,
+            "frames rendered",
+            true,
+            per_cfg(&|r| Some(r.frames as f64)),
+        ),
         "fig5-8_frames",
         Some("Figure 5-8"),
         false,
-    )?;
+    )
+}
 
-    // Per scene, against viewport size.
-    for (scene, tris) in &scenes {
-        let srows: Vec<&Row> = rows.iter().filter(|r| &r.scene == scene).collect();
-        let m = table::measure_for(srows.iter().copied(), net);
-        let why = table::short_reason(&table::energy_reason(srows.iter().copied()));
-        let name = scene_title(scene);
-        let series_of = |f: &dyn Fn(&Row) -> Option<f64>| -> Vec<Series> {
-            configs
-                .iter()
-                .map(|&c| Series {
-                    config: c,
-                    points: sizes
-                        .iter()
-                        .enumerate()
-                        .filter_map(|(i, &sz)| {
-                            let r = table::find(rows, scene, &c.name(), sz)?;
-                            r.complete().then_some(())?;
-                            f(r).map(|v| (i as f64, v))
-                        })
-                        .collect(),
-                })
-                .filter(|s| !s.points.is_empty())
-                .collect()
-        };
-        let tri_note = format!("{tris} triangle{}", if *tris == 1 { "" } else { "s" });
-        let mut notes = vec![tri_note.clone()];
+/// One scene's figures against viewport size: what they share.
+struct SceneView<'a> {
+    d: &'a Data<'a>,
+    scene: &'a str,
+    /// The thesis' name of the scene.
+    name: String,
+    m: Measure,
+    why: String,
+    notes: Vec<String>,
+}
+
+impl<'a> SceneView<'a> {
+    fn new(d: &'a Data<'a>, scene: &'a str, tris: u64) -> SceneView<'a> {
+        let srows: Vec<&Row> = d.rows.iter().filter(|r| r.scene == scene).collect();
+        let (m, why) = d.measure(&srows);
+        let mut notes = vec![format!(
+            "{tris} triangle{}",
+            if tris == 1 { "" } else { "s" }
+        )];
         notes.extend(skipped_note(&srows));
-        let chart = |title: String,
-                     y_desc: &str,
-                     y_log: bool,
-                     series: Vec<Series>,
-                     notes: Vec<String>,
-                     reference: Option<(f64, String)>| Chart {
-            title,
+        SceneView {
+            d,
+            scene,
+            name: scene_title(scene),
+            m,
+            why,
             notes,
-            x: XAxis::Categories(size_labels.clone()),
+        }
+    }
+    /// A line per configuration: `f` of each complete cell, by size.
+    fn series(&self, f: &dyn Fn(&Row) -> Option<f64>) -> Vec<Series> {
+        self.d
+            .configs
+            .iter()
+            .map(|&c| Series {
+                config: c,
+                points: self
+                    .d
+                    .sizes
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(i, &sz)| {
+                        f(self.d.complete(self.scene, c, sz)?).map(|v| (i as f64, v))
+                    })
+                    .collect(),
+            })
+            .filter(|s| !s.points.is_empty())
+            .collect()
+    }
+    /// A chart against the run's sizes.
+    fn chart(&self, title: String, y_desc: &str, y_log: bool, series: Vec<Series>) -> Chart {
+        Chart {
+            title,
+            notes: self.notes.clone(),
+            x: XAxis::Categories(self.d.sizes.iter().map(|s| size_name(s.0, s.1)).collect()),
             x_desc: "viewport size (pixels)".into(),
             y_desc: y_desc.into(),
             y_log,
             series,
             bars: false,
-            reference,
-        };
-        // Power (or, without energy, frame rate).
-        let t = thesis_number(scene, "watts");
-        let tn = t.map(|t| format!("{t}: ")).unwrap_or_default();
-        if m.is_energy() {
-            let mut n = notes.clone();
-            n.push("energy per second: not a measure of efficiency (the thesis, section 6.1.1), shown to relate energy to time".into());
-            emit(
-                chart(
-                    format!("{tn}power while ray casting {name}"),
-                    "watts",
-                    false,
-                    series_of(&|r| r.watts),
-                    n,
-                    None,
-                ),
-                &format!("{scene}_watts"),
-                t,
-                false,
-            )?;
-        } else {
-            let mut n = notes.clone();
-            n.push("power cannot be drawn from time: the thesis' power figure is stood in for by the frame rate; why each meter is unavailable: report.md, 'Energy meters'".into());
-            let tn = t.map(|t| format!("{t} (from time): ")).unwrap_or_default();
-            emit(
-                chart(
-                    format!("{tn}frames per second for {name} (energy unavailable: {why})"),
-                    "frames per second",
-                    true,
-                    series_of(&|r| r.fps),
-                    n,
-                    None,
-                ),
-                &format!("{scene}_watts"),
-                t,
-                true,
-            )?;
+            reference: None,
         }
-        // Energy per frame (from time: folded into the time figure below).
-        let te = thesis_number(scene, "energy");
-        let tt = thesis_number(scene, "time");
-        if m.is_energy() {
-            let tn = te.map(|t| format!("{t}: ")).unwrap_or_default();
-            emit(
-                chart(
-                    format!("{tn}energy per frame of ray casting {name}"),
-                    m.unit(),
-                    true,
-                    series_of(&|r| m.value(r)),
-                    notes.clone(),
-                    None,
-                ),
-                &format!("{scene}_energy"),
-                te,
-                false,
-            )?;
-            let tn = tt.map(|t| format!("{t}: ")).unwrap_or_default();
-            emit(
-                chart(
-                    format!("{tn}time per frame of ray casting {name}"),
-                    "seconds per frame",
-                    true,
-                    series_of(&|r| r.s_per_frame),
-                    notes.clone(),
-                    None,
-                ),
-                &format!("{scene}_time"),
-                tt,
-                false,
-            )?;
-        } else {
-            let numbers: Vec<&str> = [te, tt].into_iter().flatten().collect();
-            let tn = if numbers.is_empty() {
-                String::new()
-            } else {
-                format!("{} (from time): ", numbers.join(" and "))
-            };
-            emit(
-                chart(
-                    format!(
-                        "{tn}seconds per frame of ray casting {name} (energy unavailable: {why})"
-                    ),
-                    "seconds per frame",
-                    true,
-                    series_of(&|r| r.s_per_frame),
-                    notes.clone(),
-                    None,
-                ),
-                &format!("{scene}_time"),
-                te.or(tt),
-                true,
-            )?;
-        }
-        // Relative to the CPU uniform grid.
-        let t = thesis_number(scene, "relative");
-        let tn = t.map(|t| format!("{t}: ")).unwrap_or_default();
-        let grid = Config::Cpu(Kind::Grid).name();
-        let rel = |r: &Row| {
-            let g =
-                table::find(rows, &r.scene, &grid, (r.width, r.height)).filter(|g| g.complete())?;
-            Some(m.value(r)? / m.value(g)?)
-        };
-        let what = if m.is_energy() { "energy" } else { "time" };
-        let title = if m.is_energy() {
-            format!("{tn}energy per frame of {name} relative to the CPU uniform grid")
-        } else {
-            let tn = t.map(|t| format!("{t} (from time): ")).unwrap_or_default();
-            format!("{tn}time per frame of {name} relative to the CPU uniform grid (energy unavailable: {why})")
-        };
-        emit(
-            chart(
-                title,
-                &format!("{what} per frame / CPU uniform grid's"),
-                true,
-                series_of(&rel),
-                notes.clone(),
-                Some((1.0, "CPU uniform grid = 1".into())),
-            ),
-            &format!("{scene}_relative"),
-            t,
-            !m.is_energy(),
-        )?;
     }
+    fn stem(&self, what: &str) -> String {
+        format!("{}_{what}", self.scene)
+    }
+}
 
-    // Per size, against triangle count.
-    let max_tris = scenes.iter().map(|s| s.1).max().unwrap_or(1) as f64;
-    for &sz in &sizes {
-        let zrows: Vec<&Row> = rows.iter().filter(|r| (r.width, r.height) == sz).collect();
-        let m = table::measure_for(zrows.iter().copied(), net);
-        let why = table::short_reason(&table::energy_reason(zrows.iter().copied()));
-        let t = size_figure_number(sz);
-        let tn = t.map(|t| format!("{t}: ")).unwrap_or_default();
-        let series: Vec<Series> = configs
-            .iter()
-            .map(|&c| Series {
-                config: c,
-                points: scenes
-                    .iter()
-                    .filter_map(|(s, n)| {
-                        let r = table::find(rows, s, &c.name(), sz).filter(|r| r.complete())?;
-                        m.value(r).map(|v| (*n as f64, v))
-                    })
-                    .collect(),
-            })
-            .filter(|s| !s.points.is_empty())
-            .collect();
-        let title = if m.is_energy() {
-            format!(
-                "{tn}energy per frame against triangle count at {}",
-                size_name(sz.0, sz.1)
-            )
-        } else {
-            let tn = t.map(|t| format!("{t} (from time): ")).unwrap_or_default();
-            format!(
-                "{tn}seconds per frame against triangle count at {} (energy unavailable: {why})",
-                size_name(sz.0, sz.1)
-            )
-        };
-        let mut notes = vec![format!(
-            "scenes: {}",
-            scenes
-                .iter()
-                .map(|(s, n)| format!("{s} ({n})"))
-                .collect::<Vec<_>>()
-                .join(", ")
-        )];
-        notes.extend(skipped_note(&zrows));
-        emit(
-            Chart {
-                title,
-                notes,
-                x: XAxis::Linear { max: max_tris },
-                x_desc: "triangles in the scene".into(),
-                y_desc: if m.is_energy() {
-                    "joules per frame".into()
-                } else {
-                    "seconds per frame".into()
-                },
-                y_log: true,
-                series,
-                bars: false,
-                reference: None,
-            },
-            &format!("size_{}", size_name(sz.0, sz.1)),
-            t,
-            !m.is_energy(),
-        )?;
+/// Power (or, without energy, frame rate) against size.
+fn power(out: &mut Out, v: &SceneView) -> Result<()> {
+    let t = thesis_number(v.scene, "watts");
+    let from_time = !v.m.is_energy();
+    let tn = numbered(t, from_time);
+    let mut c = if from_time {
+        let title = format!(
+            "{tn}frames per second for {} (energy unavailable: {})",
+            v.name, v.why
+        );
+        v.chart(title, "frames per second", true, v.series(&|r| r.fps))
+    } else {
+        let title = format!("{tn}power while ray casting {}", v.name);
+        v.chart(title, "watts", false, v.series(&|r| r.watts))
+    };
+    c.notes.push(if from_time {
+        "power cannot be drawn from time: the thesis' power figure is stood in for by the frame rate; why each meter is unavailable: report.md, 'Energy meters'"
+    } else {
+        "energy per second: not a measure of efficiency (the thesis, section 6.1.1), shown to relate energy to time"
+    }.into());
+    out.emit(c, &v.stem("watts"), t, from_time)
+}
+
+/// Energy and time per frame against size; from time, one figure for both.
+fn energy_and_time(out: &mut Out, v: &SceneView) -> Result<()> {
+    let te = thesis_number(v.scene, "energy");
+    let tt = thesis_number(v.scene, "time");
+    let spf = v.series(&|r| r.s_per_frame);
+    if !v.m.is_energy() {
+        let numbers: Vec<&str> = [te, tt].into_iter().flatten().collect();
+        let tn = numbered(
+            (!numbers.is_empty())
+                .then(|| numbers.join(" and "))
+                .as_deref(),
+            true,
+        );
+        let title = format!(
+            "{tn}seconds per frame of ray casting {} (energy unavailable: {})",
+            v.name, v.why
+        );
+        let c = v.chart(title, "seconds per frame", true, spf);
+        return out.emit(c, &v.stem("time"), te.or(tt), true);
     }
-    Ok(out)
+    let m = v.m;
+    let title = format!(
+        "{}energy per frame of ray casting {}",
+        numbered(te, false),
+        v.name
+    );
+    let c = v.chart(title, m.unit(), true, v.series(&|r| m.value(r)));
+    out.emit(c, &v.stem("energy"), te, false)?;
+    let title = format!(
+        "{}time per frame of ray casting {}",
+        numbered(tt, false),
+        v.name
+    );
+    let c = v.chart(title, "seconds per frame", true, spf);
+    out.emit(c, &v.stem("time"), tt, false)
+}
+
+/// Energy (or time) per frame relative to the CPU uniform grid, against size.
+fn relative(out: &mut Out, v: &SceneView) -> Result<()> {
+    let t = thesis_number(v.scene, "relative");
+    let m = v.m;
+    let from_time = !m.is_energy();
+    let rel = |r: &Row| {
+        let g = v.d.complete(&r.scene, Config::Cpu(Kind::Grid), r.size())?;
+        Some(m.value(r)? / m.value(g)?)
+    };
+    let title = if from_time {
+        format!(
+            "{}time per frame of {} relative to the CPU uniform grid (energy unavailable: {})",
+            numbered(t, true),
+            v.name,
+            v.why
+        )
+    } else {
+        format!(
+            "{}energy per frame of {} relative to the CPU uniform grid",
+            numbered(t, false),
+            v.name
+        )
+    };
+    let what = if from_time { "time" } else { "energy" };
+    let mut c = v.chart(
+        title,
+        &format!("{what} per frame / CPU uniform grid's"),
+        true,
+        v.series(&rel),
+    );
+    c.reference = Some((1.0, "CPU uniform grid = 1".into()));
+    out.emit(c, &v.stem("relative"), t, from_time)
+}
+
+/// Energy (or time) per frame against triangle count at one size.
+fn against_triangles(out: &mut Out, d: &Data, sz: (u32, u32)) -> Result<()> {
+    let zrows: Vec<&Row> = d.rows.iter().filter(|r| r.size() == sz).collect();
+    let (m, why) = d.measure(&zrows);
+    let from_time = !m.is_energy();
+    let t = size_figure_number(sz);
+    let series: Vec<Series> = d
+        .configs
+        .iter()
+        .map(|&c| Series {
+            config: c,
+            points: d
+                .scenes
+                .iter()
+                .filter_map(|(s, n)| m.value(d.complete(s, c, sz)?).map(|v| (*n as f64, v)))
+                .collect(),
+        })
+        .filter(|s| !s.points.is_empty())
+        .collect();
+    let size = size_name(sz.0, sz.1);
+    let tn = numbered(t, from_time);
+    let title = if from_time {
+        format!(
+            "{tn}seconds per frame against triangle count at {size} (energy unavailable: {why})"
+        )
+    } else {
+        format!("{tn}energy per frame against triangle count at {size}")
+    };
+    let scenes: Vec<String> = d.scenes.iter().map(|(s, n)| format!("{s} ({n})")).collect();
+    let mut notes = vec![format!("scenes: {}", scenes.join(", "))];
+    notes.extend(skipped_note(&zrows));
+    let max_tris = d.scenes.iter().map(|s| s.1).max().unwrap_or(1) as f64;
+    let c = Chart {
+        title,
+        notes,
+        x: XAxis::Linear { max: max_tris },
+        x_desc: "triangles in the scene".into(),
+        y_desc: if from_time {
+            "seconds per frame"
+        } else {
+            "joules per frame"
+        }
+        .into(),
+        y_log: true,
+        series,
+        bars: false,
+        reference: None,
+    };
+    out.emit(c, &format!("size_{size}"), t, from_time)
 }
 
 #[cfg(test)]

@@ -15,27 +15,31 @@
 //! Every file is written to a temporary name and renamed into place, so an interrupted run
 //! leaves whole files or none; a cell is either finished (its JSON exists) or run again.
 
+use super::{Config, Unit};
+use crate::accel::Kind;
 use crate::base::error::{Error, Result};
 use crate::energy::MeterStatus;
 use serde::{Deserialize, Serialize};
+use std::fmt;
 use std::path::{Path, PathBuf};
+use std::str::FromStr;
 
 /// One cell of the matrix: a row of `results.csv`.
-#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Row {
     pub scene: String,
     pub triangles: u64,
     /// `cpu-grid`, `gpu-bvh`, `opengl`.
-    pub config: String,
+    pub config: Config,
     /// `cpu`, `gpu`, `opengl`.
-    pub unit: String,
-    /// `naive`, `grid`, `kd`, `bvh`, `raster`.
-    pub structure: String,
+    pub unit: Unit,
+    /// `naive`, `grid`, `kd`, `bvh`, or `raster` (OpenGL: no structure).
+    #[serde(with = "structure_name")]
+    pub structure: Option<Kind>,
     pub width: u32,
     pub height: u32,
     pub pixels: u64,
-    /// `ok`, `skipped` or `failed`.
-    pub status: String,
+    pub status: Status,
     /// Why a cell was skipped or failed; empty when ok.
     pub reason: String,
     /// Measured frames (warm-up excluded).
@@ -64,14 +68,15 @@ pub struct Row {
     pub unfinished: Option<u64>,
     pub unfinished_frames: Option<u64>,
     pub hits_per_frame: Option<f64>,
-    /// The meters read, `rapl+nvml`, or `none`.
+    /// The meters read, `rapl+nvml`, or `none` (the energy meters' own names, joined).
     pub meter: String,
-    /// `measured`, or `unavailable: why`.
-    pub energy: String,
+    pub energy: Energy,
     pub joules: Option<f64>,
     pub joules_per_frame: Option<f64>,
+    /// Mean power over the measured frames.
     pub watts: Option<f64>,
     pub joules_per_pixel: Option<f64>,
+    /// Meter readings the energy was drawn from.
     pub energy_samples: Option<u64>,
     /// The mean idle baseline of the run (filled in results.csv from idle.json).
     pub idle_watts: Option<f64>,
@@ -106,16 +111,174 @@ pub struct Row {
 }
 
 impl Row {
+    /// An empty row of `config` (its unit and structure follow from it): a cell about to
+    /// run, or a test's row to fill in.
+    pub fn new(config: Config) -> Row {
+        Row {
+            scene: String::new(),
+            triangles: 0,
+            config,
+            unit: config.unit(),
+            structure: config.kind(),
+            width: 0,
+            height: 0,
+            pixels: 0,
+            status: Status::Ok,
+            reason: String::new(),
+            frames: 0,
+            warmup: 0,
+            seconds: None,
+            s_per_frame: None,
+            fps: None,
+            mrays_per_s: None,
+            frame_ms_min: None,
+            frame_ms_max: None,
+            build_ms: None,
+            nodes_per_ray: None,
+            tri_tests_per_ray: None,
+            iterations_per_ray: None,
+            passes_mean: None,
+            passes_max: None,
+            unfinished: None,
+            unfinished_frames: None,
+            hits_per_frame: None,
+            meter: String::new(),
+            energy: Energy::Pending,
+            joules: None,
+            joules_per_frame: None,
+            watts: None,
+            joules_per_pixel: None,
+            energy_samples: None,
+            idle_watts: None,
+            net_joules_per_frame: None,
+            model_joules_per_frame: None,
+            renderer: String::new(),
+            threads: None,
+            gpu_resume: None,
+            build: String::new(),
+            cpu_traversal: String::new(),
+            gpu_traversal: String::new(),
+            skip: None,
+            started: String::new(),
+        }
+    }
     pub fn id(&self) -> String {
-        cell_id(&self.scene, &self.config, self.width, self.height)
+        cell_id(&self.scene, &self.config.name(), self.width, self.height)
+    }
+    pub fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
     }
     pub fn ok(&self) -> bool {
-        self.status == "ok"
+        self.status == Status::Ok
     }
     /// Measured, with every ray finished (a GPU cell cut off by `--no-resume` or
     /// `--max-passes` did not fully render its frames).
     pub fn complete(&self) -> bool {
         self.ok() && self.unfinished.unwrap_or(0) == 0
+    }
+}
+
+/// Whether a cell ran: `ok`, `skipped` or `failed` in `results.csv`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Status {
+    Ok,
+    Skipped,
+    Failed,
+}
+
+impl fmt::Display for Status {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(match self {
+            Status::Ok => "ok",
+            Status::Skipped => "skipped",
+            Status::Failed => "failed",
+        })
+    }
+}
+
+/// Whether a cell's energy was measured, and why not: `measured`, `unavailable: why` (the
+/// meters gave nothing) or `not measured: why` (the cell did not run) in `results.csv`.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub enum Energy {
+    /// Not settled yet: a row being filled in (empty in CSV; bench settles it before a
+    /// cell is written).
+    Pending,
+    Measured,
+    /// The meters gave no energy for the cell.
+    Unavailable(String),
+    /// The cell ran no measured frames (`cell skipped`, `cell failed`).
+    NotMeasured(String),
+}
+
+impl Energy {
+    /// Why there is no energy: the reason of [`Energy::Unavailable`], else the whole text.
+    pub fn why(&self) -> String {
+        match self {
+            Energy::Unavailable(why) => why.clone(),
+            e => e.to_string(),
+        }
+    }
+}
+
+impl fmt::Display for Energy {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            Energy::Pending => Ok(()),
+            Energy::Measured => f.write_str("measured"),
+            Energy::Unavailable(why) => write!(f, "unavailable: {why}"),
+            Energy::NotMeasured(why) => write!(f, "not measured: {why}"),
+        }
+    }
+}
+
+impl FromStr for Energy {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Energy, String> {
+        if let Some(why) = s.strip_prefix("unavailable: ") {
+            return Ok(Energy::Unavailable(why.into()));
+        }
+        if let Some(why) = s.strip_prefix("not measured: ") {
+            return Ok(Energy::NotMeasured(why.into()));
+        }
+        match s {
+            "" => Ok(Energy::Pending),
+            "measured" => Ok(Energy::Measured),
+            _ => Err(format!(
+                "unknown energy '{s}' (measured, unavailable: why, not measured: why)"
+            )),
+        }
+    }
+}
+
+impl Serialize for Energy {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        s.collect_str(self)
+    }
+}
+
+impl<'de> Deserialize<'de> for Energy {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Energy, D::Error> {
+        String::deserialize(d)?
+            .parse()
+            .map_err(serde::de::Error::custom)
+    }
+}
+
+/// [`Row::structure`] as `results.csv` names it: the structure, or `raster` for none.
+mod structure_name {
+    use crate::accel::Kind;
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(k: &Option<Kind>, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(k.map_or("raster", Kind::name))
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Kind>, D::Error> {
+        match String::deserialize(d)?.as_str() {
+            "raster" => Ok(None),
+            s => Kind::parse(s).map(Some).map_err(serde::de::Error::custom),
+        }
     }
 }
 
@@ -137,6 +300,8 @@ pub fn cell_id(scene: &str, config: &str, w: u32, h: u32) -> String {
 /// One measured frame.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct FrameRecord {
+    /// The measured frame's number, from 0, and the camera's turn for it (1 degree a
+    /// frame, warm-up frames included).
     pub frame: u64,
     pub degrees: f64,
     /// Wall time around the unit's render call (buffers and read-back included).
@@ -240,11 +405,14 @@ pub struct GlSummary {
 /// The machine.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Machine {
+    /// `/proc/cpuinfo`'s model name, and the threads the system offers.
     pub cpu_model: String,
     pub logical_cpus: usize,
     pub memory_gib: Option<f64>,
+    /// "Linux 6.1.0", and the distribution's pretty name.
     pub kernel: String,
     pub os: String,
+    /// This wattcast's version and the commit it was built from ([`git_commit`]).
     pub crate_version: String,
     pub git_commit: String,
     /// The GL context, when one opened.
@@ -331,14 +499,7 @@ impl RunDir {
                 path.display()
             )));
         }
-        for sub in ["cells", "frames", "samples"] {
-            std::fs::create_dir_all(path.join(sub)).map_err(|e| {
-                Error::other(format!("{}: cannot create: {e}", path.join(sub).display()))
-            })?;
-        }
-        Ok(RunDir {
-            path: path.to_path_buf(),
-        })
+        RunDir::with_subdirs(path)
     }
 
     /// An existing run directory.
@@ -349,6 +510,11 @@ impl RunDir {
                 path.display()
             )));
         }
+        RunDir::with_subdirs(path)
+    }
+
+    /// The run directory at `path`, its `cells/`, `frames/` and `samples/` made.
+    fn with_subdirs(path: &Path) -> Result<RunDir> {
         for sub in ["cells", "frames", "samples"] {
             std::fs::create_dir_all(path.join(sub)).map_err(|e| {
                 Error::other(format!("{}: cannot create: {e}", path.join(sub).display()))
@@ -403,19 +569,20 @@ impl RunDir {
         samples: &[SampleRecord],
     ) -> Result<()> {
         let id = row.id();
-        if !frames.is_empty() {
-            atomic_write(
-                &self.path.join("frames").join(format!("{id}.csv")),
-                &to_csv(frames)?,
-            )?;
-        }
-        if !samples.is_empty() {
-            atomic_write(
-                &self.path.join("samples").join(format!("{id}.csv")),
-                &to_csv(samples)?,
-            )?;
-        }
+        self.write_records("frames", &id, frames)?;
+        self.write_records("samples", &id, samples)?;
         self.write_json(&format!("cells/{id}.json"), row)
+    }
+
+    /// `sub/ID.csv`, where there are records.
+    fn write_records<T: Serialize>(&self, sub: &str, id: &str, records: &[T]) -> Result<()> {
+        if records.is_empty() {
+            return Ok(());
+        }
+        atomic_write(
+            &self.path.join(sub).join(format!("{id}.csv")),
+            &to_csv(records)?,
+        )
     }
 
     /// The ids of the finished cells.
@@ -445,10 +612,7 @@ impl RunDir {
 
     /// One cell's per-frame records.
     pub fn frames(&self, id: &str) -> Result<Vec<FrameRecord>> {
-        let p = self.path.join("frames").join(format!("{id}.csv"));
-        let b = std::fs::read(&p)
-            .map_err(|e| Error::input(format!("{}: cannot read: {e}", p.display())))?;
-        from_csv(&b, &p)
+        read_csv(&self.path.join("frames").join(format!("{id}.csv")))
     }
 
     /// Rebuild results.csv from the finished cells (in `order`, then any others), with the
@@ -476,11 +640,15 @@ impl RunDir {
 
     /// results.csv as written.
     pub fn results(&self) -> Result<Vec<Row>> {
-        let p = self.path.join("results.csv");
-        let b = std::fs::read(&p)
-            .map_err(|e| Error::input(format!("{}: cannot read: {e}", p.display())))?;
-        from_csv(&b, &p)
+        read_csv(&self.path.join("results.csv"))
     }
+}
+
+/// The rows of the CSV file at `p`.
+fn read_csv<T: for<'de> Deserialize<'de>>(p: &Path) -> Result<Vec<T>> {
+    let b =
+        std::fs::read(p).map_err(|e| Error::input(format!("{}: cannot read: {e}", p.display())))?;
+    from_csv(&b, p)
 }
 
 /// A run as the figures, Table 7-1 and the report read it.
@@ -635,6 +803,105 @@ mod tests {
         assert_eq!(t(0), "1970-01-01T00:00:00Z");
         assert_eq!(t(951_782_400), "2000-02-29T00:00:00Z");
         assert_eq!(t(1_735_689_599), "2024-12-31T23:59:59Z");
+    }
+
+    /// Rows of every kind: measured, energy unavailable (commas, quotes), skipped, OpenGL.
+    fn kinds_of_rows() -> Vec<Row> {
+        let measured = Row {
+            scene: "bunny".into(),
+            triangles: 948,
+            width: 16,
+            height: 8,
+            pixels: 128,
+            frames: 2,
+            s_per_frame: Some(0.25),
+            passes_max: Some(3),
+            meter: "rapl+nvml".into(),
+            energy: Energy::Measured,
+            joules_per_frame: Some(1.5),
+            gpu_resume: Some(true),
+            build: "faithful".into(),
+            gpu_traversal: "escape".into(),
+            skip: Some(false),
+            started: "2025-01-31T12:34:56Z".into(),
+            ..Row::new(Config::Gpu(Kind::Bvh))
+        };
+        let unavailable = Row {
+            scene: "toys".into(),
+            energy: Energy::Unavailable("rapl: no \"energy\", none".into()),
+            cpu_traversal: "scalar (no packets, grid)".into(),
+            threads: Some(2),
+            ..Row::new(Config::Cpu(Kind::Grid))
+        };
+        let skipped = Row {
+            scene: "toys".into(),
+            status: Status::Skipped,
+            reason: "naive: over --naive-budget".into(),
+            energy: Energy::NotMeasured("cell skipped".into()),
+            ..Row::new(Config::Cpu(Kind::Naive))
+        };
+        let raster = Row {
+            scene: "triangle".into(),
+            status: Status::Failed,
+            energy: Energy::NotMeasured("cell failed".into()),
+            ..Row::new(Config::Raster)
+        };
+        vec![measured, unavailable, skipped, raster]
+    }
+
+    #[test]
+    fn typed_rows_keep_the_csv_text() {
+        let rows = kinds_of_rows();
+        let text = String::from_utf8(to_csv(&rows).unwrap()).unwrap();
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(
+            lines,
+            [
+                "scene,triangles,config,unit,structure,width,height,pixels,status,reason,frames,\
+                 warmup,seconds,s_per_frame,fps,mrays_per_s,frame_ms_min,frame_ms_max,build_ms,\
+                 nodes_per_ray,tri_tests_per_ray,iterations_per_ray,passes_mean,passes_max,\
+                 unfinished,unfinished_frames,hits_per_frame,meter,energy,joules,joules_per_frame,\
+                 watts,joules_per_pixel,energy_samples,idle_watts,net_joules_per_frame,\
+                 model_joules_per_frame,renderer,threads,gpu_resume,build,cpu_traversal,\
+                 gpu_traversal,skip,started",
+                "bunny,948,gpu-bvh,gpu,bvh,16,8,128,ok,,2,0,,0.25,,,,,,,,,,3,,,,rapl+nvml,measured,\
+                 ,1.5,,,,,,,,,true,faithful,,escape,false,2025-01-31T12:34:56Z",
+                "toys,0,cpu-grid,cpu,grid,0,0,0,ok,,0,0,,,,,,,,,,,,,,,,,\
+                 \"unavailable: rapl: no \"\"energy\"\", none\",,,,,,,,,,2,,,\
+                 \"scalar (no packets, grid)\",,,",
+                "toys,0,cpu-naive,cpu,naive,0,0,0,skipped,naive: over --naive-budget,0,0,,,,,,,,,,,,,\
+                 ,,,,not measured: cell skipped,,,,,,,,,,,,,,,,",
+                "triangle,0,opengl,opengl,raster,0,0,0,failed,,0,0,,,,,,,,,,,,,,,,,\
+                 not measured: cell failed,,,,,,,,,,,,,,,,",
+            ]
+        );
+        let back: Vec<Row> = from_csv(text.as_bytes(), Path::new("results.csv")).unwrap();
+        assert_eq!(back, rows);
+    }
+
+    #[test]
+    fn old_cells_load() {
+        // A cell as the string-typed rows wrote it (no build, traversal or skip columns).
+        let json = r#"{"scene":"toys","triangles":11141,"config":"opengl","unit":"opengl",
+            "structure":"raster","width":64,"height":64,"pixels":4096,"status":"ok","reason":"",
+            "frames":2,"warmup":1,"seconds":null,"s_per_frame":null,"fps":null,
+            "mrays_per_s":null,"frame_ms_min":null,"frame_ms_max":null,"build_ms":null,
+            "nodes_per_ray":null,"tri_tests_per_ray":null,"iterations_per_ray":null,
+            "passes_mean":null,"passes_max":null,"unfinished":null,"unfinished_frames":null,
+            "hits_per_frame":null,"meter":"none","energy":"unavailable: no meter",
+            "joules":null,"joules_per_frame":null,"watts":null,"joules_per_pixel":null,
+            "energy_samples":null,"idle_watts":null,"net_joules_per_frame":null,
+            "model_joules_per_frame":null,"renderer":"","threads":null,"gpu_resume":null,
+            "started":""}"#;
+        let r: Row = serde_json::from_str(json).unwrap();
+        assert_eq!(
+            (r.config, r.unit, r.structure),
+            (Config::Raster, Unit::Raster, None)
+        );
+        assert_eq!(r.energy, Energy::Unavailable("no meter".into()));
+        assert_eq!(r.energy.why(), "no meter");
+        assert!(serde_json::from_str::<Row>(&json.replace("\"ok\"", "\"fine\"")).is_err());
+        assert!(serde_json::from_str::<Row>(&json.replace("unavailable:", "gone:")).is_err());
     }
 
     #[test]

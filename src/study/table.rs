@@ -89,12 +89,7 @@ pub fn measure_for<'a>(rows: impl IntoIterator<Item = &'a Row>, net: bool) -> Me
 pub fn energy_reason<'a>(rows: impl IntoIterator<Item = &'a Row>) -> String {
     rows.into_iter()
         .filter(|r| r.complete() && r.joules_per_frame.is_none())
-        .map(|r| {
-            r.energy
-                .strip_prefix("unavailable: ")
-                .unwrap_or(&r.energy)
-                .to_string()
-        })
+        .map(|r| r.energy.why())
         .next()
         .unwrap_or_else(|| "no measured cell".into())
 }
@@ -118,9 +113,9 @@ pub fn short_reason(reason: &str) -> String {
 }
 
 /// The row of one cell.
-pub fn find<'a>(rows: &'a [Row], scene: &str, config: &str, size: (u32, u32)) -> Option<&'a Row> {
+pub fn find<'a>(rows: &'a [Row], scene: &str, config: Config, size: (u32, u32)) -> Option<&'a Row> {
     rows.iter()
-        .find(|r| r.scene == scene && r.config == config && (r.width, r.height) == size)
+        .find(|r| r.scene == scene && r.config == config && r.size() == size)
 }
 
 /// The run's scenes, fewest triangles first.
@@ -139,8 +134,8 @@ pub fn scenes(rows: &[Row]) -> Vec<(String, u64)> {
 pub fn sizes(rows: &[Row]) -> Vec<(u32, u32)> {
     let mut v: Vec<(u32, u32)> = Vec::new();
     for r in rows {
-        if !v.contains(&(r.width, r.height)) {
-            v.push((r.width, r.height));
+        if !v.contains(&r.size()) {
+            v.push(r.size());
         }
     }
     v.sort_by_key(|&(w, h)| (w as u64 * h as u64, w));
@@ -151,7 +146,7 @@ pub fn sizes(rows: &[Row]) -> Vec<(u32, u32)> {
 pub fn configs(rows: &[Row]) -> Vec<Config> {
     Config::ALL
         .into_iter()
-        .filter(|c| rows.iter().any(|r| r.config == c.name()))
+        .filter(|c| rows.iter().any(|r| r.config == *c))
         .collect()
 }
 
@@ -177,7 +172,7 @@ pub fn nearest_size(sizes: &[(u32, u32)], pixels: u64) -> Option<(u32, u32)> {
 /// One candidate's worst result.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Ranked {
-    pub config: String,
+    pub config: Config,
     pub worst: f64,
     pub worst_scene: String,
     /// Mean over the scenes (Single Triangle excluded where others exist).
@@ -195,7 +190,7 @@ pub struct Choice {
     /// Candidates best first (smallest worst result).
     pub ranking: Vec<Ranked>,
     /// Candidates without a complete result on every scene, and why.
-    pub excluded: Vec<(String, String)>,
+    pub excluded: Vec<(Config, String)>,
 }
 
 impl Choice {
@@ -209,10 +204,7 @@ impl Choice {
 pub fn choose(rows: &[Row], size: (u32, u32), allow: &dyn Fn(Config) -> bool, net: bool) -> Choice {
     let scene_list: Vec<String> = scenes(rows)
         .into_iter()
-        .filter(|(s, _)| {
-            rows.iter()
-                .any(|r| r.scene == *s && (r.width, r.height) == size)
-        })
+        .filter(|(s, _)| rows.iter().any(|r| r.scene == *s && r.size() == size))
         .map(|s| s.0)
         .collect();
     let cands: Vec<Config> = configs(rows)
@@ -221,18 +213,17 @@ pub fn choose(rows: &[Row], size: (u32, u32), allow: &dyn Fn(Config) -> bool, ne
         .collect();
     let at: Vec<&Row> = rows
         .iter()
-        .filter(|r| (r.width, r.height) == size && cands.iter().any(|c| c.name() == r.config))
+        .filter(|r| r.size() == size && cands.contains(&r.config))
         .collect();
     let m = measure_for(at.iter().copied(), net);
     let mut ranking = Vec::new();
     let mut excluded = Vec::new();
     'cands: for c in cands {
-        let name = c.name();
         let mut vals = Vec::new();
         for s in &scene_list {
-            let why = match find(rows, s, &name, size) {
+            let why = match find(rows, s, c, size) {
                 None => "no cell".to_string(),
-                Some(r) if r.status != "ok" => format!("{}: {}", r.status, r.reason),
+                Some(r) if !r.ok() => format!("{}: {}", r.status, r.reason),
                 Some(r) if !r.complete() => format!(
                     "{} rays unfinished (one pass, --no-resume)",
                     r.unfinished.unwrap_or(0)
@@ -245,7 +236,7 @@ pub fn choose(rows: &[Row], size: (u32, u32), allow: &dyn Fn(Config) -> bool, ne
                     None => "no value".to_string(),
                 },
             };
-            excluded.push((name.clone(), format!("{s}: {why}")));
+            excluded.push((c, format!("{s}: {why}")));
             continue 'cands;
         }
         if vals.is_empty() {
@@ -262,7 +253,7 @@ pub fn choose(rows: &[Row], size: (u32, u32), allow: &dyn Fn(Config) -> bool, ne
         };
         let n = avg_over.len() as f64;
         ranking.push(Ranked {
-            config: name,
+            config: c,
             worst: worst.1,
             worst_scene: worst.0.clone(),
             mean: avg_over.iter().map(|v| v.1).sum::<f64>() / n,
@@ -365,20 +356,30 @@ pub const DEVICES: [Device; 8] = [
 /// One row of Table 7-1 as measured.
 #[derive(Clone, Debug, Default, PartialEq, Serialize)]
 pub struct TableRow {
+    /// The device's name: "Cell phone".
     pub device: String,
+    /// "thesis" (the thesis' Table 7-1) or "today".
     pub era: String,
+    /// The device's screen: "128x160".
     pub screen: String,
+    /// The test size nearest the screen in pixels: "128x128".
     pub test_size: String,
     /// The configuration chosen, empty when none had complete results.
     pub structure: String,
     /// `J/frame` or `s/frame`: what the choice was made on.
     pub chosen_by: String,
+    /// Equation 6-1: joules per frame on the device, where energy was measured...
     pub joules_per_frame: Option<f64>,
+    /// ...seconds per frame...
     pub seconds_per_frame: Option<f64>,
+    /// ...and frames per second (inversely scaled).
     pub fps: Option<f64>,
+    /// The thesis' own row of Table 7-1, for the thesis' devices: structure, joules per
+    /// frame and frames per second.
     pub thesis_structure: String,
     pub thesis_joules_per_frame: Option<f64>,
     pub thesis_fps: Option<f64>,
+    /// What the numbers rest on: energy not measured, CPU configurations only.
     pub note: String,
 }
 
@@ -413,9 +414,7 @@ pub fn table_7_1(run: &Run) -> Vec<TableRow> {
             None => t.note = "no configuration has complete results on every scene".into(),
             Some(best) => {
                 let tp = size.0 as u64 * size.1 as u64;
-                t.structure = Config::parse(&best.config)
-                    .map(|c| c.label())
-                    .unwrap_or_else(|_| best.config.clone());
+                t.structure = best.config.label();
                 t.fps = Some(equation_6_1_rate(best.mean_fps, tp, dp));
                 if ch.energy {
                     t.joules_per_frame = Some(equation_6_1(best.mean, tp, dp));
