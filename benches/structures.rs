@@ -59,6 +59,32 @@ fn rays(mesh: &Mesh) -> Vec<Ray> {
         .collect()
 }
 
+/// Group `group`: the builds of every scene by the configurations `keep` picks, each on
+/// `pool`; throughput in triangles.
+fn builds(
+    c: &mut Criterion,
+    group: String,
+    scenes: &[(String, Mesh)],
+    pool: &rayon::ThreadPool,
+    keep: fn(Kind, Method) -> bool,
+) {
+    let mut g = c.benchmark_group(group);
+    g.sample_size(10).measurement_time(Duration::from_secs(3));
+    for (scene, mesh) in scenes {
+        g.throughput(Throughput::Elements(mesh.tris.len() as u64));
+        for (kind, method) in CONFIGS.into_iter().filter(|&(k, m)| keep(k, m)) {
+            let params = BuildParams {
+                method,
+                ..Default::default()
+            };
+            g.bench_with_input(BenchmarkId::new(name(kind, method), scene), mesh, |b, m| {
+                b.iter(|| pool.install(|| black_box(accel::build(kind, m, &params))))
+            });
+        }
+    }
+    g.finish();
+}
+
 fn benches(c: &mut Criterion) {
     let scenes = scenes();
     // Build: every structure on one thread (the SAH builds use rayon inside; a
@@ -67,48 +93,15 @@ fn benches(c: &mut Criterion) {
         .num_threads(1)
         .build()
         .expect("a one-thread pool");
-    let mut g = c.benchmark_group("build");
-    g.sample_size(10).measurement_time(Duration::from_secs(3));
-    for (scene, mesh) in &scenes {
-        g.throughput(Throughput::Elements(mesh.tris.len() as u64));
-        for (kind, method) in CONFIGS {
-            if kind == Kind::Naive {
-                continue;
-            }
-            let params = BuildParams {
-                method,
-                ..Default::default()
-            };
-            g.bench_with_input(BenchmarkId::new(name(kind, method), scene), mesh, |b, m| {
-                b.iter(|| one.install(|| black_box(accel::build(kind, m, &params))))
-            });
-        }
-    }
-    g.finish();
+    builds(c, "build".into(), &scenes, &one, |k, _| k != Kind::Naive);
 
     // The SAH builds again on every core (rayon's default pool): the issue's "under 50 ms
     // on two cores" figure for the complex scene.
     let all = rayon::ThreadPoolBuilder::new()
         .build()
         .expect("a pool of one thread per core");
-    let mut g = c.benchmark_group(format!("build-{}-threads", all.current_num_threads()));
-    g.sample_size(10).measurement_time(Duration::from_secs(3));
-    for (scene, mesh) in &scenes {
-        g.throughput(Throughput::Elements(mesh.tris.len() as u64));
-        for (kind, method) in CONFIGS {
-            if method != Method::Sah {
-                continue;
-            }
-            let params = BuildParams {
-                method,
-                ..Default::default()
-            };
-            g.bench_with_input(BenchmarkId::new(name(kind, method), scene), mesh, |b, m| {
-                b.iter(|| all.install(|| black_box(accel::build(kind, m, &params))))
-            });
-        }
-    }
-    g.finish();
+    let group = format!("build-{}-threads", all.current_num_threads());
+    builds(c, group, &scenes, &all, |_, m| m == Method::Sah);
 
     let mut g = c.benchmark_group("trace");
     g.sample_size(10).measurement_time(Duration::from_secs(3));

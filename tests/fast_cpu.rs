@@ -6,68 +6,129 @@
 //! the SAH build it replaces.
 
 use proptest::prelude::*;
-use wattcast::accel::bvh::packet::{Packet, PacketBvh, LANES};
 use wattcast::accel::bvh::{fast_build, sah, Bvh};
 use wattcast::accel::kdtree::KdTree;
+use wattcast::accel::packet::{avx2, Packet, PacketCast, Packets, LANES};
 use wattcast::accel::{naive::Naive, Accel, BuildParams, Counters, Method};
 use wattcast::base::camera::{Camera, RayGen};
 use wattcast::base::geom::{Hit, Ray, Vec3};
 use wattcast::base::intersect::moller_trumbore;
-use wattcast::cpu::{self, CpuOptions, KdPackets};
+use wattcast::cpu::{self, Caster, CpuOptions};
 use wattcast::scene::soup;
 use wattcast::scene::{self, Mesh};
 
-fn bvh(mesh: &Mesh, method: Method, leaf: usize) -> Bvh {
-    Bvh::build_with(
-        mesh,
-        &BuildParams {
-            method,
-            sah_leaf_size: leaf,
-            ..BuildParams::default()
-        },
-    )
+/// A structure with packets, as the checks build and cast it.
+trait Packeted: PacketCast {
+    /// Whether each lane's work equals its scalar ray's: the Kd-tree's lanes take the scalar
+    /// steps; the BVH's packet visits children in the packet's order, not each ray's.
+    const SAME_WORK: bool;
+    /// Salt of the random packets' seed, and the nearest their origins come to the centre
+    /// (in bounding radii).
+    const RNG: (u64, f32);
+    fn make(mesh: &Mesh, method: Method, leaf: usize) -> Self;
+    fn caster<'a>(p: &'a Packets<'a, Self>) -> Caster<'a>;
+}
+
+fn params(method: Method, leaf: usize) -> BuildParams {
+    BuildParams {
+        method,
+        sah_leaf_size: leaf,
+        ..BuildParams::default()
+    }
+}
+
+impl Packeted for Bvh {
+    const SAME_WORK: bool = false;
+    const RNG: (u64, f32) = (0x9e37, 0.2);
+    fn make(mesh: &Mesh, method: Method, leaf: usize) -> Self {
+        Bvh::build_with(mesh, &params(method, leaf))
+    }
+    fn caster<'a>(p: &'a Packets<'a, Self>) -> Caster<'a> {
+        Caster::Packet(p)
+    }
+}
+
+impl Packeted for KdTree {
+    const SAME_WORK: bool = true;
+    const RNG: (u64, f32) = (0x51ed, 0.0);
+    fn make(mesh: &Mesh, method: Method, leaf: usize) -> Self {
+        KdTree::build_with(mesh, &params(method, leaf))
+    }
+    fn caster<'a>(p: &'a Packets<'a, Self>) -> Caster<'a> {
+        Caster::KdPacket(p)
+    }
 }
 
 /// Render `cam` through the scalar traversal and through packets; both frames must agree
-/// in every pixel. Returns the packet frame's hit count.
-fn same_frames(mesh: &Mesh, b: &Bvh, cam: &RayGen, opts: &CpuOptions, threads: usize) -> usize {
+/// in every pixel (and in its work, where the lanes take the scalar steps). Returns the
+/// packet frame's hit count.
+fn same_frames<A: Packeted>(
+    mesh: &Mesh,
+    a: &A,
+    cam: &RayGen,
+    opts: &CpuOptions,
+    threads: usize,
+) -> usize {
     let pool = cpu::pool(Some(threads)).unwrap();
-    let want = cpu::render_with(b, &mesh.tris, cam, &pool, opts);
-    let packets = PacketBvh::new(b);
-    assert!(packets.is_packet() || !wattcast::accel::bvh::packet::avx2());
-    let got = cpu::render_packets(&packets, &mesh.tris, cam, &pool, opts);
+    let want = cpu::render_with(a, &mesh.tris, cam, &pool, opts);
+    let packets = Packets::new(a);
+    assert!(packets.is_packet() || !avx2());
+    assert!(packets.describe() == "packet" || !avx2());
+    let got = cpu::render_frame(A::caster(&packets), &mesh.tris, cam, &pool, opts);
     let (w, g) = (&want.frame, &got.frame);
+    let work = |f: &wattcast::base::output::Frame, k: usize| A::SAME_WORK.then_some(f.cost[k]);
     for k in 0..w.prim.len() {
         let (i, j) = (k as u32 % cam.width, k as u32 / cam.width);
         assert_eq!(
-            (w.prim[k], w.depth[k].to_bits()),
-            (g.prim[k], g.depth[k].to_bits()),
-            "{}: pixel ({i}, {j}) differs",
-            mesh.name
+            (w.prim[k], w.depth[k].to_bits(), work(w, k)),
+            (g.prim[k], g.depth[k].to_bits(), work(g, k)),
+            "{} {}: pixel ({i}, {j}) differs (prim, depth, cost)",
+            mesh.name,
+            a.name()
         );
     }
-    assert!(w.rgba == g.rgba, "{}: shades differ", mesh.name);
-    assert_eq!(want.counters.rays, got.counters.rays);
+    assert!(
+        w.rgba == g.rgba,
+        "{} {}: shades differ",
+        mesh.name,
+        a.name()
+    );
+    if A::SAME_WORK {
+        assert_eq!(want.counters, got.counters);
+    } else {
+        assert_eq!(want.counters.rays, got.counters.rays);
+    }
     g.hits()
 }
 
-#[test]
-fn packets_equal_scalar_on_the_builtin_scenes() {
+/// Packets equal the scalar traversal on every built-in scene, three views each, with and
+/// without skipping, for each `(build, SAH leaf size)`.
+fn builtin_scenes<A: Packeted>(builds: &[(Method, usize)]) {
     for name in scene::builtin::NAMES {
         let mesh = scene::resolve(name).unwrap();
-        for (method, leaf) in [(Method::Faithful, 2), (Method::Sah, 4), (Method::Sah, 1)] {
-            let b = bvh(&mesh, method, leaf);
+        for &(method, leaf) in builds {
+            let a = A::make(&mesh, method, leaf);
             for (deg, size) in [(0.0, (256, 256)), (33.0, (203, 117)), (250.0, (64, 65))] {
                 let cam = Camera::default_for(&mesh.bounds)
                     .rotated(deg)
                     .raygen(size.0, size.1)
                     .unwrap();
-                let hits = same_frames(&mesh, &b, &cam, &CpuOptions::faithful(), 2);
+                let hits = same_frames(&mesh, &a, &cam, &CpuOptions::faithful(), 2);
                 assert!(hits > 0, "{name}: the view shows nothing");
-                same_frames(&mesh, &b, &cam, &CpuOptions::skipping(mesh.bounds), 1);
+                same_frames(&mesh, &a, &cam, &CpuOptions::skipping(mesh.bounds), 1);
             }
         }
     }
+}
+
+#[test]
+fn packets_equal_scalar_on_the_builtin_scenes() {
+    builtin_scenes::<Bvh>(&[(Method::Faithful, 2), (Method::Sah, 4), (Method::Sah, 1)]);
+}
+
+#[test]
+fn kd_packets_equal_scalar_on_the_builtin_scenes() {
+    builtin_scenes::<KdTree>(&[(Method::Faithful, 4), (Method::Sah, 4)]);
 }
 
 /// `Ok` when `got` is the naive caster's `want`, or an exact tie the naive caster broke the
@@ -88,23 +149,23 @@ fn agrees(mesh: &Mesh, ray: &Ray, want: Option<Hit>, got: Option<Hit>) -> Result
     }
 }
 
-/// Packets of rays from `o` towards random points of the soup's box (some lanes empty, some
-/// directions axis-parallel) against the scalar traversal (exactly) and the naive caster.
-fn check_soup(seed: u64, n: usize, size: f32, method: Method) -> Result<(), String> {
+/// Packets of rays from random origins towards random points of the soup's box (some lanes
+/// empty, some directions axis-parallel) against the scalar traversal (exactly: every
+/// lane's hit, and its work where the lanes take the scalar steps; no work in an empty lane)
+/// and the naive caster; then a whole frame.
+fn check_soup<A: Packeted>(seed: u64, n: usize, size: f32, method: Method) -> Result<(), String> {
     let mesh = soup::soup(seed, n, size);
-    let b = bvh(&mesh, method, 4);
-    let packets = PacketBvh::new(&b);
+    let a = A::make(&mesh, method, 4);
+    let packets = Packets::new(&a);
     let naive = Naive::build(&mesh);
-    let mut rng = soup::Pcg::new(seed ^ 0x9e37);
+    let (salt, near) = A::RNG;
+    let mut rng = soup::Pcg::new(seed ^ salt);
     let c = mesh.bounds.center();
     for k in 0..40 {
-        let o = c + rng.unit() * (mesh.bounds.radius() * rng.range(0.2, 3.0));
+        let o = c + rng.unit() * (mesh.bounds.radius() * rng.range(near, 3.0));
         let mut p = Packet {
-            o,
-            dx: [0.0; LANES],
-            dy: [0.0; LANES],
-            dz: [0.0; LANES],
             valid: (rng.next_u32() as u8) | if k % 3 == 0 { 0xFF } else { 0 },
+            ..Packet::empty(o)
         };
         for l in 0..LANES {
             let to = rng.vec_in(mesh.bounds.min, mesh.bounds.max);
@@ -116,8 +177,11 @@ fn check_soup(seed: u64, n: usize, size: f32, method: Method) -> Result<(), Stri
         }
         let got = packets.intersect(&p);
         let want = packets.intersect_scalar(&p);
+        if A::SAME_WORK && got != want {
+            return Err(format!("packet {k}: scalar {want:?}, packet {got:?}"));
+        }
         for l in 0..LANES {
-            if p.valid & (1 << l) == 0 {
+            if !p.has(l) {
                 if got.hit(l).is_some() || got.nodes[l] + got.tri_tests[l] > 0 {
                     return Err(format!("packet {k}: empty lane {l} did work"));
                 }
@@ -130,10 +194,10 @@ fn check_soup(seed: u64, n: usize, size: f32, method: Method) -> Result<(), Stri
                     got.hit(l)
                 ));
             }
-            let ray = Ray::new(o, Vec3::new(p.dx[l], p.dy[l], p.dz[l]));
+            let ray = Ray::new(o, p.dir(l));
             let reference = naive.intersect(&ray, &mut Counters::default());
             agrees(&mesh, &ray, reference, got.hit(l))
-                .map_err(|e| format!("packet {k} lane {l}: {e}"))?;
+                .map_err(|e| format!("{} packet {k} lane {l}: {e}", a.name()))?;
         }
     }
     // A camera on the soup: whole frames.
@@ -141,7 +205,7 @@ fn check_soup(seed: u64, n: usize, size: f32, method: Method) -> Result<(), Stri
         .rotated(seed as f64 % 360.0)
         .raygen(37, 21)
         .unwrap();
-    same_frames(&mesh, &b, &cam, &CpuOptions::faithful(), 1);
+    same_frames(&mesh, &a, &cam, &CpuOptions::faithful(), 1);
     Ok(())
 }
 
@@ -149,7 +213,8 @@ fn check_soup(seed: u64, n: usize, size: f32, method: Method) -> Result<(), Stri
 fn soups_equal_scalar_and_naive() {
     for (seed, n, size) in [(1, 1, 0.5), (2, 10, 0.3), (3, 500, 0.2), (4, 3000, 0.05)] {
         for method in [Method::Faithful, Method::Sah] {
-            check_soup(seed, n, size, method).unwrap();
+            check_soup::<Bvh>(seed, n, size, method).unwrap();
+            check_soup::<KdTree>(seed, n, size, method).unwrap();
         }
     }
 }
@@ -164,7 +229,8 @@ proptest! {
         sah in any::<bool>(),
     ) {
         let method = if sah { Method::Sah } else { Method::Faithful };
-        prop_assert_eq!(check_soup(seed, n, size, method), Ok(()));
+        prop_assert_eq!(check_soup::<Bvh>(seed, n, size, method), Ok(()));
+        prop_assert_eq!(check_soup::<KdTree>(seed, n, size, method), Ok(()));
     }
 
     #[test]
@@ -179,147 +245,23 @@ proptest! {
 #[test]
 fn threads_do_not_change_packet_frames() {
     let mesh = scene::resolve("dragon").unwrap();
-    let b = bvh(&mesh, Method::Sah, 4);
-    let packets = PacketBvh::new(&b);
+    let b = Bvh::make(&mesh, Method::Sah, 4);
+    let packets = Packets::new(&b);
     let cam = Camera::default_for(&mesh.bounds)
         .rotated(10.0)
         .raygen(160, 99)
         .unwrap();
-    let one = cpu::render_packets(
-        &packets,
-        &mesh.tris,
-        &cam,
-        &cpu::pool(Some(1)).unwrap(),
-        &CpuOptions::faithful(),
-    );
-    let two = cpu::render_packets(
-        &packets,
-        &mesh.tris,
-        &cam,
-        &cpu::pool(Some(2)).unwrap(),
-        &CpuOptions::faithful(),
-    );
+    let render = |threads| {
+        let pool = cpu::pool(Some(threads)).unwrap();
+        cpu::render_frame(
+            Caster::Packet(&packets),
+            &mesh.tris,
+            &cam,
+            &pool,
+            &CpuOptions::faithful(),
+        )
+    };
+    let (one, two) = (render(1), render(2));
     assert!(one.frame.prim == two.frame.prim && one.frame.cost == two.frame.cost);
     assert_eq!(one.counters, two.counters);
-}
-
-fn kd(mesh: &Mesh, method: Method) -> KdTree {
-    KdTree::build_with(
-        mesh,
-        &BuildParams {
-            method,
-            ..BuildParams::default()
-        },
-    )
-}
-
-/// Kd-tree: packet frames equal scalar frames in every pixel, cost map included.
-fn same_kd_frames(mesh: &Mesh, k: &KdTree, cam: &RayGen, opts: &CpuOptions, threads: usize) {
-    let pool = cpu::pool(Some(threads)).unwrap();
-    let want = cpu::render_with(k, &mesh.tris, cam, &pool, opts);
-    let packets = KdPackets::new(k);
-    assert!(packets.describe() == "packet" || !wattcast::accel::bvh::packet::avx2());
-    let got = cpu::render_kd_packets(&packets, &mesh.tris, cam, &pool, opts);
-    let (w, g) = (&want.frame, &got.frame);
-    for p in 0..w.prim.len() {
-        let (i, j) = (p as u32 % cam.width, p as u32 / cam.width);
-        assert_eq!(
-            (w.prim[p], w.depth[p].to_bits(), w.cost[p]),
-            (g.prim[p], g.depth[p].to_bits(), g.cost[p]),
-            "{}: kd pixel ({i}, {j}) differs (prim, depth, cost)",
-            mesh.name
-        );
-    }
-    assert!(w.rgba == g.rgba, "{}: kd shades differ", mesh.name);
-    assert_eq!(want.counters, got.counters);
-}
-
-#[test]
-fn kd_packets_equal_scalar_on_the_builtin_scenes() {
-    for name in scene::builtin::NAMES {
-        let mesh = scene::resolve(name).unwrap();
-        for method in [Method::Faithful, Method::Sah] {
-            let k = kd(&mesh, method);
-            for (deg, size) in [(0.0, (256, 256)), (33.0, (203, 117)), (250.0, (64, 65))] {
-                let cam = Camera::default_for(&mesh.bounds)
-                    .rotated(deg)
-                    .raygen(size.0, size.1)
-                    .unwrap();
-                same_kd_frames(&mesh, &k, &cam, &CpuOptions::faithful(), 2);
-                same_kd_frames(&mesh, &k, &cam, &CpuOptions::skipping(mesh.bounds), 1);
-            }
-        }
-    }
-}
-
-/// Kd-tree packets from random origins (inside the scene too), some lanes empty, some
-/// directions axis-parallel, against the scalar traversal exactly and the naive caster.
-fn check_kd_soup(seed: u64, n: usize, size: f32, method: Method) -> Result<(), String> {
-    let mesh = soup::soup(seed, n, size);
-    let k = kd(&mesh, method);
-    let packets = KdPackets::new(&k);
-    let naive = Naive::build(&mesh);
-    let mut rng = soup::Pcg::new(seed ^ 0x51ed);
-    let c = mesh.bounds.center();
-    for q in 0..40 {
-        let o = c + rng.unit() * (mesh.bounds.radius() * rng.range(0.0, 3.0));
-        let mut p = Packet {
-            o,
-            dx: [0.0; LANES],
-            dy: [0.0; LANES],
-            dz: [0.0; LANES],
-            valid: (rng.next_u32() as u8) | if q % 3 == 0 { 0xFF } else { 0 },
-        };
-        for l in 0..LANES {
-            let to = rng.vec_in(mesh.bounds.min, mesh.bounds.max);
-            let mut d = (to - o).normalize();
-            if q % 11 == 5 && l == 3 {
-                d = Vec3::new(0.0, d.y, d.z).normalize();
-            }
-            (p.dx[l], p.dy[l], p.dz[l]) = (d.x, d.y, d.z);
-        }
-        let got = packets.intersect(&p);
-        let want = packets.intersect_scalar(&p);
-        if got != want {
-            return Err(format!("packet {q}: scalar {want:?}, packet {got:?}"));
-        }
-        for l in 0..LANES {
-            if p.valid & (1 << l) == 0 {
-                continue;
-            }
-            let ray = Ray::new(o, Vec3::new(p.dx[l], p.dy[l], p.dz[l]));
-            let reference = naive.intersect(&ray, &mut Counters::default());
-            agrees(&mesh, &ray, reference, got.hit(l))
-                .map_err(|e| format!("kd packet {q} lane {l}: {e}"))?;
-        }
-    }
-    let cam = Camera::default_for(&mesh.bounds)
-        .rotated(seed as f64 % 360.0)
-        .raygen(37, 21)
-        .unwrap();
-    same_kd_frames(&mesh, &k, &cam, &CpuOptions::faithful(), 1);
-    Ok(())
-}
-
-#[test]
-fn kd_soups_equal_scalar_and_naive() {
-    for (seed, n, size) in [(1, 1, 0.5), (2, 10, 0.3), (3, 500, 0.2), (4, 3000, 0.05)] {
-        for method in [Method::Faithful, Method::Sah] {
-            check_kd_soup(seed, n, size, method).unwrap();
-        }
-    }
-}
-
-proptest! {
-    #![proptest_config(ProptestConfig { cases: 40, ..ProptestConfig::default() })]
-    #[test]
-    fn random_kd_soups_equal_scalar_and_naive(
-        seed in 0u64..1_000_000,
-        n in 1usize..600,
-        size in 0.001f32..1.0,
-        sah in any::<bool>(),
-    ) {
-        let method = if sah { Method::Sah } else { Method::Faithful };
-        prop_assert_eq!(check_kd_soup(seed, n, size, method), Ok(()));
-    }
 }

@@ -1,7 +1,7 @@
 //! Replays the fuzzing corpus (`fuzz/corpus/{obj,ply}/`, see fuzz/README.md) through the
 //! loaders on stable Rust: every file, the crashers that were fixed included, must load or
 //! give a one-line input error naming the file, and never panic. The same checks as the
-//! fuzz targets (`fuzz/fuzz_targets/{obj,ply}.rs`).
+//! fuzz targets (`fuzz/fuzz_targets/check.rs`).
 
 use std::path::{Path, PathBuf};
 use wattcast::base::error::Error;
@@ -20,11 +20,11 @@ fn corpus(kind: &str) -> Vec<PathBuf> {
     files
 }
 
+/// A loader of a file held in memory.
+type Loader = fn(&str, &[u8]) -> wattcast::base::error::Result<wattcast::scene::Mesh>;
+
 /// Load every corpus file of `kind`; returns (loaded, refused).
-fn replay(
-    kind: &str,
-    load: fn(&str, &[u8]) -> wattcast::base::error::Result<wattcast::scene::Mesh>,
-) -> (usize, usize) {
+fn replay(kind: &str, load: Loader) -> (usize, usize) {
     let files = corpus(kind);
     assert!(
         files.len() >= 10,
@@ -61,21 +61,16 @@ fn replay(
     (ok, refused)
 }
 
+/// Every corpus file loads or is refused in one line; the seeds load, and most mutations
+/// are refused.
 #[test]
-fn obj_corpus_loads_or_refuses_in_one_line() {
-    let (ok, refused) = replay("obj", load_obj_bytes);
-    // The seeds load; most mutations are refused.
-    assert!(
-        ok >= 3 && refused >= 3,
-        "obj: {ok} loaded, {refused} refused"
-    );
-}
-
-#[test]
-fn ply_corpus_loads_or_refuses_in_one_line() {
-    let (ok, refused) = replay("ply", load_ply_bytes);
-    assert!(
-        ok >= 3 && refused >= 3,
-        "ply: {ok} loaded, {refused} refused"
-    );
+fn corpus_loads_or_refuses_in_one_line() {
+    let loaders: [(&str, Loader); 2] = [("obj", load_obj_bytes), ("ply", load_ply_bytes)];
+    for (kind, load) in loaders {
+        let (ok, refused) = replay(kind, load);
+        assert!(
+            ok >= 3 && refused >= 3,
+            "{kind}: {ok} loaded, {refused} refused"
+        );
+    }
 }

@@ -1,5 +1,5 @@
-//! OBJ and PLY loaders: file order, fan triangulation, the three PLY encodings, and one
-//! test per kind of bad input (each must be `Error::Input` with a one-line message naming
+//! OBJ and PLY loaders: file order, fan triangulation, the three PLY encodings, and every
+//! kind of bad input (each must be `Error::Input` with a one-line message naming
 //! the file and the line or element at fault).
 
 use std::path::{Path, PathBuf};
@@ -48,6 +48,14 @@ fn v(x: f32, y: f32, z: f32) -> Vec3 {
     Vec3::new(x, y, z)
 }
 
+/// The triangles of `points` that `corners` name, in order.
+fn by_index(points: &[Vec3], corners: &[[usize; 3]]) -> Vec<Triangle> {
+    corners
+        .iter()
+        .map(|&[a, b, c]| Triangle::new(points[a], points[b], points[c]))
+        .collect()
+}
+
 // ---------------------------------------------------------------------------------------
 // OBJ
 // ---------------------------------------------------------------------------------------
@@ -72,20 +80,17 @@ fn obj_quads_and_pentagons_fan_in_file_order() {
         v(0., 1., 0.),
         v(0.5, 2., 0.),
     ];
-    let tri = |a: usize, b: usize, c: usize| Triangle::new(p[a], p[b], p[c]);
-    assert_eq!(
-        t,
-        vec![
-            tri(0, 1, 2),
-            // quad 1 2 3 4: (v0, v1, v2), (v0, v2, v3)
-            tri(0, 1, 2),
-            tri(0, 2, 3),
-            // pentagon 1 2 3 5 4: (v0, vk, vk+1)
-            tri(0, 1, 2),
-            tri(0, 2, 4),
-            tri(0, 4, 3),
-        ]
-    );
+    // The triangle; the quad 1 2 3 4 as (v0, v1, v2), (v0, v2, v3); the pentagon
+    // 1 2 3 5 4 as (v0, vk, vk+1).
+    let fans = [
+        [0, 1, 2],
+        [0, 1, 2],
+        [0, 2, 3],
+        [0, 1, 2],
+        [0, 2, 4],
+        [0, 4, 3],
+    ];
+    assert_eq!(t, by_index(&p, &fans));
     let m = load_file(dir.path().join("polys.obj").as_path()).unwrap();
     assert_eq!(m.name, "polys");
     assert_eq!(m.source, dir.path().join("polys.obj").display().to_string());
@@ -133,17 +138,8 @@ fn obj_objects_and_groups_keep_file_order() {
         v(0., 0., 1.),
         v(5., 5., 5.),
     ];
-    let tri = |a: usize, b: usize, c: usize| Triangle::new(q[a], q[b], q[c]);
-    assert_eq!(
-        t,
-        vec![
-            tri(0, 1, 2),
-            tri(0, 1, 3),
-            tri(1, 2, 3),
-            tri(4, 0, 1),
-            tri(3, 2, 0)
-        ]
-    );
+    let faces = [[0, 1, 2], [0, 1, 3], [1, 2, 3], [4, 0, 1], [3, 2, 0]];
+    assert_eq!(t, by_index(&q, &faces));
 }
 
 #[test]
@@ -324,7 +320,7 @@ fn stanford_files_load_as_files_and_built_ins() {
 }
 
 // ---------------------------------------------------------------------------------------
-// Bad input: one test per fault
+// Bad input: every fault is named with where it is
 // ---------------------------------------------------------------------------------------
 
 #[test]
@@ -452,85 +448,107 @@ fn truncated_binary_ply() {
     );
 }
 
-#[test]
-fn face_index_out_of_range() {
-    let dir = tempfile::tempdir().unwrap();
-    let obj = b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 4\n";
-    input_error(&write(dir.path(), "range.obj", obj), &["line 5", "4"]);
-    let obj = b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf -4 1 2\n";
-    input_error(&write(dir.path(), "range_rel.obj", obj), &["line 4", "-4"]);
-    let ply = String::from_utf8(cube_ascii())
-        .unwrap()
-        .replace("4 4 5 6 7 7", "4 4 5 6 8 7");
-    input_error(
-        &write(dir.path(), "range.ply", ply.as_bytes()),
+/// OBJ files that must be refused: (file, content, what the message must say).
+const BAD_OBJ: [(&str, &[u8], &[&str]); 8] = [
+    // A face index out of range, counted from the start or back from the end.
+    (
+        "range.obj",
+        b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2 4\n",
+        &["line 5", "4"],
+    ),
+    (
+        "range_rel.obj",
+        b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf -4 1 2\n",
+        &["line 4", "-4"],
+    ),
+    // Index 0.
+    (
+        "zero.obj",
+        b"v 0 0 0\nv 1 0 0\nv 0 1 0\n# fine so far\nf 0 1 2\n",
+        &["line 5", "0"],
+    ),
+    // NaN, infinite and out-of-range coordinates.
+    (
+        "nan.obj",
+        b"v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n",
+        &["line 2", "NaN"],
+    ),
+    (
+        "inf.obj",
+        b"v 0 0 0\nv 0 0 0\nv 0 -inf 0\nf 1 2 3\n",
+        &["line 3", "infinite"],
+    ),
+    (
+        "big.obj",
+        b"v 0 0 1e39\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
+        &["line 1", "float32 range"],
+    ),
+    // No triangles: only vertices, or only triangles of zero area.
+    (
+        "points.obj",
+        b"v 0 0 0\nv 1 0 0\nv 0 1 0\n",
+        &["no triangles"],
+    ),
+    (
+        "flat.obj",
+        b"v 0 0 0\nv 1 1 1\nv 2 2 2\nf 1 2 3\nf 1 1 2\n",
+        &["no triangles", "2 of zero area"],
+    ),
+];
+
+/// The ASCII cube with one line changed that must be refused: (file, text replaced, its
+/// replacement, what the message must say).
+const BAD_CUBE: [(&str, &str, &str, &[&str]); 3] = [
+    // A face index out of range.
+    (
+        "range.ply",
+        "4 4 5 6 7 7",
+        "4 4 5 6 8 7",
         &["face 1", "line 26", "8"],
+    ),
+    // A NaN coordinate.
+    (
+        "nan.ply",
+        "1 1 0 20",
+        "1 NaN 0 20",
+        &["vertex 2", "line 19", "NaN"],
+    ),
+    // A face with two vertices.
+    (
+        "two.ply",
+        "4 2 3 7 6 7",
+        "2 2 3 7",
+        &["face 3", "line 28", "2 vertices"],
+    ),
+];
+
+#[test]
+fn bad_values_name_their_line_or_element() {
+    let dir = tempfile::tempdir().unwrap();
+    for (name, bytes, wanted) in BAD_OBJ {
+        input_error(&write(dir.path(), name, bytes), wanted);
+    }
+    for (name, from, to, wanted) in BAD_CUBE {
+        let ply = String::from_utf8(cube_ascii()).unwrap().replace(from, to);
+        input_error(&write(dir.path(), name, ply.as_bytes()), wanted);
+    }
+    let two = b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2\n";
+    input_error(
+        &write(dir.path(), "two.obj", two),
+        &["line 5", "2 vertices"],
     );
+    // Binary files: a face index of -1 (big endian, face 3, its second index) and an
+    // infinite coordinate (little endian, vertex 5, z).
     let mut bin = cube_binary(true);
-    let header_len = cube_header("binary_big_endian").len();
-    // Face 3, its second index (-1 in two's complement).
-    let at = header_len + 8 * 17 + 3 * 21 + 1 + 4;
+    let at = cube_header("binary_big_endian").len() + 8 * 17 + 3 * 21 + 1 + 4;
     bin[at..at + 4].copy_from_slice(&(-1i32).to_be_bytes());
     input_error(&write(dir.path(), "range_be.ply", &bin), &["face 3", "-1"]);
-}
-
-#[test]
-fn obj_index_zero() {
-    let dir = tempfile::tempdir().unwrap();
-    let obj = b"v 0 0 0\nv 1 0 0\nv 0 1 0\n# fine so far\nf 0 1 2\n";
-    input_error(&write(dir.path(), "zero.obj", obj), &["line 5", "0"]);
-}
-
-#[test]
-fn nan_and_infinite_coordinates() {
-    let dir = tempfile::tempdir().unwrap();
-    input_error(
-        &write(
-            dir.path(),
-            "nan.obj",
-            b"v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n",
-        ),
-        &["line 2", "NaN"],
-    );
-    input_error(
-        &write(
-            dir.path(),
-            "inf.obj",
-            b"v 0 0 0\nv 0 0 0\nv 0 -inf 0\nf 1 2 3\n",
-        ),
-        &["line 3", "infinite"],
-    );
-    input_error(
-        &write(
-            dir.path(),
-            "big.obj",
-            b"v 0 0 1e39\nv 1 0 0\nv 0 1 0\nf 1 2 3\n",
-        ),
-        &["line 1", "float32 range"],
-    );
-    let ply = String::from_utf8(cube_ascii())
-        .unwrap()
-        .replace("1 1 0 20", "1 NaN 0 20");
-    input_error(
-        &write(dir.path(), "nan.ply", ply.as_bytes()),
-        &["vertex 2", "line 19", "NaN"],
-    );
     let mut bin = cube_binary(false);
-    let header_len = cube_header("binary_little_endian").len();
-    let at = header_len + 5 * 17 + 8; // vertex 5, z
+    let at = cube_header("binary_little_endian").len() + 5 * 17 + 8;
     bin[at..at + 4].copy_from_slice(&f32::INFINITY.to_le_bytes());
     input_error(
         &write(dir.path(), "inf_le.ply", &bin),
         &["vertex 5", "infinite"],
-    );
-}
-
-#[test]
-fn no_triangles_only_vertices() {
-    let dir = tempfile::tempdir().unwrap();
-    input_error(
-        &write(dir.path(), "points.obj", b"v 0 0 0\nv 1 0 0\nv 0 1 0\n"),
-        &["no triangles"],
     );
     let ply = "ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\n\
                property float z\nend_header\n0 0 0\n1 1 1\n";
@@ -541,38 +559,12 @@ fn no_triangles_only_vertices() {
 }
 
 #[test]
-fn all_degenerate_triangles() {
+fn one_good_triangle_among_degenerate_ones_loads_keeping_every_id() {
     let dir = tempfile::tempdir().unwrap();
-    let obj = b"v 0 0 0\nv 1 1 1\nv 2 2 2\nf 1 2 3\nf 1 1 2\n";
-    input_error(
-        &write(dir.path(), "flat.obj", obj),
-        &["no triangles", "2 of zero area"],
-    );
-    // One good triangle among degenerate ones loads, keeping every id.
     let obj = b"v 0 0 0\nv 1 1 1\nv 2 2 2\nv 1 0 0\nf 1 2 3\nf 1 4 2\nf 3 3 3\n";
     let m = load_file(&write(dir.path(), "mixed.obj", obj)).unwrap();
     assert_eq!(m.tris.len(), 3);
     assert_eq!(m.active, vec![1]);
-}
-
-#[test]
-fn face_with_two_vertices() {
-    let dir = tempfile::tempdir().unwrap();
-    input_error(
-        &write(
-            dir.path(),
-            "two.obj",
-            b"v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nf 1 2\n",
-        ),
-        &["line 5", "2 vertices"],
-    );
-    let ply = String::from_utf8(cube_ascii())
-        .unwrap()
-        .replace("4 2 3 7 6 7", "2 2 3 7");
-    input_error(
-        &write(dir.path(), "two.ply", ply.as_bytes()),
-        &["face 3", "line 28", "2 vertices"],
-    );
 }
 
 // ---------------------------------------------------------------------------------------

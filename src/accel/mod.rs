@@ -29,10 +29,42 @@
 //! compiled for that test (a `const WT: bool` parameter), so the default path is the thesis'
 //! code, unchanged.
 
+/// [`Accel`] for a structure `$ty` named `$name` on the command line, whose `intersect`
+/// field names its ray–triangle test and whose `trace::<WT>` is its one-ray traversal
+/// compiled for each test (`WT`: watertight); `$stats` gives its [`BuildStats`].
+macro_rules! accel {
+    ($ty:ty, $name:literal, $stats:expr) => {
+        impl $crate::accel::Accel for $ty {
+            fn name(&self) -> &'static str {
+                $name
+            }
+            fn intersect(
+                &self,
+                ray: &$crate::base::geom::Ray,
+                c: &mut $crate::accel::Counters,
+            ) -> Option<$crate::base::geom::Hit> {
+                match self.intersect {
+                    $crate::base::intersect::Intersect::Mt => self.trace::<false>(ray, c),
+                    $crate::base::intersect::Intersect::Watertight => self.trace::<true>(ray, c),
+                }
+            }
+            fn test(&self) -> $crate::base::intersect::Intersect {
+                self.intersect
+            }
+            fn stats(&self) -> $crate::accel::BuildStats {
+                let stats: fn(&$ty) -> $crate::accel::BuildStats = $stats;
+                stats(self)
+            }
+        }
+    };
+}
+
 pub mod bvh;
 pub mod grid;
 pub mod kdtree;
 pub mod naive;
+pub mod packet;
+mod stack;
 
 use crate::base::error::{Error, Result};
 use crate::base::geom::{Hit, Ray};
@@ -145,12 +177,28 @@ pub struct BuildStats {
     pub bytes: usize,
 }
 
+impl BuildStats {
+    /// A tree's figures: `nodes` (`size_of::<N>()` bytes each), of which `is_leaf` picks the
+    /// leaves, and `refs` triangle references (4 bytes each) under leaves down to `depth`.
+    pub fn tree<N>(nodes: &[N], is_leaf: fn(&N) -> bool, refs: usize, depth: usize) -> BuildStats {
+        BuildStats {
+            nodes: nodes.len(),
+            leaves: nodes.iter().filter(|n| is_leaf(n)).count(),
+            refs,
+            depth,
+            bytes: std::mem::size_of_val(nodes) + refs * 4,
+        }
+    }
+}
+
 /// One acceleration structure: built once over a mesh, then asked for closest hits.
 pub trait Accel: Send + Sync {
     /// The structure's name on the command line.
     fn name(&self) -> &'static str;
     /// Closest hit of `ray` with `t` in `(0, inf)`, adding the work done to `c`.
     fn intersect(&self, ray: &Ray, c: &mut Counters) -> Option<Hit>;
+    /// The ray–triangle test it was built for (`--intersect`).
+    fn test(&self) -> crate::base::intersect::Intersect;
     /// Size and shape of the built structure.
     fn stats(&self) -> BuildStats;
 }

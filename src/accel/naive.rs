@@ -1,8 +1,8 @@
 //! The naive caster, the thesis' "BasicAS": every ray against every triangle with area.
 
-use super::{Accel, BuildParams, BuildStats, Counters};
+use super::{BuildParams, BuildStats, Counters};
 use crate::base::geom::{keep_closer, Hit, Ray, Triangle};
-use crate::base::intersect::{moller_trumbore, watertight, Intersect};
+use crate::base::intersect::{hit_by, Intersect};
 use crate::scene::Mesh;
 use std::sync::Arc;
 
@@ -34,18 +34,12 @@ impl Naive {
 
     /// The scan with the test chosen at compile time (`WT`: watertight).
     #[inline(always)]
-    fn scan<const WT: bool>(&self, ray: &Ray, c: &mut Counters) -> Option<Hit> {
+    fn trace<const WT: bool>(&self, ray: &Ray, c: &mut Counters) -> Option<Hit> {
         c.rays += 1;
         c.tri_tests += self.ids.len() as u64;
         let mut best = None;
         for &id in &self.ids {
-            let tri = &self.tris[id as usize];
-            let t = if WT {
-                watertight(ray, tri)
-            } else {
-                moller_trumbore(ray, tri)
-            };
-            if let Some(t) = t {
+            if let Some(t) = hit_by::<WT>(ray, &self.tris[id as usize]) {
                 keep_closer(&mut best, Hit { t, prim: id });
             }
         }
@@ -53,23 +47,8 @@ impl Naive {
     }
 }
 
-impl Accel for Naive {
-    fn name(&self) -> &'static str {
-        "naive"
-    }
-
-    fn intersect(&self, ray: &Ray, c: &mut Counters) -> Option<Hit> {
-        match self.intersect {
-            Intersect::Mt => self.scan::<false>(ray, c),
-            Intersect::Watertight => self.scan::<true>(ray, c),
-        }
-    }
-
-    fn stats(&self) -> BuildStats {
-        BuildStats {
-            refs: self.ids.len(),
-            bytes: self.ids.len() * 4,
-            ..Default::default()
-        }
-    }
-}
+accel!(Naive, "naive", |n| BuildStats {
+    refs: n.ids.len(),
+    bytes: n.ids.len() * 4,
+    ..Default::default()
+});

@@ -93,6 +93,17 @@ pub fn moller_trumbore(ray: &Ray, tri: &Triangle) -> Option<f32> {
     (t > 0.0).then_some(t)
 }
 
+/// The distance at which `ray` crosses `tri` with the test chosen at compile time: the
+/// watertight test when `WT`, else the thesis' Möller–Trumbore (the traversals' `const WT`).
+#[inline(always)]
+pub fn hit_by<const WT: bool>(ray: &Ray, tri: &Triangle) -> Option<f32> {
+    if WT {
+        watertight(ray, tri)
+    } else {
+        moller_trumbore(ray, tri)
+    }
+}
+
 /// Woo's slab test: the parametric interval `[t_near, t_far]` of `ray` inside `b`, clipped
 /// to `[t_min, t_max]`, or `None` when it is empty.
 ///
@@ -124,6 +135,19 @@ pub fn ray_box(ray: &Ray, b: &Aabb, t_min: f32, t_max: f32) -> Option<(f32, f32)
 /// The slab test one axis at a time, for rays with a zero direction component.
 #[inline(never)]
 fn ray_box_careful(ray: &Ray, b: &Aabb, t_min: f32, t_max: f32) -> Option<(f32, f32)> {
+    slabs::<false>(ray, b, t_min, t_max)
+}
+
+/// The slab test one axis at a time: an axis along which the ray does not move is tested by
+/// the origin alone. `CONSERVATIVE` widens each exit distance by [`T_WIDEN`] and makes a
+/// NaN fail the test ([`ray_box_conservative`]).
+#[inline(always)]
+fn slabs<const CONSERVATIVE: bool>(
+    ray: &Ray,
+    b: &Aabb,
+    t_min: f32,
+    t_max: f32,
+) -> Option<(f32, f32)> {
     let mut t0 = t_min;
     let mut t1 = t_max;
     for a in 0..3 {
@@ -136,77 +160,64 @@ fn ray_box_careful(ray: &Ray, b: &Aabb, t_min: f32, t_max: f32) -> Option<(f32, 
         let tn = (b.min[a] - ray.o[a]) * ray.inv_d[a];
         let tf = (b.max[a] - ray.o[a]) * ray.inv_d[a];
         let (tn, tf) = if tn > tf { (tf, tn) } else { (tn, tf) };
+        let tf = if CONSERVATIVE { tf * T_WIDEN } else { tf };
         if tn > t0 {
             t0 = tn;
         }
         if tf < t1 {
             t1 = tf;
         }
-        if t0 > t1 {
+        // Conservative: written so that a NaN (0 * inf never occurs here; a NaN origin may)
+        // fails the test.
+        let empty = if CONSERVATIVE {
+            !matches!(
+                t0.partial_cmp(&t1),
+                Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal)
+            )
+        } else {
+            t0 > t1
+        };
+        if empty {
             return None;
         }
     }
     Some((t0, t1))
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::base::geom::Vec3;
-
-    fn tri() -> Triangle {
-        Triangle::new(
-            Vec3::new(0.0, 0.0, 0.0),
-            Vec3::new(1.0, 0.0, 0.0),
-            Vec3::new(0.0, 1.0, 0.0),
-        )
+/// The step of a nearer-first traversal of a two-child hierarchy (Figure 4-12): from the
+/// children's entry distances (`None`: the box is missed), the child to visit next and, when
+/// both are hit, the farther with its entry distance, to push (the left child on a tie).
+/// `None` when both are missed.
+#[inline(always)]
+pub fn nearer_first<T: PartialOrd + Copy>(
+    (l, tl): (usize, Option<T>),
+    (r, tr): (usize, Option<T>),
+) -> Option<(usize, Option<(u32, T)>)> {
+    match (tl, tr) {
+        (Some(tl), Some(tr)) => Some(if tr < tl {
+            (r, Some((l as u32, tl)))
+        } else {
+            (l, Some((r as u32, tr)))
+        }),
+        (Some(_), None) => Some((l, None)),
+        (None, Some(_)) => Some((r, None)),
+        (None, None) => None,
     }
+}
 
-    #[test]
-    fn mt_hits_and_misses() {
-        let r = Ray::new(Vec3::new(0.25, 0.25, 1.0), Vec3::new(0.0, 0.0, -1.0));
-        assert_eq!(moller_trumbore(&r, &tri()), Some(1.0));
-        let r = Ray::new(Vec3::new(0.75, 0.75, 1.0), Vec3::new(0.0, 0.0, -1.0));
-        assert_eq!(moller_trumbore(&r, &tri()), None);
-        // Behind the origin: no hit.
-        let r = Ray::new(Vec3::new(0.25, 0.25, 1.0), Vec3::new(0.0, 0.0, 1.0));
-        assert_eq!(moller_trumbore(&r, &tri()), None);
-        // Parallel to the plane: no hit, no NaN.
-        let r = Ray::new(Vec3::new(0.25, 0.25, 0.0), Vec3::new(1.0, 0.0, 0.0));
-        assert_eq!(moller_trumbore(&r, &tri()), None);
+/// The next pending node from `pop` whose entry distance is not beyond `t_max` (the closest
+/// hit so far); those beyond it are dropped. `None` when none is left.
+#[inline(always)]
+pub fn pop_reached<T: PartialOrd>(
+    mut pop: impl FnMut() -> Option<(u32, T)>,
+    t_max: T,
+) -> Option<usize> {
+    while let Some((n, te)) = pop() {
+        if te <= t_max {
+            return Some(n as usize);
+        }
     }
-
-    #[test]
-    fn mt_small_triangles_hit() {
-        let s = 1e-4;
-        let t = Triangle::new(Vec3::ZERO, Vec3::new(s, 0.0, 0.0), Vec3::new(0.0, s, 0.0));
-        let r = Ray::new(Vec3::new(s / 4.0, s / 4.0, 1.0), Vec3::new(0.0, 0.0, -1.0));
-        assert_eq!(moller_trumbore(&r, &t), Some(1.0));
-    }
-
-    #[test]
-    fn slab_axis_parallel_and_on_plane() {
-        let b = Aabb::new(Vec3::ZERO, Vec3::ONE);
-        // Origin on the x = 0 slab plane, moving along +z only: inside the x and y slabs.
-        let r = Ray::new(Vec3::new(0.0, 0.5, -1.0), Vec3::new(0.0, 0.0, 1.0));
-        assert_eq!(ray_box(&r, &b, 0.0, f32::INFINITY), Some((1.0, 2.0)));
-        let r = Ray::new(Vec3::new(0.0, 0.5, -1.0), Vec3::new(-0.0, 0.0, 1.0));
-        assert_eq!(ray_box(&r, &b, 0.0, f32::INFINITY), Some((1.0, 2.0)));
-        // Just outside the slab: a miss.
-        let r = Ray::new(Vec3::new(-1e-6, 0.5, -1.0), Vec3::new(0.0, 0.0, 1.0));
-        assert_eq!(ray_box(&r, &b, 0.0, f32::INFINITY), None);
-        // Origin inside: the interval starts at t_min.
-        let r = Ray::new(Vec3::splat(0.5), Vec3::new(1.0, 0.0, 0.0));
-        assert_eq!(ray_box(&r, &b, 0.0, f32::INFINITY), Some((0.0, 0.5)));
-        // Subnormal direction component: treated as parallel, no NaN.
-        let r = Ray::new(Vec3::new(0.0, 0.5, -1.0), Vec3::new(1e-40, 0.0, 1.0));
-        assert!(r.parallel[0]);
-        assert_eq!(ray_box(&r, &b, 0.0, f32::INFINITY), Some((1.0, 2.0)));
-        // Flat box (zero thickness along z), ray crossing it.
-        let f = Aabb::new(Vec3::new(0.0, 0.0, 0.5), Vec3::new(1.0, 1.0, 0.5));
-        let r = Ray::new(Vec3::new(0.5, 0.5, 0.0), Vec3::new(0.0, 0.0, 1.0));
-        assert_eq!(ray_box(&r, &f, 0.0, f32::INFINITY), Some((0.5, 0.5)));
-    }
+    None
 }
 
 /// `gamma(n) = n u / (1 - n u)` with `u = 2^-24` (float32 unit roundoff): the bound of
@@ -321,39 +332,11 @@ pub fn watertight(ray: &Ray, tri: &Triangle) -> Option<f32> {
 /// a box the ray touches (pbrt-v4 `Bounds3::IntersectP`). Same contract as [`ray_box`].
 #[inline]
 pub fn ray_box_conservative(ray: &Ray, b: &Aabb, t_min: f32, t_max: f32) -> Option<(f32, f32)> {
-    let widen = 1.0 + 2.0 * gamma32(3);
-    let mut t0 = t_min;
-    let mut t1 = t_max;
-    for a in 0..3 {
-        if ray.parallel[a] {
-            if ray.o[a] < b.min[a] || ray.o[a] > b.max[a] {
-                return None;
-            }
-            continue;
-        }
-        let tn = (b.min[a] - ray.o[a]) * ray.inv_d[a];
-        let tf = (b.max[a] - ray.o[a]) * ray.inv_d[a];
-        let (tn, tf) = if tn > tf { (tf, tn) } else { (tn, tf) };
-        let tf = tf * widen;
-        // Written so that a NaN (0 * inf never occurs here; a NaN origin may) fails the test.
-        if tn > t0 {
-            t0 = tn;
-        }
-        if tf < t1 {
-            t1 = tf;
-        }
-        if !matches!(
-            t0.partial_cmp(&t1),
-            Some(std::cmp::Ordering::Less | std::cmp::Ordering::Equal)
-        ) {
-            return None;
-        }
-    }
-    Some((t0, t1))
+    slabs::<true>(ray, b, t_min, t_max)
 }
 
 #[cfg(test)]
-mod watertight_tests {
+mod tests {
     use super::*;
     use crate::base::geom::Vec3;
 
@@ -363,6 +346,52 @@ mod watertight_tests {
             Vec3::new(1.0, 0.0, 0.0),
             Vec3::new(0.0, 1.0, 0.0),
         )
+    }
+
+    #[test]
+    fn mt_hits_and_misses() {
+        let r = Ray::new(Vec3::new(0.25, 0.25, 1.0), Vec3::new(0.0, 0.0, -1.0));
+        assert_eq!(moller_trumbore(&r, &tri()), Some(1.0));
+        let r = Ray::new(Vec3::new(0.75, 0.75, 1.0), Vec3::new(0.0, 0.0, -1.0));
+        assert_eq!(moller_trumbore(&r, &tri()), None);
+        // Behind the origin: no hit.
+        let r = Ray::new(Vec3::new(0.25, 0.25, 1.0), Vec3::new(0.0, 0.0, 1.0));
+        assert_eq!(moller_trumbore(&r, &tri()), None);
+        // Parallel to the plane: no hit, no NaN.
+        let r = Ray::new(Vec3::new(0.25, 0.25, 0.0), Vec3::new(1.0, 0.0, 0.0));
+        assert_eq!(moller_trumbore(&r, &tri()), None);
+    }
+
+    #[test]
+    fn mt_small_triangles_hit() {
+        let s = 1e-4;
+        let t = Triangle::new(Vec3::ZERO, Vec3::new(s, 0.0, 0.0), Vec3::new(0.0, s, 0.0));
+        let r = Ray::new(Vec3::new(s / 4.0, s / 4.0, 1.0), Vec3::new(0.0, 0.0, -1.0));
+        assert_eq!(moller_trumbore(&r, &t), Some(1.0));
+    }
+
+    #[test]
+    fn slab_axis_parallel_and_on_plane() {
+        let b = Aabb::new(Vec3::ZERO, Vec3::ONE);
+        // Origin on the x = 0 slab plane, moving along +z only: inside the x and y slabs.
+        let r = Ray::new(Vec3::new(0.0, 0.5, -1.0), Vec3::new(0.0, 0.0, 1.0));
+        assert_eq!(ray_box(&r, &b, 0.0, f32::INFINITY), Some((1.0, 2.0)));
+        let r = Ray::new(Vec3::new(0.0, 0.5, -1.0), Vec3::new(-0.0, 0.0, 1.0));
+        assert_eq!(ray_box(&r, &b, 0.0, f32::INFINITY), Some((1.0, 2.0)));
+        // Just outside the slab: a miss.
+        let r = Ray::new(Vec3::new(-1e-6, 0.5, -1.0), Vec3::new(0.0, 0.0, 1.0));
+        assert_eq!(ray_box(&r, &b, 0.0, f32::INFINITY), None);
+        // Origin inside: the interval starts at t_min.
+        let r = Ray::new(Vec3::splat(0.5), Vec3::new(1.0, 0.0, 0.0));
+        assert_eq!(ray_box(&r, &b, 0.0, f32::INFINITY), Some((0.0, 0.5)));
+        // Subnormal direction component: treated as parallel, no NaN.
+        let r = Ray::new(Vec3::new(0.0, 0.5, -1.0), Vec3::new(1e-40, 0.0, 1.0));
+        assert!(r.parallel[0]);
+        assert_eq!(ray_box(&r, &b, 0.0, f32::INFINITY), Some((1.0, 2.0)));
+        // Flat box (zero thickness along z), ray crossing it.
+        let f = Aabb::new(Vec3::new(0.0, 0.0, 0.5), Vec3::new(1.0, 1.0, 0.5));
+        let r = Ray::new(Vec3::new(0.5, 0.5, 0.0), Vec3::new(0.0, 0.0, 1.0));
+        assert_eq!(ray_box(&r, &f, 0.0, f32::INFINITY), Some((0.5, 0.5)));
     }
 
     #[test]

@@ -18,6 +18,7 @@
 
 use crate::base::camera::RayGen;
 use crate::base::geom::{Ray, Triangle, MISS};
+use crate::base::intersect::{nearer_first, pop_reached};
 use glam::DVec3;
 use rayon::prelude::*;
 use std::sync::Arc;
@@ -308,33 +309,15 @@ impl RefBvh {
                 let (l, rr) = (i + 1, n.index as usize);
                 let tl = self.slab(&self.nodes[l], r, inv, bound(&best), slack);
                 let tr = self.slab(&self.nodes[rr], r, inv, bound(&best), slack);
-                match (tl, tr) {
-                    (Some(a), Some(b)) => {
-                        let (near, far, tf) = if b < a { (rr, l, a) } else { (l, rr, b) };
-                        stack.push((far as u32, tf));
-                        i = near;
-                        continue;
-                    }
-                    (Some(_), None) => {
-                        i = l;
-                        continue;
-                    }
-                    (None, Some(_)) => {
-                        i = rr;
-                        continue;
-                    }
-                    (None, None) => {}
+                if let Some((near, far)) = nearer_first((l, tl), (rr, tr)) {
+                    stack.extend(far);
+                    i = near;
+                    continue;
                 }
             }
-            loop {
-                match stack.pop() {
-                    None => return (best.prim != MISS).then_some(best),
-                    Some((n, te)) if te <= bound(&best) => {
-                        i = n as usize;
-                        break;
-                    }
-                    Some(_) => {}
-                }
+            match pop_reached(|| stack.pop(), bound(&best)) {
+                Some(n) => i = n,
+                None => return (best.prim != MISS).then_some(best),
             }
         }
     }

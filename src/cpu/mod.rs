@@ -6,10 +6,10 @@
 //! rays of 4 x 2 pixels at a time through the BVH ([`PacketBvh`]) or the Kd-tree
 //! ([`KdPackets`]) with AVX2, giving the same hit for every ray (the default otherwise).
 
-use crate::accel::bvh::packet::{Packet, PacketBvh, LANES};
-pub use crate::accel::kdtree::packet::KdPackets;
+pub use crate::accel::packet::{KdPackets, PacketBvh};
+use crate::accel::packet::{Packet, LANES};
 use crate::accel::{Accel, Built, Counters};
-use crate::base::camera::RayGen;
+use crate::base::camera::{RayGen, RayTable};
 use crate::base::error::{Error, Result};
 use crate::base::geom::{Aabb, Hit, Ray, Triangle, Vec3, MISS};
 use crate::base::output::{headlight, Frame};
@@ -80,7 +80,17 @@ pub fn render_with(
 }
 
 /// How the CPU casts its primary rays (`--cpu-traversal`).
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]
+#[derive(
+    Clone,
+    Copy,
+    Debug,
+    Default,
+    PartialEq,
+    Eq,
+    clap::ValueEnum,
+    serde::Serialize,
+    serde::Deserialize,
+)]
 #[serde(rename_all = "lowercase")]
 pub enum Traversal {
     /// One ray at a time through the structure's own traversal (the thesis'; the default
@@ -153,7 +163,7 @@ impl<'a> CpuCaster<'a> {
             },
         }
     }
-    /// What [`render_caster`] casts through.
+    /// What [`render_frame`] casts through.
     pub fn caster(&self) -> Caster<'_> {
         match (&self.bvh, &self.kd) {
             (Some(b), _) => Caster::Packet(b),
@@ -184,18 +194,12 @@ pub fn render_interruptible(
     stop: &(dyn Fn() -> bool + Sync),
     rows_done: Option<&AtomicU64>,
 ) -> Option<CpuFrame> {
-    render_caster(
-        Caster::Scalar(accel),
-        tris,
-        cam,
-        pool,
-        opts,
-        stop,
-        rows_done,
-    )
+    let progress = Progress::new(stop, rows_done);
+    render_caster(Caster::Scalar(accel), tris, cam, pool, opts, &progress)
 }
 
-/// Cast one frame through `caster` to the end (see [`render_caster`]).
+/// Cast one frame through `caster` to the end, ray by ray or in packets (the same hits
+/// either way).
 pub fn render_frame(
     caster: Caster,
     tris: &[Triangle],
@@ -203,20 +207,9 @@ pub fn render_frame(
     pool: &rayon::ThreadPool,
     opts: &CpuOptions,
 ) -> CpuFrame {
-    render_caster(caster, tris, cam, pool, opts, &|| false, None)
+    let progress = Progress::new(&|| false, None);
+    render_caster(caster, tris, cam, pool, opts, &progress)
         .expect("a frame that is never stopped finishes")
-}
-
-/// Cast one frame in eight-ray packets through a BVH (the same hits as [`render_with`] on
-/// the hierarchy itself).
-pub fn render_packets(
-    bvh: &PacketBvh,
-    tris: &[Triangle],
-    cam: &RayGen,
-    pool: &rayon::ThreadPool,
-    opts: &CpuOptions,
-) -> CpuFrame {
-    render_frame(Caster::Packet(bvh), tris, cam, pool, opts)
 }
 
 /// The fastest of `n` (at least one) renders of the same frame (`render --repeat`).
@@ -231,198 +224,297 @@ pub fn fastest(n: u32, mut render: impl FnMut() -> CpuFrame) -> CpuFrame {
     best
 }
 
-/// [`render_packets`] through a Kd-tree.
-pub fn render_kd_packets(
-    kd: &KdPackets,
-    tris: &[Triangle],
-    cam: &RayGen,
-    pool: &rayon::ThreadPool,
-    opts: &CpuOptions,
-) -> CpuFrame {
-    render_frame(Caster::KdPacket(kd), tris, cam, pool, opts)
-}
-
 /// Rows per parallel task: a packet covers two rows.
 pub const BAND: usize = 2;
 
-/// Cast one frame through `caster`, ray by ray or in packets (the same hits either way).
-///
+/// What may end a frame early, and what counts its rows (the viewer's progress).
+struct Progress<'p> {
+    stop: &'p (dyn Fn() -> bool + Sync),
+    rows_done: Option<&'p AtomicU64>,
+    stopped: AtomicBool,
+}
+
+impl<'p> Progress<'p> {
+    fn new(stop: &'p (dyn Fn() -> bool + Sync), rows_done: Option<&'p AtomicU64>) -> Self {
+        Progress {
+            stop,
+            rows_done,
+            stopped: AtomicBool::new(false),
+        }
+    }
+
+    /// Whether a band may still be cast: `stop` is asked until it first says yes.
+    fn go_on(&self) -> bool {
+        if self.stopped.load(Ordering::Relaxed) || (self.stop)() {
+            self.stopped.store(true, Ordering::Relaxed);
+            return false;
+        }
+        true
+    }
+
+    fn add_rows(&self, n: usize) {
+        if let Some(r) = self.rows_done {
+            r.fetch_add(n as u64, Ordering::Relaxed);
+        }
+    }
+}
+
 /// The frame loop shared by every caster. The image is cut into bands of [`BAND`] rows,
 /// spread over the pool's threads; each band's directions come from the camera's
-/// [`crate::base::camera::RayTable`] (the same rays bit for bit as [`RayGen::ray`]).
-pub fn render_caster(
+/// [`RayTable`] (the same rays bit for bit as [`RayGen::ray`]). Only the bands that meet
+/// the cast rectangle are handed to the threads (all of them without skipping), so the rows
+/// above and below it cost nothing, not even a task each; they count as done at once.
+fn render_caster(
     caster: Caster,
     tris: &[Triangle],
     cam: &RayGen,
     pool: &rayon::ThreadPool,
     opts: &CpuOptions,
-    stop: &(dyn Fn() -> bool + Sync),
-    rows_done: Option<&AtomicU64>,
+    progress: &Progress,
 ) -> Option<CpuFrame> {
-    let stopped = AtomicBool::new(false);
-    let (w, h) = (cam.width as usize, cam.height as usize);
-    let n = w * h;
-    // Every buffer is written before the clock starts: a zeroed allocation would otherwise
-    // take its page faults inside the timed loop, where the threads contend for them (the
-    // GPU's render targets are likewise allocated outside its timing).
-    let mut prim = vec![MISS; n];
-    let mut depth = vec![f32::INFINITY; n];
-    // Not `vec![0; n]`: that is a zeroed allocation whose pages fault in on first write.
-    #[allow(clippy::slow_vector_initialization)]
-    let mut cost = {
-        let mut c = Vec::with_capacity(n);
-        c.resize(n, 0u32);
-        c
-    };
-    let mut rgba = [0u8, 0, 0, 255].repeat(n);
+    let mut frame = blank_frame(cam);
     let start = Instant::now();
     let table = cam.table();
-    let rect = match opts.skip_outside {
-        None => Some((0, 0, cam.width, cam.height)),
-        Some(b) => cam.screen_rect(&b),
-    };
-    let (i0, j0, i1, j1) = rect.map_or((0, 0, 0, 0), |(a, b, c, d)| {
-        (a as usize, b as usize, c as usize, d as usize)
-    });
-    // Only the bands that meet the rectangle are handed to the threads (all of them without
-    // skipping), so the rows above and below it cost nothing, not even a task each.
-    let (b0, b1) = if i0 < i1 && j0 < j1 {
-        (j0 / BAND, j1.div_ceil(BAND))
-    } else {
-        (0, 0)
-    };
+    let rect = Rect::new(cam, opts);
+    let (w, h) = (cam.width as usize, cam.height as usize);
     let rows = |b: usize| (b * BAND).min(h);
-    if let Some(r) = rows_done {
-        r.fetch_add((h - (rows(b1) - rows(b0))) as u64, Ordering::Relaxed);
-    }
-    let span = |px: usize| rows(b0) * w * px..rows(b1) * w * px;
+    let (r0, r1) = (rows(rect.b0), rows(rect.b1));
+    progress.add_rows(h - (r1 - r0));
+    let band = |(k, (((prim, depth), cost), rgba))| {
+        if !progress.go_on() {
+            return Counters::default();
+        }
+        let mut px = BandPixels {
+            width: w,
+            tris,
+            prim,
+            depth,
+            cost,
+            rgba,
+        };
+        progress.add_rows(px.prim.len() / w);
+        cast_band(caster, &table, &rect, rect.b0 + k, &mut px)
+    };
     let counters = pool.install(|| {
-        prim[span(1)]
-            .par_chunks_mut(w * BAND)
-            .zip(depth[span(1)].par_chunks_mut(w * BAND))
-            .zip(cost[span(1)].par_chunks_mut(w * BAND))
-            .zip(rgba[span(4)].par_chunks_mut(w * 4 * BAND))
+        let band_len = w * BAND;
+        frame.prim[r0 * w..r1 * w]
+            .par_chunks_mut(band_len)
+            .zip(frame.depth[r0 * w..r1 * w].par_chunks_mut(band_len))
+            .zip(frame.cost[r0 * w..r1 * w].par_chunks_mut(band_len))
+            .zip(frame.rgba[r0 * w * 4..r1 * w * 4].par_chunks_mut(band_len * 4))
             .enumerate()
-            .map(|(k, (((prow, drow), crow), rgbrow))| {
-                let band = b0 + k;
-                let mut total = Counters::default();
-                if stopped.load(Ordering::Relaxed) || stop() {
-                    stopped.store(true, Ordering::Relaxed);
-                    return total;
-                }
-                let rows = prow.len() / w;
-                if let Some(r) = rows_done {
-                    r.fetch_add(rows as u64, Ordering::Relaxed);
-                }
-                let jb = band * BAND;
-                // The band's rows inside the rectangle, as offsets 0..rows.
-                let (ra, rb) = (j0.max(jb) - jb, j1.min(jb + rows).saturating_sub(jb));
-                if ra >= rb || i0 >= i1 {
-                    return total;
-                }
-                let m = i1 - i0;
-                let mut dirs = vec![0f32; 3 * BAND * m];
-                for r in ra..rb {
-                    let (dx, rest) = dirs[3 * r * m..3 * (r + 1) * m].split_at_mut(m);
-                    let (dy, dz) = rest.split_at_mut(m);
-                    table.row((jb + r) as u32, i0 as u32, dx, dy, dz);
-                }
-                let dir = |r: usize, i: usize| {
-                    let b = 3 * r * m + (i - i0);
-                    Vec3::new(dirs[b], dirs[b + m], dirs[b + 2 * m])
-                };
-                let mut put = |r: usize, i: usize, d: Vec3, hit: Option<Hit>, work: u64| {
-                    let k = r * w + i;
-                    crow[k] = work.min(u32::MAX as u64) as u32;
-                    if let Some(hit) = hit {
-                        prow[k] = hit.prim;
-                        drow[k] = hit.t;
-                        let nrm = tris[hit.prim as usize].normal().normalize();
-                        rgbrow[k * 4..k * 4 + 3].fill(headlight(nrm.dot(d)));
-                    }
-                };
-                match caster {
-                    Caster::Scalar(accel) => {
-                        for r in ra..rb {
-                            for i in i0..i1 {
-                                let d = dir(r, i);
-                                let ray = Ray::new(table.eye, d);
-                                let mut c = Counters::default();
-                                let hit = accel.intersect(&ray, &mut c);
-                                total.add(&c);
-                                put(r, i, d, hit, c.work());
-                            }
-                        }
-                    }
-                    Caster::Packet(_) | Caster::KdPacket(_) => {
-                        let trace = |p: &Packet| match caster {
-                            Caster::KdPacket(k) => k.intersect(p),
-                            Caster::Packet(b) => b.intersect(p),
-                            Caster::Scalar(_) => unreachable!("a packet caster"),
-                        };
-                        // 4 x 2 pixels per packet; lanes outside the rectangle carry no ray.
-                        for i in (i0..i1).step_by(4) {
-                            let mut p = Packet {
-                                o: table.eye,
-                                dx: [0.0; LANES],
-                                dy: [0.0; LANES],
-                                dz: [0.0; LANES],
-                                valid: 0,
-                            };
-                            for l in 0..LANES {
-                                let (r, x) = (ra + l / 4, i + l % 4);
-                                if r < rb && x < i1 {
-                                    let d = dir(r, x);
-                                    (p.dx[l], p.dy[l], p.dz[l]) = (d.x, d.y, d.z);
-                                    p.valid |= 1 << l;
-                                }
-                            }
-                            let res = trace(&p);
-                            for l in 0..LANES {
-                                if p.valid & (1 << l) == 0 {
-                                    continue;
-                                }
-                                let (r, x) = (ra + l / 4, i + l % 4);
-                                let c = Counters {
-                                    rays: 1,
-                                    nodes: res.nodes[l] as u64,
-                                    tri_tests: res.tri_tests[l] as u64,
-                                };
-                                total.add(&c);
-                                put(
-                                    r,
-                                    x,
-                                    Vec3::new(p.dx[l], p.dy[l], p.dz[l]),
-                                    res.hit(l),
-                                    c.work(),
-                                );
-                            }
-                        }
-                    }
-                }
-                total
-            })
+            .map(band)
             .reduce(Counters::default, |mut a, b| {
                 a.add(&b);
                 a
             })
     });
     let trace_ms = start.elapsed().as_secs_f64() * 1e3;
-    if stopped.load(Ordering::Relaxed) {
+    if progress.stopped.load(Ordering::Relaxed) {
         return None;
     }
     Some(CpuFrame {
-        frame: Frame {
-            width: cam.width,
-            height: cam.height,
-            prim,
-            depth,
-            cost,
-            rgba,
-        },
+        frame,
         counters,
         trace_ms,
     })
+}
+
+/// The frame's buffers as misses, every page written before the clock starts: a zeroed
+/// allocation would otherwise take its page faults inside the timed loop, where the threads
+/// contend for them (the GPU's render targets are likewise allocated outside its timing).
+fn blank_frame(cam: &RayGen) -> Frame {
+    let n = cam.width as usize * cam.height as usize;
+    // Not `vec![0; n]`: that is a zeroed allocation whose pages fault in on first write.
+    #[allow(clippy::slow_vector_initialization)]
+    let cost = {
+        let mut c = Vec::with_capacity(n);
+        c.resize(n, 0u32);
+        c
+    };
+    Frame {
+        width: cam.width,
+        height: cam.height,
+        prim: vec![MISS; n],
+        depth: vec![f32::INFINITY; n],
+        cost,
+        rgba: [0u8, 0, 0, 255].repeat(n),
+    }
+}
+
+/// The pixels that are cast: columns `i0..i1` of rows `j0..j1` (the whole image, the
+/// scene's screen rectangle when skipping, or nothing), and the bands `b0..b1` meeting them.
+struct Rect {
+    i0: usize,
+    j0: usize,
+    i1: usize,
+    j1: usize,
+    b0: usize,
+    b1: usize,
+}
+
+impl Rect {
+    fn new(cam: &RayGen, opts: &CpuOptions) -> Rect {
+        let rect = match opts.skip_outside {
+            None => Some((0, 0, cam.width, cam.height)),
+            Some(b) => cam.screen_rect(&b),
+        };
+        let (i0, j0, i1, j1) = rect.map_or((0, 0, 0, 0), |(a, b, c, d)| {
+            (a as usize, b as usize, c as usize, d as usize)
+        });
+        let (b0, b1) = if i0 < i1 && j0 < j1 {
+            (j0 / BAND, j1.div_ceil(BAND))
+        } else {
+            (0, 0)
+        };
+        Rect {
+            i0,
+            j0,
+            i1,
+            j1,
+            b0,
+            b1,
+        }
+    }
+}
+
+/// One band's rows of the frame's buffers.
+struct BandPixels<'f> {
+    width: usize,
+    /// The scene's triangles, for shading.
+    tris: &'f [Triangle],
+    prim: &'f mut [u32],
+    depth: &'f mut [f32],
+    cost: &'f mut [u32],
+    rgba: &'f mut [u8],
+}
+
+impl BandPixels<'_> {
+    /// Pixel `(i, r)` of the band (row `r` from the band's first): its work, and its hit
+    /// shaded by the head light along `d`.
+    #[inline]
+    fn put(&mut self, r: usize, i: usize, d: Vec3, hit: Option<Hit>, work: u64) {
+        let k = r * self.width + i;
+        self.cost[k] = work.min(u32::MAX as u64) as u32;
+        if let Some(hit) = hit {
+            self.prim[k] = hit.prim;
+            self.depth[k] = hit.t;
+            let nrm = self.tris[hit.prim as usize].normal().normalize();
+            self.rgba[k * 4..k * 4 + 3].fill(headlight(nrm.dot(d)));
+        }
+    }
+}
+
+/// The rays of a band's rows `ra..rb` (from the band's first), columns `i0..i1`: the eye,
+/// and the directions from the camera's table (structure of arrays: each row's x, then y,
+/// then z components).
+struct BandDirs {
+    eye: Vec3,
+    v: Vec<f32>,
+    rows: (usize, usize),
+    cols: (usize, usize),
+    m: usize,
+}
+
+impl BandDirs {
+    fn new(
+        table: &RayTable,
+        jb: usize,
+        (ra, rb): (usize, usize),
+        (i0, i1): (usize, usize),
+    ) -> Self {
+        let m = i1 - i0;
+        let mut v = vec![0f32; 3 * BAND * m];
+        for r in ra..rb {
+            let (dx, rest) = v[3 * r * m..3 * (r + 1) * m].split_at_mut(m);
+            let (dy, dz) = rest.split_at_mut(m);
+            table.row((jb + r) as u32, i0 as u32, dx, dy, dz);
+        }
+        BandDirs {
+            eye: table.eye,
+            v,
+            rows: (ra, rb),
+            cols: (i0, i1),
+            m,
+        }
+    }
+
+    #[inline]
+    fn get(&self, r: usize, i: usize) -> Vec3 {
+        let b = 3 * r * self.m + (i - self.cols.0);
+        Vec3::new(self.v[b], self.v[b + self.m], self.v[b + 2 * self.m])
+    }
+}
+
+/// Cast band `band`'s pixels inside `rect` through `caster`, returning the work done.
+fn cast_band(
+    caster: Caster,
+    table: &RayTable,
+    rect: &Rect,
+    band: usize,
+    px: &mut BandPixels,
+) -> Counters {
+    let rows = px.prim.len() / px.width;
+    let jb = band * BAND;
+    // The band's rows inside the rectangle, as offsets 0..rows.
+    let (ra, rb) = (
+        rect.j0.max(jb) - jb,
+        rect.j1.min(jb + rows).saturating_sub(jb),
+    );
+    if ra >= rb || rect.i0 >= rect.i1 {
+        return Counters::default();
+    }
+    let dirs = BandDirs::new(table, jb, (ra, rb), (rect.i0, rect.i1));
+    match caster {
+        Caster::Scalar(accel) => cast_rays(accel, &dirs, px),
+        Caster::Packet(b) => cast_packets(|p| b.intersect(p), &dirs, px),
+        Caster::KdPacket(k) => cast_packets(|p| k.intersect(p), &dirs, px),
+    }
+}
+
+/// The band's rays one at a time through the structure's own traversal.
+fn cast_rays(accel: &dyn Accel, dirs: &BandDirs, px: &mut BandPixels) -> Counters {
+    let ((ra, rb), (i0, i1)) = (dirs.rows, dirs.cols);
+    let mut total = Counters::default();
+    for r in ra..rb {
+        for i in i0..i1 {
+            let d = dirs.get(r, i);
+            let mut c = Counters::default();
+            let hit = accel.intersect(&Ray::new(dirs.eye, d), &mut c);
+            total.add(&c);
+            px.put(r, i, d, hit, c.work());
+        }
+    }
+    total
+}
+
+/// The band's rays in packets of 4 x 2 pixels through `trace`; lanes outside the band's
+/// rows or columns carry no ray.
+fn cast_packets(
+    trace: impl Fn(&Packet) -> crate::accel::packet::PacketHits,
+    dirs: &BandDirs,
+    px: &mut BandPixels,
+) -> Counters {
+    let ((ra, rb), (i0, i1)) = (dirs.rows, dirs.cols);
+    let mut total = Counters::default();
+    let pixel = |i: usize, l: usize| (ra + l / 4, i + l % 4);
+    for i in (i0..i1).step_by(4) {
+        let mut p = Packet::empty(dirs.eye);
+        for l in 0..LANES {
+            let (r, x) = pixel(i, l);
+            if r < rb && x < i1 {
+                p.set(l, dirs.get(r, x));
+            }
+        }
+        let res = trace(&p);
+        for l in (0..LANES).filter(|&l| p.has(l)) {
+            let (r, x) = pixel(i, l);
+            let c = res.counters(l);
+            total.add(&c);
+            px.put(r, x, p.dir(l), res.hit(l), c.work());
+        }
+    }
+    total
 }
 
 #[cfg(test)]
@@ -446,8 +538,8 @@ mod tests {
                 let cam = c.raygen(w, h).unwrap();
                 let rows = AtomicU64::new(0);
                 let skip = CpuOptions::skipping(mesh.bounds);
-                let a = render_caster(
-                    Caster::Scalar(&bvh),
+                let a = render_interruptible(
+                    &bvh,
                     &mesh.tris,
                     &cam,
                     &pool,

@@ -7,7 +7,7 @@
 //! battery measures the whole machine, screen and radios included, and only while the
 //! machine runs on it: on mains power it reports charging, not consumption.
 
-use super::{io_reason, read_text, read_u64, Availability, Meter, Sample};
+use super::{described, io_reason, read_text, read_u64, Availability, Meter, Sample};
 use std::path::{Path, PathBuf};
 
 /// The power-supply class directory.
@@ -147,11 +147,7 @@ impl BatteryMeter {
                 }
             }
         }
-        Ok(if cumulative {
-            Sample::Joules(joules)
-        } else {
-            Sample::Watts(watts)
-        })
+        Ok(Sample::summed(cumulative, joules, watts))
     }
 }
 
@@ -161,26 +157,18 @@ impl Meter for BatteryMeter {
     }
 
     fn describe(&self) -> String {
-        if self.batteries.is_empty() {
-            return format!("battery discharge at {}", self.root.display());
-        }
-        let list = self
-            .batteries
-            .iter()
-            .map(|b| {
-                format!(
-                    "{} ({})",
-                    b.name,
-                    match b.source {
-                        Source::PowerNow => "power_now",
-                        Source::CurrentVoltage => "current_now x voltage_now",
-                        Source::EnergyNow => "fall of energy_now",
-                    }
-                )
-            })
-            .collect::<Vec<_>>()
-            .join(", ");
-        format!("battery discharge at {}: {list}", self.root.display())
+        let source = |s: Source| match s {
+            Source::PowerNow => "power_now",
+            Source::CurrentVoltage => "current_now x voltage_now",
+            Source::EnergyNow => "fall of energy_now",
+        };
+        described(
+            format!("battery discharge at {}", self.root.display()),
+            "",
+            (self.batteries.iter())
+                .map(|b| format!("{} ({})", b.name, source(b.source)))
+                .collect(),
+        )
     }
 
     fn availability(&self) -> Availability {
@@ -188,9 +176,7 @@ impl Meter for BatteryMeter {
     }
 
     fn sample(&mut self) -> Result<Sample, String> {
-        if let Availability::Unavailable(r) = &self.availability {
-            return Err(r.clone());
-        }
+        self.availability.check()?;
         self.read()
     }
 

@@ -42,6 +42,18 @@ pub enum Sample {
     Watts(f64),
 }
 
+impl Sample {
+    /// The reading of meters that sum several sources: their energy counters when every
+    /// source has one (`cumulative`), else their summed power.
+    pub fn summed(cumulative: bool, joules: f64, watts: f64) -> Sample {
+        if cumulative {
+            Sample::Joules(joules)
+        } else {
+            Sample::Watts(watts)
+        }
+    }
+}
+
 /// Whether a meter can be read, and if not, why.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Availability {
@@ -52,6 +64,14 @@ pub enum Availability {
 impl Availability {
     pub fn is_available(&self) -> bool {
         matches!(self, Availability::Available)
+    }
+    /// `Ok` when the meter may be read, else the reason it cannot (the start of a
+    /// meter's `sample`).
+    pub fn check(&self) -> std::result::Result<(), String> {
+        match self {
+            Availability::Available => Ok(()),
+            Availability::Unavailable(r) => Err(r.clone()),
+        }
     }
     /// The reason a meter is unavailable, if it is.
     pub fn reason(&self) -> Option<&str> {
@@ -87,6 +107,16 @@ pub trait Meter: Send {
     }
     /// Mark the meter unavailable (a probe found its counter still).
     fn set_unavailable(&mut self, reason: String);
+}
+
+/// A meter's description: what it reads, then `: <prefix><items>` (comma-separated) when
+/// it found any.
+pub(crate) fn described(what: String, prefix: &str, items: Vec<String>) -> String {
+    if items.is_empty() {
+        what
+    } else {
+        format!("{what}: {prefix}{}", items.join(", "))
+    }
 }
 
 /// Where the meters look: the real sysfs locations by default, temp dirs in the tests.

@@ -51,40 +51,23 @@ pub struct Ops {
     pub reads: f64,
 }
 
-pub const RAY: Ops = Ops {
-    adds: 20.0,
-    muls: 20.0,
-    reads: 0.0,
-};
-pub const TRI_TEST: Ops = Ops {
-    adds: 29.0,
-    muls: 28.0,
-    reads: 5.0,
-};
+impl Ops {
+    /// `adds` additions, `muls` multiplications and `reads` 64-bit reads.
+    pub const fn new(adds: f64, muls: f64, reads: f64) -> Ops {
+        Ops { adds, muls, reads }
+    }
+}
+
+pub const RAY: Ops = Ops::new(20.0, 20.0, 0.0);
+pub const TRI_TEST: Ops = Ops::new(29.0, 28.0, 5.0);
 
 /// What one count of `Counters::nodes` costs for a structure.
 pub fn node_ops(kind: Kind) -> Ops {
     match kind {
-        Kind::Naive => Ops {
-            adds: 0.0,
-            muls: 0.0,
-            reads: 0.0,
-        },
-        Kind::Grid => Ops {
-            adds: 6.0,
-            muls: 0.0,
-            reads: 1.0,
-        },
-        Kind::Kd => Ops {
-            adds: 4.0,
-            muls: 1.0,
-            reads: 2.0,
-        },
-        Kind::Bvh => Ops {
-            adds: 12.0,
-            muls: 6.0,
-            reads: 4.0,
-        },
+        Kind::Naive => Ops::new(0.0, 0.0, 0.0),
+        Kind::Grid => Ops::new(6.0, 0.0, 1.0),
+        Kind::Kd => Ops::new(4.0, 1.0, 2.0),
+        Kind::Bvh => Ops::new(12.0, 6.0, 4.0),
     }
 }
 

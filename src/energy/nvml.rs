@@ -7,7 +7,7 @@
 //! lists is summed. NVML refreshes these values every 20-100 ms, so a single frame's energy
 //! is never taken from it: per-frame energy always comes from whole cells.
 
-use super::{Availability, Meter, Sample};
+use super::{described, Availability, Meter, Sample};
 use libloading::Library;
 use std::ffi::{c_char, c_int, c_uint, c_ulonglong, c_void, CStr};
 
@@ -198,11 +198,7 @@ impl NvmlMeter {
                 }
             }
         }
-        Ok(if all_counters {
-            Sample::Joules(joules)
-        } else {
-            Sample::Watts(watts)
-        })
+        Ok(Sample::summed(all_counters, joules, watts))
     }
 }
 
@@ -212,26 +208,17 @@ impl Meter for NvmlMeter {
     }
 
     fn describe(&self) -> String {
-        if self.gpus.is_empty() {
-            return format!("NVIDIA GPUs through NVML ({})", self.lib_name);
-        }
-        let list = self
-            .gpus
-            .iter()
-            .map(|g| {
-                format!(
-                    "{} ({})",
-                    g.name,
-                    if g.energy_counter {
-                        "total energy counter"
-                    } else {
-                        "power readings, integrated"
-                    }
-                )
-            })
-            .collect::<Vec<_>>()
-            .join(", ");
-        format!("NVIDIA GPUs through NVML ({}): sums {list}", self.lib_name)
+        let how = |counter: bool| match counter {
+            true => "total energy counter",
+            false => "power readings, integrated",
+        };
+        described(
+            format!("NVIDIA GPUs through NVML ({})", self.lib_name),
+            "sums ",
+            (self.gpus.iter())
+                .map(|g| format!("{} ({})", g.name, how(g.energy_counter)))
+                .collect(),
+        )
     }
 
     fn availability(&self) -> Availability {
@@ -239,9 +226,7 @@ impl Meter for NvmlMeter {
     }
 
     fn sample(&mut self) -> Result<Sample, String> {
-        if let Availability::Unavailable(r) = &self.availability {
-            return Err(r.clone());
-        }
+        self.availability.check()?;
         self.read()
     }
 

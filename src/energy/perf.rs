@@ -310,9 +310,7 @@ impl Meter for PerfMeter {
     }
 
     fn sample(&mut self) -> Result<Sample, String> {
-        if let Availability::Unavailable(r) = &self.availability {
-            return Err(r.clone());
-        }
+        self.availability.check()?;
         self.read_all().map(Sample::Joules)
     }
 

@@ -219,9 +219,7 @@ impl Meter for RaplMeter {
     }
 
     fn sample(&mut self) -> Result<Sample, String> {
-        if let Availability::Unavailable(r) = &self.availability {
-            return Err(r.clone());
-        }
+        self.availability.check()?;
         self.read_all().map(Sample::Joules)
     }
 

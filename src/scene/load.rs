@@ -163,77 +163,15 @@ fn scan_obj(bytes: &[u8], file: &str) -> Result<ObjScan> {
     let mut triangles: usize = 0;
     let mut poly: Vec<usize> = Vec::new();
     for (k, raw) in bytes.split(|&b| b == b'\n').enumerate() {
-        let lineno = k + 1;
-        let at = || format!("line {lineno}");
+        let at = ObjLine { file, n: k + 1 };
         let raw = raw.strip_suffix(b"\r").unwrap_or(raw);
-        let line = std::str::from_utf8(raw).map_err(|_| bad(file, at(), "not valid UTF-8 text"))?;
+        let line = std::str::from_utf8(raw).map_err(|_| at.bad("not valid UTF-8 text"))?;
         // A '#' starts a comment anywhere on the line (tobj only knows whole-line ones).
         let data = line.split('#').next().unwrap_or("");
         let mut words = data.split_whitespace();
         match words.next() {
             Some("v") => {
-                let mut c = [0f32; 3];
-                for (j, slot) in c.iter_mut().enumerate() {
-                    let Some(t) = words.next() else {
-                        return Err(bad(
-                            file,
-                            at(),
-                            format!("malformed vertex: expected 3 coordinates, found {j}"),
-                        ));
-                    };
-                    let not_a_number = || {
-                        bad(
-                            file,
-                            at(),
-                            format!("vertex coordinate {} {} is not a number", AXES[j], quote(t)),
-                        )
-                    };
-                    *slot = t.parse::<f32>().map_err(|_| not_a_number())?;
-                    let raw = t.parse::<f64>().map_err(|_| not_a_number())?;
-                    if let Some(f) = coordinate_fault(raw, *slot) {
-                        return Err(bad(
-                            file,
-                            at(),
-                            format!("vertex coordinate {} {f}", AXES[j]),
-                        ));
-                    }
-                }
-                let rest: Vec<&str> = words.by_ref().take(4).collect();
-                match rest.len() {
-                    0 | 3 => {} // x y z, or x y z r g b (the colour is not used)
-                    1 => {
-                        let w = rest[0].parse::<f32>().map_err(|_| {
-                            bad(
-                                file,
-                                at(),
-                                format!("vertex weight w {} is not a number", quote(rest[0])),
-                            )
-                        })?;
-                        if w == 0.0 {
-                            return Err(bad(file, at(), "vertex weight w is zero"));
-                        }
-                        if !w.is_finite() {
-                            return Err(bad(file, at(), "vertex weight w is NaN or infinite"));
-                        }
-                        for (j, v) in c.iter_mut().enumerate() {
-                            *v /= w;
-                            if !v.is_finite() {
-                                return Err(bad(
-                                    file,
-                                    at(),
-                                    format!("vertex coordinate {} divided by w is outside the float32 range", AXES[j]),
-                                ));
-                            }
-                        }
-                    }
-                    n => {
-                        return Err(bad(
-                            file,
-                            at(),
-                            format!("malformed vertex: {} numbers (expected 3, 4 or 6)", 3 + n),
-                        ))
-                    }
-                }
+                let c = obj_vertex(&mut words, &at)?;
                 nv += 1;
                 // `{}` prints the shortest text that parses back to the same float32.
                 let _ = write!(out, "v {} {} {}", c[0], c[1], c[2]);
@@ -241,82 +179,13 @@ fn scan_obj(bytes: &[u8], file: &str) -> Result<ObjScan> {
             Some("f") => {
                 poly.clear();
                 for t in words {
-                    let mut parts = t.split('/');
-                    let vpart = parts.next().unwrap_or("");
-                    let rel: isize = vpart.parse().map_err(|_| {
-                        bad(
-                            file,
-                            at(),
-                            format!(
-                                "malformed face: vertex reference {} is not an integer",
-                                quote(t)
-                            ),
-                        )
-                    })?;
-                    for (j, p) in parts.by_ref().take(2).enumerate() {
-                        if !p.is_empty() && p.parse::<isize>().is_err() {
-                            let what = if j == 0 {
-                                "texture coordinate"
-                            } else {
-                                "normal"
-                            };
-                            return Err(bad(
-                                file,
-                                at(),
-                                format!(
-                                    "malformed face: {what} index in {} is not an integer",
-                                    quote(t)
-                                ),
-                            ));
-                        }
-                    }
-                    if parts.next().is_some() {
-                        return Err(bad(
-                            file,
-                            at(),
-                            format!(
-                                "malformed face: {} has more than three '/'-separated parts",
-                                quote(t)
-                            ),
-                        ));
-                    }
-                    let idx = if rel > 0 {
-                        let i = rel.unsigned_abs() - 1;
-                        if i >= nv {
-                            return Err(bad(
-                                file,
-                                at(),
-                                format!("face vertex index {rel} is out of range ({nv} vertices defined so far)"),
-                            ));
-                        }
-                        i
-                    } else if rel < 0 {
-                        let back = rel.unsigned_abs();
-                        if back > nv {
-                            return Err(bad(
-                                file,
-                                at(),
-                                format!(
-                                    "face vertex index {rel} is out of range (it counts back past the first of {nv} vertices defined so far)"
-                                ),
-                            ));
-                        }
-                        nv - back
-                    } else {
-                        return Err(bad(
-                            file,
-                            at(),
-                            "face vertex index 0 is not valid (OBJ indices start at 1; negative ones count back from the last vertex)",
-                        ));
-                    };
-                    poly.push(idx);
+                    poly.push(obj_face_vertex(t, nv, &at)?);
                 }
                 if poly.len() < 3 {
-                    return Err(bad(
-                        file,
-                        at(),
-                        format!("face has {} vertices (a face needs at least 3)", poly.len()),
-                    ));
+                    return Err(at.bad(format!(
+                        "face has {} vertices (a face needs at least 3)",
+                        poly.len()
+                    )));
                 }
                 triangles += poly.len() - 2;
                 out.push('f');
@@ -334,6 +203,128 @@ fn scan_obj(bytes: &[u8], file: &str) -> Result<ObjScan> {
         normalised: out,
         triangles,
     })
+}
+
+/// Line `n` of OBJ file `file`, for its messages.
+struct ObjLine<'f> {
+    file: &'f str,
+    n: usize,
+}
+
+impl ObjLine<'_> {
+    fn bad(&self, what: impl Display) -> Error {
+        bad(self.file, format!("line {}", self.n), what)
+    }
+}
+
+/// The coordinates of a vertex line's words after `v`: `x y z`, `x y z w` (divided by `w`)
+/// or `x y z r g b` (the colour is not used).
+fn obj_vertex<'a>(words: &mut impl Iterator<Item = &'a str>, at: &ObjLine) -> Result<[f32; 3]> {
+    let mut c = [0f32; 3];
+    for (j, slot) in c.iter_mut().enumerate() {
+        let Some(t) = words.next() else {
+            return Err(at.bad(format!(
+                "malformed vertex: expected 3 coordinates, found {j}"
+            )));
+        };
+        let not_a_number = || {
+            at.bad(format!(
+                "vertex coordinate {} {} is not a number",
+                AXES[j],
+                quote(t)
+            ))
+        };
+        *slot = t.parse::<f32>().map_err(|_| not_a_number())?;
+        let raw = t.parse::<f64>().map_err(|_| not_a_number())?;
+        if let Some(f) = coordinate_fault(raw, *slot) {
+            return Err(at.bad(format!("vertex coordinate {} {f}", AXES[j])));
+        }
+    }
+    let rest: Vec<&str> = words.take(4).collect();
+    match rest.len() {
+        0 | 3 => Ok(c),
+        1 => divide_by_w(c, rest[0], at),
+        n => Err(at.bad(format!(
+            "malformed vertex: {} numbers (expected 3, 4 or 6)",
+            3 + n
+        ))),
+    }
+}
+
+/// `c / w`, for a vertex whose weight is the word `w`.
+fn divide_by_w(mut c: [f32; 3], w: &str, at: &ObjLine) -> Result<[f32; 3]> {
+    let w = w
+        .parse::<f32>()
+        .map_err(|_| at.bad(format!("vertex weight w {} is not a number", quote(w))))?;
+    if w == 0.0 {
+        return Err(at.bad("vertex weight w is zero"));
+    }
+    if !w.is_finite() {
+        return Err(at.bad("vertex weight w is NaN or infinite"));
+    }
+    for (j, v) in c.iter_mut().enumerate() {
+        *v /= w;
+        if !v.is_finite() {
+            return Err(at.bad(format!(
+                "vertex coordinate {} divided by w is outside the float32 range",
+                AXES[j]
+            )));
+        }
+    }
+    Ok(c)
+}
+
+/// The 0-based vertex a face's word `t` (`v`, `v/vt`, `v//vn` or `v/vt/vn`) names, with
+/// `nv` vertices defined so far; the texture and normal indices need only be integers.
+fn obj_face_vertex(t: &str, nv: usize, at: &ObjLine) -> Result<usize> {
+    let mut parts = t.split('/');
+    let vpart = parts.next().unwrap_or("");
+    let rel: isize = vpart.parse().map_err(|_| {
+        at.bad(format!(
+            "malformed face: vertex reference {} is not an integer",
+            quote(t)
+        ))
+    })?;
+    for (j, p) in parts.by_ref().take(2).enumerate() {
+        if !p.is_empty() && p.parse::<isize>().is_err() {
+            let what = if j == 0 {
+                "texture coordinate"
+            } else {
+                "normal"
+            };
+            return Err(at.bad(format!(
+                "malformed face: {what} index in {} is not an integer",
+                quote(t)
+            )));
+        }
+    }
+    if parts.next().is_some() {
+        return Err(at.bad(format!(
+            "malformed face: {} has more than three '/'-separated parts",
+            quote(t)
+        )));
+    }
+    if rel > 0 {
+        let i = rel.unsigned_abs() - 1;
+        if i >= nv {
+            return Err(at.bad(format!(
+                "face vertex index {rel} is out of range ({nv} vertices defined so far)"
+            )));
+        }
+        Ok(i)
+    } else if rel < 0 {
+        let back = rel.unsigned_abs();
+        if back > nv {
+            return Err(at.bad(format!(
+                "face vertex index {rel} is out of range (it counts back past the first of {nv} vertices defined so far)"
+            )));
+        }
+        Ok(nv - back)
+    } else {
+        Err(at.bad(
+            "face vertex index 0 is not valid (OBJ indices start at 1; negative ones count back from the last vertex)",
+        ))
+    }
 }
 
 fn obj_triangles(bytes: &[u8], file: &str) -> Result<Vec<Triangle>> {
@@ -541,28 +532,64 @@ fn is_integer(t: &ScalarType) -> bool {
 
 impl<'h> Plan<'h> {
     fn new(header: &'h Header, bytes: &[u8], data_start: usize, file: &str) -> Result<Plan<'h>> {
-        // Header faults are reported at the header line that declares the element.
-        let element_line = |name: &str| -> String {
-            let want = format!("element {name} ");
-            let mut n = 0;
-            for (k, l) in bytes[..data_start].split(|&b| b == b'\n').enumerate() {
-                let l = String::from_utf8_lossy(l);
-                let l = l.split_whitespace().collect::<Vec<_>>().join(" ") + " ";
-                if l.starts_with(&want) {
-                    n = k + 1;
-                    break;
-                }
-            }
-            if n > 0 {
-                format!("line {n}")
-            } else {
-                "PLY header".to_string()
-            }
+        let text = HeaderText {
+            text: &bytes[..data_start],
+            file,
         };
-        // ply-rs-bw keeps one entry per name: a name declared twice would shift every
-        // value after it, so count the declarations ourselves.
+        text.check_declarations(header)?;
+        let elements = header
+            .elements
+            .values()
+            .map(|def| ElementPlan::new(def, &text))
+            .collect::<Result<Vec<_>>>()?;
+        let vertex = elements.iter().rev().find(|e| e.role == Role::Vertex);
+        let faces = elements
+            .iter()
+            .any(|e| e.role == Role::Face && e.def.count > 0);
+        if faces && vertex.is_none() {
+            return Err(text.bad("face", "faces but no 'vertex' element"));
+        }
+        Ok(Plan {
+            vertex_count: vertex.map_or(0, |e| e.def.count),
+            elements,
+        })
+    }
+}
+
+/// A PLY file's header lines, for the faults found in them.
+struct HeaderText<'b> {
+    text: &'b [u8],
+    file: &'b str,
+}
+
+impl HeaderText<'_> {
+    /// `malformed PLY header: <what>` at the header line that declares `element`.
+    fn bad(&self, element: &str, what: impl Display) -> Error {
+        bad(
+            self.file,
+            self.element_line(element),
+            format!("malformed PLY header: {what}"),
+        )
+    }
+
+    /// `line <n>` of the declaration of `element`, or `PLY header` when none is found.
+    fn element_line(&self, name: &str) -> String {
+        let want = format!("element {name} ");
+        for (k, l) in self.text.split(|&b| b == b'\n').enumerate() {
+            let l = String::from_utf8_lossy(l);
+            let l = l.split_whitespace().collect::<Vec<_>>().join(" ") + " ";
+            if l.starts_with(&want) {
+                return format!("line {}", k + 1);
+            }
+        }
+        "PLY header".to_string()
+    }
+
+    /// ply-rs-bw keeps one entry per name: a name declared twice would shift every value
+    /// after it, so count the declarations ourselves.
+    fn check_declarations(&self, header: &Header) -> Result<()> {
         let mut declared: Vec<(String, usize)> = Vec::new();
-        for l in bytes[..data_start].split(|&b| b == b'\n') {
+        for l in self.text.split(|&b| b == b'\n') {
             let l = String::from_utf8_lossy(l);
             let mut w = l.split_whitespace();
             match w.next() {
@@ -582,128 +609,94 @@ impl<'h> Plan<'h> {
                 .find(|(n, _)| !seen.insert(n.clone()))
                 .map(|(n, _)| n.as_str())
                 .unwrap_or("?");
-            return Err(bad(
-                file,
-                element_line(twice),
-                format!("malformed PLY header: element '{twice}' is declared twice"),
-            ));
+            return Err(self.bad(twice, format!("element '{twice}' is declared twice")));
         }
         for ((_, n), def) in declared.iter().zip(header.elements.values()) {
             if *n != def.properties.len() {
-                return Err(bad(
-                    file,
-                    element_line(&def.name),
-                    format!(
-                        "malformed PLY header: element '{}' declares a property name twice",
-                        def.name
-                    ),
+                return Err(self.bad(
+                    &def.name,
+                    format!("element '{}' declares a property name twice", def.name),
                 ));
             }
         }
-        let mut elements = Vec::new();
-        let mut vertex_count = 0;
-        let mut have_vertex = false;
-        for def in header.elements.values() {
-            let role = match def.name.as_str() {
-                "vertex" => Role::Vertex,
-                "face" => Role::Face,
-                _ => Role::Other,
-            };
-            if def.count > 0 && def.properties.is_empty() {
-                return Err(bad(
-                    file,
-                    element_line(&def.name),
-                    format!(
-                        "malformed PLY header: element '{}' has no properties",
-                        def.name
-                    ),
-                ));
-            }
-            let mut props = Vec::with_capacity(def.properties.len());
-            let mut coords = [false; 3];
-            let mut indices = false;
-            let mut min_binary = 0;
-            for p in def.properties.values() {
-                let slot = match (role, p.name.as_str(), &p.data_type) {
-                    (Role::Vertex, n @ ("x" | "y" | "z"), PropertyType::Scalar(_)) => {
-                        let j = AXES.iter().position(|a| *a == n).unwrap_or(0);
-                        coords[j] = true;
-                        Slot::Coord(j)
-                    }
-                    (Role::Vertex, n @ ("x" | "y" | "z"), PropertyType::List(..)) => {
-                        return Err(bad(
-                            file,
-                            element_line(&def.name),
-                            format!("malformed PLY header: vertex property '{n}' is a list, not a number"),
-                        ));
-                    }
-                    (Role::Face, n @ ("vertex_indices" | "vertex_index"), t) if !indices => match t
-                    {
-                        PropertyType::List(_, item) if is_integer(item) => {
-                            indices = true;
-                            Slot::Indices
-                        }
-                        _ => {
-                            return Err(bad(
-                                file,
-                                element_line(&def.name),
-                                format!("malformed PLY header: face property '{n}' must be a list of integers"),
-                            ));
-                        }
-                    },
-                    _ => Slot::Ignored,
-                };
-                min_binary += match &p.data_type {
-                    PropertyType::Scalar(t) => scalar_size(t),
-                    PropertyType::List(c, _) => scalar_size(c),
-                };
-                props.push((p.data_type.clone(), slot));
-            }
-            match role {
-                Role::Vertex => {
-                    if let Some(j) = coords.iter().position(|c| !c) {
-                        return Err(bad(
-                            file,
-                            element_line(&def.name),
-                            format!(
-                                "malformed PLY header: element 'vertex' has no property '{}'",
-                                AXES[j]
-                            ),
-                        ));
-                    }
-                    vertex_count = def.count;
-                    have_vertex = true;
-                }
-                Role::Face if !indices => {
-                    return Err(bad(
-                        file,
-                        element_line(&def.name),
-                        "malformed PLY header: element 'face' has no 'vertex_indices' (or 'vertex_index') list",
-                    ));
-                }
-                _ => {}
-            }
-            elements.push(ElementPlan {
-                def,
-                role,
-                props,
-                min_binary,
-            });
-        }
-        let faces = elements
-            .iter()
-            .any(|e| e.role == Role::Face && e.def.count > 0);
-        if faces && !have_vertex {
-            return Err(bad(
-                file,
-                element_line("face"),
-                "malformed PLY header: faces but no 'vertex' element",
+        Ok(())
+    }
+}
+
+impl<'h> ElementPlan<'h> {
+    /// Where the values the loader needs sit in element `def`, checking that a vertex has
+    /// `x`, `y` and `z` and a face its index list.
+    fn new(def: &'h ElementDef, text: &HeaderText) -> Result<ElementPlan<'h>> {
+        let role = match def.name.as_str() {
+            "vertex" => Role::Vertex,
+            "face" => Role::Face,
+            _ => Role::Other,
+        };
+        if def.count > 0 && def.properties.is_empty() {
+            return Err(text.bad(
+                &def.name,
+                format!("element '{}' has no properties", def.name),
             ));
         }
-        Ok(Plan {
-            elements,
-            vertex_count,
+        let mut props = Vec::with_capacity(def.properties.len());
+        let mut min_binary = 0;
+        for p in def.properties.values() {
+            let indices = props.iter().any(|(_, s)| *s == Slot::Indices);
+            let slot = Self::slot(role, &p.name, &p.data_type, indices)
+                .map_err(|what| text.bad(&def.name, what))?;
+            min_binary += match &p.data_type {
+                PropertyType::Scalar(t) => scalar_size(t),
+                PropertyType::List(c, _) => scalar_size(c),
+            };
+            props.push((p.data_type.clone(), slot));
+        }
+        let has = |s: Slot| props.iter().any(|(_, p)| *p == s);
+        match role {
+            Role::Vertex => {
+                if let Some(j) = (0..3).find(|&j| !has(Slot::Coord(j))) {
+                    return Err(text.bad(
+                        &def.name,
+                        format!("element 'vertex' has no property '{}'", AXES[j]),
+                    ));
+                }
+            }
+            Role::Face if !has(Slot::Indices) => {
+                return Err(text.bad(
+                    &def.name,
+                    "element 'face' has no 'vertex_indices' (or 'vertex_index') list",
+                ));
+            }
+            _ => {}
+        }
+        Ok(ElementPlan {
+            def,
+            role,
+            props,
+            min_binary,
         })
+    }
+
+    /// What property `name` of type `ty` is in an element of `role` (`indices`: the element
+    /// already has its index list), or why it cannot be read.
+    fn slot(
+        role: Role,
+        name: &str,
+        ty: &PropertyType,
+        indices: bool,
+    ) -> std::result::Result<Slot, String> {
+        match (role, name, ty) {
+            (Role::Vertex, n @ ("x" | "y" | "z"), PropertyType::Scalar(_)) => {
+                Ok(Slot::Coord(AXES.iter().position(|a| *a == n).unwrap_or(0)))
+            }
+            (Role::Vertex, n @ ("x" | "y" | "z"), PropertyType::List(..)) => {
+                Err(format!("vertex property '{n}' is a list, not a number"))
+            }
+            (Role::Face, n @ ("vertex_indices" | "vertex_index"), t) if !indices => match t {
+                PropertyType::List(_, item) if is_integer(item) => Ok(Slot::Indices),
+                _ => Err(format!("face property '{n}' must be a list of integers")),
+            },
+            _ => Ok(Slot::Ignored),
+        }
     }
 }
 
@@ -850,52 +843,30 @@ impl Row {
     }
 }
 
+/// ply-rs-bw's setters, one per declared type: every scalar is a candidate coordinate
+/// (kept as float64 and as the float32 a binary file would hold), every list a candidate
+/// index list.
+macro_rules! setters {
+    ($($scalar:ident: $s:ty),* ; $($list:ident: $l:ty),*) => {
+        $(fn $scalar(&mut self, n: &str, v: $s) -> PropertyAccessResult {
+            self.coord(n, v as f64, v as f32)
+        })*
+        $(fn $list(&mut self, n: &str, v: Vec<$l>) -> PropertyAccessResult {
+            self.list(n, v)
+        })*
+    };
+}
+
 impl PropertyAccess for Row {
     fn new() -> Self {
         Row::default()
     }
-    fn set_char(&mut self, n: &str, v: i8) -> PropertyAccessResult {
-        self.coord(n, v as f64, v as f32)
-    }
-    fn set_uchar(&mut self, n: &str, v: u8) -> PropertyAccessResult {
-        self.coord(n, v as f64, v as f32)
-    }
-    fn set_short(&mut self, n: &str, v: i16) -> PropertyAccessResult {
-        self.coord(n, v as f64, v as f32)
-    }
-    fn set_ushort(&mut self, n: &str, v: u16) -> PropertyAccessResult {
-        self.coord(n, v as f64, v as f32)
-    }
-    fn set_int(&mut self, n: &str, v: i32) -> PropertyAccessResult {
-        self.coord(n, v as f64, v as f32)
-    }
-    fn set_uint(&mut self, n: &str, v: u32) -> PropertyAccessResult {
-        self.coord(n, v as f64, v as f32)
-    }
-    fn set_float(&mut self, n: &str, v: f32) -> PropertyAccessResult {
-        self.coord(n, v as f64, v)
-    }
-    fn set_double(&mut self, n: &str, v: f64) -> PropertyAccessResult {
-        self.coord(n, v, v as f32)
-    }
-    fn set_list_char(&mut self, n: &str, v: Vec<i8>) -> PropertyAccessResult {
-        self.list(n, v)
-    }
-    fn set_list_uchar(&mut self, n: &str, v: Vec<u8>) -> PropertyAccessResult {
-        self.list(n, v)
-    }
-    fn set_list_short(&mut self, n: &str, v: Vec<i16>) -> PropertyAccessResult {
-        self.list(n, v)
-    }
-    fn set_list_ushort(&mut self, n: &str, v: Vec<u16>) -> PropertyAccessResult {
-        self.list(n, v)
-    }
-    fn set_list_int(&mut self, n: &str, v: Vec<i32>) -> PropertyAccessResult {
-        self.list(n, v)
-    }
-    fn set_list_uint(&mut self, n: &str, v: Vec<u32>) -> PropertyAccessResult {
-        self.list(n, v)
-    }
+    setters!(
+        set_char: i8, set_uchar: u8, set_short: i16, set_ushort: u16,
+        set_int: i32, set_uint: u32, set_float: f32, set_double: f64;
+        set_list_char: i8, set_list_uchar: u8, set_list_short: i16,
+        set_list_ushort: u16, set_list_int: i32, set_list_uint: u32
+    );
 }
 
 fn read_binary(

@@ -14,13 +14,15 @@
 //! pending node.
 
 pub mod fast_build;
-pub mod packet;
+#[cfg(target_arch = "x86_64")]
+pub(crate) mod packet;
 pub mod sah;
 
-use super::{Accel, BuildParams, BuildStats, Counters, Method};
+use super::stack::Stack;
+use super::{BuildParams, BuildStats, Counters, Method};
 use crate::base::geom::{Aabb, Hit, Ray, Triangle, MISS};
 use crate::base::intersect::{
-    moller_trumbore, ray_box, ray_box_conservative, watertight, Intersect,
+    hit_by, nearer_first, pop_reached, ray_box, ray_box_conservative, Intersect,
 };
 use crate::scene::Mesh;
 use std::sync::Arc;
@@ -185,46 +187,12 @@ fn split(part: &mut [Item], bounds: &Aabb, axis: usize) -> usize {
     part.len() / 2
 }
 
-/// A fixed-size stack that spills to the heap only for trees deeper than 64 levels.
-pub(crate) struct Stack<T: Copy + Default> {
-    inline: [T; 64],
-    len: usize,
-    spill: Vec<T>,
-}
-
-impl<T: Copy + Default> Stack<T> {
-    pub(crate) fn new() -> Self {
-        Stack {
-            inline: [T::default(); 64],
-            len: 0,
-            spill: Vec::new(),
-        }
-    }
-    #[inline]
-    pub(crate) fn push(&mut self, v: T) {
-        if self.len < 64 {
-            self.inline[self.len] = v;
-            self.len += 1;
-        } else {
-            self.spill.push(v);
-        }
-    }
-    #[inline]
-    pub(crate) fn pop(&mut self) -> Option<T> {
-        if let Some(v) = self.spill.pop() {
-            return Some(v);
-        }
-        if self.len == 0 {
-            return None;
-        }
-        self.len -= 1;
-        Some(self.inline[self.len])
-    }
-}
-
 impl Bvh {
-    /// The traversal of [`Bvh::intersect`](Accel::intersect), its tests chosen at compile
-    /// time (`WT`).
+    /// The traversal of section 4.3.2, its tests chosen at compile time (`WT`). With
+    /// `--intersect watertight` the triangles are tested with
+    /// [`crate::base::intersect::watertight`] and the children's boxes with
+    /// [`ray_box_conservative`] (exit distances widened by pbrt-v4's `1 + 2 gamma(3)`), so
+    /// that rounding never culls a box holding a hit.
     #[inline(always)]
     fn trace<const WT: bool>(&self, ray: &Ray, c: &mut Counters) -> Option<Hit> {
         c.rays += 1;
@@ -247,13 +215,7 @@ impl Bvh {
                 let first = node.index as usize;
                 for &id in &self.prims[first..first + node.count as usize] {
                     c.tri_tests += 1;
-                    let tri = &self.tris[id as usize];
-                    let t = if WT {
-                        watertight(ray, tri)
-                    } else {
-                        moller_trumbore(ray, tri)
-                    };
-                    if let Some(t) = t {
+                    if let Some(t) = hit_by::<WT>(ray, &self.tris[id as usize]) {
                         if (Hit { t, prim: id }).closer_than(best.t, best.prim) {
                             best = Hit { t, prim: id };
                         }
@@ -274,65 +236,30 @@ impl Bvh {
                         ray_box(ray, &self.nodes[r].bounds, 0.0, best.t),
                     )
                 };
-                match (hl, hr) {
-                    (Some((tl, _)), Some((tr, _))) => {
-                        let (near, far, tfar) = if tr < tl { (r, l, tl) } else { (l, r, tr) };
-                        stack.push((far as u32, tfar));
-                        i = near;
-                        continue;
+                let entry = |h: Option<(f32, f32)>| h.map(|(t0, _)| t0);
+                if let Some((near, far)) = nearer_first((l, entry(hl)), (r, entry(hr))) {
+                    if let Some(far) = far {
+                        stack.push(far);
                     }
-                    (Some(_), None) => {
-                        i = l;
-                        continue;
-                    }
-                    (None, Some(_)) => {
-                        i = r;
-                        continue;
-                    }
-                    (None, None) => {}
+                    i = near;
+                    continue;
                 }
             }
             // Step: pop the next pending node whose entry is not beyond the closest hit.
-            loop {
-                match stack.pop() {
-                    None => return (best.prim != MISS).then_some(best),
-                    Some((n, te)) if te <= best.t => {
-                        i = n as usize;
-                        break;
-                    }
-                    Some(_) => {}
-                }
+            match pop_reached(|| stack.pop(), best.t) {
+                Some(n) => i = n,
+                None => return (best.prim != MISS).then_some(best),
             }
         }
     }
 }
 
-impl Accel for Bvh {
-    fn name(&self) -> &'static str {
-        "bvh"
-    }
-
-    /// With `--intersect watertight` the triangles are tested with
-    /// [`crate::base::intersect::watertight`] and the children's boxes with
-    /// [`ray_box_conservative`] (exit distances widened by pbrt-v4's `1 + 2 gamma(3)`), so
-    /// that rounding never culls a box holding a hit.
-    fn intersect(&self, ray: &Ray, c: &mut Counters) -> Option<Hit> {
-        match self.intersect {
-            Intersect::Mt => self.trace::<false>(ray, c),
-            Intersect::Watertight => self.trace::<true>(ray, c),
-        }
-    }
-
-    fn stats(&self) -> BuildStats {
-        BuildStats {
-            nodes: self.nodes.len(),
-            leaves: self.nodes.iter().filter(|n| n.is_leaf()).count(),
-            refs: self.prims.len(),
-            depth: self.depth,
-            bytes: self.nodes.len() * std::mem::size_of::<BvhNode>() + self.prims.len() * 4,
-        }
-    }
-}
+accel!(Bvh, "bvh", |b| BuildStats::tree(
+    &b.nodes,
+    BvhNode::is_leaf,
+    b.prims.len(),
+    b.depth
+));
 
 impl Bvh {
     /// Check the structure's invariants: depth-first layout, children inside their parent's

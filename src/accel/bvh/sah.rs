@@ -30,6 +30,16 @@ struct Item {
     centroid: Vec3,
 }
 
+impl Item {
+    fn new(id: u32, bounds: Aabb) -> Item {
+        Item {
+            id,
+            bounds,
+            centroid: bounds.center(),
+        }
+    }
+}
+
 /// A subtree built on its own: nodes with indices local to the subtree, and its prims.
 struct Sub {
     nodes: Vec<BvhNode>,
@@ -42,14 +52,7 @@ pub fn build(mesh: &Mesh, max_leaf: usize) -> Bvh {
     let mut items: Vec<Item> = mesh
         .active
         .iter()
-        .map(|&id| {
-            let bounds = mesh.tris[id as usize].bounds();
-            Item {
-                id,
-                bounds,
-                centroid: bounds.center(),
-            }
-        })
+        .map(|&id| Item::new(id, mesh.tris[id as usize].bounds()))
         .collect();
     let sub = build_sub(&mut items, 0, max_leaf);
     Bvh {
@@ -111,13 +114,22 @@ fn build_sub(items: &mut [Item], depth: usize, max_leaf: usize) -> Sub {
             .iter()
             .map(|n| shift(n, right_at, left.prims.len())),
     );
-    let mut prims = left.prims;
-    prims.extend_from_slice(&right.prims);
     Sub {
         nodes,
-        prims,
+        prims: [left.prims, right.prims].concat(),
         depth: left.depth.max(right.depth),
     }
+}
+
+/// Sort `items` by centroid along `axis` (ties by id) and return half their count: the split
+/// by count.
+fn halve(items: &mut [Item], axis: usize) -> usize {
+    items.sort_unstable_by(|a, b| {
+        a.centroid[axis]
+            .total_cmp(&b.centroid[axis])
+            .then(a.id.cmp(&b.id))
+    });
+    items.len() / 2
 }
 
 /// Partition `items` by the best SAH split and return the left count, or `None` for a leaf.
@@ -133,13 +145,7 @@ fn choose_split(items: &mut [Item], bounds: &Aabb, depth: usize, max_leaf: usize
         if n <= max_leaf {
             return None;
         }
-        let axis = ext.max_position();
-        items.sort_unstable_by(|a, b| {
-            a.centroid[axis]
-                .total_cmp(&b.centroid[axis])
-                .then(a.id.cmp(&b.id))
-        });
-        return Some(n / 2);
+        return Some(halve(items, ext.max_position()));
     }
     let leaf_cost = n as f32 * C_ISECT;
     let parent_area = bounds.surface_area().max(f32::MIN_POSITIVE);
@@ -188,13 +194,7 @@ fn choose_split(items: &mut [Item], bounds: &Aabb, depth: usize, max_leaf: usize
     }
     if !best.0.is_finite() {
         // Every centroid fell into one bin on every axis: halve by count.
-        let axis = ext.max_position();
-        items.sort_unstable_by(|a, b| {
-            a.centroid[axis]
-                .total_cmp(&b.centroid[axis])
-                .then(a.id.cmp(&b.id))
-        });
-        return Some(n / 2);
+        return Some(halve(items, ext.max_position()));
     }
     let (_, axis, boundary) = best;
     let scale = BINS as f32 / ext[axis];

@@ -1,10 +1,8 @@
 //! Uniform grid (thesis section 4.1), built and traversed as the thesis says.
 
-use super::{Accel, BuildParams, BuildStats, Counters};
+use super::{BuildParams, BuildStats, Counters};
 use crate::base::geom::{keep_closer, Aabb, Hit, Ray, Triangle, Vec3};
-use crate::base::intersect::{
-    moller_trumbore, ray_box, ray_box_conservative, watertight, Intersect, T_WIDEN,
-};
+use crate::base::intersect::{hit_by, ray_box, ray_box_conservative, Intersect, T_WIDEN};
 use crate::scene::Mesh;
 use std::sync::Arc;
 
@@ -21,7 +19,7 @@ pub struct Grid {
     /// Primitive ids, voxel after voxel (a triangle appears in every voxel it overlaps).
     pub cell_tris: Vec<u32>,
     /// The ray–triangle test (`--intersect`); watertight also makes the traversal's own
-    /// decisions conservative (see [`Grid::intersect`]).
+    /// decisions conservative (see its traversal, `Grid::trace`).
     pub intersect: Intersect,
 }
 
@@ -123,7 +121,18 @@ impl Grid {
         &self.cell_tris[self.cell_start[v] as usize..self.cell_start[v + 1] as usize]
     }
 
-    /// The traversal of [`Grid::intersect`], its test chosen at compile time (`WT`).
+    /// Amanatides–Woo traversal (section 4.1.2), its test chosen at compile time (`WT`):
+    /// enter at the bounding-box entry point, find its voxel with Equation 4-1, then step to
+    /// the neighbour across the nearest voxel face; when two or three faces are crossed at
+    /// the same `t` (a voxel edge or corner) the ray steps along every tied axis at once,
+    /// into the voxel further along the ray. A hit in a voxel ends the traversal when it
+    /// lies no further than the voxel's exit.
+    ///
+    /// With `--intersect watertight` the triangles are tested with
+    /// [`crate::base::intersect::watertight`], the scene box with [`ray_box_conservative`],
+    /// and a hit ends the traversal when it lies no further than the voxel's exit widened by
+    /// [`T_WIDEN`] (pbrt-v4's `1 + 2 gamma(3)`): a hit on the exit face, whose float `t` may
+    /// round past the exit, ends the ray there instead of depending on the next voxel.
     #[inline(always)]
     fn trace<const WT: bool>(&self, ray: &Ray, c: &mut Counters) -> Option<Hit> {
         c.rays += 1;
@@ -161,13 +170,7 @@ impl Grid {
             for &id in &self.cell_tris[self.cell_start[v] as usize..self.cell_start[v + 1] as usize]
             {
                 c.tri_tests += 1;
-                let tri = &self.tris[id as usize];
-                let t = if WT {
-                    watertight(ray, tri)
-                } else {
-                    moller_trumbore(ray, tri)
-                };
-                if let Some(t) = t {
+                if let Some(t) = hit_by::<WT>(ray, &self.tris[id as usize]) {
                     keep_closer(&mut best, Hit { t, prim: id });
                 }
             }
@@ -227,39 +230,13 @@ impl GridGeom {
     }
 }
 
-impl Accel for Grid {
-    fn name(&self) -> &'static str {
-        "grid"
-    }
-
-    /// Amanatides–Woo traversal (section 4.1.2): enter at the bounding-box entry point, find
-    /// its voxel with Equation 4-1, then step to the neighbour across the nearest voxel face;
-    /// when two or three faces are crossed at the same `t` (a voxel edge or corner) the ray
-    /// steps along every tied axis at once, into the voxel further along the ray. A hit in a
-    /// voxel ends the traversal when it lies no further than the voxel's exit.
-    ///
-    /// With `--intersect watertight` the triangles are tested with
-    /// [`crate::base::intersect::watertight`], the scene box with [`ray_box_conservative`], and a
-    /// hit ends the traversal when it lies no further than the voxel's exit widened by
-    /// [`T_WIDEN`] (pbrt-v4's `1 + 2 gamma(3)`): a hit on the exit face, whose float `t` may
-    /// round past the exit, ends the ray there instead of depending on the next voxel.
-    fn intersect(&self, ray: &Ray, c: &mut Counters) -> Option<Hit> {
-        match self.intersect {
-            Intersect::Mt => self.trace::<false>(ray, c),
-            Intersect::Watertight => self.trace::<true>(ray, c),
-        }
-    }
-
-    fn stats(&self) -> BuildStats {
-        BuildStats {
-            nodes: self.cell_start.len() - 1,
-            leaves: self.cell_start.windows(2).filter(|w| w[1] > w[0]).count(),
-            refs: self.cell_tris.len(),
-            depth: 0,
-            bytes: (self.cell_start.len() + self.cell_tris.len()) * 4,
-        }
-    }
-}
+accel!(Grid, "grid", |g| BuildStats {
+    nodes: g.cell_start.len() - 1,
+    leaves: g.cell_start.windows(2).filter(|w| w[1] > w[0]).count(),
+    refs: g.cell_tris.len(),
+    depth: 0,
+    bytes: (g.cell_start.len() + g.cell_tris.len()) * 4,
+});
 
 /// Akenine-Möller's triangle–box overlap test (separating axes: the three box normals, the
 /// triangle normal, and the nine edge cross products). Closed: touching counts.
@@ -304,6 +281,7 @@ pub fn tri_box_overlap(tri: &Triangle, b: &Aabb) -> bool {
 mod tests {
     use super::*;
     use crate::accel::naive::Naive;
+    use crate::accel::Accel;
 
     /// 64 triangles around the shared vertex (0.5, 0.5, 0.5), which lies exactly on a
     /// voxel corner of the 4 x 4 x 1 grid (the stress case `fan-vertex`).

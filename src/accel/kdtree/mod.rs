@@ -1,13 +1,12 @@
 //! Kd-tree (thesis section 4.2), built and traversed as the thesis says.
 
-pub mod packet;
+#[cfg(target_arch = "x86_64")]
+pub(crate) mod packet;
 pub mod sah;
 
-use super::{Accel, BuildParams, BuildStats, Counters, Method};
+use super::{BuildParams, BuildStats, Counters, Method};
 use crate::base::geom::{keep_closer, Aabb, Hit, Ray, Triangle};
-use crate::base::intersect::{
-    moller_trumbore, ray_box, ray_box_conservative, watertight, Intersect, T_WIDEN,
-};
+use crate::base::intersect::{hit_by, ray_box, ray_box_conservative, Intersect, T_WIDEN};
 use crate::scene::Mesh;
 use std::sync::Arc;
 
@@ -45,7 +44,7 @@ pub struct KdTree {
     pub max_depth: usize,
     depth: usize,
     /// The ray–triangle test (`--intersect`); watertight also makes the traversal's own
-    /// decisions conservative (see [`KdTree::intersect`]).
+    /// decisions conservative (see its traversal, `KdTree::trace`).
     pub intersect: Intersect,
 }
 
@@ -151,7 +150,20 @@ impl KdTree {
 }
 
 impl KdTree {
-    /// The traversal of [`KdTree::intersect`], its test chosen at compile time (`WT`).
+    /// Stack traversal with the three cases of Figure 4-7 (tMin, tSplit, tMax), its test
+    /// chosen at compile time (`WT`): only the far child (A), both, near first with the far
+    /// one pushed (B), or only the near child (C). A hit found in a leaf ends the traversal
+    /// when it lies within that leaf's interval (the thesis' early exit on a hit in the near
+    /// child); a hit beyond it (a triangle reaching into later nodes) is kept and checked
+    /// again as nodes are popped.
+    ///
+    /// With `--intersect watertight` the triangles are tested with
+    /// [`crate::base::intersect::watertight`], the root box with [`ray_box_conservative`],
+    /// and every float decision is widened by [`T_WIDEN`] (pbrt-v4's `1 + 2 gamma(3)`)
+    /// towards visiting more: near only when `tSplit > tMax W`, far only when
+    /// `tSplit W < tMin` (a ray crossing the split plane within rounding of a node's entry or
+    /// exit visits both children, so a hit on the plane, listed on one side only, is not
+    /// lost), and a leaf's hit ends the traversal when `t <= tMax W`.
     #[inline(always)]
     fn trace<const WT: bool>(&self, ray: &Ray, c: &mut Counters) -> Option<Hit> {
         c.rays += 1;
@@ -207,13 +219,7 @@ impl KdTree {
             let first = node.index as usize;
             for &id in &self.leaf_tris[first..first + node.count as usize] {
                 c.tri_tests += 1;
-                let tri = &self.tris[id as usize];
-                let t = if WT {
-                    watertight(ray, tri)
-                } else {
-                    moller_trumbore(ray, tri)
-                };
-                if let Some(t) = t {
+                if let Some(t) = hit_by::<WT>(ray, &self.tris[id as usize]) {
                     keep_closer(&mut best, Hit { t, prim: id });
                 }
             }
@@ -236,38 +242,9 @@ impl KdTree {
     }
 }
 
-impl Accel for KdTree {
-    fn name(&self) -> &'static str {
-        "kd"
-    }
-
-    /// Stack traversal with the three cases of Figure 4-7 (tMin, tSplit, tMax): only the
-    /// far child (A), both, near first with the far one pushed (B), or only the near child
-    /// (C). A hit found in a leaf ends the traversal when it lies within that leaf's
-    /// interval (the thesis' early exit on a hit in the near child); a hit beyond it (a
-    /// triangle reaching into later nodes) is kept and checked again as nodes are popped.
-    ///
-    /// With `--intersect watertight` the triangles are tested with
-    /// [`crate::base::intersect::watertight`], the root box with [`ray_box_conservative`], and every
-    /// float decision is widened by [`T_WIDEN`] (pbrt-v4's `1 + 2 gamma(3)`) towards visiting
-    /// more: near only when `tSplit > tMax W`, far only when `tSplit W < tMin` (a ray
-    /// crossing the split plane within rounding of a node's entry or exit visits both
-    /// children, so a hit on the plane, listed on one side only, is not lost), and a leaf's
-    /// hit ends the traversal when `t <= tMax W`.
-    fn intersect(&self, ray: &Ray, c: &mut Counters) -> Option<Hit> {
-        match self.intersect {
-            Intersect::Mt => self.trace::<false>(ray, c),
-            Intersect::Watertight => self.trace::<true>(ray, c),
-        }
-    }
-
-    fn stats(&self) -> BuildStats {
-        BuildStats {
-            nodes: self.nodes.len(),
-            leaves: self.nodes.iter().filter(|n| n.is_leaf()).count(),
-            refs: self.leaf_tris.len(),
-            depth: self.depth,
-            bytes: self.nodes.len() * std::mem::size_of::<KdNode>() + self.leaf_tris.len() * 4,
-        }
-    }
-}
+accel!(KdTree, "kd", |k| BuildStats::tree(
+    &k.nodes,
+    KdNode::is_leaf,
+    k.leaf_tris.len(),
+    k.depth
+));
