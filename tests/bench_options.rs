@@ -12,7 +12,10 @@ mod common;
 use common::{skip_gpu, wattcast};
 use std::path::Path;
 use std::process::Output;
-use wattcast::study::results::{self, Row, RunDir, Settings};
+use wattcast::accel::{Kind, Method};
+use wattcast::cpu::Traversal;
+use wattcast::study::config::Config;
+use wattcast::study::results::{self, Row, RunDir, Settings, Status};
 
 /// A tiny bench of the Single Triangle at 16x16, one frame per cell, into `out`.
 fn tiny_bench(out: &Path, configs: &str, extra: &[&str]) -> Output {
@@ -58,7 +61,7 @@ fn settings(dir: &Path) -> Settings {
 /// A measured cell with a Mrays/s figure that is positive and agrees with its frames,
 /// pixels and seconds.
 fn assert_sensible_mrays(r: &Row) {
-    assert_eq!(r.status, "ok", "{}: {}", r.id(), r.reason);
+    assert_eq!(r.status, Status::Ok, "{}: {}", r.id(), r.reason);
     let m = r
         .mrays_per_s
         .unwrap_or_else(|| panic!("{}: no mrays_per_s", r.id()));
@@ -87,8 +90,8 @@ fn cpu_bench_records_sah_packet_and_skip() {
     let o = tiny_bench(&out, "cpu-bvh,cpu-kd", &FAST);
 
     let s = settings(&out);
-    assert_eq!(s.build, "sah");
-    assert_eq!(s.cpu_traversal, "packet");
+    assert_eq!(s.build, Method::Sah);
+    assert_eq!(s.cpu_traversal, Traversal::Packet);
     assert_eq!(s.gpu_traversal, "thesis");
     assert!(s.skip);
 
@@ -163,7 +166,7 @@ fn default_bench_records_the_thesis_options() {
     );
     let s = settings(&out);
     assert_eq!(
-        (s.build.as_str(), s.cpu_traversal.as_str()),
+        (s.build.name(), s.cpu_traversal.name()),
         ("faithful", "scalar")
     );
     assert_eq!((s.gpu_traversal.as_str(), s.skip), ("thesis", false));
@@ -195,7 +198,7 @@ fn gpu_bench_records_the_ordered_traversal() {
     let rows = rows(&out);
     assert_eq!(rows.len(), 1);
     let r = &rows[0];
-    assert_eq!(r.config, "gpu-bvh");
+    assert_eq!(r.config, Config::Gpu(Kind::Bvh));
     assert_eq!(r.gpu_traversal, "ordered");
     assert_eq!(r.build, "sah");
     assert_eq!(r.cpu_traversal, "", "no CPU traversal on the GPU");
@@ -262,8 +265,8 @@ fn resume_keeps_the_saved_options() {
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(stdout.contains("1 run now"), "{stdout}");
     let s = settings(&out);
-    assert_eq!((s.build.as_str(), s.skip), ("sah", true));
-    assert_eq!(s.cpu_traversal, "packet");
+    assert_eq!((s.build.name(), s.skip), ("sah", true));
+    assert_eq!(s.cpu_traversal, Traversal::Packet);
     let after = rows(&out);
     assert_eq!(after.len(), 2);
     let again = after.iter().find(|r| r.id() == gone).unwrap();
@@ -301,7 +304,7 @@ fn runs_from_before_the_options_resume_as_the_thesis() {
     unfinish(&out, &gone);
     let s = settings(&out);
     assert_eq!(
-        (s.build.as_str(), s.cpu_traversal.as_str()),
+        (s.build.name(), s.cpu_traversal.name()),
         ("faithful", "scalar")
     );
     assert_eq!((s.gpu_traversal.as_str(), s.skip), ("thesis", false));
@@ -328,7 +331,7 @@ fn runs_from_before_the_options_resume_as_the_thesis() {
 
     // A results.csv from before the columns existed reads too.
     let csv = "scene,triangles,config,unit,structure,width,height,pixels,status,reason,frames,warmup,meter,energy,renderer,started\n\
-               triangle,1,cpu-bvh,cpu,bvh,8,8,64,ok,,1,0,none,x,cpu,t\n";
+               triangle,1,cpu-bvh,cpu,bvh,8,8,64,ok,,1,0,none,unavailable: no meter,cpu,t\n";
     let rows: Vec<Row> = results::from_csv(csv.as_bytes(), Path::new("results.csv")).unwrap();
     assert_eq!(rows[0].build, "");
     assert_eq!(rows[0].skip, None);

@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::wattcast;
+use common::{wattcast, wattcast_json};
 use std::path::Path;
 
 /// Assert exit status 2 with a single stderr line containing every `needle`.
@@ -41,30 +41,19 @@ fn bad_files_exit_2_with_one_line() {
     let missing = d.path().join("missing.obj");
     bad(&r(missing.to_str().unwrap()), &["missing.obj"]);
     bad(&r(d.path().to_str().unwrap()), &[]);
-    let f = write(
-        d.path(),
-        "garbage.obj",
-        "v 0 0 0\nv 1 zero 0\nv 0 1 0\nf 1 2 3\n",
-    );
-    bad(&r(&f), &["garbage.obj", "2"]);
-    let f = write(
-        d.path(),
-        "range.obj",
-        "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n",
-    );
-    bad(&r(&f), &["range.obj", "4"]);
-    let f = write(
-        d.path(),
-        "nan.obj",
-        "v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n",
-    );
-    bad(&r(&f), &["nan.obj", "2"]);
-    let f = write(
-        d.path(),
-        "inf.obj",
-        "v 0 0 0\nv 1 0 0\nv 0 inf 0\nf 1 2 3\n",
-    );
-    bad(&r(&f), &["inf.obj", "3"]);
+    // A bad OBJ names its file and the line at fault.
+    for (name, text, line) in [
+        (
+            "garbage.obj",
+            "v 0 0 0\nv 1 zero 0\nv 0 1 0\nf 1 2 3\n",
+            "2",
+        ),
+        ("range.obj", "v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n", "4"),
+        ("nan.obj", "v 0 0 0\nv nan 0 0\nv 0 1 0\nf 1 2 3\n", "2"),
+        ("inf.obj", "v 0 0 0\nv 1 0 0\nv 0 inf 0\nf 1 2 3\n", "3"),
+    ] {
+        bad(&r(&write(d.path(), name, text)), &[name, line]);
+    }
     let f = write(d.path(), "empty.obj", "v 0 0 0\nv 1 0 0\n");
     bad(&r(&f), &["empty.obj"]);
     let f = write(d.path(), "flat.obj", "v 0 0 0\nv 1 0 0\nv 2 0 0\nf 1 2 3\n");
@@ -143,6 +132,15 @@ fn bad_options_exit_2_with_one_line() {
     bad(&["stress", "--budget-s", "0"], &["--budget-s"]);
     bad(&["accuracy", "--scene", "teapot"], &["teapot"]);
     bad(&["bench", "--sizes", "0"], &["--sizes"]);
+    bad(&["bench", "--sizes", "128,0"], &["--sizes", "'0'"]);
+    bad(&["bench", "--sizes", "12x"], &["--sizes"]);
+    bad(&["bench", "--sizes", "99999"], &["--sizes", "too large"]);
+    bad(
+        &["bench", "--configs", "cpu-octree"],
+        &["--configs", "cpu-octree"],
+    );
+    bad(&["bench", "--frames", "0"], &["--frames"]);
+    bad(&["bench", "--kd-leaf-size", "0"], &["--kd-leaf-size"]);
     bad(&["view", "--size", "0x0"], &["--size"]);
 }
 
@@ -150,7 +148,7 @@ fn bad_options_exit_2_with_one_line() {
 fn render_writes_every_output() {
     let d = tempfile::tempdir().unwrap();
     let p = |n: &str| d.path().join(n).to_str().unwrap().to_string();
-    let out = wattcast(&[
+    let json = wattcast_json(&[
         "render",
         "--scene",
         "triangle",
@@ -168,12 +166,6 @@ fn render_writes_every_output() {
         &p("c.png"),
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let json: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
     assert_eq!(json["width"], 32);
     assert_eq!(json["height"], 24);
     assert_eq!(json["structure"], "grid");
@@ -221,7 +213,7 @@ fn scenes_lists_every_builtin() {
 #[test]
 fn render_json_times_the_build_and_the_packet_layout_apart() {
     for (traversal, layout) in [("packet", true), ("scalar", false)] {
-        let out = wattcast(&[
+        let r = wattcast_json(&[
             "render",
             "--scene",
             "toys",
@@ -235,12 +227,6 @@ fn render_json_times_the_build_and_the_packet_layout_apart() {
             traversal,
             "--json",
         ]);
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         assert!(r["build_ms"].as_f64().is_some_and(|b| b > 0.0), "{r}");
         assert!(r["layout_ms"].as_f64().is_some_and(|l| l >= 0.0), "{r}");
         assert_eq!(r["threads"], 1, "{r}");

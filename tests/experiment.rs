@@ -10,10 +10,10 @@ use std::sync::atomic::Ordering;
 use std::time::Duration;
 use wattcast::accel::Kind;
 use wattcast::energy::Roots;
-use wattcast::study::bench::{self, BenchArgs, RunOptions};
+use wattcast::study::bench::{self, BenchArgs, ConfigPick, RunOptions};
 use wattcast::study::report::{self, Verdict};
 use wattcast::study::results::{self, Energy, Machine, Row, Run, RunDir, Settings, Status};
-use wattcast::study::{table, Config, Unit};
+use wattcast::study::{table, Config, Size, Unit};
 
 const BUNNY: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/bun_zipper_res4.ply");
 
@@ -318,10 +318,7 @@ fn bad_input_is_one_line_and_exit_status_2() {
         let s = e.to_string();
         assert!(s.contains(needle) && !s.contains('\n'), "{s}");
     };
-    bad(&|a| a.sizes = "128,0".into(), "--sizes: '0'");
-    bad(&|a| a.sizes = "12x".into(), "--sizes");
-    bad(&|a| a.sizes = "99999".into(), "too large");
-    bad(&|a| a.configs = "cpu-octree".into(), "cpu-octree");
+    // Sizes and configurations are parsed by clap: tests/cli.rs runs those through the binary.
     bad(&|a| a.scenes = "teapot".into(), "'teapot' is neither");
     bad(&|a| a.duration = Some(-1.0), "--duration");
     bad(&|a| a.frames = Some(0), "--frames");
@@ -383,11 +380,21 @@ fn configs_here() -> String {
     }
 }
 
+/// `--configs` as clap parses it.
+fn picks(s: &str) -> Vec<ConfigPick> {
+    s.split(',').map(|c| c.parse().unwrap()).collect()
+}
+
+/// `--sizes` as clap parses it.
+fn sizes(s: &str) -> Vec<Size> {
+    s.split(',').map(|c| c.parse().unwrap()).collect()
+}
+
 fn tiny(out: &Path, configs: &str) -> BenchArgs {
     BenchArgs {
         scenes: BUNNY.into(),
-        configs: configs.into(),
-        sizes: "16,32".into(),
+        configs: picks(configs),
+        sizes: sizes("16,32"),
         frames: Some(2),
         warmup: 1,
         idle: 0.0,
@@ -533,7 +540,7 @@ fn without_a_meter_the_figures_come_from_time_and_say_so() {
     };
     let mut a = tiny(&out, "cpu-grid,cpu-bvh,cpu-naive");
     a.naive_budget = 1000;
-    a.sizes = "16".into();
+    a.sizes = sizes("16");
     bench::run(&a, &opts).unwrap();
     let run = Run::load(&out).unwrap();
     for r in &run.rows {
@@ -580,8 +587,8 @@ fn interrupted_bench_resumes_to_the_same_cells() {
     let t = tempfile::tempdir().unwrap();
     let mut a = BenchArgs {
         scenes: BUNNY.into(),
-        configs: "cpu-grid,cpu-kd,cpu-bvh".into(),
-        sizes: "8,12".into(),
+        configs: picks("cpu-grid,cpu-kd,cpu-bvh"),
+        sizes: sizes("8,12"),
         duration: Some(0.15),
         warmup: 0,
         idle: 0.0,

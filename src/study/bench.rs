@@ -28,10 +28,12 @@
 //! Cells are written as they finish; `--resume DIR` skips the finished ones, and Ctrl-C
 //! stops after the current frame, leaving the unfinished cell to be run again.
 
+use super::config::{self, at_least_one, BuildArgs, GpuArgs, Size};
 use super::results::{
-    self, cell_id, FrameRecord, GlSummary, Idle, Machine, Row, RunDir, SampleRecord, Settings,
+    self, cell_id, Energy, FrameRecord, GlSummary, Idle, Machine, Row, RunDir, SampleRecord,
+    Settings, Status,
 };
-use super::{parse_size, size_name, Config, THESIS_SIZES};
+use super::{size_name, Config, THESIS_SIZES};
 use crate::accel::{BuildParams, Built, Counters, Kind, Method};
 use crate::base::camera::Camera;
 use crate::base::error::{Error, Result};
@@ -62,20 +64,20 @@ pub struct BenchArgs {
     /// Configurations, comma-separated: cpu-grid, cpu-kd, cpu-bvh, gpu-grid, gpu-kd,
     /// gpu-bvh, opengl, cpu-naive, gpu-naive; "thesis" is the first seven, "all" adds the
     /// naive caster where a frame can finish (--naive-budget).
-    #[arg(long, default_value = "all")]
-    pub configs: String,
+    #[arg(long, value_delimiter = ',', default_value = "all")]
+    pub configs: Vec<ConfigPick>,
     /// Viewport sizes, comma-separated: N for NxN, or WxH.
-    #[arg(long, default_value = "128,256,512,768,1024")]
-    pub sizes: String,
+    #[arg(long, value_delimiter = ',', default_value = "128,256,512,768,1024")]
+    pub sizes: Vec<Size>,
     /// Seconds of measured frames per cell (the thesis: 300). Default 10 unless --frames is
     /// given; with both, a cell ends at whichever comes first.
     #[arg(long)]
     pub duration: Option<f64>,
     /// Measured frames per cell.
-    #[arg(long)]
+    #[arg(long, value_parser = at_least_one::<u64>)]
     pub frames: Option<u64>,
     /// At least this many measured frames per cell, whatever --duration says.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, value_parser = at_least_one::<u64>)]
     pub min_frames: u64,
     /// Unmeasured frames before each cell's measured ones.
     #[arg(long, default_value_t = 1)]
@@ -100,30 +102,15 @@ pub struct BenchArgs {
     #[arg(long, value_name = "DIR")]
     pub resume: Option<PathBuf>,
     /// CPU threads (default: one per core; 1 reproduces the thesis' single core).
-    #[arg(long)]
+    #[arg(long, value_parser = at_least_one::<usize>)]
     pub threads: Option<usize>,
-    /// GPU: one traversal pass per frame, as the thesis measured (rays left unfinished are
-    /// counted, and their cells left out of Table 7-1).
-    #[arg(long)]
-    pub no_resume: bool,
     /// GPU: loop iterations per traversal pass (the thesis: 256 x 10).
-    #[arg(long, default_value_t = 2560)]
+    #[arg(long, default_value_t = 2560, value_parser = at_least_one::<u32>)]
     pub iters_per_pass: u32,
-    /// GPU: traversal passes per frame at most.
-    #[arg(long, default_value_t = 10_000)]
-    pub max_passes: u32,
-    /// GPU: maximum width of the data textures (Equation 3-1).
-    #[arg(long, default_value_t = 4096)]
-    pub max_tex_width: u32,
-    /// Grid: Havran's scene density d.
-    #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
-    pub grid_density: f32,
-    /// Kd-tree: triangles per leaf at most.
-    #[arg(long, default_value_t = 10)]
-    pub kd_leaf_size: usize,
-    /// Kd-tree: maximum depth (default round(8 + 1.3 log2 n), at most 64).
-    #[arg(long)]
-    pub kd_max_depth: Option<usize>,
+    #[command(flatten)]
+    pub gpu: GpuArgs,
+    #[command(flatten)]
+    pub build: BuildArgs,
     /// Naive cells only where active triangles x pixels is at most this many ray-triangle
     /// tests per frame.
     #[arg(long, default_value_t = DEFAULT_NAIVE_BUDGET)]
@@ -132,23 +119,45 @@ pub struct BenchArgs {
     /// writes them later).
     #[arg(long)]
     pub no_figures: bool,
-    /// Structure build: faithful (the thesis', the default) or sah (the surface-area
-    /// heuristic, for bvh and kd; the grid and the naive caster keep the faithful build).
-    #[arg(long, default_value = "faithful")]
-    pub build: String,
     /// CPU traversal: scalar (the thesis', one ray at a time, the default) or packet (8 rays
     /// at a time through the BVH or Kd-tree, same hits; grid and naive stay scalar).
-    #[arg(long, default_value = "scalar")]
-    pub cpu_traversal: String,
-    /// GPU traversal: thesis (Kd-restart and the escape-index BVH, the default),
-    /// short-stack (kd), ordered (bvh, nearer child first), or restart / escape;
-    /// comma-separated to set both.
-    #[arg(long, default_value = "thesis")]
-    pub gpu_traversal: String,
+    #[arg(long, value_enum, default_value_t = Traversal::Scalar)]
+    pub cpu_traversal: Traversal,
     /// Skip what cannot hit: the CPU casts no ray outside the scene's screen rectangle and
     /// the GPU scissors its passes to it (same images, less work). Off: the thesis' casters.
     #[arg(long)]
     pub skip: bool,
+}
+
+/// One value of `--configs`: a configuration, or a group of them.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ConfigPick {
+    /// Every configuration, the naive caster where a frame can finish.
+    All,
+    /// The thesis' seven.
+    Thesis,
+    One(Config),
+}
+
+impl std::str::FromStr for ConfigPick {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<ConfigPick, String> {
+        match s.trim() {
+            "all" => Ok(ConfigPick::All),
+            "thesis" => Ok(ConfigPick::Thesis),
+            c => c.parse().map(ConfigPick::One),
+        }
+    }
+}
+
+impl ConfigPick {
+    fn configs(self) -> Vec<Config> {
+        match self {
+            ConfigPick::All => Config::ALL.to_vec(),
+            ConfigPick::Thesis => Config::ALL[..7].to_vec(),
+            ConfigPick::One(c) => vec![c],
+        }
+    }
 }
 
 #[derive(clap::Parser)]
@@ -289,32 +298,19 @@ pub fn settings_from(args: &BenchArgs, label: &str) -> Result<Settings> {
     if scenes.is_empty() {
         return Err(Error::input("--scenes: no scene given"));
     }
-    let mut configs: Vec<String> = Vec::new();
-    for c in args
-        .configs
-        .split(',')
-        .map(str::trim)
-        .filter(|s| !s.is_empty())
-    {
-        let add: Vec<Config> = match c {
-            "all" => Config::ALL.to_vec(),
-            "thesis" => Config::ALL[..7].to_vec(),
-            _ => vec![Config::parse(c)?],
-        };
-        for a in add {
-            if !configs.contains(&a.name()) {
-                configs.push(a.name());
-            }
+    let mut configs: Vec<Config> = Vec::new();
+    for c in args.configs.iter().flat_map(|p| p.configs()) {
+        if !configs.contains(&c) {
+            configs.push(c);
         }
     }
     if configs.is_empty() {
         return Err(Error::input("--configs: no configuration given"));
     }
     let mut sizes = Vec::new();
-    for s in args.sizes.split(',').filter(|s| !s.trim().is_empty()) {
-        let (w, h) = parse_size(s).map_err(|e| Error::input(format!("--sizes: {e}")))?;
-        if !sizes.contains(&[w, h]) {
-            sizes.push([w, h]);
+    for s in &args.sizes {
+        if !sizes.contains(&[s.w, s.h]) {
+            sizes.push([s.w, s.h]);
         }
     }
     if sizes.is_empty() {
@@ -326,12 +322,6 @@ pub fn settings_from(args: &BenchArgs, label: &str) -> Result<Settings> {
                 "--duration: {d} is not a positive number of seconds"
             )));
         }
-    }
-    if args.frames == Some(0) {
-        return Err(Error::input("--frames: must be at least 1"));
-    }
-    if args.min_frames == 0 {
-        return Err(Error::input("--min-frames: must be at least 1"));
     }
     MeterChoice::parse(&args.meter)?;
     if !(args.sample_hz.is_finite() && args.sample_hz > 0.0 && args.sample_hz <= 100.0) {
@@ -346,28 +336,12 @@ pub fn settings_from(args: &BenchArgs, label: &str) -> Result<Settings> {
             args.idle
         )));
     }
-    if args.threads == Some(0) {
-        return Err(Error::input("--threads: must be at least 1"));
-    }
-    if args.iters_per_pass == 0 {
-        return Err(Error::input("--iters-per-pass: must be at least 1"));
-    }
-    if args.max_passes == 0 {
-        return Err(Error::input("--max-passes: must be at least 1"));
-    }
-    if !(args.grid_density.is_finite() && args.grid_density > 0.0) {
-        return Err(Error::input(format!(
-            "--grid-density: {} is not a positive number",
-            args.grid_density
-        )));
-    }
-    if args.kd_leaf_size == 0 {
-        return Err(Error::input("--kd-leaf-size: must be at least 1"));
-    }
-    let build = Method::parse(args.build.trim())?;
-    let cpu_traversal = Traversal::parse(args.cpu_traversal.trim())?;
-    let gpu_traversal = args.gpu_traversal.trim().to_string();
-    gpu_traversals(&gpu_traversal)?;
+    let gpu_traversal: Vec<String> = args
+        .gpu
+        .gpu_traversal
+        .iter()
+        .map(|t| config::traversal_name(*t))
+        .collect();
     let duration_s = match (args.duration, args.frames) {
         (None, None) => Some(DEFAULT_DURATION_S),
         (d, _) => d,
@@ -386,19 +360,21 @@ pub fn settings_from(args: &BenchArgs, label: &str) -> Result<Settings> {
         idle_s: args.idle,
         subtract_idle: args.subtract_idle,
         threads: args.threads,
-        gpu_resume: !args.no_resume,
+        gpu_resume: !args.gpu.no_resume,
         iters_per_pass: args.iters_per_pass,
-        max_passes: args.max_passes,
-        max_tex_width: args.max_tex_width,
-        grid_density: args.grid_density,
-        kd_leaf_size: args.kd_leaf_size,
-        kd_max_depth: args.kd_max_depth,
+        max_passes: args.gpu.max_passes,
+        max_tex_width: args.gpu.max_tex_width,
+        grid_density: args.build.grid_density,
+        kd_leaf_size: args.build.kd_leaf_size,
+        kd_max_depth: args.build.kd_max_depth,
         naive_budget: args.naive_budget,
         figures: !args.no_figures,
         created: results::now(),
-        build: build.name().into(),
-        cpu_traversal: cpu_traversal.name().into(),
-        gpu_traversal,
+        build: args.build.build,
+        sah_leaf_size: args.build.sah_leaf_size,
+        intersect: args.build.intersect,
+        cpu_traversal: args.cpu_traversal,
+        gpu_traversal: gpu_traversal.join(","),
         skip: args.skip,
     })
 }
@@ -428,8 +404,7 @@ pub type CellSpec = (String, Config, (u32, u32));
 pub fn plan(s: &Settings) -> Result<Vec<CellSpec>> {
     let mut v = Vec::new();
     for scene in &s.scenes {
-        for c in &s.configs {
-            let c = Config::parse(c)?;
+        for &c in &s.configs {
             for &[w, h] in &s.sizes {
                 v.push((scene.clone(), c, (w, h)));
             }
@@ -465,6 +440,8 @@ struct Ctx {
     settings: Settings,
     dir: RunDir,
     meters: Vec<Box<dyn Meter>>,
+    /// What every meter said when it was opened.
+    meter_status: Vec<energy::MeterStatus>,
     meter_label: String,
     why_no_meter: String,
     gpu: Option<GpuSession>,
@@ -496,7 +473,61 @@ struct FrameOpts {
 /// Run (or continue) a bench. `wattcast bench` and `wattcast reproduce` call this.
 pub fn run(args: &BenchArgs, opts: &RunOptions) -> Result<Outcome> {
     let started = Instant::now();
-    let (settings, dir) = match &args.resume {
+    let (settings, dir) = open_run(args, opts)?;
+    let cells = plan(&settings)?;
+    let order = planned_ids(&settings)?;
+    let done: BTreeSet<String> = dir.done()?;
+    let already_done = order.iter().filter(|id| done.contains(*id)).count();
+    let pending = order.len() - already_done;
+    let mut ctx = Ctx::new(settings, dir, &cells, pending, opts)?;
+    let _ = writeln!(
+        std::io::stderr(),
+        "wattcast bench: {} cells ({} already done) in {}",
+        order.len(),
+        already_done,
+        ctx.dir.path.display()
+    );
+    if pending > 0 {
+        ctx.announce(&cells);
+    }
+    // Idle before.
+    let mut idle = ctx.dir.idle()?;
+    let idles = pending > 0 && !ctx.meters.is_empty() && ctx.settings.idle_s > 0.0;
+    if idles {
+        idle.push(measure_idle(&mut ctx, "before"));
+        ctx.dir.write_idle(&idle)?;
+    }
+    let progress = Progress {
+        bar: progress_bar(pending as u64, opts.progress),
+        lines: opts.progress,
+        before: already_done,
+        total: order.len(),
+    };
+    let (written, interrupted) = run_cells(&mut ctx, &cells, &done, &order, &progress)?;
+    progress.bar.finish_and_clear();
+    if !interrupted && idles {
+        idle.push(measure_idle(&mut ctx, "after"));
+        ctx.dir.write_idle(&idle)?;
+    }
+    ctx.dir.write_results(&order)?;
+    let figures = !interrupted && ctx.settings.figures;
+    if figures {
+        super::figures::write_all(&ctx.dir.path)?;
+    }
+    Ok(Outcome {
+        dir: ctx.dir.path.clone(),
+        planned: order.len(),
+        already_done,
+        written,
+        interrupted,
+        figures,
+        seconds: started.elapsed().as_secs_f64(),
+    })
+}
+
+/// The run's settings and directory: those saved in `--resume DIR`, or new ones.
+fn open_run(args: &BenchArgs, opts: &RunOptions) -> Result<(Settings, RunDir)> {
+    Ok(match &args.resume {
         Some(d) => {
             if args.out.is_some() {
                 return Err(Error::input(
@@ -522,173 +553,36 @@ pub fn run(args: &BenchArgs, opts: &RunOptions) -> Result<Outcome> {
             dir.write_settings(&s)?;
             (s, dir)
         }
-    };
-    let cells = plan(&settings)?;
-    let order = planned_ids(&settings)?;
-    let method = Method::parse(&settings.build)?;
-    let cpu_traversal = Traversal::parse(&settings.cpu_traversal)?;
-    let (kd_traversal, bvh_traversal) = gpu_traversals(&settings.gpu_traversal)?;
-    let done: BTreeSet<String> = dir.done()?;
-    let already_done = order.iter().filter(|id| done.contains(*id)).count();
-    let pending = order.len() - already_done;
+    })
+}
 
-    // The machine, the GL context and the meters.
-    let mut machine = machine_snapshot(&dir);
-    let any_gpu = cells.iter().any(|(_, c, _)| c.on_gpu());
-    let (gpu, gpu_reason) = if any_gpu && pending > 0 {
-        match GpuSession::open() {
-            Ok(g) => (Some(g), None),
-            Err(e) => (None, Some(e.to_string())),
-        }
-    } else {
-        (None, None)
-    };
-    let renderer = match &gpu {
-        Some(g) => {
-            let i = g.info();
-            machine.gl = Some(GlSummary {
-                vendor: i.vendor.clone(),
-                renderer: i.renderer.clone(),
-                version: i.gl_version.clone(),
-                glsl: i.glsl_version.clone(),
-                egl_device: i.egl_device.clone(),
-            });
-            g.renderer()
-        }
-        None => String::new(),
-    };
-    if let Some(r) = &gpu_reason {
-        machine.gl_unavailable = Some(r.clone());
-    }
-    let choice = MeterChoice::parse(&settings.meter)?;
-    let meters: Meters = if pending > 0 {
-        energy::select(choice, &opts.roots, opts.probe)
-    } else {
-        Meters {
-            active: Vec::new(),
-            status: Vec::new(),
-        }
-    };
-    if pending > 0 {
-        machine.meters = meters.status.clone();
-        dir.write_machine(&machine)?;
-    }
-    let meter_label = meters.label();
-    let why_no_meter = meters.why_none();
-    let pool = crate::cpu::pool(settings.threads)?;
-    let cpu_label = format!(
-        "CPU: {}, {} threads",
-        machine.cpu_model,
-        pool.current_num_threads()
-    );
-    {
-        let mut e = std::io::stderr();
-        let _ = writeln!(
-            e,
-            "wattcast bench: {} cells ({} already done) in {}",
-            order.len(),
-            already_done,
-            dir.path.display()
-        );
-        if pending > 0 {
-            match (&gpu, &gpu_reason) {
-                (Some(_), _) => {
-                    let _ = writeln!(e, "GL renderer: {renderer}");
-                }
-                (None, Some(r)) => {
-                    let _ = writeln!(e, "GPU cells skipped: no GL context ({r})");
-                }
-                _ => {}
-            }
-            if (
-                method,
-                cpu_traversal,
-                settings.gpu_traversal.as_str(),
-                settings.skip,
-            ) != (Method::Faithful, Traversal::Scalar, "thesis", false)
-            {
-                let _ = writeln!(
-                    e,
-                    "options: --build {} --cpu-traversal {} --gpu-traversal {}{}",
-                    method.name(),
-                    cpu_traversal.name(),
-                    settings.gpu_traversal,
-                    if settings.skip { " --skip" } else { "" }
-                );
-                let faithful_only: Vec<&str> = cells
-                    .iter()
-                    .filter_map(|(_, c, _)| c.kind())
-                    .filter(|k| matches!(k, Kind::Grid | Kind::Naive))
-                    .map(|k| k.name())
-                    .collect::<BTreeSet<_>>()
-                    .into_iter()
-                    .collect();
-                if method == Method::Sah && !faithful_only.is_empty() {
-                    let _ = writeln!(
-                        e,
-                        "  --build sah: {} {} the faithful build (SAH is implemented for bvh and kd)",
-                        faithful_only.join(" and "),
-                        if faithful_only.len() == 1 { "keeps" } else { "keep" }
-                    );
-                }
-            }
-            if meters.active.is_empty() {
-                let _ = writeln!(e, "energy: unavailable, time only ({why_no_meter})");
-            } else {
-                for s in meters.status.iter().filter(|s| s.used) {
-                    let _ = writeln!(e, "energy: {} ({})", s.name, s.description);
-                    for c in &s.caveats {
-                        let _ = writeln!(e, "  caveat: {c}");
-                    }
-                }
-            }
-        }
-    }
-    let params = BuildParams {
-        grid_density: settings.grid_density,
-        kd_leaf_size: settings.kd_leaf_size,
-        kd_max_depth: settings.kd_max_depth,
-        method,
-        ..BuildParams::default()
-    };
-    let mut ctx = Ctx {
-        settings,
-        dir,
-        meters: meters.active,
-        meter_label,
-        why_no_meter,
-        gpu,
-        gpu_reason,
-        renderer,
-        cpu_label,
-        pool,
-        params,
-        cpu_traversal,
-        kd_traversal,
-        bvh_traversal,
-        stop: opts.stop.clone(),
-    };
+/// How the run shows its progress: a bar on a terminal, else a line per cell.
+struct Progress {
+    bar: indicatif::ProgressBar,
+    lines: bool,
+    /// Cells finished before this run started, and in the whole matrix.
+    before: usize,
+    total: usize,
+}
 
-    // Idle before.
-    let mut idle = ctx.dir.idle()?;
-    if pending > 0 && !ctx.meters.is_empty() && ctx.settings.idle_s > 0.0 {
-        let i = measure_idle(&mut ctx, "before");
-        idle.push(i);
-        ctx.dir.write_idle(&idle)?;
-    }
-
-    let bar = progress_bar(pending as u64, opts.progress);
+/// Run every cell not in `done`, writing each as it ends; the cells written, and whether
+/// the run was interrupted.
+fn run_cells(
+    ctx: &mut Ctx,
+    cells: &[CellSpec],
+    done: &BTreeSet<String>,
+    order: &[String],
+    p: &Progress,
+) -> Result<(usize, bool)> {
     let mut written = 0usize;
-    let mut interrupted = false;
     let mut scene_cache: Option<SceneCache> = None;
-    for (scene_spec, config, (w, h)) in &cells {
+    for (scene_spec, config, (w, h)) in cells {
         let id = cell_id(&scene_key(scene_spec), &config.name(), *w, *h);
         if done.contains(&id) {
             continue;
         }
         if stopping(&ctx.stop) {
-            interrupted = true;
-            break;
+            return Ok((written, true));
         }
         // The scene, loaded once for its cells.
         if scene_cache.as_ref().map(|c| &c.0) != Some(scene_spec) {
@@ -697,8 +591,8 @@ pub fn run(args: &BenchArgs, opts: &RunOptions) -> Result<Outcome> {
             scene_cache = Some((scene_spec.clone(), mesh, Vec::new()));
         }
         let (_, mesh, builds) = scene_cache.as_mut().expect("loaded above");
-        let mut row = base_row(&ctx, mesh, *config, *w, *h);
-        bar.set_message(format!(
+        let mut row = base_row(ctx, mesh, *config, *w, *h);
+        p.bar.set_message(format!(
             "{} {} {} [{}]",
             mesh.name,
             config.name(),
@@ -707,10 +601,10 @@ pub fn run(args: &BenchArgs, opts: &RunOptions) -> Result<Outcome> {
         ));
         let mut frames = Vec::new();
         let mut samples = Vec::new();
-        if let Some(reason) = skip_reason(&ctx, mesh, *config, *w, *h) {
-            row.status = "skipped".into();
+        if let Some(reason) = skip_reason(ctx, mesh, *config, *w, *h) {
+            row.status = Status::Skipped;
             row.reason = reason;
-            row.energy = "not measured: cell skipped".into();
+            row.energy = Energy::NotMeasured("cell skipped".into());
         } else {
             let kind = config.kind();
             if let Some(k) = kind {
@@ -741,59 +635,187 @@ pub fn run(args: &BenchArgs, opts: &RunOptions) -> Result<Outcome> {
                 built: built.map(|b| &b.1),
                 caster: caster.as_ref().map(|c| c.caster()),
             };
-            match run_cell(&mut ctx, mesh, *config, through, (*w, *h), &bar, &mut row) {
+            match run_cell(ctx, mesh, *config, through, (*w, *h), &p.bar, &mut row) {
                 Ok(CellEnd::Done(f, s)) => {
                     frames = f;
                     samples = s;
                 }
-                Ok(CellEnd::Interrupted) => {
-                    interrupted = true;
-                    break;
-                }
+                Ok(CellEnd::Interrupted) => return Ok((written, true)),
                 Err(e) => {
-                    row.status = "failed".into();
+                    row.status = Status::Failed;
                     row.reason = e.to_string();
-                    if row.energy.is_empty() {
-                        row.energy = "not measured: cell failed".into();
+                    if row.energy == Energy::Pending {
+                        row.energy = Energy::NotMeasured("cell failed".into());
                     }
                 }
             }
         }
         ctx.dir.write_cell(&row, &frames, &samples)?;
-        ctx.dir.write_results(&order)?;
+        ctx.dir.write_results(order)?;
         written += 1;
-        bar.inc(1);
-        if bar.is_hidden() && opts.progress {
+        p.bar.inc(1);
+        if p.bar.is_hidden() && p.lines {
             let _ = writeln!(
                 std::io::stderr(),
                 "[{}/{}] {}",
-                already_done + written,
-                order.len(),
+                p.before + written,
+                p.total,
                 cell_line(&row)
             );
         }
     }
-    bar.finish_and_clear();
+    Ok((written, false))
+}
 
-    if !interrupted && pending > 0 && !ctx.meters.is_empty() && ctx.settings.idle_s > 0.0 {
-        let i = measure_idle(&mut ctx, "after");
-        idle.push(i);
-        ctx.dir.write_idle(&idle)?;
+impl Ctx {
+    /// The machine, the GL context and the meters a run with `pending` cells to run needs.
+    fn new(
+        settings: Settings,
+        dir: RunDir,
+        cells: &[CellSpec],
+        pending: usize,
+        opts: &RunOptions,
+    ) -> Result<Ctx> {
+        let (method, cpu_traversal) = (settings.build, settings.cpu_traversal);
+        let (kd_traversal, bvh_traversal) = gpu_traversals(&settings.gpu_traversal)?;
+        let mut machine = machine_snapshot(&dir);
+        let any_gpu = cells.iter().any(|(_, c, _)| c.on_gpu());
+        let (gpu, gpu_reason) = if any_gpu && pending > 0 {
+            match GpuSession::open() {
+                Ok(g) => (Some(g), None),
+                Err(e) => (None, Some(e.to_string())),
+            }
+        } else {
+            (None, None)
+        };
+        let renderer = match &gpu {
+            Some(g) => {
+                let i = g.info();
+                machine.gl = Some(GlSummary {
+                    vendor: i.vendor.clone(),
+                    renderer: i.renderer.clone(),
+                    version: i.gl_version.clone(),
+                    glsl: i.glsl_version.clone(),
+                    egl_device: i.egl_device.clone(),
+                });
+                g.renderer()
+            }
+            None => String::new(),
+        };
+        if let Some(r) = &gpu_reason {
+            machine.gl_unavailable = Some(r.clone());
+        }
+        let choice = MeterChoice::parse(&settings.meter)?;
+        let meters: Meters = if pending > 0 {
+            energy::select(choice, &opts.roots, opts.probe)
+        } else {
+            Meters {
+                active: Vec::new(),
+                status: Vec::new(),
+            }
+        };
+        if pending > 0 {
+            machine.meters = meters.status.clone();
+            dir.write_machine(&machine)?;
+        }
+        let pool = crate::cpu::pool(settings.threads)?;
+        let cpu_label = format!(
+            "CPU: {}, {} threads",
+            machine.cpu_model,
+            pool.current_num_threads()
+        );
+        let params = BuildParams {
+            grid_density: settings.grid_density,
+            kd_leaf_size: settings.kd_leaf_size,
+            kd_max_depth: settings.kd_max_depth,
+            sah_leaf_size: settings.sah_leaf_size,
+            intersect: settings.intersect,
+            method,
+        };
+        Ok(Ctx {
+            settings,
+            dir,
+            meter_label: meters.label(),
+            why_no_meter: meters.why_none(),
+            meter_status: meters.status,
+            meters: meters.active,
+            gpu,
+            gpu_reason,
+            renderer,
+            cpu_label,
+            pool,
+            params,
+            cpu_traversal,
+            kd_traversal,
+            bvh_traversal,
+            stop: opts.stop.clone(),
+        })
     }
-    ctx.dir.write_results(&order)?;
-    let figures = !interrupted && ctx.settings.figures;
-    if figures {
-        super::figures::write_all(&ctx.dir.path)?;
+
+    /// Say on stderr what runs the cells: the GL renderer, options beside the thesis', and
+    /// the meters.
+    fn announce(&self, cells: &[CellSpec]) {
+        let mut e = std::io::stderr();
+        let (gpu, gpu_reason, renderer) = (&self.gpu, &self.gpu_reason, &self.renderer);
+        let (method, cpu_traversal) = (self.params.method, self.cpu_traversal);
+        let settings = &self.settings;
+        let why_no_meter = &self.why_no_meter;
+        match (&gpu, &gpu_reason) {
+            (Some(_), _) => {
+                let _ = writeln!(e, "GL renderer: {renderer}");
+            }
+            (None, Some(r)) => {
+                let _ = writeln!(e, "GPU cells skipped: no GL context ({r})");
+            }
+            _ => {}
+        }
+        if (
+            method,
+            cpu_traversal,
+            settings.gpu_traversal.as_str(),
+            settings.skip,
+        ) != (Method::Faithful, Traversal::Scalar, "thesis", false)
+        {
+            let _ = writeln!(
+                e,
+                "options: --build {} --cpu-traversal {} --gpu-traversal {}{}",
+                method.name(),
+                cpu_traversal.name(),
+                settings.gpu_traversal,
+                if settings.skip { " --skip" } else { "" }
+            );
+            let faithful_only: Vec<&str> = cells
+                .iter()
+                .filter_map(|(_, c, _)| c.kind())
+                .filter(|k| matches!(k, Kind::Grid | Kind::Naive))
+                .map(|k| k.name())
+                .collect::<BTreeSet<_>>()
+                .into_iter()
+                .collect();
+            if method == Method::Sah && !faithful_only.is_empty() {
+                let _ = writeln!(
+                    e,
+                    "  --build sah: {} {} the faithful build (SAH is implemented for bvh and kd)",
+                    faithful_only.join(" and "),
+                    if faithful_only.len() == 1 {
+                        "keeps"
+                    } else {
+                        "keep"
+                    }
+                );
+            }
+        }
+        if self.meters.is_empty() {
+            let _ = writeln!(e, "energy: unavailable, time only ({why_no_meter})");
+        } else {
+            for s in self.meter_status.iter().filter(|s| s.used) {
+                let _ = writeln!(e, "energy: {} ({})", s.name, s.description);
+                for c in &s.caveats {
+                    let _ = writeln!(e, "  caveat: {c}");
+                }
+            }
+        }
     }
-    Ok(Outcome {
-        dir: ctx.dir.path.clone(),
-        planned: order.len(),
-        already_done,
-        written,
-        interrupted,
-        figures,
-        seconds: started.elapsed().as_secs_f64(),
-    })
 }
 
 fn machine_snapshot(dir: &RunDir) -> Machine {
@@ -847,8 +869,8 @@ fn cell_line(r: &Row) -> String {
     } else {
         format!("{} {} {}x{} [{opts}]", r.scene, r.config, r.width, r.height)
     };
-    match r.status.as_str() {
-        "ok" => format!(
+    match r.status {
+        Status::Ok => format!(
             "{what}: {} frames, {:.4} s/frame, {:.2} Mrays/s{}{}",
             r.frames,
             r.s_per_frame.unwrap_or(f64::NAN),
@@ -893,13 +915,9 @@ fn base_row(ctx: &Ctx, mesh: &Mesh, c: Config, w: u32, h: u32) -> Row {
     Row {
         scene: mesh.name.clone(),
         triangles: mesh.tris.len() as u64,
-        config: c.name(),
-        unit: c.unit().study_name().into(),
-        structure: c.structure().into(),
         width: w,
         height: h,
         pixels: w as u64 * h as u64,
-        status: "ok".into(),
         warmup: ctx.settings.warmup,
         meter: ctx.meter_label.clone(),
         renderer: if c.on_gpu() {
@@ -915,7 +933,7 @@ fn base_row(ctx: &Ctx, mesh: &Mesh, c: Config, w: u32, h: u32) -> Row {
         // The raster baseline is not scissored.
         skip: c.casts_rays().then_some(ctx.settings.skip),
         started: results::now(),
-        ..Row::default()
+        ..Row::new(c)
     }
 }
 
@@ -1005,23 +1023,16 @@ fn render_one(
     }
 }
 
-fn run_cell(
-    ctx: &mut Ctx,
-    mesh: &Mesh,
-    c: Config,
-    through: Through,
-    (w, h): (u32, u32),
-    bar: &indicatif::ProgressBar,
-    row: &mut Row,
-) -> Result<CellEnd> {
-    let s = ctx.settings.clone();
-    let opts = FrameOpts {
+/// How the cell's frames are cast, from the run's settings.
+fn frame_opts(ctx: &Ctx, mesh: &Mesh) -> FrameOpts {
+    let s = &ctx.settings;
+    FrameOpts {
         gpu: GpuOptions {
             max_tex_width: s.max_tex_width,
             iters_per_pass: s.iters_per_pass,
             max_passes: s.max_passes,
             resume: s.gpu_resume,
-            intersect: Default::default(),
+            intersect: ctx.params.intersect,
             scissor: s.skip,
             kd_traversal: ctx.kd_traversal,
             bvh_traversal: ctx.bvh_traversal,
@@ -1032,16 +1043,58 @@ fn run_cell(
         } else {
             CpuOptions::faithful()
         },
-    };
-    let base = Camera::default_for(&mesh.bounds);
+    }
+}
+
+/// What the measured frames of a cell gave, before its figures are worked out.
+struct Measured {
+    frames: Vec<FrameRecord>,
+    total: Counters,
+    seconds: f64,
+    traces: Vec<energy::Trace>,
+}
+
+fn run_cell(
+    ctx: &mut Ctx,
+    mesh: &Mesh,
+    c: Config,
+    through: Through,
+    (w, h): (u32, u32),
+    bar: &indicatif::ProgressBar,
+    row: &mut Row,
+) -> Result<CellEnd> {
+    let opts = frame_opts(ctx, mesh);
     // Warm-up: unmeasured frames from the first view.
-    let cam0 = base.raygen(w, h)?;
-    for _ in 0..s.warmup {
+    let cam0 = Camera::default_for(&mesh.bounds).raygen(w, h)?;
+    for _ in 0..ctx.settings.warmup {
         render_one(ctx, mesh, c, through, &cam0, &opts)?;
         if stopping(&ctx.stop) {
             return Ok(CellEnd::Interrupted);
         }
     }
+    let m = match measure_frames(ctx, mesh, c, through, (w, h), bar, &opts)? {
+        Some(m) => m,
+        None => return Ok(CellEnd::Interrupted),
+    };
+    cell_figures(row, mesh, c, through, &m);
+    cell_energy(row, ctx, &m);
+    let samples = sample_records(&m.traces);
+    Ok(CellEnd::Done(m.frames, samples))
+}
+
+/// The measured frames, the camera turning 1 degree a frame, with the meters sampled on
+/// their own thread; `None` when the run was interrupted.
+fn measure_frames(
+    ctx: &mut Ctx,
+    mesh: &Mesh,
+    c: Config,
+    through: Through,
+    (w, h): (u32, u32),
+    bar: &indicatif::ProgressBar,
+    opts: &FrameOpts,
+) -> Result<Option<Measured>> {
+    let s = ctx.settings.clone();
+    let base = Camera::default_for(&mesh.bounds);
     let sampler = (!ctx.meters.is_empty())
         .then(|| Sampler::start(std::mem::take(&mut ctx.meters), s.sample_hz));
     let t0 = Instant::now();
@@ -1060,7 +1113,7 @@ fn run_cell(
             }
         };
         let f0 = Instant::now();
-        let r = match render_one(ctx, mesh, c, through, &cam, &opts) {
+        let r = match render_one(ctx, mesh, c, through, &cam, opts) {
             Ok(r) => r,
             Err(e) => {
                 failure = Some(e);
@@ -1118,13 +1171,22 @@ fn run_cell(
         None => Vec::new(),
     };
     if interrupted {
-        return Ok(CellEnd::Interrupted);
+        return Ok(None);
     }
     if let Some(e) = failure {
         return Err(e);
     }
+    Ok(Some(Measured {
+        frames,
+        total,
+        seconds,
+        traces,
+    }))
+}
 
-    // The cell's figures.
+/// The cell's time and work figures.
+fn cell_figures(row: &mut Row, mesh: &Mesh, c: Config, through: Through, m: &Measured) {
+    let (frames, total, seconds) = (&m.frames, m.total, m.seconds);
     let nf = frames.len() as u64;
     let pixels = row.pixels;
     let rays = (nf * pixels) as f64;
@@ -1160,23 +1222,26 @@ fn run_cell(
             );
         }
     }
-    // Energy, from the whole cell.
+}
+
+/// The cell's energy, from the meters' traces over the whole cell.
+fn cell_energy(row: &mut Row, ctx: &Ctx, m: &Measured) {
+    let (traces, nf, pixels) = (&m.traces, m.frames.len() as u64, row.pixels);
     if traces.is_empty() {
-        row.energy = format!("unavailable: {}", ctx.why_no_meter);
+        row.energy = Energy::Unavailable(ctx.why_no_meter.clone());
     } else {
-        match energy::total(&traces) {
+        match energy::total(traces) {
             Ok(e) => {
-                row.energy = "measured".into();
+                row.energy = Energy::Measured;
                 row.joules = Some(e.joules);
                 row.joules_per_frame = Some(e.joules / nf as f64);
                 row.watts = Some(e.watts());
                 row.joules_per_pixel = Some(e.joules / nf as f64 / pixels as f64);
                 row.energy_samples = Some(e.samples as u64);
             }
-            Err(r) => row.energy = format!("unavailable: {r}"),
+            Err(r) => row.energy = Energy::Unavailable(r),
         }
     }
-    Ok(CellEnd::Done(frames, sample_records(&traces)))
 }
 
 fn sample_records(traces: &[energy::Trace]) -> Vec<SampleRecord> {
@@ -1236,6 +1301,6 @@ fn measure_idle(ctx: &mut Ctx, when: &str) -> Idle {
 }
 
 /// The thesis' sizes, for callers that build settings by hand.
-pub fn thesis_sizes() -> String {
-    THESIS_SIZES.map(|s| s.to_string()).join(",")
+pub fn thesis_sizes() -> Vec<Size> {
+    THESIS_SIZES.map(Size::square).to_vec()
 }

@@ -23,8 +23,10 @@ use super::figures::{scene_title, FigureInfo};
 use super::results::{Idle, Machine, Row, Run, Settings, Status};
 use super::table::{self, Measure, TableRow};
 use super::{size_name, Config, Unit};
-use crate::accel::Kind;
+use crate::accel::{Kind, Method};
 use crate::base::error::{Error, Result};
+use crate::base::intersect::Intersect;
+use crate::cpu::Traversal;
 use std::fmt::{self, Write as _};
 use std::path::PathBuf;
 
@@ -1159,7 +1161,7 @@ fn settings(o: &mut String, s: &Settings) -> fmt::Result {
         o,
         &[
             ("scenes", s.scenes.join(", ")),
-            ("configurations", s.configs.join(", ")),
+            ("configurations", names(&s.configs)),
             ("viewport sizes", sizes.join(", ")),
             ("frames per cell", frames),
             ("meter", meter),
@@ -1181,21 +1183,32 @@ fn key_values(o: &mut String, rows: &[(&str, String)]) -> fmt::Result {
     writeln!(o)
 }
 
+/// Configurations as the settings list them: `cpu-grid, gpu-bvh, opengl`.
+fn names(configs: &[Config]) -> String {
+    let v: Vec<String> = configs.iter().map(|c| c.name()).collect();
+    v.join(", ")
+}
+
 /// The settings' builds and traversals: the thesis' or not.
 fn builds(s: &Settings) -> String {
-    let thesis = s.build == "faithful"
-        && s.cpu_traversal == "scalar"
+    let thesis = s.build == Method::Faithful
+        && s.cpu_traversal == Traversal::Scalar
         && s.gpu_traversal == "thesis"
+        && s.intersect == Intersect::Mt
         && !s.skip;
+    let intersect = match s.intersect {
+        Intersect::Mt => String::new(),
+        t => format!(", --intersect {}", t.name()),
+    };
     format!(
-        "{}: --build {}, --cpu-traversal {}, --gpu-traversal {}, {}",
+        "{}: --build {}, --cpu-traversal {}, --gpu-traversal {}{intersect}, {}",
         if thesis {
             "the thesis'"
         } else {
             "NOT the thesis' (faster options beside it; the thesis' findings below were measured with its own)"
         },
-        s.build,
-        s.cpu_traversal,
+        s.build.name(),
+        s.cpu_traversal.name(),
         s.gpu_traversal,
         if s.skip {
             "--skip (no ray outside the scene's screen rectangle)"

@@ -48,16 +48,16 @@ pub struct ReproduceArgs {
 pub fn bench_args(a: &ReproduceArgs) -> BenchArgs {
     let mut b = BenchArgs {
         scenes: "all".into(),
-        configs: "all".into(),
+        configs: vec![bench::ConfigPick::All],
         sizes: bench::thesis_sizes(),
         out: a.out.clone(),
         resume: a.resume.clone(),
         meter: a.meter.clone(),
         subtract_idle: a.subtract_idle,
         threads: a.threads,
-        no_resume: a.no_resume,
         ..BenchArgs::default()
     };
+    b.gpu.no_resume = a.no_resume;
     if a.quick {
         b.duration = Some(2.0);
         b.min_frames = 2;

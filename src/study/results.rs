@@ -16,8 +16,10 @@
 //! leaves whole files or none; a cell is either finished (its JSON exists) or run again.
 
 use super::{Config, Unit};
-use crate::accel::Kind;
+use crate::accel::{Kind, Method};
 use crate::base::error::{Error, Result};
+use crate::base::intersect::Intersect;
+use crate::cpu::Traversal;
 use crate::energy::MeterStatus;
 use serde::{Deserialize, Serialize};
 use std::fmt;
@@ -338,7 +340,7 @@ pub struct Settings {
     /// What made the run: `bench`, `reproduce`, `reproduce --quick`.
     pub label: String,
     pub scenes: Vec<String>,
-    pub configs: Vec<String>,
+    pub configs: Vec<Config>,
     pub sizes: Vec<[u32; 2]>,
     pub duration_s: Option<f64>,
     pub frames: Option<u64>,
@@ -362,11 +364,17 @@ pub struct Settings {
     pub created: String,
     /// `--build`: `faithful` (the thesis') or `sah` (bvh and kd). Runs written before the
     /// option existed read as `faithful`.
-    #[serde(default = "default_build")]
-    pub build: String,
+    #[serde(default)]
+    pub build: Method,
+    /// `--sah-leaf-size` of the SAH BVH build (runs written before it was recorded: 4).
+    #[serde(default = "default_sah_leaf_size")]
+    pub sah_leaf_size: usize,
+    /// `--intersect`: the ray–triangle test (runs written before it was recorded: `mt`).
+    #[serde(default)]
+    pub intersect: Intersect,
     /// `--cpu-traversal`: `scalar` (the thesis') or `packet`.
-    #[serde(default = "default_cpu_traversal")]
-    pub cpu_traversal: String,
+    #[serde(default)]
+    pub cpu_traversal: Traversal,
     /// `--gpu-traversal`: `thesis`, or `restart`, `short-stack`, `escape`, `ordered`,
     /// comma-separated.
     #[serde(default = "default_gpu_traversal")]
@@ -377,14 +385,9 @@ pub struct Settings {
     pub skip: bool,
 }
 
-/// [`Settings::build`] of a run that does not say: the thesis' build.
-pub fn default_build() -> String {
-    "faithful".into()
-}
-
-/// [`Settings::cpu_traversal`] of a run that does not say: the thesis' traversal.
-pub fn default_cpu_traversal() -> String {
-    "scalar".into()
+/// [`Settings::sah_leaf_size`] of a run that does not say: the build's default.
+fn default_sah_leaf_size() -> usize {
+    crate::accel::BuildParams::default().sah_leaf_size
 }
 
 /// [`Settings::gpu_traversal`] of a run that does not say: the thesis' traversals.

@@ -692,20 +692,6 @@ pub fn error_floor(rays: usize) -> f64 {
 const PLOT_W: u32 = 1100;
 const PLOT_H: u32 = 720;
 
-fn fonts() {
-    static ONCE: std::sync::OnceLock<()> = std::sync::OnceLock::new();
-    ONCE.get_or_init(|| {
-        use plotters::style::FontStyle;
-        // DejaVu Sans (Bitstream Vera licence), embedded by the `dejavu` crate.
-        let _ = plotters::style::register_font(
-            "sans-serif",
-            FontStyle::Normal,
-            dejavu::sans::regular(),
-        );
-        let _ = plotters::style::register_font("sans-serif", FontStyle::Bold, dejavu::sans::bold());
-    });
-}
-
 /// Draw one scene and size's scatter into `root`.
 fn draw<DB: plotters::prelude::DrawingBackend>(
     root: &plotters::prelude::DrawingArea<DB, plotters::coord::Shift>,
@@ -898,7 +884,7 @@ fn draw_notes<'a, DB: plotters::prelude::DrawingBackend + 'a>(
 
 /// Draw the plot of every (scene, size) into `dir`; returns the files written.
 pub fn write_plots(rows: &[Row], dir: &Path) -> Result<Vec<PathBuf>> {
-    fonts();
+    super::figures::register_fonts();
     let mut written = Vec::new();
     for g in groups(rows) {
         let path = dir.join(plot_name(&g[0].scene, g[0].width, g[0].height));

@@ -16,6 +16,18 @@ pub fn wattcast(args: &[&str]) -> Output {
         .expect("the binary runs")
 }
 
+/// Run the binary with `args`, which must succeed, and parse what it prints as one JSON
+/// object (`render --json`).
+pub fn wattcast_json(args: &[&str]) -> serde_json::Value {
+    let out = wattcast(args);
+    assert!(
+        out.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).expect("one JSON object")
+}
+
 /// Whether a missing GL context must fail the test (`WATTCAST_REQUIRE_GPU=1`, as CI sets)
 /// instead of skipping it.
 pub fn gpu_required() -> bool {
