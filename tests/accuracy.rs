@@ -1,10 +1,25 @@
 //! The float64 reference and the error metrics.
 
 use std::io::Write;
+use wattcast::accel::{Kind, Method};
 use wattcast::base::camera::Camera;
 use wattcast::base::geom::MISS;
+use wattcast::base::intersect::Intersect;
 use wattcast::base::reference::{self, Ray64, RefBvh};
-use wattcast::study::accuracy::{self, judge, Metrics, Outcome};
+use wattcast::study::accuracy::{self, judge, AccuracyArgs, Filters, Metrics, Outcome};
+use wattcast::study::config::{Config, Size, Unit};
+
+/// The arguments of `wattcast accuracy --scene SCENE --size N` with `only`'s filters.
+fn args(scene: &str, n: u32, only: Filters) -> AccuracyArgs {
+    AccuracyArgs {
+        scene: scene.into(),
+        size: Size::square(n),
+        only,
+        frame: 0,
+        naive_limit: 4e9,
+        threads: None,
+    }
+}
 
 #[test]
 fn reference_bvh_matches_exhaustive() {
@@ -82,17 +97,10 @@ fn judge_and_metrics_basics() {
 
 #[test]
 fn bunny_faithful_cpu_has_no_wrong_primitives() {
-    let args = accuracy::AccuracyArgs {
-        scene: "bunny".into(),
-        size: "64x64".into(),
-        unit: "cpu".into(),
-        structure: "all".into(),
-        build: "all".into(),
-        intersect: "all".into(),
-        frame: 0,
+    let args = AccuracyArgs {
         // The naive caster (69k triangles x 4096 pixels) alone would take seconds: skipped.
         naive_limit: 1e8,
-        threads: None,
+        ..args("bunny", 64, Filters::cpu())
     };
     let (rows, notes) = match accuracy::run(&args) {
         Ok(x) => x,
@@ -104,31 +112,27 @@ fn bunny_faithful_cpu_has_no_wrong_primitives() {
     writeln!(std::io::stderr(), "{notes}{}", accuracy::table(&rows)).unwrap();
     // Every CPU structure x build x test but the (skipped) naive caster.
     assert_eq!(rows.len(), 10, "{notes}");
-    for intersect in ["mt", "watertight"] {
-        for (structure, build) in [
-            ("grid", "faithful"),
-            ("kd", "faithful"),
-            ("kd", "sah"),
-            ("bvh", "faithful"),
-            ("bvh", "sah"),
+    for intersect in Intersect::ALL {
+        for (kind, method) in [
+            (Kind::Grid, Method::Faithful),
+            (Kind::Kd, Method::Faithful),
+            (Kind::Kd, Method::Sah),
+            (Kind::Bvh, Method::Faithful),
+            (Kind::Bvh, Method::Sah),
         ] {
-            assert!(
-                rows.iter().any(|r| r.structure == structure
-                    && r.build == build
-                    && r.intersect == intersect),
-                "{structure} {build} {intersect}"
-            );
+            let v = accuracy::Variant {
+                config: Config::Cpu(kind),
+                method,
+                intersect,
+            };
+            assert!(rows.iter().any(|r| r.variant == v), "{v:?}");
         }
     }
     assert!(notes.contains("cpu naive watertight: skipped"));
     for r in &rows {
-        assert_eq!(
-            r.metrics.wrong_prim, 0,
-            "{} {} {}",
-            r.structure, r.build, r.intersect
-        );
-        assert!(r.metrics.wrong_hit_miss <= 1, "{} {}", r.structure, r.build);
-        assert!(r.metrics.max_rel < 1e-5, "{} {}", r.structure, r.build);
+        assert_eq!(r.metrics.wrong_prim, 0, "{:?}", r.variant);
+        assert!(r.metrics.wrong_hit_miss <= 1, "{:?}", r.variant);
+        assert!(r.metrics.max_rel < 1e-5, "{:?}", r.variant);
     }
 }
 
@@ -147,45 +151,46 @@ fn every_cpu_structure_runs_watertight_on_a_soup() {
         obj.push_str(&format!("f {} {} {}\n", 3 * k + 1, 3 * k + 2, 3 * k + 3));
     }
     std::fs::write(&path, obj).unwrap();
-    let args = accuracy::AccuracyArgs {
-        scene: path.to_string_lossy().into_owned(),
-        size: "48x48".into(),
-        unit: "cpu".into(),
-        structure: "all".into(),
-        build: "all".into(),
-        intersect: "watertight".into(),
-        frame: 0,
-        naive_limit: 4e9,
-        threads: None,
+    let only = Filters {
+        intersect: Some(Intersect::Watertight),
+        ..Filters::cpu()
     };
+    let args = args(&path.to_string_lossy(), 48, only);
     let (rows, notes) = accuracy::run(&args).unwrap();
     writeln!(std::io::stderr(), "{notes}{}", accuracy::table(&rows)).unwrap();
     // naive, grid, kd, kd-sah, bvh, bvh-sah: all watertight, all agreeing with the reference.
     assert_eq!(rows.len(), 6);
     for r in &rows {
-        assert_eq!(r.intersect, "watertight");
-        assert_eq!(r.metrics.wrong(), 0, "{} {}", r.structure, r.build);
+        assert_eq!(r.variant.intersect, Intersect::Watertight);
+        assert_eq!(r.metrics.wrong(), 0, "{:?}", r.variant);
         assert!(r.metrics.rays == 48 * 48);
     }
 }
 
 /// `WATTCAST_ACC="scene size unit"` (e.g. "dragon 256x256 all"): print the full table
-/// (the lead has not wired `wattcast accuracy` yet; run with `--ignored --nocapture`).
+/// (or run `wattcast accuracy`; here with `--ignored --nocapture`).
 #[test]
 #[ignore]
 fn accuracy_table_from_env() {
     let spec = std::env::var("WATTCAST_ACC").unwrap_or_else(|_| "bunny 128x128 all".into());
     let mut it = spec.split_whitespace();
-    let args = accuracy::AccuracyArgs {
-        scene: it.next().unwrap_or("bunny").into(),
-        size: it.next().unwrap_or("128x128").into(),
-        unit: it.next().unwrap_or("all").into(),
-        structure: "all".into(),
-        build: "all".into(),
-        intersect: "all".into(),
-        frame: 0,
-        naive_limit: 4e9,
-        threads: None,
+    let scene = it.next().unwrap_or("bunny");
+    let size = it.next().unwrap_or("128x128").parse().unwrap();
+    let unit = match it.next() {
+        Some("cpu") => Some(Unit::Cpu),
+        Some("gpu") => Some(Unit::Gpu),
+        _ => None,
+    };
+    let args = AccuracyArgs {
+        size,
+        ..args(
+            scene,
+            128,
+            Filters {
+                unit,
+                ..Default::default()
+            },
+        )
     };
     accuracy::accuracy(&args).unwrap();
 }

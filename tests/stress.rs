@@ -5,7 +5,18 @@ use std::io::Write;
 use std::time::Duration;
 use wattcast::accel::{Kind, Method};
 use wattcast::base::intersect::Intersect;
-use wattcast::study::stress::{self, Config, KdRule, Selection, Unit};
+use wattcast::study::accuracy::Filters;
+use wattcast::study::config::{Config, Unit};
+use wattcast::study::stress::{self, KdRule, Report, Selection, Setup};
+
+/// Print a run's table and notes to stderr, with `extra` after them (written to the
+/// stream itself, not through `eprintln!`, so that the test harness shows them also when the
+/// test passes).
+fn show(report: &Report, extra: &str) {
+    let mut err = std::io::stderr().lock();
+    let notes = report.notes.join("\n");
+    writeln!(err, "{}{notes}{extra}", stress::table(&report.rows)).unwrap();
+}
 
 #[test]
 fn catalogue_has_twenty_cases_with_descriptions() {
@@ -19,27 +30,28 @@ fn catalogue_has_twenty_cases_with_descriptions() {
 
 #[test]
 fn configurations_cover_every_structure_build_and_test() {
-    let all = Config::all();
+    let all = Setup::all();
     for intersect in Intersect::ALL {
         for kind in Kind::ALL {
-            for unit in [Unit::Cpu, Unit::Gpu] {
-                assert!(all.iter().any(|c| c.unit == unit
-                    && c.kind == kind
+            for config in [Config::Cpu(kind), Config::Gpu(kind)] {
+                assert!(all.iter().any(|c| c.config == config
                     && c.intersect == intersect
                     && c.kd_rule.is_none()));
             }
         }
         for kind in [Kind::Kd, Kind::Bvh] {
-            assert!(all.iter().any(|c| c.unit == Unit::Cpu
-                && c.kind == kind
+            assert!(all.iter().any(|c| c.config == Config::Cpu(kind)
                 && c.method == Method::Sah
                 && c.intersect == intersect));
         }
     }
     let sel = Selection {
-        structure: Some(Kind::Kd),
-        intersect: Some(Intersect::Watertight),
-        ..Selection::cpu()
+        case: None,
+        only: Filters {
+            structure: Some(Kind::Kd),
+            intersect: Some(Intersect::Watertight),
+            ..Filters::cpu()
+        },
     };
     let cfgs = sel.configs();
     assert_eq!(cfgs.len(), 2, "{cfgs:?}");
@@ -51,14 +63,7 @@ fn stress_must_cases_pass_on_every_cpu_configuration() {
     let t = std::time::Instant::now();
     let report = stress::run_all(&cases, &Selection::cpu(), Duration::from_secs(20)).unwrap();
     let rows = &report.rows;
-    writeln!(
-        std::io::stderr(),
-        "{}{}\n({:.1} s)",
-        stress::table(rows),
-        report.notes.join("\n"),
-        t.elapsed().as_secs_f64()
-    )
-    .unwrap();
+    show(&report, &format!("\n({:.1} s)", t.elapsed().as_secs_f64()));
     // Every case ran on every CPU configuration, and the watertight rows of every
     // structure and build were musts on the watertight cases.
     let ncfg = Selection::cpu().configs().len();
@@ -68,16 +73,16 @@ fn stress_must_cases_pass_on_every_cpu_configuration() {
             let musts = rows
                 .iter()
                 .filter(|r| {
-                    r.config.kind == kind
-                        && r.config.method == method
-                        && r.config.kd_rule.is_none()
-                        && r.config.intersect == Intersect::Watertight
+                    r.setup.kind() == kind
+                        && r.setup.method == method
+                        && r.setup.kd_rule.is_none()
+                        && r.setup.intersect == Intersect::Watertight
                         && r.must
                 })
                 .count();
             let has = rows
                 .iter()
-                .any(|r| r.config.kind == kind && r.config.method == method);
+                .any(|r| r.setup.kind() == kind && r.setup.method == method);
             assert!(
                 !has || musts >= 15,
                 "{kind:?} {method:?}: {musts} must rows"
@@ -92,7 +97,7 @@ fn stress_must_cases_pass_on_every_cpu_configuration() {
     ] {
         let bad: usize = rows
             .iter()
-            .filter(|r| r.config.kd_rule == Some(rule))
+            .filter(|r| r.setup.kd_rule == Some(rule))
             .map(|r| r.wrong + r.unfinished)
             .sum();
         assert!(bad > 0, "{rule:?} shows nothing wrong");
@@ -116,17 +121,14 @@ fn gpu_watertight_must_cases_pass() {
         .collect();
     assert!(cases.len() >= 4, "{} cases", cases.len());
     let sel = Selection {
-        unit: Some(Unit::Gpu),
-        ..Default::default()
+        case: None,
+        only: Filters {
+            unit: Some(Unit::Gpu),
+            ..Default::default()
+        },
     };
     let report = stress::run_all(&cases, &sel, Duration::from_secs(60)).unwrap();
-    writeln!(
-        std::io::stderr(),
-        "{}{}",
-        stress::table(&report.rows),
-        report.notes.join("\n")
-    )
-    .unwrap();
+    show(&report, "");
     if report.rows.is_empty() {
         // No GL here (run_all fails instead under WATTCAST_REQUIRE_GPU=1).
         assert!(report.notes.iter().any(|n| n.contains("GPU UNAVAILABLE")));
@@ -173,9 +175,15 @@ fn kd_restart_matches_the_stack_traversal() {
     for (seed, n) in [(3u64, 300usize), (4, 2000)] {
         let mesh = wattcast::scene::soup::soup(seed, n, 0.1);
         let tree = KdTree::build(&mesh, &BuildParams::default());
+        let restart = stress::KdRestart::new(
+            KdTree::build(&mesh, &BuildParams::default()),
+            &mesh.tris,
+            KdRule::Restart,
+        )
+        .unwrap();
         for ray in wattcast::scene::soup::rays(seed, 2000) {
             let want = tree.intersect(&ray, &mut Counters::default());
-            let got = stress::kd_restart(&tree, &ray, KdRule::Restart).expect("advances");
+            let got = restart.cast(&ray).expect("advances");
             assert_eq!(got.map(|h| h.prim), want.map(|h| h.prim), "{ray:?}");
         }
     }
@@ -195,12 +203,6 @@ fn stress_from_env() {
     };
     let cases = stress::catalogue(full);
     let report = stress::run_all(&cases, &sel, Duration::from_secs(120)).unwrap();
-    writeln!(
-        std::io::stderr(),
-        "{}{}",
-        stress::table(&report.rows),
-        report.notes.join("\n")
-    )
-    .unwrap();
+    show(&report, "");
     stress::summarise(&report.rows).unwrap();
 }

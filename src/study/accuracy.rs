@@ -13,14 +13,17 @@
 //! - **max/mean rel**: `|t_unit - t_ref| / t_ref` over the pixels where both hit;
 //! - **unfinished**: rays a GPU frame left active (0 on the CPU).
 
-use crate::accel::{self, bvh::Bvh, grid::Grid, kdtree::KdTree, BuildParams, Kind, Method};
+use crate::accel::{BuildParams, Built, Kind, Method};
 use crate::base::camera::{Camera, RayGen};
 use crate::base::error::{Error, Result};
 use crate::base::geom::MISS;
 use crate::base::intersect::Intersect;
 use crate::base::output::Frame;
 use crate::base::reference::{self, mt_t_error_bound, Hit64, Ray64, Reference};
+use crate::gpu::{GpuOptions, GpuSession, GpuTarget};
 use crate::scene::Mesh;
+use crate::study::config::{at_least_one, Config, Size, Unit};
+use clap::ValueEnum;
 use std::time::Instant;
 
 /// How one answer compares with the reference.
@@ -141,27 +144,89 @@ pub fn compare(mesh: &Mesh, cam: &RayGen, want: &Reference, frame: &Frame) -> Re
     Ok(m)
 }
 
+/// The filter options of `wattcast accuracy` and `wattcast stress`: `all` (`None`, the
+/// default) or one value each.
+///
+/// The fields are spelled `std::option::Option` on purpose: clap then parses `all` into
+/// `None` with the value parser instead of reading a plain `Option` as "may be left out".
+#[derive(clap::Args, Clone, Debug, Default, PartialEq, Eq)]
+pub struct Filters {
+    /// all, cpu or gpu.
+    #[arg(long, default_value = "all", value_parser = unit_filter)]
+    pub unit: std::option::Option<Unit>,
+    /// all, naive, grid, kd or bvh.
+    #[arg(long, default_value = "all", value_parser = structure_filter)]
+    pub structure: std::option::Option<Kind>,
+    /// all, faithful or sah.
+    #[arg(long, default_value = "all", value_parser = build_filter)]
+    pub build: std::option::Option<Method>,
+    /// all, mt or watertight.
+    #[arg(long, default_value = "all", value_parser = intersect_filter)]
+    pub intersect: std::option::Option<Intersect>,
+}
+
+impl Filters {
+    /// The CPU configurations only.
+    pub fn cpu() -> Filters {
+        Filters {
+            unit: Some(Unit::Cpu),
+            ..Default::default()
+        }
+    }
+
+    /// Whether every filter takes this configuration.
+    pub fn takes(&self, unit: Unit, kind: Kind, method: Method, intersect: Intersect) -> bool {
+        self.unit.is_none_or(|u| u == unit)
+            && self.structure.is_none_or(|k| k == kind)
+            && self.build.is_none_or(|m| m == method)
+            && self.intersect.is_none_or(|i| i == intersect)
+    }
+}
+
+/// `all` (`None`) or one of `of` by its command-line name (aliases included), for clap.
+fn one_of<T: ValueEnum + Copy>(s: &str, of: &[T]) -> std::result::Result<Option<T>, String> {
+    if s == "all" {
+        return Ok(None);
+    }
+    let names: Vec<_> = of.iter().filter_map(|v| v.to_possible_value()).collect();
+    of.iter()
+        .zip(&names)
+        .find(|(_, p)| p.matches(s, false))
+        .map(|(v, _)| Some(*v))
+        .ok_or_else(|| {
+            let all: Vec<&str> = names.iter().map(|p| p.get_name()).collect();
+            format!("unknown '{s}' (all, {})", all.join(", "))
+        })
+}
+
+/// `--unit`: the ray-casting units only (the raster baseline casts no rays).
+fn unit_filter(s: &str) -> std::result::Result<Option<Unit>, String> {
+    one_of(s, &[Unit::Cpu, Unit::Gpu])
+}
+
+fn structure_filter(s: &str) -> std::result::Result<Option<Kind>, String> {
+    one_of(s, Kind::value_variants())
+}
+
+fn build_filter(s: &str) -> std::result::Result<Option<Method>, String> {
+    one_of(s, Method::value_variants())
+}
+
+fn intersect_filter(s: &str) -> std::result::Result<Option<Intersect>, String> {
+    one_of(s, Intersect::value_variants())
+}
+
 /// `wattcast accuracy`.
 #[derive(clap::Args, Debug, Clone)]
 pub struct AccuracyArgs {
     /// A built-in scene or an .obj/.ply file.
     #[arg(long, default_value = "bunny")]
     pub scene: String,
-    /// Image size WxH.
+    /// Image size WxH (or N for NxN).
     #[arg(long, default_value = "512x512")]
-    pub size: String,
-    /// all, cpu or gpu.
-    #[arg(long, default_value = "all")]
-    pub unit: String,
-    /// all, naive, grid, kd or bvh.
-    #[arg(long, default_value = "all")]
-    pub structure: String,
-    /// all, faithful or sah.
-    #[arg(long, default_value = "all")]
-    pub build: String,
-    /// all, mt or watertight.
-    #[arg(long, default_value = "all")]
-    pub intersect: String,
+    pub size: Size,
+    #[command(flatten)]
+    pub only: Filters,
     /// Frame number: the default view turned this many degrees about the up axis.
     #[arg(long, default_value_t = 0)]
     pub frame: u32,
@@ -169,202 +234,188 @@ pub struct AccuracyArgs {
     #[arg(long, default_value_t = 4e9)]
     pub naive_limit: f64,
     /// CPU threads (default: one per core).
-    #[arg(long)]
+    #[arg(long, value_parser = at_least_one::<usize>)]
     pub threads: Option<usize>,
+}
+
+/// One configuration of the table: a unit and structure, its build and its test.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Variant {
+    pub config: Config,
+    pub method: Method,
+    pub intersect: Intersect,
+}
+
+impl Variant {
+    fn kind(self) -> Kind {
+        self.config.kind().expect("accuracy variants cast rays")
+    }
+
+    fn params(self) -> BuildParams {
+        BuildParams {
+            method: self.method,
+            intersect: self.intersect,
+            ..Default::default()
+        }
+    }
+}
+
+/// The variants `only` takes, in the table's order: CPU then GPU, each by test, structure
+/// and build (SAH builds exist for kd and bvh only).
+pub fn variants(only: &Filters) -> Vec<Variant> {
+    let mut v = Vec::new();
+    for unit in [Unit::Cpu, Unit::Gpu] {
+        for intersect in Intersect::ALL {
+            for kind in Kind::ALL {
+                for &method in Method::value_variants() {
+                    let applies =
+                        method == Method::Faithful || matches!(kind, Kind::Kd | Kind::Bvh);
+                    if applies && only.takes(unit, kind, method, intersect) {
+                        v.push(Variant {
+                            config: Config::new(unit, kind),
+                            method,
+                            intersect,
+                        });
+                    }
+                }
+            }
+        }
+    }
+    v
 }
 
 /// One row of the table.
 #[derive(Clone, Debug)]
 pub struct Row {
-    pub unit: &'static str,
-    pub structure: &'static str,
-    pub build: &'static str,
-    pub intersect: &'static str,
+    pub variant: Variant,
     pub metrics: Metrics,
     pub ms: f64,
 }
 
-fn pick<'a>(opt: &str, all: &[&'a str], what: &str) -> Result<Vec<&'a str>> {
-    if opt == "all" {
-        return Ok(all.to_vec());
-    }
-    all.iter()
-        .find(|a| **a == opt)
-        .map(|a| vec![*a])
-        .ok_or_else(|| {
-            Error::input(format!(
-                "--{what}: unknown '{opt}' (all, {})",
-                all.join(", ")
-            ))
-        })
+/// A run in progress: the scene, its reference frame, the rows and the notes so far.
+struct Study<'a> {
+    mesh: &'a Mesh,
+    cam: &'a RayGen,
+    want: &'a Reference,
+    naive_limit: f64,
+    rows: Vec<Row>,
+    notes: String,
 }
 
-fn parse_size(s: &str) -> Result<(u32, u32)> {
-    let bad = || Error::input(format!("--size: '{s}' is not WxH (e.g. 512x512)"));
-    let (a, b) = s.split_once(['x', 'X']).ok_or_else(bad)?;
-    let w: u32 = a.trim().parse().map_err(|_| bad())?;
-    let h: u32 = b.trim().parse().map_err(|_| bad())?;
-    if w == 0 || h == 0 || w > 16384 || h > 16384 {
-        return Err(bad());
+impl Study<'_> {
+    /// Triangles x pixels: the naive caster's ray-triangle tests.
+    fn naive_cost(&self) -> f64 {
+        self.mesh.active.len() as f64 * (self.cam.width as f64 * self.cam.height as f64)
     }
-    Ok((w, h))
-}
 
-/// Run every selected configuration and return the table rows (printing skips and
-/// failures as they happen).
-pub fn run(args: &AccuracyArgs) -> Result<(Vec<Row>, String)> {
-    let mesh = crate::scene::resolve(&args.scene)?;
-    let (w, h) = parse_size(&args.size)?;
-    let cam = Camera::default_for(&mesh.bounds)
-        .rotated(args.frame as f64)
-        .raygen(w, h)?;
-    let units = pick(&args.unit, &["cpu", "gpu"], "unit")?;
-    let structs = pick(
-        &args.structure,
-        &["naive", "grid", "kd", "bvh"],
-        "structure",
-    )?;
-    let builds = pick(&args.build, &["faithful", "sah"], "build")?;
-    let tests = pick(&args.intersect, &["mt", "watertight"], "intersect")?;
-    let pool = crate::cpu::pool(args.threads)?;
-    let mut notes = String::new();
-    let t0 = Instant::now();
-    let want = pool.install(|| reference::render(mesh.tris.clone(), &mesh.active, &cam));
-    notes.push_str(&format!(
-        "reference: float64 BVH, {} of {} pixels hit, {:.0} ms\n",
-        want.hits(),
-        want.prim.len(),
-        t0.elapsed().as_secs_f64() * 1e3
-    ));
-    let naive_cost = mesh.active.len() as f64 * (w as f64 * h as f64);
-    let naive_ok = naive_cost <= args.naive_limit;
-    let mut rows = Vec::new();
-    let push = |rows: &mut Vec<Row>,
-                unit,
-                structure,
-                build,
-                intersect,
-                frame: &Frame,
-                ms,
-                unf|
-     -> Result<()> {
-        let mut metrics = compare(&mesh, &cam, &want, frame)?;
-        metrics.unfinished = unf;
-        rows.push(Row {
-            unit,
-            structure,
-            build,
-            intersect,
+    /// Whether `v` is a naive caster over `--naive-limit` (noted as skipped).
+    fn skips(&mut self, v: Variant) -> bool {
+        let cost = self.naive_cost();
+        if v.kind() != Kind::Naive || cost <= self.naive_limit {
+            return false;
+        }
+        let (t, limit) = (v.intersect.name(), self.naive_limit);
+        self.notes.push_str(&match v.config.unit() {
+            Unit::Cpu => format!(
+                "cpu naive {t}: skipped: {} triangles x {} pixels = {cost:.2e} tests exceeds --naive-limit {limit:.1e}\n",
+                self.mesh.active.len(),
+                self.cam.width * self.cam.height,
+            ),
+            _ => format!("gpu naive {t}: skipped: {cost:.2e} tests exceeds --naive-limit {limit:.1e}\n"),
+        });
+        true
+    }
+
+    /// The row of `v` from its frame.
+    fn push(&mut self, variant: Variant, frame: &Frame, ms: f64, unfinished: u64) -> Result<()> {
+        let mut metrics = compare(self.mesh, self.cam, self.want, frame)?;
+        metrics.unfinished = unfinished;
+        self.rows.push(Row {
+            variant,
             metrics,
             ms,
         });
         Ok(())
-    };
-    // Which builds apply to which structure.
-    let applies = |s: &str, b: &str| b == "faithful" || s == "kd" || s == "bvh";
-    let method = |b: &str| {
-        if b == "sah" {
-            Method::Sah
-        } else {
-            Method::Faithful
+    }
+
+    fn cpu(&mut self, variants: &[Variant], pool: &rayon::ThreadPool) -> Result<()> {
+        for &v in variants {
+            if self.skips(v) {
+                continue;
+            }
+            let built = Built::new(v.kind(), self.mesh, &v.params());
+            let f = crate::cpu::render(built.accel(), &self.mesh.tris, self.cam, pool);
+            self.push(v, &f.frame, f.trace_ms, 0)?;
         }
-    };
-    let kind = |s: &str| Kind::parse(s).expect("known structure");
-    let intersect = |t: &str| Intersect::parse(t).expect("known test");
-    if units.contains(&"cpu") {
-        for &t in &tests {
-            for &s in &structs {
-                for &b in builds.iter().filter(|b| applies(s, b)) {
-                    if s == "naive" && !naive_ok {
-                        notes.push_str(&format!(
-                            "cpu naive {t}: skipped: {} triangles x {} pixels = {:.2e} tests exceeds --naive-limit {:.1e}\n",
-                            mesh.active.len(), w * h, naive_cost, args.naive_limit
-                        ));
-                        continue;
-                    }
-                    let params = BuildParams {
-                        method: method(b),
-                        intersect: intersect(t),
-                        ..Default::default()
-                    };
-                    let a = accel::build(kind(s), &mesh, &params);
-                    let f = crate::cpu::render(a.as_ref(), &mesh.tris, &cam, &pool);
-                    push(
-                        &mut rows,
-                        "cpu",
-                        kind(s).name(),
-                        method(b).name(),
-                        intersect(t).name(),
-                        &f.frame,
-                        f.trace_ms,
-                        0,
-                    )?;
-                }
+        Ok(())
+    }
+
+    /// The GPU rows, in one GL session (none, with a note, where it does not open).
+    fn gpu(&mut self, variants: &[Variant]) -> Result<()> {
+        let mut sess = match GpuSession::open() {
+            Ok(s) => s,
+            Err(e) => {
+                self.notes
+                    .push_str(&format!("gpu: UNAVAILABLE: {e}: no gpu rows\n"));
+                return Ok(());
+            }
+        };
+        self.notes.push_str(&format!("gpu: {}\n", sess.renderer()));
+        for &v in variants {
+            if self.skips(v) {
+                continue;
+            }
+            let opts = GpuOptions {
+                intersect: v.intersect,
+                ..Default::default()
+            };
+            let built = Built::new(v.kind(), self.mesh, &v.params());
+            match sess.render(self.mesh, GpuTarget::from(&built), self.cam, &opts) {
+                Ok(f) => self.push(v, &f.frame, f.wall_ms, f.unfinished)?,
+                Err(e) => self.notes.push_str(&format!(
+                    "gpu {} {} {}: failed: {e}\n",
+                    v.kind().name(),
+                    v.method.name(),
+                    v.intersect.name()
+                )),
             }
         }
+        Ok(())
     }
-    if units.contains(&"gpu") {
-        match crate::gpu::GpuSession::open() {
-            Err(e) => notes.push_str(&format!("gpu: UNAVAILABLE: {e}: no gpu rows\n")),
-            Ok(mut sess) => {
-                notes.push_str(&format!("gpu: {}\n", sess.renderer()));
-                for &t in &tests {
-                    let opts = crate::gpu::GpuOptions {
-                        intersect: intersect(t),
-                        ..Default::default()
-                    };
-                    for &s in &structs {
-                        for &b in builds.iter().filter(|b| applies(s, b)) {
-                            if s == "naive" && !naive_ok {
-                                notes.push_str(&format!(
-                                    "gpu naive {t}: skipped: {naive_cost:.2e} tests exceeds --naive-limit {:.1e}\n",
-                                    args.naive_limit
-                                ));
-                                continue;
-                            }
-                            let params = BuildParams {
-                                method: method(b),
-                                intersect: intersect(t),
-                                ..Default::default()
-                            };
-                            let (g, k, v);
-                            let target = match s {
-                                "naive" => crate::gpu::GpuTarget::Naive,
-                                "grid" => {
-                                    g = Grid::build(&mesh, &params);
-                                    crate::gpu::GpuTarget::Grid(&g)
-                                }
-                                "kd" => {
-                                    k = KdTree::build_with(&mesh, &params);
-                                    crate::gpu::GpuTarget::Kd(&k)
-                                }
-                                _ => {
-                                    v = Bvh::build_with(&mesh, &params);
-                                    crate::gpu::GpuTarget::Bvh(&v)
-                                }
-                            };
-                            match sess.render(&mesh, target, &cam, &opts) {
-                                Ok(f) => push(
-                                    &mut rows,
-                                    "gpu",
-                                    kind(s).name(),
-                                    method(b).name(),
-                                    intersect(t).name(),
-                                    &f.frame,
-                                    f.wall_ms,
-                                    f.unfinished,
-                                )?,
-                                Err(e) => {
-                                    notes.push_str(&format!("gpu {s} {b} {t}: failed: {e}\n"))
-                                }
-                            }
-                        }
-                    }
-                }
-            }
-        }
+}
+
+/// Run every selected configuration and return the table rows and the notes (the
+/// reference, skips and failures).
+pub fn run(args: &AccuracyArgs) -> Result<(Vec<Row>, String)> {
+    let mesh = crate::scene::resolve(&args.scene)?;
+    let (w, h) = args.size.pair();
+    let cam = Camera::default_for(&mesh.bounds)
+        .rotated(args.frame as f64)
+        .raygen(w, h)?;
+    let pool = crate::cpu::pool(args.threads)?;
+    let t0 = Instant::now();
+    let want = pool.install(|| reference::render(mesh.tris.clone(), &mesh.active, &cam));
+    let mut study = Study {
+        mesh: &mesh,
+        cam: &cam,
+        want: &want,
+        naive_limit: args.naive_limit,
+        rows: Vec::new(),
+        notes: format!(
+            "reference: float64 BVH, {} of {} pixels hit, {:.0} ms\n",
+            want.hits(),
+            want.prim.len(),
+            t0.elapsed().as_secs_f64() * 1e3
+        ),
+    };
+    let (cpu, gpu): (Vec<Variant>, Vec<Variant>) = variants(&args.only)
+        .into_iter()
+        .partition(|v| v.config.unit() == Unit::Cpu);
+    study.cpu(&cpu, &pool)?;
+    if args.only.unit.is_none_or(|u| u == Unit::Gpu) {
+        study.gpu(&gpu)?;
     }
-    Ok((rows, notes))
+    Ok((study.rows, study.notes))
 }
 
 /// Format the table.
@@ -388,10 +439,10 @@ pub fn table(rows: &[Row]) -> String {
         let m = &r.metrics;
         s.push_str(&format!(
             "{:<4} {:<7} {:<9} {:<10} {:>9} {:>11.4} {:>9.4} {:>7} {:>10.2e} {:>10.2e} {:>10} {:>9.1}\n",
-            r.unit,
-            r.structure,
-            r.build,
-            r.intersect,
+            r.variant.config.unit().name(),
+            r.variant.config.structure(),
+            r.variant.method.name(),
+            r.variant.intersect.name(),
             m.rays,
             m.pct(m.wrong_hit_miss),
             m.pct(m.wrong_prim),
@@ -413,4 +464,57 @@ pub fn accuracy(args: &AccuracyArgs) -> Result<()> {
     print!("{notes}");
     print!("{}", table(&rows));
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Cli {
+        #[command(flatten)]
+        only: Filters,
+    }
+
+    fn parse(args: &[&str]) -> std::result::Result<Filters, clap::Error> {
+        Cli::try_parse_from(std::iter::once("x").chain(args.iter().copied())).map(|c| c.only)
+    }
+
+    #[test]
+    fn filters_take_all_or_one_value() {
+        assert_eq!(parse(&[]).unwrap(), Filters::default());
+        assert_eq!(parse(&["--unit", "all"]).unwrap(), Filters::default());
+        let f = parse(&["--unit", "gpu", "--intersect", "wt", "--build", "sah"]).unwrap();
+        let want = Filters {
+            unit: Some(Unit::Gpu),
+            structure: None,
+            build: Some(Method::Sah),
+            intersect: Some(Intersect::Watertight),
+        };
+        assert_eq!(f, want);
+        for bad in [
+            ["--unit", "raster"],
+            ["--structure", "octree"],
+            ["--build", "fast"],
+        ] {
+            let e = parse(&bad).unwrap_err().to_string();
+            assert!(e.contains(bad[0]) && e.contains(bad[1]), "{e}");
+        }
+    }
+
+    #[test]
+    fn variants_follow_the_filters_and_the_builds_that_exist() {
+        let all = variants(&Filters::default());
+        // naive, grid, kd, kd-sah, bvh, bvh-sah, by unit and test.
+        assert_eq!(all.len(), 2 * 2 * 6);
+        assert!(all[..12].iter().all(|v| v.config.unit() == Unit::Cpu));
+        let sah = Filters {
+            build: Some(Method::Sah),
+            ..Filters::cpu()
+        };
+        assert!(variants(&sah)
+            .iter()
+            .all(|v| matches!(v.config, Config::Cpu(Kind::Kd | Kind::Bvh))));
+    }
 }
