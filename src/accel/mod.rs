@@ -115,15 +115,6 @@ pub enum Method {
 }
 
 impl Method {
-    pub fn parse(s: &str) -> Result<Method> {
-        match s {
-            "faithful" => Ok(Method::Faithful),
-            "sah" => Ok(Method::Sah),
-            _ => Err(Error::input(format!(
-                "--build: unknown build '{s}' (faithful, sah)"
-            ))),
-        }
-    }
     pub fn name(self) -> &'static str {
         match self {
             Method::Faithful => "faithful",
@@ -224,13 +215,6 @@ impl Kind {
             Kind::Bvh => "bvh",
         }
     }
-
-    pub fn parse(s: &str) -> Result<Kind> {
-        Kind::ALL
-            .into_iter()
-            .find(|k| k.name() == s)
-            .ok_or_else(|| Error::input(format!("unknown structure '{s}' (naive, grid, kd, bvh)")))
-    }
 }
 
 /// Check that `params.method` applies to `kind` (SAH builds exist for the BVH and Kd-tree).
@@ -238,7 +222,7 @@ pub fn check_method(kind: Kind, params: &BuildParams) -> Result<()> {
     match (kind, params.method) {
         (_, Method::Faithful) | (Kind::Bvh | Kind::Kd, Method::Sah) => Ok(()),
         (k, Method::Sah) => Err(Error::input(format!(
-            "--build sah: there is no SAH build for '{}' (SAH is implemented for bvh and kd)",
+            "there is no SAH build for '{}' (SAH is implemented for bvh and kd)",
             k.name()
         ))),
     }

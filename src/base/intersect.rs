@@ -6,7 +6,6 @@
 //!
 //! The GLSL versions in `glsl/intersect.glsl` perform the same operations in the same order.
 
-use crate::base::error::{Error, Result};
 use crate::base::geom::{Aabb, Ray, Triangle};
 
 /// Which ray–triangle test a unit uses (`--intersect mt|watertight`): the thesis'
@@ -34,16 +33,6 @@ pub enum Intersect {
 
 impl Intersect {
     pub const ALL: [Intersect; 2] = [Intersect::Mt, Intersect::Watertight];
-
-    pub fn parse(s: &str) -> Result<Intersect> {
-        match s {
-            "mt" => Ok(Intersect::Mt),
-            "watertight" | "wt" => Ok(Intersect::Watertight),
-            _ => Err(Error::input(format!(
-                "--intersect: unknown test '{s}' (mt, watertight)"
-            ))),
-        }
-    }
 
     pub fn name(self) -> &'static str {
         match self {

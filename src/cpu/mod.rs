@@ -30,7 +30,7 @@ pub fn pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
     let mut b = rayon::ThreadPoolBuilder::new();
     if let Some(n) = threads {
         if n == 0 {
-            return Err(Error::input("--threads: must be at least 1"));
+            return Err(Error::input("a thread pool needs at least 1 thread"));
         }
         b = b.num_threads(n);
     }
@@ -104,24 +104,6 @@ pub enum Traversal {
 }
 
 impl Traversal {
-    pub fn parse(s: &str) -> Result<Traversal> {
-        match s {
-            "scalar" => Ok(Traversal::Scalar),
-            "packet" => Ok(Traversal::Packet),
-            _ => Err(Error::input(format!(
-                "--cpu-traversal: unknown traversal '{s}' (scalar, packet)"
-            ))),
-        }
-    }
-    /// `--cpu-traversal` as given, or the mode's default: scalar with `--faithful`, packet
-    /// otherwise.
-    pub fn choose(arg: Option<&str>, faithful: bool) -> Result<Traversal> {
-        match arg {
-            Some(s) => Traversal::parse(s),
-            None if faithful => Ok(Traversal::Scalar),
-            None => Ok(Traversal::Packet),
-        }
-    }
     pub fn name(self) -> &'static str {
         match self {
             Traversal::Scalar => "scalar",

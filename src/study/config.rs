@@ -137,14 +137,6 @@ impl Config {
     }
 }
 
-impl Config {
-    /// A configuration's name as in [`Config::name`], for `--configs`.
-    pub fn parse(s: &str) -> Result<Config> {
-        s.parse()
-            .map_err(|e: String| Error::input(format!("--configs: {e}")))
-    }
-}
-
 impl fmt::Display for Config {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         f.write_str(&self.name())

@@ -279,7 +279,9 @@ mod structure_name {
     pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<Kind>, D::Error> {
         match String::deserialize(d)?.as_str() {
             "raster" => Ok(None),
-            s => Kind::parse(s).map(Some).map_err(serde::de::Error::custom),
+            s => <Kind as clap::ValueEnum>::from_str(s, false)
+                .map(Some)
+                .map_err(serde::de::Error::custom),
         }
     }
 }
