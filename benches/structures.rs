@@ -37,14 +37,7 @@ fn scenes() -> Vec<(String, Mesh)> {
 }
 
 /// Every structure x build pair that exists.
-const CONFIGS: [(Kind, Method); 6] = [
-    (Kind::Naive, Method::Faithful),
-    (Kind::Grid, Method::Faithful),
-    (Kind::Kd, Method::Faithful),
-    (Kind::Kd, Method::Sah),
-    (Kind::Bvh, Method::Faithful),
-    (Kind::Bvh, Method::Sah),
-];
+const CONFIGS: [(Kind, Method); 6] = Kind::BUILDS;
 
 fn name(kind: Kind, method: Method) -> String {
     format!("{}-{}", kind.name(), method.name())

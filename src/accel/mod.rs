@@ -207,6 +207,17 @@ pub enum Kind {
 impl Kind {
     pub const ALL: [Kind; 4] = [Kind::Naive, Kind::Grid, Kind::Kd, Kind::Bvh];
 
+    /// Every structure with every build it has: the faithful build of each, SAH for the
+    /// Kd-tree and the BVH.
+    pub const BUILDS: [(Kind, Method); 6] = [
+        (Kind::Naive, Method::Faithful),
+        (Kind::Grid, Method::Faithful),
+        (Kind::Kd, Method::Faithful),
+        (Kind::Kd, Method::Sah),
+        (Kind::Bvh, Method::Faithful),
+        (Kind::Bvh, Method::Sah),
+    ];
+
     pub fn name(self) -> &'static str {
         match self {
             Kind::Naive => "naive",

@@ -635,7 +635,13 @@ fn run_cells(
                 built: built.map(|b| &b.1),
                 caster: caster.as_ref().map(|c| c.caster()),
             };
-            match run_cell(ctx, mesh, *config, through, (*w, *h), &p.bar, &mut row) {
+            let cell = Cell {
+                mesh,
+                c: *config,
+                through,
+                size: (*w, *h),
+            };
+            match run_cell(ctx, cell, &p.bar, &mut row) {
                 Ok(CellEnd::Done(f, s)) => {
                     frames = f;
                     samples = s;
@@ -1054,15 +1060,27 @@ struct Measured {
     traces: Vec<energy::Trace>,
 }
 
+/// One cell being run: its mesh, configuration, structure and size.
+#[derive(Clone, Copy)]
+struct Cell<'a> {
+    mesh: &'a Mesh,
+    c: Config,
+    through: Through<'a>,
+    size: (u32, u32),
+}
+
 fn run_cell(
     ctx: &mut Ctx,
-    mesh: &Mesh,
-    c: Config,
-    through: Through,
-    (w, h): (u32, u32),
+    cell: Cell,
     bar: &indicatif::ProgressBar,
     row: &mut Row,
 ) -> Result<CellEnd> {
+    let Cell {
+        mesh,
+        c,
+        through,
+        size: (w, h),
+    } = cell;
     let opts = frame_opts(ctx, mesh);
     // Warm-up: unmeasured frames from the first view.
     let cam0 = Camera::default_for(&mesh.bounds).raygen(w, h)?;
@@ -1072,7 +1090,7 @@ fn run_cell(
             return Ok(CellEnd::Interrupted);
         }
     }
-    let m = match measure_frames(ctx, mesh, c, through, (w, h), bar, &opts)? {
+    let m = match measure_frames(ctx, cell, bar, &opts)? {
         Some(m) => m,
         None => return Ok(CellEnd::Interrupted),
     };
@@ -1086,13 +1104,16 @@ fn run_cell(
 /// their own thread; `None` when the run was interrupted.
 fn measure_frames(
     ctx: &mut Ctx,
-    mesh: &Mesh,
-    c: Config,
-    through: Through,
-    (w, h): (u32, u32),
+    cell: Cell,
     bar: &indicatif::ProgressBar,
     opts: &FrameOpts,
 ) -> Result<Option<Measured>> {
+    let Cell {
+        mesh,
+        c,
+        through,
+        size: (w, h),
+    } = cell;
     let s = ctx.settings.clone();
     let base = Camera::default_for(&mesh.bounds);
     let sampler = (!ctx.meters.is_empty())

@@ -313,16 +313,6 @@ enum Gpu {
     NotAsked,
 }
 
-/// Every (structure, build) pair: the faithful build of each structure, SAH for kd and bvh.
-const STRUCTURES: [(Kind, Method); 6] = [
-    (Kind::Naive, Method::Faithful),
-    (Kind::Grid, Method::Faithful),
-    (Kind::Kd, Method::Faithful),
-    (Kind::Kd, Method::Sah),
-    (Kind::Bvh, Method::Faithful),
-    (Kind::Bvh, Method::Sah),
-];
-
 /// The measurements of one scene at one size.
 struct Case<'a> {
     mesh: &'a Mesh,
@@ -391,7 +381,7 @@ fn measure(
     };
 
     let naive_cost = mesh.active.len() as f64 * w as f64 * h as f64;
-    for (kind, method) in STRUCTURES {
+    for (kind, method) in Kind::BUILDS {
         if kind == Kind::Naive && naive_cost > args.naive_limit {
             log(format!(
                 "{} {w}x{h}: naive casters skipped: {} triangles x {} pixels = {naive_cost:.2e} tests per frame exceeds --naive-limit {:.1e}",
