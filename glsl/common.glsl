@@ -3,16 +3,16 @@
 // (right): the result record every pass writes and the ping-ponged hit record.
 //
 // Ray textures (raygen.frag, one texel per pixel; or given rays written by
-// GpuSession::trace_rays, src/gpu/textures.rs ray_texels, one texel per ray):
+// GpuSession::trace_rays, src/gpu/layout/texels.rs ray_texels, one texel per ray):
 //   u_ray_o   = (origin xyz, parallel mask: bit a set when axis a does not move)
 //   u_ray_d   = (direction xyz, sign mask: bit a set when d[a] > 0 as the CPU sees it)
 //   u_ray_inv = (1 / direction xyz, 0): 0 on a parallel axis, never infinity
 // A parallel axis (|d| <= 2^-128, zeros of either sign included: the float32 reciprocal
 // would overflow) is decided by the origin alone in every traversal pass, in both
 // intersection variants, so no shader ever forms or uses a reciprocal of zero.
-// Hit record (HIT_*; src/gpu/passes.rs): (t, primitive id or -1, loop iterations, finished)
-
-#define INF uintBitsToFloat(0x7F800000u)
+// Hit record (HIT_*; src/gpu/passes.rs): (t, primitive id or HIT_NONE, loop iterations,
+// HIT_FINISHED or HIT_ACTIVE). The generated prelude defines these, INF, the outputs'
+// locations (OUT_*) and the masks' axis bits (AXIS_BITS, src/gpu/layout/texels.rs).
 
 uniform sampler2D u_ray_o;
 uniform sampler2D u_ray_d;
@@ -25,9 +25,9 @@ uniform int u_first;
 // --iters-per-pass: loop iterations per ray in one pass.
 uniform int u_iters;
 
-layout(location = 0) out vec4 o_result;
-layout(location = 1) out vec4 o_hit;
-layout(location = 2) out vec4 o_state0;
+layout(location = OUT_RESULT) out vec4 o_result;
+layout(location = OUT_HIT) out vec4 o_hit;
+layout(location = OUT_STATE0) out vec4 o_state0;
 
 struct Ray {
     vec3 o;
@@ -47,8 +47,8 @@ Ray load_ray(ivec2 px) {
     int sm = int(dd.w);
     r.d = dd.xyz;
     r.inv = texelFetch(u_ray_inv, px, 0).xyz;
-    r.par = bvec3((m & 1) != 0, (m & 2) != 0, (m & 4) != 0);
-    r.pos = bvec3((sm & 1) != 0, (sm & 2) != 0, (sm & 4) != 0);
+    r.par = notEqual(ivec3(m) & AXIS_BITS, ivec3(0));
+    r.pos = notEqual(ivec3(sm) & AXIS_BITS, ivec3(0));
     return r;
 }
 
@@ -68,7 +68,7 @@ Best load_best(ivec2 px) {
     Best b;
     if (u_first != 0) {
         b.t = INF;
-        b.prim = -1;
+        b.prim = int(HIT_NONE);
         b.cost = 0.0;
     } else {
         vec4 h = texelFetch(u_hit_in, px, 0);
@@ -94,7 +94,7 @@ void write_best(Best b, int iters, bool done) {
     h.HIT_T = b.t;
     h.HIT_PRIM = float(b.prim);
     h.HIT_COST = b.cost + float(iters);
-    h.HIT_DONE = done ? 1.0 : 0.0;
+    h.HIT_DONE = done ? HIT_FINISHED : HIT_ACTIVE;
     o_hit = h;
     o_result = h;
 }

@@ -1,5 +1,5 @@
 // The two intersection tests every structure shares, ported operation for operation from
-// src/intersect.rs so that the GPU rounds as the CPU does:
+// src/base/intersect.rs so that the GPU rounds as the CPU does:
 // - moller_trumbore: Möller–Trumbore in the form of Thrane and Simonsen (Figure 3-2), no
 //   epsilon: det == 0 is a miss, a hit needs u in [0, 1], v >= 0, u + v <= 1 and t > 0;
 // - ray_box: Woo's slab test (Figure 4-1), an axis the ray does not move along tested by
@@ -44,9 +44,12 @@ float moller_trumbore(Ray r, vec3 v0, vec3 v1, vec3 v2) {
     return (t > 0.0) ? t : -1.0;
 }
 
-// Woo's slab test: whether the ray meets box [bmin, bmax] within [t_min, t_max]; the
-// interval is returned in t0, t1.
-bool ray_box(Ray r, vec3 bmin, vec3 bmax, float t_min, float t_max, out float t0, out float t1) {
+// Woo's slab test one axis at a time, each axis' exit distance multiplied by `widen` (1 for
+// the thesis' test, WT_WIDEN for the watertight one): whether the ray meets box
+// [bmin, bmax] within [t_min, t_max]; the interval is returned in t0, t1. Written so that
+// a NaN fails the test (as pbrt-v4's; the thesis' test never meets one: its inputs and
+// reciprocals are finite, and multiplying by 1 is exact).
+bool slab_test(Ray r, vec3 bmin, vec3 bmax, float t_min, float t_max, float widen, out float t0, out float t1) {
     precise float a0 = t_min;
     precise float a1 = t_max;
     t0 = a0;
@@ -65,19 +68,26 @@ bool ray_box(Ray r, vec3 bmin, vec3 bmax, float t_min, float t_max, out float t0
             tn = tf;
             tf = x;
         }
+        tf = tf * widen;
         if (tn > a0) {
             a0 = tn;
         }
         if (tf < a1) {
             a1 = tf;
         }
-        if (a0 > a1) {
+        if (!(a0 <= a1)) {
             return false;
         }
     }
     t0 = a0;
     t1 = a1;
     return true;
+}
+
+// Woo's slab test: whether the ray meets box [bmin, bmax] within [t_min, t_max]; the
+// interval is returned in t0, t1.
+bool ray_box(Ray r, vec3 bmin, vec3 bmax, float t_min, float t_max, out float t0, out float t1) {
+    return slab_test(r, bmin, bmax, t_min, t_max, 1.0, t0, t1);
 }
 
 // Woo's slab test without branches, for the faster traversals (trace_bvh_ordered.frag):
@@ -104,7 +114,7 @@ bool ray_box_hit(Ray r, vec3 bmin, vec3 bmax, float t_max) {
 // ray_box(), which are Möller–Trumbore and Woo's slab test without WATERTIGHT (the shaders
 // above, unchanged) and, with it:
 // - hit_triangle = watertight(): the test of Woop, Benthin and Wald (JCGT 2013) with
-//   pbrt-v4's conservative bound on t, src/intersect.rs `watertight`, operation for
+//   pbrt-v4's conservative bound on t, src/base/intersect.rs `watertight`, operation for
 //   operation. Quotients (the shear, 1 / det) are computed in float64 where the GPU has it
 //   (HAVE_FP64; a float64 quotient of two float32 values rounded to float32 is the
 //   correctly rounded float32 quotient the CPU computes), else in float32 (GLSL allows
@@ -217,39 +227,7 @@ float watertight(Ray r, vec3 v0, vec3 v1, vec3 v2) {
 
 // pbrt-v4's conservative slab test: as ray_box above, each exit distance widened by WT_WIDEN.
 bool ray_box_wt(Ray r, vec3 bmin, vec3 bmax, float t_min, float t_max, out float t0, out float t1) {
-    precise float a0 = t_min;
-    precise float a1 = t_max;
-    t0 = a0;
-    t1 = a1;
-    for (int a = 0; a < 3; ++a) {
-        if (r.par[a]) {
-            if (r.o[a] < bmin[a] || r.o[a] > bmax[a]) {
-                return false;
-            }
-            continue;
-        }
-        precise float tn = (bmin[a] - r.o[a]) * r.inv[a];
-        precise float tf = (bmax[a] - r.o[a]) * r.inv[a];
-        if (tn > tf) {
-            precise float x = tn;
-            tn = tf;
-            tf = x;
-        }
-        tf = tf * WT_WIDEN;
-        if (tn > a0) {
-            a0 = tn;
-        }
-        if (tf < a1) {
-            a1 = tf;
-        }
-        // Written so that a NaN fails the test.
-        if (!(a0 <= a1)) {
-            return false;
-        }
-    }
-    t0 = a0;
-    t1 = a1;
-    return true;
+    return slab_test(r, bmin, bmax, t_min, t_max, WT_WIDEN, t0, t1);
 }
 
 // From here on (the traversal passes), the watertight pair.

@@ -7,7 +7,7 @@
 uniform sampler2D u_result;
 
 void main() {
-    if (texelFetch(u_result, ivec2(gl_FragCoord.xy), 0).HIT_DONE != 0.0) {
+    if (texelFetch(u_result, ivec2(gl_FragCoord.xy), 0).HIT_DONE != HIT_ACTIVE) {
         discard;
     }
 }

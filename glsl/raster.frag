@@ -8,8 +8,8 @@ in vec3 v_pos;
 flat in uint v_prim;
 flat in vec3 v_normal;
 
-layout(location = 0) out vec4 o_hit;
-layout(location = 1) out vec4 o_color;
+layout(location = RASTER_HIT) out vec4 o_hit;
+layout(location = RASTER_COLOR) out vec4 o_color;
 
 void main() {
     vec3 e = v_pos - u_eye;
@@ -21,7 +21,7 @@ void main() {
     vec4 h = vec4(0.0);
     h.HIT_T = t;
     h.HIT_PRIM = float(v_prim);
-    h.HIT_DONE = 1.0;
+    h.HIT_DONE = HIT_FINISHED;
     o_hit = h;
     o_color = vec4(vec3(level / 255.0), 1.0);
 }

@@ -4,9 +4,9 @@
 
 uniform mat4 u_mvp;
 
-layout(location = 0) in vec3 a_pos;
-layout(location = 1) in uint a_prim;
-layout(location = 2) in vec3 a_normal;
+layout(location = ATTR_POS) in vec3 a_pos;
+layout(location = ATTR_PRIM) in uint a_prim;
+layout(location = ATTR_NORMAL) in vec3 a_normal;
 
 out vec3 v_pos;
 flat out uint v_prim;

@@ -1,5 +1,5 @@
 // Ray generation (Figure 3-5, first box): one primary ray per pixel from the camera
-// uniforms, with the convention of src/camera.rs:
+// uniforms, with the convention of src/base/camera.rs:
 //   x = (2 (i + 0.5) / W - 1) tan(fov / 2) W / H,  y = (1 - 2 (j + 0.5) / H) tan(fov / 2)
 //   direction = normalize(x right + y up2 + forward), origin = eye
 // with i the column from the left and j the row from the TOP (gl_FragCoord counts rows
@@ -18,21 +18,22 @@
 uniform vec3 u_eye;
 uniform ivec2 u_size;
 #ifdef HAVE_FP64
-// right xyz, up2 xyz, forward xyz, tan(fov / 2): float64 bit patterns as (low, high) words.
-uniform uvec2 u_basis64[10];
+// right xyz, up2 xyz, forward xyz, tan(fov / 2) (BASIS64 values): float64 bit patterns as
+// (low, high) words.
+uniform uvec2 u_basis64[BASIS64];
 #endif
 uniform vec3 u_right;
 uniform vec3 u_up2;
 uniform vec3 u_forward;
 uniform float u_tan_half;
 
-layout(location = 0) out vec4 o_ray_o;
-layout(location = 1) out vec4 o_ray_d;
-layout(location = 2) out vec4 o_ray_inv;
+layout(location = RAY_O) out vec4 o_ray_o;
+layout(location = RAY_D) out vec4 o_ray_d;
+layout(location = RAY_INV) out vec4 o_ray_inv;
 
-// 2^-128: the largest |d| whose float32 reciprocal overflows (1 / 2^-128 = 2^128).
-#define PARALLEL_LIMIT 2.9387358770557188e-39
-#define PARALLEL_LIMIT64 2.9387358770557187699218413430556e-39lf
+// PARALLEL_LIMIT (and PARALLEL_LIMIT64, as a double) = 2^-128, the largest |d| whose float32
+// reciprocal overflows (1 / 2^-128 = 2^128), and the masks' AXIS_BITS come from
+// src/gpu/layout/texels.rs.
 
 void main() {
     int i = int(gl_FragCoord.x);
@@ -42,7 +43,7 @@ void main() {
 #ifdef HAVE_FP64
     double w = double(u_size.x);
     double h = double(u_size.y);
-    double tan_half = packDouble2x32(u_basis64[9]);
+    double tan_half = packDouble2x32(u_basis64[BASIS64 - 1]);
     dvec3 right = dvec3(packDouble2x32(u_basis64[0]), packDouble2x32(u_basis64[1]), packDouble2x32(u_basis64[2]));
     dvec3 up2 = dvec3(packDouble2x32(u_basis64[3]), packDouble2x32(u_basis64[4]), packDouble2x32(u_basis64[5]));
     dvec3 fwd = dvec3(packDouble2x32(u_basis64[6]), packDouble2x32(u_basis64[7]), packDouble2x32(u_basis64[8]));
@@ -57,7 +58,7 @@ void main() {
     for (int a = 0; a < 3; ++a) {
         // Compared in float64, where 2^-128 is a normal number.
         bool par = abs(double(d[a])) <= PARALLEL_LIMIT64;
-        mask |= par ? (1 << a) : 0;
+        mask |= par ? AXIS_BITS[a] : 0;
         inv[a] = par ? 0.0 : float(1.0lf / double(d[a]));
     }
 #else
@@ -71,14 +72,14 @@ void main() {
     for (int a = 0; a < 3; ++a) {
         // 2^-128 is subnormal in float32 and may be flushed to zero: then only zeros count.
         bool par = abs(d[a]) <= PARALLEL_LIMIT;
-        mask |= par ? (1 << a) : 0;
+        mask |= par ? AXIS_BITS[a] : 0;
         inv[a] = par ? 0.0 : 1.0 / d[a];
     }
 #endif
     o_ray_o = vec4(u_eye, float(mask));
     int pos = 0;
     for (int a = 0; a < 3; ++a) {
-        pos |= (d[a] > 0.0) ? (1 << a) : 0;
+        pos |= (d[a] > 0.0) ? AXIS_BITS[a] : 0;
     }
     o_ray_d = vec4(d, float(pos));
     o_ray_inv = vec4(inv, 0.0);

@@ -1,4 +1,4 @@
-// Shading pass (Figure 3-5, last box): the flat head-light grey of src/output.rs,
+// Shading pass (Figure 3-5, last box): the flat head-light grey of src/base/output.rs,
 //   s = 0.15 + 0.85 min(|cos|, 1), grey level floor(255 s + 0.5),
 // cos between the ray direction and the unit geometric normal of the hit triangle (read
 // from the normal texture by primitive id); misses are black. The grey level is written as

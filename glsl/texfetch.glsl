@@ -1,5 +1,5 @@
-// Data textures (thesis section 3.3, Figure 3-6; layouts in src/gpu/textures.rs and
-// src/accel/*/gpu.rs): RGBA32F texels addressed in 2D with a fixed width as in Equation 3-1,
+// Data textures (thesis section 3.3, Figure 3-6; layouts in src/gpu/layout/texels.rs and
+// src/gpu/layout/*.rs): RGBA32F texels addressed in 2D with a fixed width as in Equation 3-1,
 //   x = index mod W, y = floor(index / W).
 // Every data texture is exactly u_tex_width texels wide.
 

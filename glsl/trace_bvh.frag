@@ -1,6 +1,6 @@
 // BVH traversal + intersection pass (section 4.3.3, Thrane and Simonsen 2005): the
 // stackless depth-first walk of Figure 4-14 over the texel sequence of Figure 4-13 (layout
-// in src/accel/bvh/gpu.rs). An inner node's box is tested over [0, closest hit so far]: a
+// in src/gpu/layout/bvh.rs). An inner node's box is tested over [0, closest hit so far]: a
 // hit goes to the next texel, a miss adds the escape offset; a triangle texel is
 // intersected. The ray is finished when the index reaches u_bvh_count. Resume state
 // (Figure 4-15): u_state0_in.BVH_NEXT. One loop iteration is one texel.

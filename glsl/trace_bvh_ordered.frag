@@ -3,7 +3,7 @@
 // (after Hachisuka's multiple-threaded BVH), each thread a Figure 4-13 texel sequence
 // whose inner nodes list the child a ray of that octant meets first first. The ray walks
 // the thread of its octant as Figure 4-14 walks the single one. Layout in
-// src/accel/bvh/gpu_ordered.rs, whose CPU decoder runs this same state machine.
+// src/gpu/layout/bvh_ordered.rs, whose CPU decoder runs this same state machine.
 //
 // Thread o (bit a set when the direction is negative along axis a) occupies texels
 // o * u_bvh_count .. (o + 1) * u_bvh_count of u_bvh0..2. Resume state (Figure 4-15):
@@ -24,7 +24,9 @@ void main() {
     ivec2 px = ivec2(gl_FragCoord.xy);
     Ray r = load_ray(px);
     Best b = load_best(px);
-    int octant = (r.d.x < 0.0 ? 1 : 0) | (r.d.y < 0.0 ? 2 : 0) | (r.d.z < 0.0 ? 4 : 0);
+    // The octant's bits: AXIS_BITS[a] where d[a] < 0 (bvh_ordered::octant).
+    ivec3 neg = ivec3(lessThan(r.d, vec3(0.0))) * AXIS_BITS;
+    int octant = neg.x | neg.y | neg.z;
     int base = octant * u_bvh_count;
     int i = (u_first != 0) ? 0 : int(texelFetch(u_state0_in, px, 0).BVH_NEXT);
     int it = 0;

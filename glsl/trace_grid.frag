@@ -1,9 +1,9 @@
 // Uniform grid traversal + intersection pass (section 4.1.3): Amanatides–Woo over the cell
 // texels (Equation 4-2), each voxel's triangles in the vertex textures, resuming from the
-// two state textures of Figure 4-5 (layouts in src/accel/grid/gpu.rs, whose CPU decoder
+// two state textures of Figure 4-5 (layouts in src/gpu/layout/grid.rs, whose CPU decoder
 // runs this same state machine; the traversal is the CPU's, src/accel/grid/mod.rs). One
 // loop iteration is one triangle test or one voxel step.
-// With WATERTIGHT (intersect.glsl; the rules are in src/accel/grid/gpu.rs): the box test is
+// With WATERTIGHT (intersect.glsl; the rules are in src/gpu/layout/grid.rs): the box test is
 // conservative and a voxel's hit ends the ray up to its exit distance times WT_WIDEN.
 
 #include "common.glsl"
@@ -13,7 +13,7 @@
 
 EARLY_TESTS
 
-layout(location = 3) out vec4 o_state1;
+layout(location = OUT_STATE1) out vec4 o_state1;
 
 uniform sampler2D u_grid_cells;
 uniform vec3 u_grid_min;

@@ -1,8 +1,8 @@
 // Kd-tree traversal + intersection pass (section 4.2.3): Kd-restart (Foley and Sugerman
 // 2005) over the node texels of Figure 4-8, resuming from the state of Figure 4-9 (layouts
-// and the restart rule in src/accel/kdtree/gpu.rs, whose CPU decoder runs this same state
+// and the restart rule in src/gpu/layout/kd.rs, whose CPU decoder runs this same state
 // machine). One loop iteration is one node visit or one triangle test.
-// With WATERTIGHT (intersect.glsl; the rules are in src/accel/kdtree/gpu.rs): the box test
+// With WATERTIGHT (intersect.glsl; the rules are in src/gpu/layout/kd.rs): the box test
 // is conservative, a split just beyond tMax (within the factor WT_WIDEN) sends the ray into
 // both children, and a leaf's hit ends the ray up to tMax WT_WIDEN.
 
@@ -57,7 +57,7 @@ void main() {
             // Visit a node.
             vec4 n = fetch(u_kd_nodes, node);
             if (n.KD_TYPE < 0.0) {
-                int a = int(-n.KD_TYPE) - 2;
+                int a = KD_AXIS_OF(n.KD_TYPE);
                 float split = n.KD_SPLIT;
                 int left = int(n.KD_INDEX);
                 float o = r.o[a];

@@ -2,7 +2,7 @@
 // thesis' Kd-restart (trace_kd.frag): the far child of a split segment is pushed with the
 // segment's end, popped after a leaf without a close enough hit; an empty stack restarts
 // from the root as Kd-restart does. Node texels as Figure 4-8; state and the rules in
-// src/accel/kdtree/gpu_shortstack.rs, whose CPU decoder runs this same state machine.
+// src/gpu/layout/kd_shortstack.rs, whose CPU decoder runs this same state machine.
 // One loop iteration is one node visit or one triangle test.
 //
 // Resume state: u_state0_in = (KD_FLAG, KD_NODE, KD_TMIN, KD_TMAX) as Figure 4-9;
@@ -16,7 +16,7 @@
 
 EARLY_TESTS
 
-layout(location = 3) out vec4 o_state1;
+layout(location = OUT_STATE1) out vec4 o_state1;
 
 uniform sampler2D u_kd_nodes;
 uniform vec3 u_kd_min;
@@ -73,7 +73,7 @@ void main() {
             // Visit a node.
             vec4 n = fetch(u_kd_nodes, node);
             if (n.KD_TYPE < 0.0) {
-                int a = int(-n.KD_TYPE) - 2;
+                int a = KD_AXIS_OF(n.KD_TYPE);
                 float split = n.KD_SPLIT;
                 int left = int(n.KD_INDEX);
                 float o = r.o[a];

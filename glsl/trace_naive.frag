@@ -1,6 +1,6 @@
 // Naive traversal + intersection pass (the thesis' BasicAS on the GPU): every ray against
 // every triangle texel, in texel order. Resume state: u_state0_in.NAIVE_NEXT, the next
-// triangle texel (src/gpu/naive.rs). One loop iteration is one triangle test.
+// triangle texel (src/gpu/layout/naive.rs). One loop iteration is one triangle test.
 
 #include "common.glsl"
 #include "texfetch.glsl"

@@ -1,4 +1,4 @@
-// The triangle vertex textures (section 3.3; layout in src/gpu/textures.rs): triangle
+// The triangle vertex textures (section 3.3; layout in src/gpu/layout/texels.rs): triangle
 // texel k holds v0 in u_tri0, v1 in u_tri1, v2 in u_tri2, its primitive id in u_tri0's
 // TRI_PRIM channel.
 

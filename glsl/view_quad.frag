@@ -1,4 +1,4 @@
-// The viewer's blit (src/view/window.rs): the ray-cast image, the status line or the key
+// The viewer's blit (src/app/view/window.rs): the ray-cast image, the status line or the key
 // list, sampled as they are (blending is set by the caller for the text overlays).
 uniform sampler2D u_tex;
 in vec2 v_uv;

@@ -1,4 +1,4 @@
-// The viewer's blit (src/view/window.rs): one quad, four vertices from gl_VertexID drawn as a
+// The viewer's blit (src/app/view/window.rs): one quad, four vertices from gl_VertexID drawn as a
 // triangle strip, no vertex buffer. The window prepends the #version line (330 core, or
 // 300 es with a default precision).
 //

@@ -94,25 +94,40 @@ fn soups_agree_with_naive_under_other_parameters() {
             grid_density: 0.01,
             ..Default::default()
         },
+        with_method(Method::Sah),
         BuildParams {
-            method: Method::Sah,
-            ..Default::default()
-        },
-        BuildParams {
-            method: Method::Sah,
             sah_leaf_size: 1,
-            ..Default::default()
+            ..with_method(Method::Sah)
         },
     ] {
         check_rays(&mesh, &soup::rays(7, 2000), &params).unwrap();
     }
 }
 
-fn watertight(method: Method) -> BuildParams {
+/// The default build parameters but for the build method.
+fn with_method(method: Method) -> BuildParams {
     BuildParams {
         method,
-        intersect: Intersect::Watertight,
         ..Default::default()
+    }
+}
+
+fn watertight(method: Method) -> BuildParams {
+    BuildParams {
+        intersect: Intersect::Watertight,
+        ..with_method(method)
+    }
+}
+
+/// Every built-in scene's primary rays (512 x 512, every `stride`-th pixel on scenes of
+/// more than 1000 triangles) through both builds of `params`, checked against naive.
+fn check_builtin_scenes(stride: usize, params: fn(Method) -> BuildParams) {
+    for name in scene::builtin::NAMES {
+        let mesh = scene::resolve(name).unwrap();
+        let stride = if mesh.tris.len() > 1000 { stride } else { 1 };
+        for method in [Method::Faithful, Method::Sah] {
+            check_rays(&mesh, &primary_rays(&mesh, 512, stride), &params(method)).unwrap();
+        }
     }
 }
 
@@ -146,19 +161,8 @@ fn watertight_soups_agree_with_naive_watertight() {
 
 #[test]
 fn watertight_builtin_scenes_agree_with_naive_watertight() {
-    for name in scene::builtin::NAMES {
-        let mesh = scene::resolve(name).unwrap();
-        // Sparser than the Möller–Trumbore test: the naive watertight caster is slower.
-        let stride = if mesh.tris.len() > 1000 { 211 } else { 1 };
-        for method in [Method::Faithful, Method::Sah] {
-            check_rays(
-                &mesh,
-                &primary_rays(&mesh, 512, stride),
-                &watertight(method),
-            )
-            .unwrap();
-        }
-    }
+    // Sparser than the Möller–Trumbore test: the naive watertight caster is slower.
+    check_builtin_scenes(211, watertight);
 }
 
 proptest! {
@@ -191,17 +195,7 @@ fn primary_rays(mesh: &Mesh, size: u32, stride: usize) -> Vec<Ray> {
 #[test]
 fn builtin_scenes_agree_with_naive() {
     // Subsampled primary rays keep the naive caster affordable on the 100k-triangle scenes.
-    for name in scene::builtin::NAMES {
-        let mesh = scene::resolve(name).unwrap();
-        let stride = if mesh.tris.len() > 1000 { 61 } else { 1 };
-        for method in [Method::Faithful, Method::Sah] {
-            let params = BuildParams {
-                method,
-                ..Default::default()
-            };
-            check_rays(&mesh, &primary_rays(&mesh, 512, stride), &params).unwrap();
-        }
-    }
+    check_builtin_scenes(61, with_method);
 }
 
 #[test]
@@ -214,13 +208,11 @@ fn builtin_scenes_structures_agree_at_512() {
         let accs: Vec<Box<dyn Accel>> = STRUCTURES
             .iter()
             .map(|&k| accel::build(k, &mesh, &BuildParams::default()))
-            .chain([Kind::Kd, Kind::Bvh].into_iter().map(|k| {
-                let sah = BuildParams {
-                    method: Method::Sah,
-                    ..Default::default()
-                };
-                accel::build(k, &mesh, &sah)
-            }))
+            .chain(
+                [Kind::Kd, Kind::Bvh]
+                    .into_iter()
+                    .map(|k| accel::build(k, &mesh, &with_method(Method::Sah))),
+            )
             .collect();
         let mut differ = 0usize;
         for ray in &rays {

@@ -38,6 +38,41 @@ fn bunny4() -> Mesh {
     wattcast::scene::load::load_file(&p).unwrap()
 }
 
+/// The coarse bunny and the random soups `(seed, triangles, size)`.
+fn bunny_and_soups(soups: [(u64, usize, f32); 3]) -> Vec<Mesh> {
+    let soups = soups.map(|(seed, n, size)| wattcast::scene::soup::soup(seed, n, size));
+    std::iter::once(bunny4()).chain(soups).collect()
+}
+
+/// The default options but for the iterations per pass.
+fn with_iters(iters_per_pass: u32) -> GpuOptions {
+    GpuOptions {
+        iters_per_pass,
+        ..Default::default()
+    }
+}
+
+/// The default build parameters and options, with the ray–triangle test `mode`.
+fn with_test(mode: Intersect) -> (BuildParams, GpuOptions) {
+    let params = BuildParams {
+        intersect: mode,
+        ..Default::default()
+    };
+    let opts = GpuOptions {
+        intersect: mode,
+        ..Default::default()
+    };
+    (params, opts)
+}
+
+/// `SURVEY_SIZE`, or `default`.
+fn survey_size(default: u32) -> u32 {
+    std::env::var("SURVEY_SIZE")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
 /// The three structures of one mesh, built once.
 struct Built {
     grid: Grid,
@@ -47,11 +82,14 @@ struct Built {
 
 impl Built {
     fn new(mesh: &Mesh) -> Built {
-        let p = BuildParams::default();
+        Built::with(mesh, &BuildParams::default())
+    }
+
+    fn with(mesh: &Mesh, p: &BuildParams) -> Built {
         Built {
-            grid: Grid::build(mesh, &p),
-            kd: KdTree::build(mesh, &p),
-            bvh: Bvh::build(mesh),
+            grid: Grid::build(mesh, p),
+            kd: KdTree::build_with(mesh, p),
+            bvh: Bvh::build_with(mesh, p),
         }
     }
 
@@ -61,6 +99,46 @@ impl Built {
             Kind::Grid => GpuTarget::Grid(&self.grid),
             Kind::Kd => GpuTarget::Kd(&self.kd),
             Kind::Bvh => GpuTarget::Bvh(&self.bvh),
+        }
+    }
+}
+
+/// Every structure's packed textures (4096 wide), decoded on the CPU as its shader runs
+/// them, with the ray–triangle test of the shader variant.
+struct Decoders {
+    naive: gpu_naive::NaivePack,
+    grid: wattcast::gpu::layout::grid::GridPack,
+    kd: wattcast::gpu::layout::kd::KdPack,
+    bvh: wattcast::gpu::layout::bvh::BvhPack,
+    layout: TexLayout,
+}
+
+impl Decoders {
+    fn new(mesh: &Mesh, built: &Built, mode: Intersect) -> Decoders {
+        let tris = &mesh.tris;
+        Decoders {
+            naive: gpu_naive::pack(mesh).unwrap().with_intersect(mode),
+            grid: wattcast::gpu::layout::grid::pack(&built.grid, tris)
+                .unwrap()
+                .with_intersect(mode),
+            kd: wattcast::gpu::layout::kd::pack(&built.kd, tris)
+                .unwrap()
+                .with_intersect(mode),
+            bvh: wattcast::gpu::layout::bvh::pack(&built.bvh, tris)
+                .unwrap()
+                .with_intersect(mode),
+            layout: TexLayout::new(4096).unwrap(),
+        }
+    }
+
+    /// The closest hit and the loop iterations of `ray` through `kind`'s texels.
+    fn intersect(&self, kind: Kind, ray: &Ray) -> (Option<Hit>, u64) {
+        let l = self.layout;
+        match kind {
+            Kind::Naive => self.naive.intersect(l, ray),
+            Kind::Grid => self.grid.intersect(l, ray, u32::MAX),
+            Kind::Kd => self.kd.intersect(l, ray, u32::MAX),
+            Kind::Bvh => self.bvh.intersect(l, ray, u32::MAX),
         }
     }
 }
@@ -178,10 +256,7 @@ fn info_names_the_device_and_every_program_compiles() {
 #[test]
 fn gpu_matches_cpu_on_small_meshes() {
     with_gpu(|s| {
-        let mut meshes = vec![bunny4()];
-        for (seed, n, size) in [(21, 1, 0.6), (22, 50, 0.3), (23, 1500, 0.1)] {
-            meshes.push(wattcast::scene::soup::soup(seed, n, size));
-        }
+        let meshes = bunny_and_soups([(21, 1, 0.6), (22, 50, 0.3), (23, 1500, 0.1)]);
         for mesh in &meshes {
             let built = Built::new(mesh);
             for (deg, size) in [(0.0, 48), (123.0, 40)] {
@@ -323,15 +398,7 @@ fn small_iteration_budgets_give_the_same_frame_in_more_passes() {
                     .render(&mesh, built.target(kind), &c, &GpuOptions::default())
                     .unwrap();
                 let b = s
-                    .render(
-                        &mesh,
-                        built.target(kind),
-                        &c,
-                        &GpuOptions {
-                            iters_per_pass: 8,
-                            ..Default::default()
-                        },
-                    )
+                    .render(&mesh, built.target(kind), &c, &with_iters(8))
                     .unwrap();
                 let max_cost = *a.frame.cost.iter().max().unwrap() as u64;
                 eprintln!(
@@ -370,15 +437,7 @@ fn hundreds_of_passes_renumber_the_stencil_correctly() {
             .render(&mesh, GpuTarget::Naive, &c, &GpuOptions::default())
             .unwrap();
         let b = s
-            .render(
-                &mesh,
-                GpuTarget::Naive,
-                &c,
-                &GpuOptions {
-                    iters_per_pass: 3,
-                    ..Default::default()
-                },
-            )
+            .render(&mesh, GpuTarget::Naive, &c, &with_iters(3))
             .unwrap();
         assert_eq!(b.passes as usize, mesh.active.len().div_ceil(3));
         assert_eq!((a.unfinished, b.unfinished), (0, 0));
@@ -394,21 +453,11 @@ fn hundreds_of_passes_renumber_the_stencil_correctly() {
 
 /// Per pixel, the iterations the CPU decoder of the packed textures needs.
 fn decoder_costs(mesh: &Mesh, built: &Built, kind: Kind, c: &RayGen) -> Vec<u64> {
-    let l = TexLayout::new(4096).unwrap();
-    let kd = wattcast::gpu::layout::kd::pack(&built.kd, &mesh.tris).unwrap();
-    let bvh = wattcast::gpu::layout::bvh::pack(&built.bvh, &mesh.tris).unwrap();
-    let grid = wattcast::gpu::layout::grid::pack(&built.grid, &mesh.tris).unwrap();
-    let naive = wattcast::gpu::layout::naive::pack(mesh).unwrap();
+    let d = Decoders::new(mesh, built, Intersect::Mt);
     let mut v = Vec::new();
     for j in 0..c.height {
         for i in 0..c.width {
-            let r = c.ray(i, j);
-            v.push(match kind {
-                Kind::Naive => naive.intersect(l, &r).1,
-                Kind::Grid => grid.intersect(l, &r, u32::MAX).1,
-                Kind::Kd => kd.intersect(l, &r, u32::MAX).1,
-                Kind::Bvh => bvh.intersect(l, &r, u32::MAX).1,
-            });
+            v.push(d.intersect(kind, &c.ray(i, j)).1);
         }
     }
     v
@@ -480,17 +529,7 @@ fn no_resume_runs_one_pass_and_counts_the_unfinished_rays() {
             assert_eq!(f.unfinished, want2);
             assert_eq!(f.passes, if want > 0 { 2 } else { 1 });
             // With resume, every ray finishes with the CPU's answer.
-            let f = check_against_cpu(
-                s,
-                &mesh,
-                &built,
-                kind,
-                &c,
-                &GpuOptions {
-                    iters_per_pass: iters,
-                    ..Default::default()
-                },
-            );
+            let f = check_against_cpu(s, &mesh, &built, kind, &c, &with_iters(iters));
             assert_eq!(f.unfinished, 0);
         }
     });
@@ -593,10 +632,7 @@ fn golden_renders() {
 #[ignore]
 fn timing_survey() {
     with_gpu(|s| {
-        let size: u32 = std::env::var("SURVEY_SIZE")
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(512);
+        let size = survey_size(512);
         for name in ["bunny", "complex"] {
             let mesh = wattcast::scene::resolve(name).unwrap();
             let built = Built::new(&mesh);
@@ -611,13 +647,7 @@ fn timing_survey() {
                             ..Default::default()
                         },
                     ),
-                    (
-                        "iters 64",
-                        GpuOptions {
-                            iters_per_pass: 64,
-                            ..Default::default()
-                        },
-                    ),
+                    ("iters 64", with_iters(64)),
                 ] {
                     let _ = s.render(&mesh, built.target(kind), &c, &o).unwrap();
                     let f = s.render(&mesh, built.target(kind), &c, &o).unwrap();
@@ -651,10 +681,7 @@ fn timing_survey() {
 #[ignore]
 fn agreement_survey() {
     with_gpu(|s| {
-        let size: u32 = std::env::var("SURVEY_SIZE")
-            .ok()
-            .and_then(|v| v.parse().ok())
-            .unwrap_or(256);
+        let size = survey_size(256);
         for name in ["triangle", "toys", "dragon", "bunny", "complex"] {
             let mesh = wattcast::scene::resolve(name).unwrap();
             let built = Built::new(&mesh);
@@ -718,6 +745,7 @@ fn kd_no_resume_survey() {
 
 use wattcast::base::geom::{Hit, Ray, Vec3};
 use wattcast::base::intersect::Intersect;
+use wattcast::gpu::layout::bvh::BvhWalk;
 use wattcast::gpu::layout::naive as gpu_naive;
 
 /// Axis-parallel rays (one and two zero direction components, `+0.0` and `-0.0`), from
@@ -809,104 +837,71 @@ fn structure_planes(grid: &Grid, kd: &KdTree, bvh: &Bvh) -> [Vec<f32>; 3] {
     p
 }
 
+/// The GPU's answers `hits` for `rays` against the decoder's (`dec`, bit for bit), the
+/// naive answer with `mode` and the CPU structure `cpu`'s (both up to a tie in t); the
+/// number of ties the CPU structure names differently.
+fn check_hits(
+    what: &str,
+    mesh: &Mesh,
+    mode: Intersect,
+    rays: &[Ray],
+    hits: &[Option<Hit>],
+    dec: impl Fn(&Ray) -> Option<Hit>,
+    cpu: &dyn accel::Accel,
+) -> usize {
+    let mut cpu_ties = 0;
+    for (k, (ray, &got)) in rays.iter().zip(hits).enumerate() {
+        // The shader is the decoder, bit for bit.
+        assert_eq!(got, dec(ray), "{what}: ray {k} {ray:?}: GPU vs decoder");
+        // The naive answer: the same closest hit (a tie in t may name either primitive).
+        let want = naive_hit(mesh, ray, mode);
+        assert!(
+            agree(mesh, ray, mode, want, got),
+            "{what}: ray {k} {ray:?}: naive {want:?}, GPU {got:?}"
+        );
+        let c = cpu.intersect(ray, &mut accel::Counters::default());
+        if c != got {
+            assert!(
+                agree(mesh, ray, mode, c, got),
+                "{what}: ray {k} {ray:?}: CPU structure {c:?}, GPU {got:?}"
+            );
+            cpu_ties += 1;
+        }
+    }
+    cpu_ties
+}
+
 #[test]
 fn trace_rays_equal_the_decoders_and_the_cpu_structures() {
     with_gpu(|s| {
-        let mut meshes = vec![bunny4()];
-        for (seed, n, size) in [(41, 1, 0.6), (42, 300, 0.2), (43, 2000, 0.3)] {
-            meshes.push(wattcast::scene::soup::soup(seed, n, size));
-        }
-        let l = TexLayout::new(4096).unwrap();
+        let meshes = bunny_and_soups([(41, 1, 0.6), (42, 300, 0.2), (43, 2000, 0.3)]);
         for mesh in &meshes {
             for mode in Intersect::ALL {
-                let params = BuildParams {
-                    intersect: mode,
-                    ..Default::default()
-                };
-                let grid = Grid::build(mesh, &params);
-                let kd = KdTree::build_with(mesh, &params);
-                let bvh = Bvh::build_with(mesh, &params);
-                let planes = structure_planes(&grid, &kd, &bvh);
+                let (params, opts) = with_test(mode);
+                let built = Built::with(mesh, &params);
+                let planes = structure_planes(&built.grid, &built.kd, &built.bvh);
                 let mut rays = wattcast::scene::soup::rays(5, 1500);
                 rays.extend(axis_rays(6, 1500, &planes));
-                let gp = wattcast::gpu::layout::grid::pack(&grid, &mesh.tris)
-                    .unwrap()
-                    .with_intersect(mode);
-                let kp = wattcast::gpu::layout::kd::pack(&kd, &mesh.tris)
-                    .unwrap()
-                    .with_intersect(mode);
-                let bp = wattcast::gpu::layout::bvh::pack(&bvh, &mesh.tris)
-                    .unwrap()
-                    .with_intersect(mode);
-                let np = gpu_naive::pack(mesh).unwrap().with_intersect(mode);
-                let opts = GpuOptions {
-                    intersect: mode,
-                    ..Default::default()
-                };
-                for kind in [Kind::Naive, Kind::Grid, Kind::Kd, Kind::Bvh] {
-                    let target = match kind {
-                        Kind::Naive => GpuTarget::Naive,
-                        Kind::Grid => GpuTarget::Grid(&grid),
-                        Kind::Kd => GpuTarget::Kd(&kd),
-                        Kind::Bvh => GpuTarget::Bvh(&bvh),
-                    };
-                    let got = s.trace_rays(mesh, target, &rays, &opts).unwrap();
+                let dec = Decoders::new(mesh, &built, mode);
+                let naive_cpu = accel::build(Kind::Naive, mesh, &params);
+                for kind in Kind::ALL {
+                    let got = s
+                        .trace_rays(mesh, built.target(kind), &rays, &opts)
+                        .unwrap();
                     assert_eq!(got.hits.len(), rays.len());
                     assert_eq!(got.unfinished, 0);
                     assert!(got.passes >= 1);
-                    let naive_cpu = accel::build(Kind::Naive, mesh, &params);
                     let cpu: &dyn accel::Accel = match kind {
                         Kind::Naive => naive_cpu.as_ref(),
-                        Kind::Grid => &grid,
-                        Kind::Kd => &kd,
-                        Kind::Bvh => &bvh,
+                        Kind::Grid => &built.grid,
+                        Kind::Kd => &built.kd,
+                        Kind::Bvh => &built.bvh,
                     };
-                    let mut cpu_ties = 0;
-                    for (k, ray) in rays.iter().enumerate() {
-                        // The shader is the decoder, bit for bit.
-                        let dec = match kind {
-                            Kind::Naive => np.intersect(l, ray).0,
-                            Kind::Grid => gp.intersect(l, ray, u32::MAX).0,
-                            Kind::Kd => kp.intersect(l, ray, u32::MAX).0,
-                            Kind::Bvh => bp.intersect(l, ray, u32::MAX).0,
-                        };
-                        assert_eq!(
-                            got.hits[k],
-                            dec,
-                            "{} {} {}: ray {k} {ray:?}: GPU vs decoder",
-                            mesh.name,
-                            kind.name(),
-                            mode.name()
-                        );
-                        // The naive answer: the same closest hit (a tie in t may name
-                        // either primitive).
-                        let want = naive_hit(mesh, ray, mode);
-                        assert!(
-                            agree(mesh, ray, mode, want, got.hits[k]),
-                            "{} {} {}: ray {k} {ray:?}: naive {want:?}, GPU {:?}",
-                            mesh.name,
-                            kind.name(),
-                            mode.name(),
-                            got.hits[k]
-                        );
-                        let c = cpu.intersect(ray, &mut accel::Counters::default());
-                        if c != got.hits[k] {
-                            assert!(
-                                agree(mesh, ray, mode, c, got.hits[k]),
-                                "{} {} {}: ray {k} {ray:?}: CPU structure {c:?}, GPU {:?}",
-                                mesh.name,
-                                kind.name(),
-                                mode.name(),
-                                got.hits[k]
-                            );
-                            cpu_ties += 1;
-                        }
-                    }
+                    let what = format!("{} {} {}", mesh.name, kind.name(), mode.name());
+                    let dec = |r: &Ray| dec.intersect(kind, r).0;
+                    let cpu_ties = check_hits(&what, mesh, mode, &rays, &got.hits, dec, cpu);
                     eprintln!(
-                        "{} {} {}: {} rays, {} passes, {cpu_ties} ties named differently from the CPU structure",
-                        mesh.name,
-                        kind.name(),
-                        mode.name(),
+                        "{what}: {} rays, {} passes, {cpu_ties} ties named differently from the CPU structure",
                         rays.len(),
                         got.passes
                     );
@@ -932,10 +927,7 @@ fn trace_rays_resume_batches_and_bad_rays() {
         assert_eq!(all.hits[18], None);
         assert!(all.hits.iter().filter(|h| h.is_some()).count() > 100);
         // Eight iterations per pass: the same answers, in more passes.
-        let small = GpuOptions {
-            iters_per_pass: 8,
-            ..Default::default()
-        };
+        let small = with_iters(8);
         let few = s
             .trace_rays(&mesh, GpuTarget::Kd(&kd), &rays, &small)
             .unwrap();
@@ -994,17 +986,8 @@ fn watertight_renders_match_the_cpu_watertight_naive_caster() {
             intersect: Intersect::Watertight,
             ..Default::default()
         };
-        let grid = Grid::build(&mesh, &params);
-        let kd = KdTree::build_with(&mesh, &params);
-        let bvh = Bvh::build_with(&mesh, &params);
-        let (grid_mt, kd_mt, bvh_mt) = {
-            let p = BuildParams::default();
-            (
-                Grid::build(&mesh, &p),
-                KdTree::build(&mesh, &p),
-                Bvh::build(&mesh),
-            )
-        };
+        let wt = Built::with(&mesh, &params);
+        let thesis = Built::new(&mesh);
         let opts = GpuOptions {
             intersect: Intersect::Watertight,
             ..Default::default()
@@ -1015,28 +998,11 @@ fn watertight_renders_match_the_cpu_watertight_naive_caster() {
                 .map(|k| naive_hit(&mesh, &c.ray(k % 64, k / 64), Intersect::Watertight))
                 .collect();
             let mut hits = 0;
-            for target in [
-                GpuTarget::Naive,
-                GpuTarget::Grid(&grid),
-                GpuTarget::Kd(&kd),
-                GpuTarget::Bvh(&bvh),
-            ] {
-                let name = match target {
-                    GpuTarget::Naive => "naive",
-                    GpuTarget::Grid(_) => "grid",
-                    GpuTarget::Kd(_) => "kd",
-                    GpuTarget::Bvh(_) => "bvh",
-                    GpuTarget::Raster => "raster",
-                };
-                let mt_target = match target {
-                    GpuTarget::Grid(_) => GpuTarget::Grid(&grid_mt),
-                    GpuTarget::Kd(_) => GpuTarget::Kd(&kd_mt),
-                    GpuTarget::Bvh(_) => GpuTarget::Bvh(&bvh_mt),
-                    _ => GpuTarget::Naive,
-                };
-                let f = s.render(&mesh, target, &c, &opts).unwrap();
+            for kind in Kind::ALL {
+                let name = kind.name();
+                let f = s.render(&mesh, wt.target(kind), &c, &opts).unwrap();
                 let mt = s
-                    .render(&mesh, mt_target, &c, &GpuOptions::default())
+                    .render(&mesh, thesis.target(kind), &c, &GpuOptions::default())
                     .unwrap();
                 let work = |f: &GpuFrame| f.frame.cost.iter().map(|&x| x as u64).sum::<u64>();
                 eprintln!(
@@ -1120,7 +1086,6 @@ fn limits_are_checked_before_upload_with_the_size_needed() {
 #[test]
 fn stress_catalogue_rays_match_the_decoders() {
     with_gpu(|s| {
-        let l = TexLayout::new(4096).unwrap();
         for case in wattcast::study::stress::catalogue(false) {
             let mesh = &case.mesh;
             // The suite's time budget: the larger cases run in `wattcast stress`.
@@ -1129,39 +1094,16 @@ fn stress_catalogue_rays_match_the_decoders() {
             }
             let t0 = std::time::Instant::now();
             for mode in Intersect::ALL {
-                let params = BuildParams {
-                    intersect: mode,
-                    ..Default::default()
-                };
-                let grid = Grid::build(mesh, &params);
-                let kd = KdTree::build_with(mesh, &params);
-                let bvh = Bvh::build_with(mesh, &params);
-                let gp = wattcast::gpu::layout::grid::pack(&grid, &mesh.tris)
-                    .unwrap()
-                    .with_intersect(mode);
-                let kp = wattcast::gpu::layout::kd::pack(&kd, &mesh.tris)
-                    .unwrap()
-                    .with_intersect(mode);
-                let bp = wattcast::gpu::layout::bvh::pack(&bvh, &mesh.tris)
-                    .unwrap()
-                    .with_intersect(mode);
-                let opts = GpuOptions {
-                    intersect: mode,
-                    ..Default::default()
-                };
-                for kind in [Kind::Naive, Kind::Grid, Kind::Kd, Kind::Bvh] {
-                    let target = match kind {
-                        Kind::Naive => GpuTarget::Naive,
-                        Kind::Grid => GpuTarget::Grid(&grid),
-                        Kind::Kd => GpuTarget::Kd(&kd),
-                        Kind::Bvh => GpuTarget::Bvh(&bvh),
-                    };
-                    let got = s.trace_rays(mesh, target, &case.rays, &opts).unwrap();
+                let (params, opts) = with_test(mode);
+                let built = Built::with(mesh, &params);
+                let dec = Decoders::new(mesh, &built, mode);
+                for kind in Kind::ALL {
+                    let got = s
+                        .trace_rays(mesh, built.target(kind), &case.rays, &opts)
+                        .unwrap();
                     let want = |r: &Ray| match kind {
                         Kind::Naive => naive_hit(mesh, r, mode),
-                        Kind::Grid => gp.intersect(l, r, u32::MAX).0,
-                        Kind::Kd => kp.intersect(l, r, u32::MAX).0,
-                        Kind::Bvh => bp.intersect(l, r, u32::MAX).0,
+                        _ => dec.intersect(kind, r).0,
                     };
                     // Rays trace_rays does not cast (non-finite, or moving along no axis) have
                     // no hit; the decoders would wait for ever on the second kind.
@@ -1178,24 +1120,11 @@ fn stress_catalogue_rays_match_the_decoders() {
                             }
                         })
                         .collect();
+                    let what = format!("{} {} {}", case.name, kind.name(), mode.name());
                     for &k in bad.iter().take(3) {
-                        eprintln!(
-                            "{} {} {}: ray {k} {:?}: GPU {:?}",
-                            case.name,
-                            kind.name(),
-                            mode.name(),
-                            case.rays[k],
-                            got.hits[k]
-                        );
+                        eprintln!("{what}: ray {k} {:?}: GPU {:?}", case.rays[k], got.hits[k]);
                     }
-                    assert!(
-                        bad.is_empty(),
-                        "{} {} {}: {} rays differ",
-                        case.name,
-                        kind.name(),
-                        mode.name(),
-                        bad.len()
-                    );
+                    assert!(bad.is_empty(), "{what}: {} rays differ", bad.len());
                 }
             }
             eprintln!(

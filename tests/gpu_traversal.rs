@@ -21,6 +21,7 @@ use wattcast::accel::kdtree::KdTree;
 use wattcast::accel::{self, BuildParams, Kind};
 use wattcast::base::camera::{Camera, RayGen};
 use wattcast::base::output::Frame;
+use wattcast::gpu::layout::bvh::BvhWalk;
 use wattcast::gpu::layout::texels::TexLayout;
 use wattcast::gpu::{BvhTraversal, GpuOptions, GpuTarget, KdTraversal};
 use wattcast::scene::Mesh;
@@ -365,12 +366,13 @@ fn measure() {
     });
 }
 
-#[test]
-fn structure_auto_says_what_it_picked_and_why() {
+/// `wattcast render --scene <scene> --structure auto --size 16x16 --json`, which must succeed:
+/// its JSON.
+fn render_auto(scene: &str) -> serde_json::Value {
     let out = wattcast(&[
         "render",
         "--scene",
-        "triangle",
+        scene,
         "--structure",
         "auto",
         "--size",
@@ -382,28 +384,18 @@ fn structure_auto_says_what_it_picked_and_why() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn structure_auto_says_what_it_picked_and_why() {
+    let r = render_auto("triangle");
     assert_eq!(r["structure"], "naive");
     assert!(r["structure_auto"]
         .as_str()
         .unwrap()
         .starts_with("naive: 1 triangles"));
-    let out = wattcast(&[
-        "render",
-        "--scene",
-        "toys",
-        "--structure",
-        "auto",
-        "--size",
-        "16x16",
-        "--json",
-    ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let r = render_auto("toys");
     assert_eq!(r["structure"], "bvh");
     assert!(r["structure_auto"].as_str().unwrap().contains("CPU"));
 }
@@ -417,7 +409,7 @@ fn a_gpu_traversal_for_another_structure_is_a_one_line_error() {
         ),
         (
             &["--structure", "kd", "--gpu-traversal", "stack"][..],
-            "--gpu-traversal: unknown traversal 'stack'",
+            "invalid value 'stack' for '--gpu-traversal <GPU_TRAVERSAL>'",
         ),
     ] {
         let mut a = vec![

@@ -398,3 +398,34 @@ impl GpuTimer {
         Some(ms)
     }
 }
+
+/// A frame's clock: wall time from a `glFinish` before the first pass to one after the
+/// last (upload and read-back excluded), and the GPU time of the same stretch where the
+/// context has timer queries.
+pub struct FrameClock {
+    start: std::time::Instant,
+    timer: Option<GpuTimer>,
+}
+
+impl FrameClock {
+    /// Wait for earlier work, then start the clock.
+    pub fn start(gl: &glow::Context, info: &GlInfo) -> FrameClock {
+        // SAFETY: a synchronisation call on the current context.
+        unsafe { gl.finish() };
+        FrameClock {
+            start: std::time::Instant::now(),
+            timer: GpuTimer::start(gl, info),
+        }
+    }
+
+    /// Stop the clock after the frame's last pass: `(wall_ms, gpu_ms)`.
+    pub fn stop(self, gl: &glow::Context) -> (f64, Option<f64>) {
+        if let Some(tm) = &self.timer {
+            tm.stop(gl);
+        }
+        // SAFETY: as above.
+        unsafe { gl.finish() };
+        let wall_ms = self.start.elapsed().as_secs_f64() * 1e3;
+        (wall_ms, self.timer.and_then(|tm| tm.ms(gl, wall_ms)))
+    }
+}

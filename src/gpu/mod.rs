@@ -2,11 +2,14 @@
 //! fragment-shader ray caster (sections 2.3, 3.3, 4.x.3), plus the OpenGL raster baseline.
 //!
 //! - [`context`]: the EGL device, surfaceless context and what `wattcast info` prints.
-//! - [`program`]: the GLSL sources of `glsl/`, includes, generated layout constants.
-//! - [`textures`]: Equation 3-1 addressing and the triangle vertex textures; the
-//!   structures' own layouts are in `src/accel/{grid,kdtree,bvh}/gpu.rs` and [`naive`].
-//! - [`passes`]: ray generation, traversal passes with resume, masking and shading.
+//! - [`program`]: the GLSL sources of `glsl/`, includes, the generated prelude, and
+//!   programs whose declared uniforms are looked up when they are linked.
+//! - [`layout`]: Equation 3-1 addressing, the triangle, normal and ray textures, and every
+//!   structure's texture layout with its CPU decoder.
+//! - [`passes`]: every program and its uniforms; ray generation, traversal passes with
+//!   resume, masking and shading.
 //! - [`raster`]: the raster baseline.
+//! - `upload`: a structure's packed textures on the GPU and what its traversal pass binds.
 //!
 //! [`GpuSession`] keeps what it uploads: the triangles, normals and vertex buffer of each
 //! mesh (keyed by the mesh's triangle array, which the session holds on to) and the packed
@@ -27,19 +30,22 @@ pub mod layout;
 pub mod passes;
 pub mod program;
 pub mod raster;
+mod upload;
 
 use crate::accel::{bvh::Bvh, grid::Grid, kdtree::KdTree};
 use crate::base::camera::RayGen;
 use crate::base::error::{Error, Result};
 use crate::base::geom::{Hit, Ray, Triangle};
+use crate::base::intersect::Intersect;
 use crate::base::output::Frame;
 use crate::scene::Mesh;
 use context::GlContext;
 pub use context::GlInfo;
-use layout::texels::{GlTexture, TexLayout, Texels, TriTexels};
-use passes::{Programs, Targets, TraceData};
+use layout::texels::{GlTexture, TexLayout, TriTexels};
+use passes::{Cast, Programs, Targets};
 use raster::RasterMesh;
 use std::sync::Arc;
+use upload::{StructTex, Uploader};
 
 /// What the GPU casts with.
 pub enum GpuTarget<'a> {
@@ -74,7 +80,7 @@ pub struct GpuOptions {
     /// `false` for `--no-resume`: one traversal pass only, as the thesis measured.
     pub resume: bool,
     /// The ray–triangle test of the traversal shaders (`--intersect`).
-    pub intersect: crate::base::intersect::Intersect,
+    pub intersect: Intersect,
     /// Draw ray generation, traversal and shading only over the scene's screen rectangle
     /// ([`RayGen::screen_rect`]), the rest cleared to a miss (same output). Off by default
     /// and in `--faithful`, on in [`GpuOptions::improved`].
@@ -150,7 +156,7 @@ impl Default for GpuOptions {
             iters_per_pass: 2560,
             max_passes: 10_000,
             resume: true,
-            intersect: crate::base::intersect::Intersect::Mt,
+            intersect: Intersect::Mt,
             scissor: false,
             shade: true,
             kd_traversal: KdTraversal::Restart,
@@ -193,154 +199,6 @@ pub struct GpuFrame {
     pub wall_ms: f64,
 }
 
-/// A cheap fingerprint of a structure's arrays (FNV-1a over 32-bit words).
-struct Fingerprint(u64);
-
-impl Fingerprint {
-    fn new(tag: u32) -> Self {
-        let mut f = Fingerprint(0xcbf2_9ce4_8422_2325);
-        f.word(tag);
-        f
-    }
-    fn word(&mut self, w: u32) {
-        self.0 = (self.0 ^ w as u64).wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    fn words(&mut self, ws: impl IntoIterator<Item = u32>) {
-        let mut n = 0u32;
-        for w in ws {
-            self.word(w);
-            n = n.wrapping_add(1);
-        }
-        self.word(n);
-    }
-    fn f32s(&mut self, v: &[f32]) {
-        self.words(v.iter().map(|x| x.to_bits()));
-    }
-}
-
-/// Uploaded textures of one structure.
-enum StructTex {
-    Naive {
-        tris: [GlTexture; 3],
-        count: i32,
-    },
-    Grid {
-        cells: GlTexture,
-        tris: [GlTexture; 3],
-        min: [f32; 3],
-        max: [f32; 3],
-        voxel: [f32; 3],
-        res: [i32; 3],
-    },
-    Kd {
-        nodes: GlTexture,
-        tris: [GlTexture; 3],
-        min: [f32; 3],
-        max: [f32; 3],
-    },
-    Bvh {
-        tex: [GlTexture; 3],
-        count: i32,
-    },
-    /// The octant-threaded layout of the nearer-child-first walk
-    /// (src/gpu/layout/bvh_ordered.rs).
-    BvhOrdered {
-        tex: [GlTexture; 3],
-        count: i32,
-    },
-}
-
-impl StructTex {
-    fn trace_data(&self) -> TraceData<'_> {
-        let mut d = TraceData {
-            program: "",
-            textures: Vec::new(),
-            ints: Vec::new(),
-            ivec3s: Vec::new(),
-            vec3s: Vec::new(),
-            states: 1,
-        };
-        match self {
-            StructTex::Naive { tris, count } => {
-                d.program = "trace_naive.frag";
-                d.textures = vec![
-                    ("u_tri0", &tris[0]),
-                    ("u_tri1", &tris[1]),
-                    ("u_tri2", &tris[2]),
-                ];
-                d.ints.push(("u_tri_count", *count));
-            }
-            StructTex::Grid {
-                cells,
-                tris,
-                min,
-                max,
-                voxel,
-                res,
-            } => {
-                d.program = "trace_grid.frag";
-                d.textures = vec![
-                    ("u_grid_cells", cells),
-                    ("u_tri0", &tris[0]),
-                    ("u_tri1", &tris[1]),
-                    ("u_tri2", &tris[2]),
-                ];
-                d.vec3s = vec![
-                    ("u_grid_min", *min),
-                    ("u_grid_max", *max),
-                    ("u_grid_voxel", *voxel),
-                ];
-                d.ivec3s.push(("u_grid_res", *res));
-                d.states = 2;
-            }
-            StructTex::Kd {
-                nodes,
-                tris,
-                min,
-                max,
-            } => {
-                d.program = "trace_kd.frag";
-                d.textures = vec![
-                    ("u_kd_nodes", nodes),
-                    ("u_tri0", &tris[0]),
-                    ("u_tri1", &tris[1]),
-                    ("u_tri2", &tris[2]),
-                ];
-                d.vec3s = vec![("u_kd_min", *min), ("u_kd_max", *max)];
-            }
-            // The ordered BVH has the escape-index layout, once per octant.
-            StructTex::Bvh { tex, count } | StructTex::BvhOrdered { tex, count } => {
-                d.program = if matches!(self, StructTex::Bvh { .. }) {
-                    "trace_bvh.frag"
-                } else {
-                    "trace_bvh_ordered.frag"
-                };
-                d.textures = vec![
-                    ("u_bvh0", &tex[0]),
-                    ("u_bvh1", &tex[1]),
-                    ("u_bvh2", &tex[2]),
-                ];
-                d.ints.push(("u_bvh_count", *count));
-            }
-        }
-        d
-    }
-
-    fn textures(&self) -> Vec<&GlTexture> {
-        match self {
-            StructTex::Naive { tris, .. } => tris.iter().collect(),
-            StructTex::Grid { cells, tris, .. } => {
-                std::iter::once(cells).chain(tris.iter()).collect()
-            }
-            StructTex::Kd { nodes, tris, .. } => {
-                std::iter::once(nodes).chain(tris.iter()).collect()
-            }
-            StructTex::Bvh { tex, .. } => tex.iter().collect(),
-            StructTex::BvhOrdered { tex, .. } => tex.iter().collect(),
-        }
-    }
-}
-
 /// A mesh's uploads, kept while the session holds its triangle array.
 struct MeshEntry {
     tris: Arc<[Triangle]>,
@@ -351,6 +209,21 @@ struct MeshEntry {
     last_use: u64,
 }
 
+impl MeshEntry {
+    /// # Safety
+    /// The objects must belong to `gl` and not be used afterwards.
+    unsafe fn delete(&self, gl: &glow::Context) {
+        unsafe {
+            if let Some(n) = &self.normals {
+                n.delete(gl);
+            }
+            if let Some(r) = &self.raster {
+                r.delete(gl);
+            }
+        }
+    }
+}
+
 struct StructEntry {
     /// The mesh's triangles: held, so the array cannot be freed and its address reused.
     tris: Arc<[Triangle]>,
@@ -359,8 +232,41 @@ struct StructEntry {
     last_use: u64,
 }
 
+impl StructEntry {
+    /// # Safety
+    /// As [`MeshEntry::delete`].
+    unsafe fn delete(&self, gl: &glow::Context) {
+        for t in self.tex.textures() {
+            unsafe { t.delete(gl) };
+        }
+    }
+}
+
 const MAX_MESHES: usize = 4;
 const MAX_STRUCTS: usize = 8;
+
+/// Make room for one more entry in a cache of at most `max`: the least recently used entry
+/// (by `last_use`), removed, when the cache is full.
+fn evict<T>(cache: &mut Vec<T>, max: usize, last_use: impl Fn(&T) -> u64) -> Option<T> {
+    if cache.len() < max {
+        return None;
+    }
+    let old = (0..cache.len())
+        .min_by_key(|&k| last_use(&cache[k]))
+        .expect("not empty");
+    Some(cache.swap_remove(old))
+}
+
+/// The options every cast checks: at least one loop iteration and one pass.
+fn check_passes(opts: &GpuOptions) -> Result<()> {
+    if opts.iters_per_pass == 0 {
+        return Err(Error::input("--iters-per-pass: must be at least 1"));
+    }
+    if opts.max_passes == 0 {
+        return Err(Error::input("--max-passes: must be at least 1"));
+    }
+    Ok(())
+}
 
 /// A GL context and the data uploaded for the scenes it has seen.
 pub struct GpuSession {
@@ -405,15 +311,14 @@ impl GpuSession {
         // both texel addressings (a power-of-two width, and any other).
         for width in [4096, 3] {
             self.progs.set_tex_width(width);
-            for mode in crate::base::intersect::Intersect::ALL {
+            for mode in Intersect::ALL {
                 self.progs.set_intersect(mode);
-                for (v, f) in passes::ALL_PROGRAMS {
-                    self.progs.get(&self.ctx.gl, &self.ctx.info, v, f)?;
+                for spec in passes::ALL_PROGRAMS {
+                    self.progs.get(&self.ctx.gl, &self.ctx.info, spec)?;
                 }
             }
         }
-        self.progs
-            .set_intersect(crate::base::intersect::Intersect::Mt);
+        self.progs.set_intersect(Intersect::Mt);
         Ok(())
     }
 
@@ -436,19 +341,32 @@ impl GpuSession {
         Ok(match target {
             GpuTarget::Naive => Some(tri(&layout::naive::pack(mesh)?.tris)),
             GpuTarget::Grid(g) => {
-                let p = crate::gpu::layout::grid::pack(g, &mesh.tris)?;
+                let p = layout::grid::pack(g, &mesh.tris)?;
                 Some(p.cells.bytes(layout) + tri(&p.tris))
             }
             GpuTarget::Kd(k) => {
-                let p = crate::gpu::layout::kd::pack(k, &mesh.tris)?;
+                let p = layout::kd::pack(k, &mesh.tris)?;
                 Some(p.nodes.bytes(layout) + tri(&p.tris))
             }
             GpuTarget::Bvh(b) => {
-                let p = crate::gpu::layout::bvh::pack(b, &mesh.tris)?;
+                let p = layout::bvh::pack(b, &mesh.tris)?;
                 Some(p.tex.iter().map(|t| t.bytes(layout)).sum())
             }
             GpuTarget::Raster => None,
         })
+    }
+
+    /// The data textures' layout for `opts.max_tex_width`, checked against the GL limit.
+    fn data_layout(&self, opts: &GpuOptions) -> Result<TexLayout> {
+        let layout = TexLayout::new(opts.max_tex_width)?;
+        let max = self.ctx.info.max_texture_size;
+        if layout.width > max {
+            return Err(Error::unavailable(format!(
+                "--max-tex-width {}: this GPU's GL_MAX_TEXTURE_SIZE is {max}",
+                layout.width
+            )));
+        }
+        Ok(layout)
     }
 
     /// Render one frame of `mesh` with `target` from `cam`.
@@ -459,74 +377,50 @@ impl GpuSession {
         cam: &RayGen,
         opts: &GpuOptions,
     ) -> Result<GpuFrame> {
-        if opts.iters_per_pass == 0 {
-            return Err(Error::input("--iters-per-pass: must be at least 1"));
-        }
-        if opts.max_passes == 0 {
-            return Err(Error::input("--max-passes: must be at least 1"));
-        }
+        check_passes(opts)?;
         let new_traversal = match target {
             GpuTarget::Kd(_) => opts.kd_traversal != KdTraversal::Restart,
             GpuTarget::Bvh(_) => opts.bvh_traversal != BvhTraversal::Escape,
             _ => false,
         };
-        if new_traversal && opts.intersect != crate::base::intersect::Intersect::Mt {
+        if new_traversal && opts.intersect != Intersect::Mt {
             return Err(Error::input(
                 "--gpu-traversal short-stack/ordered: only with --intersect mt (the watertight rules are the thesis traversals' only)",
             ));
         }
-        let layout = TexLayout::new(opts.max_tex_width)?;
-        let max = self.ctx.info.max_texture_size;
-        if layout.width > max {
-            return Err(Error::unavailable(format!(
-                "--max-tex-width {}: this GPU's GL_MAX_TEXTURE_SIZE is {max}",
-                layout.width
-            )));
-        }
+        let layout = self.data_layout(opts)?;
         // The image size against the GL limits before anything is uploaded.
         self.ctx.info.check_image(cam.width, cam.height)?;
         self.clock += 1;
         let raster = matches!(target, GpuTarget::Raster);
         let mi = self.mesh_entry(mesh, layout, raster, opts.shade)?;
         self.ensure_targets(cam.width, cam.height)?;
-        let gl = &self.ctx.gl;
-        let info = &self.ctx.info;
-        let t = self.targets.as_ref().expect("targets were just made");
         if raster {
             let rm = self.meshes[mi]
                 .raster
                 .as_ref()
                 .expect("raster mesh uploaded");
+            let t = self.targets.as_ref().expect("targets were just made");
+            let (gl, info) = (&self.ctx.gl, &self.ctx.info);
             return raster::draw(gl, info, &mut self.progs, t, rm, mesh, cam);
         }
         let ordered = opts.bvh_traversal == BvhTraversal::Ordered;
         let si = self.struct_entry(mesh, &target, layout, ordered)?;
-        let gl = &self.ctx.gl;
-        let info = &self.ctx.info;
-        let t = self.targets.as_ref().expect("targets were just made");
-        let mut data = self.structs[si].tex.trace_data();
-        if data.program == "trace_kd.frag" && opts.kd_traversal == KdTraversal::ShortStack {
-            // The same node texels, another state machine (src/gpu/layout/kd_shortstack.rs).
-            data.program = "trace_kd_shortstack.frag";
-            data.states = 2;
-        }
         let rect = if opts.scissor {
             cam.screen_rect(&mesh.bounds)
         } else {
             Some((0, 0, cam.width, cam.height))
         };
-        passes::cast(
-            gl,
-            info,
-            &mut self.progs,
-            t,
-            &data,
-            self.meshes[mi].normals.as_ref(),
-            layout.width,
-            Some(cam),
-            opts,
+        let data = self.structs[si].tex.trace_data(opts.kd_traversal);
+        let c = Cast {
+            data: &data,
+            normals: self.meshes[mi].normals.as_ref(),
+            tex_width: layout.width,
+            cam: Some(cam),
             rect,
-        )
+        };
+        let t = self.targets.as_ref().expect("targets were just made");
+        passes::cast(&self.ctx.gl, &self.ctx.info, &mut self.progs, t, &c, opts)
     }
 
     /// Cast the given `rays` (any origins and directions, e.g. the stress and differential
@@ -552,20 +446,8 @@ impl GpuSession {
                 "trace_rays: the raster baseline casts no given rays (use naive, grid, kd or bvh)",
             ));
         }
-        if opts.iters_per_pass == 0 {
-            return Err(Error::input("--iters-per-pass: must be at least 1"));
-        }
-        if opts.max_passes == 0 {
-            return Err(Error::input("--max-passes: must be at least 1"));
-        }
-        let layout = TexLayout::new(opts.max_tex_width)?;
-        let max = self.ctx.info.max_texture_size;
-        if layout.width > max {
-            return Err(Error::unavailable(format!(
-                "--max-tex-width {}: this GPU's GL_MAX_TEXTURE_SIZE is {max}",
-                layout.width
-            )));
-        }
+        check_passes(opts)?;
+        let layout = self.data_layout(opts)?;
         let mut out = GpuRays {
             hits: vec![None; rays.len()],
             unfinished: 0,
@@ -591,60 +473,17 @@ impl GpuSession {
         let (lw, lh) = self.ctx.info.max_image();
         let side = TRACE_RAYS_BATCH_SIDE.min(lw).min(lh).max(1) as usize;
         for batch in cast.chunks(side * side) {
-            let n = batch.len();
-            let h = n.div_ceil(side);
-            let w = n.div_ceil(h);
-            self.ensure_targets(w as u32, h as u32)?;
             let batch_rays: Vec<Ray> = batch.iter().map(|&k| rays[k]).collect();
-            let texels = layout::texels::ray_texels(&batch_rays, w, h);
-            let gl = &self.ctx.gl;
-            let info = &self.ctx.info;
-            let t = self.targets.as_ref().expect("targets were just made");
-            // SAFETY: the ray textures are w x h RGBA32F targets of this context.
-            unsafe {
-                for (tex, data) in t.rays.iter().zip(&texels) {
-                    layout::texels::write_rgba32f(gl, *tex, w as u32, h as u32, data);
-                }
-            }
-            let mut data = self.structs[si].tex.trace_data();
-            if data.program == "trace_kd.frag" && opts.kd_traversal == KdTraversal::ShortStack {
-                // As in `render`: the same node texels, another state machine.
-                data.program = "trace_kd_shortstack.frag";
-                data.states = 2;
-            }
-            let f = passes::cast(
-                gl,
-                info,
-                &mut self.progs,
-                t,
-                &data,
-                None,
-                layout.width,
-                None,
-                &opts,
-                Some((0, 0, w as u32, h as u32)),
-            )?;
+            let (hits, f) = self.trace_batch(si, &batch_rays, side, layout, &opts)?;
             out.passes = out.passes.max(f.passes);
-            // SAFETY: the result texture is attachment 0 of both traversal framebuffers.
-            let result = unsafe {
-                passes::read_f32(
-                    gl,
-                    t.trace_fbo[0],
-                    glow::COLOR_ATTACHMENT0,
-                    w as u32,
-                    h as u32,
-                    4,
-                )
-            };
-            for (j, &k) in batch.iter().enumerate() {
-                let r = &result[j * 4..j * 4 + 4];
+            for (r, &k) in hits.chunks(4).zip(batch) {
                 if r[passes::HIT_PRIM] >= 0.0 {
                     out.hits[k] = Some(Hit {
                         t: r[passes::HIT_T],
                         prim: r[passes::HIT_PRIM] as u32,
                     });
                 }
-                if r[passes::HIT_DONE] == 0.0 {
+                if r[passes::HIT_DONE] == passes::HIT_ACTIVE {
                     out.unfinished += 1;
                 }
             }
@@ -652,29 +491,44 @@ impl GpuSession {
         Ok(out)
     }
 
-    /// The texel count of each data texture `target` uploads (the layouts' sizes, computed
-    /// without packing), for the size check before upload.
-    fn texel_counts(mesh: &Mesh, target: &GpuTarget<'_>) -> Vec<(&'static str, usize)> {
-        match target {
-            GpuTarget::Naive => vec![("naive triangles", mesh.active.len())],
-            GpuTarget::Grid(g) => vec![
-                ("grid cells", g.cell_start.len().saturating_sub(1)),
-                ("grid triangles", g.cell_tris.len()),
-            ],
-            GpuTarget::Kd(k) => vec![
-                ("kd-tree nodes", k.nodes.len()),
-                ("kd-tree triangles", k.leaf_tris.len()),
-            ],
-            // One texel per inner node and per leaf triangle (Figure 4-13).
-            GpuTarget::Bvh(b) => vec![(
-                "bvh",
-                b.nodes
-                    .iter()
-                    .map(|n| if n.is_leaf() { n.count as usize } else { 1 })
-                    .sum(),
-            )],
-            GpuTarget::Raster => Vec::new(),
+    /// Cast one batch of `rays` (at most `side` squared) through the structure `si`: the
+    /// result records in ray order (four floats each), and the frame.
+    fn trace_batch(
+        &mut self,
+        si: usize,
+        rays: &[Ray],
+        side: usize,
+        layout: TexLayout,
+        opts: &GpuOptions,
+    ) -> Result<(Vec<f32>, GpuFrame)> {
+        let n = rays.len();
+        let h = n.div_ceil(side);
+        let w = n.div_ceil(h);
+        self.ensure_targets(w as u32, h as u32)?;
+        let texels = layout::texels::ray_texels(rays, w, h);
+        let gl = &self.ctx.gl;
+        let t = self.targets.as_ref().expect("targets were just made");
+        // SAFETY: the ray textures are w x h RGBA32F targets of this context.
+        unsafe {
+            for (tex, data) in t.rays.iter().zip(&texels) {
+                layout::texels::write_rgba32f(gl, *tex, w as u32, h as u32, data);
+            }
         }
+        let data = self.structs[si].tex.trace_data(opts.kd_traversal);
+        let c = Cast {
+            data: &data,
+            normals: None,
+            tex_width: layout.width,
+            cam: None,
+            rect: Some((0, 0, w as u32, h as u32)),
+        };
+        let f = passes::cast(gl, &self.ctx.info, &mut self.progs, t, &c, opts)?;
+        let attachment = glow::COLOR_ATTACHMENT0 + passes::OUT_RESULT as u32;
+        // SAFETY: the result texture is attachment `OUT_RESULT` of the traversal framebuffers.
+        let mut result =
+            unsafe { passes::read_f32(gl, t.trace_fbo[0], attachment, w as u32, h as u32, 4) };
+        result.truncate(n * 4);
+        Ok((result, f))
     }
 
     fn ensure_targets(&mut self, w: u32, h: u32) -> Result<()> {
@@ -690,24 +544,16 @@ impl GpuSession {
         Ok(())
     }
 
-    fn upload(&self, t: &Texels, layout: TexLayout, what: &str) -> Result<GlTexture> {
-        GlTexture::upload(
-            &self.ctx.gl,
-            t,
+    fn uploader(&self, layout: TexLayout) -> Uploader<'_> {
+        Uploader {
+            gl: &self.ctx.gl,
             layout,
-            self.ctx.info.max_texture_size,
-            what,
-        )
+            max_size: self.ctx.info.max_texture_size,
+        }
     }
 
-    fn upload_tris(&self, t: &TriTexels, layout: TexLayout, what: &str) -> Result<[GlTexture; 3]> {
-        Ok([
-            self.upload(&t.v[0], layout, what)?,
-            self.upload(&t.v[1], layout, what)?,
-            self.upload(&t.v[2], layout, what)?,
-        ])
-    }
-
+    /// The cache entry of `mesh` at `layout`, with its normals (for a shaded ray-cast frame)
+    /// or its vertex buffer (`raster`) uploaded.
     fn mesh_entry(
         &mut self,
         mesh: &Mesh,
@@ -715,7 +561,6 @@ impl GpuSession {
         raster: bool,
         shade: bool,
     ) -> Result<usize> {
-        let clock = self.clock;
         let pos = self
             .meshes
             .iter()
@@ -723,38 +568,24 @@ impl GpuSession {
         let k = match pos {
             Some(k) => k,
             None => {
-                if self.meshes.len() >= MAX_MESHES {
-                    let old = (0..self.meshes.len())
-                        .min_by_key(|&k| self.meshes[k].last_use)
-                        .expect("not empty");
-                    let m = self.meshes.swap_remove(old);
+                if let Some(m) = evict(&mut self.meshes, MAX_MESHES, |m| m.last_use) {
                     // SAFETY: objects of this context, dropped from the cache.
-                    unsafe {
-                        if let Some(n) = &m.normals {
-                            n.delete(&self.ctx.gl);
-                        }
-                        if let Some(r) = &m.raster {
-                            r.delete(&self.ctx.gl);
-                        }
-                    }
+                    unsafe { m.delete(&self.ctx.gl) };
                 }
                 self.meshes.push(MeshEntry {
                     tris: mesh.tris.clone(),
                     normals: None,
                     raster: None,
                     layout,
-                    last_use: clock,
+                    last_use: self.clock,
                 });
                 self.meshes.len() - 1
             }
         };
-        self.meshes[k].last_use = clock;
+        self.meshes[k].last_use = self.clock;
         if shade && !raster && self.meshes[k].normals.is_none() {
-            let n = self.upload(
-                &layout::texels::pack_normals(&mesh.tris)?,
-                layout,
-                "normals",
-            )?;
+            let normals = layout::texels::pack_normals(&mesh.tris)?;
+            let n = self.uploader(layout).upload(&normals, "normals")?;
             self.meshes[k].normals = Some(n);
         }
         if raster && self.meshes[k].raster.is_none() {
@@ -764,6 +595,8 @@ impl GpuSession {
         Ok(k)
     }
 
+    /// The cache entry of `target`'s textures over `mesh` at `layout` (the ordered BVH
+    /// layout with `bvh_ordered`), packed and uploaded unless cached.
     fn struct_entry(
         &mut self,
         mesh: &Mesh,
@@ -771,61 +604,9 @@ impl GpuSession {
         layout: TexLayout,
         bvh_ordered: bool,
     ) -> Result<usize> {
-        // The key: what the structure is and its arrays (and, compared apart, the mesh's
-        // triangle array).
-        let mut f = Fingerprint::new(match target {
-            GpuTarget::Naive => 1,
-            GpuTarget::Grid(_) => 2,
-            GpuTarget::Kd(_) => 3,
-            GpuTarget::Bvh(_) if bvh_ordered => 6,
-            GpuTarget::Bvh(_) => 4,
-            GpuTarget::Raster => 5,
-        });
-        f.word(mesh.tris.len() as u32);
-        match target {
-            GpuTarget::Naive => f.words(mesh.active.iter().copied()),
-            GpuTarget::Grid(g) => {
-                f.words(g.res);
-                f.f32s(&[g.voxel.x, g.voxel.y, g.voxel.z]);
-                f.f32s(&[
-                    g.bounds.min.x,
-                    g.bounds.min.y,
-                    g.bounds.min.z,
-                    g.bounds.max.x,
-                    g.bounds.max.y,
-                    g.bounds.max.z,
-                ]);
-                f.words(g.cell_start.iter().copied());
-                f.words(g.cell_tris.iter().copied());
-            }
-            GpuTarget::Kd(k) => {
-                f.words(
-                    k.nodes
-                        .iter()
-                        .flat_map(|n| [n.split.to_bits(), n.axis, n.index, n.count]),
-                );
-                f.words(k.leaf_tris.iter().copied());
-            }
-            GpuTarget::Bvh(b) => {
-                f.words(b.nodes.iter().flat_map(|n| {
-                    [
-                        n.bounds.min.x.to_bits(),
-                        n.bounds.min.y.to_bits(),
-                        n.bounds.min.z.to_bits(),
-                        n.bounds.max.x.to_bits(),
-                        n.bounds.max.y.to_bits(),
-                        n.bounds.max.z.to_bits(),
-                        n.index,
-                        n.count,
-                    ]
-                }));
-                f.words(b.prims.iter().copied());
-            }
-            GpuTarget::Raster => {}
-        }
-        let key = (f.0, layout.width);
+        let key = (upload::fingerprint(mesh, target, bvh_ordered), layout.width);
         // Every texture of the structure against GL_MAX_TEXTURE_SIZE before any is uploaded.
-        for (what, n) in Self::texel_counts(mesh, target) {
+        for (what, n) in upload::texel_counts(mesh, target) {
             layout::texels::check_fits(n, layout, self.ctx.info.max_texture_size, what)?;
         }
         let clock = self.clock;
@@ -837,67 +618,10 @@ impl GpuSession {
             self.structs[k].last_use = clock;
             return Ok(k);
         }
-        let tex = match target {
-            GpuTarget::Naive => {
-                let p = layout::naive::pack(mesh)?;
-                StructTex::Naive {
-                    count: p.tris.len() as i32,
-                    tris: self.upload_tris(&p.tris, layout, "naive triangles")?,
-                }
-            }
-            GpuTarget::Grid(g) => {
-                let p = crate::gpu::layout::grid::pack(g, &mesh.tris)?;
-                StructTex::Grid {
-                    cells: self.upload(&p.cells, layout, "grid cells")?,
-                    tris: self.upload_tris(&p.tris, layout, "grid triangles")?,
-                    min: p.min.to_array(),
-                    max: p.max.to_array(),
-                    voxel: p.voxel.to_array(),
-                    res: [p.res[0] as i32, p.res[1] as i32, p.res[2] as i32],
-                }
-            }
-            GpuTarget::Kd(k) => {
-                let p = crate::gpu::layout::kd::pack(k, &mesh.tris)?;
-                StructTex::Kd {
-                    nodes: self.upload(&p.nodes, layout, "kd-tree nodes")?,
-                    tris: self.upload_tris(&p.tris, layout, "kd-tree triangles")?,
-                    min: p.min.to_array(),
-                    max: p.max.to_array(),
-                }
-            }
-            GpuTarget::Bvh(b) if bvh_ordered => {
-                let p = crate::gpu::layout::bvh_ordered::pack(b, &mesh.tris)?;
-                StructTex::BvhOrdered {
-                    count: p.count as i32,
-                    tex: [
-                        self.upload(&p.tex[0], layout, "bvh threads")?,
-                        self.upload(&p.tex[1], layout, "bvh threads")?,
-                        self.upload(&p.tex[2], layout, "bvh threads")?,
-                    ],
-                }
-            }
-            GpuTarget::Bvh(b) => {
-                let p = crate::gpu::layout::bvh::pack(b, &mesh.tris)?;
-                StructTex::Bvh {
-                    count: p.count() as i32,
-                    tex: [
-                        self.upload(&p.tex[0], layout, "bvh")?,
-                        self.upload(&p.tex[1], layout, "bvh")?,
-                        self.upload(&p.tex[2], layout, "bvh")?,
-                    ],
-                }
-            }
-            GpuTarget::Raster => unreachable!("the raster baseline uploads no structure"),
-        };
-        if self.structs.len() >= MAX_STRUCTS {
-            let old = (0..self.structs.len())
-                .min_by_key(|&k| self.structs[k].last_use)
-                .expect("not empty");
-            let s = self.structs.swap_remove(old);
-            for t in s.tex.textures() {
-                // SAFETY: objects of this context, dropped from the cache.
-                unsafe { t.delete(&self.ctx.gl) };
-            }
+        let tex = self.uploader(layout).structure(mesh, target, bvh_ordered)?;
+        if let Some(s) = evict(&mut self.structs, MAX_STRUCTS, |s| s.last_use) {
+            // SAFETY: objects of this context, dropped from the cache.
+            unsafe { s.delete(&self.ctx.gl) };
         }
         self.structs.push(StructEntry {
             tris: mesh.tris.clone(),
@@ -918,17 +642,10 @@ impl Drop for GpuSession {
                 t.delete(gl);
             }
             for m in &self.meshes {
-                if let Some(n) = &m.normals {
-                    n.delete(gl);
-                }
-                if let Some(r) = &m.raster {
-                    r.delete(gl);
-                }
+                m.delete(gl);
             }
             for s in &self.structs {
-                for t in s.tex.textures() {
-                    t.delete(gl);
-                }
+                s.delete(gl);
             }
             self.progs.delete(gl);
         }
@@ -938,10 +655,12 @@ impl Drop for GpuSession {
 /// Shared by the packing round-trip tests: meshes, rays, and the agreement rule.
 #[cfg(test)]
 pub(crate) mod testkit {
+    use super::layout::bvh::BvhWalk;
+    use super::layout::kd::{self, KdPack};
     use super::TexLayout;
-    use crate::accel::{Accel, BuildParams, Counters, Method};
+    use crate::accel::{bvh::Bvh, kdtree::KdTree, Accel, BuildParams, Counters, Method};
     use crate::base::camera::Camera;
-    use crate::base::geom::{Hit, Ray, Vec3};
+    use crate::base::geom::{Hit, Ray, Triangle, Vec3};
     use crate::base::intersect::{moller_trumbore, Intersect};
     use crate::scene::Mesh;
 
@@ -994,31 +713,67 @@ pub(crate) mod testkit {
         }
     }
 
-    /// The BVH builds the decoder checks run over: the faithful (default) and the SAH build.
-    pub fn bvh_builds() -> [BuildParams; 2] {
-        [
-            BuildParams::default(),
-            BuildParams {
-                method: Method::Sah,
-                ..Default::default()
-            },
-        ]
+    /// The default build parameters but for the build method.
+    fn with_method(method: Method) -> BuildParams {
+        BuildParams {
+            method,
+            ..Default::default()
+        }
     }
 
-    /// The kd-tree builds the decoder checks run over: the faithful (default) build, the
-    /// faithful build with leaves of 2, and the SAH build.
-    pub fn kd_builds() -> [BuildParams; 3] {
-        [
-            BuildParams::default(),
-            BuildParams {
-                kd_leaf_size: 2,
-                ..Default::default()
+    /// [`check_decoder`] over the faithful (default) and the SAH BVH builds, and
+    /// [`check_resume`] over the faithful one, for the BVH texture layout `pack`.
+    pub fn check_bvh_layout<P: BvhWalk>(
+        pack: impl Fn(&Bvh, &[Triangle]) -> crate::base::error::Result<P>,
+    ) {
+        check_decoder(
+            &[Method::Faithful, Method::Sah].map(with_method),
+            &[4096, 3],
+            Cost::Unchecked,
+            |mesh, params| {
+                let bvh = Bvh::build_with(mesh, params);
+                let p = pack(&bvh, &mesh.tris).unwrap();
+                (bvh, p)
             },
-            BuildParams {
-                method: Method::Sah,
-                ..Default::default()
+            |p, l, ray| p.intersect(l, ray, u32::MAX),
+        );
+        check_resume(
+            |mesh| pack(&Bvh::build(mesh), &mesh.tris).unwrap(),
+            |p, l, ray, iters| p.intersect(l, ray, iters),
+        );
+    }
+
+    /// [`check_decoder`] over the faithful (default) kd-tree build, the faithful build with
+    /// leaves of 2 and the SAH build, and [`check_resume`] over the faithful one, for the
+    /// node texels of Figure 4-8 walked in passes by `intersect`.
+    pub fn check_kd_layout(
+        intersect: impl Fn(&KdPack, TexLayout, &Ray, u32) -> (Option<Hit>, u64),
+    ) {
+        let leaves_of_2 = BuildParams {
+            kd_leaf_size: 2,
+            ..Default::default()
+        };
+        check_decoder(
+            &[
+                BuildParams::default(),
+                leaves_of_2,
+                with_method(Method::Sah),
+            ],
+            &[4096, 3],
+            Cost::Unchecked,
+            |mesh, params| {
+                let tree = KdTree::build_with(mesh, params);
+                let p = kd::pack(&tree, &mesh.tris).unwrap();
+                assert_eq!(p.nodes.len(), tree.nodes.len());
+                (tree, p)
             },
-        ]
+            |p, l, ray| intersect(p, l, ray, u32::MAX),
+        );
+        let default = BuildParams::default();
+        check_resume(
+            |mesh| kd::pack(&KdTree::build(mesh, &default), &mesh.tris).unwrap(),
+            &intersect,
+        );
     }
 
     /// What [`check_decoder`] demands of a decoder's iteration count besides the hit.

@@ -46,50 +46,81 @@
 //!
 //! Hit record channels (`HIT_*`, in the ping-pong sets and the result texture):
 //! `HIT_T` r = distance, `HIT_PRIM` g = primitive id or -1, `HIT_COST` b = loop iterations
-//! summed over passes, `HIT_DONE` a = 1 when the ray has finished, else 0.
+//! summed over passes, `HIT_DONE` a = `HIT_FINISHED` (1) when the ray has finished, else
+//! `HIT_ACTIVE` (0); a miss has `HIT_PRIM` = `HIT_NONE` (-1).
+//!
+//! Every program's uniforms are declared here ([`ProgramSpec`]s) and looked up when it is
+//! linked; the samplers get their texture units from their place in the list.
 
-use super::context::{query_u64, GlInfo, GpuTimer};
-use super::layout::texels::{as_bytes_mut, set_nearest, GlTexture};
-use super::program::Program;
+use super::context::{query_u64, FrameClock, GlInfo};
+use super::layout::texels::{
+    as_bytes_mut, new_texture, GlTexture, TexFormat, CHANNELS, RAY_D, RAY_INV, RAY_O, RGBA32F,
+    U_TRI,
+};
+use super::layout::{bvh, grid, kd, naive};
+use super::program::{Program, ProgramSpec, Uniform, Value};
 use super::{GpuFrame, GpuOptions};
 use crate::base::camera::RayGen;
 use crate::base::error::{Error, Result};
 use crate::base::geom::MISS;
 use crate::base::intersect::Intersect;
 use crate::base::output::Frame;
-use crate::gpu::layout::texels::CHANNELS;
 use glow::HasContext;
 use std::collections::HashMap;
-use std::time::Instant;
 
 /// Hit record channels.
 pub const HIT_T: usize = 0;
 pub const HIT_PRIM: usize = 1;
 pub const HIT_COST: usize = 2;
 pub const HIT_DONE: usize = 3;
+/// `HIT_PRIM` of a miss.
+pub const HIT_NONE: f32 = -1.0;
+/// `HIT_DONE` of a finished ray, and of one still active.
+pub const HIT_FINISHED: f32 = 1.0;
+pub const HIT_ACTIVE: f32 = 0.0;
 
-/// Texture units: rays 0-2, hit and state inputs 3-5, structure data from 6.
-const UNIT_DATA: u32 = 6;
+/// The colour attachments a traversal pass writes (`layout(location = ...)` of
+/// glsl/common.glsl and of the grid's and short stack's `o_state1`): the result record,
+/// then the ping-pong set's hit record and state textures.
+pub const OUT_RESULT: usize = 0;
+pub const OUT_HIT: usize = 1;
+pub const OUT_STATE0: usize = 2;
+pub const OUT_STATE1: usize = 3;
 
 pub fn glsl_defines() -> String {
     format!(
-        "#define HIT_T {}\n#define HIT_PRIM {}\n#define HIT_COST {}\n#define HIT_DONE {}\n",
-        CHANNELS[HIT_T], CHANNELS[HIT_PRIM], CHANNELS[HIT_COST], CHANNELS[HIT_DONE]
+        "#define INF uintBitsToFloat(0x{:08x}u)\n#define HIT_T {}\n#define HIT_PRIM {}\n#define HIT_COST {}\n#define HIT_DONE {}\n#define HIT_NONE {HIT_NONE:.1}\n#define HIT_FINISHED {HIT_FINISHED:.1}\n#define HIT_ACTIVE {HIT_ACTIVE:.1}\n#define OUT_RESULT {OUT_RESULT}\n#define OUT_HIT {OUT_HIT}\n#define OUT_STATE0 {OUT_STATE0}\n#define OUT_STATE1 {OUT_STATE1}\n#define BASIS64 {BASIS64}\n",
+        f32::INFINITY.to_bits(),
+        CHANNELS[HIT_T],
+        CHANNELS[HIT_PRIM],
+        CHANNELS[HIT_COST],
+        CHANNELS[HIT_DONE]
     )
 }
 
 /// Every layout constant of the crate, as GLSL `#define`s.
 pub fn all_defines() -> String {
-    let mut s = String::new();
-    s.push_str(&super::layout::texels::glsl_defines());
-    s.push_str(&glsl_defines());
-    s.push_str(&super::layout::naive::glsl_defines());
-    s.push_str(&crate::gpu::layout::grid::glsl_defines());
-    s.push_str(&crate::gpu::layout::kd::glsl_defines());
-    s.push_str(&crate::gpu::layout::bvh::glsl_defines());
-    s.push_str(&crate::gpu::layout::bvh_ordered::glsl_defines());
-    s.push_str(&crate::gpu::layout::kd_shortstack::glsl_defines());
-    s
+    [
+        super::layout::texels::glsl_defines(),
+        glsl_defines(),
+        super::raster::glsl_defines(),
+        naive::glsl_defines(),
+        grid::glsl_defines(),
+        kd::glsl_defines(),
+        bvh::glsl_defines(),
+        super::layout::kd_shortstack::glsl_defines(),
+    ]
+    .concat()
+}
+
+/// The hit record of a finished miss (what a pixel no pass drew reads as).
+pub fn miss_record() -> [f32; 4] {
+    let mut miss = [0.0f32; 4];
+    miss[HIT_T] = f32::INFINITY;
+    miss[HIT_PRIM] = HIT_NONE;
+    miss[HIT_COST] = 0.0;
+    miss[HIT_DONE] = HIT_FINISHED;
+    miss
 }
 
 /// The float32 constants of the watertight variant as exact bit patterns: `GAMMA2`,
@@ -122,30 +153,176 @@ pub fn watertight_available(frag: &str) -> Result<()> {
     Ok(())
 }
 
+// ---------------------------------------------------------------------------------------
+// Every program and its uniforms.
+
+/// The camera of the ray generation pass (glsl/raygen.frag) and the raster baseline's eye.
+pub const U_EYE: Uniform = Uniform::value("u_eye");
+const U_SIZE: Uniform = Uniform::value("u_size");
+/// The float64 basis, declared only where the GPU has float64 (`HAVE_FP64`).
+const U_BASIS64: Uniform = Uniform::value("u_basis64").optional();
+/// The float32 basis (right, up2, forward) and tan(fov / 2): read only without
+/// `HAVE_FP64` (the float64 path reads `u_basis64`).
+const U_BASIS32: [Uniform; 3] = [
+    Uniform::value("u_right").optional(),
+    Uniform::value("u_up2").optional(),
+    Uniform::value("u_forward").optional(),
+];
+const U_TAN_HALF: Uniform = Uniform::value("u_tan_half").optional();
+/// Values of the basis: right, up2 and forward xyz, then tan(fov / 2) (the length of
+/// `u_basis64` in glsl/raygen.frag).
+pub const BASIS64: usize = 10;
+
+/// The ray textures, indexed by `RAY_O`, `RAY_D`, `RAY_INV` (glsl/common.glsl).
+const U_RAYS: [Uniform; 3] = [
+    Uniform::sampler("u_ray_o"),
+    Uniform::sampler("u_ray_d"),
+    Uniform::sampler("u_ray_inv"),
+];
+const U_HIT_IN: Uniform = Uniform::sampler("u_hit_in");
+/// The state textures read back, by state (1, or 2 for the grid and the short stack).
+const U_STATE_IN: [Uniform; 2] = [
+    Uniform::sampler("u_state0_in"),
+    Uniform::sampler("u_state1_in"),
+];
+const U_FIRST: Uniform = Uniform::value("u_first");
+const U_ITERS: Uniform = Uniform::value("u_iters");
+/// Equation 3-1's width (glsl/texfetch.glsl): unused where the width is a power of two
+/// (`TEX_SHIFT`: a mask and a shift instead).
+const U_TEX_WIDTH: Uniform = Uniform::value("u_tex_width").optional();
+/// The result record (the mark and shading passes) and the normals (shading).
+const U_RESULT: Uniform = Uniform::sampler("u_result");
+const U_NORMALS: Uniform = Uniform::sampler("u_normals");
+
+/// What every traversal pass reads, rays first (units 0-2), then the hit record and the
+/// first state (3, 4). `u_ray_inv` only steers the structures' box and split tests, so the
+/// naive caster's program drops it.
+const TRACE_INPUTS: &[Uniform] = &[
+    U_RAYS[RAY_O],
+    U_RAYS[RAY_D],
+    U_RAYS[RAY_INV].optional(),
+    U_HIT_IN,
+    U_STATE_IN[0],
+    U_FIRST,
+    U_ITERS,
+    U_TEX_WIDTH,
+];
+/// The second state texture, after [`TRACE_INPUTS`] (the grid and the short stack).
+const SECOND_STATE: &[Uniform] = &[U_STATE_IN[1]];
+const TRI_TEXTURES: &[Uniform] = &U_TRI;
+
+/// A traversal pass (`trace_<structure>.frag`): its program and the state textures it
+/// writes per ray.
+#[derive(Debug)]
+pub struct TracePass {
+    pub program: ProgramSpec,
+    pub states: usize,
+}
+
+impl TracePass {
+    /// The pass of `frag` over the screen-aligned quad, reading `uniforms` and writing
+    /// `states` state textures.
+    const fn new(
+        frag: &'static str,
+        uniforms: &'static [&'static [Uniform]],
+        states: usize,
+    ) -> TracePass {
+        TracePass {
+            program: ProgramSpec {
+                vert: "quad.vert",
+                frag,
+                uniforms,
+            },
+            states,
+        }
+    }
+}
+
+pub const TRACE_NAIVE: TracePass = TracePass::new(
+    "trace_naive.frag",
+    &[TRACE_INPUTS, TRI_TEXTURES, naive::UNIFORMS],
+    1,
+);
+pub const TRACE_GRID: TracePass = TracePass::new(
+    "trace_grid.frag",
+    &[TRACE_INPUTS, SECOND_STATE, grid::UNIFORMS, TRI_TEXTURES],
+    2,
+);
+pub const TRACE_KD: TracePass = TracePass::new(
+    "trace_kd.frag",
+    &[TRACE_INPUTS, kd::UNIFORMS, TRI_TEXTURES],
+    1,
+);
+/// The Kd-tree's node texels under the short stack (src/gpu/layout/kd_shortstack.rs).
+pub const TRACE_KD_SHORTSTACK: TracePass = TracePass::new(
+    "trace_kd_shortstack.frag",
+    &[TRACE_INPUTS, SECOND_STATE, kd::UNIFORMS, TRI_TEXTURES],
+    2,
+);
+pub const TRACE_BVH: TracePass =
+    TracePass::new("trace_bvh.frag", &[TRACE_INPUTS, bvh::UNIFORMS], 1);
+/// The octant-threaded layout of the nearer-child-first walk, with the escape layout's
+/// uniforms (src/gpu/layout/bvh_ordered.rs).
+pub const TRACE_BVH_ORDERED: TracePass =
+    TracePass::new("trace_bvh_ordered.frag", &[TRACE_INPUTS, bvh::UNIFORMS], 1);
+
+const RAYGEN: ProgramSpec = ProgramSpec {
+    vert: "quad.vert",
+    frag: "raygen.frag",
+    uniforms: &[&[U_EYE, U_SIZE, U_BASIS64, U_TAN_HALF], &U_BASIS32],
+};
+const MARK: ProgramSpec = ProgramSpec {
+    vert: "quad.vert",
+    frag: "mark.frag",
+    uniforms: &[&[U_RESULT]],
+};
+const FILL: ProgramSpec = ProgramSpec {
+    vert: "quad.vert",
+    frag: "fill.frag",
+    uniforms: &[],
+};
+const SHADE: ProgramSpec = ProgramSpec {
+    vert: "quad.vert",
+    frag: "shade.frag",
+    uniforms: &[&[U_RESULT, U_RAYS[RAY_D], U_NORMALS, U_TEX_WIDTH]],
+};
+
+/// Every program of the crate's passes (for checking that they all compile).
+pub const ALL_PROGRAMS: &[&ProgramSpec] = &[
+    &RAYGEN,
+    &TRACE_NAIVE.program,
+    &TRACE_GRID.program,
+    &TRACE_KD.program,
+    &TRACE_BVH.program,
+    &TRACE_KD_SHORTSTACK.program,
+    &TRACE_BVH_ORDERED.program,
+    &MARK,
+    &FILL,
+    &SHADE,
+    &super::raster::RASTER,
+    &super::raster::RASTER_COUNT,
+];
+
 /// What a traversal pass binds: its program, its data textures and uniforms.
 pub struct TraceData<'a> {
-    /// `trace_naive.frag` etc.
-    pub program: &'static str,
-    /// Sampler name and texture, bound from unit 6 on.
-    pub textures: Vec<(&'static str, &'a GlTexture)>,
-    pub ints: Vec<(&'static str, i32)>,
-    pub ivec3s: Vec<(&'static str, [i32; 3])>,
-    pub vec3s: Vec<(&'static str, [f32; 3])>,
-    /// State textures written per ray (1, or 2 for the grid).
-    pub states: usize,
+    pub pass: &'static TracePass,
+    /// Sampler and texture, bound to the sampler's unit.
+    pub textures: Vec<(Uniform, &'a GlTexture)>,
+    pub values: Vec<(Uniform, Value<'a>)>,
 }
 
 /// The render targets for one image size.
 pub struct Targets {
     pub width: u32,
     pub height: u32,
+    /// Indexed by `RAY_O`, `RAY_D`, `RAY_INV`.
     pub rays: [glow::Texture; 3],
     pub ray_fbo: glow::Framebuffer,
     /// Ping-pong sets: hit record, state 0, state 1.
     pub sets: [[glow::Texture; 3]; 2],
     pub result: glow::Texture,
     pub depth_stencil: glow::Renderbuffer,
-    /// `trace_fbo[k]` writes result + set k (+ the stencil buffer).
+    /// `trace_fbo[k]` writes result + set k (+ the stencil buffer), attachments `OUT_*`.
     pub trace_fbo: [glow::Framebuffer; 2],
     pub mark_fbo: glow::Framebuffer,
     pub shade: glow::Texture,
@@ -157,36 +334,26 @@ pub struct Targets {
     pub count_fbo: glow::Framebuffer,
 }
 
-unsafe fn new_tex(
-    gl: &glow::Context,
-    w: u32,
-    h: u32,
-    internal: u32,
-    format: u32,
-    ty: u32,
-) -> Result<glow::Texture> {
-    unsafe {
-        let t = gl
-            .create_texture()
-            .map_err(|e| Error::other(format!("cannot create a render target: {e}")))?;
-        gl.bind_texture(glow::TEXTURE_2D, Some(t));
-        set_nearest(gl);
-        gl.tex_image_2d(
-            glow::TEXTURE_2D,
-            0,
-            internal as i32,
-            w as i32,
-            h as i32,
-            0,
-            format,
-            ty,
-            glow::PixelUnpackData::Slice(None),
-        );
-        gl.bind_texture(glow::TEXTURE_2D, None);
-        Ok(t)
-    }
+const RGBA8: TexFormat = TexFormat {
+    internal: glow::RGBA8,
+    format: glow::RGBA,
+    ty: glow::UNSIGNED_BYTE,
+};
+const R32F: TexFormat = TexFormat {
+    internal: glow::R32F,
+    format: glow::RED,
+    ty: glow::FLOAT,
+};
+
+/// # Safety
+/// Object creation on the current context.
+unsafe fn new_target(gl: &glow::Context, w: u32, h: u32, f: TexFormat) -> Result<glow::Texture> {
+    unsafe { new_texture(gl, w, h, f, None) }
+        .map_err(|e| Error::other(format!("cannot create a render target: {e}")))
 }
 
+/// # Safety
+/// Object creation on the current context; `colors` and `depth` of one size.
 unsafe fn new_fbo(
     gl: &glow::Context,
     colors: &[glow::Texture],
@@ -219,10 +386,7 @@ unsafe fn new_fbo(
             gl.draw_buffer(glow::NONE);
             gl.read_buffer(glow::NONE);
         } else {
-            let bufs: Vec<u32> = (0..colors.len() as u32)
-                .map(|k| glow::COLOR_ATTACHMENT0 + k)
-                .collect();
-            gl.draw_buffers(&bufs);
+            gl.draw_buffers(&color_attachments(colors.len()));
         }
         let status = gl.check_framebuffer_status(glow::FRAMEBUFFER);
         gl.bind_framebuffer(glow::FRAMEBUFFER, None);
@@ -236,6 +400,13 @@ unsafe fn new_fbo(
     }
 }
 
+/// Colour attachments 0 .. n.
+fn color_attachments(n: usize) -> Vec<u32> {
+    (0..n as u32).map(|k| glow::COLOR_ATTACHMENT0 + k).collect()
+}
+
+/// # Safety
+/// Object creation on the current context.
 unsafe fn new_rb(gl: &glow::Context, format: u32, w: u32, h: u32) -> Result<glow::Renderbuffer> {
     unsafe {
         let rb = gl
@@ -248,64 +419,55 @@ unsafe fn new_rb(gl: &glow::Context, format: u32, w: u32, h: u32) -> Result<glow
     }
 }
 
+/// The colour attachments of a traversal framebuffer, in `OUT_*` order.
+fn trace_outputs(result: glow::Texture, set: [glow::Texture; 3]) -> [glow::Texture; 4] {
+    let mut out = [result; 4];
+    out[OUT_RESULT] = result;
+    out[OUT_HIT] = set[0];
+    out[OUT_STATE0] = set[1];
+    out[OUT_STATE1] = set[2];
+    out
+}
+
 impl Targets {
     pub fn new(gl: &glow::Context, info: &GlInfo, w: u32, h: u32) -> Result<Targets> {
         info.check_image(w, h)?;
         // SAFETY: object creation on the current context; sizes checked above.
         unsafe {
-            let f32tex =
-                |gl: &glow::Context| new_tex(gl, w, h, glow::RGBA32F, glow::RGBA, glow::FLOAT);
-            let rays = [f32tex(gl)?, f32tex(gl)?, f32tex(gl)?];
-            let sets = [
-                [f32tex(gl)?, f32tex(gl)?, f32tex(gl)?],
-                [f32tex(gl)?, f32tex(gl)?, f32tex(gl)?],
-            ];
+            let f32tex = |gl: &glow::Context| new_target(gl, w, h, RGBA32F);
+            let three = |gl: &glow::Context| -> Result<[glow::Texture; 3]> {
+                Ok([f32tex(gl)?, f32tex(gl)?, f32tex(gl)?])
+            };
+            let rays = three(gl)?;
+            let sets = [three(gl)?, three(gl)?];
             let result = f32tex(gl)?;
-            let shade = new_tex(gl, w, h, glow::RGBA8, glow::RGBA, glow::UNSIGNED_BYTE)?;
-            let count = new_tex(gl, w, h, glow::R32F, glow::RED, glow::FLOAT)?;
+            let shade = new_target(gl, w, h, RGBA8)?;
+            let count = new_target(gl, w, h, R32F)?;
             let depth_stencil = new_rb(gl, glow::DEPTH24_STENCIL8, w, h)?;
             let raster_depth = new_rb(gl, glow::DEPTH_COMPONENT32F, w, h)?;
             let ds = Some((glow::DEPTH_STENCIL_ATTACHMENT, depth_stencil));
-            let ray_fbo = new_fbo(gl, &rays, None, "ray generation")?;
-            let trace_fbo = [
-                new_fbo(
-                    gl,
-                    &[result, sets[0][0], sets[0][1], sets[0][2]],
-                    ds,
-                    "traversal",
-                )?,
-                new_fbo(
-                    gl,
-                    &[result, sets[1][0], sets[1][1], sets[1][2]],
-                    ds,
-                    "traversal",
-                )?,
-            ];
-            let mark_fbo = new_fbo(gl, &[], ds, "stencil")?;
-            let shade_fbo = new_fbo(gl, &[shade], None, "shading")?;
-            let raster_fbo = new_fbo(
-                gl,
-                &[result, shade],
-                Some((glow::DEPTH_ATTACHMENT, raster_depth)),
-                "raster",
-            )?;
-            let count_fbo = new_fbo(gl, &[count], None, "raster cost")?;
+            let trace = |k: usize| new_fbo(gl, &trace_outputs(result, sets[k]), ds, "traversal");
             Ok(Targets {
                 width: w,
                 height: h,
                 rays,
-                ray_fbo,
+                ray_fbo: new_fbo(gl, &rays, None, "ray generation")?,
                 sets,
                 result,
                 depth_stencil,
-                trace_fbo,
-                mark_fbo,
+                trace_fbo: [trace(0)?, trace(1)?],
+                mark_fbo: new_fbo(gl, &[], ds, "stencil")?,
                 shade,
-                shade_fbo,
+                shade_fbo: new_fbo(gl, &[shade], None, "shading")?,
                 raster_depth,
-                raster_fbo,
+                raster_fbo: new_fbo(
+                    gl,
+                    &super::raster::raster_outputs(result, shade),
+                    Some((glow::DEPTH_ATTACHMENT, raster_depth)),
+                    "raster",
+                )?,
                 count,
-                count_fbo,
+                count_fbo: new_fbo(gl, &[count], None, "raster cost")?,
             })
         }
     }
@@ -409,34 +571,58 @@ impl Programs {
         }
     }
 
-    /// The program with fragment shader `frag` (and `vert`), compiled on first use.
+    /// The program `spec`, compiled (and its uniforms looked up) on first use.
     pub fn get(
         &mut self,
         gl: &glow::Context,
         info: &GlInfo,
-        vert: &'static str,
-        frag: &'static str,
-    ) -> Result<&mut Program> {
-        let key = self.key(frag);
+        spec: &'static ProgramSpec,
+    ) -> Result<&Program> {
+        let key = self.key(spec.frag);
         if !self.map.contains_key(&key) {
-            let p = Program::build(gl, info, &self.defines_for(key), vert, frag)?;
+            let p = Program::build(gl, info, &self.defines_for(key), spec, None)?;
             self.map.insert(key, p);
         }
-        Ok(self.map.get_mut(&key).expect("just inserted"))
+        Ok(&self.map[&key])
     }
 
-    /// Compile `text` as the fragment shader `frag` (a file of `glsl/`) with `quad.vert`,
-    /// and throw the program away: for checking edited GLSL.
-    /// A traversal pass is checked in both of its variants (Möller–Trumbore, watertight).
+    /// The program `spec`, made current.
+    fn use_(
+        &mut self,
+        gl: &glow::Context,
+        info: &GlInfo,
+        spec: &'static ProgramSpec,
+    ) -> Result<&Program> {
+        let p = self.get(gl, info, spec)?;
+        p.use_(gl);
+        Ok(p)
+    }
+
+    /// Compile `text` as the fragment shader `frag` (a file of `glsl/`, with its program's
+    /// vertex shader) and throw the program away: for checking edited GLSL, so only that it
+    /// compiles and links, not what uniforms it reads. A traversal pass is checked in both
+    /// of its variants (Möller–Trumbore, watertight).
     pub fn check(&self, gl: &glow::Context, info: &GlInfo, frag: &str, text: &str) -> Result<()> {
         let modes: &[Intersect] = if frag.starts_with("trace_") {
             &Intersect::ALL
         } else {
             &[Intersect::Mt]
         };
+        let spec = ProgramSpec {
+            vert: ALL_PROGRAMS
+                .iter()
+                .find(|p| p.frag == frag)
+                .map_or("quad.vert", |p| p.vert),
+            frag: super::program::SOURCES
+                .iter()
+                .find(|(n, _)| *n == frag)
+                .map(|(n, _)| *n)
+                .ok_or_else(|| Error::other(format!("glsl/{frag}: no such shader source")))?,
+            uniforms: &[],
+        };
         for &m in modes {
             let defines = self.defines_for(("", m, self.tex_shift));
-            let p = Program::build_text(gl, info, &defines, "quad.vert", frag, Some(text))?;
+            let p = Program::build(gl, info, &defines, &spec, Some(text))?;
             // SAFETY: the program was just built on this context.
             unsafe { p.delete(gl) };
         }
@@ -456,22 +642,6 @@ impl Programs {
     }
 }
 
-/// Every program of the crate's passes (for checking that they all compile).
-pub const ALL_PROGRAMS: &[(&str, &str)] = &[
-    ("quad.vert", "raygen.frag"),
-    ("quad.vert", "trace_naive.frag"),
-    ("quad.vert", "trace_grid.frag"),
-    ("quad.vert", "trace_kd.frag"),
-    ("quad.vert", "trace_bvh.frag"),
-    ("quad.vert", "trace_kd_shortstack.frag"),
-    ("quad.vert", "trace_bvh_ordered.frag"),
-    ("quad.vert", "mark.frag"),
-    ("quad.vert", "fill.frag"),
-    ("quad.vert", "shade.frag"),
-    ("raster.vert", "raster.frag"),
-    ("raster.vert", "raster_count.frag"),
-];
-
 /// Float64 `x` as the (low, high) 32-bit words `packDouble2x32` takes.
 fn f64_words(x: f64) -> [u32; 2] {
     let b = x.to_bits();
@@ -489,7 +659,8 @@ unsafe fn quad(gl: &glow::Context, vao: glow::VertexArray) {
     }
 }
 
-fn gl_check(gl: &glow::Context, what: &str) -> Result<()> {
+/// `Ok`, or the pending OpenGL error as one line naming `what` was done.
+pub fn gl_check(gl: &glow::Context, what: &str) -> Result<()> {
     // SAFETY: an error query.
     let e = unsafe { gl.get_error() };
     if e != glow::NO_ERROR {
@@ -500,7 +671,37 @@ fn gl_check(gl: &glow::Context, what: &str) -> Result<()> {
     Ok(())
 }
 
-/// Read an RGBA32F colour attachment `attachment` of `fbo`, rows bottom-up as GL stores them.
+/// Read colour attachment `attachment` of `fbo` into `out` as `format` and `ty`, rows
+/// bottom-up as GL stores them, rows packed to `align` bytes.
+///
+/// # Safety
+/// `fbo` must be complete with such an attachment of `w` x `h`, and `out` its size.
+unsafe fn read_pixels(
+    gl: &glow::Context,
+    (fbo, attachment): (glow::Framebuffer, u32),
+    (w, h): (u32, u32),
+    (format, ty, align): (u32, u32, i32),
+    out: &mut [u8],
+) {
+    unsafe {
+        gl.bind_framebuffer(glow::READ_FRAMEBUFFER, Some(fbo));
+        gl.read_buffer(attachment);
+        gl.pixel_store_i32(glow::PACK_ALIGNMENT, align);
+        gl.read_pixels(
+            0,
+            0,
+            w as i32,
+            h as i32,
+            format,
+            ty,
+            glow::PixelPackData::Slice(Some(out)),
+        );
+        gl.bind_framebuffer(glow::READ_FRAMEBUFFER, None);
+    }
+}
+
+/// Read an RGBA32F (`channels` 4) or R32F (1) colour attachment `attachment` of `fbo`, rows
+/// bottom-up as GL stores them.
 ///
 /// # Safety
 /// `fbo` must be complete with such an attachment of the targets' size.
@@ -514,21 +715,8 @@ pub unsafe fn read_f32(
 ) -> Vec<f32> {
     let mut v = vec![0f32; w as usize * h as usize * channels];
     let format = if channels == 4 { glow::RGBA } else { glow::RED };
-    unsafe {
-        gl.bind_framebuffer(glow::READ_FRAMEBUFFER, Some(fbo));
-        gl.read_buffer(attachment);
-        gl.pixel_store_i32(glow::PACK_ALIGNMENT, 4);
-        gl.read_pixels(
-            0,
-            0,
-            w as i32,
-            h as i32,
-            format,
-            glow::FLOAT,
-            glow::PixelPackData::Slice(Some(as_bytes_mut(&mut v))),
-        );
-        gl.bind_framebuffer(glow::READ_FRAMEBUFFER, None);
-    }
+    let how = (format, glow::FLOAT, 4);
+    unsafe { read_pixels(gl, (fbo, attachment), (w, h), how, as_bytes_mut(&mut v)) };
     v
 }
 
@@ -544,21 +732,8 @@ pub unsafe fn read_rgba8(
     h: u32,
 ) -> Vec<u8> {
     let mut v = vec![0u8; w as usize * h as usize * 4];
-    unsafe {
-        gl.bind_framebuffer(glow::READ_FRAMEBUFFER, Some(fbo));
-        gl.read_buffer(attachment);
-        gl.pixel_store_i32(glow::PACK_ALIGNMENT, 1);
-        gl.read_pixels(
-            0,
-            0,
-            w as i32,
-            h as i32,
-            glow::RGBA,
-            glow::UNSIGNED_BYTE,
-            glow::PixelPackData::Slice(Some(&mut v)),
-        );
-        gl.bind_framebuffer(glow::READ_FRAMEBUFFER, None);
-    }
+    let how = (glow::RGBA, glow::UNSIGNED_BYTE, 1);
+    unsafe { read_pixels(gl, (fbo, attachment), (w, h), how, &mut v) };
     v
 }
 
@@ -592,44 +767,6 @@ pub fn assemble(w: u32, h: u32, result: &[f32], shade: &[u8], cost: Option<&[f32
     f
 }
 
-/// The ray generation pass: the ray textures from the camera `cam`.
-///
-/// # Safety
-/// `t` must belong to `gl`; called inside [`cast`] with its GL state.
-unsafe fn raygen(
-    gl: &glow::Context,
-    info: &GlInfo,
-    progs: &mut Programs,
-    t: &Targets,
-    cam: &RayGen,
-) -> Result<()> {
-    let (w, h) = (t.width, t.height);
-    let vao = progs.vao;
-    unsafe {
-        gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, Some(t.ray_fbo));
-        let p = progs.get(gl, info, "quad.vert", "raygen.frag")?;
-        p.use_(gl);
-        p.set_vec3(gl, "u_eye", cam.eye.to_array());
-        p.set_ivec2(gl, "u_size", [w as i32, h as i32]);
-        let mut basis = Vec::with_capacity(20);
-        for v in [cam.right, cam.up2, cam.forward] {
-            for c in v.to_array() {
-                basis.extend_from_slice(&f64_words(c));
-            }
-        }
-        basis.extend_from_slice(&f64_words(cam.tan_half));
-        if info.fp64 {
-            p.set_uvec2_array(gl, "u_basis64", &basis);
-        }
-        p.set_vec3(gl, "u_right", cam.right.as_vec3().to_array());
-        p.set_vec3(gl, "u_up2", cam.up2.as_vec3().to_array());
-        p.set_vec3(gl, "u_forward", cam.forward.as_vec3().to_array());
-        p.set_f32(gl, "u_tan_half", cam.tan_half as f32);
-        quad(gl, vao);
-    }
-    Ok(())
-}
-
 /// Scissoring: the pixels outside `rect` (rows from the top; `None`: all of them) were not
 /// drawn this frame; their read-back texels (GL rows, bottom-up) become a finished miss at
 /// no cost, and black.
@@ -640,11 +777,7 @@ fn outside_is_miss(
     result: &mut [f32],
     shade: &mut [u8],
 ) {
-    let mut miss = [0.0f32; 4];
-    miss[HIT_T] = f32::INFINITY;
-    miss[HIT_PRIM] = -1.0;
-    miss[HIT_COST] = 0.0;
-    miss[HIT_DONE] = 1.0;
+    let miss = miss_record();
     let (i0, j0, i1, j1) = rect.unwrap_or((0, 0, 0, 0));
     for y in 0..h {
         let j = h - 1 - y;
@@ -659,52 +792,102 @@ fn outside_is_miss(
     }
 }
 
-/// Cast one frame through the traversal pass `data` (see the module comment). `cam: None`
-/// casts the rays already in the ray textures (`GpuSession::trace_rays`).
-#[allow(clippy::too_many_arguments)]
+/// What one frame casts (see the module comment).
+pub struct Cast<'a> {
+    pub data: &'a TraceData<'a>,
+    /// The normal texture the shading pass reads (`None`: no shading).
+    pub normals: Option<&'a GlTexture>,
+    /// The data textures' width (Equation 3-1).
+    pub tex_width: u32,
+    /// The camera of the ray generation pass; `None` casts the rays already in the ray
+    /// textures (`GpuSession::trace_rays`).
+    pub cam: Option<&'a RayGen>,
+    /// The scene's screen rectangle (half-open, rows from the top; `None`: off screen),
+    /// used with `GpuOptions::scissor`.
+    pub rect: Option<(u32, u32, u32, u32)>,
+}
+
+/// The 8-bit stencil value at which active rays are renumbered before it wraps.
+const STENCIL_WRAP: i32 = 255;
+
+/// Cast one frame (see the module comment).
 pub fn cast(
     gl: &glow::Context,
     info: &GlInfo,
     progs: &mut Programs,
     t: &Targets,
-    data: &TraceData<'_>,
-    normals: Option<&GlTexture>,
-    tex_width: u32,
-    cam: Option<&RayGen>,
+    c: &Cast<'_>,
     opts: &GpuOptions,
-    rect: Option<(u32, u32, u32, u32)>,
 ) -> Result<GpuFrame> {
+    prepare(gl, info, progs, c, opts)?;
     let (w, h) = (t.width, t.height);
-    let vao = progs.vao;
-    let iters = opts.iters_per_pass.clamp(1, i32::MAX as u32) as i32;
-    let max_passes = if opts.resume {
-        opts.max_passes.max(1)
-    } else {
-        1
-    };
-    // Compile everything before the clock starts (the traversal pass with `--intersect`).
-    progs.set_intersect(opts.intersect);
-    progs.set_tex_width(tex_width);
-    if opts.intersect == Intersect::Watertight {
-        watertight_available(data.program)?;
-    }
-    for f in [
-        "raygen.frag",
-        data.program,
-        "mark.frag",
-        "fill.frag",
-        "shade.frag",
-    ] {
-        progs.get(gl, info, "quad.vert", f)?;
-    }
+    let mut p = Pipeline { gl, info, progs, t };
     // SAFETY: all objects belong to this context; the programs were built above.
     unsafe {
         let occlusion = gl
             .create_query()
             .map_err(|e| Error::other(format!("cannot create an occlusion query: {e}")))?;
-        gl.finish();
-        let start = Instant::now();
-        let timer = GpuTimer::start(gl, info);
+        let clock = FrameClock::start(gl, info);
+        let visible = begin(gl, w, h, opts.scissor, c.rect);
+        // Pass 1: ray generation (none for given rays: `GpuSession::trace_rays` has written
+        // the ray textures).
+        if let Some(cam) = c.cam {
+            p.raygen(cam)?;
+        }
+        let active = if visible { w as u64 * h as u64 } else { 0 };
+        let (passes, active) = p.traverse(c, opts, occlusion, active)?;
+        // Shading (skipped when only ids, depths or costs are wanted).
+        if let (true, Some(normals)) = (opts.shade && visible, c.normals) {
+            p.shade(normals, c.tex_width)?;
+        }
+        gl.disable(glow::SCISSOR_TEST);
+        let (wall_ms, gpu_ms) = clock.stop(gl);
+        gl.delete_query(occlusion);
+        gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, None);
+        gl_check(gl, &format!("the {} passes", c.data.pass.program.frag))?;
+        Ok(GpuFrame {
+            frame: read_back(gl, t, c, opts)?,
+            passes,
+            unfinished: active,
+            gpu_ms,
+            wall_ms,
+        })
+    }
+}
+
+/// Compile everything before the clock starts (the traversal pass with `--intersect`).
+fn prepare(
+    gl: &glow::Context,
+    info: &GlInfo,
+    progs: &mut Programs,
+    c: &Cast<'_>,
+    opts: &GpuOptions,
+) -> Result<()> {
+    progs.set_intersect(opts.intersect);
+    progs.set_tex_width(c.tex_width);
+    let trace = &c.data.pass.program;
+    if opts.intersect == Intersect::Watertight {
+        watertight_available(trace.frag)?;
+    }
+    for spec in [&RAYGEN, trace, &MARK, &FILL, &SHADE] {
+        progs.get(gl, info, spec)?;
+    }
+    Ok(())
+}
+
+/// The frame's fixed state: the viewport, no depth test, blending or culling, and with
+/// `scissor` the scissor test over `rect`. Whether any pixel is drawn.
+///
+/// # Safety
+/// State changes on the current context.
+unsafe fn begin(
+    gl: &glow::Context,
+    w: u32,
+    h: u32,
+    scissor: bool,
+    rect: Option<(u32, u32, u32, u32)>,
+) -> bool {
+    unsafe {
         gl.viewport(0, 0, w as i32, h as i32);
         gl.disable(glow::DEPTH_TEST);
         gl.disable(glow::BLEND);
@@ -712,146 +895,230 @@ pub fn cast(
         gl.disable(glow::STENCIL_TEST);
         gl.color_mask(true, true, true, true);
         gl.disable(glow::SCISSOR_TEST);
-        if opts.scissor {
-            // Scissor: the passes below draw only over the scene's screen rectangle `rect`
+        if scissor {
+            // Scissor: the passes draw only over the scene's screen rectangle `rect`
             // (half-open, rows from the top; GL counts rows from the bottom). Nothing is
-            // cleared: the read-back writes a finished miss outside it.
-            if let Some((i0, j0, i1, j1)) = rect {
-                gl.enable(glow::SCISSOR_TEST);
-                gl.scissor(
+            // cleared: the read-back writes a finished miss outside it. Nothing on screen:
+            // every draw is clipped away.
+            gl.enable(glow::SCISSOR_TEST);
+            match rect {
+                Some((i0, j0, i1, j1)) => gl.scissor(
                     i0 as i32,
                     (h - j1) as i32,
                     (i1 - i0) as i32,
                     (j1 - j0) as i32,
-                );
-            } else {
-                // Nothing on screen: every draw below is clipped away.
-                gl.enable(glow::SCISSOR_TEST);
-                gl.scissor(0, 0, 0, 0);
+                ),
+                None => gl.scissor(0, 0, 0, 0),
             }
         }
-        let visible = rect.is_some() || !opts.scissor;
+    }
+    rect.is_some() || !scissor
+}
 
-        // Pass 1: ray generation (none for given rays: `GpuSession::trace_rays` has written
-        // the ray textures).
-        if let Some(cam) = cam {
-            raygen(gl, info, progs, t, cam)?;
+/// The GL objects one frame's passes draw with.
+struct Pipeline<'a> {
+    gl: &'a glow::Context,
+    info: &'a GlInfo,
+    progs: &'a mut Programs,
+    t: &'a Targets,
+}
+
+impl Pipeline<'_> {
+    /// The program `spec`, current.
+    fn use_(&mut self, spec: &'static ProgramSpec) -> Result<&Program> {
+        self.progs.use_(self.gl, self.info, spec)
+    }
+
+    /// The ray generation pass: the ray textures from the camera `cam`.
+    ///
+    /// # Safety
+    /// Called inside [`cast`] with its GL state.
+    unsafe fn raygen(&mut self, cam: &RayGen) -> Result<()> {
+        let (gl, t, vao) = (self.gl, self.t, self.progs.vao);
+        let mut basis = Vec::with_capacity(2 * BASIS64);
+        for v in [cam.right, cam.up2, cam.forward] {
+            for c in v.to_array() {
+                basis.extend_from_slice(&f64_words(c));
+            }
         }
+        basis.extend_from_slice(&f64_words(cam.tan_half));
+        debug_assert_eq!(basis.len(), 2 * BASIS64);
+        let basis32 = [cam.right, cam.up2, cam.forward].map(|v| v.as_vec3().to_array());
+        unsafe { gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, Some(t.ray_fbo)) };
+        let p = self.use_(&RAYGEN)?;
+        p.set(gl, U_EYE, Value::Vec3(cam.eye.to_array()))?;
+        p.set(gl, U_SIZE, Value::IVec2([t.width as i32, t.height as i32]))?;
+        p.set(gl, U_BASIS64, Value::UVec2s(&basis))?;
+        for (u, v) in U_BASIS32.iter().zip(basis32) {
+            p.set(gl, *u, Value::Vec3(v))?;
+        }
+        p.set(gl, U_TAN_HALF, Value::F32(cam.tan_half as f32))?;
+        unsafe { quad(gl, vao) };
+        Ok(())
+    }
 
+    /// Traversal passes and their mark passes while rays stay active (`active` of them at
+    /// first) and passes are allowed: the passes run and the rays still active.
+    ///
+    /// # Safety
+    /// Called inside [`cast`] with its GL state; `occlusion` a query of this context.
+    unsafe fn traverse(
+        &mut self,
+        c: &Cast<'_>,
+        opts: &GpuOptions,
+        occlusion: glow::Query,
+        mut active: u64,
+    ) -> Result<(u32, u64)> {
+        let gl = self.gl;
+        let iters = opts.iters_per_pass.clamp(1, i32::MAX as u32) as i32;
+        let max_passes = if opts.resume {
+            opts.max_passes.max(1)
+        } else {
+            1
+        };
         // Stencil: every ray active at value 0.
-        gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, Some(t.mark_fbo));
-        gl.stencil_mask(0xFF);
-        gl.clear_stencil(0);
-        gl.clear(glow::STENCIL_BUFFER_BIT);
-        gl.enable(glow::STENCIL_TEST);
-
+        unsafe {
+            gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, Some(self.t.mark_fbo));
+            gl.stencil_mask(0xFF);
+            gl.clear_stencil(0);
+            gl.clear(glow::STENCIL_BUFFER_BIT);
+            gl.enable(glow::STENCIL_TEST);
+        }
         let mut cur: i32 = 0;
         let mut passes = 0u32;
-        let mut active = if visible { w as u64 * h as u64 } else { 0 };
-        let draw_bufs: Vec<u32> = (0..2 + data.states as u32)
-            .map(|k| glow::COLOR_ATTACHMENT0 + k)
-            .collect();
         while active > 0 && passes < max_passes {
-            let (src, dst) = (passes as usize % 2, (passes as usize + 1) % 2);
-            // Traversal + intersection: only rays with stencil == cur run.
+            unsafe { self.trace_pass(c, passes, cur, iters)? };
+            passes += 1;
+            active = unsafe { self.mark(cur, occlusion)? };
+            cur += 1;
+            if cur == STENCIL_WRAP && active > 0 && passes < max_passes {
+                unsafe { self.renumber()? };
+                cur = 1;
+            }
+        }
+        unsafe { gl.disable(glow::STENCIL_TEST) };
+        Ok((passes, active))
+    }
+
+    /// Traversal pass number `pass` (reading set `pass % 2`, writing the other): only rays
+    /// with stencil value `cur` run, at most `iters` loop iterations each.
+    ///
+    /// # Safety
+    /// As [`Pipeline::traverse`].
+    unsafe fn trace_pass(&mut self, c: &Cast<'_>, pass: u32, cur: i32, iters: i32) -> Result<()> {
+        let (gl, t, vao) = (self.gl, self.t, self.progs.vao);
+        let (src, dst) = (pass as usize % 2, (pass as usize + 1) % 2);
+        let states = c.data.pass.states;
+        unsafe {
             gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, Some(t.trace_fbo[dst]));
-            gl.draw_buffers(&draw_bufs);
+            gl.draw_buffers(&color_attachments(OUT_STATE0 + states));
             gl.stencil_func(glow::EQUAL, cur, 0xFF);
             gl.stencil_op(glow::KEEP, glow::KEEP, glow::KEEP);
             gl.stencil_mask(0x00);
-            let p = progs.get(gl, info, "quad.vert", data.program)?;
-            p.use_(gl);
-            p.set_texture(gl, "u_ray_o", 0, t.rays[0]);
-            p.set_texture(gl, "u_ray_d", 1, t.rays[1]);
-            p.set_texture(gl, "u_ray_inv", 2, t.rays[2]);
-            p.set_texture(gl, "u_hit_in", 3, t.sets[src][0]);
-            p.set_texture(gl, "u_state0_in", 4, t.sets[src][1]);
-            p.set_texture(gl, "u_state1_in", 5, t.sets[src][2]);
-            for (k, (name, tex)) in data.textures.iter().enumerate() {
-                p.set_texture(gl, name, UNIT_DATA + k as u32, tex.tex);
-            }
-            p.set_i32(gl, "u_first", (passes == 0) as i32);
-            p.set_i32(gl, "u_iters", iters);
-            p.set_i32(gl, "u_tex_width", tex_width as i32);
-            for (name, v) in &data.ints {
-                p.set_i32(gl, name, *v);
-            }
-            for (name, v) in &data.ivec3s {
-                p.set_ivec3(gl, name, *v);
-            }
-            for (name, v) in &data.vec3s {
-                p.set_vec3(gl, name, *v);
-            }
-            quad(gl, vao);
-            passes += 1;
+        }
+        let p = self.use_(&c.data.pass.program)?;
+        for (u, &tex) in U_RAYS.iter().zip(&t.rays) {
+            p.bind(gl, *u, tex)?;
+        }
+        p.bind(gl, U_HIT_IN, t.sets[src][0])?;
+        for (u, &tex) in U_STATE_IN.iter().zip(&t.sets[src][1..]).take(states) {
+            p.bind(gl, *u, tex)?;
+        }
+        for (u, tex) in &c.data.textures {
+            p.bind(gl, *u, tex.tex)?;
+        }
+        p.set(gl, U_FIRST, Value::I32((pass == 0) as i32))?;
+        p.set(gl, U_ITERS, Value::I32(iters))?;
+        p.set(gl, U_TEX_WIDTH, Value::I32(c.tex_width as i32))?;
+        for (u, v) in &c.data.values {
+            p.set(gl, *u, *v)?;
+        }
+        unsafe { quad(gl, vao) };
+        Ok(())
+    }
 
-            // Mark: count the rays still active and move them to stencil cur + 1.
+    /// The mark pass after a traversal pass: count the rays still active (stencil `cur`,
+    /// result not finished) and move them to stencil `cur + 1`.
+    ///
+    /// # Safety
+    /// As [`Pipeline::traverse`].
+    unsafe fn mark(&mut self, cur: i32, occlusion: glow::Query) -> Result<u64> {
+        let (gl, t, vao) = (self.gl, self.t, self.progs.vao);
+        unsafe {
             gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, Some(t.mark_fbo));
             gl.stencil_func(glow::EQUAL, cur, 0xFF);
             gl.stencil_op(glow::KEEP, glow::KEEP, glow::INCR);
             gl.stencil_mask(0xFF);
-            let p = progs.get(gl, info, "quad.vert", "mark.frag")?;
-            p.use_(gl);
-            p.set_texture(gl, "u_result", 0, t.result);
+        }
+        let p = self.use_(&MARK)?;
+        p.bind(gl, U_RESULT, t.result)?;
+        unsafe {
             gl.begin_query(glow::SAMPLES_PASSED, occlusion);
             quad(gl, vao);
             gl.end_query(glow::SAMPLES_PASSED);
-            active = query_u64(gl, occlusion);
-            cur += 1;
-            if cur == 255 && active > 0 && passes < max_passes {
-                // Renumber before the 8-bit stencil wraps: finished -> 0, active -> 1.
-                let p = progs.get(gl, info, "quad.vert", "fill.frag")?;
-                p.use_(gl);
-                gl.stencil_func(glow::NOTEQUAL, 255, 0xFF);
-                gl.stencil_op(glow::KEEP, glow::KEEP, glow::ZERO);
-                quad(gl, vao);
-                gl.stencil_func(glow::EQUAL, 255, 0xFF);
-                gl.stencil_mask(0xFE);
-                quad(gl, vao);
-                gl.stencil_mask(0xFF);
-                cur = 1;
-            }
+            Ok(query_u64(gl, occlusion))
         }
-        gl.disable(glow::STENCIL_TEST);
-
-        // Shading (skipped when only ids, depths or costs are wanted).
-        if let (true, Some(normals)) = (opts.shade && visible, normals) {
-            gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, Some(t.shade_fbo));
-            let p = progs.get(gl, info, "quad.vert", "shade.frag")?;
-            p.use_(gl);
-            p.set_texture(gl, "u_result", 0, t.result);
-            p.set_texture(gl, "u_ray_d", 1, t.rays[1]);
-            p.set_texture(gl, "u_normals", 2, normals.tex);
-            p.set_i32(gl, "u_tex_width", tex_width as i32);
-            quad(gl, vao);
-        }
-        gl.disable(glow::SCISSOR_TEST);
-        if let Some(tm) = &timer {
-            tm.stop(gl);
-        }
-        gl.finish();
-        let wall_ms = start.elapsed().as_secs_f64() * 1e3;
-        let gpu_ms = timer.and_then(|tm| tm.ms(gl, wall_ms));
-        gl.delete_query(occlusion);
-        gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, None);
-        gl_check(gl, &format!("the {} passes", data.program))?;
-
-        let mut result = read_f32(gl, t.trace_fbo[0], glow::COLOR_ATTACHMENT0, w, h, 4);
-        let mut shade = if opts.shade && normals.is_some() {
-            read_rgba8(gl, t.shade_fbo, glow::COLOR_ATTACHMENT0, w, h)
-        } else {
-            [0u8, 0, 0, 255].repeat(w as usize * h as usize)
-        };
-        gl_check(gl, "reading back the frame")?;
-        if opts.scissor {
-            outside_is_miss(w, h, rect, &mut result, &mut shade);
-        }
-        Ok(GpuFrame {
-            frame: assemble(w, h, &result, &shade, None),
-            passes,
-            unfinished: active,
-            gpu_ms,
-            wall_ms,
-        })
     }
+
+    /// Renumber before the 8-bit stencil wraps: finished rays to 0, active ones (at
+    /// [`STENCIL_WRAP`]) to 1.
+    ///
+    /// # Safety
+    /// As [`Pipeline::traverse`], after [`Pipeline::mark`].
+    unsafe fn renumber(&mut self) -> Result<()> {
+        let (gl, vao) = (self.gl, self.progs.vao);
+        self.use_(&FILL)?;
+        unsafe {
+            gl.stencil_func(glow::NOTEQUAL, STENCIL_WRAP, 0xFF);
+            gl.stencil_op(glow::KEEP, glow::KEEP, glow::ZERO);
+            quad(gl, vao);
+            gl.stencil_func(glow::EQUAL, STENCIL_WRAP, 0xFF);
+            gl.stencil_mask(0xFE);
+            quad(gl, vao);
+            gl.stencil_mask(0xFF);
+        }
+        Ok(())
+    }
+
+    /// The shading pass: the shade target from the result record and `normals`.
+    ///
+    /// # Safety
+    /// As [`Pipeline::traverse`].
+    unsafe fn shade(&mut self, normals: &GlTexture, tex_width: u32) -> Result<()> {
+        let (gl, t, vao) = (self.gl, self.t, self.progs.vao);
+        unsafe { gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, Some(t.shade_fbo)) };
+        let p = self.use_(&SHADE)?;
+        p.bind(gl, U_RESULT, t.result)?;
+        p.bind(gl, U_RAYS[RAY_D], t.rays[RAY_D])?;
+        p.bind(gl, U_NORMALS, normals.tex)?;
+        p.set(gl, U_TEX_WIDTH, Value::I32(tex_width as i32))?;
+        unsafe { quad(gl, vao) };
+        Ok(())
+    }
+}
+
+/// The frame's result record and shade image, read back (black without shading; with
+/// scissoring, a finished miss outside the rectangle).
+///
+/// # Safety
+/// After [`cast`]'s passes, on its targets.
+unsafe fn read_back(
+    gl: &glow::Context,
+    t: &Targets,
+    c: &Cast<'_>,
+    opts: &GpuOptions,
+) -> Result<Frame> {
+    let (w, h) = (t.width, t.height);
+    let attachment = glow::COLOR_ATTACHMENT0 + OUT_RESULT as u32;
+    let mut result = unsafe { read_f32(gl, t.trace_fbo[0], attachment, w, h, 4) };
+    let mut shade = if opts.shade && c.normals.is_some() {
+        unsafe { read_rgba8(gl, t.shade_fbo, glow::COLOR_ATTACHMENT0, w, h) }
+    } else {
+        [0u8, 0, 0, 255].repeat(w as usize * h as usize)
+    };
+    gl_check(gl, "reading back the frame")?;
+    if opts.scissor {
+        outside_is_miss(w, h, c.rect, &mut result, &mut shade);
+    }
+    Ok(assemble(w, h, &result, &shade, None))
 }

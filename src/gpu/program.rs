@@ -13,43 +13,34 @@
 use crate::base::error::{Error, Result};
 use crate::gpu::context::GlInfo;
 use glow::HasContext;
-use std::collections::HashMap;
+
+/// `(name, text)` of each file of `glsl/` named, the text built into the binary.
+macro_rules! glsl_files {
+    ($($name:literal),* $(,)?) => {
+        &[$(($name, include_str!(concat!("../../glsl/", $name)))),*]
+    };
+}
 
 /// Every GLSL file, by name.
-pub const SOURCES: &[(&str, &str)] = &[
-    ("common.glsl", include_str!("../../glsl/common.glsl")),
-    ("texfetch.glsl", include_str!("../../glsl/texfetch.glsl")),
-    ("intersect.glsl", include_str!("../../glsl/intersect.glsl")),
-    ("tritex.glsl", include_str!("../../glsl/tritex.glsl")),
-    ("quad.vert", include_str!("../../glsl/quad.vert")),
-    ("raygen.frag", include_str!("../../glsl/raygen.frag")),
-    (
-        "trace_naive.frag",
-        include_str!("../../glsl/trace_naive.frag"),
-    ),
-    (
-        "trace_grid.frag",
-        include_str!("../../glsl/trace_grid.frag"),
-    ),
-    ("trace_kd.frag", include_str!("../../glsl/trace_kd.frag")),
-    ("trace_bvh.frag", include_str!("../../glsl/trace_bvh.frag")),
-    ("mark.frag", include_str!("../../glsl/mark.frag")),
-    ("fill.frag", include_str!("../../glsl/fill.frag")),
-    ("shade.frag", include_str!("../../glsl/shade.frag")),
-    ("raster.vert", include_str!("../../glsl/raster.vert")),
-    ("raster.frag", include_str!("../../glsl/raster.frag")),
-    (
-        "raster_count.frag",
-        include_str!("../../glsl/raster_count.frag"),
-    ),
-    (
-        "trace_kd_shortstack.frag",
-        include_str!("../../glsl/trace_kd_shortstack.frag"),
-    ),
-    (
-        "trace_bvh_ordered.frag",
-        include_str!("../../glsl/trace_bvh_ordered.frag"),
-    ),
+pub const SOURCES: &[(&str, &str)] = glsl_files![
+    "common.glsl",
+    "texfetch.glsl",
+    "intersect.glsl",
+    "tritex.glsl",
+    "quad.vert",
+    "raygen.frag",
+    "trace_naive.frag",
+    "trace_grid.frag",
+    "trace_kd.frag",
+    "trace_bvh.frag",
+    "mark.frag",
+    "fill.frag",
+    "shade.frag",
+    "raster.vert",
+    "raster.frag",
+    "raster_count.frag",
+    "trace_kd_shortstack.frag",
+    "trace_bvh_ordered.frag",
 ];
 
 fn source_number(name: &str) -> Option<usize> {
@@ -239,104 +230,243 @@ fn map_line(line: &str) -> String {
     format!("{}:{}: {}", source_name(file), lineno, rest)
 }
 
-/// A linked program and its uniforms by name.
+/// One uniform of a program's declared list ([`ProgramSpec::uniforms`]), looked up once when
+/// the program is linked. Each GLSL name is written once in Rust, as one of these constants
+/// beside the layout or pass it belongs to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Uniform {
+    pub name: &'static str,
+    /// A `sampler2D`: given the texture unit of its place in the program's list at link time.
+    pub sampler: bool,
+    /// Legitimately unused in some variant of a program that declares it (GLSL compilers
+    /// drop an unused uniform): a missing location is then no error and setting it does
+    /// nothing. Every use of `Uniform::optional()` says which variant and why.
+    pub optional: bool,
+}
+
+impl Uniform {
+    pub const fn value(name: &'static str) -> Uniform {
+        Uniform {
+            name,
+            sampler: false,
+            optional: false,
+        }
+    }
+
+    pub const fn sampler(name: &'static str) -> Uniform {
+        Uniform {
+            sampler: true,
+            ..Uniform::value(name)
+        }
+    }
+
+    /// The same uniform, allowed to be missing (see the `optional` field).
+    pub const fn optional(self) -> Uniform {
+        Uniform {
+            optional: true,
+            ..self
+        }
+    }
+}
+
+/// A program: its two shaders (names in [`SOURCES`]) and every uniform it reads, in groups
+/// (e.g. what every traversal pass reads, then the triangle textures, then the structure's
+/// own). Samplers get texture units 0, 1, ... in the order of the list.
+#[derive(Debug)]
+pub struct ProgramSpec {
+    pub vert: &'static str,
+    pub frag: &'static str,
+    pub uniforms: &'static [&'static [Uniform]],
+}
+
+impl ProgramSpec {
+    fn declared(&self) -> impl Iterator<Item = &'static Uniform> + '_ {
+        self.uniforms.iter().flat_map(|g| g.iter())
+    }
+}
+
+/// A uniform's value.
+#[derive(Clone, Copy, Debug)]
+pub enum Value<'a> {
+    I32(i32),
+    IVec2([i32; 2]),
+    IVec3([i32; 3]),
+    F32(f32),
+    Vec3([f32; 3]),
+    /// A `uvec2` array, the pairs flattened.
+    UVec2s(&'a [u32]),
+    /// Column-major.
+    Mat4(&'a [f32; 16]),
+}
+
+/// A declared uniform of a linked program: its location (`None`: optional and dropped) and,
+/// for a sampler, its texture unit.
+struct Located {
+    uniform: Uniform,
+    loc: Option<glow::UniformLocation>,
+    unit: u32,
+}
+
+/// A linked program and the locations of its declared uniforms.
 pub struct Program {
     pub prog: glow::Program,
     name: String,
-    locations: HashMap<String, Option<glow::UniformLocation>>,
+    uniforms: Vec<Located>,
+}
+
+/// Compile one shader of `name` from the full `src`; a compile error names the file and line.
+///
+/// # Safety
+/// Shader creation on the current context.
+unsafe fn compile(gl: &glow::Context, kind: u32, name: &str, src: &str) -> Result<glow::Shader> {
+    unsafe {
+        let sh = gl
+            .create_shader(kind)
+            .map_err(|e| Error::other(format!("cannot create a GL shader: {e}")))?;
+        gl.shader_source(sh, src);
+        gl.compile_shader(sh);
+        if !gl.get_shader_compile_status(sh) {
+            let log = map_log(&gl.get_shader_info_log(sh));
+            gl.delete_shader(sh);
+            return Err(Error::other(format!(
+                "glsl/{name}: does not compile: {log}"
+            )));
+        }
+        Ok(sh)
+    }
+}
+
+/// Link `shaders` into `prog` (the shaders are detached and deleted either way).
+///
+/// # Safety
+/// Objects of the current context.
+unsafe fn link(gl: &glow::Context, prog: glow::Program, shaders: &[glow::Shader]) -> Result<()> {
+    unsafe {
+        for &s in shaders {
+            gl.attach_shader(prog, s);
+        }
+        gl.link_program(prog);
+        let ok = gl.get_program_link_status(prog);
+        let log = map_log(&gl.get_program_info_log(prog));
+        for &s in shaders {
+            gl.detach_shader(prog, s);
+            gl.delete_shader(s);
+        }
+        if ok {
+            Ok(())
+        } else {
+            Err(Error::other(format!("do not link: {log}")))
+        }
+    }
 }
 
 impl Program {
-    /// Compile `vert` and `frag` (names in [`SOURCES`]) with `defines` after the header.
+    /// Compile and link `spec` with `defines` after the header (`frag_text` standing in for
+    /// the file `spec.frag` when given), then look up every declared uniform: a required one
+    /// the program lacks (misspelt, or unused by the shader) is an error naming the file and
+    /// the uniform. Samplers are pointed at their texture units here, once.
     pub fn build(
         gl: &glow::Context,
         info: &GlInfo,
         defines: &str,
-        vert: &str,
-        frag: &str,
-    ) -> Result<Program> {
-        Self::build_text(gl, info, defines, vert, frag, None)
-    }
-
-    /// As [`Program::build`], with `frag_text` standing in for the file `frag`.
-    pub fn build_text(
-        gl: &glow::Context,
-        info: &GlInfo,
-        defines: &str,
-        vert: &str,
-        frag: &str,
+        spec: &ProgramSpec,
         frag_text: Option<&str>,
     ) -> Result<Program> {
         let header = version_header(info);
+        let source = |name: &str, text: Option<&str>| -> Result<String> {
+            Ok(format!(
+                "{header}#line 1 0\n{defines}{}",
+                expand_text(name, text)?
+            ))
+        };
+        let vert = source(spec.vert, None)?;
+        let frag = source(spec.frag, frag_text)?;
         // SAFETY: standard shader compilation on the current context.
         unsafe {
             let prog = gl
                 .create_program()
                 .map_err(|e| Error::other(format!("cannot create a GL program: {e}")))?;
-            let mut shaders = Vec::new();
-            for (kind, name) in [(glow::VERTEX_SHADER, vert), (glow::FRAGMENT_SHADER, frag)] {
-                let body = expand_text(
-                    name,
-                    if kind == glow::FRAGMENT_SHADER {
-                        frag_text
-                    } else {
-                        None
-                    },
-                )?;
-                let src = format!("{header}#line 1 0\n{defines}{body}");
-                let sh = gl
-                    .create_shader(kind)
-                    .map_err(|e| Error::other(format!("cannot create a GL shader: {e}")))?;
-                gl.shader_source(sh, &src);
-                gl.compile_shader(sh);
-                if !gl.get_shader_compile_status(sh) {
-                    let log = map_log(&gl.get_shader_info_log(sh));
-                    gl.delete_shader(sh);
-                    for s in shaders {
-                        gl.delete_shader(s);
+            let linked = compile(gl, glow::VERTEX_SHADER, spec.vert, &vert).and_then(|v| {
+                match compile(gl, glow::FRAGMENT_SHADER, spec.frag, &frag) {
+                    Ok(f) => link(gl, prog, &[v, f]).map_err(|e| {
+                        Error::other(format!("glsl/{} + glsl/{}: {e}", spec.vert, spec.frag))
+                    }),
+                    Err(e) => {
+                        gl.delete_shader(v);
+                        Err(e)
                     }
-                    gl.delete_program(prog);
-                    return Err(Error::other(format!(
-                        "glsl/{name}: does not compile: {log}"
-                    )));
                 }
-                gl.attach_shader(prog, sh);
-                shaders.push(sh);
+            });
+            let located = linked.and_then(|()| Self::locate(gl, prog, spec));
+            match located {
+                Ok(uniforms) => Ok(Program {
+                    prog,
+                    name: spec.frag.to_string(),
+                    uniforms,
+                }),
+                Err(e) => {
+                    gl.delete_program(prog);
+                    Err(e)
+                }
             }
-            gl.link_program(prog);
-            let ok = gl.get_program_link_status(prog);
-            let log = map_log(&gl.get_program_info_log(prog));
-            for s in shaders {
-                gl.detach_shader(prog, s);
-                gl.delete_shader(s);
-            }
-            if !ok {
-                gl.delete_program(prog);
-                return Err(Error::other(format!(
-                    "glsl/{vert} + glsl/{frag}: do not link: {log}"
-                )));
-            }
-            Ok(Program {
-                prog,
-                name: frag.to_string(),
-                locations: HashMap::new(),
-            })
         }
+    }
+
+    /// The locations of `spec`'s uniforms in the linked `prog`, samplers set to their units.
+    ///
+    /// # Safety
+    /// `prog` is a linked program of the current context (it is made current).
+    unsafe fn locate(
+        gl: &glow::Context,
+        prog: glow::Program,
+        spec: &ProgramSpec,
+    ) -> Result<Vec<Located>> {
+        let mut out = Vec::new();
+        let mut missing = Vec::new();
+        let mut unit = 0;
+        unsafe {
+            gl.use_program(Some(prog));
+            for &u in spec.declared() {
+                let loc = gl.get_uniform_location(prog, u.name);
+                if loc.is_none() && !u.optional {
+                    missing.push(u.name);
+                }
+                if u.sampler {
+                    gl.uniform_1_i32(loc.as_ref(), unit as i32);
+                }
+                out.push(Located {
+                    uniform: u,
+                    loc,
+                    unit,
+                });
+                unit += u.sampler as u32;
+            }
+        }
+        if !missing.is_empty() {
+            return Err(Error::other(format!(
+                "glsl/{}: no active uniform {} (misspelt, or never read: a variant that legitimately leaves it unused must declare it optional)",
+                spec.frag,
+                missing.join(", ")
+            )));
+        }
+        Ok(out)
     }
 
     pub fn name(&self) -> &str {
         &self.name
     }
 
-    /// The location of uniform `name` (`None` when the compiler removed it as unused).
-    pub fn loc(&mut self, gl: &glow::Context, name: &str) -> Option<glow::UniformLocation> {
-        if let Some(&l) = self.locations.get(name) {
-            return l;
-        }
-        // SAFETY: a query on a linked program.
-        let l = unsafe { gl.get_uniform_location(self.prog, name) };
-        self.locations.insert(name.to_string(), l);
-        l
+    /// The declared uniform `u`; an undeclared one is an error naming the program.
+    fn find(&self, u: Uniform) -> Result<&Located> {
+        self.uniforms
+            .iter()
+            .find(|l| l.uniform.name == u.name && l.uniform.sampler == u.sampler)
+            .ok_or_else(|| {
+                Error::other(format!(
+                    "glsl/{}: uniform {} is not in the program's declared list",
+                    self.name, u.name
+                ))
+            })
     }
 
     /// Bind and set the program current.
@@ -345,57 +475,36 @@ impl Program {
         unsafe { gl.use_program(Some(self.prog)) };
     }
 
-    pub fn set_i32(&mut self, gl: &glow::Context, name: &str, v: i32) {
-        let l = self.loc(gl, name);
-        // SAFETY: the program is current (callers use `use_` first).
-        unsafe { gl.uniform_1_i32(l.as_ref(), v) };
+    /// Set uniform `u` of this program, which must be current (see [`Program::use_`]); an
+    /// optional uniform the compiler dropped is left alone.
+    pub fn set(&self, gl: &glow::Context, u: Uniform, v: Value<'_>) -> Result<()> {
+        let Some(l) = self.find(u)?.loc.as_ref() else {
+            return Ok(());
+        };
+        // SAFETY: a location of this program, which is current.
+        unsafe {
+            match v {
+                Value::I32(x) => gl.uniform_1_i32(Some(l), x),
+                Value::IVec2([x, y]) => gl.uniform_2_i32(Some(l), x, y),
+                Value::IVec3([x, y, z]) => gl.uniform_3_i32(Some(l), x, y, z),
+                Value::F32(x) => gl.uniform_1_f32(Some(l), x),
+                Value::Vec3([x, y, z]) => gl.uniform_3_f32(Some(l), x, y, z),
+                Value::UVec2s(v) => gl.uniform_2_u32_slice(Some(l), v),
+                Value::Mat4(m) => gl.uniform_matrix_4_f32_slice(Some(l), false, m),
+            }
+        }
+        Ok(())
     }
 
-    pub fn set_ivec2(&mut self, gl: &glow::Context, name: &str, v: [i32; 2]) {
-        let l = self.loc(gl, name);
-        // SAFETY: as above.
-        unsafe { gl.uniform_2_i32(l.as_ref(), v[0], v[1]) };
-    }
-
-    pub fn set_ivec3(&mut self, gl: &glow::Context, name: &str, v: [i32; 3]) {
-        let l = self.loc(gl, name);
-        // SAFETY: as above.
-        unsafe { gl.uniform_3_i32(l.as_ref(), v[0], v[1], v[2]) };
-    }
-
-    pub fn set_f32(&mut self, gl: &glow::Context, name: &str, v: f32) {
-        let l = self.loc(gl, name);
-        // SAFETY: as above.
-        unsafe { gl.uniform_1_f32(l.as_ref(), v) };
-    }
-
-    pub fn set_vec3(&mut self, gl: &glow::Context, name: &str, v: [f32; 3]) {
-        let l = self.loc(gl, name);
-        // SAFETY: as above.
-        unsafe { gl.uniform_3_f32(l.as_ref(), v[0], v[1], v[2]) };
-    }
-
-    pub fn set_uvec2_array(&mut self, gl: &glow::Context, name: &str, v: &[u32]) {
-        let l = self.loc(gl, name);
-        // SAFETY: as above; `v` holds pairs.
-        unsafe { gl.uniform_2_u32_slice(l.as_ref(), v) };
-    }
-
-    pub fn set_mat4(&mut self, gl: &glow::Context, name: &str, m: &[f32; 16]) {
-        let l = self.loc(gl, name);
-        // SAFETY: as above; column-major.
-        unsafe { gl.uniform_matrix_4_f32_slice(l.as_ref(), false, m) };
-    }
-
-    /// Bind `tex` to texture unit `unit` and point sampler `name` at it.
-    pub fn set_texture(&mut self, gl: &glow::Context, name: &str, unit: u32, tex: glow::Texture) {
-        let l = self.loc(gl, name);
-        // SAFETY: as above.
+    /// Bind `tex` to the texture unit of sampler `u` (set at link time).
+    pub fn bind(&self, gl: &glow::Context, u: Uniform, tex: glow::Texture) -> Result<()> {
+        let unit = self.find(u)?.unit;
+        // SAFETY: a texture of this context.
         unsafe {
             gl.active_texture(glow::TEXTURE0 + unit);
             gl.bind_texture(glow::TEXTURE_2D, Some(tex));
-            gl.uniform_1_i32(l.as_ref(), unit as i32);
         }
+        Ok(())
     }
 
     /// # Safety

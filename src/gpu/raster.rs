@@ -1,7 +1,7 @@
 //! The OpenGL raster baseline (the thesis' "OpenGL" row, its seventh configuration): the
 //! mesh's active triangles drawn as ordinary triangles with a depth buffer, through a
 //! perspective projection whose frustum is exactly the ray caster's: pixel (i, j)'s centre
-//! projects to the ray through it (src/camera.rs), so the two differ only where
+//! projects to the ray through it (src/base/camera.rs), so the two differ only where
 //! rasterisation rules and the depth buffer's resolution decide differently from the ray
 //! caster, at triangle edges and near-coincident surfaces.
 //!
@@ -11,19 +11,60 @@
 //! The cost map is the depth complexity: every fragment rasterised, counted in a second,
 //! untimed draw with additive blending.
 
-use super::context::{GlInfo, GpuTimer};
+use super::context::{FrameClock, GlInfo};
 use super::layout::texels::INDEX_LIMIT;
-use super::passes::{assemble, read_f32, read_rgba8, Programs, Targets};
+use super::passes::{
+    assemble, gl_check, miss_record, read_f32, read_rgba8, Programs, Targets, U_EYE,
+};
+use super::program::{ProgramSpec, Uniform, Value};
 use super::GpuFrame;
 use crate::base::camera::RayGen;
 use crate::base::error::{Error, Result};
 use crate::scene::Mesh;
 use glam::{DMat4, DVec3, DVec4};
 use glow::HasContext;
-use std::time::Instant;
 
 /// Bytes per vertex: position (3 x f32), primitive id (u32), normal (3 x f32).
 const STRIDE: i32 = 28;
+
+/// The vertex attributes (`layout(location = ...)` in glsl/raster.vert), in `STRIDE`'s
+/// order.
+pub const ATTR_POS: u32 = 0;
+pub const ATTR_PRIM: u32 = 1;
+pub const ATTR_NORMAL: u32 = 2;
+
+/// The raster pass's colour attachments (glsl/raster.frag): the hit record, as the ray
+/// caster's result record, and the grey level, as its shade target.
+pub const RASTER_HIT: usize = 0;
+pub const RASTER_COLOR: usize = 1;
+
+const U_MVP: Uniform = Uniform::value("u_mvp");
+
+pub const RASTER: ProgramSpec = ProgramSpec {
+    vert: "raster.vert",
+    frag: "raster.frag",
+    uniforms: &[&[U_MVP, U_EYE]],
+};
+pub const RASTER_COUNT: ProgramSpec = ProgramSpec {
+    vert: "raster.vert",
+    frag: "raster_count.frag",
+    uniforms: &[&[U_MVP]],
+};
+
+/// The GLSL constants of the raster baseline.
+pub fn glsl_defines() -> String {
+    format!(
+        "#define ATTR_POS {ATTR_POS}\n#define ATTR_PRIM {ATTR_PRIM}\n#define ATTR_NORMAL {ATTR_NORMAL}\n#define RASTER_HIT {RASTER_HIT}\n#define RASTER_COLOR {RASTER_COLOR}\n"
+    )
+}
+
+/// The colour attachments of the raster framebuffer, in `RASTER_*` order.
+pub fn raster_outputs(result: glow::Texture, shade: glow::Texture) -> [glow::Texture; 2] {
+    let mut out = [result; 2];
+    out[RASTER_HIT] = result;
+    out[RASTER_COLOR] = shade;
+    out
+}
 
 /// The mesh's triangles in a vertex buffer.
 pub struct RasterMesh {
@@ -68,12 +109,12 @@ impl RasterMesh {
             gl.bind_vertex_array(Some(vao));
             gl.bind_buffer(glow::ARRAY_BUFFER, Some(vbo));
             gl.buffer_data_u8_slice(glow::ARRAY_BUFFER, &bytes, glow::STATIC_DRAW);
-            gl.enable_vertex_attrib_array(0);
-            gl.vertex_attrib_pointer_f32(0, 3, glow::FLOAT, false, STRIDE, 0);
-            gl.enable_vertex_attrib_array(1);
-            gl.vertex_attrib_pointer_i32(1, 1, glow::UNSIGNED_INT, STRIDE, 12);
-            gl.enable_vertex_attrib_array(2);
-            gl.vertex_attrib_pointer_f32(2, 3, glow::FLOAT, false, STRIDE, 16);
+            gl.enable_vertex_attrib_array(ATTR_POS);
+            gl.vertex_attrib_pointer_f32(ATTR_POS, 3, glow::FLOAT, false, STRIDE, 0);
+            gl.enable_vertex_attrib_array(ATTR_PRIM);
+            gl.vertex_attrib_pointer_i32(ATTR_PRIM, 1, glow::UNSIGNED_INT, STRIDE, 12);
+            gl.enable_vertex_attrib_array(ATTR_NORMAL);
+            gl.vertex_attrib_pointer_f32(ATTR_NORMAL, 3, glow::FLOAT, false, STRIDE, 16);
             gl.bind_vertex_array(None);
             gl.bind_buffer(glow::ARRAY_BUFFER, None);
             Ok(RasterMesh {
@@ -150,13 +191,11 @@ pub fn draw(
     let mvp = view_projection(cam, mesh);
     let m: Vec<f32> = mvp.to_cols_array().iter().map(|&x| x as f32).collect();
     let m: [f32; 16] = m.try_into().expect("16 entries");
-    progs.get(gl, info, "raster.vert", "raster.frag")?;
-    progs.get(gl, info, "raster.vert", "raster_count.frag")?;
+    progs.get(gl, info, &RASTER)?;
+    progs.get(gl, info, &RASTER_COUNT)?;
     // SAFETY: objects of this context; the programs were built above.
     unsafe {
-        gl.finish();
-        let start = Instant::now();
-        let timer = GpuTimer::start(gl, info);
+        let clock = FrameClock::start(gl, info);
         gl.viewport(0, 0, w as i32, h as i32);
         gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, Some(t.raster_fbo));
         gl.draw_buffers(&[glow::COLOR_ATTACHMENT0, glow::COLOR_ATTACHMENT1]);
@@ -165,51 +204,25 @@ pub fn draw(
         gl.disable(glow::CULL_FACE);
         gl.color_mask(true, true, true, true);
         gl.depth_mask(true);
-        let mut miss = [0f32; 4];
-        miss[super::passes::HIT_T] = f32::INFINITY;
-        miss[super::passes::HIT_PRIM] = -1.0;
-        miss[super::passes::HIT_DONE] = 1.0;
-        gl.clear_buffer_f32_slice(glow::COLOR, 0, &miss);
-        gl.clear_buffer_f32_slice(glow::COLOR, 1, &[0.0, 0.0, 0.0, 1.0]);
+        gl.clear_buffer_f32_slice(glow::COLOR, RASTER_HIT as u32, &miss_record());
+        gl.clear_buffer_f32_slice(glow::COLOR, RASTER_COLOR as u32, &[0.0, 0.0, 0.0, 1.0]);
         gl.clear_buffer_f32_slice(glow::DEPTH, 0, &[1.0]);
         gl.enable(glow::DEPTH_TEST);
         gl.depth_func(glow::LEQUAL);
-        let p = progs.get(gl, info, "raster.vert", "raster.frag")?;
+        let p = progs.get(gl, info, &RASTER)?;
         p.use_(gl);
-        p.set_mat4(gl, "u_mvp", &m);
-        p.set_vec3(gl, "u_eye", cam.eye.to_array());
+        p.set(gl, U_MVP, Value::Mat4(&m))?;
+        p.set(gl, U_EYE, Value::Vec3(cam.eye.to_array()))?;
         gl.bind_vertex_array(Some(rm.vao));
         gl.draw_arrays(glow::TRIANGLES, 0, rm.vertices);
         gl.disable(glow::DEPTH_TEST);
-        if let Some(tm) = &timer {
-            tm.stop(gl);
-        }
-        gl.finish();
-        let wall_ms = start.elapsed().as_secs_f64() * 1e3;
-        let gpu_ms = timer.and_then(|tm| tm.ms(gl, wall_ms));
-
-        // Untimed: depth complexity for the cost map.
-        gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, Some(t.count_fbo));
-        gl.clear_buffer_f32_slice(glow::COLOR, 0, &[0.0; 4]);
-        gl.enable(glow::BLEND);
-        gl.blend_func(glow::ONE, glow::ONE);
-        let p = progs.get(gl, info, "raster.vert", "raster_count.frag")?;
-        p.use_(gl);
-        p.set_mat4(gl, "u_mvp", &m);
-        gl.draw_arrays(glow::TRIANGLES, 0, rm.vertices);
-        gl.disable(glow::BLEND);
-        gl.bind_vertex_array(None);
-        gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, None);
-
-        let result = read_f32(gl, t.raster_fbo, glow::COLOR_ATTACHMENT0, w, h, 4);
-        let shade = read_rgba8(gl, t.raster_fbo, glow::COLOR_ATTACHMENT1, w, h);
-        let count = read_f32(gl, t.count_fbo, glow::COLOR_ATTACHMENT0, w, h, 1);
-        let e = gl.get_error();
-        if e != glow::NO_ERROR {
-            return Err(Error::other(format!(
-                "OpenGL error 0x{e:04x} while drawing the raster baseline"
-            )));
-        }
+        let (wall_ms, gpu_ms) = clock.stop(gl);
+        let count = depth_complexity(gl, info, progs, t, rm, &m)?;
+        let hit = glow::COLOR_ATTACHMENT0 + RASTER_HIT as u32;
+        let color = glow::COLOR_ATTACHMENT0 + RASTER_COLOR as u32;
+        let result = read_f32(gl, t.raster_fbo, hit, w, h, 4);
+        let shade = read_rgba8(gl, t.raster_fbo, color, w, h);
+        gl_check(gl, "the raster baseline")?;
         Ok(GpuFrame {
             frame: assemble(w, h, &result, &shade, Some(&count)),
             passes: 1,
@@ -217,5 +230,41 @@ pub fn draw(
             gpu_ms,
             wall_ms,
         })
+    }
+}
+
+/// Untimed, for the cost map: every fragment rasterised with the view-projection `m`,
+/// counted per pixel by additive blending (read back, GL rows bottom-up).
+///
+/// # Safety
+/// Called by [`draw`] with its GL state, the vertex array of `rm` bound.
+unsafe fn depth_complexity(
+    gl: &glow::Context,
+    info: &GlInfo,
+    progs: &mut Programs,
+    t: &Targets,
+    rm: &RasterMesh,
+    m: &[f32; 16],
+) -> Result<Vec<f32>> {
+    unsafe {
+        gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, Some(t.count_fbo));
+        gl.clear_buffer_f32_slice(glow::COLOR, 0, &[0.0; 4]);
+        gl.enable(glow::BLEND);
+        gl.blend_func(glow::ONE, glow::ONE);
+        let p = progs.get(gl, info, &RASTER_COUNT)?;
+        p.use_(gl);
+        p.set(gl, U_MVP, Value::Mat4(m))?;
+        gl.draw_arrays(glow::TRIANGLES, 0, rm.vertices);
+        gl.disable(glow::BLEND);
+        gl.bind_vertex_array(None);
+        gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, None);
+        Ok(read_f32(
+            gl,
+            t.count_fbo,
+            glow::COLOR_ATTACHMENT0,
+            t.width,
+            t.height,
+            1,
+        ))
     }
 }

@@ -42,6 +42,7 @@ use crate::base::error::{Error, Result};
 use crate::base::geom::{keep_closer, Aabb, Hit, Ray, Triangle, Vec3};
 use crate::base::intersect::{ray_box, ray_box_conservative, Intersect};
 use crate::gpu::layout::texels::{in_passes, index_f32, TexLayout, Texels, CHANNELS, INDEX_LIMIT};
+use crate::gpu::program::Uniform;
 
 /// Texture 1 alpha: what the texel is.
 pub const BVH_FLAG: usize = 3;
@@ -52,6 +53,16 @@ pub const BVH_ESCAPE: usize = 3;
 pub const BVH_PRIM: usize = 3;
 /// State channel: the next texel.
 pub const BVH_NEXT: usize = 0;
+
+/// The three textures of Figure 4-13 and the texel count (of one thread, for the ordered
+/// walk).
+pub const U_BVH: [Uniform; 3] = [
+    Uniform::sampler("u_bvh0"),
+    Uniform::sampler("u_bvh1"),
+    Uniform::sampler("u_bvh2"),
+];
+pub const U_BVH_COUNT: Uniform = Uniform::value("u_bvh_count");
+pub const UNIFORMS: &[Uniform] = &[U_BVH[0], U_BVH[1], U_BVH[2], U_BVH_COUNT];
 
 /// The GLSL constants of this layout.
 pub fn glsl_defines() -> String {
@@ -75,10 +86,11 @@ pub struct BvhPack {
     pub intersect: Intersect,
 }
 
-/// Pack `bvh` built over `tris` (the mesh's triangles).
-pub fn pack(bvh: &Bvh, tris: &[Triangle]) -> Result<BvhPack> {
+/// Texels per subtree of `bvh` (a leaf's triangles, an inner node's one texel and its
+/// children's): the escape offsets, whatever order the children are written in.
+pub(super) fn subtree_texels(bvh: &Bvh) -> Vec<usize> {
     let n = bvh.nodes.len();
-    // Texels per subtree, children after their parent in depth-first order.
+    // Children after their parent in depth-first order.
     let mut size = vec![0usize; n];
     for i in (0..n).rev() {
         let node = &bvh.nodes[i];
@@ -88,39 +100,64 @@ pub fn pack(bvh: &Bvh, tris: &[Triangle]) -> Result<BvhPack> {
             1 + size[i + 1] + size[node.index as usize]
         };
     }
+    size
+}
+
+/// Append node `i` of `bvh` (built over `tris`) to `tex` as Figure 4-13 lays it out: a
+/// leaf's triangles inline, or an inner node's box with escape offset `escape`.
+pub(super) fn push_node(
+    tex: &mut [Texels; 3],
+    bvh: &Bvh,
+    i: usize,
+    tris: &[Triangle],
+    escape: usize,
+) -> Result<()> {
+    let node = &bvh.nodes[i];
+    if node.is_leaf() {
+        for &id in &bvh.prims[node.index as usize..(node.index + node.count) as usize] {
+            let t = &tris[id as usize];
+            let mut a = [t.v[0].x, t.v[0].y, t.v[0].z, 0.0];
+            let mut b = [t.v[1].x, t.v[1].y, t.v[1].z, 0.0];
+            a[BVH_FLAG] = BVH_TRI;
+            b[BVH_PRIM] = index_f32(id as usize, "bvh primitive id")?;
+            tex[0].push(a);
+            tex[1].push(b);
+            tex[2].push([t.v[2].x, t.v[2].y, t.v[2].z, 0.0]);
+        }
+    } else {
+        let (lo, hi) = (node.bounds.min, node.bounds.max);
+        let mut a = [lo.x, lo.y, lo.z, 0.0];
+        let mut b = [hi.x, hi.y, hi.z, 0.0];
+        a[BVH_FLAG] = BVH_BOX;
+        b[BVH_ESCAPE] = index_f32(escape, "bvh escape offset")?;
+        tex[0].push(a);
+        tex[1].push(b);
+        tex[2].push([0.0; 4]);
+    }
+    Ok(())
+}
+
+/// Three empty textures with room for `n` texels each.
+pub(super) fn textures(n: usize) -> [Texels; 3] {
+    [
+        Texels::with_capacity(n),
+        Texels::with_capacity(n),
+        Texels::with_capacity(n),
+    ]
+}
+
+/// Pack `bvh` built over `tris` (the mesh's triangles).
+pub fn pack(bvh: &Bvh, tris: &[Triangle]) -> Result<BvhPack> {
+    let size = subtree_texels(bvh);
     let total = size.first().copied().unwrap_or(0);
     if total >= INDEX_LIMIT {
         return Err(Error::unavailable(format!(
             "bvh: {total} texels are more than a float32 index can address exactly (2^24 = {INDEX_LIMIT})"
         )));
     }
-    let mut tex = [
-        Texels::with_capacity(total),
-        Texels::with_capacity(total),
-        Texels::with_capacity(total),
-    ];
-    for (i, node) in bvh.nodes.iter().enumerate() {
-        if node.is_leaf() {
-            for &id in &bvh.prims[node.index as usize..(node.index + node.count) as usize] {
-                let t = &tris[id as usize];
-                let mut a = [t.v[0].x, t.v[0].y, t.v[0].z, 0.0];
-                let mut b = [t.v[1].x, t.v[1].y, t.v[1].z, 0.0];
-                a[BVH_FLAG] = BVH_TRI;
-                b[BVH_PRIM] = index_f32(id as usize, "bvh primitive id")?;
-                tex[0].push(a);
-                tex[1].push(b);
-                tex[2].push([t.v[2].x, t.v[2].y, t.v[2].z, 0.0]);
-            }
-        } else {
-            let (lo, hi) = (node.bounds.min, node.bounds.max);
-            let mut a = [lo.x, lo.y, lo.z, 0.0];
-            let mut b = [hi.x, hi.y, hi.z, 0.0];
-            a[BVH_FLAG] = BVH_BOX;
-            b[BVH_ESCAPE] = index_f32(size[i], "bvh escape offset")?;
-            tex[0].push(a);
-            tex[1].push(b);
-            tex[2].push([0.0; 4]);
-        }
+    let mut tex = textures(total);
+    for (i, &escape) in size.iter().enumerate() {
+        push_node(&mut tex, bvh, i, tris, escape)?;
     }
     debug_assert_eq!(tex[0].len(), total);
     Ok(BvhPack {
@@ -135,6 +172,82 @@ pub struct BvhState {
     pub next: f32,
 }
 
+/// One Figure 4-13 texel sequence: `count` texels of `tex` from texel `base`, walked as
+/// Figure 4-14 with the ray–box and ray–triangle tests of `intersect`.
+#[derive(Clone, Copy, Debug)]
+pub struct Sequence<'a> {
+    pub tex: &'a [Texels; 3],
+    pub base: u32,
+    pub count: usize,
+    pub intersect: Intersect,
+}
+
+/// A BVH texture layout whose decoder walks, for each ray, one sequence of it as Figure 4-14
+/// does (the escape layout's one, or the thread of the ray's octant).
+pub trait BvhWalk {
+    /// The sequence `ray` walks.
+    fn sequence(&self, ray: &Ray) -> Sequence<'_>;
+
+    /// One traversal pass of at most `iters` loop iterations, exactly as the shaders run it;
+    /// returns the iterations used. The ray is finished when `st.next` reaches the count.
+    fn trace(
+        &self,
+        layout: TexLayout,
+        ray: &Ray,
+        st: &mut BvhState,
+        best: &mut Option<Hit>,
+        iters: u32,
+    ) -> u32 {
+        let s = self.sequence(ray);
+        let mut i = st.next as i32;
+        let mut it = 0;
+        while it < iters && i < s.count as i32 {
+            it += 1;
+            let k = s.base + i as u32;
+            let a = s.tex[0].fetch(layout, k);
+            let b = s.tex[1].fetch(layout, k);
+            if a[BVH_FLAG] == BVH_BOX {
+                // Step: test the box; enter it, or jump past the subtree.
+                let bx = Aabb::new(Vec3::new(a[0], a[1], a[2]), Vec3::new(b[0], b[1], b[2]));
+                let far = best.map_or(f32::INFINITY, |h| h.t);
+                let hit = match s.intersect {
+                    Intersect::Mt => ray_box(ray, &bx, 0.0, far),
+                    Intersect::Watertight => ray_box_conservative(ray, &bx, 0.0, far),
+                };
+                if hit.is_some() {
+                    i += 1;
+                } else {
+                    i += b[BVH_ESCAPE] as i32;
+                }
+            } else {
+                // Step: intersect the inline triangle.
+                let c = s.tex[2].fetch(layout, k);
+                let tri = Triangle::new(
+                    Vec3::new(a[0], a[1], a[2]),
+                    Vec3::new(b[0], b[1], b[2]),
+                    Vec3::new(c[0], c[1], c[2]),
+                );
+                if let Some(t) = s.intersect.hit(ray, &tri) {
+                    let prim = b[BVH_PRIM] as u32;
+                    keep_closer(best, Hit { t, prim });
+                }
+                i += 1;
+            }
+        }
+        st.next = i as f32;
+        it
+    }
+
+    /// The closest hit and the iteration count, in passes of `iters` iterations.
+    fn intersect(&self, layout: TexLayout, ray: &Ray, iters: u32) -> (Option<Hit>, u64) {
+        let count = self.sequence(ray).count;
+        in_passes(
+            |st, best| self.trace(layout, ray, st, best, iters),
+            |st: &BvhState| st.next as usize >= count,
+        )
+    }
+}
+
 impl BvhPack {
     /// The decoder of the `mode` variant of the shader.
     pub fn with_intersect(mut self, mode: Intersect) -> Self {
@@ -146,67 +259,17 @@ impl BvhPack {
     pub fn count(&self) -> usize {
         self.tex[0].len()
     }
+}
 
-    /// One traversal pass of at most `iters` loop iterations, exactly as the shader runs it;
-    /// returns the iterations used. The ray is finished when `st.next` reaches the count.
-    pub fn trace(
-        &self,
-        layout: TexLayout,
-        ray: &Ray,
-        st: &mut BvhState,
-        best: &mut Option<Hit>,
-        iters: u32,
-    ) -> u32 {
-        let count = self.count() as i32;
-        let mut i = st.next as i32;
-        let mut it = 0;
-        while it < iters && i < count {
-            it += 1;
-            let a = self.tex[0].fetch(layout, i as u32);
-            let b = self.tex[1].fetch(layout, i as u32);
-            if a[BVH_FLAG] == BVH_BOX {
-                // Step: test the box; enter it, or jump past the subtree.
-                let bx = Aabb::new(Vec3::new(a[0], a[1], a[2]), Vec3::new(b[0], b[1], b[2]));
-                let far = best.map_or(f32::INFINITY, |h| h.t);
-                let hit = match self.intersect {
-                    Intersect::Mt => ray_box(ray, &bx, 0.0, far),
-                    Intersect::Watertight => ray_box_conservative(ray, &bx, 0.0, far),
-                };
-                if hit.is_some() {
-                    i += 1;
-                } else {
-                    i += b[BVH_ESCAPE] as i32;
-                }
-            } else {
-                // Step: intersect the inline triangle.
-                let c = self.tex[2].fetch(layout, i as u32);
-                let tri = Triangle::new(
-                    Vec3::new(a[0], a[1], a[2]),
-                    Vec3::new(b[0], b[1], b[2]),
-                    Vec3::new(c[0], c[1], c[2]),
-                );
-                if let Some(t) = self.intersect.hit(ray, &tri) {
-                    keep_closer(
-                        best,
-                        Hit {
-                            t,
-                            prim: b[BVH_PRIM] as u32,
-                        },
-                    );
-                }
-                i += 1;
-            }
+impl BvhWalk for BvhPack {
+    /// The one sequence, with the shader variant's tests.
+    fn sequence(&self, _: &Ray) -> Sequence<'_> {
+        Sequence {
+            tex: &self.tex,
+            base: 0,
+            count: self.count(),
+            intersect: self.intersect,
         }
-        st.next = i as f32;
-        it
-    }
-
-    /// The closest hit and the iteration count, in passes of `iters` iterations.
-    pub fn intersect(&self, layout: TexLayout, ray: &Ray, iters: u32) -> (Option<Hit>, u64) {
-        in_passes(
-            |st, best| self.trace(layout, ray, st, best, iters),
-            |st: &BvhState| st.next as usize >= self.count(),
-        )
     }
 }
 
@@ -215,29 +278,6 @@ mod tests {
     use super::*;
     use crate::accel::{Accel, Counters};
     use crate::gpu::testkit;
-
-    #[test]
-    fn decoder_matches_the_cpu_bvh() {
-        testkit::check_decoder(
-            &testkit::bvh_builds(),
-            &[4096, 3],
-            testkit::Cost::Unchecked,
-            |mesh, params| {
-                let bvh = Bvh::build_with(mesh, params);
-                let p = pack(&bvh, &mesh.tris).unwrap();
-                (bvh, p)
-            },
-            |p, l, ray| p.intersect(l, ray, u32::MAX),
-        );
-    }
-
-    #[test]
-    fn resuming_gives_the_same_answer_and_cost() {
-        testkit::check_resume(
-            |mesh| pack(&Bvh::build(mesh), &mesh.tris).unwrap(),
-            |p, l, ray, iters| p.intersect(l, ray, iters),
-        );
-    }
 
     #[test]
     fn texel_sequence_follows_figures_4_13_and_4_14() {

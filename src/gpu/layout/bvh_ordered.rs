@@ -8,7 +8,7 @@
 //! ray picks the thread of its direction's octant and walks it; the resume state is the
 //! Figure 4-15 index, so it fits the same one texel. Visiting the nearer child first finds
 //! a close hit early, and the box test over `[0, closest hit so far]` then culls more of
-//! the farther subtrees. `glsl/trace_bvh_ordered.frag` runs [`BvhOrderedPack::trace`]'s
+//! the farther subtrees. `glsl/trace_bvh_ordered.frag` runs [`BvhWalk::trace`]'s
 //! state machine step for step.
 //!
 //! ## Which child is nearer
@@ -37,24 +37,22 @@
 //! (0 .. N); the ray is finished when it reaches N. One loop iteration is one texel
 //! visited (a box test or a triangle test), as in the escape walk.
 
-use super::bvh::{BvhState, BVH_BOX, BVH_ESCAPE, BVH_FLAG, BVH_PRIM, BVH_TRI};
+use super::bvh::{push_node, subtree_texels, textures, BvhWalk, Sequence};
 use crate::accel::bvh::Bvh;
 use crate::base::error::{Error, Result};
-use crate::base::geom::{keep_closer, Aabb, Hit, Ray, Triangle, Vec3};
-use crate::base::intersect::{moller_trumbore, ray_box};
-use crate::gpu::layout::texels::{in_passes, index_f32, TexLayout, Texels, INDEX_LIMIT};
+use crate::base::geom::{Ray, Triangle, Vec3};
+use crate::base::intersect::Intersect;
+use crate::gpu::layout::texels::{axis_bit, Texels, INDEX_LIMIT};
 
 /// Threads, one per direction octant.
 pub const OCTANTS: usize = 8;
 
-/// The GLSL constants of this layout.
-pub fn glsl_defines() -> String {
-    format!("#define BVH_OCTANTS {OCTANTS}\n")
-}
-
-/// The octant of direction `d`: bit `a` set when `d[a] < 0`.
+/// The octant of direction `d`: bit `a` ([`axis_bit`]) set when `d[a] < 0`.
 pub fn octant(d: Vec3) -> usize {
-    (d.x < 0.0) as usize | ((d.y < 0.0) as usize) << 1 | ((d.z < 0.0) as usize) << 2
+    (0..3)
+        .filter(|&a| d[a] < 0.0)
+        .map(|a| axis_bit(a) as usize)
+        .sum()
 }
 
 /// A BVH threaded once per octant, in the three textures of Figure 4-13.
@@ -65,28 +63,10 @@ pub struct BvhOrderedPack {
     pub count: usize,
 }
 
-/// Pack `bvh` built over `tris` (the mesh's triangles).
-pub fn pack(bvh: &Bvh, tris: &[Triangle]) -> Result<BvhOrderedPack> {
-    let n = bvh.nodes.len();
-    // Texels per subtree (the escape offsets), whatever the order of the children.
-    let mut size = vec![0usize; n];
-    for i in (0..n).rev() {
-        let node = &bvh.nodes[i];
-        size[i] = if node.is_leaf() {
-            node.count as usize
-        } else {
-            1 + size[i + 1] + size[node.index as usize]
-        };
-    }
-    let count = size.first().copied().unwrap_or(0);
-    if count * OCTANTS >= INDEX_LIMIT {
-        return Err(Error::unavailable(format!(
-            "bvh: {} texels in eight threads are more than a float32 index can address exactly (2^24 = {INDEX_LIMIT})",
-            count * OCTANTS
-        )));
-    }
-    // Each inner node's ordering axis, and whether its left child is the upper one.
-    let order: Vec<(usize, bool)> = (0..n)
+/// Each inner node's ordering axis, and whether its left child is the upper one along it
+/// (leaves: unused).
+fn orders(bvh: &Bvh) -> Vec<(usize, bool)> {
+    (0..bvh.nodes.len())
         .map(|i| {
             let node = &bvh.nodes[i];
             if node.is_leaf() {
@@ -107,40 +87,32 @@ pub fn pack(bvh: &Bvh, tris: &[Triangle]) -> Result<BvhOrderedPack> {
             };
             (axis, cl[axis] > cr[axis])
         })
-        .collect();
-    let mut tex = [
-        Texels::with_capacity(count * OCTANTS),
-        Texels::with_capacity(count * OCTANTS),
-        Texels::with_capacity(count * OCTANTS),
-    ];
+        .collect()
+}
+
+/// Pack `bvh` built over `tris` (the mesh's triangles).
+pub fn pack(bvh: &Bvh, tris: &[Triangle]) -> Result<BvhOrderedPack> {
+    // Texels per subtree (the escape offsets), whatever the order of the children.
+    let size = subtree_texels(bvh);
+    let count = size.first().copied().unwrap_or(0);
+    if count * OCTANTS >= INDEX_LIMIT {
+        return Err(Error::unavailable(format!(
+            "bvh: {} texels in eight threads are more than a float32 index can address exactly (2^24 = {INDEX_LIMIT})",
+            count * OCTANTS
+        )));
+    }
+    let order = orders(bvh);
+    let mut tex = textures(count * OCTANTS);
     for o in 0..OCTANTS {
-        if n == 0 {
+        if bvh.nodes.is_empty() {
             break;
         }
         // Depth-first, the nearer child for octant `o` first.
         let mut todo = vec![0usize];
         while let Some(i) = todo.pop() {
+            push_node(&mut tex, bvh, i, tris, size[i])?;
             let node = &bvh.nodes[i];
-            if node.is_leaf() {
-                for &id in &bvh.prims[node.index as usize..(node.index + node.count) as usize] {
-                    let t = &tris[id as usize];
-                    let mut a = [t.v[0].x, t.v[0].y, t.v[0].z, 0.0];
-                    let mut b = [t.v[1].x, t.v[1].y, t.v[1].z, 0.0];
-                    a[BVH_FLAG] = BVH_TRI;
-                    b[BVH_PRIM] = index_f32(id as usize, "bvh primitive id")?;
-                    tex[0].push(a);
-                    tex[1].push(b);
-                    tex[2].push([t.v[2].x, t.v[2].y, t.v[2].z, 0.0]);
-                }
-            } else {
-                let (lo, hi) = (node.bounds.min, node.bounds.max);
-                let mut a = [lo.x, lo.y, lo.z, 0.0];
-                let mut b = [hi.x, hi.y, hi.z, 0.0];
-                a[BVH_FLAG] = BVH_BOX;
-                b[BVH_ESCAPE] = index_f32(size[i], "bvh escape offset")?;
-                tex[0].push(a);
-                tex[1].push(b);
-                tex[2].push([0.0; 4]);
+            if !node.is_leaf() {
                 let (axis, swap) = order[i];
                 let up = o >> axis & 1 == 0;
                 let (first, second) = if up != swap {
@@ -157,94 +129,25 @@ pub fn pack(bvh: &Bvh, tris: &[Triangle]) -> Result<BvhOrderedPack> {
     Ok(BvhOrderedPack { tex, count })
 }
 
-impl BvhOrderedPack {
-    /// One traversal pass of at most `iters` loop iterations, exactly as the shader runs it;
-    /// returns the iterations used. The ray is finished when `st.next` reaches the count.
-    pub fn trace(
-        &self,
-        layout: TexLayout,
-        ray: &Ray,
-        st: &mut BvhState,
-        best: &mut Option<Hit>,
-        iters: u32,
-    ) -> u32 {
-        let count = self.count as i32;
-        let base = (octant(ray.d) * self.count) as i32;
-        let mut i = st.next as i32;
-        let mut it = 0;
-        while it < iters && i < count {
-            it += 1;
-            let a = self.tex[0].fetch(layout, (base + i) as u32);
-            let b = self.tex[1].fetch(layout, (base + i) as u32);
-            if a[BVH_FLAG] == BVH_BOX {
-                // Step: test the box; enter it, or jump past the subtree.
-                let bx = Aabb::new(Vec3::new(a[0], a[1], a[2]), Vec3::new(b[0], b[1], b[2]));
-                let far = best.map_or(f32::INFINITY, |h| h.t);
-                if ray_box(ray, &bx, 0.0, far).is_some() {
-                    i += 1;
-                } else {
-                    i += b[BVH_ESCAPE] as i32;
-                }
-            } else {
-                // Step: intersect the inline triangle.
-                let c = self.tex[2].fetch(layout, (base + i) as u32);
-                let tri = Triangle::new(
-                    Vec3::new(a[0], a[1], a[2]),
-                    Vec3::new(b[0], b[1], b[2]),
-                    Vec3::new(c[0], c[1], c[2]),
-                );
-                if let Some(t) = moller_trumbore(ray, &tri) {
-                    keep_closer(
-                        best,
-                        Hit {
-                            t,
-                            prim: b[BVH_PRIM] as u32,
-                        },
-                    );
-                }
-                i += 1;
-            }
+impl BvhWalk for BvhOrderedPack {
+    /// The thread of `ray`'s octant, walked with the thesis' tests (the shader's box test is
+    /// the branch-free `ray_box_hit`, the same answer).
+    fn sequence(&self, ray: &Ray) -> Sequence<'_> {
+        Sequence {
+            tex: &self.tex,
+            base: (octant(ray.d) * self.count) as u32,
+            count: self.count,
+            intersect: Intersect::Mt,
         }
-        st.next = i as f32;
-        it
-    }
-
-    /// The closest hit and the iteration count, in passes of `iters` iterations.
-    pub fn intersect(&self, layout: TexLayout, ray: &Ray, iters: u32) -> (Option<Hit>, u64) {
-        in_passes(
-            |st, best| self.trace(layout, ray, st, best, iters),
-            |st: &BvhState| st.next as usize >= self.count,
-        )
     }
 }
 
 #[cfg(test)]
 mod tests {
+    use super::super::bvh::{BVH_BOX, BVH_ESCAPE, BVH_FLAG};
     use super::*;
+    use crate::gpu::layout::texels::TexLayout;
     use crate::gpu::testkit;
-
-    #[test]
-    fn decoder_matches_the_cpu_bvh() {
-        testkit::check_decoder(
-            &testkit::bvh_builds(),
-            &[4096, 3],
-            testkit::Cost::Unchecked,
-            |mesh, params| {
-                let bvh = Bvh::build_with(mesh, params);
-                let p = pack(&bvh, &mesh.tris).unwrap();
-                (bvh, p)
-            },
-            |p, l, ray| p.intersect(l, ray, u32::MAX),
-        );
-    }
-
-    #[test]
-    fn resuming_gives_the_same_answer_and_cost() {
-        testkit::check_resume(
-            |mesh| pack(&Bvh::build(mesh), &mesh.tris).unwrap(),
-            |p, l, ray, iters| p.intersect(l, ray, iters),
-        );
-    }
 
     #[test]
     fn every_thread_is_a_figure_4_13_sequence_of_the_same_tree() {

@@ -51,6 +51,7 @@ use crate::base::intersect::{ray_box, ray_box_conservative, Intersect, T_WIDEN};
 use crate::gpu::layout::texels::{
     in_passes, index_f32, TexLayout, Texels, TriTexels, CHANNELS, INDEX_LIMIT,
 };
+use crate::gpu::program::Uniform;
 
 /// Cell texel channels.
 pub const GRID_COUNT: usize = 0;
@@ -63,6 +64,20 @@ pub const GRID_DONE: f32 = 2.0;
 /// State 1, alpha: the next triangle of the voxel, or `GRID_STEP`.
 pub const GRID_TRI: usize = 3;
 pub const GRID_STEP: f32 = -1.0;
+
+/// The grid's uniforms: the cell texture, then the box, voxel size and resolution.
+pub const U_GRID_CELLS: Uniform = Uniform::sampler("u_grid_cells");
+pub const U_GRID_MIN: Uniform = Uniform::value("u_grid_min");
+pub const U_GRID_MAX: Uniform = Uniform::value("u_grid_max");
+pub const U_GRID_VOXEL: Uniform = Uniform::value("u_grid_voxel");
+pub const U_GRID_RES: Uniform = Uniform::value("u_grid_res");
+pub const UNIFORMS: &[Uniform] = &[
+    U_GRID_CELLS,
+    U_GRID_MIN,
+    U_GRID_MAX,
+    U_GRID_VOXEL,
+    U_GRID_RES,
+];
 
 /// The GLSL constants of this layout.
 pub fn glsl_defines() -> String {
@@ -166,25 +181,18 @@ impl GridPack {
         (t[GRID_COUNT] as i32, t[GRID_FIRST] as i32)
     }
 
-    /// One traversal pass of at most `iters` loop iterations, exactly as the shader runs it;
-    /// returns the iterations used. The ray is finished when `st.status == GRID_DONE`.
-    pub fn trace(
-        &self,
-        layout: TexLayout,
-        ray: &Ray,
-        st: &mut GridState,
-        best: &mut Option<Hit>,
-        iters: u32,
-    ) -> u32 {
-        // Recomputed on every pass: the box interval, step directions and tDelta.
-        let wt = self.intersect == Intersect::Watertight;
+    /// The box interval of the grid along `ray` (conservative for the watertight variant).
+    fn box_interval(&self, ray: &Ray) -> Option<(f32, f32)> {
         let root = crate::base::geom::Aabb::new(self.min, self.max);
-        let bx = if wt {
-            ray_box_conservative(ray, &root, 0.0, f32::INFINITY)
-        } else {
-            ray_box(ray, &root, 0.0, f32::INFINITY)
-        };
-        let t_exit = bx.map_or(0.0, |b| b.1);
+        match self.intersect {
+            Intersect::Mt => ray_box(ray, &root, 0.0, f32::INFINITY),
+            Intersect::Watertight => ray_box_conservative(ray, &root, 0.0, f32::INFINITY),
+        }
+    }
+
+    /// The step direction and tDelta along each axis (recomputed on every pass; none along
+    /// an axis the ray does not move on).
+    fn steps(&self, ray: &Ray) -> ([i32; 3], [f32; 3]) {
         let mut step = [0i32; 3];
         let mut t_delta = [f32::INFINITY; 3];
         for a in 0..3 {
@@ -199,29 +207,66 @@ impl GridPack {
                 t_delta[a] = -self.voxel[a] * ray.inv_d[a];
             }
         }
+        (step, t_delta)
+    }
+
+    /// The first pass: the entry voxel of Equation 4-1 at `t_enter` and the tMax values
+    /// seeded, the ray walking.
+    fn enter(&self, ray: &Ray, st: &mut GridState, t_enter: f32) {
+        st.cell = self.cell_of(ray.at(t_enter));
+        for a in 0..3 {
+            st.t_max[a] = f32::INFINITY;
+            if ray.parallel[a] {
+                continue;
+            }
+            let lo = self.min[a] + self.voxel[a] * st.cell[a] as f32;
+            st.t_max[a] = if ray.d[a] > 0.0 {
+                (lo + self.voxel[a] - ray.o[a]) * ray.inv_d[a]
+            } else {
+                (lo - ray.o[a]) * ray.inv_d[a]
+            };
+        }
+        st.tri = 0;
+        st.status = GRID_WALK;
+    }
+
+    /// Step across the nearest face(s) (those whose tMax is `t_next`); a step out of the
+    /// grid finishes the ray.
+    fn step(&self, st: &mut GridState, t_next: f32, step: [i32; 3], t_delta: [f32; 3]) {
+        for a in 0..3 {
+            if st.t_max[a] == t_next {
+                let nc = st.cell[a] + step[a];
+                if nc < 0 || nc >= self.res[a] as i32 {
+                    st.status = GRID_DONE;
+                    break;
+                }
+                st.cell[a] = nc;
+                st.t_max[a] += t_delta[a];
+            }
+        }
+    }
+
+    /// One traversal pass of at most `iters` loop iterations, exactly as the shader runs it;
+    /// returns the iterations used. The ray is finished when `st.status == GRID_DONE`.
+    pub fn trace(
+        &self,
+        layout: TexLayout,
+        ray: &Ray,
+        st: &mut GridState,
+        best: &mut Option<Hit>,
+        iters: u32,
+    ) -> u32 {
+        let wt = self.intersect == Intersect::Watertight;
+        let bx = self.box_interval(ray);
+        let t_exit = bx.map_or(0.0, |b| b.1);
+        let (step, t_delta) = self.steps(ray);
         if st.status == GRID_INIT {
             match bx {
                 None => {
                     st.status = GRID_DONE;
                     return 0;
                 }
-                Some((t_enter, _)) => {
-                    st.cell = self.cell_of(ray.at(t_enter));
-                    for a in 0..3 {
-                        st.t_max[a] = f32::INFINITY;
-                        if ray.parallel[a] {
-                            continue;
-                        }
-                        let lo = self.min[a] + self.voxel[a] * st.cell[a] as f32;
-                        st.t_max[a] = if ray.d[a] > 0.0 {
-                            (lo + self.voxel[a] - ray.o[a]) * ray.inv_d[a]
-                        } else {
-                            (lo - ray.o[a]) * ray.inv_d[a]
-                        };
-                    }
-                    st.tri = 0;
-                    st.status = GRID_WALK;
-                }
+                Some((t_enter, _)) => self.enter(ray, st, t_enter),
             }
         }
         let (mut count, mut first) = (0, 0);
@@ -247,17 +292,7 @@ impl GridPack {
                 st.status = GRID_DONE;
                 break;
             }
-            for a in 0..3 {
-                if st.t_max[a] == t_next {
-                    let nc = st.cell[a] + step[a];
-                    if nc < 0 || nc >= self.res[a] as i32 {
-                        st.status = GRID_DONE;
-                        break;
-                    }
-                    st.cell[a] = nc;
-                    st.t_max[a] += t_delta[a];
-                }
-            }
+            self.step(st, t_next, step, t_delta);
             if st.status == GRID_WALK {
                 st.tri = 0;
                 (count, first) = self.cell_texel(layout, st.cell);

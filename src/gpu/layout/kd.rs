@@ -6,7 +6,7 @@
 //!
 //! | node  | r (`KD_INDEX`)          | g (`KD_SPLIT`) | b      | a (`KD_TYPE`)                        |
 //! |-------|-------------------------|----------------|--------|--------------------------------------|
-//! | inner | left child node index   | split position | unused | `KD_AXIS_X` -2, `KD_AXIS_Y` -3, `KD_AXIS_Z` -4 |
+//! | inner | left child node index   | split position | unused | `KD_AXIS_X` - axis: -2 x, -3 y, -4 z |
 //! | leaf  | first triangle texel    | unused         | unused | triangle count, >= 0                 |
 //!
 //! The right child is always the node after the left one (`left + 1`). A negative alpha is
@@ -55,15 +55,16 @@ use crate::base::intersect::{ray_box, ray_box_conservative, Intersect, T_WIDEN};
 use crate::gpu::layout::texels::{
     in_passes, index_f32, TexLayout, Texels, TriTexels, CHANNELS, INDEX_LIMIT,
 };
+use crate::gpu::program::Uniform;
 
 /// Node texel channels.
 pub const KD_INDEX: usize = 0;
 pub const KD_SPLIT: usize = 1;
 pub const KD_TYPE: usize = 3;
-/// Inner-node types in `KD_TYPE`: -2 - axis.
+/// The inner-node type in `KD_TYPE` of a split along X; along axis `a` it is
+/// `KD_AXIS_X - a` ([`kd_type`]; Y -3, Z -4), so that `KD_AXIS_X - type` is the axis
+/// ([`kd_axis`], `KD_AXIS_OF` in the shaders).
 pub const KD_AXIS_X: f32 = -2.0;
-pub const KD_AXIS_Y: f32 = -3.0;
-pub const KD_AXIS_Z: f32 = -4.0;
 /// State channels.
 pub const KD_FLAG: usize = 0;
 pub const KD_NODE: usize = 1;
@@ -72,16 +73,30 @@ pub const KD_TMAX: usize = 3;
 pub const KD_TRAVERSE: f32 = -1.0;
 pub const KD_FINISHED: f32 = -1.0;
 
+/// The node texture and the tree's box.
+pub const U_KD_NODES: Uniform = Uniform::sampler("u_kd_nodes");
+pub const U_KD_MIN: Uniform = Uniform::value("u_kd_min");
+pub const U_KD_MAX: Uniform = Uniform::value("u_kd_max");
+pub const UNIFORMS: &[Uniform] = &[U_KD_NODES, U_KD_MIN, U_KD_MAX];
+
+/// The `KD_TYPE` of an inner node split along axis `a`.
+pub fn kd_type(a: usize) -> f32 {
+    KD_AXIS_X - a as f32
+}
+
+/// The split axis of an inner node of type `ty` (`KD_AXIS_OF` in the shaders).
+pub fn kd_axis(ty: f32) -> usize {
+    (KD_AXIS_X - ty) as usize
+}
+
 /// The GLSL constants of this layout.
 pub fn glsl_defines() -> String {
     format!(
-        "#define KD_INDEX {}\n#define KD_SPLIT {}\n#define KD_TYPE {}\n#define KD_AXIS_X {:.1}\n#define KD_AXIS_Y {:.1}\n#define KD_AXIS_Z {:.1}\n#define KD_FLAG {}\n#define KD_NODE {}\n#define KD_TMIN {}\n#define KD_TMAX {}\n#define KD_TRAVERSE {:.1}\n#define KD_FINISHED {:.1}\n",
+        "#define KD_INDEX {}\n#define KD_SPLIT {}\n#define KD_TYPE {}\n#define KD_AXIS_X {:.1}\n#define KD_AXIS_OF(t) int(KD_AXIS_X - (t))\n#define KD_FLAG {}\n#define KD_NODE {}\n#define KD_TMIN {}\n#define KD_TMAX {}\n#define KD_TRAVERSE {:.1}\n#define KD_FINISHED {:.1}\n",
         CHANNELS[KD_INDEX],
         CHANNELS[KD_SPLIT],
         CHANNELS[KD_TYPE],
         KD_AXIS_X,
-        KD_AXIS_Y,
-        KD_AXIS_Z,
         CHANNELS[KD_FLAG],
         CHANNELS[KD_NODE],
         CHANNELS[KD_TMIN],
@@ -110,7 +125,6 @@ pub fn pack(tree: &KdTree, tris: &[Triangle]) -> Result<KdPack> {
             tree.nodes.len()
         )));
     }
-    let axis_type = [KD_AXIS_X, KD_AXIS_Y, KD_AXIS_Z];
     let mut nodes = Texels::with_capacity(tree.nodes.len());
     for n in &tree.nodes {
         let mut t = [0.0f32; 4];
@@ -120,7 +134,7 @@ pub fn pack(tree: &KdTree, tris: &[Triangle]) -> Result<KdPack> {
         } else {
             t[KD_INDEX] = index_f32(n.index as usize, "kd-tree node")?;
             t[KD_SPLIT] = n.split;
-            t[KD_TYPE] = axis_type[n.axis as usize];
+            t[KD_TYPE] = kd_type(n.axis as usize);
         }
         nodes.push(t);
     }
@@ -159,6 +173,40 @@ impl KdState {
     pub fn finished(&self) -> bool {
         !self.first_pass && self.node == KD_FINISHED
     }
+
+    /// On the first pass, start at the root over the box interval `bx`, or finish a ray
+    /// that misses the box. Whether the ray has anything to do.
+    pub(super) fn start(&mut self, bx: Option<(f32, f32)>) -> bool {
+        if !self.first_pass {
+            return true;
+        }
+        self.first_pass = false;
+        match bx {
+            None => {
+                self.node = KD_FINISHED;
+                false
+            }
+            Some((t0, t1)) => {
+                self.flag = KD_TRAVERSE;
+                self.node = 0.0;
+                self.t_min = t0;
+                self.t_max = t1;
+                true
+            }
+        }
+    }
+}
+
+/// Figure 4-7's cases at an inner node, as the CPU decides them.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) enum Descend {
+    /// Only this child: the split is beyond the segment or behind the origin, or the ray
+    /// does not move along the axis.
+    Near(i32),
+    /// Only this child: the split is at or before the segment's start.
+    Far(i32),
+    /// Both: the near child first, over the segment cut at `t_split`.
+    Split { near: i32, far: i32, t_split: f32 },
 }
 
 impl KdPack {
@@ -166,6 +214,71 @@ impl KdPack {
     pub fn with_intersect(mut self, mode: Intersect) -> Self {
         self.intersect = mode;
         self
+    }
+
+    /// The tree's box interval along `ray` (conservative for the watertight test `mode`).
+    fn box_interval(&self, ray: &Ray, mode: Intersect) -> Option<(f32, f32)> {
+        let root = Aabb::new(self.min, self.max);
+        match mode {
+            Intersect::Mt => ray_box(ray, &root, 0.0, f32::INFINITY),
+            Intersect::Watertight => ray_box_conservative(ray, &root, 0.0, f32::INFINITY),
+        }
+    }
+
+    /// The walk resumed from `st` (started on the first pass; box and triangle tests of
+    /// `mode`) and the ray's box exit, or `None` for a ray that misses the box.
+    pub(super) fn resume(
+        &self,
+        layout: TexLayout,
+        ray: &Ray,
+        mode: Intersect,
+        st: &mut KdState,
+    ) -> Option<(f32, Walk)> {
+        let bx = self.box_interval(ray, mode);
+        let t_exit = bx.map_or(0.0, |b| b.1);
+        if !st.start(bx) {
+            return None;
+        }
+        let mut w = Walk {
+            node: st.node as i32,
+            flag: st.flag as i32,
+            t_min: st.t_min,
+            t_max: st.t_max,
+            mode,
+            first: 0,
+            count: 0,
+        };
+        // The current leaf's triangles, when resuming inside a leaf.
+        if w.node >= 0 && w.flag >= 0 {
+            w.leaf_texels(self.nodes.fetch(layout, w.node as u32));
+        }
+        Some((t_exit, w))
+    }
+
+    /// Figure 4-7 at the inner node texel `t` for the segment `[t_min, t_max]`, the near-only
+    /// case taken for splits beyond `t_beyond` (`t_max`, widened for the watertight rule).
+    pub(super) fn descend(t: [f32; 4], ray: &Ray, t_min: f32, t_beyond: f32) -> Descend {
+        let a = kd_axis(t[KD_TYPE]);
+        let split = t[KD_SPLIT];
+        let left = t[KD_INDEX] as i32;
+        let (o, d) = (ray.o[a], ray.d[a]);
+        let below = o < split || (o == split && d <= 0.0);
+        let (near, far) = if below {
+            (left, left + 1)
+        } else {
+            (left + 1, left)
+        };
+        if ray.parallel[a] {
+            return Descend::Near(near);
+        }
+        let t_split = (split - o) * ray.inv_d[a];
+        if t_split > t_beyond || t_split <= 0.0 {
+            Descend::Near(near)
+        } else if t_split <= t_min {
+            Descend::Far(far)
+        } else {
+            Descend::Split { near, far, t_split }
+        }
     }
 
     /// One traversal pass of at most `iters` loop iterations, exactly as the shader runs it;
@@ -178,104 +291,27 @@ impl KdPack {
         best: &mut Option<Hit>,
         iters: u32,
     ) -> u32 {
+        // The watertight rules widen two decisions by T_WIDEN (see "Watertight" above).
         let wt = self.intersect == Intersect::Watertight;
-        let widen = if wt { T_WIDEN } else { 1.0 };
-        let root = Aabb::new(self.min, self.max);
-        let bx = if wt {
-            ray_box_conservative(ray, &root, 0.0, f32::INFINITY)
-        } else {
-            ray_box(ray, &root, 0.0, f32::INFINITY)
+        let widen = |t: f32| if wt { t * T_WIDEN } else { t };
+        let Some((t_exit, mut w)) = self.resume(layout, ray, self.intersect, st) else {
+            return 0;
         };
-        let t_exit = bx.map_or(0.0, |b| b.1);
-        if st.first_pass {
-            st.first_pass = false;
-            match bx {
-                None => {
-                    st.node = KD_FINISHED;
-                    return 0;
-                }
-                Some((t0, t1)) => {
-                    st.flag = KD_TRAVERSE;
-                    st.node = 0.0;
-                    st.t_min = t0;
-                    st.t_max = t1;
-                }
-            }
-        }
-        let mut node = st.node as i32;
-        let mut flag = st.flag as i32;
-        let (mut t_min, mut t_max) = (st.t_min, st.t_max);
-        // The current leaf's triangles, when resuming inside a leaf.
-        let (mut first, mut count) = (0i32, 0i32);
-        if node >= 0 && flag >= 0 {
-            let t = self.nodes.fetch(layout, node as u32);
-            first = t[KD_INDEX] as i32;
-            count = t[KD_TYPE] as i32;
-        }
         let mut it = 0;
-        while it < iters && node >= 0 {
+        while it < iters && w.node >= 0 {
             it += 1;
-            let mut leaf_done = false;
-            if flag < 0 {
-                // Step: visit a node.
-                let t = self.nodes.fetch(layout, node as u32);
-                if t[KD_TYPE] < 0.0 {
-                    let a = (-t[KD_TYPE]) as usize - 2;
-                    let split = t[KD_SPLIT];
-                    let left = t[KD_INDEX] as i32;
-                    let (o, d) = (ray.o[a], ray.d[a]);
-                    let below = o < split || (o == split && d <= 0.0);
-                    let (near, far) = if below {
-                        (left, left + 1)
-                    } else {
-                        (left + 1, left)
-                    };
-                    if ray.parallel[a] {
-                        node = near;
-                    } else {
-                        let t_split = (split - o) * ray.inv_d[a];
-                        let t_beyond = if wt { t_max * widen } else { t_max };
-                        if t_split > t_beyond || t_split <= 0.0 {
-                            node = near;
-                        } else if t_split <= t_min {
-                            node = far;
-                        } else {
-                            node = near;
-                            t_max = t_split;
-                        }
-                    }
-                } else {
-                    first = t[KD_INDEX] as i32;
-                    count = t[KD_TYPE] as i32;
-                    flag = 0;
-                    leaf_done = count == 0;
-                }
-            } else {
-                // Step: test the leaf's next triangle.
-                let (tri, prim) = self.tris.fetch(layout, (first + flag) as u32);
-                if let Some(t) = self.intersect.hit(ray, &tri) {
-                    keep_closer(best, Hit { t, prim });
-                }
-                flag += 1;
-                leaf_done = flag >= count;
-            }
-            if leaf_done {
+            let t_beyond = widen(w.t_max);
+            if w.step(self, layout, ray, t_beyond, best, |_, _| {}) {
                 // Step: end of a leaf: finish, or restart past it.
-                let t_accept = if wt { t_max * widen } else { t_max };
-                if matches!(best, Some(h) if h.t <= t_accept) || t_max >= t_exit {
-                    node = KD_FINISHED as i32;
+                if matches!(best, Some(h) if h.t <= widen(w.t_max)) || w.t_max >= t_exit {
+                    w.node = KD_FINISHED as i32;
                 } else {
-                    t_min = t_max;
-                    t_max = t_exit;
-                    node = 0;
-                    flag = KD_TRAVERSE as i32;
+                    w.restart(t_exit);
+                    w.flag = KD_TRAVERSE as i32;
                 }
             }
         }
-        st.flag = flag as f32;
-        st.node = node as f32;
-        st.t_min = t_min;
-        st.t_max = t_max;
+        w.store(st);
         it
     }
 
@@ -288,35 +324,107 @@ impl KdPack {
     }
 }
 
+/// A ray's walk through the tree within one pass: the current node (or `KD_FINISHED`),
+/// the flag (`KD_TRAVERSE`, or the next triangle of the leaf), the segment, the
+/// ray–triangle test, and the current leaf's triangle texels.
+pub(super) struct Walk {
+    pub node: i32,
+    pub flag: i32,
+    pub t_min: f32,
+    pub t_max: f32,
+    mode: Intersect,
+    first: i32,
+    count: i32,
+}
+
+impl Walk {
+    /// The triangle texels of the leaf of texel `t`.
+    fn leaf_texels(&mut self, t: [f32; 4]) {
+        self.first = t[KD_INDEX] as i32;
+        self.count = t[KD_TYPE] as i32;
+    }
+
+    /// One loop iteration: visit the current node (Figure 4-7, splits beyond `t_beyond`
+    /// sending the ray to the near child only; where both children are to be searched,
+    /// `far(child, t_max)` hears of the far one before the ray goes on to the near one), or
+    /// test the leaf's next triangle. Whether a leaf has just been finished.
+    pub fn step(
+        &mut self,
+        kd: &KdPack,
+        layout: TexLayout,
+        ray: &Ray,
+        t_beyond: f32,
+        best: &mut Option<Hit>,
+        mut far: impl FnMut(i32, f32),
+    ) -> bool {
+        if self.flag >= 0 {
+            // Step: test the leaf's next triangle.
+            return self.test(kd, layout, ray, best);
+        }
+        // Step: visit a node.
+        let t = kd.nodes.fetch(layout, self.node as u32);
+        if t[KD_TYPE] >= 0.0 {
+            return self.leaf(t);
+        }
+        match KdPack::descend(t, ray, self.t_min, t_beyond) {
+            Descend::Near(n) | Descend::Far(n) => self.node = n,
+            Descend::Split {
+                near,
+                far: other,
+                t_split,
+            } => {
+                far(other, self.t_max);
+                self.node = near;
+                self.t_max = t_split;
+            }
+        }
+        false
+    }
+
+    /// Reach the leaf of texel `t`; whether it is done already (empty).
+    fn leaf(&mut self, t: [f32; 4]) -> bool {
+        self.leaf_texels(t);
+        self.flag = 0;
+        self.count == 0
+    }
+
+    /// Test the leaf's next triangle; whether the leaf is done.
+    pub fn test(
+        &mut self,
+        kd: &KdPack,
+        layout: TexLayout,
+        ray: &Ray,
+        best: &mut Option<Hit>,
+    ) -> bool {
+        let (tri, prim) = kd.tris.fetch(layout, (self.first + self.flag) as u32);
+        if let Some(t) = self.mode.hit(ray, &tri) {
+            keep_closer(best, Hit { t, prim });
+        }
+        self.flag += 1;
+        self.flag >= self.count
+    }
+
+    /// Go on from the root past the leaf just searched, up to the box exit `t_exit`.
+    pub fn restart(&mut self, t_exit: f32) {
+        self.t_min = self.t_max;
+        self.t_max = t_exit;
+        self.node = 0;
+    }
+
+    /// Write the walk back into the resume state.
+    pub fn store(&self, st: &mut KdState) {
+        st.flag = self.flag as f32;
+        st.node = self.node as f32;
+        st.t_min = self.t_min;
+        st.t_max = self.t_max;
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::accel::{Accel, BuildParams, Counters};
     use crate::gpu::testkit;
-
-    #[test]
-    fn decoder_matches_the_cpu_kd_tree() {
-        testkit::check_decoder(
-            &testkit::kd_builds(),
-            &[4096, 3],
-            testkit::Cost::Unchecked,
-            |mesh, params| {
-                let tree = KdTree::build_with(mesh, params);
-                let p = pack(&tree, &mesh.tris).unwrap();
-                assert_eq!(p.nodes.len(), tree.nodes.len());
-                (tree, p)
-            },
-            |p, l, ray| p.intersect(l, ray, u32::MAX),
-        );
-    }
-
-    #[test]
-    fn resuming_gives_the_same_answer_and_cost() {
-        testkit::check_resume(
-            |mesh| pack(&KdTree::build(mesh, &BuildParams::default()), &mesh.tris).unwrap(),
-            |p, l, ray, iters| p.intersect(l, ray, iters),
-        );
-    }
 
     #[test]
     fn node_texels_follow_figure_4_8() {

@@ -29,9 +29,9 @@
 //!   finishes the ray; otherwise pop: `tMin` = the leaf's `tMax`, node and `tMax` from the
 //!   top entry; with the stack empty, restart from the root over `[tMax, box exit]`.
 
-use super::kd::{KdPack, KdState, KD_FINISHED, KD_INDEX, KD_SPLIT, KD_TRAVERSE, KD_TYPE};
-use crate::base::geom::{keep_closer, Aabb, Hit, Ray};
-use crate::base::intersect::{moller_trumbore, ray_box};
+use super::kd::{KdPack, KdState, KD_FINISHED, KD_TRAVERSE};
+use crate::base::geom::{Hit, Ray};
+use crate::base::intersect::Intersect;
 use crate::gpu::layout::texels::{in_passes, TexLayout, CHANNELS};
 
 /// State 1 channels.
@@ -68,7 +68,8 @@ impl Default for ShortStack {
 
 impl KdPack {
     /// One short-stack traversal pass of at most `iters` loop iterations, exactly as
-    /// `glsl/trace_kd_shortstack.frag` runs it; returns the iterations used.
+    /// `glsl/trace_kd_shortstack.frag` runs it (with the thesis' tests); returns the
+    /// iterations used.
     pub fn trace_short_stack(
         &self,
         layout: TexLayout,
@@ -78,107 +79,35 @@ impl KdPack {
         best: &mut Option<Hit>,
         iters: u32,
     ) -> u32 {
-        let bx = ray_box(ray, &Aabb::new(self.min, self.max), 0.0, f32::INFINITY);
-        let t_exit = bx.map_or(0.0, |b| b.1);
         if st.first_pass {
-            st.first_pass = false;
             *stack = ShortStack::default();
-            match bx {
-                None => {
-                    st.node = KD_FINISHED;
-                    return 0;
-                }
-                Some((t0, t1)) => {
-                    st.flag = KD_TRAVERSE;
-                    st.node = 0.0;
-                    st.t_min = t0;
-                    st.t_max = t1;
-                }
-            }
         }
-        let mut node = st.node as i32;
-        let mut flag = st.flag as i32;
-        let (mut t_min, mut t_max) = (st.t_min, st.t_max);
-        let [(mut n0, mut m0), (mut n1, mut m1)] = stack.entries.map(|(n, m)| (n as i32, m));
-        // The current leaf's triangles, when resuming inside a leaf.
-        let (mut first, mut count) = (0i32, 0i32);
-        if node >= 0 && flag >= 0 {
-            let t = self.nodes.fetch(layout, node as u32);
-            first = t[KD_INDEX] as i32;
-            count = t[KD_TYPE] as i32;
-        }
+        let Some((t_exit, mut w)) = self.resume(layout, ray, Intersect::Mt, st) else {
+            return 0;
+        };
+        // (node, tMax), top first.
+        let mut entries = stack.entries.map(|(n, m)| (n as i32, m));
         let mut it = 0;
-        while it < iters && node >= 0 {
+        while it < iters && w.node >= 0 {
             it += 1;
-            let mut leaf_done = false;
-            if flag < 0 {
-                // Step: visit a node.
-                let t = self.nodes.fetch(layout, node as u32);
-                if t[KD_TYPE] < 0.0 {
-                    let a = (-t[KD_TYPE]) as usize - 2;
-                    let split = t[KD_SPLIT];
-                    let left = t[KD_INDEX] as i32;
-                    let (o, d) = (ray.o[a], ray.d[a]);
-                    let below = o < split || (o == split && d <= 0.0);
-                    let (near, far) = if below {
-                        (left, left + 1)
-                    } else {
-                        (left + 1, left)
-                    };
-                    if ray.parallel[a] {
-                        node = near;
-                    } else {
-                        let t_split = (split - o) * ray.inv_d[a];
-                        if t_split > t_max || t_split <= 0.0 {
-                            node = near;
-                        } else if t_split <= t_min {
-                            node = far;
-                        } else {
-                            // Push the far child (the bottom entry falls off).
-                            (n1, m1) = (n0, m0);
-                            (n0, m0) = (far, t_max);
-                            node = near;
-                            t_max = t_split;
-                        }
-                    }
-                } else {
-                    first = t[KD_INDEX] as i32;
-                    count = t[KD_TYPE] as i32;
-                    flag = 0;
-                    leaf_done = count == 0;
-                }
-            } else {
-                // Step: test the leaf's next triangle.
-                let (tri, prim) = self.tris.fetch(layout, (first + flag) as u32);
-                if let Some(t) = moller_trumbore(ray, &tri) {
-                    keep_closer(best, Hit { t, prim });
-                }
-                flag += 1;
-                leaf_done = flag >= count;
-            }
-            if leaf_done {
+            // Push the far child of a split segment (the bottom entry falls off).
+            let push = |far, t_max| entries = [(far, t_max), entries[0]];
+            if w.step(self, layout, ray, w.t_max, best, push) {
                 // Step: end of a leaf: finish, pop, or restart past it.
-                flag = KD_TRAVERSE as i32;
-                if matches!(best, Some(h) if h.t <= t_max) || t_max >= t_exit {
-                    node = KD_FINISHED as i32;
-                } else if n0 >= 0 {
-                    t_min = t_max;
-                    node = n0;
-                    t_max = m0;
-                    (n0, m0) = (n1, m1);
-                    n1 = KDS_EMPTY as i32;
+                w.flag = KD_TRAVERSE as i32;
+                if matches!(best, Some(h) if h.t <= w.t_max) || w.t_max >= t_exit {
+                    w.node = KD_FINISHED as i32;
+                } else if entries[0].0 >= 0 {
+                    w.t_min = w.t_max;
+                    (w.node, w.t_max) = entries[0];
+                    entries = [entries[1], (KDS_EMPTY as i32, entries[1].1)];
                 } else {
-                    t_min = t_max;
-                    t_max = t_exit;
-                    node = 0;
+                    w.restart(t_exit);
                 }
             }
         }
-        st.flag = flag as f32;
-        st.node = node as f32;
-        st.t_min = t_min;
-        st.t_max = t_max;
-        stack.entries = [(n0 as f32, m0), (n1 as f32, m1)];
+        w.store(st);
+        stack.entries = entries.map(|(n, m)| (n as f32, m));
         it
     }
 
@@ -206,29 +135,6 @@ mod tests {
     use crate::accel::kdtree::KdTree;
     use crate::accel::BuildParams;
     use crate::gpu::testkit;
-
-    #[test]
-    fn decoder_matches_the_cpu_kd_tree() {
-        testkit::check_decoder(
-            &testkit::kd_builds(),
-            &[4096, 3],
-            testkit::Cost::Unchecked,
-            |mesh, params| {
-                let tree = KdTree::build_with(mesh, params);
-                let p = pack(&tree, &mesh.tris).unwrap();
-                (tree, p)
-            },
-            |p, l, ray| p.intersect_short_stack(l, ray, u32::MAX),
-        );
-    }
-
-    #[test]
-    fn resuming_gives_the_same_answer_and_cost() {
-        testkit::check_resume(
-            |mesh| pack(&KdTree::build(mesh, &BuildParams::default()), &mesh.tris).unwrap(),
-            |p, l, ray, iters| p.intersect_short_stack(l, ray, iters),
-        );
-    }
 
     #[test]
     fn the_short_stack_saves_iterations_over_kd_restart() {

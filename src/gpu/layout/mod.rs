@@ -18,3 +18,22 @@ pub mod kd;
 pub mod kd_shortstack;
 pub mod naive;
 pub mod texels;
+
+/// Every traversal of a shared layout, through the same checks: its decoder against the CPU
+/// structure, and resuming that changes nothing.
+#[cfg(test)]
+mod tests {
+    use crate::gpu::testkit;
+
+    #[test]
+    fn both_bvh_walks_decode_as_the_cpu_bvh_and_resume_alike() {
+        testkit::check_bvh_layout(super::bvh::pack);
+        testkit::check_bvh_layout(super::bvh_ordered::pack);
+    }
+
+    #[test]
+    fn both_kd_traversals_decode_as_the_cpu_kd_tree_and_resume_alike() {
+        testkit::check_kd_layout(|p, l, ray, iters| p.intersect(l, ray, iters));
+        testkit::check_kd_layout(|p, l, ray, iters| p.intersect_short_stack(l, ray, iters));
+    }
+}

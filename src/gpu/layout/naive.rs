@@ -12,10 +12,15 @@ use crate::base::error::Result;
 use crate::base::geom::{keep_closer, Hit, Ray};
 use crate::base::intersect::Intersect;
 use crate::gpu::layout::texels::{TexLayout, TriTexels, CHANNELS};
+use crate::gpu::program::Uniform;
 use crate::scene::Mesh;
 
 /// State channel: the next triangle texel.
 pub const NAIVE_NEXT: usize = 0;
+
+/// The texels to test (after the triangle textures, [`crate::gpu::layout::texels::U_TRI`]).
+pub const U_TRI_COUNT: Uniform = Uniform::value("u_tri_count");
+pub const UNIFORMS: &[Uniform] = &[U_TRI_COUNT];
 
 /// The GLSL constants of this layout.
 pub fn glsl_defines() -> String {

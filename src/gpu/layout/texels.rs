@@ -38,6 +38,7 @@
 
 use crate::base::error::{Error, Result};
 use crate::base::geom::{Hit, Triangle, Vec3};
+use crate::gpu::program::Uniform;
 use glow::HasContext;
 
 /// Integers stored in float32 texels are exact below this.
@@ -49,9 +50,39 @@ pub const CHANNELS: [&str; 4] = ["r", "g", "b", "a"];
 /// Triangle vertex textures: the channel of `TRI_V0` holding the primitive id.
 pub const TRI_PRIM: usize = 3;
 
+/// The triangle vertex textures' samplers: `u_tri0` holds v0 (and the primitive id),
+/// `u_tri1` v1, `u_tri2` v2 (glsl/tritex.glsl).
+pub const U_TRI: [Uniform; 3] = [
+    Uniform::sampler("u_tri0"),
+    Uniform::sampler("u_tri1"),
+    Uniform::sampler("u_tri2"),
+];
+
+/// The ray textures, in the order of [`ray_texels`]'s result, of the ray generation pass's
+/// outputs (`layout(location = RAY_O)` etc. in glsl/raygen.frag) and of the passes' ray
+/// targets.
+pub const RAY_O: usize = 0;
+pub const RAY_D: usize = 1;
+pub const RAY_INV: usize = 2;
+
+/// The bit of axis `a` in the ray textures' parallel and sign masks (and in an octant
+/// number, src/gpu/layout/bvh_ordered.rs): x 1, y 2, z 4.
+pub const fn axis_bit(a: usize) -> u32 {
+    1 << a
+}
+
+/// 2^-128: the largest direction component whose float32 reciprocal overflows, so that the
+/// ray generation pass flags an axis parallel exactly when the CPU's `Ray::new` does (its
+/// reciprocal is not finite).
+pub const PARALLEL_LIMIT: f64 = 2.938_735_877_055_719e-39;
+
 /// The GLSL constants of this module's layouts (prepended to every program).
 pub fn glsl_defines() -> String {
-    format!("#define TRI_PRIM {}\n", CHANNELS[TRI_PRIM])
+    let bits = [0, 1, 2].map(axis_bit);
+    format!(
+        "#define TRI_PRIM {}\n#define RAY_O {RAY_O}\n#define RAY_D {RAY_D}\n#define RAY_INV {RAY_INV}\n#define AXIS_BITS ivec3({}, {}, {})\n#define PARALLEL_LIMIT {PARALLEL_LIMIT:e}\n#define PARALLEL_LIMIT64 {PARALLEL_LIMIT:e}lf\n",
+        CHANNELS[TRI_PRIM], bits[0], bits[1], bits[2]
+    )
 }
 
 /// Equation 3-1: a linear texel index to 2D texel coordinates for textures `width` wide.
@@ -278,24 +309,8 @@ impl GlTexture {
         flat.resize(n * 4, 0.0);
         // SAFETY: `flat` holds exactly width x rows RGBA float texels.
         unsafe {
-            let tex = gl
-                .create_texture()
+            let tex = new_texture(gl, layout.width, rows, RGBA32F, Some(as_bytes(&flat)))
                 .map_err(|e| Error::other(format!("{what}: cannot create a texture: {e}")))?;
-            gl.bind_texture(glow::TEXTURE_2D, Some(tex));
-            set_nearest(gl);
-            gl.pixel_store_i32(glow::UNPACK_ALIGNMENT, 4);
-            gl.tex_image_2d(
-                glow::TEXTURE_2D,
-                0,
-                glow::RGBA32F as i32,
-                layout.width as i32,
-                rows as i32,
-                0,
-                glow::RGBA,
-                glow::FLOAT,
-                glow::PixelUnpackData::Slice(Some(as_bytes(&flat))),
-            );
-            gl.bind_texture(glow::TEXTURE_2D, None);
             let err = gl.get_error();
             if err != glow::NO_ERROR {
                 gl.delete_texture(tex);
@@ -349,17 +364,17 @@ pub fn ray_texels(rays: &[crate::base::geom::Ray], w: usize, h: usize) -> [Vec<f
         let mut inv = [0.0f32; 3];
         for (a, x) in inv.iter_mut().enumerate() {
             if r.parallel[a] {
-                mask |= 1 << a;
+                mask |= axis_bit(a);
             } else {
                 *x = r.inv_d[a];
             }
             if r.d[a] > 0.0 {
-                pos |= 1 << a;
+                pos |= axis_bit(a);
             }
         }
-        out[0].extend_from_slice(&[r.o.x, r.o.y, r.o.z, mask as f32]);
-        out[1].extend_from_slice(&[r.d.x, r.d.y, r.d.z, pos as f32]);
-        out[2].extend_from_slice(&[inv[0], inv[1], inv[2], 0.0]);
+        out[RAY_O].extend_from_slice(&[r.o.x, r.o.y, r.o.z, mask as f32]);
+        out[RAY_D].extend_from_slice(&[r.d.x, r.d.y, r.d.z, pos as f32]);
+        out[RAY_INV].extend_from_slice(&[inv[0], inv[1], inv[2], 0.0]);
     }
     out
 }
@@ -386,6 +401,54 @@ pub unsafe fn write_rgba32f(gl: &glow::Context, tex: glow::Texture, w: u32, h: u
             glow::PixelUnpackData::Slice(Some(as_bytes(data))),
         );
         gl.bind_texture(glow::TEXTURE_2D, None);
+    }
+}
+
+/// A texture format: internal format, pixel format and component type.
+#[derive(Clone, Copy, Debug)]
+pub struct TexFormat {
+    pub internal: u32,
+    pub format: u32,
+    pub ty: u32,
+}
+
+/// Four float32 channels: the data textures and the passes' float render targets.
+pub const RGBA32F: TexFormat = TexFormat {
+    internal: glow::RGBA32F,
+    format: glow::RGBA,
+    ty: glow::FLOAT,
+};
+
+/// Create a `w` x `h` 2D texture of `f` with nearest filtering ([`set_nearest`]), holding
+/// `data` (rows from the bottom) or undefined texels; the error is the driver's.
+///
+/// # Safety
+/// `data`, when given, must hold `w` x `h` texels of `f`; the current context's.
+pub unsafe fn new_texture(
+    gl: &glow::Context,
+    w: u32,
+    h: u32,
+    f: TexFormat,
+    data: Option<&[u8]>,
+) -> std::result::Result<glow::Texture, String> {
+    unsafe {
+        let tex = gl.create_texture()?;
+        gl.bind_texture(glow::TEXTURE_2D, Some(tex));
+        set_nearest(gl);
+        gl.pixel_store_i32(glow::UNPACK_ALIGNMENT, 4);
+        gl.tex_image_2d(
+            glow::TEXTURE_2D,
+            0,
+            f.internal as i32,
+            w as i32,
+            h as i32,
+            0,
+            f.format,
+            f.ty,
+            glow::PixelUnpackData::Slice(data),
+        );
+        gl.bind_texture(glow::TEXTURE_2D, None);
+        Ok(tex)
     }
 }
 
@@ -490,6 +553,22 @@ mod tests {
             "{e}"
         );
         assert!(check_fits(1, TexLayout::new(5).unwrap(), 4, "x").is_err());
+    }
+
+    #[test]
+    fn the_parallel_limit_is_where_the_cpu_reciprocal_overflows() {
+        assert_eq!(PARALLEL_LIMIT, 2f64.powi(-128));
+        let at = PARALLEL_LIMIT as f32;
+        let above = f32::from_bits(at.to_bits() + 1);
+        let ray = |x: f32| crate::base::geom::Ray::new(Vec3::ZERO, Vec3::new(x, 1.0, 1.0));
+        assert!(ray(at).parallel[0] && !ray(above).parallel[0]);
+        // The generated literals read back as the same value.
+        let d = glsl_defines();
+        let lit = d.split("#define PARALLEL_LIMIT ").nth(1).unwrap();
+        assert_eq!(
+            lit.lines().next().unwrap().parse::<f64>(),
+            Ok(PARALLEL_LIMIT)
+        );
     }
 
     #[test]

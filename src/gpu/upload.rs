@@ -1,0 +1,301 @@
+//! What [`super::GpuSession`] uploads for one structure: each layout's packing
+//! (src/gpu/layout) turned into GL textures ([`StructTex`]), what a traversal pass binds
+//! from them ([`StructTex::trace_data`]), the fingerprint the session's cache keys them by,
+//! and the texel counts checked against `GL_MAX_TEXTURE_SIZE` before anything is packed.
+
+use super::layout::texels::{GlTexture, TexLayout, Texels, TriTexels, U_TRI};
+use super::layout::{bvh, bvh_ordered, grid, kd, naive};
+use super::passes::{self, TraceData};
+use super::program::Value;
+use super::{GpuTarget, KdTraversal};
+use crate::base::error::Result;
+use crate::scene::Mesh;
+
+/// A cheap fingerprint of a structure's arrays (FNV-1a over 32-bit words).
+struct Fingerprint(u64);
+
+impl Fingerprint {
+    fn new(tag: u32) -> Self {
+        let mut f = Fingerprint(0xcbf2_9ce4_8422_2325);
+        f.word(tag);
+        f
+    }
+    fn word(&mut self, w: u32) {
+        self.0 = (self.0 ^ w as u64).wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    fn words(&mut self, ws: impl IntoIterator<Item = u32>) {
+        let mut n = 0u32;
+        for w in ws {
+            self.word(w);
+            n = n.wrapping_add(1);
+        }
+        self.word(n);
+    }
+    fn f32s(&mut self, v: &[f32]) {
+        self.words(v.iter().map(|x| x.to_bits()));
+    }
+}
+
+/// The fingerprint of what `target` (the ordered BVH layout with `bvh_ordered`) packs
+/// from `mesh`: what the structure is and its arrays (the session compares the mesh's
+/// triangle array apart).
+pub fn fingerprint(mesh: &Mesh, target: &GpuTarget<'_>, bvh_ordered: bool) -> u64 {
+    let mut f = Fingerprint::new(match target {
+        GpuTarget::Naive => 1,
+        GpuTarget::Grid(_) => 2,
+        GpuTarget::Kd(_) => 3,
+        GpuTarget::Bvh(_) if bvh_ordered => 6,
+        GpuTarget::Bvh(_) => 4,
+        GpuTarget::Raster => 5,
+    });
+    f.word(mesh.tris.len() as u32);
+    match target {
+        GpuTarget::Naive => f.words(mesh.active.iter().copied()),
+        GpuTarget::Grid(g) => {
+            f.words(g.res);
+            f.f32s(&[g.voxel.x, g.voxel.y, g.voxel.z]);
+            let b = &g.bounds;
+            f.f32s(&[b.min.x, b.min.y, b.min.z, b.max.x, b.max.y, b.max.z]);
+            f.words(g.cell_start.iter().copied());
+            f.words(g.cell_tris.iter().copied());
+        }
+        GpuTarget::Kd(k) => {
+            f.words(
+                k.nodes
+                    .iter()
+                    .flat_map(|n| [n.split.to_bits(), n.axis, n.index, n.count]),
+            );
+            f.words(k.leaf_tris.iter().copied());
+        }
+        GpuTarget::Bvh(b) => {
+            f.words(b.nodes.iter().flat_map(|n| {
+                let (lo, hi) = (n.bounds.min, n.bounds.max);
+                [lo.x, lo.y, lo.z, hi.x, hi.y, hi.z]
+                    .map(f32::to_bits)
+                    .into_iter()
+                    .chain([n.index, n.count])
+            }));
+            f.words(b.prims.iter().copied());
+        }
+        GpuTarget::Raster => {}
+    }
+    f.0
+}
+
+/// The texel count of each data texture `target` uploads (the layouts' sizes, computed
+/// without packing), for the size check before upload.
+pub fn texel_counts(mesh: &Mesh, target: &GpuTarget<'_>) -> Vec<(&'static str, usize)> {
+    match target {
+        GpuTarget::Naive => vec![("naive triangles", mesh.active.len())],
+        GpuTarget::Grid(g) => vec![
+            ("grid cells", g.cell_start.len().saturating_sub(1)),
+            ("grid triangles", g.cell_tris.len()),
+        ],
+        GpuTarget::Kd(k) => vec![
+            ("kd-tree nodes", k.nodes.len()),
+            ("kd-tree triangles", k.leaf_tris.len()),
+        ],
+        // One texel per inner node and per leaf triangle (Figure 4-13).
+        GpuTarget::Bvh(b) => vec![(
+            "bvh",
+            b.nodes
+                .iter()
+                .map(|n| if n.is_leaf() { n.count as usize } else { 1 })
+                .sum(),
+        )],
+        GpuTarget::Raster => Vec::new(),
+    }
+}
+
+/// Uploaded textures of one structure.
+pub enum StructTex {
+    Naive {
+        tris: [GlTexture; 3],
+        count: i32,
+    },
+    Grid {
+        cells: GlTexture,
+        tris: [GlTexture; 3],
+        min: [f32; 3],
+        max: [f32; 3],
+        voxel: [f32; 3],
+        res: [i32; 3],
+    },
+    Kd {
+        nodes: GlTexture,
+        tris: [GlTexture; 3],
+        min: [f32; 3],
+        max: [f32; 3],
+    },
+    Bvh {
+        tex: [GlTexture; 3],
+        count: i32,
+    },
+    /// The octant-threaded layout of the nearer-child-first walk
+    /// (src/gpu/layout/bvh_ordered.rs).
+    BvhOrdered {
+        tex: [GlTexture; 3],
+        count: i32,
+    },
+}
+
+/// Uploads the packed textures of one structure, `layout.width` wide, checked against the
+/// GL limit `max_size`.
+pub struct Uploader<'a> {
+    pub gl: &'a glow::Context,
+    pub layout: TexLayout,
+    pub max_size: u32,
+}
+
+impl Uploader<'_> {
+    pub fn upload(&self, t: &Texels, what: &str) -> Result<GlTexture> {
+        GlTexture::upload(self.gl, t, self.layout, self.max_size, what)
+    }
+
+    fn upload3(&self, t: &[Texels; 3], what: &str) -> Result<[GlTexture; 3]> {
+        Ok([
+            self.upload(&t[0], what)?,
+            self.upload(&t[1], what)?,
+            self.upload(&t[2], what)?,
+        ])
+    }
+
+    fn upload_tris(&self, t: &TriTexels, what: &str) -> Result<[GlTexture; 3]> {
+        self.upload3(&t.v, what)
+    }
+
+    /// Pack `target` over `mesh` (the ordered BVH layout with `bvh_ordered`) and upload it.
+    pub fn structure(
+        &self,
+        mesh: &Mesh,
+        target: &GpuTarget<'_>,
+        bvh_ordered: bool,
+    ) -> Result<StructTex> {
+        Ok(match target {
+            GpuTarget::Naive => {
+                let p = naive::pack(mesh)?;
+                StructTex::Naive {
+                    count: p.tris.len() as i32,
+                    tris: self.upload_tris(&p.tris, "naive triangles")?,
+                }
+            }
+            GpuTarget::Grid(g) => {
+                let p = grid::pack(g, &mesh.tris)?;
+                StructTex::Grid {
+                    cells: self.upload(&p.cells, "grid cells")?,
+                    tris: self.upload_tris(&p.tris, "grid triangles")?,
+                    min: p.min.to_array(),
+                    max: p.max.to_array(),
+                    voxel: p.voxel.to_array(),
+                    res: p.res.map(|r| r as i32),
+                }
+            }
+            GpuTarget::Kd(k) => {
+                let p = kd::pack(k, &mesh.tris)?;
+                StructTex::Kd {
+                    nodes: self.upload(&p.nodes, "kd-tree nodes")?,
+                    tris: self.upload_tris(&p.tris, "kd-tree triangles")?,
+                    min: p.min.to_array(),
+                    max: p.max.to_array(),
+                }
+            }
+            GpuTarget::Bvh(b) if bvh_ordered => {
+                let p = bvh_ordered::pack(b, &mesh.tris)?;
+                StructTex::BvhOrdered {
+                    count: p.count as i32,
+                    tex: self.upload3(&p.tex, "bvh threads")?,
+                }
+            }
+            GpuTarget::Bvh(b) => {
+                let p = bvh::pack(b, &mesh.tris)?;
+                StructTex::Bvh {
+                    count: p.count() as i32,
+                    tex: self.upload3(&p.tex, "bvh")?,
+                }
+            }
+            GpuTarget::Raster => unreachable!("the raster baseline uploads no structure"),
+        })
+    }
+}
+
+/// The triangle textures bound to their samplers.
+fn tri_textures(
+    tris: &[GlTexture; 3],
+) -> impl Iterator<Item = (super::program::Uniform, &GlTexture)> {
+    U_TRI.into_iter().zip(tris)
+}
+
+impl StructTex {
+    /// What the traversal pass of this structure binds (the Kd-tree's with `kd`).
+    pub fn trace_data(&self, kd: KdTraversal) -> TraceData<'_> {
+        match self {
+            StructTex::Naive { tris, count } => TraceData {
+                pass: &passes::TRACE_NAIVE,
+                textures: tri_textures(tris).collect(),
+                values: vec![(naive::U_TRI_COUNT, Value::I32(*count))],
+            },
+            StructTex::Grid {
+                cells,
+                tris,
+                min,
+                max,
+                voxel,
+                res,
+            } => TraceData {
+                pass: &passes::TRACE_GRID,
+                textures: std::iter::once((grid::U_GRID_CELLS, cells))
+                    .chain(tri_textures(tris))
+                    .collect(),
+                values: vec![
+                    (grid::U_GRID_MIN, Value::Vec3(*min)),
+                    (grid::U_GRID_MAX, Value::Vec3(*max)),
+                    (grid::U_GRID_VOXEL, Value::Vec3(*voxel)),
+                    (grid::U_GRID_RES, Value::IVec3(*res)),
+                ],
+            },
+            StructTex::Kd {
+                nodes,
+                tris,
+                min,
+                max,
+            } => TraceData {
+                // The same node texels under either state machine.
+                pass: match kd {
+                    KdTraversal::Restart => &passes::TRACE_KD,
+                    KdTraversal::ShortStack => &passes::TRACE_KD_SHORTSTACK,
+                },
+                textures: std::iter::once((kd::U_KD_NODES, nodes))
+                    .chain(tri_textures(tris))
+                    .collect(),
+                values: vec![
+                    (kd::U_KD_MIN, Value::Vec3(*min)),
+                    (kd::U_KD_MAX, Value::Vec3(*max)),
+                ],
+            },
+            // The ordered BVH has the escape-index layout, once per octant.
+            StructTex::Bvh { tex, count } | StructTex::BvhOrdered { tex, count } => TraceData {
+                pass: if matches!(self, StructTex::Bvh { .. }) {
+                    &passes::TRACE_BVH
+                } else {
+                    &passes::TRACE_BVH_ORDERED
+                },
+                textures: bvh::U_BVH.into_iter().zip(tex).collect(),
+                values: vec![(bvh::U_BVH_COUNT, Value::I32(*count))],
+            },
+        }
+    }
+
+    /// Every texture, for deleting them.
+    pub fn textures(&self) -> Vec<&GlTexture> {
+        match self {
+            StructTex::Naive { tris, .. } => tris.iter().collect(),
+            StructTex::Grid { cells, tris, .. } => {
+                std::iter::once(cells).chain(tris.iter()).collect()
+            }
+            StructTex::Kd { nodes, tris, .. } => {
+                std::iter::once(nodes).chain(tris.iter()).collect()
+            }
+            StructTex::Bvh { tex, .. } | StructTex::BvhOrdered { tex, .. } => tex.iter().collect(),
+        }
+    }
+}
