@@ -13,6 +13,7 @@ use common::{skip_gpu, wattcast};
 use std::path::Path;
 use std::process::Output;
 use wattcast::accel::{Kind, Method};
+use wattcast::base::intersect::Intersect;
 use wattcast::cpu::Traversal;
 use wattcast::study::config::Config;
 use wattcast::study::results::{self, Row, RunDir, Settings, Status};
@@ -176,6 +177,36 @@ fn default_bench_records_the_thesis_options() {
         assert_eq!(r.skip, Some(false), "{}", r.id());
         assert_sensible_mrays(&r);
     }
+}
+
+/// The build options bench shares with render reach the structures and are recorded: a
+/// watertight run is in settings.json and named in report.md as not the thesis'.
+#[test]
+fn bench_takes_the_build_options_render_takes() {
+    let d = tempfile::tempdir().unwrap();
+    let out = d.path().join("run");
+    tiny_bench(
+        &out,
+        "cpu-bvh",
+        &[
+            "--intersect",
+            "watertight",
+            "--sah-leaf-size",
+            "2",
+            "--build",
+            "sah",
+        ],
+    );
+    let s = settings(&out);
+    assert_eq!((s.intersect, s.sah_leaf_size), (Intersect::Watertight, 2));
+    let rows = rows(&out);
+    assert_eq!(rows.len(), 1);
+    assert_sensible_mrays(&rows[0]);
+    let o = wattcast(&["figures", out.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(report.contains("--intersect watertight"), "{report}");
+    assert!(report.contains("NOT the thesis'"), "{report}");
 }
 
 #[test]

@@ -14,7 +14,7 @@
 //! | 64-bit SRAM read, 1 MB       | 100 pJ          |
 //! | 64-bit DRAM read             | 1.3 - 2.6 nJ    |
 //!
-//! Operations counted per unit of work (from `src/intersect.rs` and the traversals):
+//! Operations counted per unit of work (from `src/base/intersect.rs` and the traversals):
 //!
 //! | work                                   | adds | multiplies | 64-bit reads |
 //! |----------------------------------------|------|------------|--------------|
