@@ -140,6 +140,7 @@ fn bad_options_exit_2_with_one_line() {
         &["--configs", "cpu-octree"],
     );
     bad(&["bench", "--frames", "0"], &["--frames"]);
+    bad(&["bench", "--threads", "0"], &["--threads"]);
     bad(&["bench", "--kd-leaf-size", "0"], &["--kd-leaf-size"]);
     bad(&["view", "--size", "0x0"], &["--size"]);
 }

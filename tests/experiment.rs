@@ -318,13 +318,12 @@ fn bad_input_is_one_line_and_exit_status_2() {
         let s = e.to_string();
         assert!(s.contains(needle) && !s.contains('\n'), "{s}");
     };
-    // Sizes and configurations are parsed by clap: tests/cli.rs runs those through the binary.
+    // Sizes, configurations, --frames and --threads are parsed by clap: tests/cli.rs runs
+    // those through the binary.
     bad(&|a| a.scenes = "teapot".into(), "'teapot' is neither");
     bad(&|a| a.duration = Some(-1.0), "--duration");
-    bad(&|a| a.frames = Some(0), "--frames");
     bad(&|a| a.meter = "wattmeter".into(), "--meter");
     bad(&|a| a.sample_hz = 0.0, "--sample-hz");
-    bad(&|a| a.threads = Some(0), "--threads");
 
     let t = tempfile::tempdir().unwrap();
     let a = BenchArgs {

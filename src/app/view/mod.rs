@@ -5,14 +5,18 @@
 //!   key and mouse input goes through; unit-tested with synthetic events.
 //! - [`worker`]: the render thread that owns the scenes, their structures (built once per
 //!   scene and kept), the CPU pool and the GPU session, so the window never waits for a frame.
-//! - [`window`]: winit + glutin (through glutin-winit) + glow: the last finished frame as a
-//!   texture on a quad scaled to the window (thesis Figure 2-2), the status lines and the key
-//!   list drawn with [`text`]'s bitmap font, and the same status in the window title.
+//! - [`window`]: the winit event loop: input to the state machine, frames asked of the
+//!   worker, the status lines and the key list drawn with [`text`]'s bitmap font, and the
+//!   same status in the window title.
+//! - [`gfx`]: the GL resources apart from the event loop: the glutin context (through
+//!   glutin-winit), the glow program and textures that draw the last finished frame on a
+//!   quad scaled to the window (thesis Figure 2-2).
 //!
 //! Frames follow the thesis' run: the camera turns 1 degree about the scene after each
 //! finished frame while auto-rotation is on, so with the default view frame N is
 //! `wattcast render --frame N`; a screenshot prints the `render` command of its frame.
 
+pub mod gfx;
 pub mod meter;
 pub mod state;
 pub mod text;
