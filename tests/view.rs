@@ -124,7 +124,7 @@ fn bad_arguments_exit_2() {
     for args in [
         &["view", "--unit", "tpu"][..],
         &["view", "--structure", "octree"],
-        &["view", "--size", "12"],
+        &["view", "--size", "12x"],
         &["view", "--frames", "0"],
         &["view", "--scene", "no-such-scene"],
         &["view", "--screenshot", "x.png"],
