@@ -36,14 +36,6 @@ impl Unit {
         }
     }
 
-    /// The name in result rows and the figures: `cpu`, `gpu`, `opengl`.
-    pub fn study_name(self) -> &'static str {
-        match self {
-            Unit::Raster => "opengl",
-            u => u.name(),
-        }
-    }
-
     /// Whether it needs the GL context.
     pub fn on_gpu(self) -> bool {
         self != Unit::Cpu
@@ -184,9 +176,6 @@ pub struct Size {
 impl Size {
     pub const fn square(n: u32) -> Size {
         Size { w: n, h: n }
-    }
-    pub fn pixels(self) -> u64 {
-        self.w as u64 * self.h as u64
     }
     pub fn pair(self) -> (u32, u32) {
         (self.w, self.h)
