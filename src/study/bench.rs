@@ -25,18 +25,29 @@
 //! packet` (bvh and kd), `--gpu-traversal short-stack|ordered|...`, and `--skip` (the CPU
 //! casts no ray outside the scene's screen rectangle, the GPU scissors its passes to it).
 //!
-//! Cells are written as they finish; `--resume DIR` skips the finished ones, and Ctrl-C
-//! stops after the current frame, leaving the unfinished cell to be run again.
+//! Every cell is written as it ends: ok, or skipped or failed with its reason. An error
+//! loading the scene, building the structure (a build that panics included) or rendering a
+//! frame fails the cell, not the run. `--resume DIR` keeps the ok cells and runs the others,
+//! the skipped and failed ones again (`--no-retry` keeps those as they are); options given
+//! beside it must agree with the run's settings.json, or the input error names those that
+//! do not. A cell file that cannot be read is set aside (`ID.json.damaged`, with a warning)
+//! and its cell run again. While a process writes the run directory it holds its lock
+//! ([`super::lock`]): a second `bench --resume` is told who holds it and exits with status
+//! 2, and the lock of a process that died is taken over with a warning. Ctrl-C or SIGTERM
+//! stops after the current frame (every written cell kept, the unfinished one run again on
+//! resume); each session adds its machine and meters to machine.json.
 
 use super::config::{self, at_least_one, BuildArgs, GpuArgs, Size};
+use super::lock::Lock;
 use super::results::{
-    self, cell_id, Energy, FrameRecord, GlSummary, Idle, Machine, Row, RunDir, SampleRecord,
-    Settings, Status,
+    self, cell_id, Damaged, Energy, FrameRecord, GlSummary, Idle, Machine, Row, RunDir,
+    SampleRecord, Settings, Status,
 };
 use super::{size_name, Config, THESIS_SIZES};
 use crate::accel::{BuildParams, Built, Counters, Kind, Method};
 use crate::base::camera::Camera;
 use crate::base::error::{Error, Result};
+use crate::base::system;
 use crate::cpu::{Caster, CpuCaster, CpuOptions, Traversal};
 use crate::energy::{self, model, Meter, MeterChoice, Meters, Roots, Sample, Sampler};
 use crate::gpu::{BvhTraversal, GpuOptions, GpuSession, GpuTarget, KdTraversal};
@@ -97,12 +108,17 @@ pub struct BenchArgs {
     /// Run directory (default runs/<UTC time>).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Continue the interrupted run in DIR with the settings saved there: finished cells are
-    /// kept, the others run.
+    /// Continue the run in DIR with the settings saved there: ok cells are kept, the others
+    /// run (failed and skipped ones again). Options given beside it must agree with the
+    /// saved ones.
     #[arg(long, value_name = "DIR")]
     pub resume: Option<PathBuf>,
-    /// CPU threads (default: one per core; 1 reproduces the thesis' single core).
-    #[arg(long, value_parser = at_least_one::<usize>)]
+    /// With --resume: keep the failed and skipped cells as they are.
+    #[arg(long)]
+    pub no_retry: bool,
+    /// CPU threads (default: one per core; 1 reproduces the thesis' single core; at most 4
+    /// per core).
+    #[arg(long, value_parser = config::thread_count)]
     pub threads: Option<usize>,
     /// GPU: loop iterations per traversal pass (the thesis: 256 x 10).
     #[arg(long, default_value_t = 2560, value_parser = at_least_one::<u32>)]
@@ -186,6 +202,10 @@ pub struct RunOptions {
     pub probe: Duration,
     /// Show a progress bar (on a terminal) or a line per cell (otherwise).
     pub progress: bool,
+    /// The options given on the command line (clap ids), which a resumed run checks against
+    /// its settings.json. `None`, a caller whose arguments are not the user's (`reproduce`
+    /// sets its own): nothing is checked, the saved settings run.
+    pub given: Option<BTreeSet<String>>,
 }
 
 impl RunOptions {
@@ -196,6 +216,7 @@ impl RunOptions {
             roots: Roots::default(),
             probe: Duration::from_millis(300),
             progress: true,
+            given: None,
         }
     }
 }
@@ -210,6 +231,9 @@ pub struct Outcome {
     pub already_done: usize,
     /// Cells written by this run (ok, skipped or failed).
     pub written: usize,
+    /// Cells of the matrix failed or skipped at the end (a resume runs them again).
+    pub failed: usize,
+    pub skipped: usize,
     pub interrupted: bool,
     /// Whether figures, Table 7-1 and the report were written.
     pub figures: bool,
@@ -219,8 +243,9 @@ pub struct Outcome {
 static CTRL_C: AtomicBool = AtomicBool::new(false);
 static HANDLER: OnceLock<bool> = OnceLock::new();
 
-/// Install the Ctrl-C handler once: the first Ctrl-C stops after the current frame, a
-/// second one ends the process at once (files are written atomically, so nothing is torn).
+/// Install the handler of Ctrl-C, SIGTERM and SIGHUP once: the first stops after the
+/// current frame, a second one ends the process at once (files are written atomically, so
+/// nothing is torn; the run's lock is then taken over by the next writer).
 pub fn install_ctrl_c() {
     HANDLER.get_or_init(|| {
         ctrlc::set_handler(|| {
@@ -230,7 +255,7 @@ pub fn install_ctrl_c() {
             }
             let _ = writeln!(
                 std::io::stderr(),
-                "\nwattcast: stopping after this frame (Ctrl-C again to stop at once)"
+                "\nwattcast: stopping after this frame (Ctrl-C or SIGTERM again to stop at once)"
             );
         })
         .is_ok()
@@ -244,8 +269,32 @@ fn stopping(stop: &AtomicBool) -> bool {
 /// The entry point of `wattcast bench`.
 pub fn bench(args: &BenchArgs) -> Result<()> {
     install_ctrl_c();
-    let out = run(args, &RunOptions::new("bench"))?;
+    let opts = RunOptions {
+        given: given_on_command_line(),
+        ..RunOptions::new("bench")
+    };
+    let out = run(args, &opts)?;
     finish_message(&out)
+}
+
+/// The bench options given on this process' command line (clap ids), read from it again so
+/// that a resumed run tells an option given from its default; `None` where the command line
+/// is not `wattcast bench ...`.
+fn given_on_command_line() -> Option<BTreeSet<String>> {
+    use clap::parser::ValueSource;
+    let args: Vec<std::ffi::OsString> = std::env::args_os().skip(1).collect();
+    if args.first().and_then(|a| a.to_str()) != Some("bench") {
+        return None;
+    }
+    let m = <Defaults as clap::CommandFactory>::command()
+        .try_get_matches_from(args)
+        .ok()?;
+    Some(
+        m.ids()
+            .filter(|id| m.value_source(id.as_str()) == Some(ValueSource::CommandLine))
+            .map(|id| id.to_string())
+            .collect(),
+    )
 }
 
 /// Print where the results are, or how to resume; an interrupted run is an error (exit 1).
@@ -259,8 +308,18 @@ pub fn finish_message(out: &Outcome) -> Result<()> {
             out.dir.display()
         )));
     }
+    let unfinished = if out.failed + out.skipped > 0 {
+        format!(
+            "; {} failed, {} skipped (wattcast bench --resume {} runs them again)",
+            out.failed,
+            out.skipped,
+            out.dir.display()
+        )
+    } else {
+        String::new()
+    };
     println!(
-        "{} cells in {} ({} run now, {:.0} s): results.csv{}",
+        "{} cells in {} ({} run now, {:.0} s{unfinished}): results.csv{}",
         out.planned,
         out.dir.display(),
         out.written,
@@ -373,6 +432,7 @@ pub fn settings_from(args: &BenchArgs, label: &str) -> Result<Settings> {
         build: args.build.build,
         sah_leaf_size: args.build.sah_leaf_size,
         intersect: args.build.intersect,
+        max_memory: args.build.max_memory,
         cpu_traversal: args.cpu_traversal,
         gpu_traversal: gpu_traversal.join(","),
         skip: args.skip,
@@ -433,8 +493,16 @@ pub fn planned_ids(s: &Settings) -> Result<Vec<String>> {
         .collect())
 }
 
-/// The scene being run (as given), its mesh, and its structures with their build times.
-type SceneCache = (String, Mesh, Vec<(Kind, Built, f64)>);
+/// A structure of the scene being run, with its build time in milliseconds, or why it
+/// could not be built.
+type BuildEntry = (Kind, std::result::Result<(Built, f64), String>);
+
+/// The scene being run: as given, its mesh (or why it did not load), its structures.
+struct SceneCache {
+    spec: String,
+    mesh: std::result::Result<Mesh, String>,
+    builds: Vec<BuildEntry>,
+}
 
 struct Ctx {
     settings: Settings,
@@ -473,18 +541,33 @@ struct FrameOpts {
 /// Run (or continue) a bench. `wattcast bench` and `wattcast reproduce` call this.
 pub fn run(args: &BenchArgs, opts: &RunOptions) -> Result<Outcome> {
     let started = Instant::now();
-    let (settings, dir) = open_run(args, opts)?;
+    let (settings, dir, _lock) = open_run(args, opts)?;
     let cells = plan(&settings)?;
     let order = planned_ids(&settings)?;
-    let done: BTreeSet<String> = dir.done()?;
-    let already_done = order.iter().filter(|id| done.contains(*id)).count();
+    // Damaged cell files are set aside here, so that their cells run again.
+    let found = dir.read_cells(Damaged::SetAside)?;
+    let keep: BTreeSet<String> = found
+        .iter()
+        .filter(|r| r.ok() || args.no_retry)
+        .map(|r| r.id())
+        .collect();
+    let already_done = order.iter().filter(|id| keep.contains(*id)).count();
+    let retried = found
+        .iter()
+        .filter(|r| !keep.contains(&r.id()) && order.contains(&r.id()))
+        .count();
     let pending = order.len() - already_done;
     let mut ctx = Ctx::new(settings, dir, &cells, pending, opts)?;
     let _ = writeln!(
         std::io::stderr(),
-        "wattcast bench: {} cells ({} already done) in {}",
+        "wattcast bench: {} cells ({} already done{}) in {}",
         order.len(),
         already_done,
+        if retried > 0 {
+            format!(", {retried} failed or skipped run again")
+        } else {
+            String::new()
+        },
         ctx.dir.path.display()
     );
     if pending > 0 {
@@ -503,13 +586,15 @@ pub fn run(args: &BenchArgs, opts: &RunOptions) -> Result<Outcome> {
         before: already_done,
         total: order.len(),
     };
-    let (written, interrupted) = run_cells(&mut ctx, &cells, &done, &order, &progress)?;
+    let (written, interrupted) = run_cells(&mut ctx, &cells, &keep, &order, &progress)?;
     progress.bar.finish_and_clear();
     if !interrupted && idles {
         idle.push(measure_idle(&mut ctx, "after"));
         ctx.dir.write_idle(&idle)?;
     }
-    ctx.dir.write_results(&order)?;
+    let rows = ctx.dir.write_results(&order)?;
+    let planned_rows = || rows.iter().filter(|r| order.contains(&r.id()));
+    let count = |s: Status| planned_rows().filter(|r| r.status == s).count();
     let figures = !interrupted && ctx.settings.figures;
     if figures {
         super::figures::write_all(&ctx.dir.path)?;
@@ -519,14 +604,17 @@ pub fn run(args: &BenchArgs, opts: &RunOptions) -> Result<Outcome> {
         planned: order.len(),
         already_done,
         written,
+        failed: count(Status::Failed),
+        skipped: count(Status::Skipped),
         interrupted,
         figures,
         seconds: started.elapsed().as_secs_f64(),
     })
 }
 
-/// The run's settings and directory: those saved in `--resume DIR`, or new ones.
-fn open_run(args: &BenchArgs, opts: &RunOptions) -> Result<(Settings, RunDir)> {
+/// The run's settings, its directory and the directory's lock: those saved in `--resume
+/// DIR` (the options given beside it checked against them), or new ones.
+fn open_run(args: &BenchArgs, opts: &RunOptions) -> Result<(Settings, RunDir, Lock)> {
     Ok(match &args.resume {
         Some(d) => {
             if args.out.is_some() {
@@ -535,25 +623,136 @@ fn open_run(args: &BenchArgs, opts: &RunOptions) -> Result<(Settings, RunDir)> {
                 ));
             }
             let dir = RunDir::open(d)?;
+            let lock = Lock::acquire(d)?;
             let s = dir.settings()?;
+            check_resume_options(args, opts.given.as_ref(), &s, d)?;
             let _ = writeln!(
                 std::io::stderr(),
                 "wattcast: continuing {} with the settings saved in its settings.json",
                 d.display()
             );
-            (s, dir)
+            (s, dir, lock)
         }
         None => {
+            if args.no_retry {
+                return Err(Error::input(
+                    "--no-retry: only with --resume DIR (a new run has no cells to keep)",
+                ));
+            }
             let s = settings_from(args, &opts.label)?;
             let path = args.out.clone().unwrap_or_else(|| {
                 let t = results::now().replace([':', '-'], "");
                 PathBuf::from("runs").join(t.trim_end_matches('Z'))
             });
             let dir = RunDir::create(&path)?;
+            let lock = Lock::acquire(&path)?;
+            // Another run may have started in it between the two.
+            let dir = RunDir::create(&dir.path)?;
             dir.write_settings(&s)?;
-            (s, dir)
+            (s, dir, lock)
         }
     })
+}
+
+/// A setting a resumed run's options are checked against: the option's clap id and the
+/// setting as the option would give it.
+type SavedValue = (&'static str, fn(&Settings) -> String);
+
+/// The settings of options that take a value.
+const SAVED_VALUES: &[SavedValue] = &[
+    ("scenes", |s| sorted(s.scenes.iter().cloned())),
+    ("configs", |s| sorted(s.configs.iter().map(|c| c.name()))),
+    ("sizes", |s| {
+        sorted(s.sizes.iter().map(|&[w, h]| size_name(w, h)))
+    }),
+    ("duration", |s| shown(&s.duration_s)),
+    ("frames", |s| shown(&s.frames)),
+    ("min_frames", |s| s.min_frames.to_string()),
+    ("warmup", |s| s.warmup.to_string()),
+    ("meter", |s| s.meter.clone()),
+    ("sample_hz", |s| s.sample_hz.to_string()),
+    ("idle", |s| s.idle_s.to_string()),
+    ("threads", |s| shown(&s.threads)),
+    ("iters_per_pass", |s| s.iters_per_pass.to_string()),
+    ("max_tex_width", |s| s.max_tex_width.to_string()),
+    ("max_passes", |s| s.max_passes.to_string()),
+    ("gpu_traversal", |s| s.gpu_traversal.clone()),
+    ("build", |s| s.build.name().into()),
+    ("sah_leaf_size", |s| s.sah_leaf_size.to_string()),
+    ("kd_leaf_size", |s| s.kd_leaf_size.to_string()),
+    ("kd_max_depth", |s| shown(&s.kd_max_depth)),
+    ("grid_density", |s| s.grid_density.to_string()),
+    ("intersect", |s| s.intersect.name().into()),
+    ("max_memory", |s| shown(&s.max_memory)),
+    ("naive_budget", |s| s.naive_budget.to_string()),
+    ("cpu_traversal", |s| s.cpu_traversal.name().into()),
+];
+
+/// A flag a resumed run's options are checked against: its clap id and whether the
+/// settings say it was given.
+type SavedFlag = (&'static str, fn(&Settings) -> bool);
+
+/// The settings of flags.
+const SAVED_FLAGS: &[SavedFlag] = &[
+    ("subtract_idle", |s| s.subtract_idle),
+    ("no_resume", |s| !s.gpu_resume),
+    ("no_figures", |s| !s.figures),
+    ("skip", |s| s.skip),
+];
+
+fn sorted(v: impl IntoIterator<Item = String>) -> String {
+    let mut v: Vec<String> = v.into_iter().collect();
+    v.sort();
+    v.join(",")
+}
+
+fn shown<T: std::fmt::Display>(v: &Option<T>) -> String {
+    v.as_ref().map_or_else(|| "none".into(), |v| v.to_string())
+}
+
+/// `--resume DIR` with options that contradict the run's settings.json: an input error
+/// naming each, with the saved value. `given` holds the options given (clap ids); `None`
+/// checks nothing.
+fn check_resume_options(
+    args: &BenchArgs,
+    given: Option<&BTreeSet<String>>,
+    saved: &Settings,
+    dir: &Path,
+) -> Result<()> {
+    let Some(given) = given.filter(|g| !g.is_empty()) else {
+        return Ok(());
+    };
+    let asked = settings_from(args, &saved.label)?;
+    let flag = |id: &str| format!("--{}", id.replace('_', "-"));
+    let mut wrong = Vec::new();
+    for (id, value) in SAVED_VALUES {
+        let (a, s) = (value(&asked), value(saved));
+        if given.contains(*id) && a != s {
+            wrong.push(format!("{} {a} (saved: {s})", flag(id)));
+        }
+    }
+    for (id, value) in SAVED_FLAGS {
+        let (a, s) = (value(&asked), value(saved));
+        if given.contains(*id) && a != s {
+            let was = if s { "given" } else { "not given" };
+            let now = if a {
+                flag(id)
+            } else {
+                format!("no {}", flag(id))
+            };
+            wrong.push(format!("{now} (saved: {was})"));
+        }
+    }
+    if wrong.is_empty() {
+        return Ok(());
+    }
+    Err(Error::input(format!(
+        "--resume {}: {} {} the run's settings.json; leave {} out to go on with the saved settings, or start a new run",
+        dir.display(),
+        wrong.join(", "),
+        if wrong.len() == 1 { "contradicts" } else { "contradict" },
+        if wrong.len() == 1 { "it" } else { "them" },
+    )))
 }
 
 /// How the run shows its progress: a bar on a terminal, else a line per cell.
@@ -565,98 +764,40 @@ struct Progress {
     total: usize,
 }
 
-/// Run every cell not in `done`, writing each as it ends; the cells written, and whether
+/// Run every cell not in `keep`, writing each as it ends; the cells written, and whether
 /// the run was interrupted.
 fn run_cells(
     ctx: &mut Ctx,
     cells: &[CellSpec],
-    done: &BTreeSet<String>,
+    keep: &BTreeSet<String>,
     order: &[String],
     p: &Progress,
 ) -> Result<(usize, bool)> {
     let mut written = 0usize;
     let mut scene_cache: Option<SceneCache> = None;
-    for (scene_spec, config, (w, h)) in cells {
+    for spec in cells {
+        let (scene_spec, config, (w, h)) = spec;
         let id = cell_id(&scene_key(scene_spec), &config.name(), *w, *h);
-        if done.contains(&id) {
+        if keep.contains(&id) {
             continue;
         }
         if stopping(&ctx.stop) {
             return Ok((written, true));
         }
-        // The scene, loaded once for its cells.
-        if scene_cache.as_ref().map(|c| &c.0) != Some(scene_spec) {
+        // The scene, loaded once for its cells (a scene that does not load fails them).
+        if scene_cache.as_ref().map(|c| &c.spec) != Some(scene_spec) {
             drop(scene_cache.take());
-            let mesh = scene::resolve(scene_spec)?;
-            scene_cache = Some((scene_spec.clone(), mesh, Vec::new()));
+            scene_cache = Some(SceneCache {
+                spec: scene_spec.clone(),
+                mesh: scene::resolve(scene_spec).map_err(|e| e.to_string()),
+                builds: Vec::new(),
+            });
         }
-        let (_, mesh, builds) = scene_cache.as_mut().expect("loaded above");
-        let mut row = base_row(ctx, mesh, *config, *w, *h);
-        p.bar.set_message(format!(
-            "{} {} {} [{}]",
-            mesh.name,
-            config.name(),
-            size_name(*w, *h),
-            options_of(&row)
-        ));
-        let mut frames = Vec::new();
-        let mut samples = Vec::new();
-        if let Some(reason) = skip_reason(ctx, mesh, *config, *w, *h) {
-            row.status = Status::Skipped;
-            row.reason = reason;
-            row.energy = Energy::NotMeasured("cell skipped".into());
-        } else {
-            let kind = config.kind();
-            if let Some(k) = kind {
-                if !builds.iter().any(|b| b.0 == k) {
-                    let t = Instant::now();
-                    // On the CPU cells' pool: --threads governs the SAH builds too.
-                    let b = ctx.pool.install(|| Built::new(k, mesh, &ctx.params));
-                    builds.push((k, b, t.elapsed().as_secs_f64() * 1e3));
-                }
-            }
-            let built = kind.and_then(|k| builds.iter().find(|b| b.0 == k));
-            row.build_ms = built.map(|b| b.2);
-            // The CPU's caster: the packet layout only where this cell casts packets, its
-            // time added to the build's.
-            let t = Instant::now();
-            let caster = match (config, built) {
-                (Config::Cpu(_), Some((_, b, _))) => {
-                    let c = CpuCaster::new(b, ctx.cpu_traversal);
-                    row.cpu_traversal = c.describe().into();
-                    if !matches!(c.caster(), Caster::Scalar(_)) {
-                        row.build_ms = row.build_ms.map(|b| b + t.elapsed().as_secs_f64() * 1e3);
-                    }
-                    Some(c)
-                }
-                _ => None,
-            };
-            let through = Through {
-                built: built.map(|b| &b.1),
-                caster: caster.as_ref().map(|c| c.caster()),
-            };
-            let cell = Cell {
-                mesh,
-                c: *config,
-                through,
-                size: (*w, *h),
-            };
-            match run_cell(ctx, cell, &p.bar, &mut row) {
-                Ok(CellEnd::Done(f, s)) => {
-                    frames = f;
-                    samples = s;
-                }
-                Ok(CellEnd::Interrupted) => return Ok((written, true)),
-                Err(e) => {
-                    row.status = Status::Failed;
-                    row.reason = e.to_string();
-                    if row.energy == Energy::Pending {
-                        row.energy = Energy::NotMeasured("cell failed".into());
-                    }
-                }
-            }
-        }
-        ctx.dir.write_cell(&row, &frames, &samples)?;
+        let scene = scene_cache.as_mut().expect("loaded above");
+        let Some(end) = one_cell(ctx, scene, spec, &p.bar) else {
+            return Ok((written, true));
+        };
+        ctx.dir.write_cell(&end.row, &end.frames, &end.samples)?;
         ctx.dir.write_results(order)?;
         written += 1;
         p.bar.inc(1);
@@ -666,11 +807,161 @@ fn run_cells(
                 "[{}/{}] {}",
                 p.before + written,
                 p.total,
-                cell_line(&row)
+                cell_line(&end.row)
             );
         }
     }
     Ok((written, false))
+}
+
+/// A cell that ran to its end: ok, skipped or failed.
+struct Ended {
+    row: Row,
+    frames: Vec<FrameRecord>,
+    samples: Vec<SampleRecord>,
+}
+
+impl Ended {
+    fn without_frames(row: Row) -> Ended {
+        Ended {
+            row,
+            frames: Vec::new(),
+            samples: Vec::new(),
+        }
+    }
+}
+
+/// Mark `row` failed for `why`.
+fn fail(row: &mut Row, why: String) {
+    row.status = Status::Failed;
+    row.reason = why;
+    if row.energy == Energy::Pending {
+        row.energy = Energy::NotMeasured("cell failed".into());
+    }
+}
+
+/// Run the cell `spec` of the loaded `scene`, building its structure where it is not built
+/// yet; `None` when the run was interrupted.
+fn one_cell(
+    ctx: &mut Ctx,
+    scene: &mut SceneCache,
+    spec: &CellSpec,
+    bar: &indicatif::ProgressBar,
+) -> Option<Ended> {
+    let (scene_spec, config, (w, h)) = spec;
+    let (config, w, h) = (*config, *w, *h);
+    let builds = &mut scene.builds;
+    let mesh = match &scene.mesh {
+        Ok(m) => m,
+        Err(why) => {
+            let mut row = base_row(ctx, &scene_key(scene_spec), 0, config, w, h);
+            fail(&mut row, format!("scene {scene_spec}: {why}"));
+            return Some(Ended::without_frames(row));
+        }
+    };
+    let mut row = base_row(ctx, &mesh.name, mesh.tris.len() as u64, config, w, h);
+    bar.set_message(format!(
+        "{} {} {} [{}]",
+        mesh.name,
+        config.name(),
+        size_name(w, h),
+        options_of(&row)
+    ));
+    if let Some(reason) = skip_reason(ctx, mesh, config, w, h) {
+        row.status = Status::Skipped;
+        row.reason = reason;
+        row.energy = Energy::NotMeasured("cell skipped".into());
+        return Some(Ended::without_frames(row));
+    }
+    let built = match config.kind() {
+        Some(k) => match built_for(ctx, builds, k, mesh) {
+            Ok(b) => Some(b),
+            Err(why) => {
+                fail(&mut row, why);
+                return Some(Ended::without_frames(row));
+            }
+        },
+        None => None,
+    };
+    row.build_ms = built.map(|b| b.1);
+    // The CPU's caster: the packet layout only where this cell casts packets, its time
+    // added to the build's.
+    let t = Instant::now();
+    let caster = match (config, built) {
+        (Config::Cpu(_), Some((b, _))) => {
+            let c = CpuCaster::new(b, ctx.cpu_traversal);
+            row.cpu_traversal = c.describe().into();
+            if !matches!(c.caster(), Caster::Scalar(_)) {
+                row.build_ms = row.build_ms.map(|b| b + t.elapsed().as_secs_f64() * 1e3);
+            }
+            Some(c)
+        }
+        _ => None,
+    };
+    let through = Through {
+        built: built.map(|b| &b.0),
+        caster: caster.as_ref().map(|c| c.caster()),
+    };
+    let cell = Cell {
+        mesh,
+        c: config,
+        through,
+        size: (w, h),
+    };
+    match run_cell(ctx, cell, bar, &mut row) {
+        Ok(CellEnd::Done(frames, samples)) => Some(Ended {
+            row,
+            frames,
+            samples,
+        }),
+        Ok(CellEnd::Interrupted) => None,
+        Err(e) => {
+            fail(&mut row, e.to_string());
+            Some(Ended::without_frames(row))
+        }
+    }
+}
+
+/// The structure `k` of `mesh` with its build time in milliseconds, built on first use;
+/// why it could not be built, for every cell that needs it.
+fn built_for<'a>(
+    ctx: &Ctx,
+    builds: &'a mut Vec<BuildEntry>,
+    k: Kind,
+    mesh: &Mesh,
+) -> std::result::Result<&'a (Built, f64), String> {
+    if !builds.iter().any(|b| b.0 == k) {
+        let t = Instant::now();
+        let b = build(ctx, k, mesh).map(|b| (b, t.elapsed().as_secs_f64() * 1e3));
+        builds.push((k, b.map_err(|e| e.to_string())));
+    }
+    match builds.iter().find(|b| b.0 == k) {
+        Some((_, Ok(b))) => Ok(b),
+        Some((_, Err(why))) => Err(why.clone()),
+        None => Err(format!("{}: not built", k.name())),
+    }
+}
+
+/// Build the structure `k` of `mesh` on the CPU cells' pool (--threads governs the SAH
+/// builds too), refused where its memory estimate is over `--max-memory` or the machine's
+/// memory; a build that is refused or panics is an error of its cells, not the end of the
+/// run.
+fn build(ctx: &Ctx, k: Kind, mesh: &Mesh) -> Result<Built> {
+    let (pool, params) = (&ctx.pool, &ctx.params);
+    let built = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        pool.install(|| Built::try_new(k, mesh, params))
+    }));
+    match built {
+        Ok(b) => b,
+        Err(p) => {
+            let what = p
+                .downcast_ref::<String>()
+                .map(String::as_str)
+                .or_else(|| p.downcast_ref::<&str>().copied())
+                .unwrap_or("no message");
+            Err(Error::other(format!("{} build panicked: {what}", k.name())))
+        }
+    }
 }
 
 impl Ctx {
@@ -722,7 +1013,7 @@ impl Ctx {
         };
         if pending > 0 {
             machine.meters = meters.status.clone();
-            dir.write_machine(&machine)?;
+            dir.append_machine(&machine)?;
         }
         let pool = crate::cpu::pool(settings.threads)?;
         let cpu_label = format!(
@@ -737,6 +1028,8 @@ impl Ctx {
             sah_leaf_size: settings.sah_leaf_size,
             intersect: settings.intersect,
             method,
+            memory: system::memory_budget(settings.max_memory),
+            memory_from: system::budget_source(settings.max_memory),
         };
         Ok(Ctx {
             settings,
@@ -824,18 +1117,20 @@ impl Ctx {
     }
 }
 
+/// This session's machine, with a warning where the run's earlier sessions ran on another.
 fn machine_snapshot(dir: &RunDir) -> Machine {
-    let mut m = results::machine_info();
-    if let Ok(old) = dir.machine() {
-        if old.cpu_model != m.cpu_model || old.kernel != m.kernel {
-            let _ = writeln!(
-                std::io::stderr(),
-                "wattcast: warning: this run started on another machine ({}, {}); its cells will mix two machines",
-                old.cpu_model,
-                old.kernel
-            );
-        }
-        m.recorded = format!("{} (resumed; first recorded {})", m.recorded, old.recorded);
+    let m = results::machine_info();
+    let sessions = dir.machines().unwrap_or_default();
+    if let Some(old) = sessions
+        .iter()
+        .find(|o| o.cpu_model != m.cpu_model || o.kernel != m.kernel)
+    {
+        let _ = writeln!(
+            std::io::stderr(),
+            "wattcast: warning: this run ran on another machine before ({}, {}); its cells will mix two machines",
+            old.cpu_model,
+            old.kernel
+        );
     }
     m
 }
@@ -894,7 +1189,8 @@ fn cell_line(r: &Row) -> String {
     }
 }
 
-fn base_row(ctx: &Ctx, mesh: &Mesh, c: Config, w: u32, h: u32) -> Row {
+/// The row of a cell about to run: the scene's name and triangles, what runs it and how.
+fn base_row(ctx: &Ctx, scene: &str, triangles: u64, c: Config, w: u32, h: u32) -> Row {
     let build = match c.kind() {
         Some(Kind::Bvh | Kind::Kd) => ctx.params.method.name(),
         Some(Kind::Grid | Kind::Naive) => Method::Faithful.name(),
@@ -919,8 +1215,8 @@ fn base_row(ctx: &Ctx, mesh: &Mesh, c: Config, w: u32, h: u32) -> Row {
         _ => "",
     };
     Row {
-        scene: mesh.name.clone(),
-        triangles: mesh.tris.len() as u64,
+        scene: scene.into(),
+        triangles,
         width: w,
         height: h,
         pixels: w as u64 * h as u64,
@@ -1324,4 +1620,57 @@ fn measure_idle(ctx: &mut Ctx, when: &str) -> Idle {
 /// The thesis' sizes, for callers that build settings by hand.
 pub fn thesis_sizes() -> Vec<Size> {
     THESIS_SIZES.map(Size::square).to_vec()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_checked_settings_name_bench_options() {
+        let cmd = <Defaults as clap::CommandFactory>::command();
+        let ids: Vec<&str> = cmd.get_arguments().map(|a| a.get_id().as_str()).collect();
+        let checked = SAVED_VALUES.iter().map(|v| v.0);
+        for id in checked.chain(SAVED_FLAGS.iter().map(|f| f.0)) {
+            assert!(ids.contains(&id), "{id} is not an option of bench");
+        }
+    }
+
+    #[test]
+    fn resume_options_must_agree_with_the_saved_settings() {
+        let run = BenchArgs {
+            scenes: "triangle".into(),
+            sizes: vec![Size::square(16), Size::square(32)],
+            frames: Some(1),
+            ..BenchArgs::default()
+        };
+        let saved = settings_from(&run, "bench").unwrap();
+        let dir = Path::new("RUN");
+        let given = |ids: &[&str]| ids.iter().map(|s| s.to_string()).collect::<BTreeSet<_>>();
+        // Not given: fine, whatever the defaults say.
+        let resume = BenchArgs::default();
+        check_resume_options(&resume, Some(&given(&[])), &saved, dir).unwrap();
+        // Given equal (in another order): fine.
+        let same = BenchArgs {
+            sizes: vec![Size::square(32), Size::square(16)],
+            frames: Some(1),
+            ..BenchArgs::default()
+        };
+        check_resume_options(&same, Some(&given(&["sizes", "frames"])), &saved, dir).unwrap();
+        // Given and different: each named with the saved value, on one line.
+        let other = BenchArgs {
+            frames: Some(2),
+            skip: true,
+            ..same.clone()
+        };
+        let e = check_resume_options(&other, Some(&given(&["frames", "skip"])), &saved, dir)
+            .unwrap_err();
+        let msg = e.to_string();
+        assert_eq!(e.exit_code(), 2);
+        assert!(msg.contains("--frames 2 (saved: 1)"), "{msg}");
+        assert!(msg.contains("--skip (saved: not given)"), "{msg}");
+        assert!(!msg.contains("--sizes") && !msg.contains('\n'), "{msg}");
+        // A caller whose arguments are not the user's: nothing checked.
+        check_resume_options(&other, None, &saved, dir).unwrap();
+    }
 }

@@ -3,9 +3,10 @@
 //!
 //! - [`bench`]: the matrix of cells (scenes x configurations x viewport sizes), warm-up,
 //!   frames with the camera turning 1 degree per frame, energy sampled on its own thread,
-//!   resume and Ctrl-C (`wattcast bench`).
+//!   resume, Ctrl-C and SIGTERM (`wattcast bench`).
 //! - [`results`]: the run directory: settings, machine, `results.csv`, per-frame CSVs, all
 //!   written atomically.
+//! - [`lock`]: the lock a process holds on the run directory it writes.
 //! - [`figures`]: Figures 5-7, 5-8 and 6-1 to 6-21 in the thesis' conventions (`wattcast
 //!   figures DIR`).
 //! - [`table`]: Equation 6-1, the structure choice of section 6.2 and Table 7-1.
@@ -19,6 +20,7 @@ pub mod bench;
 pub mod config;
 pub mod coverage;
 pub mod figures;
+pub mod lock;
 pub mod report;
 pub mod reproduce;
 pub mod results;

@@ -2,10 +2,15 @@
 //!
 //! ```text
 //! RUN/settings.json        what was asked for (a resumed run reads it back)
-//! RUN/machine.json         CPU, cores, kernel, GL vendor/renderer/version, meters, commit
+//! RUN/machine.json         one entry per session (the first run and each resume): CPU,
+//!                          cores, kernel, GL vendor/renderer/version, meters, commit
+//! RUN/lock                 while a process writes the run: its pid, host and start
+//!                          ([`super::lock`])
 //! RUN/idle.json            the idle baselines (thesis Figure 5-6), before and after
-//! RUN/cells/ID.json        one finished cell (its row of results.csv): written last, so
-//!                          its presence means the cell is complete
+//! RUN/cells/ID.json        one cell that ran to its end (its row of results.csv): ok,
+//!                          skipped or failed with the reason; written last, so its
+//!                          presence means the cell's files are complete
+//! RUN/cells/ID.json.damaged  a cell file that could not be read, set aside by `bench`
 //! RUN/frames/ID.csv        the cell's per-frame records
 //! RUN/samples/ID.csv       the meters' raw readings during the cell
 //! RUN/results.csv          one row per cell, rebuilt from cells/ after each cell
@@ -13,7 +18,11 @@
 //! ```
 //!
 //! Every file is written to a temporary name and renamed into place, so an interrupted run
-//! leaves whole files or none; a cell is either finished (its JSON exists) or run again.
+//! leaves whole files or none; a cell is either written (its JSON exists) or run again. A
+//! cell file damaged all the same (a full disk, a copy cut short) is skipped with a warning
+//! by every reader, and set aside by `bench`, which runs its cell again. A run written
+//! before sessions were kept has one machine object in machine.json: it reads as the first
+//! session.
 
 use super::{Config, Unit};
 use crate::accel::{Kind, Method};
@@ -23,6 +32,7 @@ use crate::cpu::Traversal;
 use crate::energy::MeterStatus;
 use serde::{Deserialize, Serialize};
 use std::fmt;
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::str::FromStr;
 
@@ -374,6 +384,10 @@ pub struct Settings {
     /// `--intersect`: the ray–triangle test (runs written before it was recorded: `mt`).
     #[serde(default)]
     pub intersect: Intersect,
+    /// `--max-memory`: the bytes a structure's build may plan for (`None`, and runs written
+    /// before it was recorded: the machine's memory).
+    #[serde(default)]
+    pub max_memory: Option<u64>,
     /// `--cpu-traversal`: `scalar` (the thesis') or `packet`.
     #[serde(default)]
     pub cpu_traversal: Traversal,
@@ -489,6 +503,15 @@ pub fn from_csv<T: for<'de> Deserialize<'de>>(bytes: &[u8], what: &Path) -> Resu
     Ok(v)
 }
 
+/// What reading a run's cells does with a cell file it cannot read.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Damaged {
+    /// Warn and go on without it (the figures, the report).
+    Skip,
+    /// Warn and rename it aside, so that its cell runs again (bench).
+    SetAside,
+}
+
 /// A run directory.
 #[derive(Clone, Debug)]
 pub struct RunDir {
@@ -549,11 +572,43 @@ impl RunDir {
     pub fn settings(&self) -> Result<Settings> {
         self.read_json("settings.json")
     }
-    pub fn write_machine(&self, m: &Machine) -> Result<()> {
-        self.write_json("machine.json", m)
+    /// Add this session's machine to machine.json (a damaged file is set aside first).
+    pub fn append_machine(&self, m: &Machine) -> Result<()> {
+        let mut sessions = if self.path.join("machine.json").exists() {
+            match self.machines() {
+                Ok(v) => v,
+                Err(e) => {
+                    self.set_aside("machine.json", &e)?;
+                    Vec::new()
+                }
+            }
+        } else {
+            Vec::new()
+        };
+        sessions.push(m.clone());
+        self.write_json("machine.json", &sessions)
     }
+    /// Every session's machine, the first first (a run from before sessions has one).
+    pub fn machines(&self) -> Result<Vec<Machine>> {
+        #[derive(Deserialize)]
+        #[serde(untagged)]
+        enum Sessions {
+            List(Vec<Machine>),
+            One(Box<Machine>),
+        }
+        Ok(match self.read_json::<Sessions>("machine.json")? {
+            Sessions::List(v) => v,
+            Sessions::One(m) => vec![*m],
+        })
+    }
+    /// The machine of the last session.
     pub fn machine(&self) -> Result<Machine> {
-        self.read_json("machine.json")
+        self.machines()?.pop().ok_or_else(|| {
+            Error::input(format!(
+                "{}: no session",
+                self.path.join("machine.json").display()
+            ))
+        })
     }
     pub fn write_idle(&self, i: &[Idle]) -> Result<()> {
         self.write_json("idle.json", &i)
@@ -606,13 +661,55 @@ impl RunDir {
             .collect())
     }
 
-    /// The finished cells' rows, in id order.
+    /// The written cells' rows (ok, skipped or failed), in id order; a damaged cell file is
+    /// skipped with a warning.
     pub fn cells(&self) -> Result<Vec<Row>> {
+        self.read_cells(Damaged::Skip)
+    }
+
+    /// The written cells' rows, in id order; a damaged cell file is skipped or set aside
+    /// (`ID.json.damaged`), with a one-line warning naming it.
+    pub fn read_cells(&self, damaged: Damaged) -> Result<Vec<Row>> {
         let mut v = Vec::new();
         for id in self.done()? {
-            v.push(self.read_json::<Row>(&format!("cells/{id}.json"))?);
+            let name = format!("cells/{id}.json");
+            match self.read_json::<Row>(&name) {
+                Ok(r) => v.push(r),
+                Err(e) => match damaged {
+                    Damaged::Skip => {
+                        let _ = writeln!(
+                            std::io::stderr(),
+                            "wattcast: warning: {e} (a damaged cell file, skipped)"
+                        );
+                    }
+                    Damaged::SetAside if self.path.join(&name).exists() => {
+                        self.set_aside(&name, &e)?;
+                    }
+                    Damaged::SetAside => {}
+                },
+            }
         }
         Ok(v)
+    }
+
+    /// Rename the damaged file `name` to `name.damaged` (or `.damaged-2`, ... where that
+    /// is taken), with a warning naming both; the new name.
+    pub fn set_aside(&self, name: &str, why: &Error) -> Result<PathBuf> {
+        let from = self.path.join(name);
+        let mut to = self.path.join(format!("{name}.damaged"));
+        let mut k = 2;
+        while to.exists() {
+            to = self.path.join(format!("{name}.damaged-{k}"));
+            k += 1;
+        }
+        std::fs::rename(&from, &to)
+            .map_err(|e| Error::other(format!("{}: cannot set aside: {e}", from.display())))?;
+        let _ = writeln!(
+            std::io::stderr(),
+            "wattcast: warning: {why}: a damaged file, set aside as {}",
+            to.display()
+        );
+        Ok(to)
     }
 
     /// One cell's per-frame records.
@@ -672,7 +769,13 @@ impl Run {
         let d = RunDir::open(path)?;
         let settings = d.settings()?;
         let machine = if path.join("machine.json").exists() {
-            d.machine()?
+            match d.machines() {
+                Ok(sessions) => sessions_summary(&sessions),
+                Err(e) => {
+                    let _ = writeln!(std::io::stderr(), "wattcast: warning: {e} (skipped)");
+                    Machine::default()
+                }
+            }
         } else {
             Machine::default()
         };
@@ -692,6 +795,32 @@ impl Run {
             rows,
         })
     }
+}
+
+/// The machine of a run's sessions as one: the last session's, recorded "first, resumed
+/// second, ...", with the GL context of the last session that opened one (or said why not)
+/// where the last one needed none.
+pub fn sessions_summary(sessions: &[Machine]) -> Machine {
+    let Some(last) = sessions.last() else {
+        return Machine::default();
+    };
+    let mut m = last.clone();
+    if m.gl.is_none() && m.gl_unavailable.is_none() {
+        if let Some(s) = sessions
+            .iter()
+            .rev()
+            .find(|s| s.gl.is_some() || s.gl_unavailable.is_some())
+        {
+            m.gl = s.gl.clone();
+            m.gl_unavailable = s.gl_unavailable.clone();
+        }
+    }
+    m.recorded = sessions
+        .iter()
+        .map(|s| s.recorded.as_str())
+        .collect::<Vec<_>>()
+        .join(", resumed ");
+    m
 }
 
 /// Seconds since the Unix epoch as "2025-01-31T12:34:56Z".
@@ -907,6 +1036,71 @@ mod tests {
         assert_eq!(r.energy.why(), "no meter");
         assert!(serde_json::from_str::<Row>(&json.replace("\"ok\"", "\"fine\"")).is_err());
         assert!(serde_json::from_str::<Row>(&json.replace("unavailable:", "gone:")).is_err());
+    }
+
+    #[test]
+    fn damaged_cells_are_skipped_or_set_aside() {
+        let t = tempfile::tempdir().unwrap();
+        let d = RunDir::create(t.path()).unwrap();
+        let rows = kinds_of_rows();
+        d.write_cell(&rows[0], &[], &[]).unwrap();
+        let torn = "toys_cpu-grid_0x0";
+        std::fs::write(
+            t.path().join(format!("cells/{torn}.json")),
+            "{\"scene\": \"to",
+        )
+        .unwrap();
+        assert_eq!(d.done().unwrap().len(), 2);
+        // A reader skips it and leaves it where it is.
+        assert_eq!(d.cells().unwrap(), vec![rows[0].clone()]);
+        assert!(t.path().join(format!("cells/{torn}.json")).exists());
+        // Bench sets it aside, twice without losing the first one.
+        assert_eq!(d.read_cells(Damaged::SetAside).unwrap().len(), 1);
+        assert!(!t.path().join(format!("cells/{torn}.json")).exists());
+        std::fs::write(t.path().join(format!("cells/{torn}.json")), "").unwrap();
+        d.read_cells(Damaged::SetAside).unwrap();
+        for n in ["json.damaged", "json.damaged-2"] {
+            assert!(t.path().join(format!("cells/{torn}.{n}")).exists(), "{n}");
+        }
+        assert_eq!(d.done().unwrap().len(), 1);
+    }
+
+    #[test]
+    fn machine_sessions_append_and_old_runs_read() {
+        let t = tempfile::tempdir().unwrap();
+        let d = RunDir::create(t.path()).unwrap();
+        let first = Machine {
+            cpu_model: "old".into(),
+            gl_unavailable: Some("no EGL".into()),
+            recorded: "T1".into(),
+            ..Machine::default()
+        };
+        // A run from before sessions: one object.
+        std::fs::write(
+            t.path().join("machine.json"),
+            serde_json::to_string(&first).unwrap(),
+        )
+        .unwrap();
+        assert_eq!(d.machines().unwrap(), vec![first.clone()]);
+        let second = Machine {
+            cpu_model: "new".into(),
+            recorded: "T2".into(),
+            ..Machine::default()
+        };
+        d.append_machine(&second).unwrap();
+        assert_eq!(d.machines().unwrap(), vec![first.clone(), second.clone()]);
+        assert_eq!(d.machine().unwrap(), second);
+        let m = sessions_summary(&d.machines().unwrap());
+        assert_eq!(
+            (m.cpu_model.as_str(), m.recorded.as_str()),
+            ("new", "T1, resumed T2")
+        );
+        assert_eq!(m.gl_unavailable.as_deref(), Some("no EGL"));
+        // A damaged machine.json is set aside and the list starts again.
+        std::fs::write(t.path().join("machine.json"), "[{").unwrap();
+        d.append_machine(&second).unwrap();
+        assert_eq!(d.machines().unwrap(), vec![second]);
+        assert!(t.path().join("machine.json.damaged").exists());
     }
 
     #[test]
