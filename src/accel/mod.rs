@@ -138,6 +138,11 @@ pub struct BuildParams {
     pub kd_max_depth: Option<usize>,
     /// The ray–triangle test the traversal uses (the thesis' Möller–Trumbore by default).
     pub intersect: crate::base::intersect::Intersect,
+    /// Bytes a build may plan for (`None`: unknown, unchecked); see [`check`].
+    pub memory: Option<u64>,
+    /// Where [`BuildParams::memory`] comes from, for messages ("--max-memory", "the
+    /// machine's memory").
+    pub memory_from: &'static str,
 }
 
 impl Default for BuildParams {
@@ -149,6 +154,8 @@ impl Default for BuildParams {
             kd_leaf_size: 10,
             kd_max_depth: None,
             intersect: crate::base::intersect::Intersect::Mt,
+            memory: crate::base::system::memory_budget(None),
+            memory_from: "the machine's memory; --max-memory sets less",
         }
     }
 }
@@ -239,6 +246,56 @@ pub fn check_method(kind: Kind, params: &BuildParams) -> Result<()> {
     }
 }
 
+/// The memory a build of `kind` over `n` triangles plans for, at least, and what sets it
+/// (for the error that refuses it). The grid's is its voxel count (28 bytes each, for the
+/// voxel lists and their offsets), which `--grid-density` can raise without bound; the trees'
+/// is what every build holds per triangle (boxes, ids, nodes). The faithful Kd-tree's
+/// references can also grow with its depth; its build checks them as it goes.
+pub fn estimate(kind: Kind, n: usize, params: &BuildParams) -> (u64, String) {
+    let n = n as u64;
+    match (kind, params.method) {
+        (Kind::Naive, _) => (4 * n, "the naive caster's ids".into()),
+        (Kind::Grid, _) => {
+            let s = grid::Grid::segments(n as usize, params.grid_density) as u64;
+            let voxels = s.saturating_mul(s).saturating_mul(s);
+            (
+                voxels.saturating_mul(28).saturating_add(8 * n),
+                format!(
+                    "--grid-density {}: {s}^3 = {voxels} voxels",
+                    params.grid_density
+                ),
+            )
+        }
+        (Kind::Kd, Method::Faithful) => (48 * n, "the Kd-tree's boxes and ids".into()),
+        (Kind::Kd, Method::Sah) => (96 * n, "the SAH Kd-tree's boxes and edges".into()),
+        (Kind::Bvh, _) => (112 * n, "the BVH's nodes, boxes and ids".into()),
+    }
+}
+
+/// Check a build of `kind` over `mesh` before it starts: its method applies
+/// ([`check_method`]) and its memory estimate ([`estimate`]) fits [`BuildParams::memory`].
+/// Over it, an input error naming the cause, the estimate and the limit.
+pub fn check(kind: Kind, mesh: &Mesh, params: &BuildParams) -> Result<()> {
+    check_method(kind, params)?;
+    let (need, cause) = estimate(kind, mesh.active.len(), params);
+    match params.memory {
+        Some(limit) if need > limit => Err(over_memory(kind, &cause, need, params)),
+        _ => Ok(()),
+    }
+}
+
+/// The error of a build of `kind` that would need `need` bytes for `cause`.
+pub(crate) fn over_memory(kind: Kind, cause: &str, need: u64, params: &BuildParams) -> Error {
+    use crate::base::system::bytes_text;
+    Error::input(format!(
+        "{}: {cause} need about {}, more than the {} the build may use ({})",
+        kind.name(),
+        bytes_text(need),
+        bytes_text(params.memory.unwrap_or(0)),
+        params.memory_from
+    ))
+}
+
 /// One structure of any kind, built: what the commands cast through on either unit. The
 /// GPU takes it as `GpuTarget::from(&built)`, the CPU's packet traversal as
 /// `cpu::CpuCaster::new(&built, traversal)`.
@@ -250,7 +307,22 @@ pub enum Built {
 }
 
 impl Built {
-    /// Build `kind` over `mesh`, as [`build`] does.
+    /// Build `kind` over `mesh` after [`check`]ing it, the faithful Kd-tree within
+    /// [`BuildParams::memory`] as it grows: what the commands call on user input.
+    pub fn try_new(kind: Kind, mesh: &Mesh, params: &BuildParams) -> Result<Built> {
+        check(kind, mesh, params)?;
+        Ok(match (kind, params.method) {
+            (Kind::Kd, Method::Faithful) => {
+                let mut t = kdtree::KdTree::try_build(mesh, params)?;
+                t.intersect = params.intersect;
+                Built::Kd(t)
+            }
+            _ => Built::new(kind, mesh, params),
+        })
+    }
+
+    /// Build `kind` over `mesh`, as [`build`] does (no memory check: for tests and callers
+    /// that built the same structure before).
     pub fn new(kind: Kind, mesh: &Mesh, params: &BuildParams) -> Built {
         match kind {
             Kind::Naive => Built::Naive(naive::Naive::build_with(mesh, params)),

@@ -5,6 +5,7 @@ use crate::accel::{self, Built, Kind};
 use crate::base::camera::{Camera, RayGen};
 use crate::base::error::Result;
 use crate::base::output::{self, Frame};
+use crate::base::system;
 use crate::cpu;
 use crate::gpu::{GpuOptions, GpuSession, GpuTarget};
 use crate::scene::{self, builtin, Mesh};
@@ -88,8 +89,9 @@ impl CameraArgs {
             cam.eye = cam.target + DVec3::new(0.0, 0.0, r / (self.fov.to_radians() * 0.5).sin());
             cam.fov = self.fov;
         }
-        cam.target = self.target.unwrap_or(cam.target);
-        cam.eye = self.eye.unwrap_or(cam.eye);
+        // --eye and --target are in the user's units, the mesh in its own (see Mesh::scale).
+        cam.target = self.target.map_or(cam.target, |p| mesh.from_user(p));
+        cam.eye = self.eye.map_or(cam.eye, |p| mesh.from_user(p));
         cam.up = self.up;
         cam
     }
@@ -138,8 +140,9 @@ pub struct RenderArgs {
     /// Print the figures as one JSON object.
     #[arg(long)]
     json: bool,
-    /// CPU threads (default: one per core; 1 reproduces the thesis' single core).
-    #[arg(long, value_parser = at_least_one::<usize>)]
+    /// CPU threads (default: one per core; 1 reproduces the thesis' single core; at most 4
+    /// per core).
+    #[arg(long, value_parser = config::thread_count)]
     threads: Option<usize>,
     #[command(flatten)]
     build: BuildArgs,
@@ -202,6 +205,7 @@ struct Job<'a> {
 
 /// `wattcast render`: one frame of one configuration.
 pub fn render(a: &RenderArgs) -> Result<()> {
+    check_outputs(a)?;
     let t0 = Instant::now();
     let mesh = scene::resolve(&a.scene)?;
     let load_ms = ms(t0);
@@ -214,7 +218,10 @@ pub fn render(a: &RenderArgs) -> Result<()> {
         (Pick::Auto, None) => Kind::Bvh,
     };
     let params = a.build.params();
-    accel::check_method(kind, &params)?;
+    check_frame_memory(a.size, &params)?;
+    if a.unit != Unit::Raster {
+        accel::check(kind, &mesh, &params)?;
+    }
     let mut report = json!({
         "scene": mesh.name,
         "source": mesh.source,
@@ -226,6 +233,8 @@ pub fn render(a: &RenderArgs) -> Result<()> {
         "load_ms": load_ms,
     });
     let rays = w as f64 * h as f64;
+    let job_scale = mesh.scale;
+    report["scale"] = mesh.scale.into();
     let job = Job {
         a,
         mesh,
@@ -242,7 +251,10 @@ pub fn render(a: &RenderArgs) -> Result<()> {
     if let Some((_, why)) = &auto_why {
         report["structure_auto"] = why.clone().into();
     }
-    write_outputs(a, &frame, &mut report)?;
+    write_outputs(a, &frame, job_scale, &mut report)?;
+    if let Some(b) = system::peak_rss() {
+        report["peak_rss_bytes"] = b.into();
+    }
     if a.json {
         println!("{report}");
     } else {
@@ -267,7 +279,7 @@ fn render_cpu(job: &Job, report: &mut Value) -> Result<Frame> {
     };
     let t1 = Instant::now();
     // On the pool the frame runs on: --threads governs the (parallel) SAH builds too.
-    let built = pool.install(|| Built::new(job.kind, &job.mesh, &job.params));
+    let built = pool.install(|| Built::try_new(job.kind, &job.mesh, &job.params))?;
     let build_ms = ms(t1);
     // The packet layout is timed apart from the structure's build.
     let t2 = Instant::now();
@@ -279,8 +291,8 @@ fn render_cpu(job: &Job, report: &mut Value) -> Result<Frame> {
     let c = f.counters;
     let fields = json!({
         "repeat": a.repeat,
-        "eye": job.cam.eye64.to_array(),
-        "target": a.camera.camera(&job.mesh).target.to_array(),
+        "eye": (job.cam.eye64 * job.mesh.scale).to_array(),
+        "target": (a.camera.camera(&job.mesh).target * job.mesh.scale).to_array(),
         "skipping": !a.faithful,
         "cpu_traversal": caster.describe(),
         "structure": job.kind.name(),
@@ -342,7 +354,10 @@ fn render_gpu(job: &Job, report: &mut Value) -> Result<Frame> {
         }),
     );
     let t1 = Instant::now();
-    let built = (unit == Unit::Gpu).then(|| Built::new(job.kind, &job.mesh, &job.params));
+    let built = match unit {
+        Unit::Gpu => Some(Built::try_new(job.kind, &job.mesh, &job.params)?),
+        _ => None,
+    };
     let target = built.as_ref().map_or(GpuTarget::Raster, GpuTarget::from);
     let build_ms = ms(t1);
     let f = gpu.render(&job.mesh, target, &job.cam, &opts)?;
@@ -377,8 +392,43 @@ fn merge(report: &mut Value, fields: Value) {
     }
 }
 
+/// Every output named is writable, before any work starts.
+fn check_outputs(a: &RenderArgs) -> Result<()> {
+    let outs = [
+        ("-o", &a.output),
+        ("--prim-out", &a.prim_out),
+        ("--depth-out", &a.depth_out),
+        ("--cost-out", &a.cost_out),
+    ];
+    for (opt, p) in outs {
+        if let Some(p) = p {
+            system::writable(opt, p)?;
+        }
+    }
+    Ok(())
+}
+
+/// Bytes a frame's buffers take per pixel on either unit: the CPU's id, depth, cost and
+/// colour (16) and their copies as results; the GPU's float textures (ping-pong RGBA32F
+/// ray states and hit records) and read-back.
+const FRAME_BYTES_PER_PIXEL: u64 = 160;
+
+/// A frame of `size` fits the memory the build may use.
+fn check_frame_memory(size: Size, params: &accel::BuildParams) -> Result<()> {
+    let need = size.w as u64 * size.h as u64 * FRAME_BYTES_PER_PIXEL;
+    match params.memory {
+        Some(limit) if need > limit => Err(crate::base::error::Error::input(format!(
+            "--size {size}: the frame's buffers need about {}, more than the {} available ({}; set --max-memory)",
+            system::bytes_text(need),
+            system::bytes_text(limit),
+            params.memory_from
+        ))),
+        _ => Ok(()),
+    }
+}
+
 /// The images and arrays asked for.
-fn write_outputs(a: &RenderArgs, frame: &Frame, report: &mut Value) -> Result<()> {
+fn write_outputs(a: &RenderArgs, frame: &Frame, scale: f64, report: &mut Value) -> Result<()> {
     if let Some(p) = &a.output {
         output::write_png(p, frame)?;
     }
@@ -386,7 +436,7 @@ fn write_outputs(a: &RenderArgs, frame: &Frame, report: &mut Value) -> Result<()
         output::write_prim_npy(p, frame)?;
     }
     if let Some(p) = &a.depth_out {
-        output::write_depth_npy(p, frame)?;
+        output::write_depth_npy(p, frame, scale)?;
     }
     if let Some(p) = &a.cost_out {
         let max = output::write_cost_png(p, frame, None)?;

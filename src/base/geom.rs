@@ -119,12 +119,39 @@ impl Triangle {
         (self.v[1] - self.v[0]).cross(self.v[2] - self.v[0])
     }
 
-    /// True when the triangle has zero area in float32 (its edge cross product is zero or
-    /// not finite): such triangles are kept out of every structure.
+    /// True when the triangle has zero area in float32, relative to its own size: its two
+    /// edges, scaled by the power of two that brings their largest component into [1, 2)
+    /// (exact), have a zero or non-finite cross product. Such triangles are kept out of every
+    /// structure. Scaling by a power of two changes no rounding, so for every triangle whose
+    /// products neither underflow nor overflow this is the plain float32 test; a tiny or huge
+    /// triangle is judged by its shape alone.
     pub fn is_degenerate(&self) -> bool {
-        let n = self.normal();
+        let (e1, e2) = (self.v[1] - self.v[0], self.v[2] - self.v[0]);
+        let m = e1.abs().max(e2.abs()).max_element();
+        if !(m.is_finite() && m > 0.0) {
+            return true;
+        }
+        let s = -exponent(m);
+        let (a, b) = (pow2(s / 2), pow2(s - s / 2));
+        let n = (e1 * a * b).cross(e2 * a * b);
         !(n.is_finite() && n.length_squared() > 0.0)
     }
+}
+
+/// `floor(log2 x)` of a finite float32 `x > 0`, subnormals included.
+pub fn exponent(x: f32) -> i32 {
+    let (x, shift) = if x < f32::MIN_POSITIVE {
+        (x * pow2(64), -64)
+    } else {
+        (x, 0)
+    };
+    ((x.to_bits() >> 23) & 0xff) as i32 - 127 + shift
+}
+
+/// `2^k` as a float32, for `k` in -126..=127.
+pub fn pow2(k: i32) -> f32 {
+    debug_assert!((-126..=127).contains(&k));
+    f32::from_bits(((k + 127) as u32) << 23)
 }
 
 /// The closest hit along a ray: distance `t` along the (normalised) direction and the
@@ -154,5 +181,38 @@ pub fn keep_closer(best: &mut Option<Hit>, cand: Hit) {
     match best {
         Some(b) if !cand.closer_than(b.t, b.prim) => {}
         _ => *best = Some(cand),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exponents_and_powers_of_two() {
+        for k in -126..=127 {
+            assert_eq!(exponent(pow2(k)), k);
+        }
+        assert_eq!(exponent(1.5), 0);
+        assert_eq!(exponent(f32::from_bits(1)), -149);
+        assert_eq!(exponent(f32::MAX), 127);
+    }
+
+    #[test]
+    fn zero_area_is_relative_to_the_triangle() {
+        let t = Triangle::new(Vec3::ZERO, Vec3::X, Vec3::Y);
+        for s in [1e-30f32, 1e-20, 1e-10, 1.0, 1e10, 1e20, 1e30] {
+            let scaled = Triangle::new(t.v[0] * s, t.v[1] * s, t.v[2] * s);
+            assert!(!scaled.is_degenerate(), "{s}");
+        }
+        // Collinear, coincident and non-finite stay degenerate at any scale.
+        for s in [1e-30f32, 1.0, 1e30] {
+            let line = Triangle::new(Vec3::ZERO, Vec3::X * s, Vec3::X * 2.0 * s);
+            assert!(line.is_degenerate(), "{s}");
+            let point = Triangle::new(Vec3::ONE * s, Vec3::ONE * s, Vec3::ONE * s);
+            assert!(point.is_degenerate(), "{s}");
+        }
+        let inf = Triangle::new(Vec3::ZERO, Vec3::X * f32::INFINITY, Vec3::Y);
+        assert!(inf.is_degenerate());
     }
 }

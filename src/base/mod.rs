@@ -8,6 +8,8 @@
 //! - [`camera`]: the pinhole camera convention every unit shares.
 //! - [`reference`]: the float64 caster the accuracy and stress studies measure against.
 //! - [`output`]: frames and their PNG, `.npy` and cost-map writers.
+//! - [`system`]: the machine's memory, cores and thread cap, peak memory, and the checks on
+//!   files read and written.
 
 pub mod camera;
 pub mod error;
@@ -15,3 +17,4 @@ pub mod geom;
 pub mod intersect;
 pub mod output;
 pub mod reference;
+pub mod system;

@@ -39,8 +39,10 @@ pub fn headlight(cos: f32) -> u8 {
     (s * 255.0 + 0.5) as u8
 }
 
+/// A file that cannot be written is the user's to fix (a path, a permission, a full disk):
+/// an input error naming it.
 fn io_err(path: &Path, e: impl std::fmt::Display) -> Error {
-    Error::other(format!("{}: cannot write: {e}", path.display()))
+    Error::input(format!("{}: cannot write: {e}", path.display()))
 }
 
 pub fn write_png(path: &Path, frame: &Frame) -> Result<()> {
@@ -79,13 +81,23 @@ pub fn write_prim_npy(path: &Path, frame: &Frame) -> Result<()> {
     write_npy(path, &frame.prim, frame.width, frame.height)
 }
 
-/// `--depth-out`: float32, shape (H, W), inf on a miss.
-pub fn write_depth_npy(path: &Path, frame: &Frame) -> Result<()> {
-    write_npy(path, &frame.depth, frame.width, frame.height)
+/// `--depth-out`: float32, shape (H, W), inf on a miss; in the user's units, `scale` per
+/// unit of the frame's (a power of two: exact, see `Mesh::scale`).
+pub fn write_depth_npy(path: &Path, frame: &Frame, scale: f64) -> Result<()> {
+    if scale == 1.0 {
+        return write_npy(path, &frame.depth, frame.width, frame.height);
+    }
+    let depth: Vec<f32> = frame
+        .depth
+        .iter()
+        .map(|&t| (t as f64 * scale) as f32)
+        .collect();
+    write_npy(path, &depth, frame.width, frame.height)
 }
 
 /// Read a (H, W) `.npy` written by the writers above (or by the Embree reference script).
 pub fn read_npy<T: npyz::Deserialize>(path: &Path) -> Result<(Vec<T>, Vec<u64>)> {
+    crate::base::system::regular_file(path)?;
     let bytes =
         std::fs::read(path).map_err(|e| Error::input(format!("{}: {e}", path.display())))?;
     let npy = npyz::NpyFile::new(&bytes[..])

@@ -29,9 +29,7 @@ pub struct CpuFrame {
 pub fn pool(threads: Option<usize>) -> Result<rayon::ThreadPool> {
     let mut b = rayon::ThreadPoolBuilder::new();
     if let Some(n) = threads {
-        if n == 0 {
-            return Err(Error::input("a thread pool needs at least 1 thread"));
-        }
+        crate::base::system::check_threads(n).map_err(Error::input)?;
         b = b.num_threads(n);
     }
     b.build()

@@ -25,6 +25,7 @@
 use super::Mesh;
 use crate::base::error::{Error, Result};
 use crate::base::geom::{Triangle, Vec3};
+use crate::base::system;
 use ply_rs_bw::parser::{Parser, Reader};
 use ply_rs_bw::ply::{
     ElementDef, Encoding, Header, PropertyAccess, PropertyAccessResult, PropertyType, ScalarType,
@@ -35,8 +36,24 @@ use std::path::Path;
 /// Load a `.obj` or `.ply` file (chosen by the extension, case-insensitive; a file with
 /// another extension is read as PLY when it starts with `ply`, else refused). The mesh's
 /// name is the file stem and its source the path as given.
+///
+/// Only a regular file is read (a FIFO or a device would block or never end), and only when
+/// it fits the machine's memory (a mesh takes several times its file's size once loaded).
 pub fn load_file(path: &Path) -> Result<Mesh> {
     let file = path.display().to_string();
+    let len = system::regular_file(path)?;
+    if let Some(budget) = system::memory_budget(None) {
+        if len > budget / 2 {
+            return Err(bad(
+                &file,
+                format!("{} bytes", len),
+                format!(
+                    "larger than half the machine's memory ({}): it cannot be loaded",
+                    system::bytes_text(budget)
+                ),
+            ));
+        }
+    }
     let bytes = std::fs::read(path).map_err(|e| bad(&file, "cannot read the file", e))?;
     load_bytes(&file, &bytes)
 }

@@ -11,7 +11,7 @@ pub mod load;
 pub mod soup;
 
 use crate::base::error::{Error, Result};
-use crate::base::geom::{Aabb, Triangle};
+use crate::base::geom::{exponent, pow2, Aabb, Triangle};
 use std::sync::Arc;
 
 #[derive(Clone, Debug)]
@@ -26,19 +26,36 @@ pub struct Mesh {
     pub active: Vec<u32>,
     /// Bounds of the active triangles.
     pub bounds: Aabb,
+    /// The user's units per unit of `tris`: a power of two, 1 unless the file's coordinates
+    /// reach outside [`UNSCALED`] (see [`Mesh::new`]).
+    pub scale: f64,
 }
+
+/// Largest coordinates (in absolute value) within which a mesh is kept as given:
+/// `2^-20 ..= 2^20`. Every built-in scene and any mesh of ordinary size lies within, so their
+/// structures and images are exactly the thesis'. Inside this range the ray-triangle tests'
+/// products of up to three coordinates (2^60) stay far from float32's limits (2^±126).
+pub const UNSCALED: (f32, f32) = (1.0 / (1 << 20) as f32, (1 << 20) as f32);
 
 impl Mesh {
     /// Assemble a mesh, dropping zero-area triangles from `active` (with a warning naming how
     /// many). Fails when no triangle has area. Coordinates must already be finite: the
     /// loaders check that element by element so that they can name the line.
+    ///
+    /// A mesh whose largest coordinate lies outside [`UNSCALED`] (a model in metres of a
+    /// molecule or of a galaxy) is rescaled by the power of two that brings that coordinate
+    /// into [1, 2). Scaling by a power of two is exact in floating point, so its triangles
+    /// keep their shape bit for bit (apart from coordinates below 2^-126, which float32
+    /// itself already held only approximately) and every unit casts the same primitives as
+    /// at unit size; [`Mesh::scale`] turns distances back into the user's units.
     pub fn new(
         name: impl Into<String>,
         source: impl Into<String>,
-        tris: Vec<Triangle>,
+        mut tris: Vec<Triangle>,
     ) -> Result<Mesh> {
         let name = name.into();
         let source = source.into();
+        let scale = rescale(&mut tris);
         let mut active = Vec::with_capacity(tris.len());
         let mut bounds = Aabb::EMPTY;
         for (k, t) in tris.iter().enumerate() {
@@ -72,12 +89,46 @@ impl Mesh {
             tris: tris.into(),
             active,
             bounds,
+            scale,
         })
+    }
+
+    /// A distance along a ray of this mesh (a `t`), in the user's units.
+    pub fn user_distance(&self, t: f32) -> f32 {
+        (t as f64 * self.scale) as f32
+    }
+
+    /// A point in the user's units (a camera position), in the mesh's own.
+    pub fn from_user(&self, p: glam::DVec3) -> glam::DVec3 {
+        p / self.scale
     }
 
     pub fn degenerate(&self) -> usize {
         self.tris.len() - self.active.len()
     }
+}
+
+/// Scale `tris` by a power of two when their largest coordinate lies outside [`UNSCALED`],
+/// and return the user's units per unit of the result (1 when left as they are).
+fn rescale(tris: &mut [Triangle]) -> f64 {
+    let m = tris
+        .iter()
+        .flat_map(|t| t.v)
+        .map(|v| v.abs().max_element())
+        .filter(|m| m.is_finite())
+        .fold(0.0f32, f32::max);
+    if m == 0.0 || (UNSCALED.0..=UNSCALED.1).contains(&m) {
+        return 1.0;
+    }
+    let k = exponent(m);
+    let s = -k;
+    let (a, b) = (pow2(s / 2), pow2(s - s / 2));
+    for t in tris.iter_mut() {
+        for v in &mut t.v {
+            *v = *v * a * b;
+        }
+    }
+    2f64.powi(k)
 }
 
 /// Resolve `--scene`: a built-in name (see [`builtin::NAMES`]) or a path to a `.obj` or
@@ -119,8 +170,11 @@ pub fn write_obj(mesh: &Mesh, path: &std::path::Path) -> Result<()> {
         mesh.source
     )
     .map_err(err)?;
+    // In the user's units: scaling back by a power of two is exact.
+    let s = mesh.scale as f32;
     for t in mesh.tris.iter() {
         for v in &t.v {
+            let v = *v * s;
             writeln!(w, "v {} {} {}", v.x, v.y, v.z).map_err(err)?;
         }
     }

@@ -22,7 +22,7 @@ use crate::base::output::Frame;
 use crate::base::reference::{self, mt_t_error_bound, Hit64, Ray64, Reference};
 use crate::gpu::{GpuOptions, GpuSession, GpuTarget};
 use crate::scene::Mesh;
-use crate::study::config::{at_least_one, Config, Size, Unit};
+use crate::study::config::{Config, Size, Unit};
 use clap::ValueEnum;
 use std::time::Instant;
 
@@ -234,7 +234,7 @@ pub struct AccuracyArgs {
     #[arg(long, default_value_t = 4e9)]
     pub naive_limit: f64,
     /// CPU threads (default: one per core).
-    #[arg(long, value_parser = at_least_one::<usize>)]
+    #[arg(long, value_parser = crate::study::config::thread_count)]
     pub threads: Option<usize>,
 }
 

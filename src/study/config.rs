@@ -7,6 +7,7 @@
 use crate::accel::{BuildParams, Kind, Method};
 use crate::base::error::{Error, Result};
 use crate::base::intersect::Intersect;
+use crate::base::system;
 use crate::gpu::{BvhTraversal, KdTraversal};
 use std::fmt;
 use std::str::FromStr;
@@ -299,6 +300,20 @@ where
     }
 }
 
+/// `--threads`: a whole number from 1 to the thread cap ([`system::thread_cap`]: 4 per core).
+pub fn thread_count(s: &str) -> std::result::Result<usize, String> {
+    let n = at_least_one::<usize>(s)?;
+    system::check_threads(n)
+}
+
+/// `--kd-max-depth`: 1 to 64.
+fn kd_depth(s: &str) -> std::result::Result<usize, String> {
+    match s.trim().parse::<usize>() {
+        Ok(n @ 1..=64) => Ok(n),
+        _ => Err(format!("'{s}' is not a depth from 1 to 64")),
+    }
+}
+
 /// A finite number above 0, for clap.
 pub fn positive_f32(s: &str) -> std::result::Result<f32, String> {
     match s.trim().parse::<f32>() {
@@ -320,8 +335,8 @@ pub struct BuildArgs {
     /// Kd-tree: triangles per leaf at most.
     #[arg(long, default_value_t = 10, value_parser = at_least_one::<usize>)]
     pub kd_leaf_size: usize,
-    /// Kd-tree: maximum depth (default round(8 + 1.3 log2 n), at most 64).
-    #[arg(long)]
+    /// Kd-tree: maximum depth, 1 to 64 (default round(8 + 1.3 log2 n), at most 64).
+    #[arg(long, value_parser = kd_depth)]
     pub kd_max_depth: Option<usize>,
     /// Grid: Havran's scene density d.
     #[arg(long, default_value_t = 1.0, value_parser = positive_f32, allow_hyphen_values = true)]
@@ -329,6 +344,10 @@ pub struct BuildArgs {
     /// Ray–triangle test: mt (the thesis' Möller–Trumbore) or watertight (Woop et al. 2013).
     #[arg(long, value_enum, default_value_t = Intersect::Mt)]
     pub intersect: Intersect,
+    /// Memory a structure's build may plan for (e.g. 8G, 512M, 2GiB; default and ceiling:
+    /// the machine's memory). A build whose estimate is larger is refused before it starts.
+    #[arg(long, value_parser = system::parse_bytes)]
+    pub max_memory: Option<u64>,
 }
 
 impl Default for BuildArgs {
@@ -341,6 +360,7 @@ impl Default for BuildArgs {
             kd_max_depth: p.kd_max_depth,
             grid_density: p.grid_density,
             intersect: p.intersect,
+            max_memory: None,
         }
     }
 }
@@ -354,6 +374,8 @@ impl BuildArgs {
             kd_leaf_size: self.kd_leaf_size,
             kd_max_depth: self.kd_max_depth,
             intersect: self.intersect,
+            memory: system::memory_budget(self.max_memory),
+            memory_from: system::budget_source(self.max_memory),
         }
     }
 }

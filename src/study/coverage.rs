@@ -116,7 +116,7 @@ pub struct CoverageArgs {
     #[arg(long, default_value_t = 3, value_parser = at_least_one::<u32>)]
     pub rounds: u32,
     /// CPU threads (default: one per core).
-    #[arg(long, value_parser = at_least_one::<usize>)]
+    #[arg(long, value_parser = crate::study::config::thread_count)]
     pub threads: Option<usize>,
     /// How far from proportional a `skip` row may be and still count as proportional.
     #[arg(long, default_value_t = 0.10)]
@@ -431,7 +431,7 @@ impl Sweep<'_> {
         frames: &[(f64, u32, u32)],
     ) -> Result<()> {
         let mesh = scene::resolve(name)?;
-        let built = self.pool.install(|| Built::new(kind, &mesh, params));
+        let built = self.pool.install(|| Built::try_new(kind, &mesh, params))?;
         // Each view's camera and rectangle, once per scene.
         let mut views = Vec::new();
         for &(widen, w, h) in frames {
@@ -514,7 +514,7 @@ pub fn run(a: &CoverageArgs) -> Result<Vec<Row>> {
     let pool = cpu::pool(a.threads)?;
     let gpu = gpu_session(&a.units);
     let mut csv = std::fs::File::create(&a.csv)
-        .map_err(|e| Error::other(format!("{}: cannot create: {e}", a.csv.display())))?;
+        .map_err(|e| Error::input(format!("--csv {}: cannot create: {e}", a.csv.display())))?;
     writeln!(csv, "{HEADER}")
         .map_err(|e| Error::other(format!("{}: cannot write: {e}", a.csv.display())))?;
     print_header();

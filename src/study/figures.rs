@@ -690,7 +690,7 @@ fn save(c: &Chart, dir: &Path, stem: &str) -> Result<()> {
 /// Draw every figure of the run into `dir`.
 pub fn draw_all(run: &Run, dir: &Path) -> Result<Vec<FigureInfo>> {
     std::fs::create_dir_all(dir)
-        .map_err(|m| Error::other(format!("{}: cannot create: {m}", dir.display())))?;
+        .map_err(|m| Error::input(format!("{}: cannot create: {m}", dir.display())))?;
     let d = Data::of(run);
     let mut out = Out {
         dir,

@@ -36,8 +36,9 @@ pub struct ReproduceArgs {
     /// Subtract the idle baseline's power from the energy.
     #[arg(long)]
     pub subtract_idle: bool,
-    /// CPU threads (default: one per core; 1 reproduces the thesis' single core).
-    #[arg(long)]
+    /// CPU threads (default: one per core; 1 reproduces the thesis' single core; at most 4
+    /// per core).
+    #[arg(long, value_parser = crate::study::config::thread_count)]
     pub threads: Option<usize>,
     /// GPU: one traversal pass per frame, as the thesis measured (its GPU Kd-tree failures).
     #[arg(long)]

@@ -64,7 +64,7 @@ pub struct TradeoffArgs {
     #[arg(long, num_args = 1.., value_delimiter = ',', default_values_t = [64u32, 256, 2560], value_parser = at_least_one::<u32>)]
     pub iters_per_pass: Vec<u32>,
     /// CPU threads (default: one per core).
-    #[arg(long, value_parser = at_least_one::<usize>)]
+    #[arg(long, value_parser = crate::study::config::thread_count)]
     pub threads: Option<usize>,
     /// Naive casters run only when triangles x pixels is at most this (both units).
     #[arg(long, default_value_t = 1e9)]

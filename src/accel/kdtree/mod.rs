@@ -4,7 +4,8 @@
 pub(crate) mod packet;
 pub mod sah;
 
-use super::{BuildParams, BuildStats, Counters, Method};
+use super::{BuildParams, BuildStats, Counters, Kind, Method};
+use crate::base::error::Result;
 use crate::base::geom::{keep_closer, Aabb, Hit, Ray, Triangle};
 use crate::base::intersect::{hit_by, ray_box, ray_box_conservative, Intersect, T_WIDEN};
 use crate::scene::Mesh;
@@ -78,6 +79,20 @@ impl KdTree {
     /// it). One rule is added to keep builds bounded: a split that leaves every triangle in
     /// both children (coincident or stacked triangles) makes the node a leaf instead.
     pub fn build(mesh: &Mesh, params: &BuildParams) -> KdTree {
+        let unlimited = BuildParams {
+            memory: None,
+            ..params.clone()
+        };
+        match Self::try_build(mesh, &unlimited) {
+            Ok(t) => t,
+            Err(_) => unreachable!("a build without a memory limit does not fail"),
+        }
+    }
+
+    /// [`KdTree::build`] within [`BuildParams::memory`]: the nodes, the leaves' references
+    /// and the triangle lists of the nodes still to split are counted as they grow, and a
+    /// build that passes the limit stops with an input error naming its depth and leaf size.
+    pub fn try_build(mesh: &Mesh, params: &BuildParams) -> Result<KdTree> {
         let max_depth = params
             .kd_max_depth
             .unwrap_or_else(|| Self::default_max_depth(mesh.active.len()))
@@ -94,7 +109,26 @@ impl KdTree {
         let mut depth_max = 0;
         // Task: node slot to fill, its box, its triangles, its depth.
         let mut tasks = vec![(0usize, mesh.bounds, mesh.active.clone(), 0usize)];
+        // Ids held by `tasks`, and the bytes the build holds beyond its fixed arrays.
+        let mut pending = mesh.active.len();
+        let limit = params.memory.unwrap_or(u64::MAX);
+        let fixed = super::estimate(Kind::Kd, mesh.active.len(), params).0;
         while let Some((slot, bounds, ids, depth)) = tasks.pop() {
+            pending -= ids.len();
+            let held = 16 * nodes.len() + 4 * (leaf_tris.len() + pending + 2 * ids.len());
+            if fixed.saturating_add(held as u64) > limit {
+                let cause = format!(
+                    "at depth {depth} (--kd-max-depth {max_depth}, --kd-leaf-size {leaf_size}) its {} nodes and {} references",
+                    nodes.len(),
+                    leaf_tris.len() + pending + ids.len()
+                );
+                return Err(super::over_memory(
+                    Kind::Kd,
+                    &cause,
+                    fixed + held as u64,
+                    params,
+                ));
+            }
             depth_max = depth_max.max(depth);
             let mut make_leaf = ids.len() <= leaf_size || depth >= max_depth;
             let axis = depth % 3;
@@ -134,10 +168,11 @@ impl KdTree {
             let (mut lb, mut rb) = (bounds, bounds);
             lb.max[axis] = split;
             rb.min[axis] = split;
+            pending += left.len() + right.len();
             tasks.push((l + 1, rb, right, depth + 1));
             tasks.push((l, lb, left, depth + 1));
         }
-        KdTree {
+        Ok(KdTree {
             tris: mesh.tris.clone(),
             bounds: mesh.bounds,
             nodes,
@@ -145,7 +180,7 @@ impl KdTree {
             max_depth,
             depth: depth_max,
             intersect: params.intersect,
-        }
+        })
     }
 }
 

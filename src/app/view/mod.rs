@@ -68,7 +68,7 @@ pub struct ViewArgs {
     #[arg(long)]
     pub no_rotate: bool,
     /// CPU threads (default: one per core).
-    #[arg(long, value_parser = at_least_one::<usize>)]
+    #[arg(long, value_parser = crate::study::config::thread_count)]
     pub threads: Option<usize>,
     /// Energy meters for the status line: auto, rapl, perf, nvml, battery or none (as for
     /// the bench).
@@ -93,6 +93,9 @@ pub fn scene_list(spec: &str) -> (Vec<String>, usize) {
 pub fn view(args: &ViewArgs) -> Result<()> {
     let config = Config::new(args.unit, args.structure);
     let (w, h) = args.size.pair();
+    if let Some(p) = &args.screenshot {
+        crate::base::system::writable("--screenshot", p)?;
+    }
     if args.screenshot.is_some() && args.frames.is_none() {
         return Err(Error::input("--screenshot: needs --frames N"));
     }

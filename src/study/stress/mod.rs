@@ -55,7 +55,7 @@ use crate::gpu::{GpuOptions, GpuSession, GpuTarget};
 use crate::scene::soup::Pcg;
 use crate::scene::Mesh;
 use crate::study::accuracy::{judge, Outcome};
-use crate::study::config::{at_least_one, Unit};
+use crate::study::config::Unit;
 use rayon::prelude::*;
 use std::time::{Duration, Instant};
 
@@ -94,8 +94,15 @@ pub struct Case {
 }
 
 impl Case {
-    /// A case over `mesh`; [`Case::about`] describes it.
+    /// A case over `mesh`, its `rays` in the user's units (moved into the mesh's own when
+    /// [`Mesh::new`] rescaled it: exact); [`Case::about`] describes it.
     fn new(name: &str, mesh: Mesh, rays: Vec<Ray>, must: Must, check: Check) -> Case {
+        let rays = if mesh.scale == 1.0 {
+            rays
+        } else {
+            let s = (1.0 / mesh.scale) as f32;
+            rays.iter().map(|r| Ray::new(r.o * s, r.d)).collect()
+        };
         Case {
             name: name.into(),
             construction: String::new(),
@@ -517,7 +524,7 @@ pub struct StressArgs {
     #[arg(long)]
     pub list: bool,
     /// CPU threads (default: one per core).
-    #[arg(long, value_parser = at_least_one::<usize>)]
+    #[arg(long, value_parser = crate::study::config::thread_count)]
     pub threads: Option<usize>,
 }
 

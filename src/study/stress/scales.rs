@@ -45,35 +45,27 @@ fn scaled(m: &Mesh, rays: &[Ray], s: f32) -> (Vec<Triangle>, Vec<Ray>) {
     (tris, rays)
 }
 
-/// `scale-S`: one soup and its rays at every scale S that leaves a scene.
+/// `scale-S`: one soup and its rays at every scale S from 1e-30 to 1e30.
 ///
-/// Below about 1e-10 the squared length of every triangle's float32 cross product (fourth
-/// power of the scale) underflows and the mesh drops them all as zero-area (such a scale is
-/// skipped: there is no scene); above about 1e12 the cubic products of Möller–Trumbore
-/// approach float32's 3.4e38. Both ends are reported.
+/// In float32 as given, below about 1e-10 the squared length of every triangle's cross
+/// product (fourth power of the scale) underflows, and above about 1e12 the cubic products
+/// of Möller–Trumbore approach float32's 3.4e38. The mesh is rescaled by a power of two
+/// (see `Mesh::new`), so every scale must give the reference's answers.
 pub fn scales(g: &mut Gen) -> Vec<Case> {
     let m = soup::soup(21, 200, 0.3);
     let r = soup::rays(22, g.size(1000, 20_000));
     let mut cases = Vec::new();
-    for s in [1e-12f32, 1e-10, 1e-8, 1e-4, 1.0, 1e4, 1e8, 1e12] {
+    for s in [
+        1e-30f32, 1e-20, 1e-12, 1e-10, 1e-8, 1e-4, 1.0, 1e4, 1e8, 1e12, 1e20, 1e30,
+    ] {
         let (t, rays) = scaled(&m, &r, s);
         let name = format!("scale-{s:e}");
-        let Ok(scene) = Mesh::new(name.as_str(), "stress case", t) else {
-            continue; // every triangle's float32 area underflowed: not a scene at all
-        };
-        let representable = (1e-8..=1e8).contains(&s);
-        let (must, expected) = if representable {
-            (Must::All, "the reference's answers")
-        } else {
-            (
-                Must::Report,
-                "reported: float32 Möller–Trumbore's cubic products leave the float32 range",
-            )
-        };
-        cases.push(Case::new(&name, scene, rays, must, Check::Reference).about(
+        let scene =
+            Mesh::new(name.as_str(), "stress case", t).expect("the soup has area at any scale");
+        cases.push(Case::new(&name, scene, rays, Must::All, Check::Reference).about(
             format!("200-triangle soup and its rays scaled by {s:e}"),
-            "underflow (products of three coordinates below 1e-38 go subnormal) and overflow (above 3e38) inside Möller–Trumbore",
-            expected,
+            "underflow (products of three coordinates below 1e-38 go subnormal) and overflow (above 3e38) inside Möller–Trumbore, unless the mesh is rescaled",
+            "the reference's answers",
         ));
     }
     cases
