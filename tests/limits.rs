@@ -154,4 +154,12 @@ fn unwritable_outputs_are_bad_input_named_with_their_path() {
         &["--max-memory", "8X"],
         10,
     );
+    let run = under_file.join("run");
+    let run = run.to_str().unwrap();
+    for cmd in [
+        &["bench", "--scenes", "triangle", "--sizes", "8", "--configs", "cpu-bvh"][..],
+        &["tradeoff", "--scene", "triangle", "--size", "8"],
+    ] {
+        refused(&[cmd, &["--out", run]].concat(), &[run], 10);
+    }
 }

@@ -544,8 +544,9 @@ impl RunDir {
     /// The run directory at `path`, its `cells/`, `frames/` and `samples/` made.
     fn with_subdirs(path: &Path) -> Result<RunDir> {
         for sub in ["cells", "frames", "samples"] {
+            // A run directory that cannot be made is the user's to fix: an input error.
             std::fs::create_dir_all(path.join(sub)).map_err(|e| {
-                Error::other(format!("{}: cannot create: {e}", path.join(sub).display()))
+                Error::input(format!("{}: cannot create: {e}", path.join(sub).display()))
             })?;
         }
         Ok(RunDir {
