@@ -5,6 +5,8 @@
 //! scalar traversal's too (each lane takes the scalar steps); the faster SAH build against
 //! the SAH build it replaces.
 
+mod common;
+
 use proptest::prelude::*;
 use wattcast::accel::bvh::{fast_build, sah, Bvh};
 use wattcast::accel::kdtree::KdTree;
@@ -264,4 +266,60 @@ fn threads_do_not_change_packet_frames() {
     let (one, two) = (render(1), render(2));
     assert!(one.frame.prim == two.frame.prim && one.frame.cost == two.frame.cost);
     assert_eq!(one.counters, two.counters);
+}
+
+/// `render --no-skip` casts every pixel (the counters count a ray per pixel), keeps the
+/// packet traversal, and gives the same ids as the default (skipping) render.
+#[test]
+fn no_skip_casts_every_pixel_and_keeps_the_other_options() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = |extra: &[&str], name: &str| {
+        let prim = dir.path().join(name);
+        let args = [
+            &[
+                "render",
+                "--scene",
+                "bunny",
+                "--size",
+                "40x30",
+                "--json",
+                "--prim-out",
+            ][..],
+            &[prim.to_str().unwrap()],
+            extra,
+        ]
+        .concat();
+        let r = common::wattcast_json(&args);
+        let ids = wattcast::base::output::read_npy::<u32>(&prim).unwrap().0;
+        (r, ids)
+    };
+    let (skip, a) = run(&[], "a.npy");
+    let (all, b) = run(&["--no-skip"], "b.npy");
+    assert_eq!(a, b);
+    assert_eq!(
+        (skip["skipping"].as_bool(), all["skipping"].as_bool()),
+        (Some(true), Some(false))
+    );
+    assert_eq!(all["counters"]["rays"], 40 * 30);
+    assert!(skip["counters"]["rays"].as_u64().unwrap() < 40 * 30);
+    assert_eq!(all["cpu_traversal"], skip["cpu_traversal"]);
+    assert_ne!(all["cpu_traversal"], "scalar");
+}
+
+/// On the GPU `--no-skip` turns the scissor off and keeps the tuned iterations per pass.
+#[test]
+fn no_skip_unscissors_the_gpu() {
+    common::with_gpu(|_| {
+        let base = [
+            "render", "--scene", "toys", "--size", "32", "--unit", "gpu", "--json",
+        ];
+        let skip = common::wattcast_json(&base);
+        let all = common::wattcast_json(&[&base[..], &["--no-skip"]].concat());
+        assert_eq!(
+            (skip["scissor"].as_bool(), all["scissor"].as_bool()),
+            (Some(true), Some(false))
+        );
+        assert_eq!(all["iters_per_pass"], skip["iters_per_pass"]);
+        assert_eq!(all["hits"], skip["hits"]);
+    });
 }

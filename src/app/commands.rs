@@ -137,6 +137,12 @@ pub struct RenderArgs {
     /// pass when only --prim-out/--depth-out/--cost-out are written.
     #[arg(long)]
     faithful: bool,
+    /// Cast every pixel, keeping every other option (traversal, iterations per pass, shading
+    /// choice): rays outside the scene's screen rectangle are cast on the CPU and the GPU's
+    /// passes are not scissored, so a traversal can be compared with another caster on the
+    /// same rays. Implied by --faithful.
+    #[arg(long)]
+    no_skip: bool,
     /// Print the figures as one JSON object.
     #[arg(long)]
     json: bool,
@@ -160,6 +166,14 @@ pub struct RenderArgs {
     /// CPU: cast the frame this many times and report the fastest (trace_ms, mrays_per_s).
     #[arg(long, default_value_t = 1, value_parser = at_least_one::<u32>)]
     repeat: u32,
+}
+
+impl RenderArgs {
+    /// Whether rays that cannot reach the scene are skipped (not with --faithful or
+    /// --no-skip).
+    fn skips(&self) -> bool {
+        !(self.faithful || self.no_skip)
+    }
 }
 
 /// `wattcast scenes`: the built-in scenes with their triangle counts, bounds and sources.
@@ -272,10 +286,10 @@ fn render_cpu(job: &Job, report: &mut Value) -> Result<Frame> {
     } else {
         cpu::Traversal::Packet
     });
-    let opts = if a.faithful {
-        cpu::CpuOptions::faithful()
-    } else {
+    let opts = if a.skips() {
         cpu::CpuOptions::skipping(job.mesh.bounds)
+    } else {
+        cpu::CpuOptions::faithful()
     };
     let t1 = Instant::now();
     // On the pool the frame runs on: --threads governs the (parallel) SAH builds too.
@@ -293,7 +307,7 @@ fn render_cpu(job: &Job, report: &mut Value) -> Result<Frame> {
         "repeat": a.repeat,
         "eye": (job.cam.eye64 * job.mesh.scale).to_array(),
         "target": (a.camera.camera(&job.mesh).target * job.mesh.scale).to_array(),
-        "skipping": !a.faithful,
+        "skipping": a.skips(),
         "cpu_traversal": caster.describe(),
         "structure": job.kind.name(),
         "method": job.params.method.name(),
@@ -334,6 +348,7 @@ fn gpu_options(a: &RenderArgs, job: &Job) -> Result<GpuOptions> {
             || (a.prim_out.is_none() && a.depth_out.is_none() && a.cost_out.is_none()),
         kd_traversal,
         bvh_traversal,
+        scissor: base.scissor && a.skips(),
         ..base
     })
 }
