@@ -4,12 +4,12 @@
 //! every row of results.csv and shown in the per-cell progress line; bad values are one line
 //! and exit status 2; runs written before the options existed still load, as the thesis'.
 //!
-//! The GPU test needs an EGL device (Mesa's llvmpipe will do). Without one it prints a loud
-//! SKIPPED line to stderr and passes, unless `WATTCAST_REQUIRE_GPU=1`, when it fails.
+//! The GPU test needs an EGL device (Mesa's llvmpipe will do). Without one it skips by the
+//! rule of `common::skip`: it fails under CI or `WATTCAST_REQUIRE_GPU=1`.
 
 mod common;
 
-use common::{skip_gpu, wattcast};
+use common::{no_gpu, skip, wattcast, Need};
 use std::path::Path;
 use std::process::Output;
 use wattcast::accel::{Kind, Method};
@@ -216,8 +216,11 @@ fn gpu_bench_records_the_ordered_traversal() {
     match wattcast::gpu::GpuSession::open() {
         Ok(g) => eprintln!("GPU cells on {}", g.renderer()),
         Err(e) => {
-            skip_gpu("gpu_bench_records_the_ordered_traversal", &e.to_string());
-            return;
+            return skip(
+                Need::Gpu,
+                "gpu_bench_records_the_ordered_traversal",
+                &no_gpu(&e),
+            );
         }
     }
     let t = tempfile::tempdir().unwrap();

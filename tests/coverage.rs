@@ -1,11 +1,11 @@
 //! `wattcast coverage`: the sweep of frame cost against screen coverage. These tests check
 //! what the rows say (rays cast, rectangles, frame sizes), not how fast anything ran: speed
-//! is measured by the command itself. GPU rows are skipped loudly (a `SKIPPED` line) when
-//! no EGL device can be opened, unless `WATTCAST_REQUIRE_GPU=1`, when that fails the test.
+//! is measured by the command itself. GPU rows are skipped by the rule of `common::skip`
+//! when no EGL device can be opened (a failure under CI or `WATTCAST_REQUIRE_GPU=1`).
 
 mod common;
 
-use common::{skip_gpu, wattcast};
+use common::{skip, wattcast, Need};
 use wattcast::accel::{Kind, Method};
 use wattcast::study::config::{Size, Unit};
 use wattcast::study::coverage::{run, CoverageArgs, Hold, Mode, Row};
@@ -102,11 +102,11 @@ fn gpu_rows_name_their_renderer() {
     let csv = dir.path().join("gpu.csv");
     let rows = run(&args(&csv, &[Unit::Gpu], Hold::Rays)).unwrap();
     if rows.is_empty() {
-        skip_gpu(
+        return skip(
+            Need::Gpu,
             "gpu_rows_name_their_renderer",
             "coverage wrote no GPU rows: no GL context",
         );
-        return;
     }
     check_rows(&rows, Unit::Gpu, true);
 }

@@ -3,6 +3,9 @@
 //! bench (one scene, two sizes, two frames) that writes the figures and the report, and an
 //! interrupted bench resumed to the same set of cells.
 
+mod common;
+
+use common::{no_gpu, skip, Need};
 use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -362,18 +365,18 @@ fn name(p: &Path) -> String {
     p.file_name().unwrap().to_string_lossy().into_owned()
 }
 
-/// The configurations this machine can run: the GPU ones only where a GL context opens.
-fn configs_here() -> String {
+/// The configurations this machine can run: the GPU ones only where a GL context opens;
+/// without one the GPU half of `test` is skipped by the rule of `common::skip` (a failure
+/// under CI or `WATTCAST_REQUIRE_GPU=1`).
+fn configs_here(test: &str) -> String {
     match wattcast::gpu::GpuSession::open() {
         Ok(g) => {
             let _ = writeln!(std::io::stderr(), "GPU cells on {}", g.renderer());
             "all".into()
         }
         Err(e) => {
-            let _ = writeln!(
-                std::io::stderr(),
-                "SKIPPING the GPU half of the end-to-end bench: no GL context ({e}); CPU configurations only"
-            );
+            let why = format!("the GPU half of the bench: {}", no_gpu(&e));
+            skip(Need::Gpu, test, &why);
             "cpu-grid,cpu-kd,cpu-bvh,cpu-naive".into()
         }
     }
@@ -406,7 +409,7 @@ fn tiny(out: &Path, configs: &str) -> BenchArgs {
 fn tiny_bench_end_to_end_writes_figures_table_and_report() {
     let t = tempfile::tempdir().unwrap();
     let out = t.path().join("run");
-    let configs = configs_here();
+    let configs = configs_here("tiny_bench_end_to_end_writes_figures_table_and_report");
     // The meters of a fake machine on battery at a steady 20 W: the energy path end to end.
     let ps = t.path().join("power_supply");
     std::fs::create_dir_all(ps.join("BAT0")).unwrap();

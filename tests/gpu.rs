@@ -2,9 +2,9 @@
 //! the CPU structures, the raster baseline against the ray caster, resume and masking, the
 //! cost map, texture limits, and golden renders.
 //!
-//! With no EGL device every test prints a loud SKIPPED line to stderr and passes, unless
-//! `WATTCAST_REQUIRE_GPU=1`, when a missing context fails the test. The tests take a global
-//! lock so that only one context renders at a time (llvmpipe uses every core).
+//! With no EGL device every test skips by the rule of `common::skip`: a loud SKIPPED line,
+//! or a failure under CI or `WATTCAST_REQUIRE_GPU=1`. The tests take a global lock so that
+//! only one context renders at a time (llvmpipe uses every core).
 //!
 //! Golden renders live in `tests/golden/`; `WATTCAST_BLESS=1` rewrites them. Tolerance: a
 //! grey level within 1 on at least 99.9% of the pixels (the raster baseline: 99.5%, since

@@ -9,8 +9,8 @@
 //!   several distances and for a scene half off screen or behind the camera;
 //! - a frame without the shading pass has the same ids, depths and costs.
 //!
-//! With no EGL device every test prints a loud SKIPPED line to stderr and passes, unless
-//! `WATTCAST_REQUIRE_GPU=1`.
+//! With no EGL device every test skips by the rule of `common::skip`: a loud SKIPPED line,
+//! or a failure under CI or `WATTCAST_REQUIRE_GPU=1`.
 
 mod common;
 

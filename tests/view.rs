@@ -9,21 +9,19 @@
 //! llvmpipe); the margin only absorbs a driver that is not bit-reproducible across contexts.
 //! The CPU variant must match exactly.
 //!
-//! Tests that need Xvfb or xdotool say so loudly on stderr when they are skipped.
+//! Tests that need Xvfb, xdotool or (for the GPU screenshot) a GL context skip by the rule
+//! of `common::skip`: a loud SKIPPED line, or a failure under CI (and, for the GL context,
+//! under `WATTCAST_REQUIRE_GPU=1`).
 
+mod common;
+
+use common::{skip, Need};
 use std::io::{BufRead, BufReader, Write};
 use std::path::Path;
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 const BIN: &str = env!("CARGO_BIN_EXE_wattcast");
-
-fn skip(test: &str, why: &str) {
-    let _ = writeln!(
-        std::io::stderr(),
-        "\n**********\n*** SKIPPED {test}: {why}\n**********"
-    );
-}
 
 fn have(tool: &str) -> bool {
     Command::new("sh")
@@ -89,8 +87,9 @@ fn xvfb_or_skip(test: &str) -> Option<Xvfb> {
     let x = Xvfb::start();
     if x.is_none() {
         skip(
+            Need::Tool,
             test,
-            "Xvfb is not installed or did not start (Debian: apt-get install xvfb)",
+            "Xvfb is not installed or did not start (Debian: apt-get install xvfb; tools/setup)",
         );
     }
     x
@@ -192,16 +191,13 @@ fn differing(a: &image::RgbaImage, b: &image::RgbaImage) -> usize {
 fn gpu_screenshot_matches_render_of_the_same_frame() {
     let test = "gpu_screenshot_matches_render_of_the_same_frame";
     let Some(x) = xvfb_or_skip(test) else { return };
-    if !Command::new(BIN)
-        .arg("info")
-        .output()
-        .is_ok_and(|o| o.status.success())
-    {
-        skip(
-            test,
-            "the GPU unit is unavailable here (`wattcast info` fails)",
+    let info = Command::new(BIN).arg("info").output().unwrap();
+    if !info.status.success() {
+        let why = format!(
+            "the GPU unit is unavailable here (`wattcast info` fails: {})",
+            String::from_utf8_lossy(&info.stderr).trim()
         );
-        return;
+        return skip(Need::Gpu, test, &why);
     }
     let d = tempfile::tempdir().unwrap();
     let (a, b, line) = shot_and_render(
@@ -327,11 +323,11 @@ fn real_key_and_mouse_events_drive_every_binding() {
     let test = "real_key_and_mouse_events_drive_every_binding";
     let Some(x) = xvfb_or_skip(test) else { return };
     if !have("xdotool") {
-        skip(
+        return skip(
+            Need::Tool,
             test,
-            "xdotool is not installed (Debian: apt-get install xdotool)",
+            "xdotool is not installed (Debian: apt-get install xdotool; tools/setup)",
         );
-        return;
     }
     let d = tempfile::tempdir().unwrap();
     let child = x

@@ -1,8 +1,9 @@
-//! What the integration tests share: running the binary, and the rule for tests that need
-//! a GL context. Each test file that uses it says `mod common;`; not every file uses every
-//! helper.
+//! What the integration tests share: running the binary, and the one rule for tests that
+//! cannot run here ([`skip`]). Each test file that uses it says `mod common;`; not every file
+//! uses every helper.
 #![allow(dead_code)]
 
+use std::io::Write;
 use std::process::{Command, Output};
 use std::sync::Mutex;
 use wattcast::gpu::GpuSession;
@@ -28,35 +29,94 @@ pub fn wattcast_json(args: &[&str]) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).expect("one JSON object")
 }
 
-/// Whether a missing GL context must fail the test (`WATTCAST_REQUIRE_GPU=1`, as CI sets)
-/// instead of skipping it.
-pub fn gpu_required() -> bool {
-    std::env::var("WATTCAST_REQUIRE_GPU").is_ok_and(|v| v == "1")
+/// What a test needs that a machine may lack.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Need {
+    /// A GL context (an EGL device; Mesa's llvmpipe will do). `WATTCAST_REQUIRE_GPU=1`
+    /// makes its absence a failure.
+    Gpu,
+    /// python3 with numpy and embreex, for the Embree cross-check.
+    /// `WATTCAST_REQUIRE_EMBREE=1` makes their absence a failure.
+    Embree,
+    /// A program the test drives (Xvfb, xdotool); only `CI` makes its absence a failure.
+    Tool,
 }
 
-/// Skip a GPU test for `why` loudly (a `SKIPPED` line on stderr), or fail it under
-/// `WATTCAST_REQUIRE_GPU=1`.
-pub fn skip_gpu(test: &str, why: &str) {
-    if gpu_required() {
-        panic!("WATTCAST_REQUIRE_GPU=1 but {test} has no GPU: {why}");
+impl Need {
+    /// What makes this need a requirement here, if anything does: its `WATTCAST_REQUIRE_*`
+    /// variable set to 1, or CI.
+    fn required_by(self) -> Option<String> {
+        let var = match self {
+            Need::Gpu => Some("WATTCAST_REQUIRE_GPU"),
+            Need::Embree => Some("WATTCAST_REQUIRE_EMBREE"),
+            Need::Tool => None,
+        };
+        if let Some(v) = var.filter(|v| std::env::var(v).is_ok_and(|x| x == "1")) {
+            return Some(format!("{v}=1"));
+        }
+        ci().then(|| "CI is set".to_string())
     }
-    eprintln!(
-        "SKIPPED: {test}: no EGL device: install libegl1 libegl-mesa0 libgl1-mesa-dri ({why})"
-    );
+}
+
+/// Whether this is a CI run: `CI` set to anything but empty, `false` or `0` (CI services
+/// set `CI=true`). There nothing may be skipped.
+pub fn ci() -> bool {
+    std::env::var("CI").is_ok_and(|v| !v.is_empty() && v != "false" && v != "0")
+}
+
+/// Whether a missing GL context must fail the test instead of skipping it (CI, or
+/// `WATTCAST_REQUIRE_GPU=1`).
+pub fn gpu_required() -> bool {
+    Need::Gpu.required_by().is_some()
+}
+
+/// The one rule for a test (or a part of one) that cannot run here for `why`, lacking
+/// `need`. It appends `binary::test: why` to the file `WATTCAST_SKIP_LOG` names, where it is
+/// set, for `tools/test` to count and list; then, under CI (see [`ci`]) or the need's
+/// `WATTCAST_REQUIRE_*` variable, it fails the test, and otherwise prints a loud `SKIPPED`
+/// line on stderr (past the harness' capture) and returns, the caller returning (or going
+/// on without the part) after it.
+pub fn skip(need: Need, test: &str, why: &str) {
+    let name = format!("{}::{test}", env!("CARGO_CRATE_NAME"));
+    let line = format!("{name}: {}", why.replace('\n', " "));
+    if let Some(log) = std::env::var_os("WATTCAST_SKIP_LOG").filter(|p| !p.is_empty()) {
+        // One write of one line, appended: whole lines even from parallel tests.
+        std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&log)
+            .and_then(|mut f| f.write_all(format!("{line}\n").as_bytes()))
+            .unwrap_or_else(|e| {
+                panic!("{name} skips but WATTCAST_SKIP_LOG {log:?} cannot be written: {e}")
+            });
+    }
+    if let Some(rule) = need.required_by() {
+        panic!("{name} cannot run and {rule}, so it fails instead of skipping: {why}");
+    }
+    let _ = writeln!(std::io::stderr(), "\n*** SKIPPED {line}\n");
+}
+
+/// The name of the running test: the harness names each test's thread after it.
+pub fn this_test() -> String {
+    std::thread::current()
+        .name()
+        .unwrap_or("a test")
+        .to_string()
 }
 
 /// One GL context at a time in a test binary.
 static LOCK: Mutex<()> = Mutex::new(());
 
-/// Run `f` with a GPU session, or skip (see [`skip_gpu`]) when none can be opened.
+/// Run `f` with a GPU session, or [`skip`] the test when none can be opened.
 pub fn with_gpu(f: impl FnOnce(&mut GpuSession)) {
     let _g = LOCK.lock().unwrap_or_else(|e| e.into_inner());
     match GpuSession::open() {
         Ok(mut s) => f(&mut s),
-        // The test harness names each test's thread after the test.
-        Err(e) => skip_gpu(
-            std::thread::current().name().unwrap_or("a GPU test"),
-            &e.to_string(),
-        ),
+        Err(e) => skip(Need::Gpu, &this_test(), &no_gpu(&e)),
     }
+}
+
+/// Why a GPU test skips: the error, which says what to install.
+pub fn no_gpu(e: &dyn std::fmt::Display) -> String {
+    format!("no GL context: {e}")
 }
