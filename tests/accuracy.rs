@@ -1,5 +1,10 @@
-//! The float64 reference and the error metrics.
+//! The float64 reference and the error metrics, and the README's accuracy figures: every
+//! CPU and GPU configuration against the float64 reference at 512 x 512 on the bunny and the
+//! dragon (the slowest test here, about 25 s on the 2-core VM).
 
+mod common;
+
+use common::{skip, Need};
 use std::io::Write;
 use wattcast::accel::{Kind, Method};
 use wattcast::base::camera::Camera;
@@ -95,6 +100,40 @@ fn judge_and_metrics_basics() {
     assert!((m.mean_rel() - 0.05000005).abs() < 1e-9);
 }
 
+/// The largest relative distance error against the float64 reference over every
+/// configuration, as (Möller–Trumbore, watertight): the README's figures (`wattcast
+/// accuracy` at 512 x 512, the larger of the bunny's and the dragon's) ...
+const README_512: (f64, f64) = (6.8e-6, 1.24e-6);
+/// ... and the bunny's at 64 x 64, both as measured on the 2-core VM.
+const BUNNY_64: (f64, f64) = (6.91e-7, 2.65e-7);
+/// How much more the tests allow: another machine's float rounding or GL driver, and the
+/// figures' rounding to three digits.
+const SLACK: f64 = 1.05;
+
+/// Every row: no wrong primitive beyond the float error bound, no hit/miss error, every ray
+/// finished, and the relative distance error within `max_rel` (by test) and [`SLACK`].
+fn check_rows(what: &str, rows: &[accuracy::Row], max_rel: (f64, f64)) {
+    for r in rows {
+        let (v, m) = (&r.variant, &r.metrics);
+        assert_eq!(
+            (m.wrong_prim, m.wrong_hit_miss),
+            (0, 0),
+            "{what} {v:?}: {m:?}"
+        );
+        assert_eq!(m.unfinished, 0, "{what} {v:?}: {m:?}");
+        let bound = SLACK
+            * match v.intersect {
+                Intersect::Mt => max_rel.0,
+                Intersect::Watertight => max_rel.1,
+            };
+        assert!(
+            m.max_rel <= bound,
+            "{what} {v:?}: relative distance error {:.3e} over {bound:.3e}",
+            m.max_rel
+        );
+    }
+}
+
 #[test]
 fn bunny_faithful_cpu_has_no_wrong_primitives() {
     let args = AccuracyArgs {
@@ -102,13 +141,7 @@ fn bunny_faithful_cpu_has_no_wrong_primitives() {
         naive_limit: 1e8,
         ..args("bunny", 64, Filters::cpu())
     };
-    let (rows, notes) = match accuracy::run(&args) {
-        Ok(x) => x,
-        Err(e) => {
-            writeln!(std::io::stderr(), "SKIP bunny accuracy: {e}").unwrap();
-            return;
-        }
-    };
+    let (rows, notes) = accuracy::run(&args).expect("the bunny's CPU accuracy table");
     writeln!(std::io::stderr(), "{notes}{}", accuracy::table(&rows)).unwrap();
     // Every CPU structure x build x test but the (skipped) naive caster.
     assert_eq!(rows.len(), 10, "{notes}");
@@ -129,10 +162,42 @@ fn bunny_faithful_cpu_has_no_wrong_primitives() {
         }
     }
     assert!(notes.contains("cpu naive watertight: skipped"));
-    for r in &rows {
-        assert_eq!(r.metrics.wrong_prim, 0, "{:?}", r.variant);
-        assert!(r.metrics.wrong_hit_miss <= 1, "{:?}", r.variant);
-        assert!(r.metrics.max_rel < 1e-5, "{:?}", r.variant);
+    check_rows("bunny 64x64", &rows, BUNNY_64);
+}
+
+/// The README's figures: every configuration but the naive caster (skipped by the default
+/// `--naive-limit` at this size), CPU and GPU, at 512 x 512 on the bunny and the dragon.
+/// Slow: about 25 s on the 2-core VM (GPU rows on llvmpipe); it runs in the whole suite.
+#[test]
+fn readme_accuracy_figures_at_512_on_bunny_and_dragon() {
+    let mut no_gpu = None;
+    for scene in ["bunny", "dragon"] {
+        let (rows, notes) = accuracy::run(&args(scene, 512, Filters::default()))
+            .unwrap_or_else(|e| panic!("{scene}: {e}"));
+        writeln!(
+            std::io::stderr(),
+            "{scene} 512x512\n{notes}{}",
+            accuracy::table(&rows)
+        )
+        .unwrap();
+        assert!(notes.contains("cpu naive mt: skipped"), "{notes}");
+        let gpu = rows
+            .iter()
+            .filter(|r| r.variant.config.unit() == Unit::Gpu)
+            .count();
+        match notes.lines().find(|l| l.starts_with("gpu: UNAVAILABLE")) {
+            Some(why) => no_gpu = Some(format!("the GPU rows: {why}")),
+            None => assert_eq!(gpu, 10, "{notes}"),
+        }
+        assert_eq!(rows.len() - gpu, 10, "{notes}");
+        check_rows(&format!("{scene} 512x512"), &rows, README_512);
+    }
+    if let Some(why) = no_gpu {
+        skip(
+            Need::Gpu,
+            "readme_accuracy_figures_at_512_on_bunny_and_dragon",
+            &why,
+        );
     }
 }
 
