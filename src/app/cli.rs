@@ -24,7 +24,7 @@ enum Cmd {
     /// Render one frame of a scene with one unit and structure.
     Render(Box<RenderArgs>),
     /// Print the GL context the GPU unit would use (EGL device, version, renderer, limits).
-    Info,
+    Info(commands::InfoArgs),
     /// Open a window that shows a configuration casting rays live (keys 1-9 switch).
     View(Box<super::view::ViewArgs>),
     /// Run the energy and time study: scenes x configurations x sizes (thesis chapter 5).
@@ -75,7 +75,7 @@ pub fn run() -> Result<()> {
     match cli.cmd {
         Cmd::Scenes => commands::scenes(),
         Cmd::Render(a) => commands::render(&a),
-        Cmd::Info => commands::info(),
+        Cmd::Info(a) => commands::info(&a),
         Cmd::View(a) => super::view::view(&a),
         Cmd::Bench(a) => crate::study::bench::bench(&a),
         Cmd::Figures(a) => crate::study::figures::figures(&a),

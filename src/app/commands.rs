@@ -200,10 +200,40 @@ pub fn scenes() -> Result<()> {
     Ok(())
 }
 
-/// `wattcast info`: the GL context the GPU unit would use.
-pub fn info() -> Result<()> {
+#[derive(Args, Debug)]
+pub struct InfoArgs {
+    /// List every EGL device: its vendor, GL renderer and driver, and whether it is a
+    /// software renderer.
+    #[arg(long)]
+    devices: bool,
+    #[command(flatten)]
+    device: config::DeviceArgs,
+}
+
+/// `wattcast info`: the GL context the GPU unit would use, or with `--devices` every EGL
+/// device.
+pub fn info(a: &InfoArgs) -> Result<()> {
+    a.device.apply();
+    if a.devices {
+        return list_devices();
+    }
     let gpu = GpuSession::open()?;
     println!("{}", gpu.info());
+    Ok(())
+}
+
+/// `info --devices`: one line per EGL device.
+fn list_devices() -> Result<()> {
+    for d in crate::gpu::context::list_devices()? {
+        let kind = if d.software { "software" } else { "hardware" };
+        match d.gl {
+            Ok((vendor, renderer, version)) => println!(
+                "{}: {kind}; GL vendor {vendor}; renderer {renderer}; driver {version}",
+                d.label
+            ),
+            Err(e) => println!("{}: {kind}; no OpenGL 3.3 core context: {e}", d.label),
+        }
+    }
     Ok(())
 }
 
@@ -220,6 +250,7 @@ struct Job<'a> {
 /// `wattcast render`: one frame of one configuration.
 pub fn render(a: &RenderArgs) -> Result<()> {
     check_outputs(a)?;
+    a.gpu.device.apply();
     let t0 = Instant::now();
     let mesh = scene::resolve(&a.scene)?;
     let load_ms = ms(t0);

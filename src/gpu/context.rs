@@ -4,8 +4,11 @@
 //! EGL device (NVIDIA's, Mesa's for AMD and Intel) that device is preferred.
 //!
 //! Nothing here is Mesa-specific: the only vendor knowledge is that a device listing
-//! `EGL_MESA_device_software` is a software rasteriser, tried last. `WATTCAST_EGL_DEVICE=N`
-//! picks the N-th device (0-based, in EGL's order) instead.
+//! `EGL_MESA_device_software`, or a renderer named llvmpipe, softpipe or SwiftShader, is a
+//! software rasteriser, tried last. [`select`] (the commands' `--gpu-device N|NAME`, or
+//! `WATTCAST_EGL_DEVICE=N|NAME`) picks a device instead: its number (0-based, in EGL's
+//! order) or a case-insensitive part of its name; `--require-hardware` (or
+//! `WATTCAST_REQUIRE_HARDWARE=1`) refuses a software renderer with one line naming it.
 
 use crate::base::error::{Error, Result};
 use glow::HasContext;
@@ -18,6 +21,43 @@ use std::fmt;
 /// What to install when no EGL device can be opened (Debian and Ubuntu package names).
 pub const INSTALL_HINT: &str =
     "install libegl1 libegl-mesa0 libgl1-mesa-dri (Mesa's llvmpipe) or a GPU driver with EGL";
+
+/// Which EGL device the GPU unit opens, and whether a software one is refused.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct Selection {
+    /// A device number or a part of its name (`None`: hardware first, then software).
+    pub device: Option<String>,
+    /// Refuse a software renderer.
+    pub require_hardware: bool,
+}
+
+static SELECTED: std::sync::OnceLock<Selection> = std::sync::OnceLock::new();
+
+/// Set the process's [`Selection`] (the first call wins: the command line sets it once).
+pub fn select(sel: Selection) {
+    let _ = SELECTED.set(sel);
+}
+
+/// The selection in force: the one [`select`]ed, each field defaulting to the environment
+/// (`WATTCAST_EGL_DEVICE`, `WATTCAST_REQUIRE_HARDWARE=1`).
+pub fn selection() -> Selection {
+    let set = SELECTED.get().cloned().unwrap_or_default();
+    Selection {
+        device: set
+            .device
+            .or_else(|| std::env::var("WATTCAST_EGL_DEVICE").ok()),
+        require_hardware: set.require_hardware
+            || std::env::var("WATTCAST_REQUIRE_HARDWARE").is_ok_and(|v| v == "1"),
+    }
+}
+
+/// Whether a GL renderer string names a software rasteriser.
+pub fn software_renderer(renderer: &str) -> bool {
+    let r = renderer.to_ascii_lowercase();
+    ["llvmpipe", "softpipe", "swiftshader", "software rasterizer"]
+        .iter()
+        .any(|s| r.contains(s))
+}
 
 /// What `wattcast info` prints about the GPU unit.
 #[derive(Clone, Debug)]
@@ -58,6 +98,9 @@ pub struct GlInfo {
     /// `layout(early_fragment_tests)` (4.20 or `GL_ARB_shader_image_load_store`): finished
     /// rays are masked by the stencil test before the traversal shader runs.
     pub early_fragment_tests: bool,
+    /// A software rasteriser on the CPU's own cores (the device lists
+    /// `EGL_MESA_device_software`, or [`software_renderer`] says so of its renderer).
+    pub software: bool,
 }
 
 impl GlInfo {
@@ -119,7 +162,16 @@ impl fmt::Display for GlInfo {
         }
         writeln!(f, "EGL version:       {}", self.egl_version)?;
         writeln!(f, "GL version:        {}", self.gl_version)?;
-        writeln!(f, "GL renderer:       {}", self.renderer)?;
+        writeln!(
+            f,
+            "GL renderer:       {}{}",
+            self.renderer,
+            if self.software {
+                " (software: runs on the CPU's cores)"
+            } else {
+                ""
+            }
+        )?;
         writeln!(f, "GL vendor:         {}", self.vendor)?;
         writeln!(f, "GLSL version:      {}", self.glsl_version)?;
         writeln!(f, "max texture size:  {}", self.max_texture_size)?;
@@ -160,56 +212,114 @@ fn device_label(k: usize, d: &Device) -> String {
     s
 }
 
-impl GlContext {
-    /// Open a headless context on the best EGL device (see the module comment).
-    pub fn open() -> Result<GlContext> {
-        let devices: Vec<Device> = Device::query_devices()
-            .map_err(|e| {
-                Error::unavailable(format!(
-                    "no EGL device could be listed ({e}): {INSTALL_HINT}"
-                ))
-            })?
+/// Every EGL device, in EGL's order, with its label (see `device_label`).
+fn devices() -> Result<(Vec<Device>, Vec<String>)> {
+    let devices: Vec<Device> = Device::query_devices()
+        .map_err(|e| {
+            Error::unavailable(format!(
+                "no EGL device could be listed ({e}): {INSTALL_HINT}"
+            ))
+        })?
+        .collect();
+    if devices.is_empty() {
+        return Err(Error::unavailable(format!(
+            "EGL lists no device: {INSTALL_HINT}"
+        )));
+    }
+    let labels = devices
+        .iter()
+        .enumerate()
+        .map(|(k, d)| device_label(k, d))
+        .collect();
+    Ok((devices, labels))
+}
+
+fn device_software(d: &Device) -> bool {
+    d.extensions().contains("EGL_MESA_device_software")
+}
+
+/// The devices to try, in order: the selected one alone, else hardware before software.
+fn attempt_order(devices: &[Device], labels: &[String], sel: &Selection) -> Result<Vec<usize>> {
+    let Some(want) = &sel.device else {
+        let mut o: Vec<usize> = (0..devices.len())
+            .filter(|&k| !device_software(&devices[k]))
             .collect();
-        if devices.is_empty() {
-            return Err(Error::unavailable(format!(
-                "EGL lists no device: {INSTALL_HINT}"
-            )));
-        }
-        let labels: Vec<String> = devices
-            .iter()
-            .enumerate()
-            .map(|(k, d)| device_label(k, d))
-            .collect();
-        // Order of attempts: an explicit choice, else hardware devices before software.
-        let order: Vec<usize> = match std::env::var("WATTCAST_EGL_DEVICE") {
-            Ok(v) => {
-                let k: usize = v.trim().parse().map_err(|_| {
-                    Error::input(format!("WATTCAST_EGL_DEVICE={v}: not a device number"))
-                })?;
-                if k >= devices.len() {
-                    return Err(Error::input(format!(
-                        "WATTCAST_EGL_DEVICE={k}: only {} EGL devices ({})",
-                        devices.len(),
-                        labels.join("; ")
-                    )));
-                }
-                vec![k]
-            }
-            Err(_) => {
-                let soft = |d: &Device| d.extensions().contains("EGL_MESA_device_software");
-                let mut o: Vec<usize> =
-                    (0..devices.len()).filter(|&k| !soft(&devices[k])).collect();
-                o.extend((0..devices.len()).filter(|&k| soft(&devices[k])));
-                o
-            }
+        o.extend((0..devices.len()).filter(|&k| device_software(&devices[k])));
+        return Ok(o);
+    };
+    let all = labels.join("; ");
+    if let Ok(k) = want.trim().parse::<usize>() {
+        return match k < devices.len() {
+            true => Ok(vec![k]),
+            false => Err(Error::input(format!(
+                "--gpu-device {k}: only {} EGL devices ({all})",
+                devices.len()
+            ))),
         };
+    }
+    let w = want.to_ascii_lowercase();
+    let hits: Vec<usize> = (0..labels.len())
+        .filter(|&k| labels[k].to_ascii_lowercase().contains(&w))
+        .collect();
+    match hits.len() {
+        1 => Ok(hits),
+        0 => Err(Error::input(format!(
+            "--gpu-device {want}: no EGL device has that name ({all})"
+        ))),
+        _ => Err(Error::input(format!(
+            "--gpu-device {want}: names {} devices; give its number ({all})",
+            hits.len()
+        ))),
+    }
+}
+
+/// One EGL device as `info --devices` lists it.
+#[derive(Clone, Debug)]
+pub struct DeviceReport {
+    pub label: String,
+    /// `GL_VENDOR`, `GL_RENDERER`, `GL_VERSION` (the driver's version is in it), or why no
+    /// context could be made on it.
+    pub gl: std::result::Result<(String, String, String), String>,
+    pub software: bool,
+}
+
+/// Every EGL device with the GL context it gives (`wattcast info --devices`).
+pub fn list_devices() -> Result<Vec<DeviceReport>> {
+    let (devices, labels) = devices()?;
+    Ok(devices
+        .iter()
+        .zip(labels)
+        .map(|(d, label)| {
+            let gl = GlContext::open_device(d).map(|(gl, _c, _d, _v)| {
+                let i = query_info(&gl);
+                (i.vendor, i.renderer, i.gl_version)
+            });
+            let software =
+                device_software(d) || gl.as_ref().is_ok_and(|(_, r, _)| software_renderer(r));
+            DeviceReport {
+                label,
+                gl,
+                software,
+            }
+        })
+        .collect())
+}
+
+impl GlContext {
+    /// Open a headless context on the selected EGL device, or the best one (see the module
+    /// comment).
+    pub fn open() -> Result<GlContext> {
+        let sel = selection();
+        let (devices, labels) = devices()?;
         let mut failures = Vec::new();
-        for k in order {
+        for k in attempt_order(&devices, &labels, &sel)? {
             match Self::open_device(&devices[k]) {
                 Ok((gl, context, display, egl_version)) => {
                     let mut info = query_info(&gl);
                     info.egl_version = egl_version;
                     info.egl_device = labels[k].clone();
+                    info.software =
+                        device_software(&devices[k]) || software_renderer(&info.renderer);
                     info.egl_devices = labels
                         .iter()
                         .enumerate()
@@ -221,6 +331,12 @@ impl GlContext {
                             labels[k], info.gl_version
                         ));
                         continue;
+                    }
+                    if sel.require_hardware && info.software {
+                        return Err(Error::unavailable(format!(
+                            "--require-hardware: the GL renderer is {} on {}, a software rasteriser running on the CPU's cores",
+                            info.renderer, labels[k]
+                        )));
                     }
                     return Ok(GlContext {
                         gl,
@@ -322,6 +438,7 @@ fn query_info(gl: &glow::Context) -> GlInfo {
             fp64: v >= (4, 0) || has("GL_ARB_gpu_shader_fp64"),
             precise: v >= (4, 0) || has("GL_ARB_gpu_shader5"),
             early_fragment_tests: v >= (4, 2) || has("GL_ARB_shader_image_load_store"),
+            software: false,
         }
     }
 }

@@ -269,6 +269,7 @@ fn stopping(stop: &AtomicBool) -> bool {
 /// The entry point of `wattcast bench`.
 pub fn bench(args: &BenchArgs) -> Result<()> {
     install_ctrl_c();
+    args.gpu.device.apply();
     let opts = RunOptions {
         given: given_on_command_line(),
         ..RunOptions::new("bench")

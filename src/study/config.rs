@@ -380,9 +380,33 @@ impl BuildArgs {
     }
 }
 
+/// Which GPU: the options every command that opens a GL context takes.
+#[derive(clap::Args, Debug, Clone, PartialEq, Default)]
+pub struct DeviceArgs {
+    /// GPU: the EGL device to use, by number (see `wattcast info --devices`) or a part of its
+    /// name (default: hardware devices before software; also WATTCAST_EGL_DEVICE).
+    #[arg(long)]
+    pub gpu_device: Option<String>,
+    /// GPU: refuse a software renderer such as llvmpipe (also WATTCAST_REQUIRE_HARDWARE=1).
+    #[arg(long)]
+    pub require_hardware: bool,
+}
+
+impl DeviceArgs {
+    /// Make these the process's device selection (before any GL context is opened).
+    pub fn apply(&self) {
+        crate::gpu::context::select(crate::gpu::context::Selection {
+            device: self.gpu_device.clone(),
+            require_hardware: self.require_hardware,
+        });
+    }
+}
+
 /// The GPU unit's options every command that runs it takes.
 #[derive(clap::Args, Debug, Clone, PartialEq)]
 pub struct GpuArgs {
+    #[command(flatten)]
+    pub device: DeviceArgs,
     /// GPU: maximum width of the data textures (Equation 3-1).
     #[arg(long, default_value_t = 4096, value_parser = at_least_one::<u32>)]
     pub max_tex_width: u32,
@@ -403,6 +427,7 @@ pub struct GpuArgs {
 impl Default for GpuArgs {
     fn default() -> Self {
         GpuArgs {
+            device: DeviceArgs::default(),
             max_tex_width: 4096,
             max_passes: 10_000,
             no_resume: false,

@@ -1,0 +1,71 @@
+//! Devices chosen and named: `info --devices` lists every EGL device with its renderer and
+//! whether it is software; `--gpu-device` picks one by number or name (a bad one is an input
+//! error naming the devices there are); `--require-hardware` and
+//! `WATTCAST_REQUIRE_HARDWARE=1` refuse a software renderer with one line naming it.
+
+mod common;
+
+use common::{wattcast, with_gpu};
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+#[test]
+fn devices_are_listed_picked_and_software_refused_when_asked() {
+    with_gpu(|gpu| {
+        let software = gpu.info().software;
+        let renderer = gpu.info().renderer.clone();
+        let out = wattcast(&["info", "--devices"]);
+        assert!(out.status.success(), "{}", text(&out.stderr));
+        let list = text(&out.stdout);
+        assert!(
+            list.lines().count() >= 1 && list.contains(&renderer),
+            "{list}"
+        );
+        assert!(list.starts_with("#0 "), "{list}");
+        assert_eq!(
+            list.contains("software;"),
+            software || list.lines().count() > 1
+        );
+
+        let picked = wattcast(&["info", "--gpu-device", "0"]);
+        assert!(picked.status.success(), "{}", text(&picked.stderr));
+        let first = list
+            .lines()
+            .next()
+            .unwrap()
+            .split(':')
+            .next()
+            .unwrap()
+            .to_string();
+        assert!(text(&picked.stdout).contains(&format!("EGL device:        {first}")));
+        for bad in ["99", "no-such-gpu"] {
+            let out = wattcast(&["info", "--gpu-device", bad]);
+            assert_eq!(out.status.code(), Some(2), "{bad}");
+            let e = text(&out.stderr);
+            assert_eq!(e.lines().count(), 1, "{e}");
+            assert!(e.contains(bad) && e.contains("#0"), "{e}");
+        }
+
+        let strict = [
+            "render", "--unit", "gpu", "--scene", "triangle", "--size", "8",
+        ];
+        let by_flag = wattcast(&[&strict[..], &["--require-hardware"]].concat());
+        let by_env = std::process::Command::new(env!("CARGO_BIN_EXE_wattcast"))
+            .args(strict)
+            .env("WATTCAST_REQUIRE_HARDWARE", "1")
+            .output()
+            .unwrap();
+        for out in [by_flag, by_env] {
+            if software {
+                assert_eq!(out.status.code(), Some(1));
+                let e = text(&out.stderr);
+                assert_eq!(e.lines().count(), 1, "{e}");
+                assert!(e.contains(&renderer) && e.contains("software"), "{e}");
+            } else {
+                assert!(out.status.success(), "{}", text(&out.stderr));
+            }
+        }
+    });
+}
