@@ -13,6 +13,10 @@
 // Hit record (HIT_*; src/gpu/passes.rs): (t, primitive id or HIT_NONE, loop iterations,
 // HIT_FINISHED or HIT_ACTIVE). The generated prelude defines these, INF, the outputs'
 // locations (OUT_*) and the masks' axis bits (AXIS_BITS, src/gpu/layout/texels.rs).
+// Every integer a texel holds (indices, counts, primitive ids, also in the states and the
+// hit record) is read with IDX(x) and written with IDXF(i): int(x) and float(i) in the
+// thesis' coding, the biased bit pattern (floatBitsToUint) where the structure stores an
+// index of 2^24 or more (INDEX_BITS; IndexCoding in src/gpu/layout/texels.rs).
 
 uniform sampler2D u_ray_o;
 uniform sampler2D u_ray_d;
@@ -73,7 +77,7 @@ Best load_best(ivec2 px) {
     } else {
         vec4 h = texelFetch(u_hit_in, px, 0);
         b.t = h.HIT_T;
-        b.prim = int(h.HIT_PRIM);
+        b.prim = IDX(h.HIT_PRIM);
         b.cost = h.HIT_COST;
     }
     return b;
@@ -92,7 +96,7 @@ void keep_closer(inout Best b, float t, int prim) {
 void write_best(Best b, int iters, bool done) {
     vec4 h;
     h.HIT_T = b.t;
-    h.HIT_PRIM = float(b.prim);
+    h.HIT_PRIM = IDXF(b.prim);
     h.HIT_COST = b.cost + float(iters);
     h.HIT_DONE = done ? HIT_FINISHED : HIT_ACTIVE;
     o_hit = h;

@@ -20,7 +20,7 @@ void main() {
     float level = floor(s * 255.0 + 0.5);
     vec4 h = vec4(0.0);
     h.HIT_T = t;
-    h.HIT_PRIM = float(v_prim);
+    h.HIT_PRIM = IDXF(v_prim);
     h.HIT_DONE = HIT_FINISHED;
     o_hit = h;
     o_color = vec4(vec3(level / 255.0), 1.0);

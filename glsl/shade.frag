@@ -20,7 +20,7 @@ float dot3(vec3 a, vec3 b) {
 void main() {
     ivec2 px = ivec2(gl_FragCoord.xy);
     vec4 h = texelFetch(u_result, px, 0);
-    int prim = int(h.HIT_PRIM);
+    int prim = IDX(h.HIT_PRIM);
     if (prim < 0) {
         o_color = vec4(0.0, 0.0, 0.0, 1.0);
         return;

@@ -28,7 +28,7 @@ void main() {
     ivec3 neg = ivec3(lessThan(r.d, vec3(0.0))) * AXIS_BITS;
     int octant = neg.x | neg.y | neg.z;
     int base = octant * u_bvh_count;
-    int i = (u_first != 0) ? 0 : int(texelFetch(u_state0_in, px, 0).BVH_NEXT);
+    int i = (u_first != 0) ? 0 : IDX(texelFetch(u_state0_in, px, 0).BVH_NEXT);
     int it = 0;
     for (; it < u_iters && i < u_bvh_count; ++it) {
         ivec2 a = tex_addr(base + i);
@@ -39,19 +39,19 @@ void main() {
             if (ray_box_hit(r, t1.xyz, t2.xyz, far)) {
                 i += 1;
             } else {
-                i += int(t2.BVH_ESCAPE);
+                i += IDX(t2.BVH_ESCAPE);
             }
         } else {
             vec4 t3 = texelFetch(u_bvh2, a, 0);
             float t = hit_triangle(r, t1.xyz, t2.xyz, t3.xyz);
             if (t > 0.0) {
-                keep_closer(b, t, int(t2.BVH_PRIM));
+                keep_closer(b, t, IDX(t2.BVH_PRIM));
             }
             i += 1;
         }
     }
     vec4 s = vec4(0.0);
-    s.BVH_NEXT = float(i);
+    s.BVH_NEXT = IDXF(i);
     o_state0 = s;
     write_best(b, it, i >= u_bvh_count);
 }

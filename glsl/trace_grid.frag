@@ -24,8 +24,8 @@ uniform ivec3 u_grid_res;
 void cell_texel(ivec3 c, out int count, out int first) {
     int v = c.x + c.y * u_grid_res.x + c.z * u_grid_res.x * u_grid_res.y;
     vec4 t = fetch(u_grid_cells, v);
-    count = int(t.GRID_COUNT);
-    first = int(t.GRID_FIRST);
+    count = IDX(t.GRID_COUNT);
+    first = IDX(t.GRID_FIRST);
 }
 
 void main() {
@@ -63,8 +63,8 @@ void main() {
         vec4 s1 = texelFetch(u_state1_in, px, 0);
         status = s0.GRID_STATUS;
         t_max = s0.xyz;
-        cell = ivec3(s1.xyz);
-        k = int(s1.GRID_TRI);
+        cell = ivec3(IDX(s1.x), IDX(s1.y), IDX(s1.z));
+        k = IDX(s1.GRID_TRI);
     }
     if (status == GRID_INIT) {
         if (!inside) {
@@ -141,8 +141,8 @@ void main() {
     }
     vec4 s0 = vec4(t_max, 0.0);
     s0.GRID_STATUS = status;
-    vec4 s1 = vec4(vec3(cell), 0.0);
-    s1.GRID_TRI = float(k);
+    vec4 s1 = vec4(IDXF(cell.x), IDXF(cell.y), IDXF(cell.z), 0.0);
+    s1.GRID_TRI = IDXF(k);
     o_state0 = s0;
     o_state1 = s1;
     write_best(b, it, status == GRID_DONE);

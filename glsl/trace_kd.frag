@@ -37,8 +37,8 @@ void main() {
         t_max = t_exit;
     } else {
         vec4 s = texelFetch(u_state0_in, px, 0);
-        flag = int(s.KD_FLAG);
-        node = int(s.KD_NODE);
+        flag = IDX(s.KD_FLAG);
+        node = IDX(s.KD_NODE);
         t_min = s.KD_TMIN;
         t_max = s.KD_TMAX;
     }
@@ -47,8 +47,8 @@ void main() {
     int count = 0;
     if (node >= 0 && flag >= 0) {
         vec4 n = fetch(u_kd_nodes, node);
-        first = int(n.KD_INDEX);
-        count = int(n.KD_TYPE);
+        first = IDX(n.KD_INDEX);
+        count = IDX(n.KD_TYPE);
     }
     int it = 0;
     for (; it < u_iters && node >= 0; ++it) {
@@ -56,10 +56,11 @@ void main() {
         if (flag < 0) {
             // Visit a node.
             vec4 n = fetch(u_kd_nodes, node);
-            if (n.KD_TYPE < 0.0) {
-                int a = KD_AXIS_OF(n.KD_TYPE);
+            int ty = IDX(n.KD_TYPE);
+            if (ty < 0) {
+                int a = KD_AXIS_OF(ty);
                 float split = n.KD_SPLIT;
-                int left = int(n.KD_INDEX);
+                int left = IDX(n.KD_INDEX);
                 float o = r.o[a];
                 bool below = o < split || (o == split && !D_POS(r, a));
                 int near = below ? left : left + 1;
@@ -83,8 +84,8 @@ void main() {
                     }
                 }
             } else {
-                first = int(n.KD_INDEX);
-                count = int(n.KD_TYPE);
+                first = IDX(n.KD_INDEX);
+                count = ty;
                 flag = 0;
                 leaf_done = count == 0;
             }
@@ -112,8 +113,8 @@ void main() {
         }
     }
     vec4 s;
-    s.KD_FLAG = float(flag);
-    s.KD_NODE = float(node);
+    s.KD_FLAG = IDXF(flag);
+    s.KD_NODE = IDXF(node);
     s.KD_TMIN = t_min;
     s.KD_TMAX = t_max;
     o_state0 = s;

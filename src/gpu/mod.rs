@@ -22,8 +22,11 @@
 //! Möller–Trumbore, or the watertight test with conservative traversal decisions
 //! (`glsl/intersect.glsl`). Sizes are checked against the GL limits before anything is
 //! uploaded: every data texture's rows at the chosen width (Equation 3-1) against
-//! `GL_MAX_TEXTURE_SIZE`, indices against 2^24, the image against
-//! [`GlInfo::max_image`]; each refusal is one line naming the limit and the size needed.
+//! `GL_MAX_TEXTURE_SIZE`, the image against [`GlInfo::max_image`]; each refusal is one line
+//! naming the limit and the size needed. Indices of any size up to 2^31 - 3 x 2^23 are
+//! stored exactly: as the thesis' floats below 2^24, as bit patterns from there on
+//! ([`layout::texels::IndexCoding`], picked per structure; `GpuOptions::index_bits` forces
+//! the bits).
 
 pub mod context;
 pub mod layout;
@@ -41,7 +44,7 @@ use crate::base::output::Frame;
 use crate::scene::Mesh;
 use context::GlContext;
 pub use context::GlInfo;
-use layout::texels::{GlTexture, TexLayout, TriTexels};
+use layout::texels::{GlTexture, IndexCoding, TexLayout, TriTexels};
 use passes::{Cast, Programs, Targets};
 use raster::RasterMesh;
 use std::sync::Arc;
@@ -92,6 +95,11 @@ pub struct GpuOptions {
     pub kd_traversal: KdTraversal,
     /// BVH traversal (`--gpu-traversal`): the thesis' escape-index walk by default.
     pub bvh_traversal: BvhTraversal,
+    /// Store every index as bits ([`layout::texels::IndexCoding::Bits`]) even where the
+    /// thesis' floats are exact (every index below 2^24): off by default, where bits are used
+    /// only by a structure that needs them; on, the layout of huge scenes on small ones
+    /// (tests).
+    pub index_bits: bool,
 }
 
 /// The GPU Kd-tree traversals (`--gpu-traversal restart|short-stack`).
@@ -161,6 +169,7 @@ impl Default for GpuOptions {
             shade: true,
             kd_traversal: KdTraversal::Restart,
             bvh_traversal: BvhTraversal::Escape,
+            index_bits: false,
         }
     }
 }
@@ -229,6 +238,8 @@ struct StructEntry {
     tris: Arc<[Triangle]>,
     key: (u64, u32),
     tex: StructTex,
+    /// How `tex` stores integers.
+    coding: IndexCoding,
     last_use: u64,
 }
 
@@ -308,9 +319,16 @@ impl GpuSession {
     /// Compile every program of the GPU unit (a check; rendering compiles on first use).
     pub fn compile_all(&mut self) -> Result<()> {
         // The traversal passes in both variants (Möller–Trumbore and watertight), each with
-        // both texel addressings (a power-of-two width, and any other).
-        for width in [4096, 3] {
+        // both texel addressings (a power-of-two width, and any other) in the thesis' index
+        // coding, and with the power-of-two one in the bit coding.
+        let variants = [
+            (4096, IndexCoding::Float),
+            (3, IndexCoding::Float),
+            (4096, IndexCoding::Bits),
+        ];
+        for (width, coding) in variants {
             self.progs.set_tex_width(width);
+            self.progs.set_coding(coding);
             for mode in Intersect::ALL {
                 self.progs.set_intersect(mode);
                 for spec in passes::ALL_PROGRAMS {
@@ -319,6 +337,7 @@ impl GpuSession {
             }
         }
         self.progs.set_intersect(Intersect::Mt);
+        self.progs.set_coding(IndexCoding::Float);
         Ok(())
     }
 
@@ -402,16 +421,19 @@ impl GpuSession {
                 .expect("raster mesh uploaded");
             let t = self.targets.as_ref().expect("targets were just made");
             let (gl, info) = (&self.ctx.gl, &self.ctx.info);
-            return raster::draw(gl, info, &mut self.progs, t, rm, mesh, cam);
+            // Primitive ids are the only integers the raster pass writes.
+            let coding = IndexCoding::for_max(mesh.tris.len(), opts.index_bits, "raster")?;
+            return raster::draw(gl, info, &mut self.progs, t, (rm, mesh), cam, coding);
         }
         let ordered = opts.bvh_traversal == BvhTraversal::Ordered;
-        let si = self.struct_entry(mesh, &target, layout, ordered)?;
+        let si = self.struct_entry(mesh, &target, layout, (ordered, opts.index_bits))?;
         let rect = if opts.scissor {
             cam.screen_rect(&mesh.bounds)
         } else {
             Some((0, 0, cam.width, cam.height))
         };
-        let data = self.structs[si].tex.trace_data(opts.kd_traversal);
+        let s = &self.structs[si];
+        let data = s.tex.trace_data(opts.kd_traversal, s.coding);
         let c = Cast {
             data: &data,
             normals: self.meshes[mi].normals.as_ref(),
@@ -469,7 +491,8 @@ impl GpuSession {
             ..opts.clone()
         };
         let ordered = opts.bvh_traversal == BvhTraversal::Ordered;
-        let si = self.struct_entry(mesh, &target, layout, ordered)?;
+        let si = self.struct_entry(mesh, &target, layout, (ordered, opts.index_bits))?;
+        let coding = self.structs[si].coding;
         let (lw, lh) = self.ctx.info.max_image();
         let side = TRACE_RAYS_BATCH_SIDE.min(lw).min(lh).max(1) as usize;
         for batch in cast.chunks(side * side) {
@@ -477,10 +500,11 @@ impl GpuSession {
             let (hits, f) = self.trace_batch(si, &batch_rays, side, layout, &opts)?;
             out.passes = out.passes.max(f.passes);
             for (r, &k) in hits.chunks(4).zip(batch) {
-                if r[passes::HIT_PRIM] >= 0.0 {
+                let prim = coding.get(r[passes::HIT_PRIM]);
+                if prim >= 0 {
                     out.hits[k] = Some(Hit {
                         t: r[passes::HIT_T],
-                        prim: r[passes::HIT_PRIM] as u32,
+                        prim: prim as u32,
                     });
                 }
                 if r[passes::HIT_DONE] == passes::HIT_ACTIVE {
@@ -514,7 +538,8 @@ impl GpuSession {
                 layout::texels::write_rgba32f(gl, *tex, w as u32, h as u32, data);
             }
         }
-        let data = self.structs[si].tex.trace_data(opts.kd_traversal);
+        let s = &self.structs[si];
+        let data = s.tex.trace_data(opts.kd_traversal, s.coding);
         let c = Cast {
             data: &data,
             normals: None,
@@ -595,16 +620,17 @@ impl GpuSession {
         Ok(k)
     }
 
-    /// The cache entry of `target`'s textures over `mesh` at `layout` (the ordered BVH
-    /// layout with `bvh_ordered`), packed and uploaded unless cached.
+    /// The cache entry of `target`'s textures over `mesh` at `layout` (`variant`: the
+    /// ordered BVH layout, and indices as bits, as `Uploader::structure` takes them), packed
+    /// and uploaded unless cached.
     fn struct_entry(
         &mut self,
         mesh: &Mesh,
         target: &GpuTarget<'_>,
         layout: TexLayout,
-        bvh_ordered: bool,
+        variant: (bool, bool),
     ) -> Result<usize> {
-        let key = (upload::fingerprint(mesh, target, bvh_ordered), layout.width);
+        let key = (upload::fingerprint(mesh, target, variant), layout.width);
         // Every texture of the structure against GL_MAX_TEXTURE_SIZE before any is uploaded.
         for (what, n) in upload::texel_counts(mesh, target) {
             layout::texels::check_fits(n, layout, self.ctx.info.max_texture_size, what)?;
@@ -618,7 +644,7 @@ impl GpuSession {
             self.structs[k].last_use = clock;
             return Ok(k);
         }
-        let tex = self.uploader(layout).structure(mesh, target, bvh_ordered)?;
+        let (tex, coding) = self.uploader(layout).structure(mesh, target, variant)?;
         if let Some(s) = evict(&mut self.structs, MAX_STRUCTS, |s| s.last_use) {
             // SAFETY: objects of this context, dropped from the cache.
             unsafe { s.delete(&self.ctx.gl) };
@@ -627,6 +653,7 @@ impl GpuSession {
             tris: mesh.tris.clone(),
             key,
             tex,
+            coding,
             last_use: clock,
         });
         Ok(self.structs.len() - 1)
@@ -656,7 +683,7 @@ impl Drop for GpuSession {
 #[cfg(test)]
 pub(crate) mod testkit {
     use super::layout::bvh::BvhWalk;
-    use super::layout::kd::{self, KdPack};
+    use super::layout::kd::KdPack;
     use super::TexLayout;
     use crate::accel::{bvh::Bvh, kdtree::KdTree, Accel, BuildParams, Counters, Method};
     use crate::base::camera::Camera;
@@ -745,8 +772,9 @@ pub(crate) mod testkit {
 
     /// [`check_decoder`] over the faithful (default) kd-tree build, the faithful build with
     /// leaves of 2 and the SAH build, and [`check_resume`] over the faithful one, for the
-    /// node texels of Figure 4-8 walked in passes by `intersect`.
+    /// node texels of Figure 4-8 packed by `pack` and walked in passes by `intersect`.
     pub fn check_kd_layout(
+        pack: impl Fn(&KdTree, &[Triangle]) -> crate::base::error::Result<KdPack>,
         intersect: impl Fn(&KdPack, TexLayout, &Ray, u32) -> (Option<Hit>, u64),
     ) {
         let leaves_of_2 = BuildParams {
@@ -763,7 +791,7 @@ pub(crate) mod testkit {
             Cost::Unchecked,
             |mesh, params| {
                 let tree = KdTree::build_with(mesh, params);
-                let p = kd::pack(&tree, &mesh.tris).unwrap();
+                let p = pack(&tree, &mesh.tris).unwrap();
                 assert_eq!(p.nodes.len(), tree.nodes.len());
                 (tree, p)
             },
@@ -771,7 +799,7 @@ pub(crate) mod testkit {
         );
         let default = BuildParams::default();
         check_resume(
-            |mesh| kd::pack(&KdTree::build(mesh, &default), &mesh.tris).unwrap(),
+            |mesh| pack(&KdTree::build(mesh, &default), &mesh.tris).unwrap(),
             &intersect,
         );
     }

@@ -47,15 +47,19 @@
 //! Hit record channels (`HIT_*`, in the ping-pong sets and the result texture):
 //! `HIT_T` r = distance, `HIT_PRIM` g = primitive id or -1, `HIT_COST` b = loop iterations
 //! summed over passes, `HIT_DONE` a = `HIT_FINISHED` (1) when the ray has finished, else
-//! `HIT_ACTIVE` (0); a miss has `HIT_PRIM` = `HIT_NONE` (-1).
+//! `HIT_ACTIVE` (0); a miss has `HIT_PRIM` = `HIT_NONE` (-1). `HIT_PRIM` is an integer in
+//! the structure's index coding ([`IndexCoding`]: the thesis' float unless the layout
+//! stores an index of 2^24 or more), which every program of the frame is built with
+//! (`IDX`/`IDXF` in the generated prelude) and the read-back decodes; the other channels
+//! are floats.
 //!
 //! Every program's uniforms are declared here ([`ProgramSpec`]s) and looked up when it is
 //! linked; the samplers get their texture units from their place in the list.
 
 use super::context::{query_u64, FrameClock, GlInfo};
 use super::layout::texels::{
-    as_bytes_mut, new_texture, GlTexture, TexFormat, CHANNELS, RAY_D, RAY_INV, RAY_O, RGBA32F,
-    U_TRI,
+    as_bytes_mut, new_texture, GlTexture, IndexCoding, TexFormat, CHANNELS, RAY_D, RAY_INV, RAY_O,
+    RGBA32F, U_TRI,
 };
 use super::layout::{bvh, grid, kd, naive};
 use super::program::{Program, ProgramSpec, Uniform, Value};
@@ -74,7 +78,7 @@ pub const HIT_PRIM: usize = 1;
 pub const HIT_COST: usize = 2;
 pub const HIT_DONE: usize = 3;
 /// `HIT_PRIM` of a miss.
-pub const HIT_NONE: f32 = -1.0;
+pub const HIT_NONE: i32 = -1;
 /// `HIT_DONE` of a finished ray, and of one still active.
 pub const HIT_FINISHED: f32 = 1.0;
 pub const HIT_ACTIVE: f32 = 0.0;
@@ -89,7 +93,7 @@ pub const OUT_STATE1: usize = 3;
 
 pub fn glsl_defines() -> String {
     format!(
-        "#define INF uintBitsToFloat(0x{:08x}u)\n#define HIT_T {}\n#define HIT_PRIM {}\n#define HIT_COST {}\n#define HIT_DONE {}\n#define HIT_NONE {HIT_NONE:.1}\n#define HIT_FINISHED {HIT_FINISHED:.1}\n#define HIT_ACTIVE {HIT_ACTIVE:.1}\n#define OUT_RESULT {OUT_RESULT}\n#define OUT_HIT {OUT_HIT}\n#define OUT_STATE0 {OUT_STATE0}\n#define OUT_STATE1 {OUT_STATE1}\n#define BASIS64 {BASIS64}\n",
+        "#define INF uintBitsToFloat(0x{:08x}u)\n#define HIT_T {}\n#define HIT_PRIM {}\n#define HIT_COST {}\n#define HIT_DONE {}\n#define HIT_NONE {HIT_NONE}\n#define HIT_FINISHED {HIT_FINISHED:.1}\n#define HIT_ACTIVE {HIT_ACTIVE:.1}\n#define OUT_RESULT {OUT_RESULT}\n#define OUT_HIT {OUT_HIT}\n#define OUT_STATE0 {OUT_STATE0}\n#define OUT_STATE1 {OUT_STATE1}\n#define BASIS64 {BASIS64}\n",
         f32::INFINITY.to_bits(),
         CHANNELS[HIT_T],
         CHANNELS[HIT_PRIM],
@@ -113,11 +117,12 @@ pub fn all_defines() -> String {
     .concat()
 }
 
-/// The hit record of a finished miss (what a pixel no pass drew reads as).
-pub fn miss_record() -> [f32; 4] {
+/// The hit record of a finished miss (what a pixel no pass drew reads as), its primitive
+/// id in `coding`.
+pub fn miss_record(coding: IndexCoding) -> [f32; 4] {
     let mut miss = [0.0f32; 4];
     miss[HIT_T] = f32::INFINITY;
-    miss[HIT_PRIM] = HIT_NONE;
+    miss[HIT_PRIM] = coding.code(HIT_NONE as i64);
     miss[HIT_COST] = 0.0;
     miss[HIT_DONE] = HIT_FINISHED;
     miss
@@ -303,9 +308,11 @@ pub const ALL_PROGRAMS: &[&ProgramSpec] = &[
     &super::raster::RASTER_COUNT,
 ];
 
-/// What a traversal pass binds: its program, its data textures and uniforms.
+/// What a traversal pass binds: its program, its data textures and uniforms, and how the
+/// textures store integers (every program of the frame is built for it).
 pub struct TraceData<'a> {
     pub pass: &'static TracePass,
+    pub coding: IndexCoding,
     /// Sampler and texture, bound to the sampler's unit.
     pub textures: Vec<(Uniform, &'a GlTexture)>,
     pub values: Vec<(Uniform, Value<'a>)>,
@@ -514,10 +521,15 @@ pub struct Programs {
     /// of an integer modulo and division (`glsl/texfetch.glsl`; the same texel, and
     /// llvmpipe has no vector integer division). Set per frame by [`Programs::set_tex_width`].
     tex_shift: Option<u32>,
+    /// How the frame's textures and hit records store integers: every program is built
+    /// with that coding's `IDX`/`IDXF` (`IndexCoding::glsl_defines`). Set per frame by
+    /// [`Programs::set_coding`].
+    coding: IndexCoding,
 }
 
-/// A program variant: the fragment shader, its ray–triangle test, its texel addressing.
-type Key = (&'static str, Intersect, Option<u32>);
+/// A program variant: the fragment shader, its ray–triangle test, its texel addressing,
+/// its index coding.
+type Key = (&'static str, Intersect, Option<u32>, IndexCoding);
 
 impl Programs {
     pub fn new(gl: &glow::Context) -> Result<Programs> {
@@ -530,7 +542,13 @@ impl Programs {
             vao,
             intersect: Intersect::Mt,
             tex_shift: None,
+            coding: IndexCoding::Float,
         })
+    }
+
+    /// Build (and look up) the programs for integers stored as `coding` from now on.
+    pub fn set_coding(&mut self, coding: IndexCoding) {
+        self.coding = coding;
     }
 
     /// Build (and look up) the programs for data textures `width` texels wide from now on.
@@ -546,19 +564,20 @@ impl Programs {
     /// The variant key of `frag`: only the traversal passes include `intersect.glsl`.
     fn key(&self, frag: &'static str) -> Key {
         if frag.starts_with("trace_") {
-            (frag, self.intersect, self.tex_shift)
+            (frag, self.intersect, self.tex_shift, self.coding)
         } else {
-            (frag, Intersect::Mt, self.tex_shift)
+            (frag, Intersect::Mt, self.tex_shift, self.coding)
         }
     }
 
-    /// The `#define`s `frag` is built with (the layout constants, plus the test's switch
-    /// and the texel addressing).
+    /// The `#define`s `frag` is built with (the layout constants, plus the test's switch,
+    /// the texel addressing and the index coding).
     fn defines_for(&self, key: Key) -> String {
         let shift = key
             .2
             .map(|s| format!("#define TEX_SHIFT {s}\n"))
-            .unwrap_or_default();
+            .unwrap_or_default()
+            + &key.3.glsl_defines();
         match key.1 {
             Intersect::Mt => format!("{}{shift}", self.defines),
             Intersect::Watertight => {
@@ -621,7 +640,7 @@ impl Programs {
             uniforms: &[],
         };
         for &m in modes {
-            let defines = self.defines_for(("", m, self.tex_shift));
+            let defines = self.defines_for(("", m, self.tex_shift, self.coding));
             let p = Program::build(gl, info, &defines, &spec, Some(text))?;
             // SAFETY: the program was just built on this context.
             unsafe { p.delete(gl) };
@@ -738,8 +757,15 @@ pub unsafe fn read_rgba8(
 }
 
 /// Turn the read-back result record and shade image (GL rows, bottom-up) into a [`Frame`]
-/// (row 0 at the top). `cost` overrides the record's cost channel when given.
-pub fn assemble(w: u32, h: u32, result: &[f32], shade: &[u8], cost: Option<&[f32]>) -> Frame {
+/// (row 0 at the top), primitive ids decoded from `coding`. `cost` overrides the record's
+/// cost channel when given.
+pub fn assemble(
+    (w, h): (u32, u32),
+    result: &[f32],
+    shade: &[u8],
+    cost: Option<&[f32]>,
+    coding: IndexCoding,
+) -> Frame {
     let n = w as usize * h as usize;
     let mut f = Frame {
         width: w,
@@ -755,8 +781,9 @@ pub fn assemble(w: u32, h: u32, result: &[f32], shade: &[u8], cost: Option<&[f32
             let src = y * w as usize + i;
             let dst = j * w as usize + i;
             let r = &result[src * 4..src * 4 + 4];
-            if r[HIT_PRIM] >= 0.0 {
-                f.prim[dst] = r[HIT_PRIM] as u32;
+            let prim = coding.get(r[HIT_PRIM]);
+            if prim >= 0 {
+                f.prim[dst] = prim as u32;
                 f.depth[dst] = r[HIT_T];
             }
             let c = cost.map_or(r[HIT_COST], |c| c[src]);
@@ -769,15 +796,15 @@ pub fn assemble(w: u32, h: u32, result: &[f32], shade: &[u8], cost: Option<&[f32
 
 /// Scissoring: the pixels outside `rect` (rows from the top; `None`: all of them) were not
 /// drawn this frame; their read-back texels (GL rows, bottom-up) become a finished miss at
-/// no cost, and black.
+/// no cost (its id in `coding`), and black.
 fn outside_is_miss(
-    w: u32,
-    h: u32,
+    (w, h): (u32, u32),
     rect: Option<(u32, u32, u32, u32)>,
     result: &mut [f32],
     shade: &mut [u8],
+    coding: IndexCoding,
 ) {
-    let miss = miss_record();
+    let miss = miss_record(coding);
     let (i0, j0, i1, j1) = rect.unwrap_or((0, 0, 0, 0));
     for y in 0..h {
         let j = h - 1 - y;
@@ -865,6 +892,7 @@ fn prepare(
 ) -> Result<()> {
     progs.set_intersect(opts.intersect);
     progs.set_tex_width(c.tex_width);
+    progs.set_coding(c.data.coding);
     let trace = &c.data.pass.program;
     if opts.intersect == Intersect::Watertight {
         watertight_available(trace.frag)?;
@@ -1117,8 +1145,9 @@ unsafe fn read_back(
         [0u8, 0, 0, 255].repeat(w as usize * h as usize)
     };
     gl_check(gl, "reading back the frame")?;
+    let coding = c.data.coding;
     if opts.scissor {
-        outside_is_miss(w, h, c.rect, &mut result, &mut shade);
+        outside_is_miss((w, h), c.rect, &mut result, &mut shade, coding);
     }
-    Ok(assemble(w, h, &result, &shade, None))
+    Ok(assemble((w, h), &result, &shade, None, coding))
 }

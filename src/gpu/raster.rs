@@ -5,14 +5,16 @@
 //! rasterisation rules and the depth buffer's resolution decide differently from the ray
 //! caster, at triangle edges and near-coincident surfaces.
 //!
-//! Each vertex carries its triangle's primitive id and unit normal (flat), so the
-//! fragment shader writes the same hit record as the ray caster's result (distance from
-//! the eye to the interpolated point, primitive id) and the same head-light grey.
+//! Each vertex carries its triangle's primitive id (a `uint` attribute, exact at any size)
+//! and unit normal (flat), so the fragment shader writes the same hit record as the ray
+//! caster's result (distance from the eye to the interpolated point, primitive id in the
+//! index coding of [`crate::gpu::layout::texels`]: the thesis' float below 2^24 triangles,
+//! bits from there on) and the same head-light grey.
 //! The cost map is the depth complexity: every fragment rasterised, counted in a second,
 //! untimed draw with additive blending.
 
 use super::context::{FrameClock, GlInfo};
-use super::layout::texels::INDEX_LIMIT;
+use super::layout::texels::IndexCoding;
 use super::passes::{
     assemble, gl_check, miss_record, read_f32, read_rgba8, Programs, Targets, U_EYE,
 };
@@ -75,10 +77,12 @@ pub struct RasterMesh {
 
 impl RasterMesh {
     pub fn upload(gl: &glow::Context, mesh: &Mesh) -> Result<RasterMesh> {
-        if mesh.tris.len() >= INDEX_LIMIT {
+        // Vertices are counted by a GLint.
+        if mesh.active.len() > i32::MAX as usize / 3 {
             return Err(Error::unavailable(format!(
-                "raster: {} triangles: primitive ids above 2^24 do not fit a float32 render target exactly",
-                mesh.tris.len()
+                "raster: {} triangles are more vertices than one draw call takes ({} triangles at most)",
+                mesh.active.len(),
+                i32::MAX / 3
             )));
         }
         let mut bytes: Vec<u8> = Vec::with_capacity(mesh.active.len() * 3 * STRIDE as usize);
@@ -177,20 +181,21 @@ pub fn view_projection(cam: &RayGen, mesh: &Mesh) -> DMat4 {
     proj * view
 }
 
-/// Draw one raster frame.
+/// Draw one raster frame, its primitive ids written in `coding`.
 pub fn draw(
     gl: &glow::Context,
     info: &GlInfo,
     progs: &mut Programs,
     t: &Targets,
-    rm: &RasterMesh,
-    mesh: &Mesh,
+    (rm, mesh): (&RasterMesh, &Mesh),
     cam: &RayGen,
+    coding: IndexCoding,
 ) -> Result<GpuFrame> {
     let (w, h) = (t.width, t.height);
     let mvp = view_projection(cam, mesh);
     let m: Vec<f32> = mvp.to_cols_array().iter().map(|&x| x as f32).collect();
     let m: [f32; 16] = m.try_into().expect("16 entries");
+    progs.set_coding(coding);
     progs.get(gl, info, &RASTER)?;
     progs.get(gl, info, &RASTER_COUNT)?;
     // SAFETY: objects of this context; the programs were built above.
@@ -204,7 +209,7 @@ pub fn draw(
         gl.disable(glow::CULL_FACE);
         gl.color_mask(true, true, true, true);
         gl.depth_mask(true);
-        gl.clear_buffer_f32_slice(glow::COLOR, RASTER_HIT as u32, &miss_record());
+        gl.clear_buffer_f32_slice(glow::COLOR, RASTER_HIT as u32, &miss_record(coding));
         gl.clear_buffer_f32_slice(glow::COLOR, RASTER_COLOR as u32, &[0.0, 0.0, 0.0, 1.0]);
         gl.clear_buffer_f32_slice(glow::DEPTH, 0, &[1.0]);
         gl.enable(glow::DEPTH_TEST);
@@ -224,7 +229,7 @@ pub fn draw(
         let shade = read_rgba8(gl, t.raster_fbo, color, w, h);
         gl_check(gl, "the raster baseline")?;
         Ok(GpuFrame {
-            frame: assemble(w, h, &result, &shade, Some(&count)),
+            frame: assemble((w, h), &result, &shade, Some(&count), coding),
             passes: 1,
             unfinished: 0,
             gpu_ms,

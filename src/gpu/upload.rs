@@ -3,7 +3,7 @@
 //! from them ([`StructTex::trace_data`]), the fingerprint the session's cache keys them by,
 //! and the texel counts checked against `GL_MAX_TEXTURE_SIZE` before anything is packed.
 
-use super::layout::texels::{GlTexture, TexLayout, Texels, TriTexels, U_TRI};
+use super::layout::texels::{GlTexture, IndexCoding, TexLayout, Texels, TriTexels, U_TRI};
 use super::layout::{bvh, bvh_ordered, grid, kd, naive};
 use super::passes::{self, TraceData};
 use super::program::Value;
@@ -36,10 +36,14 @@ impl Fingerprint {
     }
 }
 
-/// The fingerprint of what `target` (the ordered BVH layout with `bvh_ordered`) packs
-/// from `mesh`: what the structure is and its arrays (the session compares the mesh's
-/// triangle array apart).
-pub fn fingerprint(mesh: &Mesh, target: &GpuTarget<'_>, bvh_ordered: bool) -> u64 {
+/// The fingerprint of what `target` (the ordered BVH layout with `bvh_ordered`, indices
+/// as bits with `index_bits`) packs from `mesh`: what the structure is and its arrays (the
+/// session compares the mesh's triangle array apart).
+pub fn fingerprint(
+    mesh: &Mesh,
+    target: &GpuTarget<'_>,
+    (bvh_ordered, index_bits): (bool, bool),
+) -> u64 {
     let mut f = Fingerprint::new(match target {
         GpuTarget::Naive => 1,
         GpuTarget::Grid(_) => 2,
@@ -48,6 +52,7 @@ pub fn fingerprint(mesh: &Mesh, target: &GpuTarget<'_>, bvh_ordered: bool) -> u6
         GpuTarget::Bvh(_) => 4,
         GpuTarget::Raster => 5,
     });
+    f.word(index_bits as u32);
     f.word(mesh.tris.len() as u32);
     match target {
         GpuTarget::Naive => f.words(mesh.active.iter().copied()),
@@ -164,54 +169,61 @@ impl Uploader<'_> {
         self.upload3(&t.v, what)
     }
 
-    /// Pack `target` over `mesh` (the ordered BVH layout with `bvh_ordered`) and upload it.
+    /// Pack `target` over `mesh` (the ordered BVH layout with `bvh_ordered`, every index as
+    /// bits with `index_bits`) and upload it; the textures and the index coding they use.
     pub fn structure(
         &self,
         mesh: &Mesh,
         target: &GpuTarget<'_>,
-        bvh_ordered: bool,
-    ) -> Result<StructTex> {
+        (bvh_ordered, index_bits): (bool, bool),
+    ) -> Result<(StructTex, IndexCoding)> {
+        let bits = index_bits;
         Ok(match target {
             GpuTarget::Naive => {
-                let p = naive::pack(mesh)?;
-                StructTex::Naive {
+                let p = naive::pack_with(mesh, bits)?;
+                let t = StructTex::Naive {
                     count: p.tris.len() as i32,
                     tris: self.upload_tris(&p.tris, "naive triangles")?,
-                }
+                };
+                (t, p.tris.coding)
             }
             GpuTarget::Grid(g) => {
-                let p = grid::pack(g, &mesh.tris)?;
-                StructTex::Grid {
+                let p = grid::pack_with(g, &mesh.tris, bits)?;
+                let t = StructTex::Grid {
                     cells: self.upload(&p.cells, "grid cells")?,
                     tris: self.upload_tris(&p.tris, "grid triangles")?,
                     min: p.min.to_array(),
                     max: p.max.to_array(),
                     voxel: p.voxel.to_array(),
                     res: p.res.map(|r| r as i32),
-                }
+                };
+                (t, p.tris.coding)
             }
             GpuTarget::Kd(k) => {
-                let p = kd::pack(k, &mesh.tris)?;
-                StructTex::Kd {
+                let p = kd::pack_with(k, &mesh.tris, bits)?;
+                let t = StructTex::Kd {
                     nodes: self.upload(&p.nodes, "kd-tree nodes")?,
                     tris: self.upload_tris(&p.tris, "kd-tree triangles")?,
                     min: p.min.to_array(),
                     max: p.max.to_array(),
-                }
+                };
+                (t, p.tris.coding)
             }
             GpuTarget::Bvh(b) if bvh_ordered => {
-                let p = bvh_ordered::pack(b, &mesh.tris)?;
-                StructTex::BvhOrdered {
+                let p = bvh_ordered::pack_with(b, &mesh.tris, bits)?;
+                let t = StructTex::BvhOrdered {
                     count: p.count as i32,
                     tex: self.upload3(&p.tex, "bvh threads")?,
-                }
+                };
+                (t, p.coding)
             }
             GpuTarget::Bvh(b) => {
-                let p = bvh::pack(b, &mesh.tris)?;
-                StructTex::Bvh {
+                let p = bvh::pack_with(b, &mesh.tris, bits)?;
+                let t = StructTex::Bvh {
                     count: p.count() as i32,
                     tex: self.upload3(&p.tex, "bvh")?,
-                }
+                };
+                (t, p.coding)
             }
             GpuTarget::Raster => unreachable!("the raster baseline uploads no structure"),
         })
@@ -226,11 +238,13 @@ fn tri_textures(
 }
 
 impl StructTex {
-    /// What the traversal pass of this structure binds (the Kd-tree's with `kd`).
-    pub fn trace_data(&self, kd: KdTraversal) -> TraceData<'_> {
+    /// What the traversal pass of this structure binds (the Kd-tree's with `kd`), its
+    /// integers stored as `coding`.
+    pub fn trace_data(&self, kd: KdTraversal, coding: IndexCoding) -> TraceData<'_> {
         match self {
             StructTex::Naive { tris, count } => TraceData {
                 pass: &passes::TRACE_NAIVE,
+                coding,
                 textures: tri_textures(tris).collect(),
                 values: vec![(naive::U_TRI_COUNT, Value::I32(*count))],
             },
@@ -243,6 +257,7 @@ impl StructTex {
                 res,
             } => TraceData {
                 pass: &passes::TRACE_GRID,
+                coding,
                 textures: std::iter::once((grid::U_GRID_CELLS, cells))
                     .chain(tri_textures(tris))
                     .collect(),
@@ -264,6 +279,7 @@ impl StructTex {
                     KdTraversal::Restart => &passes::TRACE_KD,
                     KdTraversal::ShortStack => &passes::TRACE_KD_SHORTSTACK,
                 },
+                coding,
                 textures: std::iter::once((kd::U_KD_NODES, nodes))
                     .chain(tri_textures(tris))
                     .collect(),
@@ -279,6 +295,7 @@ impl StructTex {
                 } else {
                     &passes::TRACE_BVH_ORDERED
                 },
+                coding,
                 textures: bvh::U_BVH.into_iter().zip(tex).collect(),
                 values: vec![(bvh::U_BVH_COUNT, Value::I32(*count))],
             },

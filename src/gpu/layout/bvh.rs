@@ -19,6 +19,11 @@
 //! (`2N - 1` for N triangles when every leaf holds one): added to the node's index it jumps
 //! past the subtree. Uniform: `u_bvh_count`, the number of texels.
 //!
+//! `BVH_ESCAPE`, `BVH_PRIM` and the state's `BVH_NEXT` are integers in the layout's
+//! [`IndexCoding`] (the thesis' floats unless the texels or the triangles reach 2^24;
+//! [`crate::gpu::layout::texels`]); `BVH_FLAG` is the float 0 or 1 in both codings.
+//! [`seq_texels`] writes a texel and [`texel_of`] reads it as the shaders do.
+//!
 //! ## Traversal
 //!
 //! From texel 0: at an inner node the ray is tested against the box (Woo's slab test over
@@ -38,10 +43,10 @@
 //! [`crate::base::intersect::watertight`].
 
 use crate::accel::bvh::Bvh;
-use crate::base::error::{Error, Result};
+use crate::base::error::Result;
 use crate::base::geom::{keep_closer, Aabb, Hit, Ray, Triangle, Vec3};
 use crate::base::intersect::{ray_box, ray_box_conservative, Intersect};
-use crate::gpu::layout::texels::{in_passes, index_f32, TexLayout, Texels, CHANNELS, INDEX_LIMIT};
+use crate::gpu::layout::texels::{in_passes, IndexCoding, TexLayout, Texels, CHANNELS};
 use crate::gpu::program::Uniform;
 
 /// Texture 1 alpha: what the texel is.
@@ -81,6 +86,8 @@ pub fn glsl_defines() -> String {
 #[derive(Clone, Debug)]
 pub struct BvhPack {
     pub tex: [Texels; 3],
+    /// How the integers are stored.
+    pub coding: IndexCoding,
     /// The shader variant the decoder runs: `Intersect::Watertight` tests boxes with
     /// [`ray_box_conservative`] and triangles with the watertight test.
     pub intersect: Intersect,
@@ -103,6 +110,52 @@ pub(super) fn subtree_texels(bvh: &Bvh) -> Vec<usize> {
     size
 }
 
+/// One texel of a Figure 4-13 sequence, as the shaders read it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum SeqTexel {
+    /// An inner node: its box, and the texels of its subtree.
+    Box { bounds: Aabb, escape: i64 },
+    /// A leaf's triangle and its primitive id.
+    Tri { tri: Triangle, prim: u32 },
+}
+
+/// The texels of `x` in the three textures, its integers coded with `coding`.
+pub fn seq_texels(x: &SeqTexel, coding: IndexCoding) -> Result<[[f32; 4]; 3]> {
+    Ok(match *x {
+        SeqTexel::Box { bounds, escape } => {
+            let (lo, hi) = (bounds.min, bounds.max);
+            let mut a = [lo.x, lo.y, lo.z, 0.0];
+            let mut b = [hi.x, hi.y, hi.z, 0.0];
+            a[BVH_FLAG] = BVH_BOX;
+            b[BVH_ESCAPE] = coding.put(escape, "bvh escape offset")?;
+            [a, b, [0.0; 4]]
+        }
+        SeqTexel::Tri { tri: t, prim } => {
+            let mut a = [t.v[0].x, t.v[0].y, t.v[0].z, 0.0];
+            let mut b = [t.v[1].x, t.v[1].y, t.v[1].z, 0.0];
+            a[BVH_FLAG] = BVH_TRI;
+            b[BVH_PRIM] = coding.put(prim as i64, "bvh primitive id")?;
+            [a, b, [t.v[2].x, t.v[2].y, t.v[2].z, 0.0]]
+        }
+    })
+}
+
+/// The texels `t` of the three textures decoded by the flag of the first.
+pub fn texel_of(t: [[f32; 4]; 3], coding: IndexCoding) -> SeqTexel {
+    let [a, b, c] = t.map(|x| Vec3::new(x[0], x[1], x[2]));
+    if t[0][BVH_FLAG] == BVH_BOX {
+        SeqTexel::Box {
+            bounds: Aabb::new(a, b),
+            escape: coding.get(t[1][BVH_ESCAPE]),
+        }
+    } else {
+        SeqTexel::Tri {
+            tri: Triangle::new(a, b, c),
+            prim: coding.get(t[1][BVH_PRIM]) as u32,
+        }
+    }
+}
+
 /// Append node `i` of `bvh` (built over `tris`) to `tex` as Figure 4-13 lays it out: a
 /// leaf's triangles inline, or an inner node's box with escape offset `escape`.
 pub(super) fn push_node(
@@ -110,29 +163,27 @@ pub(super) fn push_node(
     bvh: &Bvh,
     i: usize,
     tris: &[Triangle],
-    escape: usize,
+    (escape, coding): (usize, IndexCoding),
 ) -> Result<()> {
     let node = &bvh.nodes[i];
+    let mut push = |x: SeqTexel| -> Result<()> {
+        for (t, texel) in tex.iter_mut().zip(seq_texels(&x, coding)?) {
+            t.push(texel);
+        }
+        Ok(())
+    };
     if node.is_leaf() {
         for &id in &bvh.prims[node.index as usize..(node.index + node.count) as usize] {
-            let t = &tris[id as usize];
-            let mut a = [t.v[0].x, t.v[0].y, t.v[0].z, 0.0];
-            let mut b = [t.v[1].x, t.v[1].y, t.v[1].z, 0.0];
-            a[BVH_FLAG] = BVH_TRI;
-            b[BVH_PRIM] = index_f32(id as usize, "bvh primitive id")?;
-            tex[0].push(a);
-            tex[1].push(b);
-            tex[2].push([t.v[2].x, t.v[2].y, t.v[2].z, 0.0]);
+            push(SeqTexel::Tri {
+                tri: tris[id as usize],
+                prim: id,
+            })?;
         }
     } else {
-        let (lo, hi) = (node.bounds.min, node.bounds.max);
-        let mut a = [lo.x, lo.y, lo.z, 0.0];
-        let mut b = [hi.x, hi.y, hi.z, 0.0];
-        a[BVH_FLAG] = BVH_BOX;
-        b[BVH_ESCAPE] = index_f32(escape, "bvh escape offset")?;
-        tex[0].push(a);
-        tex[1].push(b);
-        tex[2].push([0.0; 4]);
+        push(SeqTexel::Box {
+            bounds: node.bounds,
+            escape: escape as i64,
+        })?;
     }
     Ok(())
 }
@@ -146,39 +197,46 @@ pub(super) fn textures(n: usize) -> [Texels; 3] {
     ]
 }
 
-/// Pack `bvh` built over `tris` (the mesh's triangles).
+/// Pack `bvh` built over `tris` (the mesh's triangles), with the thesis' float indices
+/// where they are exact.
 pub fn pack(bvh: &Bvh, tris: &[Triangle]) -> Result<BvhPack> {
+    pack_with(bvh, tris, false)
+}
+
+/// As [`pack`], with the bit coding of indices even where floats would be exact when
+/// `force_bits` is set.
+pub fn pack_with(bvh: &Bvh, tris: &[Triangle], force_bits: bool) -> Result<BvhPack> {
     let size = subtree_texels(bvh);
     let total = size.first().copied().unwrap_or(0);
-    if total >= INDEX_LIMIT {
-        return Err(Error::unavailable(format!(
-            "bvh: {total} texels are more than a float32 index can address exactly (2^24 = {INDEX_LIMIT})"
-        )));
-    }
+    // Escape offsets and the next texel up to the texel count; primitive ids.
+    let coding = IndexCoding::for_max(total.max(tris.len()), force_bits, "bvh")?;
     let mut tex = textures(total);
     for (i, &escape) in size.iter().enumerate() {
-        push_node(&mut tex, bvh, i, tris, escape)?;
+        push_node(&mut tex, bvh, i, tris, (escape, coding))?;
     }
     debug_assert_eq!(tex[0].len(), total);
     Ok(BvhPack {
         tex,
+        coding,
         intersect: Intersect::Mt,
     })
 }
 
-/// The resume state of one ray (Figure 4-15): the next texel.
+/// The resume state of one ray (Figure 4-15, decoded): the next texel.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct BvhState {
-    pub next: f32,
+    pub next: u32,
 }
 
-/// One Figure 4-13 texel sequence: `count` texels of `tex` from texel `base`, walked as
-/// Figure 4-14 with the ray–box and ray–triangle tests of `intersect`.
+/// One Figure 4-13 texel sequence: `count` texels of `tex` from texel `base`, its integers
+/// coded with `coding`, walked as Figure 4-14 with the ray–box and ray–triangle tests of
+/// `intersect`.
 #[derive(Clone, Copy, Debug)]
 pub struct Sequence<'a> {
     pub tex: &'a [Texels; 3],
     pub base: u32,
     pub count: usize,
+    pub coding: IndexCoding,
     pub intersect: Intersect,
 }
 
@@ -199,42 +257,31 @@ pub trait BvhWalk {
         iters: u32,
     ) -> u32 {
         let s = self.sequence(ray);
-        let mut i = st.next as i32;
+        let mut i = st.next as i64;
         let mut it = 0;
-        while it < iters && i < s.count as i32 {
+        while it < iters && i < s.count as i64 {
             it += 1;
             let k = s.base + i as u32;
-            let a = s.tex[0].fetch(layout, k);
-            let b = s.tex[1].fetch(layout, k);
-            if a[BVH_FLAG] == BVH_BOX {
-                // Step: test the box; enter it, or jump past the subtree.
-                let bx = Aabb::new(Vec3::new(a[0], a[1], a[2]), Vec3::new(b[0], b[1], b[2]));
-                let far = best.map_or(f32::INFINITY, |h| h.t);
-                let hit = match s.intersect {
-                    Intersect::Mt => ray_box(ray, &bx, 0.0, far),
-                    Intersect::Watertight => ray_box_conservative(ray, &bx, 0.0, far),
-                };
-                if hit.is_some() {
+            match texel_of(s.tex.each_ref().map(|t| t.fetch(layout, k)), s.coding) {
+                SeqTexel::Box { bounds, escape } => {
+                    // Step: test the box; enter it, or jump past the subtree.
+                    let far = best.map_or(f32::INFINITY, |h| h.t);
+                    let hit = match s.intersect {
+                        Intersect::Mt => ray_box(ray, &bounds, 0.0, far),
+                        Intersect::Watertight => ray_box_conservative(ray, &bounds, 0.0, far),
+                    };
+                    i += if hit.is_some() { 1 } else { escape };
+                }
+                SeqTexel::Tri { tri, prim } => {
+                    // Step: intersect the inline triangle.
+                    if let Some(t) = s.intersect.hit(ray, &tri) {
+                        keep_closer(best, Hit { t, prim });
+                    }
                     i += 1;
-                } else {
-                    i += b[BVH_ESCAPE] as i32;
                 }
-            } else {
-                // Step: intersect the inline triangle.
-                let c = s.tex[2].fetch(layout, k);
-                let tri = Triangle::new(
-                    Vec3::new(a[0], a[1], a[2]),
-                    Vec3::new(b[0], b[1], b[2]),
-                    Vec3::new(c[0], c[1], c[2]),
-                );
-                if let Some(t) = s.intersect.hit(ray, &tri) {
-                    let prim = b[BVH_PRIM] as u32;
-                    keep_closer(best, Hit { t, prim });
-                }
-                i += 1;
             }
         }
-        st.next = i as f32;
+        st.next = i as u32;
         it
     }
 
@@ -268,6 +315,7 @@ impl BvhWalk for BvhPack {
             tex: &self.tex,
             base: 0,
             count: self.count(),
+            coding: self.coding,
             intersect: self.intersect,
         }
     }
@@ -297,7 +345,69 @@ mod tests {
             if p.tex[0].data[0][BVH_FLAG] == BVH_BOX {
                 assert_eq!(p.tex[1].data[0][BVH_ESCAPE] as usize, p.count());
             }
+            assert_eq!(p.coding, IndexCoding::Float);
         }
+    }
+
+    /// Escape offsets and primitive ids beyond 2^24 (texels coded alone, no tree of that
+    /// size built) decode to the same values in the bit coding; the float coding refuses
+    /// them.
+    #[test]
+    fn texels_hold_escapes_and_ids_beyond_2_24() {
+        use crate::gpu::layout::texels::{BITS_LIMIT, INDEX_LIMIT};
+        let bounds = Aabb::new(Vec3::ZERO, Vec3::ONE);
+        let tri = Triangle::new(Vec3::ZERO, Vec3::X, Vec3::Y);
+        for v in [INDEX_LIMIT, 16_786_357, (1 << 30) + 1, BITS_LIMIT - 1] {
+            for x in [
+                SeqTexel::Box {
+                    bounds,
+                    escape: v as i64,
+                },
+                SeqTexel::Tri {
+                    tri,
+                    prim: v as u32,
+                },
+            ] {
+                let t = seq_texels(&x, IndexCoding::Bits).unwrap();
+                assert_eq!(texel_of(t, IndexCoding::Bits), x);
+                assert!(seq_texels(&x, IndexCoding::Float).is_err());
+            }
+        }
+        // A box missed jumps by the decoded escape offset: past the end of a sequence
+        // whose count lies beyond 2^24.
+        let count = INDEX_LIMIT + 9;
+        let mut tex = textures(1);
+        let t = seq_texels(
+            &SeqTexel::Box {
+                bounds,
+                escape: count as i64,
+            },
+            IndexCoding::Bits,
+        )
+        .unwrap();
+        for (x, texel) in tex.iter_mut().zip(t) {
+            x.push(texel);
+        }
+        let s = Sequence {
+            tex: &tex,
+            base: 0,
+            count,
+            coding: IndexCoding::Bits,
+            intersect: Intersect::Mt,
+        };
+        struct One<'a>(Sequence<'a>);
+        impl BvhWalk for One<'_> {
+            fn sequence(&self, _: &Ray) -> Sequence<'_> {
+                self.0
+            }
+        }
+        let away = Ray::new(Vec3::splat(-1.0), Vec3::new(-1.0, 0.0, 0.0));
+        let mut st = BvhState::default();
+        assert_eq!(
+            One(s).trace(TexLayout::new(4096).unwrap(), &away, &mut st, &mut None, 8),
+            1
+        );
+        assert_eq!(st.next as usize, count);
     }
 
     /// The watertight decoder against the CPU BVH's watertight traversal and the watertight

@@ -29,7 +29,10 @@
 //! box min and `BVH_FLAG` = `BVH_BOX` / box max and `BVH_ESCAPE`; triangle: v0 and
 //! `BVH_FLAG` = `BVH_TRI` / v1 and `BVH_PRIM` / v2), with the same channel constants; the
 //! escape offset is relative, so it needs no rebasing. Eight times the escape layout's
-//! memory: the price of ordering without a stack.
+//! memory: the price of ordering without a stack. The integers are coded as in the escape
+//! layout ([`IndexCoding`]: the thesis' floats unless a thread's texels or the triangles
+//! reach 2^24); the shaders address texel `o N + i` with GLSL ints, so `8 N` must stay
+//! below [`BITS_LIMIT`].
 //!
 //! ## Resume state: one state texture, as Figure 4-15
 //!
@@ -42,7 +45,7 @@ use crate::accel::bvh::Bvh;
 use crate::base::error::{Error, Result};
 use crate::base::geom::{Ray, Triangle, Vec3};
 use crate::base::intersect::Intersect;
-use crate::gpu::layout::texels::{axis_bit, Texels, INDEX_LIMIT};
+use crate::gpu::layout::texels::{axis_bit, IndexCoding, Texels, BITS_LIMIT};
 
 /// Threads, one per direction octant.
 pub const OCTANTS: usize = 8;
@@ -61,6 +64,8 @@ pub struct BvhOrderedPack {
     pub tex: [Texels; 3],
     /// Texels per sequence (`u_bvh_count`).
     pub count: usize,
+    /// How the integers are stored.
+    pub coding: IndexCoding,
 }
 
 /// Each inner node's ordering axis, and whether its left child is the upper one along it
@@ -90,17 +95,26 @@ fn orders(bvh: &Bvh) -> Vec<(usize, bool)> {
         .collect()
 }
 
-/// Pack `bvh` built over `tris` (the mesh's triangles).
+/// Pack `bvh` built over `tris` (the mesh's triangles), with the thesis' float indices
+/// where they are exact.
 pub fn pack(bvh: &Bvh, tris: &[Triangle]) -> Result<BvhOrderedPack> {
+    pack_with(bvh, tris, false)
+}
+
+/// As [`pack`], with the bit coding of indices even where floats would be exact when
+/// `force_bits` is set.
+pub fn pack_with(bvh: &Bvh, tris: &[Triangle], force_bits: bool) -> Result<BvhOrderedPack> {
     // Texels per subtree (the escape offsets), whatever the order of the children.
     let size = subtree_texels(bvh);
     let count = size.first().copied().unwrap_or(0);
-    if count * OCTANTS >= INDEX_LIMIT {
+    if count * OCTANTS >= BITS_LIMIT {
         return Err(Error::unavailable(format!(
-            "bvh: {} texels in eight threads are more than a float32 index can address exactly (2^24 = {INDEX_LIMIT})",
+            "bvh: {} texels in eight threads are more than a GLSL int addresses (limit {BITS_LIMIT})",
             count * OCTANTS
         )));
     }
+    // Escape offsets and the next texel within a thread; primitive ids.
+    let coding = IndexCoding::for_max(count.max(tris.len()), force_bits, "bvh")?;
     let order = orders(bvh);
     let mut tex = textures(count * OCTANTS);
     for o in 0..OCTANTS {
@@ -110,7 +124,7 @@ pub fn pack(bvh: &Bvh, tris: &[Triangle]) -> Result<BvhOrderedPack> {
         // Depth-first, the nearer child for octant `o` first.
         let mut todo = vec![0usize];
         while let Some(i) = todo.pop() {
-            push_node(&mut tex, bvh, i, tris, size[i])?;
+            push_node(&mut tex, bvh, i, tris, (size[i], coding))?;
             let node = &bvh.nodes[i];
             if !node.is_leaf() {
                 let (axis, swap) = order[i];
@@ -126,7 +140,7 @@ pub fn pack(bvh: &Bvh, tris: &[Triangle]) -> Result<BvhOrderedPack> {
         }
         debug_assert_eq!(tex[0].len(), (o + 1) * count);
     }
-    Ok(BvhOrderedPack { tex, count })
+    Ok(BvhOrderedPack { tex, count, coding })
 }
 
 impl BvhWalk for BvhOrderedPack {
@@ -137,6 +151,7 @@ impl BvhWalk for BvhOrderedPack {
             tex: &self.tex,
             base: (octant(ray.d) * self.count) as u32,
             count: self.count,
+            coding: self.coding,
             intersect: Intersect::Mt,
         }
     }

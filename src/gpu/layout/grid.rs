@@ -16,6 +16,10 @@
 //! | `GRID_FIRST` g | triangle texel of its first triangle in the vertex textures      |
 //! | b, a           | unused (0)                                                       |
 //!
+//! Counts, triangle texels, primitive ids and the state's voxel indices and `GRID_TRI` are
+//! integers in the layout's [`IndexCoding`] (the thesis' floats unless the triangle count,
+//! the triangle texels or the voxels reach 2^24; [`crate::gpu::layout::texels`]).
+//!
 //! The triangle vertex textures ([`TriTexels`]) hold `cell_tris` in order: each voxel's
 //! triangles consecutively, a triangle repeated in every voxel it overlaps (the thesis
 //! trades that memory for one less indirection).
@@ -45,12 +49,10 @@
 //! `1 + 2 gamma(3)`), exactly as the CPU grid's watertight traversal decides.
 
 use crate::accel::grid::Grid;
-use crate::base::error::{Error, Result};
+use crate::base::error::Result;
 use crate::base::geom::{keep_closer, Hit, Ray, Triangle, Vec3};
 use crate::base::intersect::{ray_box, ray_box_conservative, Intersect, T_WIDEN};
-use crate::gpu::layout::texels::{
-    in_passes, index_f32, TexLayout, Texels, TriTexels, CHANNELS, INDEX_LIMIT,
-};
+use crate::gpu::layout::texels::{in_passes, IndexCoding, TexLayout, Texels, TriTexels, CHANNELS};
 use crate::gpu::program::Uniform;
 
 /// Cell texel channels.
@@ -63,7 +65,7 @@ pub const GRID_WALK: f32 = 1.0;
 pub const GRID_DONE: f32 = 2.0;
 /// State 1, alpha: the next triangle of the voxel, or `GRID_STEP`.
 pub const GRID_TRI: usize = 3;
-pub const GRID_STEP: f32 = -1.0;
+pub const GRID_STEP: i32 = -1;
 
 /// The grid's uniforms: the cell texture, then the box, voxel size and resolution.
 pub const U_GRID_CELLS: Uniform = Uniform::sampler("u_grid_cells");
@@ -82,7 +84,7 @@ pub const UNIFORMS: &[Uniform] = &[
 /// The GLSL constants of this layout.
 pub fn glsl_defines() -> String {
     format!(
-        "#define GRID_COUNT {}\n#define GRID_FIRST {}\n#define GRID_STATUS {}\n#define GRID_INIT {:.1}\n#define GRID_WALK {:.1}\n#define GRID_DONE {:.1}\n#define GRID_TRI {}\n#define GRID_STEP {:.1}\n",
+        "#define GRID_COUNT {}\n#define GRID_FIRST {}\n#define GRID_STATUS {}\n#define GRID_INIT {:.1}\n#define GRID_WALK {:.1}\n#define GRID_DONE {:.1}\n#define GRID_TRI {}\n#define GRID_STEP {}\n",
         CHANNELS[GRID_COUNT],
         CHANNELS[GRID_FIRST],
         CHANNELS[GRID_STATUS],
@@ -107,23 +109,39 @@ pub struct GridPack {
     pub intersect: Intersect,
 }
 
-/// Pack `grid` built over `tris` (the mesh's triangles).
+/// The cell texel of a voxel of `count` triangles from triangle texel `first`.
+pub fn cell_texel(count: usize, first: usize, coding: IndexCoding) -> Result<[f32; 4]> {
+    let mut t = [0.0; 4];
+    t[GRID_COUNT] = coding.put(count as i64, "grid voxel count")?;
+    t[GRID_FIRST] = coding.put(first as i64, "grid triangle texel")?;
+    Ok(t)
+}
+
+/// The (count, first triangle texel) of cell texel `t`, decoded as the shader does.
+pub fn cell_of_texel(t: [f32; 4], coding: IndexCoding) -> (i32, i32) {
+    (
+        coding.get(t[GRID_COUNT]) as i32,
+        coding.get(t[GRID_FIRST]) as i32,
+    )
+}
+
+/// Pack `grid` built over `tris` (the mesh's triangles), with the thesis' float indices
+/// where they are exact.
 pub fn pack(grid: &Grid, tris: &[Triangle]) -> Result<GridPack> {
+    pack_with(grid, tris, false)
+}
+
+/// As [`pack`], with the bit coding of indices even where floats would be exact when
+/// `force_bits` is set.
+pub fn pack_with(grid: &Grid, tris: &[Triangle], force_bits: bool) -> Result<GridPack> {
     let n = grid.res.iter().map(|&r| r as usize).product::<usize>();
-    if n >= INDEX_LIMIT {
-        return Err(Error::unavailable(format!(
-            "grid: {n} voxels are more than a float32 index can address exactly (2^24 = {INDEX_LIMIT})"
-        )));
-    }
+    // Voxels (their indices, in the state), triangle texels and primitive ids.
+    let max = n.max(grid.cell_tris.len()).max(tris.len());
+    let coding = IndexCoding::for_max(max, force_bits, "grid")?;
     let mut cells = Texels::with_capacity(n);
     for v in 0..n {
         let (a, b) = (grid.cell_start[v] as usize, grid.cell_start[v + 1] as usize);
-        cells.push([
-            index_f32(b - a, "grid voxel count")?,
-            index_f32(a, "grid triangle texel")?,
-            0.0,
-            0.0,
-        ]);
+        cells.push(cell_texel(b - a, a, coding)?);
     }
     Ok(GridPack {
         min: grid.bounds.min,
@@ -131,7 +149,7 @@ pub fn pack(grid: &Grid, tris: &[Triangle]) -> Result<GridPack> {
         res: grid.res,
         voxel: grid.voxel,
         cells,
-        tris: TriTexels::pack(tris, &grid.cell_tris, "grid triangles")?,
+        tris: TriTexels::pack(tris, &grid.cell_tris, coding, "grid triangles")?,
         intersect: Intersect::Mt,
     })
 }
@@ -175,10 +193,9 @@ impl GridPack {
     }
 
     /// The cell texel of voxel `c`: (count, first).
-    fn cell_texel(&self, layout: TexLayout, c: [i32; 3]) -> (i32, i32) {
+    fn cell(&self, layout: TexLayout, c: [i32; 3]) -> (i32, i32) {
         let v = c[0] + c[1] * self.res[0] as i32 + c[2] * self.res[0] as i32 * self.res[1] as i32;
-        let t = self.cells.fetch(layout, v as u32);
-        (t[GRID_COUNT] as i32, t[GRID_FIRST] as i32)
+        cell_of_texel(self.cells.fetch(layout, v as u32), self.tris.coding)
     }
 
     /// The box interval of the grid along `ray` (conservative for the watertight variant).
@@ -271,7 +288,7 @@ impl GridPack {
         }
         let (mut count, mut first) = (0, 0);
         if st.status == GRID_WALK {
-            (count, first) = self.cell_texel(layout, st.cell);
+            (count, first) = self.cell(layout, st.cell);
         }
         let mut it = 0;
         while it < iters && st.status == GRID_WALK {
@@ -295,11 +312,11 @@ impl GridPack {
             self.step(st, t_next, step, t_delta);
             if st.status == GRID_WALK {
                 st.tri = 0;
-                (count, first) = self.cell_texel(layout, st.cell);
+                (count, first) = self.cell(layout, st.cell);
             }
         }
         if st.status == GRID_WALK && st.tri >= count {
-            st.tri = GRID_STEP as i32;
+            st.tri = GRID_STEP;
         }
         it
     }
@@ -334,6 +351,43 @@ mod tests {
             },
             |p, l, ray| p.intersect(l, ray, u32::MAX),
         );
+    }
+
+    #[test]
+    fn decoder_matches_the_cpu_grid_with_indices_as_bits() {
+        testkit::check_decoder(
+            &[BuildParams::default()],
+            &[64],
+            testkit::Cost::CpuWork,
+            |mesh, params| {
+                let grid = Grid::build(mesh, params);
+                let p = pack_with(&grid, &mesh.tris, true).unwrap();
+                assert_eq!(p.tris.coding, IndexCoding::Bits);
+                (grid, p)
+            },
+            |p, l, ray| p.intersect(l, ray, 3),
+        );
+    }
+
+    /// A cell texel with a count and a first triangle texel beyond 2^24 (coded alone, no
+    /// grid of that size built) decodes to the same two integers.
+    #[test]
+    fn cell_texels_hold_indices_beyond_2_24() {
+        use crate::gpu::layout::texels::{BITS_LIMIT, INDEX_LIMIT};
+        for (count, first) in [
+            (3, INDEX_LIMIT + 5),
+            (INDEX_LIMIT, 1 << 30),
+            (1, BITS_LIMIT - 1),
+        ] {
+            let t = cell_texel(count, first, IndexCoding::Bits).unwrap();
+            assert_eq!(
+                cell_of_texel(t, IndexCoding::Bits),
+                (count as i32, first as i32)
+            );
+            assert!(cell_texel(count, first, IndexCoding::Float).is_err());
+        }
+        let t = cell_texel(3, 7, IndexCoding::Float).unwrap();
+        assert_eq!((t[GRID_COUNT], t[GRID_FIRST]), (3.0, 7.0));
     }
 
     #[test]

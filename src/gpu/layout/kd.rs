@@ -12,6 +12,12 @@
 //! The right child is always the node after the left one (`left + 1`). A negative alpha is
 //! an inner node; a leaf's alpha is its triangle count. The thesis says a positive count;
 //! the median build also makes empty leaves, whose alpha is 0 and which are leaves too.
+//! `KD_INDEX` and `KD_TYPE` (the axis types and counts alike), the primitive ids and the
+//! state's `KD_FLAG` and `KD_NODE` are integers in the layout's [`IndexCoding`]: the
+//! thesis' floats unless the triangle count, the nodes or the triangle texels reach 2^24
+//! (as the faithful tree of a 2M-triangle scene does), then bits
+//! ([`crate::gpu::layout::texels`]). [`node_texel`] writes a node texel and
+//! [`node_of_texel`] reads it as the shaders do.
 //! The triangle vertex textures ([`TriTexels`]) hold `leaf_tris` in order, each leaf's
 //! triangles consecutively (a triangle repeated in every leaf it reaches). Uniforms:
 //! `u_kd_min`, `u_kd_max`, the tree's box.
@@ -48,13 +54,12 @@
 //! near child again, for ever; with `tSplit <= tMin` every leaf still strictly advances
 //! `tMin`.
 
+use crate::accel::kdtree::KdNode;
 use crate::accel::kdtree::KdTree;
-use crate::base::error::{Error, Result};
+use crate::base::error::Result;
 use crate::base::geom::{keep_closer, Aabb, Hit, Ray, Triangle, Vec3};
 use crate::base::intersect::{ray_box, ray_box_conservative, Intersect, T_WIDEN};
-use crate::gpu::layout::texels::{
-    in_passes, index_f32, TexLayout, Texels, TriTexels, CHANNELS, INDEX_LIMIT,
-};
+use crate::gpu::layout::texels::{in_passes, IndexCoding, TexLayout, Texels, TriTexels, CHANNELS};
 use crate::gpu::program::Uniform;
 
 /// Node texel channels.
@@ -64,14 +69,14 @@ pub const KD_TYPE: usize = 3;
 /// The inner-node type in `KD_TYPE` of a split along X; along axis `a` it is
 /// `KD_AXIS_X - a` ([`kd_type`]; Y -3, Z -4), so that `KD_AXIS_X - type` is the axis
 /// ([`kd_axis`], `KD_AXIS_OF` in the shaders).
-pub const KD_AXIS_X: f32 = -2.0;
+pub const KD_AXIS_X: i32 = -2;
 /// State channels.
 pub const KD_FLAG: usize = 0;
 pub const KD_NODE: usize = 1;
 pub const KD_TMIN: usize = 2;
 pub const KD_TMAX: usize = 3;
-pub const KD_TRAVERSE: f32 = -1.0;
-pub const KD_FINISHED: f32 = -1.0;
+pub const KD_TRAVERSE: i32 = -1;
+pub const KD_FINISHED: i32 = -1;
 
 /// The node texture and the tree's box.
 pub const U_KD_NODES: Uniform = Uniform::sampler("u_kd_nodes");
@@ -80,19 +85,19 @@ pub const U_KD_MAX: Uniform = Uniform::value("u_kd_max");
 pub const UNIFORMS: &[Uniform] = &[U_KD_NODES, U_KD_MIN, U_KD_MAX];
 
 /// The `KD_TYPE` of an inner node split along axis `a`.
-pub fn kd_type(a: usize) -> f32 {
-    KD_AXIS_X - a as f32
+pub fn kd_type(a: usize) -> i32 {
+    KD_AXIS_X - a as i32
 }
 
 /// The split axis of an inner node of type `ty` (`KD_AXIS_OF` in the shaders).
-pub fn kd_axis(ty: f32) -> usize {
+pub fn kd_axis(ty: i32) -> usize {
     (KD_AXIS_X - ty) as usize
 }
 
 /// The GLSL constants of this layout.
 pub fn glsl_defines() -> String {
     format!(
-        "#define KD_INDEX {}\n#define KD_SPLIT {}\n#define KD_TYPE {}\n#define KD_AXIS_X {:.1}\n#define KD_AXIS_OF(t) int(KD_AXIS_X - (t))\n#define KD_FLAG {}\n#define KD_NODE {}\n#define KD_TMIN {}\n#define KD_TMAX {}\n#define KD_TRAVERSE {:.1}\n#define KD_FINISHED {:.1}\n",
+        "#define KD_INDEX {}\n#define KD_SPLIT {}\n#define KD_TYPE {}\n#define KD_AXIS_X {}\n#define KD_AXIS_OF(t) (KD_AXIS_X - (t))\n#define KD_FLAG {}\n#define KD_NODE {}\n#define KD_TMIN {}\n#define KD_TMAX {}\n#define KD_TRAVERSE {}\n#define KD_FINISHED {}\n",
         CHANNELS[KD_INDEX],
         CHANNELS[KD_SPLIT],
         CHANNELS[KD_TYPE],
@@ -117,42 +122,79 @@ pub struct KdPack {
     pub intersect: Intersect,
 }
 
-/// Pack `tree` built over `tris` (the mesh's triangles).
-pub fn pack(tree: &KdTree, tris: &[Triangle]) -> Result<KdPack> {
-    if tree.nodes.len() >= INDEX_LIMIT {
-        return Err(Error::unavailable(format!(
-            "kd-tree: {} nodes are more than a float32 index can address exactly (2^24 = {INDEX_LIMIT})",
-            tree.nodes.len()
-        )));
+/// The texel of node `n` (Figure 4-8), its integers coded with `coding`.
+pub fn node_texel(n: &KdNode, coding: IndexCoding) -> Result<[f32; 4]> {
+    let mut t = [0.0f32; 4];
+    if n.is_leaf() {
+        t[KD_INDEX] = coding.put(n.index as i64, "kd-tree triangle texel")?;
+        t[KD_TYPE] = coding.put(n.count as i64, "kd-tree leaf count")?;
+    } else {
+        t[KD_INDEX] = coding.put(n.index as i64, "kd-tree node")?;
+        t[KD_SPLIT] = n.split;
+        t[KD_TYPE] = coding.code(kd_type(n.axis as usize) as i64);
     }
+    Ok(t)
+}
+
+/// A node texel as the shaders read it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum NodeTexel {
+    /// Children `left` and `left + 1`, split along `axis` at `split`.
+    Inner { left: i32, axis: usize, split: f32 },
+    /// `count` triangles from triangle texel `first`.
+    Leaf { first: i32, count: i32 },
+}
+
+/// Node texel `t` decoded (`KD_TYPE` negative: an inner node).
+pub fn node_of_texel(t: [f32; 4], coding: IndexCoding) -> NodeTexel {
+    let ty = coding.get(t[KD_TYPE]) as i32;
+    let index = coding.get(t[KD_INDEX]) as i32;
+    if ty < 0 {
+        NodeTexel::Inner {
+            left: index,
+            axis: kd_axis(ty),
+            split: t[KD_SPLIT],
+        }
+    } else {
+        NodeTexel::Leaf {
+            first: index,
+            count: ty,
+        }
+    }
+}
+
+/// Pack `tree` built over `tris` (the mesh's triangles), with the thesis' float indices
+/// where they are exact.
+pub fn pack(tree: &KdTree, tris: &[Triangle]) -> Result<KdPack> {
+    pack_with(tree, tris, false)
+}
+
+/// As [`pack`], with the bit coding of indices even where floats would be exact when
+/// `force_bits` is set.
+pub fn pack_with(tree: &KdTree, tris: &[Triangle], force_bits: bool) -> Result<KdPack> {
+    // Nodes, triangle texels (and so leaf counts) and primitive ids.
+    let max = tree.nodes.len().max(tree.leaf_tris.len()).max(tris.len());
+    let coding = IndexCoding::for_max(max, force_bits, "kd-tree")?;
     let mut nodes = Texels::with_capacity(tree.nodes.len());
     for n in &tree.nodes {
-        let mut t = [0.0f32; 4];
-        if n.is_leaf() {
-            t[KD_INDEX] = index_f32(n.index as usize, "kd-tree triangle texel")?;
-            t[KD_TYPE] = index_f32(n.count as usize, "kd-tree leaf count")?;
-        } else {
-            t[KD_INDEX] = index_f32(n.index as usize, "kd-tree node")?;
-            t[KD_SPLIT] = n.split;
-            t[KD_TYPE] = kd_type(n.axis as usize);
-        }
-        nodes.push(t);
+        nodes.push(node_texel(n, coding)?);
     }
     Ok(KdPack {
         min: tree.bounds.min,
         max: tree.bounds.max,
         nodes,
-        tris: TriTexels::pack(tris, &tree.leaf_tris, "kd-tree triangles")?,
+        tris: TriTexels::pack(tris, &tree.leaf_tris, coding, "kd-tree triangles")?,
         intersect: Intersect::Mt,
     })
 }
 
-/// The resume state of one ray (Figure 4-9), plus whether the first pass has run.
+/// The resume state of one ray (Figure 4-9, its integers decoded), plus whether the first
+/// pass has run.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct KdState {
     pub first_pass: bool,
-    pub flag: f32,
-    pub node: f32,
+    pub flag: i32,
+    pub node: i32,
     pub t_min: f32,
     pub t_max: f32,
 }
@@ -162,7 +204,7 @@ impl Default for KdState {
         KdState {
             first_pass: true,
             flag: KD_TRAVERSE,
-            node: 0.0,
+            node: 0,
             t_min: 0.0,
             t_max: 0.0,
         }
@@ -188,7 +230,7 @@ impl KdState {
             }
             Some((t0, t1)) => {
                 self.flag = KD_TRAVERSE;
-                self.node = 0.0;
+                self.node = 0;
                 self.t_min = t0;
                 self.t_max = t1;
                 true
@@ -240,11 +282,12 @@ impl KdPack {
             return None;
         }
         let mut w = Walk {
-            node: st.node as i32,
-            flag: st.flag as i32,
+            node: st.node,
+            flag: st.flag,
             t_min: st.t_min,
             t_max: st.t_max,
             mode,
+            coding: self.tris.coding,
             first: 0,
             count: 0,
         };
@@ -255,12 +298,15 @@ impl KdPack {
         Some((t_exit, w))
     }
 
-    /// Figure 4-7 at the inner node texel `t` for the segment `[t_min, t_max]`, the near-only
-    /// case taken for splits beyond `t_beyond` (`t_max`, widened for the watertight rule).
-    pub(super) fn descend(t: [f32; 4], ray: &Ray, t_min: f32, t_beyond: f32) -> Descend {
-        let a = kd_axis(t[KD_TYPE]);
-        let split = t[KD_SPLIT];
-        let left = t[KD_INDEX] as i32;
+    /// Figure 4-7 at the inner node with children `left`, `left + 1` split along axis `a` at
+    /// `split`, for the segment `[t_min, t_max]`, the near-only case taken for splits beyond
+    /// `t_beyond` (`t_max`, widened for the watertight rule).
+    pub(super) fn descend(
+        (left, a, split): (i32, usize, f32),
+        ray: &Ray,
+        t_min: f32,
+        t_beyond: f32,
+    ) -> Descend {
         let (o, d) = (ray.o[a], ray.d[a]);
         let below = o < split || (o == split && d <= 0.0);
         let (near, far) = if below {
@@ -304,10 +350,10 @@ impl KdPack {
             if w.step(self, layout, ray, t_beyond, best, |_, _| {}) {
                 // Step: end of a leaf: finish, or restart past it.
                 if matches!(best, Some(h) if h.t <= widen(w.t_max)) || w.t_max >= t_exit {
-                    w.node = KD_FINISHED as i32;
+                    w.node = KD_FINISHED;
                 } else {
                     w.restart(t_exit);
-                    w.flag = KD_TRAVERSE as i32;
+                    w.flag = KD_TRAVERSE;
                 }
             }
         }
@@ -326,22 +372,25 @@ impl KdPack {
 
 /// A ray's walk through the tree within one pass: the current node (or `KD_FINISHED`),
 /// the flag (`KD_TRAVERSE`, or the next triangle of the leaf), the segment, the
-/// ray–triangle test, and the current leaf's triangle texels.
+/// ray–triangle test, the layout's index coding, and the current leaf's triangle texels.
 pub(super) struct Walk {
     pub node: i32,
     pub flag: i32,
     pub t_min: f32,
     pub t_max: f32,
     mode: Intersect,
+    coding: IndexCoding,
     first: i32,
     count: i32,
 }
 
 impl Walk {
-    /// The triangle texels of the leaf of texel `t`.
+    /// The triangle texels of the leaf of texel `t` (resuming inside it: it is a leaf).
     fn leaf_texels(&mut self, t: [f32; 4]) {
-        self.first = t[KD_INDEX] as i32;
-        self.count = t[KD_TYPE] as i32;
+        if let NodeTexel::Leaf { first, count } = node_of_texel(t, self.coding) {
+            self.first = first;
+            self.count = count;
+        }
     }
 
     /// One loop iteration: visit the current node (Figure 4-7, splits beyond `t_beyond`
@@ -362,11 +411,12 @@ impl Walk {
             return self.test(kd, layout, ray, best);
         }
         // Step: visit a node.
-        let t = kd.nodes.fetch(layout, self.node as u32);
-        if t[KD_TYPE] >= 0.0 {
-            return self.leaf(t);
-        }
-        match KdPack::descend(t, ray, self.t_min, t_beyond) {
+        let (left, axis, split) =
+            match node_of_texel(kd.nodes.fetch(layout, self.node as u32), self.coding) {
+                NodeTexel::Leaf { first, count } => return self.leaf(first, count),
+                NodeTexel::Inner { left, axis, split } => (left, axis, split),
+            };
+        match KdPack::descend((left, axis, split), ray, self.t_min, t_beyond) {
             Descend::Near(n) | Descend::Far(n) => self.node = n,
             Descend::Split {
                 near,
@@ -381,9 +431,11 @@ impl Walk {
         false
     }
 
-    /// Reach the leaf of texel `t`; whether it is done already (empty).
-    fn leaf(&mut self, t: [f32; 4]) -> bool {
-        self.leaf_texels(t);
+    /// Reach the leaf of `count` triangles from texel `first`; whether it is done already
+    /// (empty).
+    fn leaf(&mut self, first: i32, count: i32) -> bool {
+        self.first = first;
+        self.count = count;
         self.flag = 0;
         self.count == 0
     }
@@ -413,8 +465,8 @@ impl Walk {
 
     /// Write the walk back into the resume state.
     pub fn store(&self, st: &mut KdState) {
-        st.flag = self.flag as f32;
-        st.node = self.node as f32;
+        st.flag = self.flag;
+        st.node = self.node;
         st.t_min = self.t_min;
         st.t_max = self.t_max;
     }
@@ -431,6 +483,7 @@ mod tests {
         let mesh = &testkit::meshes()[0];
         let tree = KdTree::build(mesh, &BuildParams::default());
         let p = pack(&tree, &mesh.tris).unwrap();
+        assert_eq!(p.tris.coding, IndexCoding::Float);
         for (n, t) in tree.nodes.iter().zip(&p.nodes.data) {
             if n.is_leaf() {
                 assert!(t[KD_TYPE] >= 0.0);
@@ -440,6 +493,52 @@ mod tests {
                 assert_eq!(t[KD_TYPE], -2.0 - n.axis as f32);
                 assert_eq!(t[KD_SPLIT], n.split);
                 assert_eq!(t[KD_INDEX] as u32, n.index);
+            }
+        }
+    }
+
+    /// Node texels with children, triangle texels and counts beyond 2^24 (coded alone, no
+    /// tree of that size built) decode to the same node in the bit coding, and the float
+    /// coding refuses them.
+    #[test]
+    fn node_texels_hold_indices_beyond_2_24() {
+        use crate::gpu::layout::texels::{BITS_LIMIT, INDEX_LIMIT};
+        let big = [
+            INDEX_LIMIT as u32,
+            16_786_356,
+            (1 << 30) + 3,
+            BITS_LIMIT as u32 - 2,
+        ];
+        for &index in &big {
+            for axis in 0..3 {
+                let n = KdNode {
+                    split: 0.25,
+                    axis,
+                    index,
+                    count: 0,
+                };
+                let want = NodeTexel::Inner {
+                    left: index as i32,
+                    axis: axis as usize,
+                    split: 0.25,
+                };
+                let t = node_texel(&n, IndexCoding::Bits).unwrap();
+                assert_eq!(node_of_texel(t, IndexCoding::Bits), want);
+                assert!(node_texel(&n, IndexCoding::Float).is_err());
+            }
+            for count in [0, 1, 10, index] {
+                let n = KdNode {
+                    split: 0.0,
+                    axis: crate::accel::kdtree::LEAF,
+                    index,
+                    count,
+                };
+                let t = node_texel(&n, IndexCoding::Bits).unwrap();
+                let want = NodeTexel::Leaf {
+                    first: index as i32,
+                    count: count as i32,
+                };
+                assert_eq!(node_of_texel(t, IndexCoding::Bits), want);
             }
         }
     }

@@ -20,6 +20,9 @@
 //! | state 0  | `KD_FLAG` (as Figure 4-9)           | `KD_NODE` (as Figure 4-9) | `KD_TMIN`           | `KD_TMAX`           |
 //! | state 1  | `KDS_NODE0`: top entry's node, or `KDS_EMPTY` (-1) | `KDS_TMAX0`: its segment end | `KDS_NODE1`: the entry below, or -1 | `KDS_TMAX1` |
 //!
+//! The nodes (`KD_FLAG`, `KD_NODE`, `KDS_NODE0`, `KDS_NODE1`) are integers in the node
+//! texels' [`IndexCoding`](crate::gpu::layout::texels::IndexCoding); the distances floats.
+//!
 //! ## One loop iteration: one node visit or one triangle test
 //!
 //! - inner node: as Kd-restart (Figure 4-7's cases), except that where the segment is split
@@ -40,22 +43,23 @@ pub const KDS_TMAX0: usize = 1;
 pub const KDS_NODE1: usize = 2;
 pub const KDS_TMAX1: usize = 3;
 /// The node of an empty stack entry.
-pub const KDS_EMPTY: f32 = -1.0;
+pub const KDS_EMPTY: i32 = -1;
 /// Entries the stack holds.
 pub const KDS_DEPTH: usize = 2;
 
 /// The GLSL constants of this layout.
 pub fn glsl_defines() -> String {
     format!(
-        "#define KDS_NODE0 {}\n#define KDS_TMAX0 {}\n#define KDS_NODE1 {}\n#define KDS_TMAX1 {}\n#define KDS_EMPTY {:.1}\n",
+        "#define KDS_NODE0 {}\n#define KDS_TMAX0 {}\n#define KDS_NODE1 {}\n#define KDS_TMAX1 {}\n#define KDS_EMPTY {}\n",
         CHANNELS[KDS_NODE0], CHANNELS[KDS_TMAX0], CHANNELS[KDS_NODE1], CHANNELS[KDS_TMAX1], KDS_EMPTY
     )
 }
 
-/// The short stack of one ray (state texture 1): `(node, tMax)`, top first.
+/// The short stack of one ray (state texture 1, its nodes decoded): `(node, tMax)`, top
+/// first.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct ShortStack {
-    pub entries: [(f32, f32); KDS_DEPTH],
+    pub entries: [(i32, f32); KDS_DEPTH],
 }
 
 impl Default for ShortStack {
@@ -86,7 +90,7 @@ impl KdPack {
             return 0;
         };
         // (node, tMax), top first.
-        let mut entries = stack.entries.map(|(n, m)| (n as i32, m));
+        let mut entries = stack.entries;
         let mut it = 0;
         while it < iters && w.node >= 0 {
             it += 1;
@@ -94,20 +98,20 @@ impl KdPack {
             let push = |far, t_max| entries = [(far, t_max), entries[0]];
             if w.step(self, layout, ray, w.t_max, best, push) {
                 // Step: end of a leaf: finish, pop, or restart past it.
-                w.flag = KD_TRAVERSE as i32;
+                w.flag = KD_TRAVERSE;
                 if matches!(best, Some(h) if h.t <= w.t_max) || w.t_max >= t_exit {
-                    w.node = KD_FINISHED as i32;
+                    w.node = KD_FINISHED;
                 } else if entries[0].0 >= 0 {
                     w.t_min = w.t_max;
                     (w.node, w.t_max) = entries[0];
-                    entries = [entries[1], (KDS_EMPTY as i32, entries[1].1)];
+                    entries = [entries[1], (KDS_EMPTY, entries[1].1)];
                 } else {
                     w.restart(t_exit);
                 }
             }
         }
         w.store(st);
-        stack.entries = entries.map(|(n, m)| (n as f32, m));
+        stack.entries = entries;
         it
     }
 

@@ -2,8 +2,9 @@
 //! triangle vertex textures ([`TriTexels`], texel k = the k-th active triangle), every ray
 //! tested against every texel in order by `glsl/trace_naive.frag`.
 //!
-//! Resume state: one state texture, r (`NAIVE_NEXT`) the next triangle texel; g, b, a
-//! unused. One loop iteration is one triangle test. Uniform: `u_tri_count`.
+//! Resume state: one state texture, r (`NAIVE_NEXT`) the next triangle texel (coded as the
+//! layout's [`IndexCoding`], like the primitive ids); g, b, a unused. One loop iteration is
+//! one triangle test. Uniform: `u_tri_count`.
 //!
 //! The triangle test is the shader variant's (`--intersect`): Möller–Trumbore, or the
 //! watertight test ([`NaivePack::with_intersect`] makes the decoder run the same).
@@ -11,7 +12,7 @@
 use crate::base::error::Result;
 use crate::base::geom::{keep_closer, Hit, Ray};
 use crate::base::intersect::Intersect;
-use crate::gpu::layout::texels::{TexLayout, TriTexels, CHANNELS};
+use crate::gpu::layout::texels::{IndexCoding, TexLayout, TriTexels, CHANNELS};
 use crate::gpu::program::Uniform;
 use crate::scene::Mesh;
 
@@ -34,9 +35,18 @@ pub struct NaivePack {
     pub intersect: Intersect,
 }
 
+/// Pack `mesh`'s active triangles, with the thesis' float indices where they are exact.
 pub fn pack(mesh: &Mesh) -> Result<NaivePack> {
+    pack_with(mesh, false)
+}
+
+/// As [`pack`], with the bit coding of indices even where floats would be exact when
+/// `force_bits` is set.
+pub fn pack_with(mesh: &Mesh, force_bits: bool) -> Result<NaivePack> {
+    // Primitive ids below the triangle count, the next texel up to the active count.
+    let coding = IndexCoding::for_max(mesh.tris.len(), force_bits, "naive triangles")?;
     Ok(NaivePack {
-        tris: TriTexels::pack(&mesh.tris, &mesh.active, "naive triangles")?,
+        tris: TriTexels::pack(&mesh.tris, &mesh.active, coding, "naive triangles")?,
         intersect: Intersect::Mt,
     })
 }
@@ -97,9 +107,25 @@ mod tests {
     }
 
     #[test]
+    fn decoder_matches_the_cpu_naive_caster_with_indices_as_bits() {
+        testkit::check_decoder(
+            &[()],
+            &[64],
+            testkit::Cost::ActiveTriangles,
+            |mesh, ()| {
+                let p = pack_with(mesh, true).unwrap();
+                assert_eq!(p.tris.coding, IndexCoding::Bits);
+                (Naive::build(mesh), p)
+            },
+            |p, l, ray| p.intersect(l, ray),
+        );
+    }
+
+    #[test]
     fn watertight_decoder_is_the_watertight_test_over_every_triangle() {
         for mesh in testkit::meshes() {
             let p = pack(&mesh).unwrap().with_intersect(Intersect::Watertight);
+            assert_eq!(p.tris.coding, IndexCoding::Float);
             let l = TexLayout::new(7).unwrap();
             for ray in testkit::rays(&mesh) {
                 let want = testkit::naive_hit(Intersect::Watertight, &mesh, &ray);

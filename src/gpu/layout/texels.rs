@@ -10,9 +10,35 @@
 //! uniform `u_tex_width` serves them all; the GLSL side is `tex_addr()` and `fetch()` in
 //! `glsl/texfetch.glsl`.
 //!
-//! Integers (triangle and node indices, counts, primitive ids) are stored as floats, which
-//! is exact below 2^24 = 16,777,216 ([`INDEX_LIMIT`]); packing checks this and fails with
-//! [`Error::Unavailable`] rather than round an index.
+//! ## Integers in float texels ([`IndexCoding`])
+//!
+//! Integers (triangle and node indices, counts, primitive ids, the resume states' indices and
+//! the hit record's primitive id) are stored in one of two ways, chosen per structure when it
+//! is packed and compiled into every program of the frame as the GLSL macros `IDX(x)` (texel
+//! float to `int`) and `IDXF(i)` (`int` to texel float):
+//!
+//! | coding  | texel float of integer `i`                        | exact for                     | `IDX(x)` |
+//! |---------|---------------------------------------------------|-------------------------------|----------|
+//! | `Float` | the value `i` (the thesis')                       | \|i\| < 2^24 ([`INDEX_LIMIT`]) | `int(x)` |
+//! | `Bits`  | the float whose bit pattern is `i + 2^24` ([`BITS_BIAS`]) | -2^23 <= i < 2^31 - 3 2^23 ([`BITS_LIMIT`]) | `int(floatBitsToUint(x) - IDX_BIAS)` |
+//!
+//! A layout uses `Float` whenever every integer it can store (including the states' and the
+//! hit record's) is below 2^24, so the thesis' packing and every output stay as they were;
+//! only a structure with some index at 2^24 or above is packed with `Bits` (or any, with
+//! `GpuOptions::index_bits`, for tests). Why a bias and float texels, not raw bits or
+//! integer textures: raw bits of small integers are subnormal floats, which a GPU may flush
+//! to zero on the way through a register, and bit patterns from 0x7F800001 on are NaNs,
+//! which it may canonicalise; `i + 2^24` lies between 0x00800000 (the smallest normal
+//! float, `i` = -2^23) and 0x7F7FFFFF (the largest finite one), so every coded value is a
+//! positive, normal, finite float that any IEEE float path (texel fetch, register, RGBA32F
+//! render target) carries bit for bit, and the small negative sentinels (-1 for "none", the
+//! Kd-tree's axis types -2 to -4) code like any other integer. Integer textures would
+//! do as well, but would split every node texel that mixes floats (boxes, split
+//! positions, vertices) and integers into two textures, change every sampler and render
+//! target type, and leave the thesis' layout in only one of two code paths. Flags and
+//! statuses that are not indices (`BVH_FLAG`, `GRID_STATUS`) and distances stay plain
+//! floats in both codings. Packing checks the largest integer against the coding's limit
+//! and fails with [`Error::Unavailable`] rather than round an index.
 //!
 //! ## The triangle vertex textures (section 3.3)
 //!
@@ -130,21 +156,99 @@ pub fn in_passes<S: Default>(
     }
 }
 
-/// A float value that stands for the integer `i` in a texel, checked against [`INDEX_LIMIT`].
-pub fn index_f32(i: usize, what: &str) -> Result<f32> {
-    if i >= INDEX_LIMIT {
-        return Err(Error::unavailable(format!(
-            "{what}: index {i} does not fit a float32 texel exactly (limit 2^24 = {INDEX_LIMIT})"
-        )));
-    }
-    Ok(i as f32)
+/// Below this, integers stored as bit patterns ([`IndexCoding::Bits`]) are exact: `i +`
+/// [`BITS_BIAS`] stays at or below 0x7F7FFFFF, the largest finite float32 (and every GLSL
+/// `int` sum of an index and a count stays below 2^31).
+pub const BITS_LIMIT: usize = (1 << 31) - 3 * (1 << 23);
+
+/// The bias added to an integer before its bits are stored ([`IndexCoding::Bits`]): 2^24,
+/// so that -2^23 .. [`BITS_LIMIT`] code to normal floats (see the module comment).
+pub const BITS_BIAS: u32 = 1 << 24;
+
+/// The smallest integer [`IndexCoding::Bits`] stores (its bits are 0x00800000, the smallest
+/// normal float32).
+pub const BITS_MIN: i64 = -(1 << 23);
+
+/// How a layout stores its integers in float texels (see the module comment).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum IndexCoding {
+    /// The integer's value as a float (the thesis'), exact below [`INDEX_LIMIT`].
+    #[default]
+    Float,
+    /// The float whose bits are the integer plus [`BITS_BIAS`], exact from [`BITS_MIN`] to
+    /// below [`BITS_LIMIT`].
+    Bits,
 }
 
-/// The integer a texel float stands for (the inverse of [`index_f32`], as the shaders do it
-/// with `int(x)`).
-#[inline]
-pub fn f32_index(x: f32) -> i64 {
-    x as i64
+impl IndexCoding {
+    pub const ALL: [IndexCoding; 2] = [IndexCoding::Float, IndexCoding::Bits];
+
+    /// The coding of a layout whose largest stored integer is `max`: `Float` when `max` is
+    /// below [`INDEX_LIMIT`] and `force_bits` is off, else `Bits`; an error naming `what`
+    /// when `max` is not below [`BITS_LIMIT`].
+    pub fn for_max(max: usize, force_bits: bool, what: &str) -> Result<IndexCoding> {
+        if max >= BITS_LIMIT {
+            return Err(Error::unavailable(format!(
+                "{what}: an index of {max} is more than the GPU layouts store exactly (limit 2^31 - 3 x 2^23 = {BITS_LIMIT})"
+            )));
+        }
+        Ok(if max < INDEX_LIMIT && !force_bits {
+            IndexCoding::Float
+        } else {
+            IndexCoding::Bits
+        })
+    }
+
+    /// Whether `i` is stored exactly.
+    pub fn fits(self, i: i64) -> bool {
+        match self {
+            IndexCoding::Float => i.unsigned_abs() < INDEX_LIMIT as u64,
+            IndexCoding::Bits => (BITS_MIN..BITS_LIMIT as i64).contains(&i),
+        }
+    }
+
+    /// The texel float of `i`, or an error naming `what` when it is not stored exactly.
+    pub fn put(self, i: i64, what: &str) -> Result<f32> {
+        if !self.fits(i) {
+            let limit = match self {
+                IndexCoding::Float => format!("a float32 texel (limit 2^24 = {INDEX_LIMIT})"),
+                IndexCoding::Bits => format!("the bit coding (limit {BITS_LIMIT})"),
+            };
+            return Err(Error::unavailable(format!(
+                "{what}: index {i} does not fit {limit} exactly"
+            )));
+        }
+        Ok(self.code(i))
+    }
+
+    /// The texel float of `i`, which must fit (what the shaders' `IDXF(i)` writes).
+    #[inline]
+    pub fn code(self, i: i64) -> f32 {
+        debug_assert!(self.fits(i), "{i} does not fit {self:?}");
+        match self {
+            IndexCoding::Float => i as f32,
+            IndexCoding::Bits => f32::from_bits((i + BITS_BIAS as i64) as u32),
+        }
+    }
+
+    /// The integer texel float `x` stands for (what the shaders' `IDX(x)` reads).
+    #[inline]
+    pub fn get(self, x: f32) -> i64 {
+        match self {
+            IndexCoding::Float => x as i64,
+            IndexCoding::Bits => x.to_bits() as i64 - BITS_BIAS as i64,
+        }
+    }
+
+    /// The GLSL macros `IDX(x)` and `IDXF(i)` of this coding (and `INDEX_BITS` for `Bits`).
+    pub fn glsl_defines(self) -> String {
+        match self {
+            IndexCoding::Float => "#define IDX(x) int(x)\n#define IDXF(i) float(i)\n".into(),
+            IndexCoding::Bits => format!(
+                "#define INDEX_BITS 1\n#define IDX_BIAS {BITS_BIAS}u\n#define IDX(x) int(floatBitsToUint(x) - IDX_BIAS)\n#define IDXF(i) uintBitsToFloat(uint(i) + IDX_BIAS)\n"
+            ),
+        }
+    }
 }
 
 /// One RGBA32F data texture on the CPU side: `data[k]` is texel `k` (before padding).
@@ -191,14 +295,42 @@ impl Texels {
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct TriTexels {
     pub v: [Texels; 3],
+    /// How `TRI_PRIM` holds the primitive id.
+    pub coding: IndexCoding,
+}
+
+/// The three texels of triangle `t` with primitive id `id` (`TRI_V0`, `TRI_V1`, `TRI_V2`).
+pub fn tri_texels(t: &Triangle, id: u32, coding: IndexCoding, what: &str) -> Result<[[f32; 4]; 3]> {
+    let mut a = [t.v[0].x, t.v[0].y, t.v[0].z, 0.0];
+    a[TRI_PRIM] = coding.put(id as i64, what)?;
+    Ok([
+        a,
+        [t.v[1].x, t.v[1].y, t.v[1].z, 0.0],
+        [t.v[2].x, t.v[2].y, t.v[2].z, 0.0],
+    ])
+}
+
+/// The triangle and primitive id of the three texels `t` of [`tri_texels`], decoded as the
+/// shader does (`glsl/tritex.glsl`).
+pub fn tri_of(t: [[f32; 4]; 3], coding: IndexCoding) -> (Triangle, u32) {
+    let v = t.map(|x| Vec3::new(x[0], x[1], x[2]));
+    (
+        Triangle::new(v[0], v[1], v[2]),
+        coding.get(t[0][TRI_PRIM]) as u32,
+    )
 }
 
 impl TriTexels {
-    /// Texel `k` holds triangle `ids[k]`.
-    pub fn pack(tris: &[Triangle], ids: &[u32], what: &str) -> Result<TriTexels> {
-        if ids.len() > INDEX_LIMIT {
+    /// Texel `k` holds triangle `ids[k]`, its id coded with `coding`.
+    pub fn pack(
+        tris: &[Triangle],
+        ids: &[u32],
+        coding: IndexCoding,
+        what: &str,
+    ) -> Result<TriTexels> {
+        if !coding.fits(ids.len() as i64) {
             return Err(Error::unavailable(format!(
-                "{what}: {} triangle texels are more than a float32 index can address exactly (2^24 = {INDEX_LIMIT})",
+                "{what}: {} triangle texels are more than the {coding:?} index coding addresses exactly",
                 ids.len()
             )));
         }
@@ -208,13 +340,12 @@ impl TriTexels {
             Texels::with_capacity(ids.len()),
         ];
         for &id in ids {
-            let t = &tris[id as usize];
-            let prim = index_f32(id as usize, what)?;
-            v[0].push([t.v[0].x, t.v[0].y, t.v[0].z, prim]);
-            v[1].push([t.v[1].x, t.v[1].y, t.v[1].z, 0.0]);
-            v[2].push([t.v[2].x, t.v[2].y, t.v[2].z, 0.0]);
+            let t = tri_texels(&tris[id as usize], id, coding, what)?;
+            for (x, texel) in v.iter_mut().zip(t) {
+                x.push(texel);
+            }
         }
-        Ok(TriTexels { v })
+        Ok(TriTexels { v, coding })
     }
 
     pub fn len(&self) -> usize {
@@ -227,29 +358,15 @@ impl TriTexels {
 
     /// Triangle texel `k` decoded as the shader does: the triangle and its primitive id.
     pub fn fetch(&self, layout: TexLayout, k: u32) -> (Triangle, u32) {
-        let a = self.v[0].fetch(layout, k);
-        let b = self.v[1].fetch(layout, k);
-        let c = self.v[2].fetch(layout, k);
-        (
-            Triangle::new(
-                Vec3::new(a[0], a[1], a[2]),
-                Vec3::new(b[0], b[1], b[2]),
-                Vec3::new(c[0], c[1], c[2]),
-            ),
-            f32_index(a[TRI_PRIM]) as u32,
-        )
+        tri_of(self.v.each_ref().map(|x| x.fetch(layout, k)), self.coding)
     }
 }
 
 /// The normal texture: texel `prim` is the unit normal of triangle `prim` (zero when
 /// degenerate).
 pub fn pack_normals(tris: &[Triangle]) -> Result<Texels> {
-    if tris.len() > INDEX_LIMIT {
-        return Err(Error::unavailable(format!(
-            "normals: {} triangles are more than a float32 index can address exactly (2^24 = {INDEX_LIMIT})",
-            tris.len()
-        )));
-    }
+    // The shading pass addresses texel `prim` with a GLSL int.
+    IndexCoding::for_max(tris.len(), false, "normals")?;
     let mut t = Texels::with_capacity(tris.len());
     for tri in tris {
         let n = if tri.is_degenerate() {
@@ -301,16 +418,24 @@ impl GlTexture {
     ) -> Result<GlTexture> {
         let rows = layout.rows(texels.len());
         check_fits(texels.len(), layout, max_size, what)?;
-        let n = rows as usize * layout.width as usize;
-        let mut flat: Vec<f32> = Vec::with_capacity(n * 4);
-        for t in &texels.data {
-            flat.extend_from_slice(t);
-        }
-        flat.resize(n * 4, 0.0);
-        // SAFETY: `flat` holds exactly width x rows RGBA float texels.
+        let width = layout.width as usize;
+        // The full rows straight from `texels`, the last one padded with zeros (no copy of
+        // the whole texture: at millions of texels that would double the peak memory).
+        let full = texels.len() / width;
+        let mut last: Vec<f32> = texels.data[full * width..].as_flattened().to_vec();
+        last.resize(width * 4, 0.0);
+        // SAFETY: `full` rows of `width` texels, then one row of `width` texels, within the
+        // `width` x `rows` texture created here.
         unsafe {
-            let tex = new_texture(gl, layout.width, rows, RGBA32F, Some(as_bytes(&flat)))
+            let tex = new_texture(gl, layout.width, rows, RGBA32F, None)
                 .map_err(|e| Error::other(format!("{what}: cannot create a texture: {e}")))?;
+            if full > 0 {
+                let head = texels.data[..full * width].as_flattened();
+                write_rows(gl, tex, (layout.width, 0, full as u32), head);
+            }
+            if (full as u32) < rows {
+                write_rows(gl, tex, (layout.width, full as u32, 1), &last);
+            }
             let err = gl.get_error();
             if err != glow::NO_ERROR {
                 gl.delete_texture(tex);
@@ -385,6 +510,20 @@ pub fn ray_texels(rays: &[crate::base::geom::Ray], w: usize, h: usize) -> [Vec<f
 /// # Safety
 /// `tex` must be a `w` x `h` RGBA32F texture of the current context.
 pub unsafe fn write_rgba32f(gl: &glow::Context, tex: glow::Texture, w: u32, h: u32, data: &[f32]) {
+    unsafe { write_rows(gl, tex, (w, 0, h), data) }
+}
+
+/// Overwrite rows `y0 .. y0 + h` of the `w`-wide RGBA32F texture `tex` with `data`.
+///
+/// # Safety
+/// `tex` must be an RGBA32F texture of the current context `w` wide with at least `y0 + h`
+/// rows; `data` holds `w` x `h` texels.
+unsafe fn write_rows(
+    gl: &glow::Context,
+    tex: glow::Texture,
+    (w, y0, h): (u32, u32, u32),
+    data: &[f32],
+) {
     debug_assert_eq!(data.len(), w as usize * h as usize * 4);
     unsafe {
         gl.bind_texture(glow::TEXTURE_2D, Some(tex));
@@ -393,7 +532,7 @@ pub unsafe fn write_rgba32f(gl: &glow::Context, tex: glow::Texture, w: u32, h: u
             glow::TEXTURE_2D,
             0,
             0,
-            0,
+            y0 as i32,
             w as i32,
             h as i32,
             glow::RGBA,
@@ -521,13 +660,80 @@ mod tests {
     }
 
     #[test]
-    fn indices_beyond_2_24_are_refused() {
-        assert_eq!(index_f32(INDEX_LIMIT - 1, "x").unwrap(), 16_777_215.0);
-        assert!(matches!(
-            index_f32(INDEX_LIMIT, "x"),
-            Err(Error::Unavailable(_))
-        ));
+    fn float_coding_is_the_thesis_and_refuses_2_24() {
+        let f = IndexCoding::Float;
+        assert_eq!(f.put(INDEX_LIMIT as i64 - 1, "x").unwrap(), 16_777_215.0);
+        assert_eq!(f.put(-1, "x").unwrap(), -1.0);
+        let e = f.put(16_786_356, "kd-tree triangle texel").unwrap_err();
+        assert!(matches!(e, Error::Unavailable(_)));
+        assert!(e.to_string().contains("index 16786356 does not fit"), "{e}");
         assert!(TexLayout::new(0).is_err());
+        // The thesis' packing wherever every index is below 2^24.
+        assert_eq!(
+            IndexCoding::for_max(INDEX_LIMIT - 1, false, "x").unwrap(),
+            f
+        );
+        assert_eq!(
+            IndexCoding::for_max(INDEX_LIMIT, false, "x").unwrap(),
+            IndexCoding::Bits
+        );
+        assert_eq!(
+            IndexCoding::for_max(3, true, "x").unwrap(),
+            IndexCoding::Bits
+        );
+        let e = IndexCoding::for_max(BITS_LIMIT, false, "bvh").unwrap_err();
+        assert!(matches!(e, Error::Unavailable(_)), "{e}");
+        assert!(
+            e.to_string().starts_with("bvh: an index of 2122317824"),
+            "{e}"
+        );
+    }
+
+    /// Every integer from -2^23 to 2^31 - 3 x 2^23 - 1 (sampled, and every end of the range)
+    /// codes to a positive, normal, finite float and back; the GLSL macros use the same bias.
+    #[test]
+    fn bit_coding_round_trips_to_2_31_through_normal_floats() {
+        let b = IndexCoding::Bits;
+        let mut samples: Vec<i64> = (-5..=5).collect();
+        samples.extend([BITS_MIN, BITS_MIN + 1, BITS_LIMIT as i64 - 1, 1 << 30]);
+        for k in 0..=31 {
+            for d in [-1i64, 0, 1] {
+                samples.push((1i64 << k) + d);
+            }
+        }
+        let mut rng = crate::scene::soup::Pcg::new(3);
+        samples.extend((0..100_000).map(|_| (rng.next_u32() as i64) % BITS_LIMIT as i64));
+        for i in samples.into_iter().filter(|&i| b.fits(i)) {
+            let x = b.put(i, "x").unwrap();
+            assert!(x.is_normal() && x > 0.0, "{i}: {x:e}");
+            assert_eq!(b.get(x), i);
+        }
+        assert!(b.fits(BITS_LIMIT as i64 - 1) && !b.fits(BITS_LIMIT as i64));
+        assert!(b.fits(BITS_MIN) && !b.fits(BITS_MIN - 1));
+        assert_eq!(b.code(BITS_MIN).to_bits(), 0x0080_0000);
+        assert_eq!(b.code(BITS_LIMIT as i64 - 1).to_bits(), 0x7F7F_FFFF);
+        assert!(b.put(BITS_LIMIT as i64, "x").is_err());
+        assert!(b
+            .glsl_defines()
+            .contains(&format!("#define IDX_BIAS {BITS_BIAS}u")));
+        assert!(!IndexCoding::Float.glsl_defines().contains("INDEX_BITS"));
+    }
+
+    /// A triangle texel with a primitive id beyond 2^24 (no 16M-triangle mesh needed: the
+    /// texel is coded and decoded alone) round-trips in the bit coding.
+    #[test]
+    fn triangle_texels_hold_ids_beyond_2_24() {
+        let t = Triangle::new(Vec3::ZERO, Vec3::X, Vec3::Y);
+        for id in [
+            INDEX_LIMIT as u32 + 1,
+            16_786_356,
+            (1 << 30) + 7,
+            BITS_LIMIT as u32 - 1,
+        ] {
+            let x = tri_texels(&t, id, IndexCoding::Bits, "x").unwrap();
+            assert_eq!(tri_of(x, IndexCoding::Bits), (t, id));
+            assert!(tri_texels(&t, id, IndexCoding::Float, "x").is_err());
+        }
     }
 
     #[test]
@@ -578,10 +784,15 @@ mod tests {
             Triangle::new(Vec3::Z, Vec3::X, Vec3::ONE),
         ];
         let l = TexLayout::new(1).unwrap();
-        let t = TriTexels::pack(&tris, &[1, 0, 1], "test").unwrap();
-        assert_eq!(t.len(), 3);
-        assert_eq!(t.fetch(l, 0), (tris[1], 1));
-        assert_eq!(t.fetch(l, 1), (tris[0], 0));
-        assert_eq!(t.fetch(l, 2), (tris[1], 1));
+        for coding in IndexCoding::ALL {
+            let t = TriTexels::pack(&tris, &[1, 0, 1], coding, "test").unwrap();
+            assert_eq!(t.len(), 3);
+            assert_eq!(t.fetch(l, 0), (tris[1], 1));
+            assert_eq!(t.fetch(l, 1), (tris[0], 0));
+            assert_eq!(t.fetch(l, 2), (tris[1], 1));
+        }
+        // The thesis' coding is the primitive id's float value.
+        let t = TriTexels::pack(&tris, &[1], IndexCoding::Float, "test").unwrap();
+        assert_eq!(t.v[0].data[0][TRI_PRIM], 1.0);
     }
 }
