@@ -130,6 +130,8 @@ pub struct Roots {
     pub power_supply: PathBuf,
     /// The NVML library to load: `libnvidia-ml.so.1`.
     pub nvml_lib: String,
+    /// The GPU that renders, for NVML to meter alone (`None`: every GPU).
+    pub nvml_gpu: Option<nvml::GpuMatch>,
 }
 
 impl Default for Roots {
@@ -139,6 +141,7 @@ impl Default for Roots {
             perf_pmu: PathBuf::from(perf::POWER_PMU),
             power_supply: PathBuf::from(battery::POWER_SUPPLY),
             nvml_lib: nvml::LIBRARY.to_string(),
+            nvml_gpu: None,
         }
     }
 }
@@ -301,7 +304,10 @@ pub fn select(choice: MeterChoice, roots: &Roots, wait: Duration) -> Meters {
         let mut meter: Box<dyn Meter> = match m {
             M::Rapl => Box::new(rapl::RaplMeter::open_at(&roots.powercap)),
             M::Perf => Box::new(perf::PerfMeter::open_at(&roots.perf_pmu)),
-            M::Nvml => Box::new(nvml::NvmlMeter::open(&roots.nvml_lib)),
+            M::Nvml => Box::new(nvml::NvmlMeter::open(
+                &roots.nvml_lib,
+                roots.nvml_gpu.as_ref(),
+            )),
             M::Battery => Box::new(battery::BatteryMeter::open_at(&roots.power_supply)),
             M::Auto | M::None => unreachable!("not a meter"),
         };

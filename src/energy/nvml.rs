@@ -3,8 +3,11 @@
 //!
 //! Volta and newer GPUs keep a total energy counter (`nvmlDeviceGetTotalEnergyConsumption`,
 //! millijoules since the driver loaded); older ones report only power
-//! (`nvmlDeviceGetPowerUsage`, milliwatts), which the sampler integrates. Every GPU NVML
-//! lists is summed. NVML refreshes these values every 20-100 ms, so a single frame's energy
+//! (`nvmlDeviceGetPowerUsage`, milliwatts), which the sampler integrates. Where the GPU unit
+//! renders on an NVIDIA device, only that GPU is metered ([`GpuMatch`]: found by its PCI bus
+//! id, else by its name; a GPU that cannot be matched makes the meter unavailable, naming
+//! what it looked for and what NVML lists); otherwise every GPU NVML lists is summed. NVML
+//! refreshes these values every 20-100 ms, so a single frame's energy
 //! is never taken from it: per-frame energy always comes from whole cells.
 
 use super::{described, Availability, Meter, Sample};
@@ -14,9 +17,84 @@ use std::ffi::{c_char, c_int, c_uint, c_ulonglong, c_void, CStr};
 /// The library loaded.
 pub const LIBRARY: &str = "libnvidia-ml.so.1";
 
+/// The GPU that renders, as the GL side knows it: its PCI bus id (`0000:01:00.0`, from the
+/// EGL device's DRM node) and its GL renderer name.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct GpuMatch {
+    pub pci_bus_id: Option<String>,
+    pub name: Option<String>,
+}
+
+impl GpuMatch {
+    /// Whether NVML's GPU `name` at `bus` (NVML's `domain:bus:device.function` in hex) is
+    /// this one: the same bus id when both are known, else one name containing the other.
+    fn matches(&self, name: &str, bus: Option<&str>) -> bool {
+        if let (Some(a), Some(b)) = (&self.pci_bus_id, bus) {
+            return same_bus(a, b);
+        }
+        match &self.name {
+            Some(n) => {
+                let (n, name) = (n.to_ascii_lowercase(), name.to_ascii_lowercase());
+                !name.is_empty() && (n.contains(&name) || name.contains(&n))
+            }
+            None => false,
+        }
+    }
+}
+
+/// PCI addresses `domain:bus:device.function` equal as numbers (NVML writes an 8-digit
+/// domain, sysfs a 4-digit one).
+fn same_bus(a: &str, b: &str) -> bool {
+    let parse = |s: &str| -> Option<[u32; 4]> {
+        let s = s.trim().trim_end_matches('\0');
+        let (rest, func) = s.rsplit_once('.')?;
+        let mut parts = rest.split(':').rev();
+        let dev = parts.next()?;
+        let bus = parts.next()?;
+        let dom = parts.next().unwrap_or("0");
+        let h = |x: &str| u32::from_str_radix(x, 16).ok();
+        Some([h(dom)?, h(bus)?, h(dev)?, h(func)?])
+    };
+    matches!((parse(a), parse(b)), (Some(x), Some(y)) if x == y)
+}
+
 type Ret = c_int;
 type Device = *mut c_void;
 const NVML_SUCCESS: Ret = 0;
+
+/// `nvmlPciInfo_t` (NVML 11 and later: `nvmlDeviceGetPciInfo_v3`).
+#[repr(C)]
+struct PciInfo {
+    bus_id_legacy: [c_char; 16],
+    domain: c_uint,
+    bus: c_uint,
+    device: c_uint,
+    pci_device_id: c_uint,
+    pci_subsystem_id: c_uint,
+    bus_id: [c_char; 32],
+}
+
+impl Default for PciInfo {
+    fn default() -> Self {
+        PciInfo {
+            bus_id_legacy: [0; 16],
+            domain: 0,
+            bus: 0,
+            device: 0,
+            pci_device_id: 0,
+            pci_subsystem_id: 0,
+            bus_id: [0; 32],
+        }
+    }
+}
+
+impl PciInfo {
+    /// `domain:bus:device.0` from the numeric fields (the function is always 0 for a GPU's
+    /// NVML entry).
+    fn bus_id(&self) -> String {
+        format!("{:08x}:{:02x}:{:02x}.0", self.domain, self.bus, self.device)
+    }
+}
 
 struct Api {
     shutdown: unsafe extern "C" fn() -> Ret,
@@ -28,6 +106,7 @@ struct Api {
 struct Gpu {
     handle: Device,
     name: String,
+    bus: Option<String>,
     energy_counter: bool,
 }
 
@@ -39,6 +118,8 @@ pub struct NvmlMeter {
     first_mj: Vec<u64>,
     _lib: Option<Library>,
     availability: Availability,
+    /// The GPU to meter alone, if any.
+    want: Option<GpuMatch>,
 }
 
 // SAFETY: NVML is thread-safe, and its device handles are plain tokens usable from any
@@ -46,8 +127,9 @@ pub struct NvmlMeter {
 unsafe impl Send for NvmlMeter {}
 
 impl NvmlMeter {
-    /// Load `lib` (normally [`LIBRARY`]) and find the GPUs.
-    pub fn open(lib: &str) -> NvmlMeter {
+    /// Load `lib` (normally [`LIBRARY`]) and find the GPUs: the one `want` names alone, or
+    /// every GPU.
+    pub fn open(lib: &str, want: Option<&GpuMatch>) -> NvmlMeter {
         let mut m = NvmlMeter {
             lib_name: lib.to_string(),
             api: None,
@@ -55,11 +137,37 @@ impl NvmlMeter {
             first_mj: Vec::new(),
             _lib: None,
             availability: Availability::Available,
+            want: want.cloned(),
         };
-        if let Err(r) = m.setup() {
+        if let Err(r) = m.setup().and_then(|()| m.keep_wanted()) {
             m.availability = Availability::Unavailable(r);
         }
         m
+    }
+
+    /// Keep only the wanted GPU (when one is wanted), or say which could not be matched.
+    fn keep_wanted(&mut self) -> Result<(), String> {
+        let Some(want) = &self.want else {
+            return Ok(());
+        };
+        let k = self
+            .gpus
+            .iter()
+            .position(|g| want.matches(&g.name, g.bus.as_deref()))
+            .ok_or_else(|| {
+                let listed: Vec<String> = (self.gpus.iter())
+                    .map(|g| format!("{} at {}", g.name, g.bus.as_deref().unwrap_or("?")))
+                    .collect();
+                format!(
+                    "no NVML GPU matches the renderer (PCI bus id {}, name {}); NVML lists {}",
+                    want.pci_bus_id.as_deref().unwrap_or("unknown"),
+                    want.name.as_deref().unwrap_or("unknown"),
+                    listed.join(", ")
+                )
+            })?;
+        self.gpus = vec![self.gpus.swap_remove(k)];
+        self.first_mj = vec![self.first_mj[k]];
+        Ok(())
     }
 
     /// The GPUs found: name and whether they have the total energy counter.
@@ -95,6 +203,12 @@ impl NvmlMeter {
                 "nvmlDeviceGetName",
                 unsafe extern "C" fn(Device, *mut c_char, c_uint) -> Ret
             );
+            let get_pci = lib
+                .get::<unsafe extern "C" fn(Device, *mut PciInfo) -> Ret>(
+                    b"nvmlDeviceGetPciInfo_v3\0",
+                )
+                .ok()
+                .map(|f| *f);
             let api = Api {
                 shutdown: sym!("nvmlShutdown", unsafe extern "C" fn() -> Ret),
                 error_string: sym!(
@@ -161,10 +275,15 @@ impl NvmlMeter {
                         ));
                     }
                 }
+                let bus = get_pci.and_then(|f| {
+                    let mut info = PciInfo::default();
+                    (f(h, &mut info) == NVML_SUCCESS).then(|| info.bus_id())
+                });
                 self.first_mj.push(mj);
                 self.gpus.push(Gpu {
                     handle: h,
                     name,
+                    bus,
                     energy_counter,
                 });
             }
@@ -214,7 +333,11 @@ impl Meter for NvmlMeter {
         };
         described(
             format!("NVIDIA GPUs through NVML ({})", self.lib_name),
-            "sums ",
+            if self.want.is_some() {
+                "the rendering GPU alone: "
+            } else {
+                "sums "
+            },
             (self.gpus.iter())
                 .map(|g| format!("{} ({})", g.name, how(g.energy_counter)))
                 .collect(),

@@ -101,6 +101,9 @@ pub struct GlInfo {
     /// A software rasteriser on the CPU's own cores (the device lists
     /// `EGL_MESA_device_software`, or [`software_renderer`] says so of its renderer).
     pub software: bool,
+    /// The device's PCI address (`0000:01:00.0`), from its DRM node in sysfs, where it has
+    /// one: how the NVML meter finds the GPU that renders.
+    pub pci_bus_id: Option<String>,
 }
 
 impl GlInfo {
@@ -234,6 +237,21 @@ fn devices() -> Result<(Vec<Device>, Vec<String>)> {
     Ok((devices, labels))
 }
 
+/// The PCI address of a device with a DRM node: `/sys/class/drm/<node>/device` links to
+/// the PCI device, whose folder is named by its address.
+fn pci_bus_id(d: &Device) -> Option<String> {
+    let node = d
+        .drm_render_device_node_path()
+        .or(d.drm_device_node_path())?;
+    let name = node.file_name()?;
+    let link = std::path::Path::new("/sys/class/drm")
+        .join(name)
+        .join("device");
+    let target = std::fs::canonicalize(link).ok()?;
+    let id = target.file_name()?.to_str()?.to_string();
+    id.contains(':').then_some(id)
+}
+
 fn device_software(d: &Device) -> bool {
     d.extensions().contains("EGL_MESA_device_software")
 }
@@ -320,6 +338,7 @@ impl GlContext {
                     info.egl_device = labels[k].clone();
                     info.software =
                         device_software(&devices[k]) || software_renderer(&info.renderer);
+                    info.pci_bus_id = pci_bus_id(&devices[k]);
                     info.egl_devices = labels
                         .iter()
                         .enumerate()
@@ -439,6 +458,7 @@ fn query_info(gl: &glow::Context) -> GlInfo {
             precise: v >= (4, 0) || has("GL_ARB_gpu_shader5"),
             early_fragment_tests: v >= (4, 2) || has("GL_ARB_shader_image_load_store"),
             software: false,
+            pci_bus_id: None,
         }
     }
 }

@@ -1004,8 +1004,16 @@ impl Ctx {
             machine.gl_unavailable = Some(r.clone());
         }
         let choice = MeterChoice::parse(&settings.meter)?;
+        let mut roots = opts.roots.clone();
+        if let Some(g) = &gpu {
+            // NVML meters the GPU that renders, not every GPU of the machine.
+            roots.nvml_gpu = Some(energy::nvml::GpuMatch {
+                pci_bus_id: g.info().pci_bus_id.clone(),
+                name: Some(g.info().renderer.clone()),
+            });
+        }
         let meters: Meters = if pending > 0 {
-            energy::select(choice, &opts.roots, opts.probe)
+            energy::select(choice, &roots, opts.probe)
         } else {
             Meters {
                 active: Vec::new(),
