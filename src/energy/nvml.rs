@@ -64,6 +64,7 @@ const NVML_SUCCESS: Ret = 0;
 
 /// `nvmlPciInfo_t` (NVML 11 and later: `nvmlDeviceGetPciInfo_v3`).
 #[repr(C)]
+#[derive(Default)]
 struct PciInfo {
     bus_id_legacy: [c_char; 16],
     domain: c_uint,
@@ -72,20 +73,6 @@ struct PciInfo {
     pci_device_id: c_uint,
     pci_subsystem_id: c_uint,
     bus_id: [c_char; 32],
-}
-
-impl Default for PciInfo {
-    fn default() -> Self {
-        PciInfo {
-            bus_id_legacy: [0; 16],
-            domain: 0,
-            bus: 0,
-            device: 0,
-            pci_device_id: 0,
-            pci_subsystem_id: 0,
-            bus_id: [0; 32],
-        }
-    }
 }
 
 impl PciInfo {
