@@ -306,11 +306,11 @@ fn perf_real_syscall_on_a_fake_pmu_fails_cleanly() {
 
 #[test]
 fn nvml_absent_is_unavailable_not_zero() {
-    let mut m = NvmlMeter::open("libnvidia-ml-absent.so.1");
+    let mut m = NvmlMeter::open("libnvidia-ml-absent.so.1", None);
     assert!(reason(&m).starts_with("libnvidia-ml-absent.so.1 not found"));
     assert!(m.sample().is_err());
     // The real library name: absent on machines without the NVIDIA driver.
-    let m = NvmlMeter::open("libnvidia-ml.so.1");
+    let m = NvmlMeter::open("libnvidia-ml.so.1", None);
     match m.availability() {
         Availability::Unavailable(r) if r.starts_with("libnvidia-ml.so.1") => {
             let text = m.availability().to_string();
@@ -328,7 +328,7 @@ fn nvml_absent_is_unavailable_not_zero() {
         }
     }
     // A library that is not NVML: its symbols are missing.
-    let m = NvmlMeter::open("libc.so.6");
+    let m = NvmlMeter::open("libc.so.6", None);
     assert!(reason(&m).contains("no nvmlInit_v2"), "{}", reason(&m));
 }
 
@@ -462,6 +462,7 @@ fn fake_roots(t: &Path) -> Roots {
         perf_pmu: t.join("power"),
         power_supply: t.join("power_supply"),
         nvml_lib: "libnvidia-ml-absent.so.1".into(),
+        nvml_gpu: None,
     }
 }
 

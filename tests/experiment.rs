@@ -426,6 +426,7 @@ fn tiny_bench_end_to_end_writes_figures_table_and_report() {
         perf_pmu: t.path().join("none"),
         power_supply: ps,
         nvml_lib: "libnvidia-ml-absent.so.1".into(),
+        nvml_gpu: None,
     };
     let mut a = tiny(&out, &configs);
     a.idle = 0.2;
@@ -539,6 +540,7 @@ fn without_a_meter_the_figures_come_from_time_and_say_so() {
         perf_pmu: t.path().join("none"),
         power_supply: t.path().join("none"),
         nvml_lib: "libnvidia-ml-absent.so.1".into(),
+        nvml_gpu: None,
     };
     let mut a = tiny(&out, "cpu-grid,cpu-bvh,cpu-naive");
     a.naive_budget = 1000;

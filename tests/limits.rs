@@ -157,7 +157,15 @@ fn unwritable_outputs_are_bad_input_named_with_their_path() {
     let run = under_file.join("run");
     let run = run.to_str().unwrap();
     for cmd in [
-        &["bench", "--scenes", "triangle", "--sizes", "8", "--configs", "cpu-bvh"][..],
+        &[
+            "bench",
+            "--scenes",
+            "triangle",
+            "--sizes",
+            "8",
+            "--configs",
+            "cpu-bvh",
+        ][..],
         &["tradeoff", "--scene", "triangle", "--size", "8"],
     ] {
         refused(&[cmd, &["--out", run]].concat(), &[run], 10);
