@@ -10,15 +10,23 @@
 //! caster is traced on the 1k soup only (at 100k it would test 1.6e9 triangles per
 //! iteration).
 //!
+//! Group `primary-1024` (issue 15): the SAH BVH's primary rays at 1024 x 1024 on the bunny
+//! and the dragon, one thread, every pixel cast ([`CpuOptions::faithful`]), through the
+//! scalar traversal, the eight-ray packets and the 8 x 8 tiles; before criterion's
+//! samples it prints each one's Mrays/s over interleaved rounds (the fastest frame of each)
+//! and the median ratio of tile to packet and to scalar over the rounds.
+//!
 //! `cargo bench --bench structures` for the full run, `-- --quick` for a short one;
 //! `cargo test --all-targets` runs each benchmark once (a few seconds).
 
 use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Throughput};
 use std::hint::black_box;
 use std::time::Duration;
+use wattcast::accel::bvh::Bvh;
 use wattcast::accel::{self, BuildParams, Counters, Kind, Method};
-use wattcast::base::camera::Camera;
+use wattcast::base::camera::{Camera, RayGen};
 use wattcast::base::geom::Ray;
+use wattcast::cpu::{self, Caster, CpuOptions, PacketBvh, TileBvh};
 use wattcast::scene::{builtin, Mesh};
 
 /// Image side of the traced frame.
@@ -129,5 +137,83 @@ fn benches(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(structures, benches);
+/// Frames of `scene` through `caster`, interleaved: `rounds` rounds, each caster once per
+/// round; the Mrays/s of each round, per caster.
+fn interleaved(
+    casters: &[(&str, Caster)],
+    mesh: &Mesh,
+    cam: &RayGen,
+    rounds: usize,
+) -> Vec<Vec<f64>> {
+    let pool = cpu::pool(Some(1)).expect("a one-thread pool");
+    let opts = CpuOptions::faithful();
+    let rays = (cam.width * cam.height) as f64;
+    let mut speed = vec![Vec::new(); casters.len()];
+    for _ in 0..rounds {
+        for (k, (_, c)) in casters.iter().enumerate() {
+            let f = cpu::render_frame(*c, &mesh.tris, cam, &pool, &opts);
+            speed[k].push(rays / f.trace_ms / 1e3);
+        }
+    }
+    speed
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Group `primary-1024`: scalar, packet and tile through the SAH BVH (module docs).
+fn primary(c: &mut Criterion) {
+    let full = std::env::args().any(|a| a == "--bench");
+    let mut g = c.benchmark_group("primary-1024");
+    g.sample_size(10).measurement_time(Duration::from_secs(4));
+    for scene in ["bunny", "dragon"] {
+        let mesh = builtin::load(scene).unwrap().expect("built-in scene");
+        let bvh = Bvh::build_with(
+            &mesh,
+            &BuildParams {
+                method: Method::Sah,
+                ..Default::default()
+            },
+        );
+        let (packets, tiles) = (PacketBvh::new(&bvh), TileBvh::new(&bvh));
+        let cam = Camera::default_for(&mesh.bounds)
+            .raygen(1024, 1024)
+            .expect("a valid camera");
+        let casters = [
+            ("scalar", Caster::Scalar(&bvh)),
+            ("packet", Caster::Packet(&packets)),
+            ("tile", Caster::Tile(&tiles)),
+        ];
+        let speed = interleaved(&casters, &mesh, &cam, if full { 7 } else { 1 });
+        let best = |k: usize| speed[k].iter().cloned().fold(0.0, f64::max);
+        let ratio = |a: usize, b: usize| {
+            median(
+                (0..speed[a].len())
+                    .map(|r| speed[a][r] / speed[b][r])
+                    .collect(),
+            )
+        };
+        println!(
+            "{scene} 1024x1024, 1 thread, SAH BVH, {}: scalar {:.2}, packet {:.2}, tile {:.2} Mrays/s (fastest of {} interleaved rounds); median ratio tile/packet {:.3}, tile/scalar {:.3}",
+            tiles.describe(), best(0), best(1), best(2), speed[0].len(), ratio(2, 1), ratio(2, 0)
+        );
+        let pool = cpu::pool(Some(1)).expect("a one-thread pool");
+        g.throughput(Throughput::Elements(1024 * 1024));
+        for (name, caster) in casters {
+            g.bench_function(BenchmarkId::new(name, scene), |b| {
+                b.iter(|| {
+                    black_box(
+                        cpu::render_frame(caster, &mesh.tris, &cam, &pool, &CpuOptions::faithful())
+                            .counters,
+                    )
+                })
+            });
+        }
+    }
+    g.finish();
+}
+
+criterion_group!(structures, benches, primary);
 criterion_main!(structures);

@@ -64,6 +64,7 @@ pub mod grid;
 pub mod kdtree;
 pub mod naive;
 pub mod packet;
+pub(crate) mod simd;
 mod stack;
 
 use crate::base::error::{Error, Result};

@@ -4,8 +4,11 @@
 //! Two traversals ([`Traversal`], `--cpu-traversal`): `scalar`, the structure's own
 //! one-ray traversal (the thesis', and the default with `--faithful`), and `packet`, eight
 //! rays of 4 x 2 pixels at a time through the BVH ([`PacketBvh`]) or the Kd-tree
-//! ([`KdPackets`]) with AVX2, giving the same hit for every ray (the default otherwise).
+//! ([`KdPackets`]) with AVX2, giving the same hit for every ray (the default otherwise),
+//! and `tile`, 8 x 8 rays at a time through the BVH ([`TileBvh`]: bands of [`TILE`] rows).
 
+pub use crate::accel::bvh::tile::TileBvh;
+use crate::accel::bvh::tile::{Tile, SIDE as TILE};
 pub use crate::accel::packet::{KdPackets, PacketBvh};
 use crate::accel::packet::{Packet, LANES};
 use crate::accel::{Accel, Built, Counters};
@@ -99,6 +102,10 @@ pub enum Traversal {
     /// ([`KdPackets`]), the same hits ray for ray; the grid and the naive caster cast one ray
     /// at a time.
     Packet,
+    /// Tiles of 8 x 8 rays at a time through a BVH ([`TileBvh`]), culled per node for the
+    /// whole tile, the same hits ray for ray; the Kd-tree casts eight-ray packets, the grid
+    /// and the naive caster one ray at a time.
+    Tile,
 }
 
 impl Traversal {
@@ -106,6 +113,7 @@ impl Traversal {
         match self {
             Traversal::Scalar => "scalar",
             Traversal::Packet => "packet",
+            Traversal::Tile => "tile",
         }
     }
 }
@@ -117,46 +125,71 @@ pub enum Caster<'a> {
     Scalar(&'a dyn Accel),
     Packet(&'a PacketBvh<'a>),
     KdPacket(&'a KdPackets<'a>),
+    Tile(&'a TileBvh<'a>),
 }
 
-/// A built structure with the packet layout that `traversal` needs: the BVH's and the
-/// Kd-tree's for [`Traversal::Packet`]; the grid and the naive caster (and every structure
-/// with [`Traversal::Scalar`]) cast one ray at a time.
+impl Caster<'_> {
+    /// Rows per parallel task: a tile's side for tiles, else [`BAND`].
+    fn band_rows(&self) -> usize {
+        match self {
+            Caster::Tile(_) => TILE,
+            _ => BAND,
+        }
+    }
+}
+
+/// A built structure with the layout that `traversal` needs: the BVH's and the Kd-tree's
+/// packets for [`Traversal::Packet`], the BVH's tiles for [`Traversal::Tile`] (with which
+/// the Kd-tree casts packets); the grid and the naive caster (and every structure with
+/// [`Traversal::Scalar`]) cast one ray at a time.
 pub struct CpuCaster<'a> {
     built: &'a Built,
+    traversal: Traversal,
     bvh: Option<PacketBvh<'a>>,
     kd: Option<KdPackets<'a>>,
+    tile: Option<TileBvh<'a>>,
 }
 
 impl<'a> CpuCaster<'a> {
     pub fn new(built: &'a Built, traversal: Traversal) -> CpuCaster<'a> {
-        let packet = traversal == Traversal::Packet;
+        let (packet, tile) = (traversal == Traversal::Packet, traversal == Traversal::Tile);
         CpuCaster {
             built,
+            traversal,
             bvh: match built {
                 Built::Bvh(b) if packet => Some(PacketBvh::new(b)),
                 _ => None,
             },
             kd: match built {
-                Built::Kd(k) if packet => Some(KdPackets::new(k)),
+                Built::Kd(k) if packet || tile => Some(KdPackets::new(k)),
+                _ => None,
+            },
+            tile: match built {
+                Built::Bvh(b) if tile => Some(TileBvh::new(b)),
                 _ => None,
             },
         }
     }
     /// What [`render_frame`] casts through.
     pub fn caster(&self) -> Caster<'_> {
-        match (&self.bvh, &self.kd) {
-            (Some(b), _) => Caster::Packet(b),
-            (_, Some(k)) => Caster::KdPacket(k),
+        match (&self.bvh, &self.kd, &self.tile) {
+            (_, _, Some(t)) => Caster::Tile(t),
+            (Some(b), _, _) => Caster::Packet(b),
+            (_, Some(k), _) => Caster::KdPacket(k),
             _ => Caster::Scalar(self.built.accel()),
         }
     }
-    /// The traversal that runs: `scalar`, or the packet path's own description (which
-    /// says when it falls back to one ray at a time).
+    /// The traversal that runs: `scalar`, or the packet or tile path's own description
+    /// (which says when it falls back to one ray at a time), and with `tile` on a structure
+    /// other than the BVH, that tiles are for the BVH.
     pub fn describe(&self) -> &'static str {
-        match (&self.bvh, &self.kd) {
-            (Some(b), _) => b.describe(),
-            (_, Some(k)) => k.describe(),
+        let tile = self.traversal == Traversal::Tile;
+        match (&self.bvh, &self.kd, &self.tile) {
+            (_, _, Some(t)) => t.describe(),
+            (Some(b), _, _) => b.describe(),
+            (_, Some(k), _) if tile && k.is_packet() => "packet (tiles are for the BVH)",
+            (_, Some(k), _) => k.describe(),
+            _ if tile => "scalar (tiles are for the BVH)",
             _ => "scalar",
         }
     }
@@ -239,7 +272,8 @@ impl<'p> Progress<'p> {
     }
 }
 
-/// The frame loop shared by every caster. The image is cut into bands of [`BAND`] rows,
+/// The frame loop shared by every caster. The image is cut into bands of [`BAND`] rows
+/// ([`TILE`] for tiles),
 /// spread over the pool's threads; each band's directions come from the camera's
 /// [`RayTable`] (the same rays bit for bit as [`RayGen::ray`]). Only the bands that meet
 /// the cast rectangle are handed to the threads (all of them without skipping), so the rows
@@ -255,9 +289,10 @@ fn render_caster(
     let mut frame = blank_frame(cam);
     let start = Instant::now();
     let table = cam.table();
-    let rect = Rect::new(cam, opts);
+    let band_rows = caster.band_rows();
+    let rect = Rect::new(cam, opts, band_rows);
     let (w, h) = (cam.width as usize, cam.height as usize);
-    let rows = |b: usize| (b * BAND).min(h);
+    let rows = |b: usize| (b * band_rows).min(h);
     let (r0, r1) = (rows(rect.b0), rows(rect.b1));
     progress.add_rows(h - (r1 - r0));
     let band = |(k, (((prim, depth), cost), rgba))| {
@@ -276,7 +311,7 @@ fn render_caster(
         cast_band(caster, &table, &rect, rect.b0 + k, &mut px)
     };
     let counters = pool.install(|| {
-        let band_len = w * BAND;
+        let band_len = w * band_rows;
         frame.prim[r0 * w..r1 * w]
             .par_chunks_mut(band_len)
             .zip(frame.depth[r0 * w..r1 * w].par_chunks_mut(band_len))
@@ -334,7 +369,7 @@ struct Rect {
 }
 
 impl Rect {
-    fn new(cam: &RayGen, opts: &CpuOptions) -> Rect {
+    fn new(cam: &RayGen, opts: &CpuOptions, band: usize) -> Rect {
         let rect = match opts.skip_outside {
             None => Some((0, 0, cam.width, cam.height)),
             Some(b) => cam.screen_rect(&b),
@@ -343,7 +378,7 @@ impl Rect {
             (a as usize, b as usize, c as usize, d as usize)
         });
         let (b0, b1) = if i0 < i1 && j0 < j1 {
-            (j0 / BAND, j1.div_ceil(BAND))
+            (j0 / band, j1.div_ceil(band))
         } else {
             (0, 0)
         };
@@ -404,7 +439,7 @@ impl BandDirs {
         (i0, i1): (usize, usize),
     ) -> Self {
         let m = i1 - i0;
-        let mut v = vec![0f32; 3 * BAND * m];
+        let mut v = vec![0f32; 3 * rb * m];
         for r in ra..rb {
             let (dx, rest) = v[3 * r * m..3 * (r + 1) * m].split_at_mut(m);
             let (dy, dz) = rest.split_at_mut(m);
@@ -435,7 +470,7 @@ fn cast_band(
     px: &mut BandPixels,
 ) -> Counters {
     let rows = px.prim.len() / px.width;
-    let jb = band * BAND;
+    let jb = band * caster.band_rows();
     // The band's rows inside the rectangle, as offsets 0..rows.
     let (ra, rb) = (
         rect.j0.max(jb) - jb,
@@ -449,6 +484,7 @@ fn cast_band(
         Caster::Scalar(accel) => cast_rays(accel, &dirs, px),
         Caster::Packet(b) => cast_packets(|p| b.intersect(p), &dirs, px),
         Caster::KdPacket(k) => cast_packets(|p| k.intersect(p), &dirs, px),
+        Caster::Tile(t) => cast_tiles(t, &dirs, px),
     }
 }
 
@@ -492,6 +528,30 @@ fn cast_packets(
             let c = res.counters(l);
             total.add(&c);
             px.put(r, x, p.dir(l), res.hit(l), c.work());
+        }
+    }
+    total
+}
+
+/// The band's rays in tiles of [`TILE`] x [`TILE`] pixels (the band's rows) through `tb`;
+/// lanes outside the band's rows or columns carry no ray.
+fn cast_tiles(tb: &TileBvh, dirs: &BandDirs, px: &mut BandPixels) -> Counters {
+    let ((ra, rb), (i0, i1)) = (dirs.rows, dirs.cols);
+    let mut total = Counters::default();
+    let pixel = |i: usize, l: usize| (l / TILE, i + l % TILE);
+    for i in (i0..i1).step_by(TILE) {
+        let mut t = Tile::empty(dirs.eye);
+        for r in ra..rb {
+            for x in i..(i + TILE).min(i1) {
+                t.set(r * TILE + x - i, dirs.get(r, x));
+            }
+        }
+        let res = tb.intersect(&t);
+        for l in (0..TILE * TILE).filter(|&l| t.has(l)) {
+            let (r, x) = pixel(i, l);
+            let c = res.counters(l);
+            total.add(&c);
+            px.put(r, x, t.dir(l), res.hit(l), c.work());
         }
     }
     total

@@ -17,6 +17,7 @@ pub mod fast_build;
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod packet;
 pub mod sah;
+pub mod tile;
 
 use super::stack::Stack;
 use super::{BuildParams, BuildStats, Counters, Method};
