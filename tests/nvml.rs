@@ -24,7 +24,11 @@ fn fake_nvml(dir: &Path) -> Option<PathBuf> {
         Ok(o) if o.status.success() => Some(lib),
         Ok(o) => panic!("cc failed: {}", String::from_utf8_lossy(&o.stderr)),
         Err(e) => {
-            skip(Need::Tool, &this_test(), &format!("no C compiler (cc): {e}"));
+            skip(
+                Need::Tool,
+                &this_test(),
+                &format!("no C compiler (cc): {e}"),
+            );
             None
         }
     }
@@ -54,7 +58,11 @@ fn nvml_meters_only_the_gpu_that_renders() {
     let lib = lib.to_str().unwrap();
     // Every GPU, summed: 1 J + 5 J per reading.
     let mut all = NvmlMeter::open(lib, None);
-    assert!(all.availability().is_available(), "{:?}", all.availability());
+    assert!(
+        all.availability().is_available(),
+        "{:?}",
+        all.availability()
+    );
     assert_eq!(all.gpus().len(), 2);
     assert!((joules(&mut all) - 6.0).abs() < 1e-9);
     drop(all);
@@ -62,7 +70,11 @@ fn nvml_meters_only_the_gpu_that_renders() {
     let mut b = NvmlMeter::open(lib, Some(&want(Some("0000:02:00.0"), Some("llvmpipe"))));
     assert_eq!(b.gpus(), vec![("Fake GPU B".to_string(), true)]);
     assert!((joules(&mut b) - 5.0).abs() < 1e-9);
-    assert!(b.describe().contains("the rendering GPU alone"), "{}", b.describe());
+    assert!(
+        b.describe().contains("the rendering GPU alone"),
+        "{}",
+        b.describe()
+    );
     drop(b);
     // Without a bus id, the GL renderer's name.
     let a = NvmlMeter::open(lib, Some(&want(None, Some("Fake GPU A/PCIe/SSE2"))));
@@ -72,7 +84,10 @@ fn nvml_meters_only_the_gpu_that_renders() {
     let none = NvmlMeter::open(lib, Some(&want(None, Some("llvmpipe (LLVM 15)"))));
     let why = format!("{:?}", none.availability());
     assert!(!none.availability().is_available());
-    assert!(why.contains("llvmpipe") && why.contains("Fake GPU A at 00000000:01:00.0"), "{why}");
+    assert!(
+        why.contains("llvmpipe") && why.contains("Fake GPU A at 00000000:01:00.0"),
+        "{why}"
+    );
 }
 
 #[test]

@@ -1,6 +1,9 @@
 //! The stress catalogue at its quick sizes: every "must" row passes on every CPU
 //! configuration (watertight on every structure and build included); the table is printed.
 
+mod common;
+
+use common::{skip, Need};
 use std::io::Write;
 use std::time::Duration;
 use wattcast::accel::{Kind, Method};
@@ -132,8 +135,11 @@ fn gpu_watertight_must_cases_pass() {
     if report.rows.is_empty() {
         // No GL here (run_all fails instead under WATTCAST_REQUIRE_GPU=1).
         assert!(report.notes.iter().any(|n| n.contains("GPU UNAVAILABLE")));
-        writeln!(std::io::stderr(), "SKIP gpu stress: {}", report.notes[0]).unwrap();
-        return;
+        return skip(
+            Need::Gpu,
+            "gpu_watertight_must_cases_pass",
+            &report.notes[0],
+        );
     }
     assert_eq!(report.rows.len(), cases.len() * 8);
     let musts = report.rows.iter().filter(|r| r.must).count();

@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::{gpu_required, wattcast};
+use common::{skip, wattcast, Need};
 use std::collections::BTreeSet;
 use std::path::Path;
 
@@ -60,8 +60,11 @@ fn tiny_run_writes_a_sane_csv_and_the_plots() {
     assert!(run.status.success(), "status {:?}: {stderr}", run.status);
     let gpu_skipped = stderr.contains("GPU ROWS SKIPPED");
     if gpu_skipped {
-        assert!(!gpu_required(), "WATTCAST_REQUIRE_GPU=1 but: {stderr}");
-        eprintln!("SKIPPED (GPU rows): {stderr}");
+        skip(
+            Need::Gpu,
+            "tiny_run_writes_a_sane_csv_and_the_plots",
+            &format!("GPU rows: {stderr}"),
+        );
     }
     let rows = read_csv(&out.join("tradeoff.csv"));
     for scene in ["triangle", "toys"] {
@@ -253,8 +256,12 @@ fn watertight_rows_have_no_cracks_on_a_tessellated_quad() {
         "{}",
         String::from_utf8_lossy(&run.stderr)
     );
-    let gpu = !String::from_utf8_lossy(&run.stderr).contains("GPU ROWS SKIPPED");
-    assert!(gpu || !gpu_required());
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    let gpu = !stderr.contains("GPU ROWS SKIPPED");
+    if !gpu {
+        let test = "watertight_rows_have_no_cracks_on_a_tessellated_quad";
+        skip(Need::Gpu, test, &format!("GPU rows: {stderr}"));
+    }
     let rows = read_csv(&out.join("tradeoff.csv"));
     assert_eq!(rows.len(), if gpu { 13 + 12 } else { 13 });
     let key = |r: &Record| {
