@@ -439,9 +439,15 @@ impl GlTexture {
             let err = gl.get_error();
             if err != glow::NO_ERROR {
                 gl.delete_texture(tex);
+                let texture = format!("a {} x {rows} RGBA32F texture", layout.width);
+                if err == glow::OUT_OF_MEMORY {
+                    let gib = (rows as usize * width * 16) as f64 / (1u64 << 30) as f64;
+                    return Err(Error::unavailable(format!(
+                        "{what}: the GL driver cannot hold {texture} ({gib:.2} GiB; GL_OUT_OF_MEMORY: more than the driver holds in one texture)"
+                    )));
+                }
                 return Err(Error::other(format!(
-                    "{what}: uploading a {} x {rows} RGBA32F texture failed (GL error 0x{err:04x})",
-                    layout.width
+                    "{what}: uploading {texture} failed (GL error 0x{err:04x})"
                 )));
             }
             Ok(GlTexture {
