@@ -451,6 +451,52 @@ fn hundreds_of_passes_renumber_the_stencil_correctly() {
     });
 }
 
+/// `--query-lag`: reading each pass's count later gives the thesis loop's frame bit for bit
+/// (ids, depths, costs, shade), its pass count and unfinished rays, on every structure, with
+/// many passes (past the stencil's wrap on the naive caster), with a `--max-passes` cut
+/// and with `--no-resume`; the idle passes are at most the lag.
+#[test]
+fn query_lag_gives_the_same_frames_and_pass_counts() {
+    with_gpu(|s| {
+        let mesh = bunny4();
+        let built = Built::new(&mesh);
+        let c = cam(&mesh, 24, 20, 10.0);
+        for kind in Kind::ALL {
+            for (iters, max_passes, resume) in [(3, 10_000, true), (24, 2, true), (24, 1, false)] {
+                let base = GpuOptions {
+                    iters_per_pass: iters,
+                    max_passes,
+                    resume,
+                    ..Default::default()
+                };
+                let a = s.render(&mesh, built.target(kind), &c, &base).unwrap();
+                assert_eq!(a.idle_passes, 0);
+                for lag in [1, 3, 16] {
+                    let o = GpuOptions {
+                        query_lag: lag,
+                        ..base
+                    };
+                    let b = s.render(&mesh, built.target(kind), &c, &o).unwrap();
+                    let what = format!("{} iters {iters} max {max_passes} lag {lag}", kind.name());
+                    assert_eq!((a.passes, a.unfinished), (b.passes, b.unfinished), "{what}");
+                    assert!(b.idle_passes <= lag, "{what}: {} idle", b.idle_passes);
+                    assert!(a.frame.prim == b.frame.prim, "{what}");
+                    assert!(a.frame.cost == b.frame.cost, "{what}");
+                    assert!(a.frame.rgba == b.frame.rgba, "{what}");
+                    let bits = |f: &GpuFrame| {
+                        f.frame
+                            .depth
+                            .iter()
+                            .map(|d| d.to_bits())
+                            .collect::<Vec<_>>()
+                    };
+                    assert!(bits(&a) == bits(&b), "{what}");
+                }
+            }
+        }
+    });
+}
+
 /// Per pixel, the iterations the CPU decoder of the packed textures needs.
 fn decoder_costs(mesh: &Mesh, built: &Built, kind: Kind, c: &RayGen) -> Vec<u64> {
     let d = Decoders::new(mesh, built, Intersect::Mt);

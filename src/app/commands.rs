@@ -372,6 +372,7 @@ fn gpu_options(a: &RenderArgs, job: &Job) -> Result<GpuOptions> {
         iters_per_pass: a.iters_per_pass.unwrap_or(base.iters_per_pass),
         max_passes: a.gpu.max_passes,
         resume: !a.gpu.no_resume,
+        query_lag: a.gpu.query_lag,
         intersect: job.params.intersect,
         // No shading pass when only ids, depths or costs are written.
         shade: a.faithful
@@ -422,6 +423,7 @@ fn render_gpu(job: &Job, report: &mut Value) -> Result<Frame> {
         json!({
             "renderer": gpu.renderer(),
             "passes": f.passes,
+            "idle_passes": f.idle_passes,
             "unfinished": f.unfinished,
             "gpu_ms": f.gpu_ms,
             "wall_ms": f.wall_ms,

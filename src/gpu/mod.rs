@@ -100,6 +100,12 @@ pub struct GpuOptions {
     /// only by a structure that needs them; on, the layout of huge scenes on small ones
     /// (tests).
     pub index_bits: bool,
+    /// Read each mark pass's occlusion query this many passes after issuing it
+    /// (`--query-lag`), so that the GPU has passes queued instead of draining while the CPU
+    /// waits for the count; 0, the default, is the thesis' loop (wait for each pass). The
+    /// frame is the same bit for bit; up to this many idle passes may run after the last
+    /// ray finishes.
+    pub query_lag: u32,
 }
 
 /// The GPU Kd-tree traversals (`--gpu-traversal restart|short-stack`).
@@ -170,6 +176,7 @@ impl Default for GpuOptions {
             kd_traversal: KdTraversal::Restart,
             bvh_traversal: BvhTraversal::Escape,
             index_bits: false,
+            query_lag: 0,
         }
     }
 }
@@ -196,8 +203,12 @@ pub struct GpuFrame {
     /// Primitive ids, distances, the shaded image, and per-pixel loop iterations summed over
     /// passes (raster: fragments rasterised per pixel).
     pub frame: Frame,
-    /// Traversal passes run (1 for the raster baseline).
+    /// Traversal passes until no ray was active, or all that ran when rays stayed active
+    /// (1 for the raster baseline): the same whatever [`GpuOptions::query_lag`].
     pub passes: u32,
+    /// Passes issued after the last ray finished, before its count was read (only with a
+    /// [`GpuOptions::query_lag`]); they run no fragment.
+    pub idle_passes: u32,
     /// Rays still active after the last pass (cut off by `--no-resume` or `--max-passes`):
     /// their pixels hold the closest hit found so far, or a miss.
     pub unfinished: u64,

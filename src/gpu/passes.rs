@@ -834,6 +834,109 @@ pub struct Cast<'a> {
     pub rect: Option<(u32, u32, u32, u32)>,
 }
 
+/// The occlusion queries of one frame's mark passes: `lag + 1` of them, used in turn.
+struct Queries {
+    q: Vec<glow::Query>,
+}
+
+impl Queries {
+    fn new(gl: &glow::Context, lag: u32) -> Result<Queries> {
+        let mut q = Vec::with_capacity(lag as usize + 1);
+        for _ in 0..=lag {
+            // SAFETY: creating a query object on the current context.
+            match unsafe { gl.create_query() } {
+                Ok(x) => q.push(x),
+                Err(e) => {
+                    Queries { q }.delete(gl);
+                    return Err(Error::other(format!(
+                        "cannot create an occlusion query: {e}"
+                    )));
+                }
+            }
+        }
+        Ok(Queries { q })
+    }
+    /// Passes issued before the count of the first of them is read.
+    fn lag(&self) -> u32 {
+        self.q.len() as u32 - 1
+    }
+    /// The query of mark pass number `pass`.
+    fn get(&self, pass: u32) -> glow::Query {
+        self.q[pass as usize % self.q.len()]
+    }
+    fn delete(self, gl: &glow::Context) {
+        for q in self.q {
+            // SAFETY: a query of this context, no longer used.
+            unsafe { gl.delete_query(q) };
+        }
+    }
+}
+
+/// The bookkeeping of [`Pipeline::traverse`]: passes issued, counts read, and the rays
+/// still active by the latest count read.
+struct Ring {
+    issued: u32,
+    read: u32,
+    active: u64,
+    /// The passes before the first whose count read 0 (the thesis' pass count), once read.
+    needed: Option<u32>,
+}
+
+/// What a frame's traversal passes did.
+#[derive(Debug, PartialEq, Eq)]
+struct Passes {
+    /// Passes until no ray was active, or all that ran when rays stayed active: the thesis'
+    /// loop's count, whatever the lag.
+    needed: u32,
+    /// Passes issued after that, which ran no fragment (only with a lag).
+    idle: u32,
+    /// Rays still active after the last needed pass.
+    active: u64,
+}
+
+impl Ring {
+    fn new(active: u64) -> Ring {
+        Ring {
+            issued: 0,
+            read: 0,
+            active,
+            needed: (active == 0).then_some(0),
+        }
+    }
+    /// Whether no count has read 0 yet and a count is still to be read or a pass to be
+    /// issued. (Once one reads 0, the later passes are idle: their counts are not read.)
+    fn go_on(&self, max_passes: u32) -> bool {
+        self.needed.is_none() && (self.read < self.issued || self.issued < max_passes)
+    }
+    /// Whether a pass may still find an active ray: none has read 0 yet, and passes remain.
+    fn may_need_more(&self, max_passes: u32) -> bool {
+        self.needed.is_none() && self.issued < max_passes
+    }
+    /// Whether another pass goes in now: it may be needed and fewer than `lag + 1` counts
+    /// are unread.
+    fn may_issue(&self, max_passes: u32, lag: u32) -> bool {
+        self.may_need_more(max_passes) && self.issued - self.read <= lag
+    }
+    /// The count of the oldest unread mark pass.
+    fn read(&mut self, count: u64) {
+        self.read += 1;
+        if self.needed.is_none() {
+            self.active = count;
+            if count == 0 {
+                self.needed = Some(self.read);
+            }
+        }
+    }
+    fn passes(&self) -> Passes {
+        let needed = self.needed.unwrap_or(self.issued);
+        Passes {
+            needed,
+            idle: self.issued - needed,
+            active: self.active,
+        }
+    }
+}
+
 /// The 8-bit stencil value at which active rays are renumbered before it wraps.
 const STENCIL_WRAP: i32 = 255;
 
@@ -851,9 +954,7 @@ pub fn cast(
     let mut p = Pipeline { gl, info, progs, t };
     // SAFETY: all objects belong to this context; the programs were built above.
     unsafe {
-        let occlusion = gl
-            .create_query()
-            .map_err(|e| Error::other(format!("cannot create an occlusion query: {e}")))?;
+        let queries = Queries::new(gl, opts.query_lag)?;
         let clock = FrameClock::start(gl, info);
         let visible = begin(gl, w, h, opts.scissor, c.rect);
         // Pass 1: ray generation (none for given rays: `GpuSession::trace_rays` has written
@@ -862,19 +963,25 @@ pub fn cast(
             p.raygen(cam)?;
         }
         let active = if visible { w as u64 * h as u64 } else { 0 };
-        let (passes, active) = p.traverse(c, opts, occlusion, active)?;
+        let run = p.traverse(c, opts, &queries, active);
+        queries.delete(gl);
+        let Passes {
+            needed: passes,
+            idle: idle_passes,
+            active,
+        } = run?;
         // Shading (skipped when only ids, depths or costs are wanted).
         if let (true, Some(normals)) = (opts.shade && visible, c.normals) {
             p.shade(normals, c.tex_width)?;
         }
         gl.disable(glow::SCISSOR_TEST);
         let (wall_ms, gpu_ms) = clock.stop(gl);
-        gl.delete_query(occlusion);
         gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, None);
         gl_check(gl, &format!("the {} passes", c.data.pass.program.frag))?;
         Ok(GpuFrame {
             frame: read_back(gl, t, c, opts)?,
             passes,
+            idle_passes,
             unfinished: active,
             gpu_ms,
             wall_ms,
@@ -986,17 +1093,20 @@ impl Pipeline<'_> {
     }
 
     /// Traversal passes and their mark passes while rays stay active (`active` of them at
-    /// first) and passes are allowed: the passes run and the rays still active.
+    /// first) and passes are allowed. Each mark pass's count is read `queries.lag()` passes
+    /// after it was issued (0: before the next pass, the thesis' loop), so that many passes
+    /// stay queued; a pass issued after every ray finished runs no fragment (the stencil
+    /// masks them all) and is counted idle.
     ///
     /// # Safety
-    /// Called inside [`cast`] with its GL state; `occlusion` a query of this context.
+    /// Called inside [`cast`] with its GL state; `queries` of this context.
     unsafe fn traverse(
         &mut self,
         c: &Cast<'_>,
         opts: &GpuOptions,
-        occlusion: glow::Query,
-        mut active: u64,
-    ) -> Result<(u32, u64)> {
+        queries: &Queries,
+        active: u64,
+    ) -> Result<Passes> {
         let gl = self.gl;
         let iters = opts.iters_per_pass.clamp(1, i32::MAX as u32) as i32;
         let max_passes = if opts.resume {
@@ -1012,20 +1122,25 @@ impl Pipeline<'_> {
             gl.clear(glow::STENCIL_BUFFER_BIT);
             gl.enable(glow::STENCIL_TEST);
         }
+        let mut ring = Ring::new(active);
         let mut cur: i32 = 0;
-        let mut passes = 0u32;
-        while active > 0 && passes < max_passes {
-            unsafe { self.trace_pass(c, passes, cur, iters)? };
-            passes += 1;
-            active = unsafe { self.mark(cur, occlusion)? };
-            cur += 1;
-            if cur == STENCIL_WRAP && active > 0 && passes < max_passes {
-                unsafe { self.renumber()? };
-                cur = 1;
+        while ring.go_on(max_passes) {
+            while ring.may_issue(max_passes, queries.lag()) {
+                unsafe { self.trace_pass(c, ring.issued, cur, iters)? };
+                unsafe { self.mark(cur, queries.get(ring.issued))? };
+                ring.issued += 1;
+                cur += 1;
+                // Without a count yet (lag), renumber whenever the value would wrap: with
+                // no ray active it changes nothing that is read.
+                if cur == STENCIL_WRAP && ring.may_need_more(max_passes) {
+                    unsafe { self.renumber()? };
+                    cur = 1;
+                }
             }
+            ring.read(unsafe { query_u64(gl, queries.get(ring.read)) });
         }
         unsafe { gl.disable(glow::STENCIL_TEST) };
-        Ok((passes, active))
+        Ok(ring.passes())
     }
 
     /// Traversal pass number `pass` (reading set `pass % 2`, writing the other): only rays
@@ -1066,11 +1181,12 @@ impl Pipeline<'_> {
     }
 
     /// The mark pass after a traversal pass: count the rays still active (stencil `cur`,
-    /// result not finished) and move them to stencil `cur + 1`.
+    /// result not finished) into `occlusion`, to be read later, and move them to stencil
+    /// `cur + 1`.
     ///
     /// # Safety
     /// As [`Pipeline::traverse`].
-    unsafe fn mark(&mut self, cur: i32, occlusion: glow::Query) -> Result<u64> {
+    unsafe fn mark(&mut self, cur: i32, occlusion: glow::Query) -> Result<()> {
         let (gl, t, vao) = (self.gl, self.t, self.progs.vao);
         unsafe {
             gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, Some(t.mark_fbo));
@@ -1084,8 +1200,8 @@ impl Pipeline<'_> {
             gl.begin_query(glow::SAMPLES_PASSED, occlusion);
             quad(gl, vao);
             gl.end_query(glow::SAMPLES_PASSED);
-            Ok(query_u64(gl, occlusion))
         }
+        Ok(())
     }
 
     /// Renumber before the 8-bit stencil wraps: finished rays to 0, active ones (at
@@ -1150,4 +1266,80 @@ unsafe fn read_back(
         outside_is_miss((w, h), c.rect, &mut result, &mut shade, coding);
     }
     Ok(assemble((w, h), &result, &shade, None, coding))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{Passes, Ring};
+
+    /// Drive [`Ring`] as [`super::Pipeline::traverse`] does, with `counts[k]` the count of
+    /// pass `k` (the rays active after it): the passes issued in all and what it says.
+    fn drive(active: u64, counts: &[u64], max_passes: u32, lag: u32) -> (u32, Passes) {
+        let mut ring = Ring::new(active);
+        while ring.go_on(max_passes) {
+            while ring.may_issue(max_passes, lag) {
+                ring.issued += 1;
+            }
+            assert!(ring.read < ring.issued && ring.issued - ring.read <= lag + 1);
+            let k = ring.read as usize;
+            ring.read(counts.get(k).copied().unwrap_or(0));
+        }
+        (ring.issued, ring.passes())
+    }
+
+    #[test]
+    fn counts_read_late_give_the_thesis_loop_s_passes() {
+        let counts = [90, 40, 7, 0, 0];
+        for lag in [0, 1, 2, 5] {
+            let (issued, p) = drive(100, &counts, 10_000, lag);
+            assert_eq!((p.needed, p.active), (4, 0), "lag {lag}");
+            assert_eq!(p.idle, issued - 4);
+            assert!(p.idle <= lag, "lag {lag}: {p:?}");
+        }
+        // Lag 0 issues no idle pass.
+        assert_eq!(drive(100, &counts, 10_000, 0).1.idle, 0);
+    }
+
+    #[test]
+    fn a_pass_limit_keeps_the_last_count() {
+        for lag in [0, 1, 4] {
+            let (issued, p) = drive(100, &[90, 40, 7, 3, 0], 2, lag);
+            assert_eq!(issued, 2);
+            assert_eq!(
+                p,
+                Passes {
+                    needed: 2,
+                    idle: 0,
+                    active: 40
+                },
+                "lag {lag}"
+            );
+            let (_, p) = drive(100, &[90], 1, lag);
+            assert_eq!(
+                p,
+                Passes {
+                    needed: 1,
+                    idle: 0,
+                    active: 90
+                },
+                "lag {lag}"
+            );
+        }
+    }
+
+    #[test]
+    fn nothing_visible_runs_no_pass() {
+        for lag in [0, 3] {
+            let (issued, p) = drive(0, &[], 10_000, lag);
+            assert_eq!(issued, 0);
+            assert_eq!(
+                p,
+                Passes {
+                    needed: 0,
+                    idle: 0,
+                    active: 0
+                }
+            );
+        }
+    }
 }

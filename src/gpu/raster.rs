@@ -231,6 +231,7 @@ pub fn draw(
         Ok(GpuFrame {
             frame: assemble((w, h), &result, &shade, Some(&count), coding),
             passes: 1,
+            idle_passes: 0,
             unfinished: 0,
             gpu_ms,
             wall_ms,

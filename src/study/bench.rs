@@ -423,6 +423,7 @@ pub fn settings_from(args: &BenchArgs, label: &str) -> Result<Settings> {
         gpu_resume: !args.gpu.no_resume,
         iters_per_pass: args.iters_per_pass,
         max_passes: args.gpu.max_passes,
+        query_lag: args.gpu.query_lag,
         max_tex_width: args.gpu.max_tex_width,
         grid_density: args.build.grid_density,
         kd_leaf_size: args.build.kd_leaf_size,
@@ -677,6 +678,7 @@ const SAVED_VALUES: &[SavedValue] = &[
     ("iters_per_pass", |s| s.iters_per_pass.to_string()),
     ("max_tex_width", |s| s.max_tex_width.to_string()),
     ("max_passes", |s| s.max_passes.to_string()),
+    ("query_lag", |s| s.query_lag.to_string()),
     ("gpu_traversal", |s| s.gpu_traversal.clone()),
     ("build", |s| s.build.name().into()),
     ("sah_leaf_size", |s| s.sah_leaf_size.to_string()),
@@ -1347,6 +1349,7 @@ fn frame_opts(ctx: &Ctx, mesh: &Mesh) -> FrameOpts {
             scissor: s.skip,
             kd_traversal: ctx.kd_traversal,
             bvh_traversal: ctx.bvh_traversal,
+            query_lag: s.query_lag,
             ..Default::default()
         },
         cpu: if s.skip {

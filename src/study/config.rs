@@ -422,7 +422,15 @@ pub struct GpuArgs {
     /// comma-separated to set both.
     #[arg(long, value_enum, value_delimiter = ',', default_value = "thesis")]
     pub gpu_traversal: Vec<GpuTraversal>,
+    /// GPU: read each pass's occlusion query this many passes later, keeping that many
+    /// passes queued instead of waiting for each count (0: the thesis' loop). The same
+    /// frame; up to that many idle passes run after the last ray finishes.
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u32).range(0..=MAX_QUERY_LAG as i64))]
+    pub query_lag: u32,
 }
+
+/// The most passes `--query-lag` may keep queued.
+pub const MAX_QUERY_LAG: u32 = 16;
 
 impl Default for GpuArgs {
     fn default() -> Self {
@@ -432,6 +440,7 @@ impl Default for GpuArgs {
             max_passes: 10_000,
             no_resume: false,
             gpu_traversal: vec![GpuTraversal::Thesis],
+            query_lag: 0,
         }
     }
 }

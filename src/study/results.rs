@@ -399,6 +399,10 @@ pub struct Settings {
     /// scissors to it (off: the thesis' casters).
     #[serde(default)]
     pub skip: bool,
+    /// `--query-lag`: passes issued before each occlusion count is read (runs written
+    /// before it was recorded: 0, the thesis' loop).
+    #[serde(default)]
+    pub query_lag: u32,
 }
 
 /// [`Settings::sah_leaf_size`] of a run that does not say: the build's default.
