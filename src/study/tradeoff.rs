@@ -680,9 +680,61 @@ pub fn error_floor(rays: usize) -> f64 {
 }
 
 const PLOT_W: u32 = 1100;
+/// Pixel size of the tick labels.
+const TICK_FONT: u32 = 14;
 const PLOT_H: u32 = 720;
 
 /// Draw one scene and size's scatter into `root`.
+/// Tick values of a log axis over `lo..hi` that is `axis_px` pixels long, for labels
+/// `label_px` pixels long along it: the richest of the sets {1}, {1, 2, 5} and {1, ..., 9}
+/// times the powers of ten whose nearest two ticks inside the range lie at least
+/// `label_px` apart (so that no two labels overlap), the decades when none does.
+pub fn log_ticks(lo: f64, hi: f64, axis_px: f64, label_px: f64) -> Vec<f64> {
+    if !(lo > 0.0 && hi > lo && lo.is_finite() && hi.is_finite()) {
+        return Vec::new();
+    }
+    let px = |a: f64, b: f64| (b / a).log10() / (hi / lo).log10() * axis_px;
+    let sets: [&[f64]; 3] = [
+        &[1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0],
+        &[1.0, 2.0, 5.0],
+        &[1.0],
+    ];
+    let ticks = |m: &[f64]| -> Vec<f64> {
+        let (d0, d1) = (lo.log10().floor() as i32, hi.log10().ceil() as i32);
+        (d0..=d1)
+            .flat_map(|d| m.iter().map(move |k| k * 10f64.powi(d)))
+            .filter(|&v| v >= lo && v <= hi)
+            .collect()
+    };
+    for m in sets {
+        let t = ticks(m);
+        let apart = t.windows(2).all(|w| px(w[0], w[1]) >= label_px);
+        if apart && (t.len() >= 2 || m.len() == 1) {
+            return t;
+        }
+    }
+    ticks(&[1.0])
+}
+
+/// A tick label: `2e-3`, or `1.5e-3` for a value that is not a whole multiple.
+fn tick_label(v: &f64) -> String {
+    let short = format!("{v:.0e}");
+    if short
+        .parse::<f64>()
+        .is_ok_and(|s| (s - v).abs() <= 1e-9 * v.abs())
+    {
+        short
+    } else {
+        format!("{v:.1e}")
+    }
+}
+
+/// Pixels a tick label of `chars` characters takes at `size` pixels (sans-serif digits are
+/// about 0.6 em wide), with a gap.
+fn label_px(chars: usize, size: u32) -> f64 {
+    chars as f64 * size as f64 * 0.6 + 12.0
+}
+
 fn draw<DB: plotters::prelude::DrawingBackend>(
     root: &plotters::prelude::DrawingArea<DB, plotters::coord::Shift>,
     g: &[&Row],
@@ -715,20 +767,31 @@ fn draw<DB: plotters::prelude::DrawingBackend>(
         "{} {}x{}: seconds per frame against error (float64 reference)",
         g[0].scene, g[0].width, g[0].height
     );
+    // Ticks whose labels cannot overlap, from the plotting area's size in pixels (at most
+    // the root's less the margins, the label areas and the caption's line).
+    let (w, h) = root.dim_in_pixel();
+    let (margin, x_area, y_area, caption) = (16, 48, 80, 22);
+    let w_px = w.saturating_sub(2 * margin + y_area) as f64;
+    let h_px = h.saturating_sub(2 * margin + x_area + 2 * caption) as f64;
+    let x_ticks = log_ticks(x_lo, x_hi, w_px, label_px(7, TICK_FONT));
+    let y_ticks = log_ticks(floor / 2.0, y_hi, h_px, TICK_FONT as f64 + 6.0);
     let mut chart = ChartBuilder::on(root)
-        .caption(title, ("sans-serif", 22))
-        .margin(16)
-        .x_label_area_size(48)
-        .y_label_area_size(80)
-        .build_cartesian_2d((x_lo..x_hi).log_scale(), (floor / 2.0..y_hi).log_scale())
+        .caption(title, ("sans-serif", caption))
+        .margin(margin)
+        .x_label_area_size(x_area)
+        .y_label_area_size(y_area)
+        .build_cartesian_2d(
+            (x_lo..x_hi).log_scale().with_key_points(x_ticks),
+            (floor / 2.0..y_hi).log_scale().with_key_points(y_ticks),
+        )
         .map_err(|x| e(&x))?;
     chart
         .configure_mesh()
         .x_desc("seconds per frame (median, log scale)")
         .y_desc("wrong hit/miss + wrong primitive share (log scale)")
-        .x_label_formatter(&|v| format!("{v:.1e}"))
-        .y_label_formatter(&|v| format!("{v:.0e}"))
-        .label_style(("sans-serif", 14))
+        .x_label_formatter(&tick_label)
+        .y_label_formatter(&tick_label)
+        .label_style(("sans-serif", TICK_FONT))
         .light_line_style(WHITE)
         .draw()
         .map_err(|x| e(&x))?;
@@ -789,8 +852,8 @@ type Chart<'a, DB> = plotters::prelude::ChartContext<
     'a,
     DB,
     plotters::prelude::Cartesian2d<
-        plotters::coord::combinators::LogCoord<f64>,
-        plotters::coord::combinators::LogCoord<f64>,
+        plotters::coord::combinators::WithKeyPoints<plotters::coord::combinators::LogCoord<f64>>,
+        plotters::coord::combinators::WithKeyPoints<plotters::coord::combinators::LogCoord<f64>>,
     >,
 >;
 
@@ -946,6 +1009,133 @@ mod tests {
         assert_eq!(error_floor(65536), 1e-6);
         assert_eq!(error_floor(1024 * 1024), 1e-7);
         assert!(error_floor(1) <= 0.5);
+    }
+
+    #[test]
+    fn log_ticks_thin_out_to_fit() {
+        // A factor of 4 across 1000 pixels: every digit fits.
+        let t = log_ticks(0.05, 0.2, 1000.0, 70.0);
+        let labels: Vec<String> = t.iter().map(tick_label).collect();
+        assert_eq!(
+            labels,
+            ["5e-2", "6e-2", "7e-2", "8e-2", "9e-2", "1e-1", "2e-1"]
+        );
+        // Three decades: 1, 2, 5 per decade.
+        let t = log_ticks(1e-3, 1.0, 1000.0, 70.0);
+        assert_eq!(
+            t,
+            vec![1e-3, 2e-3, 5e-3, 1e-2, 2e-2, 5e-2, 1e-1, 2e-1, 5e-1, 1.0]
+        );
+        // Ten decades in 300 pixels: the decades alone.
+        let t = log_ticks(1e-9, 10.0, 300.0, 20.0);
+        assert!(t.iter().all(|v| tick_label(v).starts_with("1e")), "{t:?}");
+        assert!(log_ticks(0.0, 1.0, 100.0, 10.0).is_empty());
+        assert_eq!(tick_label(&2e-3), "2e-3");
+        assert_eq!(tick_label(&0.15), "1.5e-1");
+    }
+
+    /// The rows of a plot: `(seconds, wrong rays)` of 65536 rays each.
+    fn rows(points: &[(f64, usize)]) -> Vec<Row> {
+        let kinds = [Kind::Naive, Kind::Grid, Kind::Kd, Kind::Bvh];
+        points
+            .iter()
+            .enumerate()
+            .map(|(k, &(seconds, wrong))| Row {
+                scene: "bunny".into(),
+                width: 256,
+                height: 256,
+                unit: if k % 2 == 0 { Unit::Cpu } else { Unit::Gpu },
+                caster: Caster::Structure {
+                    kind: kinds[k % 4],
+                    build: Method::Faithful,
+                    intersect: Intersect::Mt,
+                },
+                iters: None,
+                renderer: "llvmpipe".into(),
+                threads: Some(2),
+                seconds,
+                frames: 3,
+                build_s: 0.0,
+                metrics: Metrics {
+                    rays: 65536,
+                    wrong_prim: wrong,
+                    ..Default::default()
+                },
+            })
+            .collect()
+    }
+
+    /// The tick labels of an SVG plot: `(x, y, text)` of every `<text>` that is a number.
+    fn tick_labels(svg: &str) -> Vec<(f64, f64, String)> {
+        let attr = |tag: &str, name: &str| -> Option<f64> {
+            let at = tag.find(&format!(" {name}=\""))? + name.len() + 3;
+            tag[at..].split('"').next()?.parse().ok()
+        };
+        svg.split("<text")
+            .skip(1)
+            .filter_map(|t| {
+                let (tag, rest) = t.split_once('>')?;
+                let text = rest.split("</text>").next()?.trim().to_string();
+                text.parse::<f64>().ok()?;
+                Some((attr(tag, "x")?, attr(tag, "y")?, text))
+            })
+            .collect()
+    }
+
+    /// No two tick labels of the same axis overlap: along the x axis (labels on one row)
+    /// their estimated widths, along the y axis (labels in one column) their height.
+    #[test]
+    fn plot_tick_labels_do_not_overlap() {
+        crate::study::figures::register_fonts();
+        let cases: [&[(f64, usize)]; 3] = [
+            &[
+                (1.2e-3, 0),
+                (4e-3, 0),
+                (2.5e-2, 3),
+                (8.5e-2, 0),
+                (9.5e-2, 40),
+            ],
+            &[(0.31, 0), (0.33, 0), (0.35, 2)],
+            &[(1e-4, 0), (3e-1, 6000), (2.0, 0)],
+        ];
+        for points in cases {
+            let g = rows(points);
+            let g: Vec<&Row> = g.iter().collect();
+            let mut svg = String::new();
+            {
+                use plotters::prelude::*;
+                let root = SVGBackend::with_string(&mut svg, (PLOT_W, PLOT_H)).into_drawing_area();
+                draw(&root, &g).unwrap();
+            }
+            let labels = tick_labels(&svg);
+            let row = |y: f64| {
+                let mut v: Vec<&(f64, f64, String)> =
+                    labels.iter().filter(|l| (l.1 - y).abs() < 0.5).collect();
+                v.sort_by(|a, b| a.0.total_cmp(&b.0));
+                v
+            };
+            let bottom = labels.iter().map(|l| l.1).fold(0.0, f64::max);
+            let xs = row(bottom);
+            assert!(xs.len() >= 2, "{points:?}: x tick labels {xs:?}");
+            for w in xs.windows(2) {
+                let need = (w[0].2.len() + w[1].2.len()) as f64 / 2.0 * TICK_FONT as f64 * 0.6;
+                assert!(
+                    w[1].0 - w[0].0 >= need,
+                    "{points:?}: x labels overlap: {w:?}"
+                );
+            }
+            let left = labels.iter().map(|l| l.0).fold(f64::INFINITY, f64::min);
+            let mut ys: Vec<&(f64, f64, String)> =
+                labels.iter().filter(|l| (l.0 - left).abs() < 0.5).collect();
+            ys.sort_by(|a, b| a.1.total_cmp(&b.1));
+            assert!(ys.len() >= 2, "{points:?}: y tick labels {ys:?}");
+            for w in ys.windows(2) {
+                assert!(
+                    w[1].1 - w[0].1 >= TICK_FONT as f64,
+                    "{points:?}: y labels overlap: {w:?}"
+                );
+            }
+        }
     }
 
     #[test]
