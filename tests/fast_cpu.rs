@@ -166,7 +166,7 @@ fn check_soup<A: Packeted>(seed: u64, n: usize, size: f32, method: Method) -> Re
     for k in 0..40 {
         let o = c + rng.unit() * (mesh.bounds.radius() * rng.range(near, 3.0));
         let mut p = Packet {
-            valid: (rng.next_u32() as u8) | if k % 3 == 0 { 0xFF } else { 0 },
+            valid: (rng.next_u32() as u8 | if k % 3 == 0 { 0xFF } else { 0 }) as u64,
             ..Packet::empty(o)
         };
         for l in 0..LANES {

@@ -24,25 +24,32 @@ use crate::base::intersect::Intersect;
 /// Rays per packet.
 pub const LANES: usize = 8;
 
-/// Eight rays `o + t d[k]` from one origin, as arrays by component. Lanes whose bit is clear
-/// in `valid` carry no ray (their results are misses with no work).
+/// Up to 64 rays `o + t d[k]` from one origin, as arrays by component: the eight-ray
+/// [`Packet`] and the 64-ray tile ([`crate::accel::bvh::tile::Tile`]). Lanes whose bit is
+/// clear in `valid` carry no ray (their results are misses with no work).
 #[derive(Clone, Copy, Debug)]
-pub struct Packet {
+pub struct Rays<const N: usize> {
     pub o: Vec3,
-    pub dx: [f32; LANES],
-    pub dy: [f32; LANES],
-    pub dz: [f32; LANES],
-    pub valid: u8,
+    pub dx: [f32; N],
+    pub dy: [f32; N],
+    pub dz: [f32; N],
+    pub valid: u64,
 }
 
-impl Packet {
-    /// A packet from `o` with no ray in it yet.
-    pub fn empty(o: Vec3) -> Packet {
-        Packet {
+/// Eight rays from one origin (4 x 2 pixels).
+pub type Packet = Rays<LANES>;
+
+impl<const N: usize> Rays<N> {
+    const FITS: () = assert!(N <= 64, "one bit of `valid` per lane");
+
+    /// Rays from `o`, none in it yet.
+    pub fn empty(o: Vec3) -> Rays<N> {
+        let () = Self::FITS;
+        Rays {
             o,
-            dx: [0.0; LANES],
-            dy: [0.0; LANES],
-            dz: [0.0; LANES],
+            dx: [0.0; N],
+            dy: [0.0; N],
+            dz: [0.0; N],
             valid: 0,
         }
     }
@@ -64,30 +71,33 @@ impl Packet {
     }
 }
 
-/// Per-lane results of a packet.
+/// Per-lane results of [`Rays`].
 #[derive(Clone, Copy, Debug, PartialEq)]
-pub struct PacketHits {
+pub struct Hits<const N: usize> {
     /// Closest distance, `inf` for a miss.
-    pub t: [f32; LANES],
+    pub t: [f32; N],
     /// Closest primitive id, [`MISS`] for a miss.
-    pub prim: [u32; LANES],
+    pub prim: [u32; N],
     /// Box tests or nodes visited, and triangle tests, as the scalar counters.
-    pub nodes: [u32; LANES],
-    pub tri_tests: [u32; LANES],
+    pub nodes: [u32; N],
+    pub tri_tests: [u32; N],
 }
 
-impl Default for PacketHits {
+/// The answers of a [`Packet`].
+pub type PacketHits = Hits<LANES>;
+
+impl<const N: usize> Default for Hits<N> {
     fn default() -> Self {
-        PacketHits {
-            t: [f32::INFINITY; LANES],
-            prim: [MISS; LANES],
-            nodes: [0; LANES],
-            tri_tests: [0; LANES],
+        Hits {
+            t: [f32::INFINITY; N],
+            prim: [MISS; N],
+            nodes: [0; N],
+            tri_tests: [0; N],
         }
     }
 }
 
-impl PacketHits {
+impl<const N: usize> Hits<N> {
     /// Lane `k`'s hit, if any.
     pub fn hit(&self, k: usize) -> Option<Hit> {
         (self.prim[k] != MISS).then_some(Hit {

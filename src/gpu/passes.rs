@@ -878,7 +878,8 @@ struct Ring {
     issued: u32,
     read: u32,
     active: u64,
-    /// The passes before the first whose count read 0 (the thesis' pass count), once read.
+    /// The passes up to and including the first whose count read 0 (the thesis' pass
+    /// count), once that count is read.
     needed: Option<u32>,
 }
 

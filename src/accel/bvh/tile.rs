@@ -35,6 +35,7 @@
 //! node and one test per triangle, for the lanes active there.
 
 use crate::accel::bvh::{Bvh, BvhNode};
+use crate::accel::packet::{Hits, Rays};
 #[cfg(target_arch = "x86_64")]
 use crate::accel::simd::{Avx2, Avx512};
 use crate::accel::simd::{Plain, Simd};
@@ -48,87 +49,13 @@ pub const SIDE: usize = 8;
 /// Rays per tile: lane `SIDE * r + c` is the ray of row `r`, column `c`.
 pub const RAYS: usize = SIDE * SIDE;
 
-/// Up to 64 rays `o + t d[k]` from one origin, by component. Lanes whose bit is clear in
-/// `valid` carry no ray (misses with no work).
-#[derive(Clone, Copy, Debug)]
-pub struct Tile {
-    pub o: Vec3,
-    pub dx: [f32; RAYS],
-    pub dy: [f32; RAYS],
-    pub dz: [f32; RAYS],
-    pub valid: u64,
-}
-
-impl Tile {
-    /// A tile from `o` with no ray in it yet.
-    pub fn empty(o: Vec3) -> Tile {
-        Tile {
-            o,
-            dx: [0.0; RAYS],
-            dy: [0.0; RAYS],
-            dz: [0.0; RAYS],
-            valid: 0,
-        }
-    }
-
-    /// Put the ray of direction `d` in lane `l`.
-    pub fn set(&mut self, l: usize, d: Vec3) {
-        (self.dx[l], self.dy[l], self.dz[l]) = (d.x, d.y, d.z);
-        self.valid |= 1 << l;
-    }
-
-    /// Whether lane `l` carries a ray.
-    pub fn has(&self, l: usize) -> bool {
-        self.valid & (1 << l) != 0
-    }
-
-    /// Lane `l`'s direction.
-    pub fn dir(&self, l: usize) -> Vec3 {
-        Vec3::new(self.dx[l], self.dy[l], self.dz[l])
-    }
-}
+/// Up to 64 rays from one origin; lane `SIDE * r + c` is the ray of row `r`, column `c`.
+pub type Tile = Rays<RAYS>;
 
 /// Per-lane results of a tile.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct TileHits {
-    /// Closest distance, `inf` for a miss.
-    pub t: [f32; RAYS],
-    /// Closest primitive id, [`MISS`] for a miss.
-    pub prim: [u32; RAYS],
-    /// Box tests, and triangle tests, as the scalar counters.
-    pub nodes: [u32; RAYS],
-    pub tri_tests: [u32; RAYS],
-}
+pub type TileHits = Hits<RAYS>;
 
-impl Default for TileHits {
-    fn default() -> Self {
-        TileHits {
-            t: [f32::INFINITY; RAYS],
-            prim: [MISS; RAYS],
-            nodes: [0; RAYS],
-            tri_tests: [0; RAYS],
-        }
-    }
-}
-
-impl TileHits {
-    /// Lane `k`'s hit, if any.
-    pub fn hit(&self, k: usize) -> Option<Hit> {
-        (self.prim[k] != MISS).then_some(Hit {
-            t: self.t[k],
-            prim: self.prim[k],
-        })
-    }
-
-    /// Lane `k`'s work as the scalar traversal counts it for one ray.
-    pub fn counters(&self, k: usize) -> Counters {
-        Counters {
-            rays: 1,
-            nodes: self.nodes[k] as u64,
-            tri_tests: self.tri_tests[k] as u64,
-        }
-    }
-
+impl Hits<RAYS> {
     fn put(&mut self, k: usize, hit: Option<Hit>, c: &Counters) {
         if let Some(h) = hit {
             (self.t[k], self.prim[k]) = (h.t, h.prim);
