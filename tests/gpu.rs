@@ -497,6 +497,29 @@ fn query_lag_gives_the_same_frames_and_pass_counts() {
     });
 }
 
+/// The session uploads a structure once and keys it by its identity: frames of one
+/// structure reuse its textures, and another structure of the same size (built from another
+/// soup, perhaps at the same address) is uploaded anew and casts its own frame.
+#[test]
+fn structures_upload_once_and_never_alias() {
+    with_gpu(|s| {
+        let opts = GpuOptions::default();
+        for seed in [5u64, 6, 7] {
+            let mesh = wattcast::scene::soup::soup(seed, 300, 0.2);
+            let bvh = Bvh::build_with(&mesh, &BuildParams::default());
+            let c = cam(&mesh, 16, 12, 0.0);
+            let before = s.uploads();
+            let a = s.render(&mesh, GpuTarget::Bvh(&bvh), &c, &opts).unwrap();
+            let b = s.render(&mesh, GpuTarget::Bvh(&bvh), &c, &opts).unwrap();
+            assert_eq!(s.uploads(), before + 1, "seed {seed}");
+            assert!(a.frame.prim == b.frame.prim);
+            let cpu = cpu_frame(&mesh, Kind::Bvh, &c);
+            let p = prim_agreement(&mesh, &c, &cpu, &a.frame);
+            assert_eq!(p, 1.0, "seed {seed}: not this structure's frame");
+        }
+    });
+}
+
 /// Per pixel, the iterations the CPU decoder of the packed textures needs.
 fn decoder_costs(mesh: &Mesh, built: &Built, kind: Kind, c: &RayGen) -> Vec<u64> {
     let d = Decoders::new(mesh, built, Intersect::Mt);

@@ -70,6 +70,25 @@ mod stack;
 use crate::base::error::{Error, Result};
 use crate::base::geom::{Hit, Ray};
 use crate::scene::Mesh;
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// A built structure's identity, unique in the process: what the GPU session's cache of
+/// uploaded textures keys a structure by, so that a frame does not hash the structure's
+/// arrays again. A structure is not changed once built (its arrays are public for reading)
+/// and is not cloned.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct StructId(u64);
+
+impl StructId {
+    /// An identity no structure of this process had before.
+    pub(crate) fn fresh() -> StructId {
+        static NEXT: AtomicU64 = AtomicU64::new(0);
+        StructId(NEXT.fetch_add(1, Ordering::Relaxed))
+    }
+    pub fn get(self) -> u64 {
+        self.0
+    }
+}
 
 /// Work done while casting: summed over the rays of a frame, or per pixel for cost maps.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize)]

@@ -13,7 +13,7 @@
 //!
 //! [`GpuSession`] keeps what it uploads: the triangles, normals and vertex buffer of each
 //! mesh (keyed by the mesh's triangle array, which the session holds on to) and the packed
-//! textures of each structure (keyed by a hash of the structure's arrays), so repeated
+//! textures of each structure (keyed by the structure's identity, `accel::StructId`), so repeated
 //! frames and image sizes reuse them. Upload happens before a frame's clock starts.
 //!
 //! [`GpuSession::render`] casts a camera's primary rays; [`GpuSession::trace_rays`] casts
@@ -247,7 +247,7 @@ impl MeshEntry {
 struct StructEntry {
     /// The mesh's triangles: held, so the array cannot be freed and its address reused.
     tris: Arc<[Triangle]>,
-    key: (u64, u32),
+    key: (upload::Key, u32),
     tex: StructTex,
     /// How `tex` stores integers.
     coding: IndexCoding,
@@ -297,6 +297,8 @@ pub struct GpuSession {
     targets: Option<Targets>,
     meshes: Vec<MeshEntry>,
     structs: Vec<StructEntry>,
+    /// Structures packed and uploaded so far (cache misses).
+    uploads: u64,
     clock: u64,
     ctx: GlContext,
 }
@@ -311,12 +313,19 @@ impl GpuSession {
             targets: None,
             meshes: Vec::new(),
             structs: Vec::new(),
+            uploads: 0,
             clock: 0,
             ctx,
         })
     }
 
     /// "OpenGL 4.5 (Core Profile) Mesa ..., llvmpipe ...": the renderer every report names.
+    /// How many structures this session has packed and uploaded: a frame of a structure
+    /// already uploaded (at the same texture width) adds none.
+    pub fn uploads(&self) -> u64 {
+        self.uploads
+    }
+
     pub fn renderer(&self) -> String {
         let i = &self.ctx.info;
         format!("OpenGL {}, {}", i.gl_version, i.renderer)
@@ -641,7 +650,7 @@ impl GpuSession {
         layout: TexLayout,
         variant: (bool, bool),
     ) -> Result<usize> {
-        let key = (upload::fingerprint(mesh, target, variant), layout.width);
+        let key = (upload::key(mesh, target, variant), layout.width);
         // Every texture of the structure against GL_MAX_TEXTURE_SIZE before any is uploaded.
         for (what, n) in upload::texel_counts(mesh, target) {
             layout::texels::check_fits(n, layout, self.ctx.info.max_texture_size, what)?;
@@ -656,6 +665,7 @@ impl GpuSession {
             return Ok(k);
         }
         let (tex, coding) = self.uploader(layout).structure(mesh, target, variant)?;
+        self.uploads += 1;
         if let Some(s) = evict(&mut self.structs, MAX_STRUCTS, |s| s.last_use) {
             // SAFETY: objects of this context, dropped from the cache.
             unsafe { s.delete(&self.ctx.gl) };

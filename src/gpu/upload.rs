@@ -1,6 +1,6 @@
 //! What [`super::GpuSession`] uploads for one structure: each layout's packing
 //! (src/gpu/layout) turned into GL textures ([`StructTex`]), what a traversal pass binds
-//! from them ([`StructTex::trace_data`]), the fingerprint the session's cache keys them by,
+//! from them ([`StructTex::trace_data`]), the [`Key`] the session's cache keys them by,
 //! and the texel counts checked against `GL_MAX_TEXTURE_SIZE` before anything is packed.
 
 use super::layout::texels::{GlTexture, IndexCoding, TexLayout, Texels, TriTexels, U_TRI};
@@ -11,80 +11,43 @@ use super::{GpuTarget, KdTraversal};
 use crate::base::error::Result;
 use crate::scene::Mesh;
 
-/// A cheap fingerprint of a structure's arrays (FNV-1a over 32-bit words).
-struct Fingerprint(u64);
+/// What the session's cache keys a structure's textures by (with the mesh's triangle
+/// array and the texture width): which layout, whether indices are stored as bits, and the
+/// structure's identity ([`crate::accel::StructId`], unique in the process, so no frame hashes the
+/// structure's arrays), or for the naive caster a hash of the mesh's active triangles.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Key {
+    layout: u8,
+    index_bits: bool,
+    what: u64,
+}
 
-impl Fingerprint {
-    fn new(tag: u32) -> Self {
-        let mut f = Fingerprint(0xcbf2_9ce4_8422_2325);
-        f.word(tag);
-        f
-    }
-    fn word(&mut self, w: u32) {
-        self.0 = (self.0 ^ w as u64).wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    fn words(&mut self, ws: impl IntoIterator<Item = u32>) {
-        let mut n = 0u32;
-        for w in ws {
-            self.word(w);
-            n = n.wrapping_add(1);
-        }
-        self.word(n);
-    }
-    fn f32s(&mut self, v: &[f32]) {
-        self.words(v.iter().map(|x| x.to_bits()));
+/// The key of what `target` (the ordered BVH layout with `bvh_ordered`, indices as bits
+/// with `index_bits`) packs from `mesh`.
+pub fn key(mesh: &Mesh, target: &GpuTarget<'_>, (bvh_ordered, index_bits): (bool, bool)) -> Key {
+    let (layout, what) = match target {
+        GpuTarget::Naive => (1, active_hash(&mesh.active)),
+        GpuTarget::Grid(g) => (2, g.id().get()),
+        GpuTarget::Kd(k) => (3, k.id().get()),
+        GpuTarget::Bvh(b) if bvh_ordered => (6, b.id().get()),
+        GpuTarget::Bvh(b) => (4, b.id().get()),
+        GpuTarget::Raster => (5, 0),
+    };
+    Key {
+        layout,
+        index_bits,
+        what,
     }
 }
 
-/// The fingerprint of what `target` (the ordered BVH layout with `bvh_ordered`, indices
-/// as bits with `index_bits`) packs from `mesh`: what the structure is and its arrays (the
-/// session compares the mesh's triangle array apart).
-pub fn fingerprint(
-    mesh: &Mesh,
-    target: &GpuTarget<'_>,
-    (bvh_ordered, index_bits): (bool, bool),
-) -> u64 {
-    let mut f = Fingerprint::new(match target {
-        GpuTarget::Naive => 1,
-        GpuTarget::Grid(_) => 2,
-        GpuTarget::Kd(_) => 3,
-        GpuTarget::Bvh(_) if bvh_ordered => 6,
-        GpuTarget::Bvh(_) => 4,
-        GpuTarget::Raster => 5,
-    });
-    f.word(index_bits as u32);
-    f.word(mesh.tris.len() as u32);
-    match target {
-        GpuTarget::Naive => f.words(mesh.active.iter().copied()),
-        GpuTarget::Grid(g) => {
-            f.words(g.res);
-            f.f32s(&[g.voxel.x, g.voxel.y, g.voxel.z]);
-            let b = &g.bounds;
-            f.f32s(&[b.min.x, b.min.y, b.min.z, b.max.x, b.max.y, b.max.z]);
-            f.words(g.cell_start.iter().copied());
-            f.words(g.cell_tris.iter().copied());
-        }
-        GpuTarget::Kd(k) => {
-            f.words(
-                k.nodes
-                    .iter()
-                    .flat_map(|n| [n.split.to_bits(), n.axis, n.index, n.count]),
-            );
-            f.words(k.leaf_tris.iter().copied());
-        }
-        GpuTarget::Bvh(b) => {
-            f.words(b.nodes.iter().flat_map(|n| {
-                let (lo, hi) = (n.bounds.min, n.bounds.max);
-                [lo.x, lo.y, lo.z, hi.x, hi.y, hi.z]
-                    .map(f32::to_bits)
-                    .into_iter()
-                    .chain([n.index, n.count])
-            }));
-            f.words(b.prims.iter().copied());
-        }
-        GpuTarget::Raster => {}
-    }
-    f.0
+/// FNV-1a over the active triangle ids and their count (a mesh's active list is a small
+/// part of a naive frame's work).
+fn active_hash(active: &[u32]) -> u64 {
+    let word = |h: u64, w: u32| (h ^ w as u64).wrapping_mul(0x0000_0100_0000_01b3);
+    let h = active
+        .iter()
+        .fold(0xcbf2_9ce4_8422_2325, |h, &w| word(h, w));
+    word(h, active.len() as u32)
 }
 
 /// The texel count of each data texture `target` uploads (the layouts' sizes, computed

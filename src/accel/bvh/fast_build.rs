@@ -17,6 +17,7 @@
 
 use super::sah::{BINS, C_ISECT, C_TRAV, MAX_SAH_DEPTH};
 use super::{Bvh, BvhNode};
+use crate::accel::StructId;
 use crate::base::geom::{Aabb, Vec3};
 use crate::scene::Mesh;
 use glam::Vec3A;
@@ -135,6 +136,7 @@ pub fn build(mesh: &Mesh, max_leaf: usize) -> Bvh {
         prims: out.prims,
         depth: out.depth,
         max_leaf,
+        id: StructId::fresh(),
         intersect: Default::default(),
     }
 }

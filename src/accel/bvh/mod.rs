@@ -20,7 +20,7 @@ pub mod sah;
 pub mod tile;
 
 use super::stack::Stack;
-use super::{BuildParams, BuildStats, Counters, Method};
+use super::{BuildParams, BuildStats, Counters, Method, StructId};
 use crate::base::geom::{Aabb, Hit, Ray, Triangle, MISS};
 use crate::base::intersect::{
     hit_by, nearer_first, pop_reached, ray_box, ray_box_conservative, Intersect,
@@ -61,6 +61,8 @@ pub struct Bvh {
     /// The ray–triangle test (`--intersect`); watertight also tests the boxes with
     /// [`ray_box_conservative`].
     pub intersect: Intersect,
+    /// This structure's identity ([`StructId`]).
+    pub(crate) id: StructId,
 }
 
 /// A triangle while building: its id, bounds and the minimum vertex that decides its side.
@@ -71,6 +73,11 @@ struct Item {
 }
 
 impl Bvh {
+    /// This structure's identity, unique in the process.
+    pub fn id(&self) -> StructId {
+        self.id
+    }
+
     /// The build `params.method` names: the thesis' or [`sah::build`].
     /// The hierarchy keeps `params.intersect`.
     pub fn build_with(mesh: &Mesh, params: &BuildParams) -> Bvh {
@@ -162,6 +169,7 @@ impl Bvh {
             prims,
             depth: depth_max,
             max_leaf: 2,
+            id: StructId::fresh(),
             intersect: Intersect::Mt,
         }
     }

@@ -10,6 +10,7 @@
 //! depth [`MAX_SAH_DEPTH`], the node is halved by count instead, which bounds the depth.
 
 use super::{Bvh, BvhNode};
+use crate::accel::StructId;
 use crate::base::geom::{Aabb, Vec3};
 use crate::scene::Mesh;
 
@@ -61,6 +62,7 @@ pub fn build(mesh: &Mesh, max_leaf: usize) -> Bvh {
         prims: sub.prims,
         depth: sub.depth,
         max_leaf,
+        id: StructId::fresh(),
         intersect: Default::default(),
     }
 }

@@ -1,6 +1,6 @@
 //! Uniform grid (thesis section 4.1), built and traversed as the thesis says.
 
-use super::{BuildParams, BuildStats, Counters};
+use super::{BuildParams, BuildStats, Counters, StructId};
 use crate::base::geom::{keep_closer, Aabb, Hit, Ray, Triangle, Vec3};
 use crate::base::intersect::{hit_by, ray_box, ray_box_conservative, Intersect, T_WIDEN};
 use crate::scene::Mesh;
@@ -21,9 +21,16 @@ pub struct Grid {
     /// The ray–triangle test (`--intersect`); watertight also makes the traversal's own
     /// decisions conservative (see its traversal, `Grid::trace`).
     pub intersect: Intersect,
+    /// This structure's identity ([`StructId`]).
+    pub(crate) id: StructId,
 }
 
 impl Grid {
+    /// This structure's identity, unique in the process.
+    pub fn id(&self) -> StructId {
+        self.id
+    }
+
     /// Segments per axis from Havran et al.'s formula `floor(cbrt(d n) + 0.5)` (at least 1;
     /// exactly 1 along an axis of zero extent, where a finer split would divide by zero).
     pub fn segments(n: usize, density: f32) -> u32 {
@@ -103,6 +110,7 @@ impl Grid {
             voxel,
             cell_start,
             cell_tris,
+            id: StructId::fresh(),
             intersect: params.intersect,
         }
     }

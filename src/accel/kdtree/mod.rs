@@ -4,7 +4,7 @@
 pub(crate) mod packet;
 pub mod sah;
 
-use super::{BuildParams, BuildStats, Counters, Kind, Method};
+use super::{BuildParams, BuildStats, Counters, Kind, Method, StructId};
 use crate::base::error::Result;
 use crate::base::geom::{keep_closer, Aabb, Hit, Ray, Triangle};
 use crate::base::intersect::{hit_by, ray_box, ray_box_conservative, Intersect, T_WIDEN};
@@ -47,9 +47,16 @@ pub struct KdTree {
     /// The ray–triangle test (`--intersect`); watertight also makes the traversal's own
     /// decisions conservative (see its traversal, `KdTree::trace`).
     pub intersect: Intersect,
+    /// This structure's identity ([`StructId`]).
+    pub(crate) id: StructId,
 }
 
 impl KdTree {
+    /// This structure's identity, unique in the process.
+    pub fn id(&self) -> StructId {
+        self.id
+    }
+
     /// The default maximum depth: `round(8 + 1.3 log2 n)` (pbrt's rule), at most 64.
     pub fn default_max_depth(n: usize) -> usize {
         ((8.0 + 1.3 * (n.max(1) as f64).log2()).round() as usize).min(64)
@@ -179,6 +186,7 @@ impl KdTree {
             leaf_tris,
             max_depth,
             depth: depth_max,
+            id: StructId::fresh(),
             intersect: params.intersect,
         })
     }

@@ -10,6 +10,7 @@
 //! [`BAD_REFINES`] times along a path, as in pbrt, before the node becomes a leaf.
 
 use super::{KdNode, KdTree, LEAF};
+use crate::accel::StructId;
 use crate::base::geom::Aabb;
 use crate::scene::Mesh;
 
@@ -44,6 +45,7 @@ pub fn build(mesh: &Mesh, max_leaf: usize, max_depth: usize) -> KdTree {
         leaf_tris: sub.leaf_tris,
         max_depth: ctx.max_depth,
         depth: sub.depth,
+        id: StructId::fresh(),
         intersect: Default::default(),
     }
 }
