@@ -110,7 +110,7 @@ fn tiny_run_writes_a_sane_csv_and_the_plots() {
         // Every configuration, once per unit (and per iterations-per-pass on the GPU).
         let cpu: Vec<(String, String, String)> = mine
             .iter()
-            .filter(|r| r["unit"] == "cpu" && r["precision"] == "f32")
+            .filter(|r| r["unit"] == "cpu" && r["precision"] == "f32" && r["upscale"] == "1")
             .map(|r| {
                 (
                     r["structure"].clone(),
@@ -127,11 +127,33 @@ fn tiny_run_writes_a_sane_csv_and_the_plots() {
         }
         // One triangle facing the camera: every float32 CPU configuration finds it.
         if scene == "triangle" {
-            for r in mine.iter().filter(|r| r["unit"] == "cpu") {
+            for r in mine
+                .iter()
+                .filter(|r| r["unit"] == "cpu" && r["upscale"] == "1")
+            {
                 assert!(num(r, "error_share") < 0.05, "{r:?}");
             }
         }
-        let gpu: Vec<&&Record> = mine.iter().filter(|r| r["unit"] == "gpu").collect();
+        // The default --upscale 2,4: the CPU BVH (SAH, mt) cast at 1/2 and 1/4 per axis.
+        let ups = |unit: &str| {
+            let mut v: Vec<String> = mine
+                .iter()
+                .filter(|r| r["unit"] == unit && r["upscale"] != "1")
+                .map(|r| {
+                    format!(
+                        "{} {} {} {}",
+                        r["structure"], r["build"], r["intersect"], r["upscale"]
+                    )
+                })
+                .collect();
+            v.sort();
+            v
+        };
+        assert_eq!(ups("cpu"), ["bvh sah mt 2", "bvh sah mt 4"], "{scene}");
+        let gpu: Vec<&&Record> = mine
+            .iter()
+            .filter(|r| r["unit"] == "gpu" && r["upscale"] == "1")
+            .collect();
         if gpu_skipped {
             assert!(gpu.is_empty());
         } else {
@@ -157,6 +179,7 @@ fn tiny_run_writes_a_sane_csv_and_the_plots() {
             for r in &gpu {
                 assert!(!r["renderer"].is_empty(), "{r:?}");
             }
+            assert_eq!(ups("gpu"), ["bvh sah mt 2", "bvh sah mt 4"], "{scene}");
         }
         // The plot: a PNG of the stated size.
         let png = out.join(format!("tradeoff-{scene}-24x16.png"));
@@ -246,6 +269,8 @@ fn watertight_rows_have_no_cracks_on_a_tessellated_quad() {
         "65x65",
         "--iters-per-pass",
         "64",
+        "--upscale",
+        "1",
         "--frames",
         "1",
         "--out",
@@ -283,5 +308,113 @@ fn watertight_rows_have_no_cracks_on_a_tessellated_quad() {
             "{:?}: watertight and mt rows are identical: {wt:?}",
             key(wt)
         );
+    }
+}
+
+/// Each upscaled row's error is what comparing `render --upscale N`'s `--prim-out` and
+/// `--depth-out` with the float64 reference gives, on both units; the exact rows of the
+/// same run still report no wrong pixel on a scene where none is wrong.
+#[test]
+fn upscaled_rows_equal_a_direct_comparison_of_render_outputs() {
+    use wattcast::base::camera::Camera;
+    use wattcast::base::output::{read_npy, Frame};
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("t");
+    let (scene, w, h) = ("toys", 48u32, 32u32);
+    let run = wattcast(&[
+        "tradeoff",
+        "--scene",
+        scene,
+        "--size",
+        "48x32",
+        "--quick",
+        "--iters-per-pass",
+        "2560",
+        "--upscale",
+        "2,3",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "status {:?}: {stderr}", run.status);
+    let mut units = vec!["cpu"];
+    if stderr.contains("GPU ROWS SKIPPED") {
+        skip(Need::Gpu, &common::this_test(), &stderr);
+    } else {
+        units.push("gpu");
+    }
+    let rows = read_csv(&out.join("tradeoff.csv"));
+    let mesh = wattcast::scene::resolve(scene).unwrap();
+    let cam = Camera::default_for(&mesh.bounds).raygen(w, h).unwrap();
+    let want = wattcast::base::reference::render(mesh.tris.clone(), &mesh.active, &cam);
+    for unit in units {
+        for f in ["2", "3"] {
+            let row = rows
+                .iter()
+                .find(|r| r["unit"] == unit && r["upscale"] == f)
+                .unwrap_or_else(|| panic!("no {unit} upscale {f} row"));
+            assert_eq!(
+                (row["structure"].as_str(), row["build"].as_str()),
+                ("bvh", "sah")
+            );
+            let (prim, depth) = (dir.path().join("p.npy"), dir.path().join("d.npy"));
+            let r = common::wattcast_json(&[
+                "render",
+                "--scene",
+                scene,
+                "--size",
+                "48x32",
+                "--unit",
+                unit,
+                "--structure",
+                "bvh",
+                "--build",
+                "sah",
+                "--upscale",
+                f,
+                "--prim-out",
+                prim.to_str().unwrap(),
+                "--depth-out",
+                depth.to_str().unwrap(),
+                "--json",
+            ]);
+            assert_eq!(r["upscale"].to_string(), f, "{r}");
+            let frame = Frame {
+                width: w,
+                height: h,
+                prim: read_npy::<u32>(&prim).unwrap().0,
+                depth: read_npy::<f32>(&depth).unwrap().0,
+                cost: vec![0; (w * h) as usize],
+                rgba: vec![0; (4 * w * h) as usize],
+            };
+            let m = wattcast::study::accuracy::compare(&mesh, &cam, &want, &frame).unwrap();
+            let share = |n: usize| n as f64 / m.rays as f64;
+            let what = format!("{unit} upscale {f}: {row:?} against {m:?}");
+            assert_eq!(num(row, "rays"), m.rays as f64, "{what}");
+            assert_eq!(
+                num(row, "wrong_hit_miss_share"),
+                share(m.wrong_hit_miss),
+                "{what}"
+            );
+            assert_eq!(num(row, "wrong_prim_share"), share(m.wrong_prim), "{what}");
+            assert_eq!(num(row, "ties"), m.ties as f64, "{what}");
+            assert!(
+                (num(row, "max_rel_dist_err") - m.max_rel).abs() <= 1e-12,
+                "{what}"
+            );
+            // Half the pixels or fewer per axis is not exact on the toys' edges.
+            assert!(m.wrong() > 0, "{what}");
+        }
+        let exact = rows
+            .iter()
+            .find(|r| {
+                r["unit"] == unit
+                    && r["upscale"] == "1"
+                    && r["structure"] == "bvh"
+                    && r["build"] == "sah"
+                    && r["intersect"] == "mt"
+            })
+            .unwrap();
+        assert_eq!(num(exact, "error_share"), 0.0, "{exact:?}");
     }
 }

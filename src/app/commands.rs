@@ -5,7 +5,7 @@ use crate::accel::{self, Built, Kind};
 use crate::base::camera::{Camera, RayGen};
 use crate::base::error::Result;
 use crate::base::output::{self, Frame};
-use crate::base::system;
+use crate::base::{system, upscale};
 use crate::cpu;
 use crate::gpu::{GpuOptions, GpuSession, GpuTarget};
 use crate::scene::{self, builtin, Mesh};
@@ -166,6 +166,12 @@ pub struct RenderArgs {
     /// CPU: cast the frame this many times and report the fastest (trace_ms, mrays_per_s).
     #[arg(long, default_value_t = 1, value_parser = at_least_one::<u32>)]
     repeat: u32,
+    /// An approximation: cast N times fewer pixels along each axis (about 1/N^2 of the
+    /// rays) over the same image plane, then fill every pixel from its nearest cast sample
+    /// (its own ray's distance and shade against that sample's triangle); 1 casts every
+    /// pixel (exact).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=16))]
+    upscale: u32,
 }
 
 impl RenderArgs {
@@ -255,7 +261,9 @@ pub fn render(a: &RenderArgs) -> Result<()> {
     let mesh = scene::resolve(&a.scene)?;
     let load_ms = ms(t0);
     let (w, h) = a.size.pair();
-    let cam = a.camera.camera(&mesh).raygen(w, h)?;
+    let full = a.camera.camera(&mesh).raygen(w, h)?;
+    let (lw, lh) = upscale::low_size(&full, a.upscale);
+    let cam = full.resized(lw, lh).unwrap_or(full);
     let auto_why = (a.structure == Pick::Auto).then(|| auto_structure(a.unit, &mesh, w, h));
     let kind = match (a.structure, &auto_why) {
         (Pick::Kind(k), _) => k,
@@ -277,7 +285,11 @@ pub fn render(a: &RenderArgs) -> Result<()> {
         "height": h,
         "load_ms": load_ms,
     });
-    let rays = w as f64 * h as f64;
+    let rays = lw as f64 * lh as f64;
+    if a.upscale > 1 {
+        report["upscale"] = a.upscale.into();
+        report["cast_size"] = json!([lw, lh]);
+    }
     let job_scale = mesh.scale;
     report["scale"] = mesh.scale.into();
     let job = Job {
@@ -288,10 +300,17 @@ pub fn render(a: &RenderArgs) -> Result<()> {
         params,
         rays,
     };
-    let frame = match a.unit {
+    let mut frame = match a.unit {
         Unit::Cpu => render_cpu(&job, &mut report)?,
         Unit::Gpu | Unit::Raster => render_gpu(&job, &mut report)?,
     };
+    if a.upscale > 1 {
+        // On --threads threads, as a CPU frame.
+        let pool = cpu::pool(a.threads)?;
+        let t = Instant::now();
+        frame = pool.install(|| upscale::fill(&frame, &full, &job.mesh.tris));
+        report["upscale_ms"] = ms(t).into();
+    }
     report["hits"] = frame.hits().into();
     if let Some((_, why)) = &auto_why {
         report["structure_auto"] = why.clone().into();

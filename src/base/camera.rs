@@ -117,6 +117,24 @@ impl Camera {
 }
 
 impl RayGen {
+    /// The same view over the same image plane at `width x height` pixels (`render
+    /// --upscale`: fewer rays, then [`crate::base::upscale::fill`]). `right` is scaled by
+    /// this camera's aspect over the new one, so that the image's horizontal extent stays
+    /// this camera's even where rounding the size changed the aspect. `None` for a zero size.
+    pub fn resized(&self, width: u32, height: u32) -> Option<RayGen> {
+        if width == 0 || height == 0 {
+            return None;
+        }
+        let (w, h) = (self.width as f64, self.height as f64);
+        let k = (w / h) / (width as f64 / height as f64);
+        Some(RayGen {
+            right: self.right * k,
+            width,
+            height,
+            ..*self
+        })
+    }
+
     /// The float64 direction through pixel (i, j), normalised.
     #[inline]
     pub fn dir64(&self, i: u32, j: u32) -> DVec3 {

@@ -8,6 +8,7 @@
 //! - [`camera`]: the pinhole camera convention every unit shares.
 //! - [`reference`]: the float64 caster the accuracy and stress studies measure against.
 //! - [`output`]: frames and their PNG, `.npy` and cost-map writers.
+//! - [`upscale`]: a frame filled from one cast at fewer pixels (`render --upscale`).
 //! - [`system`]: the machine's memory, cores and thread cap, peak memory, and the checks on
 //!   files read and written.
 
@@ -18,3 +19,4 @@ pub mod intersect;
 pub mod output;
 pub mod reference;
 pub mod system;
+pub mod upscale;

@@ -13,12 +13,15 @@
 //!   configuration (structure `reference`, precision `f64`; its error is measured by
 //!   comparing a timed frame with the frame the others are judged against, so it is zero
 //!   unless the reference were not deterministic).
+//! - an approximation, reduced resolution with upscaling (`--upscale`, default 2 and 4):
+//!   the BVH (SAH, Möller–Trumbore) on each unit cast at 1/N of the width and height and
+//!   filled to the full frame ([`crate::base::upscale`]), the fill counted in its time.
 //!
 //! Seconds per frame are the median of `--frames` frames after one warm-up frame (the
 //! warm-up's answers are the ones judged: every frame of a configuration is the same
 //! camera). CPU frames count the trace only (not the build, reported apart); GPU frames
 //! count the traversal passes to a `glFinish` (textures are uploaded before the warm-up).
-//! Frames cast every pixel (no screen-rectangle skipping), as the reference does.
+//! Exact frames cast every pixel (no screen-rectangle skipping), as the reference does.
 //!
 //! Output in `--out`: `tradeoff.csv` (one row per configuration and scene and size) and,
 //! per scene and size, `tradeoff-<scene>-<W>x<H>.png`: a scatter of seconds per frame (log
@@ -31,7 +34,9 @@ use crate::accel::{Accel, BuildParams, Built, Kind, Method};
 use crate::base::camera::{Camera, RayGen};
 use crate::base::error::{Error, Result};
 use crate::base::intersect::Intersect;
+use crate::base::output::Frame;
 use crate::base::reference::{Ray64, RefBvh, Reference};
+use crate::base::upscale;
 use crate::gpu::{GpuOptions, GpuSession, GpuTarget};
 use crate::scene::{builtin, Mesh};
 use crate::study::accuracy::{compare, Metrics};
@@ -69,6 +74,12 @@ pub struct TradeoffArgs {
     /// Naive casters run only when triangles x pixels is at most this (both units).
     #[arg(long, default_value_t = 1e9)]
     pub naive_limit: f64,
+    /// Reduced resolution with upscaling (`render --upscale N`): the BVH (SAH,
+    /// Möller–Trumbore) on each unit is also measured cast at 1/N of the width and height
+    /// and filled to the full frame, for each N here (the fill counts in its time); 1 adds
+    /// no such row.
+    #[arg(long, num_args = 1.., value_delimiter = ',', default_values_t = [2u32, 4], value_parser = clap::value_parser!(u32).range(1..=16))]
+    pub upscale: Vec<u32>,
     /// Small and fast: 64x64 unless --size is given, one timed frame unless --frames is.
     #[arg(long)]
     pub quick: bool,
@@ -117,6 +128,9 @@ pub struct Row {
     pub frames: usize,
     /// Seconds to build the structure (0 for the naive casters).
     pub build_s: f64,
+    /// Cast at 1/N of the width and height and upscaled ([`crate::base::upscale`]); 1 for
+    /// a frame that casts every pixel.
+    pub upscale: u32,
     pub metrics: Metrics,
 }
 
@@ -173,6 +187,9 @@ impl Row {
         if let Some(i) = self.iters {
             s.push_str(&format!(" i{i}"));
         }
+        if self.upscale > 1 {
+            s.push_str(&format!(" up{}", self.upscale));
+        }
         s
     }
 
@@ -197,6 +214,7 @@ struct CsvRow<'a> {
     seconds_per_frame: f64,
     frames: usize,
     build_s: f64,
+    upscale: u32,
     rays: usize,
     error_share: f64,
     wrong_hit_miss_share: f64,
@@ -350,6 +368,7 @@ fn measure(
         seconds: f64::NAN,
         frames,
         build_s: 0.0,
+        upscale: 1,
         metrics: Metrics::default(),
     };
 
@@ -440,10 +459,116 @@ fn measure(
                     }
                 }
             }
+            if (kind, method, test) == UPSCALED {
+                let mut r = row(Unit::Cpu, caster);
+                r.threads = Some(threads);
+                r.build_s = build_s;
+                let mut g = row(Unit::Gpu, caster);
+                g.build_s = build_s;
+                let up = Upscaled {
+                    case: &case,
+                    built: &built,
+                    args,
+                };
+                up.rows(units, (&r, &g), pool, gpu, &mut rows, &mut gpu_rows, log)?;
+            }
         }
     }
     rows.append(&mut gpu_rows);
     Ok(rows)
+}
+
+/// The configuration measured with upscaling (`--upscale`): the BVH, SAH, Möller–Trumbore.
+const UPSCALED: (Kind, Method, Intersect) = (Kind::Bvh, Method::Sah, Intersect::Mt);
+
+/// Casts one frame of a camera: the frame, its seconds and its unfinished rays.
+type Cast<'a> = dyn FnMut(&RayGen) -> Result<(Frame, f64, u64)> + 'a;
+
+/// The upscaled rows of one built structure.
+struct Upscaled<'a> {
+    case: &'a Case<'a>,
+    built: &'a Built,
+    args: &'a TradeoffArgs,
+}
+
+impl Upscaled<'_> {
+    /// For each `--upscale` factor above 1: a CPU row (from `cpu`) and a GPU row (from
+    /// `gpu`, at the largest `--iters-per-pass`) into `rows` and `gpu_rows`.
+    #[allow(clippy::too_many_arguments)]
+    fn rows(
+        &self,
+        units: &[Unit],
+        (cpu, gpu_row): (&Row, &Row),
+        pool: &rayon::ThreadPool,
+        gpu: &mut Gpu,
+        rows: &mut Vec<Row>,
+        gpu_rows: &mut Vec<Row>,
+        log: &mut dyn FnMut(String),
+    ) -> Result<()> {
+        let iters = self
+            .args
+            .iters_per_pass
+            .iter()
+            .copied()
+            .max()
+            .unwrap_or(2560);
+        for &f in self.args.upscale.iter().filter(|&&f| f > 1) {
+            if units.contains(&Unit::Cpu) {
+                let mut r = cpu.clone();
+                r.upscale = f;
+                let a = self.built.accel();
+                (r.seconds, r.metrics) = self.measure(f, pool, &mut |cam| {
+                    let c = crate::cpu::render(a, &self.case.mesh.tris, cam, pool);
+                    Ok((c.frame, c.trace_ms * 1e-3, 0))
+                })?;
+                rows.push(r);
+            }
+            if let Gpu::Open(sess, renderer) = gpu {
+                let opts = GpuOptions {
+                    iters_per_pass: iters,
+                    ..Default::default()
+                };
+                let got = self.measure(f, pool, &mut |cam| {
+                    let g = sess.render(self.case.mesh, GpuTarget::from(self.built), cam, &opts)?;
+                    Ok((g.frame, g.wall_ms * 1e-3, g.unfinished))
+                });
+                match got {
+                    Ok((seconds, metrics)) => {
+                        let mut r = gpu_row.clone();
+                        (r.upscale, r.iters, r.renderer) = (f, Some(iters), renderer.clone());
+                        (r.seconds, r.metrics) = (seconds, metrics);
+                        gpu_rows.push(r);
+                    }
+                    Err(e) => log(format!(
+                        "{} {}x{}: gpu bvh sah mt upscale {f}: failed: {e}",
+                        self.case.mesh.name, self.case.cam.width, self.case.cam.height
+                    )),
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Seconds per frame and metrics of frames cast by `cast` (frame, seconds, unfinished
+    /// rays) at 1/`f` of the case's size and filled to it: a warm-up frame (judged), then
+    /// the median of the timed frames' cast and fill.
+    fn measure(&self, f: u32, pool: &rayon::ThreadPool, cast: &mut Cast) -> Result<(f64, Metrics)> {
+        let c = self.case;
+        let (lw, lh) = upscale::low_size(&c.cam, f);
+        let low = c.cam.resized(lw, lh).unwrap_or(c.cam);
+        let (frame, _, unfinished) = cast(&low)?;
+        let full = pool.install(|| upscale::fill(&frame, &c.cam, &c.mesh.tris));
+        let mut metrics = compare(c.mesh, &c.cam, &c.want, &full)?;
+        metrics.unfinished = unfinished;
+        let mut times = Vec::with_capacity(c.frames);
+        for _ in 0..c.frames {
+            let (frame, s, _) = cast(&low)?;
+            let t = Instant::now();
+            pool.install(|| upscale::fill(&frame, &c.cam, &c.mesh.tris));
+            times.push(s + t.elapsed().as_secs_f64());
+        }
+        Ok((median(&mut times), metrics))
+    }
 }
 
 /// Warm-up frame (judged), then the median of the timed frames' trace times.
@@ -556,6 +681,7 @@ pub fn write_csv(rows: &[Row], path: &Path) -> Result<()> {
             seconds_per_frame: r.seconds,
             frames: r.frames,
             build_s: r.build_s,
+            upscale: r.upscale,
             rays: m.rays,
             error_share: r.error(),
             wrong_hit_miss_share: r.share(m.wrong_hit_miss),
@@ -684,7 +810,6 @@ const PLOT_W: u32 = 1100;
 const TICK_FONT: u32 = 14;
 const PLOT_H: u32 = 720;
 
-/// Draw one scene and size's scatter into `root`.
 /// Tick values of a log axis over `lo..hi` that is `axis_px` pixels long, for labels
 /// `label_px` pixels long along it: the richest of the sets {1}, {1, 2, 5} and {1, ..., 9}
 /// times the powers of ten whose nearest two ticks inside the range lie at least
@@ -735,6 +860,7 @@ fn label_px(chars: usize, size: u32) -> f64 {
     chars as f64 * size as f64 * 0.6 + 12.0
 }
 
+/// Draw one scene and size's scatter into `root`.
 fn draw<DB: plotters::prelude::DrawingBackend>(
     root: &plotters::prelude::DrawingArea<DB, plotters::coord::Shift>,
     g: &[&Row],
@@ -1056,6 +1182,7 @@ mod tests {
                 seconds,
                 frames: 3,
                 build_s: 0.0,
+                upscale: 1,
                 metrics: Metrics {
                     rays: 65536,
                     wrong_prim: wrong,
