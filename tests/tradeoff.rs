@@ -107,6 +107,12 @@ fn tiny_run_writes_a_sane_csv_and_the_plots() {
         ] {
             assert_eq!(num(r, k), 0.0, "{scene} reference {k}");
         }
+        assert_eq!(num(r, "psnr_db"), f64::INFINITY, "{scene} reference");
+        assert_eq!(num(r, "ssim"), 1.0, "{scene} reference");
+        for r in &mine {
+            let (db, ssim) = (num(r, "psnr_db"), num(r, "ssim"));
+            assert!(db > 0.0 && (-1.0..=1.0).contains(&ssim), "{r:?}");
+        }
         // Every configuration, once per unit (and per iterations-per-pass on the GPU).
         let cpu: Vec<(String, String, String)> = mine
             .iter()
@@ -194,8 +200,14 @@ fn tiny_run_writes_a_sane_csv_and_the_plots() {
             png.display()
         );
         // The read-off lines.
-        for e in ["0 (no wrong pixel)", "0.01%", "1%"] {
-            let line = format!("{scene} 24x16: fastest configuration within error {e}: ");
+        for e in [
+            "error 0 (no wrong pixel)",
+            "error 0.01%",
+            "error 1%",
+            "PSNR >= 40 dB",
+            "PSNR >= 30 dB",
+        ] {
+            let line = format!("{scene} 24x16: fastest configuration within {e}: ");
             assert!(stdout.contains(&line), "missing {line:?} in\n{stdout}");
         }
     }
@@ -223,6 +235,9 @@ fn bad_options_are_one_line_errors() {
         &["tradeoff", "--iters-per-pass", "0", "--out", o],
         "--iters-per-pass",
     );
+    bad(&["tradeoff", "--upscale", "0", "--out", o], "--upscale");
+    bad(&["tradeoff", "--error", "psnr", "--out", o], "--error");
+    bad(&["render", "--upscale", "17"], "--upscale");
     bad(
         &["tradeoff", "--scene", "no-such-scene", "--out", o],
         "no-such-scene",
@@ -311,13 +326,15 @@ fn watertight_rows_have_no_cracks_on_a_tessellated_quad() {
     }
 }
 
-/// Each upscaled row's error is what comparing `render --upscale N`'s `--prim-out` and
-/// `--depth-out` with the float64 reference gives, on both units; the exact rows of the
-/// same run still report no wrong pixel on a scene where none is wrong.
+/// Each upscaled row's error is what comparing `render --upscale N`'s `--prim-out`,
+/// `--depth-out` and PNG with the float64 reference gives (wrong pixels, distance error,
+/// PSNR and SSIM), on both units; the exact rows of the same run still report no wrong
+/// pixel on a scene where none is wrong, and the exact CPU row the reference's image.
 #[test]
 fn upscaled_rows_equal_a_direct_comparison_of_render_outputs() {
     use wattcast::base::camera::Camera;
     use wattcast::base::output::{read_npy, Frame};
+    use wattcast::study::accuracy;
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("t");
     let (scene, w, h) = ("toys", 48u32, 32u32);
@@ -332,6 +349,8 @@ fn upscaled_rows_equal_a_direct_comparison_of_render_outputs() {
         "2560",
         "--upscale",
         "2,3",
+        "--error",
+        "image",
         "--out",
         out.to_str().unwrap(),
     ]);
@@ -343,10 +362,16 @@ fn upscaled_rows_equal_a_direct_comparison_of_render_outputs() {
     } else {
         units.push("gpu");
     }
+    // The plot of 1 - SSIM was drawn.
+    let plot = image::open(out.join("tradeoff-toys-48x32.png"))
+        .unwrap()
+        .to_rgb8();
+    assert!(plot.pixels().filter(|p| p.0 != [255, 255, 255]).count() > 10_000);
     let rows = read_csv(&out.join("tradeoff.csv"));
     let mesh = wattcast::scene::resolve(scene).unwrap();
     let cam = Camera::default_for(&mesh.bounds).raygen(w, h).unwrap();
     let want = wattcast::base::reference::render(mesh.tris.clone(), &mesh.active, &cam);
+    let grey = accuracy::reference_grey(&mesh, &cam, &want);
     for unit in units {
         for f in ["2", "3"] {
             let row = rows
@@ -358,6 +383,7 @@ fn upscaled_rows_equal_a_direct_comparison_of_render_outputs() {
                 ("bvh", "sah")
             );
             let (prim, depth) = (dir.path().join("p.npy"), dir.path().join("d.npy"));
+            let png = dir.path().join("i.png");
             let r = common::wattcast_json(&[
                 "render",
                 "--scene",
@@ -376,6 +402,8 @@ fn upscaled_rows_equal_a_direct_comparison_of_render_outputs() {
                 prim.to_str().unwrap(),
                 "--depth-out",
                 depth.to_str().unwrap(),
+                "-o",
+                png.to_str().unwrap(),
                 "--json",
             ]);
             assert_eq!(r["upscale"].to_string(), f, "{r}");
@@ -385,9 +413,16 @@ fn upscaled_rows_equal_a_direct_comparison_of_render_outputs() {
                 prim: read_npy::<u32>(&prim).unwrap().0,
                 depth: read_npy::<f32>(&depth).unwrap().0,
                 cost: vec![0; (w * h) as usize],
-                rgba: vec![0; (4 * w * h) as usize],
+                rgba: image::open(&png).unwrap().to_rgba8().into_raw(),
             };
             let m = wattcast::study::accuracy::compare(&mesh, &cam, &want, &frame).unwrap();
+            let img = accuracy::image_error(&grey, &frame).unwrap();
+            assert_eq!(num(row, "psnr_db"), img.psnr_db, "{row:?} against {img:?}");
+            assert!(
+                (num(row, "ssim") - img.ssim).abs() <= 1e-12,
+                "{row:?} against {img:?}"
+            );
+            assert!(img.psnr_db.is_finite() && img.ssim < 1.0, "{img:?}");
             let share = |n: usize| n as f64 / m.rays as f64;
             let what = format!("{unit} upscale {f}: {row:?} against {m:?}");
             assert_eq!(num(row, "rays"), m.rays as f64, "{what}");
@@ -416,5 +451,10 @@ fn upscaled_rows_equal_a_direct_comparison_of_render_outputs() {
             })
             .unwrap();
         assert_eq!(num(exact, "error_share"), 0.0, "{exact:?}");
+        if unit == "cpu" {
+            // The CPU shades as the reference is shaded: the same image.
+            assert_eq!(num(exact, "psnr_db"), f64::INFINITY, "{exact:?}");
+            assert_eq!(num(exact, "ssim"), 1.0, "{exact:?}");
+        }
     }
 }

@@ -11,7 +11,9 @@
 //!   distances differ by less than `B(p_ref) + B(p_unit)`, and the unit's reported `t` may
 //!   itself be off by `B(p_unit)`; the factor 2 covers both. Ties are counted separately;
 //! - **max/mean rel**: `|t_unit - t_ref| / t_ref` over the pixels where both hit;
-//! - **unfinished**: rays a GPU frame left active (0 on the CPU).
+//! - **unfinished**: rays a GPU frame left active (0 on the CPU);
+//! - **image** ([`ImageError`]): PSNR and SSIM of the frame's head-light shading against the
+//!   same shading of the reference's hits ([`reference_grey`]).
 
 use crate::accel::{BuildParams, Built, Kind, Method};
 use crate::base::camera::{Camera, RayGen};
@@ -119,6 +121,76 @@ impl Metrics {
     fn pct(&self, n: usize) -> f64 {
         100.0 * n as f64 / self.rays.max(1) as f64
     }
+}
+
+/// The error of a shaded frame's grey levels against the reference's: `NaN` in both until
+/// measured.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ImageError {
+    /// Peak signal-to-noise ratio in dB over 8-bit grey levels, `10 log10(255^2 / MSE)`;
+    /// infinite for identical images.
+    pub psnr_db: f64,
+    /// Mean structural similarity over 8 x 8 windows (`image-compare`'s MSSIM, the
+    /// windows weighted by area); 1 for identical images.
+    pub ssim: f64,
+}
+
+impl Default for ImageError {
+    fn default() -> Self {
+        ImageError {
+            psnr_db: f64::NAN,
+            ssim: f64::NAN,
+        }
+    }
+}
+
+/// The reference frame shaded as every unit shades ([`crate::base::output::headlight`] of
+/// the hit triangle's normal against the pixel's float32 ray direction; a miss is black):
+/// one grey level per pixel.
+pub fn reference_grey(mesh: &Mesh, cam: &RayGen, want: &Reference) -> Vec<u8> {
+    let table = cam.table();
+    (0..want.prim.len())
+        .map(|k| match mesh.tris.get(want.prim[k] as usize) {
+            Some(tri) if want.prim[k] != MISS => {
+                let (i, j) = (k as u32 % want.width, k as u32 / want.width);
+                crate::base::output::headlight(tri.normal().normalize().dot(table.dir(i, j)))
+            }
+            _ => 0,
+        })
+        .collect()
+}
+
+/// PSNR and SSIM of `frame`'s shading (its red channel: every unit shades in grey) against
+/// `want_grey` ([`reference_grey`] of the same camera).
+pub fn image_error(want_grey: &[u8], frame: &Frame) -> Result<ImageError> {
+    let (w, h) = (frame.width, frame.height);
+    let got: Vec<u8> = frame.rgba.chunks_exact(4).map(|p| p[0]).collect();
+    if got.len() != want_grey.len() || got.len() != (w as usize) * (h as usize) {
+        return Err(Error::other(format!(
+            "image error: a {w}x{h} frame against {} reference pixels",
+            want_grey.len()
+        )));
+    }
+    let sq: f64 = got
+        .iter()
+        .zip(want_grey)
+        .map(|(&a, &b)| (a as f64 - b as f64).powi(2))
+        .sum();
+    let mse = sq / got.len().max(1) as f64;
+    let psnr_db = 10.0 * (255.0f64 * 255.0 / mse).log10();
+    let img = |v: Vec<u8>| image::GrayImage::from_raw(w, h, v);
+    let (Some(a), Some(b)) = (img(want_grey.to_vec()), img(got)) else {
+        return Err(Error::other(format!(
+            "image error: {w}x{h} is not an image"
+        )));
+    };
+    // image-compare clips the windows at the right and bottom edges to the frame and
+    // weights each window's SSIM by its area.
+    let ssim =
+        image_compare::gray_similarity_structure(&image_compare::Algorithm::MSSIMSimple, &a, &b)
+            .map_err(|e| Error::other(format!("image error: {e}")))?
+            .score;
+    Ok(ImageError { psnr_db, ssim })
 }
 
 /// Compare a frame with the reference frame (same camera, same size).
@@ -470,6 +542,33 @@ pub fn accuracy(args: &AccuracyArgs) -> Result<()> {
 mod tests {
     use super::*;
     use clap::Parser;
+
+    fn grey(w: u32, h: u32, g: &[u8]) -> Frame {
+        let n = (w * h) as usize;
+        Frame {
+            width: w,
+            height: h,
+            prim: vec![MISS; n],
+            depth: vec![f32::INFINITY; n],
+            cost: vec![0; n],
+            rgba: g.iter().flat_map(|&v| [v, v, v, 255]).collect(),
+        }
+    }
+
+    #[test]
+    fn image_error_is_psnr_and_ssim_of_the_grey_levels() {
+        let want: Vec<u8> = (0..100).map(|k| (k * 2) as u8).collect();
+        let same = image_error(&want, &grey(10, 10, &want)).unwrap();
+        assert_eq!((same.psnr_db, same.ssim), (f64::INFINITY, 1.0));
+        // One pixel of 100 off by 255: MSE 255^2 / 100, PSNR 20 dB.
+        let mut off = vec![0u8; 100];
+        off[37] = 255;
+        let e = image_error(&[0u8; 100], &grey(10, 10, &off)).unwrap();
+        assert!((e.psnr_db - 20.0).abs() < 1e-12, "{e:?}");
+        assert!(e.ssim < 1.0, "{e:?}");
+        assert!(image_error(&want, &grey(5, 10, &want[..50])).is_err());
+        assert!(ImageError::default().psnr_db.is_nan());
+    }
 
     #[derive(Parser)]
     struct Cli {

@@ -23,12 +23,18 @@
 //! count the traversal passes to a `glFinish` (textures are uploaded before the warm-up).
 //! Exact frames cast every pixel (no screen-rectangle skipping), as the reference does.
 //!
-//! Output in `--out`: `tradeoff.csv` (one row per configuration and scene and size) and,
-//! per scene and size, `tradeoff-<scene>-<W>x<H>.png`: a scatter of seconds per frame (log
-//! x) against the error share (wrong hit/miss plus wrong primitive, log y; a share of 0
-//! is drawn at a floor the legend states), with the Pareto front (no other configuration
-//! both as fast and as accurate, one strictly better) drawn as a line and labelled.
-//! The table and "fastest configuration within error E" lines go to standard output.
+//! Errors, each against the float64 reference: the wrong-pixel share (wrong hit/miss plus
+//! wrong primitive, ties within the float32 bound excluded), the distance error (max and
+//! mean relative where both hit), and the image error of the head-light shading (PSNR and
+//! SSIM, [`crate::study::accuracy::image_error`]).
+//!
+//! Output in `--out`: `tradeoff.csv` (one row per configuration and scene and size, every
+//! error above) and, per scene and size, `tradeoff-<scene>-<W>x<H>.png`: a scatter of
+//! seconds per frame (log x) against the `--error` axis (`prim`, `depth` or `image`, log y;
+//! an error of 0 is drawn at a floor the legend states), with the Pareto front of that
+//! error (no other configuration both as fast and as accurate, one strictly better) drawn
+//! as a line and labelled. The table and the "fastest configuration within" each budget
+//! of [`BUDGETS`] go to standard output.
 
 use crate::accel::{Accel, BuildParams, Built, Kind, Method};
 use crate::base::camera::{Camera, RayGen};
@@ -39,7 +45,7 @@ use crate::base::reference::{Ray64, RefBvh, Reference};
 use crate::base::upscale;
 use crate::gpu::{GpuOptions, GpuSession, GpuTarget};
 use crate::scene::{builtin, Mesh};
-use crate::study::accuracy::{compare, Metrics};
+use crate::study::accuracy::{compare, image_error, reference_grey, ImageError, Metrics};
 use crate::study::config::{at_least_one, Size, Unit};
 use crate::study::results::atomic_write;
 use std::path::{Path, PathBuf};
@@ -80,6 +86,10 @@ pub struct TradeoffArgs {
     /// no such row.
     #[arg(long, num_args = 1.., value_delimiter = ',', default_values_t = [2u32, 4], value_parser = clap::value_parser!(u32).range(1..=16))]
     pub upscale: Vec<u32>,
+    /// The plots' error axis: `prim` (wrong hit/miss + wrong primitive share), `depth`
+    /// (mean relative distance error where both hit) or `image` (1 - SSIM of the shading).
+    #[arg(long = "error", value_enum, default_value_t = ErrorAxis::Prim)]
+    pub error_axis: ErrorAxis,
     /// Small and fast: 64x64 unless --size is given, one timed frame unless --frames is.
     #[arg(long)]
     pub quick: bool,
@@ -93,6 +103,54 @@ fn parse_units(s: &str) -> std::result::Result<Vec<Unit>, String> {
         "cpu" => Ok(vec![Unit::Cpu]),
         "gpu" => Ok(vec![Unit::Gpu]),
         u => Err(format!("unknown unit '{u}' (all, cpu, gpu)")),
+    }
+}
+
+/// The error a plot draws against time (`--error`); the Pareto front is of that error.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum ErrorAxis {
+    /// [`Row::error`]: wrong hit/miss plus wrong primitive, as a share of the rays.
+    Prim,
+    /// The mean relative distance error where both hit.
+    Depth,
+    /// 1 - SSIM of the shading against the reference's.
+    Image,
+}
+
+impl ErrorAxis {
+    /// `r`'s error on this axis (NaN where not measured).
+    pub fn of(self, r: &Row) -> f64 {
+        match self {
+            ErrorAxis::Prim => r.error(),
+            ErrorAxis::Depth => r.metrics.mean_rel(),
+            ErrorAxis::Image => 1.0 - r.image.ssim,
+        }
+    }
+
+    fn desc(self) -> &'static str {
+        match self {
+            ErrorAxis::Prim => "wrong hit/miss + wrong primitive share (log scale)",
+            ErrorAxis::Depth => "mean relative distance error (log scale)",
+            ErrorAxis::Image => "1 - SSIM of the shading (log scale)",
+        }
+    }
+
+    /// Where an error of 0 is drawn: for `prim`, [`error_floor`] of the rays; otherwise
+    /// the power of ten at or below a tenth of the smallest positive error (1e-9 if none).
+    fn floor(self, g: &[&Row], rays: usize) -> f64 {
+        if self == ErrorAxis::Prim {
+            return error_floor(rays);
+        }
+        let least = g
+            .iter()
+            .map(|r| self.of(r))
+            .filter(|v| *v > 0.0 && v.is_finite())
+            .fold(f64::INFINITY, f64::min);
+        if least.is_finite() {
+            10f64.powf((least / 10.0).log10().floor())
+        } else {
+            1e-9
+        }
     }
 }
 
@@ -132,6 +190,8 @@ pub struct Row {
     /// a frame that casts every pixel.
     pub upscale: u32,
     pub metrics: Metrics,
+    /// The shaded frame against the reference's shading.
+    pub image: ImageError,
 }
 
 impl Row {
@@ -222,6 +282,8 @@ struct CsvRow<'a> {
     ties: usize,
     max_rel_dist_err: f64,
     mean_rel_dist_err: f64,
+    psnr_db: f64,
+    ssim: f64,
     unfinished: u64,
 }
 
@@ -263,15 +325,50 @@ pub fn pareto_front(points: &[(f64, f64)]) -> Vec<usize> {
     front
 }
 
-/// The fastest row with [`Row::error`] at most `e`.
-pub fn fastest_within(rows: &[&Row], e: f64) -> Option<usize> {
-    (0..rows.len())
-        .filter(|&k| rows[k].error() <= e)
-        .min_by(|&a, &b| rows[a].seconds.total_cmp(&rows[b].seconds))
+/// An error budget of the "fastest configuration within" lines.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Budget {
+    /// [`Row::error`] (wrong pixels' share) at most this.
+    Wrong(f64),
+    /// PSNR of the shading at least this many dB.
+    Psnr(f64),
 }
 
-/// The error thresholds of the "fastest within" lines.
-pub const THRESHOLDS: [f64; 4] = [0.0, 1e-4, 1e-3, 1e-2];
+impl Budget {
+    fn admits(self, r: &Row) -> bool {
+        match self {
+            Budget::Wrong(e) => r.error() <= e,
+            Budget::Psnr(db) => r.image.psnr_db >= db,
+        }
+    }
+
+    /// "error 0 (no wrong pixel)", "error 0.01%", "PSNR >= 40 dB".
+    fn name(self) -> String {
+        match self {
+            Budget::Wrong(0.0) => "error 0 (no wrong pixel)".to_string(),
+            Budget::Wrong(e) => format!("error {}%", 100.0 * e),
+            Budget::Psnr(db) => format!("PSNR >= {db} dB"),
+        }
+    }
+}
+
+/// The budgets of the "fastest configuration within" lines: 0, 0.01%, 0.1% and 1% wrong
+/// pixels, and a shading within 40 and 30 dB PSNR of the reference's.
+pub const BUDGETS: [Budget; 6] = [
+    Budget::Wrong(0.0),
+    Budget::Wrong(1e-4),
+    Budget::Wrong(1e-3),
+    Budget::Wrong(1e-2),
+    Budget::Psnr(40.0),
+    Budget::Psnr(30.0),
+];
+
+/// The fastest row within budget `b`.
+pub fn fastest_within(rows: &[&Row], b: Budget) -> Option<usize> {
+    (0..rows.len())
+        .filter(|&k| b.admits(rows[k]))
+        .min_by(|&a, &b| rows[a].seconds.total_cmp(&rows[b].seconds))
+}
 
 /// The float64 reference frame from a built [`RefBvh`] (the same answers as
 /// [`crate::base::reference::render`], with the build left out of the timing).
@@ -295,6 +392,19 @@ fn reference_frame(bvh: &RefBvh, cam: &RayGen, pool: &rayon::ThreadPool) -> Refe
             .iter()
             .map(|h| h.map_or(f64::INFINITY, |h| h.t))
             .collect(),
+    }
+}
+
+/// A frame of grey levels only (no hits: for [`image_error`]).
+fn grey_frame(width: u32, height: u32, grey: &[u8]) -> Frame {
+    let n = grey.len();
+    Frame {
+        width,
+        height,
+        prim: vec![crate::base::geom::MISS; n],
+        depth: vec![f32::INFINITY; n],
+        cost: vec![0; n],
+        rgba: grey.iter().flat_map(|&g| [g, g, g, 255]).collect(),
     }
 }
 
@@ -336,6 +446,8 @@ struct Case<'a> {
     mesh: &'a Mesh,
     cam: RayGen,
     want: Reference,
+    /// The reference's shading ([`reference_grey`]).
+    grey: Vec<u8>,
     frames: usize,
 }
 
@@ -370,6 +482,7 @@ fn measure(
         build_s: 0.0,
         upscale: 1,
         metrics: Metrics::default(),
+        image: ImageError::default(),
     };
 
     // The float64 reference: built once, its warm-up frame is what everything is judged by.
@@ -390,12 +503,16 @@ fn measure(
     r.seconds = median(&mut times);
     r.build_s = ref_build;
     r.metrics = compare64(&want, last.as_ref().unwrap_or(&want));
+    let grey = reference_grey(mesh, &cam, &want);
+    let timed_grey = reference_grey(mesh, &cam, last.as_ref().unwrap_or(&want));
+    r.image = image_error(&grey, &grey_frame(w, h, &timed_grey))?;
     rows.push(r);
     drop(bvh);
     let case = Case {
         mesh,
         cam,
         want,
+        grey,
         frames,
     };
 
@@ -429,7 +546,12 @@ fn measure(
                 let mut r = row(Unit::Cpu, caster);
                 r.threads = Some(threads);
                 r.build_s = build_s;
-                (r.seconds, r.metrics) = cpu_config(&case, built.accel(), pool)?;
+                r.set(timed(
+                    &case,
+                    1,
+                    pool,
+                    &mut cpu_cast(&case, built.accel(), pool),
+                )?);
                 rows.push(r);
             }
             if let Gpu::Open(sess, renderer) = gpu {
@@ -439,14 +561,14 @@ fn measure(
                         intersect: test,
                         ..Default::default()
                     };
-                    match gpu_config(&case, &built, sess, &opts) {
-                        Ok((seconds, metrics)) => {
+                    let mut cast = gpu_cast(&case, &built, sess, &opts);
+                    match timed(&case, 1, pool, &mut cast) {
+                        Ok(m) => {
                             let mut r = row(Unit::Gpu, caster);
                             r.iters = Some(iters);
                             r.renderer = renderer.clone();
                             r.build_s = build_s;
-                            r.seconds = seconds;
-                            r.metrics = metrics;
+                            r.set(m);
                             gpu_rows.push(r);
                         }
                         Err(e) => log(format!(
@@ -516,11 +638,8 @@ impl Upscaled<'_> {
             if units.contains(&Unit::Cpu) {
                 let mut r = cpu.clone();
                 r.upscale = f;
-                let a = self.built.accel();
-                (r.seconds, r.metrics) = self.measure(f, pool, &mut |cam| {
-                    let c = crate::cpu::render(a, &self.case.mesh.tris, cam, pool);
-                    Ok((c.frame, c.trace_ms * 1e-3, 0))
-                })?;
+                let mut cast = cpu_cast(self.case, self.built.accel(), pool);
+                r.set(timed(self.case, f, pool, &mut cast)?);
                 rows.push(r);
             }
             if let Gpu::Open(sess, renderer) = gpu {
@@ -528,15 +647,12 @@ impl Upscaled<'_> {
                     iters_per_pass: iters,
                     ..Default::default()
                 };
-                let got = self.measure(f, pool, &mut |cam| {
-                    let g = sess.render(self.case.mesh, GpuTarget::from(self.built), cam, &opts)?;
-                    Ok((g.frame, g.wall_ms * 1e-3, g.unfinished))
-                });
-                match got {
-                    Ok((seconds, metrics)) => {
+                let mut cast = gpu_cast(self.case, self.built, sess, &opts);
+                match timed(self.case, f, pool, &mut cast) {
+                    Ok(m) => {
                         let mut r = gpu_row.clone();
                         (r.upscale, r.iters, r.renderer) = (f, Some(iters), renderer.clone());
-                        (r.seconds, r.metrics) = (seconds, metrics);
+                        r.set(m);
                         gpu_rows.push(r);
                     }
                     Err(e) => log(format!(
@@ -548,58 +664,74 @@ impl Upscaled<'_> {
         }
         Ok(())
     }
+}
 
-    /// Seconds per frame and metrics of frames cast by `cast` (frame, seconds, unfinished
-    /// rays) at 1/`f` of the case's size and filled to it: a warm-up frame (judged), then
-    /// the median of the timed frames' cast and fill.
-    fn measure(&self, f: u32, pool: &rayon::ThreadPool, cast: &mut Cast) -> Result<(f64, Metrics)> {
-        let c = self.case;
-        let (lw, lh) = upscale::low_size(&c.cam, f);
-        let low = c.cam.resized(lw, lh).unwrap_or(c.cam);
-        let (frame, _, unfinished) = cast(&low)?;
-        let full = pool.install(|| upscale::fill(&frame, &c.cam, &c.mesh.tris));
-        let mut metrics = compare(c.mesh, &c.cam, &c.want, &full)?;
-        metrics.unfinished = unfinished;
-        let mut times = Vec::with_capacity(c.frames);
-        for _ in 0..c.frames {
-            let (frame, s, _) = cast(&low)?;
-            let t = Instant::now();
-            pool.install(|| upscale::fill(&frame, &c.cam, &c.mesh.tris));
-            times.push(s + t.elapsed().as_secs_f64());
-        }
-        Ok((median(&mut times), metrics))
+/// What one configuration measured: seconds per frame (median), and the judged frame's
+/// metrics and image error.
+struct Measured {
+    seconds: f64,
+    metrics: Metrics,
+    image: ImageError,
+}
+
+impl Row {
+    fn set(&mut self, m: Measured) {
+        (self.seconds, self.metrics, self.image) = (m.seconds, m.metrics, m.image);
     }
 }
 
-/// Warm-up frame (judged), then the median of the timed frames' trace times.
-fn cpu_config(c: &Case, a: &dyn Accel, pool: &rayon::ThreadPool) -> Result<(f64, Metrics)> {
-    let f = crate::cpu::render(a, &c.mesh.tris, &c.cam, pool);
-    let metrics = compare(c.mesh, &c.cam, &c.want, &f.frame)?;
-    let mut times: Vec<f64> = (0..c.frames)
-        .map(|_| crate::cpu::render(a, &c.mesh.tris, &c.cam, pool).trace_ms * 1e-3)
-        .collect();
-    Ok((median(&mut times), metrics))
-}
-
-/// As [`cpu_config`] on the GPU (wall time of the passes to a `glFinish`).
-fn gpu_config(
-    c: &Case,
-    b: &Built,
-    sess: &mut GpuSession,
-    opts: &GpuOptions,
-) -> Result<(f64, Metrics)> {
-    let f = sess.render(c.mesh, GpuTarget::from(b), &c.cam, opts)?;
-    let mut metrics = compare(c.mesh, &c.cam, &c.want, &f.frame)?;
-    metrics.unfinished = f.unfinished;
+/// Frames cast by `cast` (frame, seconds, unfinished rays) of the case's camera or, for
+/// `up` above 1, at 1/`up` of its size and filled to it ([`upscale::fill`], counted in the
+/// time): a warm-up frame (judged), then the median of the timed frames.
+fn timed(c: &Case, up: u32, pool: &rayon::ThreadPool, cast: &mut Cast) -> Result<Measured> {
+    let (lw, lh) = upscale::low_size(&c.cam, up);
+    let low = c.cam.resized(lw, lh).unwrap_or(c.cam);
+    let fill = |f: Frame| match up {
+        1 => f,
+        _ => pool.install(|| upscale::fill(&f, &c.cam, &c.mesh.tris)),
+    };
+    let (frame, _, unfinished) = cast(&low)?;
+    let full = fill(frame);
+    let mut metrics = compare(c.mesh, &c.cam, &c.want, &full)?;
+    metrics.unfinished = unfinished;
+    let image = image_error(&c.grey, &full)?;
     let mut times = Vec::with_capacity(c.frames);
     for _ in 0..c.frames {
-        times.push(
-            sess.render(c.mesh, GpuTarget::from(b), &c.cam, opts)?
-                .wall_ms
-                * 1e-3,
-        );
+        let (frame, s, _) = cast(&low)?;
+        let t = Instant::now();
+        fill(frame);
+        times.push(s + t.elapsed().as_secs_f64());
     }
-    Ok((median(&mut times), metrics))
+    Ok(Measured {
+        seconds: median(&mut times),
+        metrics,
+        image,
+    })
+}
+
+/// A CPU frame: the trace's time (not the build's).
+fn cpu_cast<'a>(
+    c: &'a Case,
+    a: &'a dyn Accel,
+    pool: &'a rayon::ThreadPool,
+) -> impl FnMut(&RayGen) -> Result<(Frame, f64, u64)> + 'a {
+    move |cam| {
+        let f = crate::cpu::render(a, &c.mesh.tris, cam, pool);
+        Ok((f.frame, f.trace_ms * 1e-3, 0))
+    }
+}
+
+/// A GPU frame: the wall time of the passes to a `glFinish`.
+fn gpu_cast<'a>(
+    c: &'a Case,
+    b: &'a Built,
+    sess: &'a mut GpuSession,
+    opts: &'a GpuOptions,
+) -> impl FnMut(&RayGen) -> Result<(Frame, f64, u64)> + 'a {
+    move |cam| {
+        let g = sess.render(c.mesh, GpuTarget::from(b), cam, opts)?;
+        Ok((g.frame, g.wall_ms * 1e-3, g.unfinished))
+    }
 }
 
 /// The whole measurement: every scene x size x configuration (what [`tradeoff`] writes).
@@ -689,6 +821,8 @@ pub fn write_csv(rows: &[Row], path: &Path) -> Result<()> {
             ties: m.ties,
             max_rel_dist_err: m.max_rel,
             mean_rel_dist_err: m.mean_rel(),
+            psnr_db: r.image.psnr_db,
+            ssim: r.image.ssim,
             unfinished: m.unfinished,
         })
         .map_err(|e| err(&e))?;
@@ -700,7 +834,7 @@ pub fn write_csv(rows: &[Row], path: &Path) -> Result<()> {
 /// The printed table (rows as given).
 pub fn table(rows: &[Row]) -> String {
     let mut s = format!(
-        "{:<9} {:>9} {:<34} {:>12} {:>10} {:>10} {:>10} {:>9} {:>9} {:>10}\n",
+        "{:<9} {:>9} {:<34} {:>12} {:>10} {:>10} {:>10} {:>9} {:>9} {:>8} {:>7} {:>10}\n",
         "scene",
         "size",
         "configuration",
@@ -710,12 +844,14 @@ pub fn table(rows: &[Row]) -> String {
         "prim %",
         "max rel",
         "mean rel",
+        "PSNR dB",
+        "SSIM",
         "unfinished"
     );
     for r in rows {
         let m = &r.metrics;
         s.push_str(&format!(
-            "{:<9} {:>9} {:<34} {:>12.6} {:>10.4} {:>10.4} {:>10.4} {:>9.1e} {:>9.1e} {:>10}\n",
+            "{:<9} {:>9} {:<34} {:>12.6} {:>10.4} {:>10.4} {:>10.4} {:>9.1e} {:>9.1e} {:>8.1} {:>7.4} {:>10}\n",
             r.scene,
             format!("{}x{}", r.width, r.height),
             r.label(),
@@ -725,6 +861,8 @@ pub fn table(rows: &[Row]) -> String {
             100.0 * r.share(m.wrong_prim),
             m.max_rel,
             m.mean_rel(),
+            r.image.psnr_db,
+            r.image.ssim,
             m.unfinished
         ));
     }
@@ -750,31 +888,29 @@ fn groups(rows: &[Row]) -> Vec<Vec<&Row>> {
 pub fn fastest_lines(rows: &[Row]) -> String {
     let mut s = String::new();
     for g in groups(rows) {
-        for e in THRESHOLDS {
-            let what = match fastest_within(&g, e) {
+        for b in BUDGETS {
+            let what = match fastest_within(&g, b) {
                 Some(k) => {
                     let r = g[k];
                     format!(
-                        "{} at {:.6} s/frame (error {:.4}%: {} wrong of {} rays)",
+                        "{} at {:.6} s/frame (error {:.4}%: {} wrong of {} rays; PSNR {:.1} dB, SSIM {:.4})",
                         r.label(),
                         r.seconds,
                         100.0 * r.error(),
                         r.metrics.wrong(),
-                        r.metrics.rays
+                        r.metrics.rays,
+                        r.image.psnr_db,
+                        r.image.ssim
                     )
                 }
                 None => "none".to_string(),
             };
             s.push_str(&format!(
-                "{} {}x{}: fastest configuration within error {}: {what}\n",
+                "{} {}x{}: fastest configuration within {}: {what}\n",
                 g[0].scene,
                 g[0].width,
                 g[0].height,
-                if e == 0.0 {
-                    "0 (no wrong pixel)".to_string()
-                } else {
-                    format!("{}%", 100.0 * e)
-                }
+                b.name()
             ));
         }
     }
@@ -864,13 +1000,21 @@ fn label_px(chars: usize, size: u32) -> f64 {
 fn draw<DB: plotters::prelude::DrawingBackend>(
     root: &plotters::prelude::DrawingArea<DB, plotters::coord::Shift>,
     g: &[&Row],
+    axis: ErrorAxis,
 ) -> std::result::Result<(), String> {
     use plotters::prelude::*;
     let e = |x: &dyn std::fmt::Display| x.to_string();
     root.fill(&WHITE).map_err(|x| e(&x))?;
     let rays = g.iter().map(|r| r.metrics.rays).max().unwrap_or(1);
-    let floor = error_floor(rays);
-    let y = |r: &Row| r.error().max(floor);
+    let floor = axis.floor(g, rays);
+    let y = |r: &Row| {
+        let v = axis.of(r);
+        if v.is_nan() {
+            v
+        } else {
+            v.max(floor)
+        }
+    };
     let xs: Vec<f64> = g
         .iter()
         .map(|r| r.seconds)
@@ -883,7 +1027,12 @@ fn draw<DB: plotters::prelude::DrawingBackend>(
     } else {
         (1e-3, 1.0)
     };
-    let y_hi = g.iter().map(|r| y(r)).fold(floor * 10.0, f64::max) * 3.0;
+    let y_hi = g
+        .iter()
+        .map(|r| y(r))
+        .filter(|v| v.is_finite())
+        .fold(floor * 10.0, f64::max)
+        * 3.0;
     let renderer = g
         .iter()
         .find(|r| !r.renderer.is_empty())
@@ -914,7 +1063,7 @@ fn draw<DB: plotters::prelude::DrawingBackend>(
     chart
         .configure_mesh()
         .x_desc("seconds per frame (median, log scale)")
-        .y_desc("wrong hit/miss + wrong primitive share (log scale)")
+        .y_desc(axis.desc())
         .x_label_formatter(&tick_label)
         .y_label_formatter(&tick_label)
         .label_style(("sans-serif", TICK_FONT))
@@ -933,7 +1082,7 @@ fn draw<DB: plotters::prelude::DrawingBackend>(
     let finite: Vec<&Row> = g
         .iter()
         .copied()
-        .filter(|r| r.seconds.is_finite() && r.seconds > 0.0)
+        .filter(|r| r.seconds.is_finite() && r.seconds > 0.0 && !y(r).is_nan())
         .collect();
     let gpu_name = format!("GPU float32 ({})", renderer.as_deref().unwrap_or(""));
     let classes = [
@@ -968,7 +1117,14 @@ fn draw<DB: plotters::prelude::DrawingBackend>(
             .map_err(|x| e(&x))?;
     }
     draw_front(&mut chart, &finite, &y)?;
-    draw_notes(&mut chart, floor, rays, threads)?;
+    let zero = match axis {
+        ErrorAxis::Prim => format!(
+            "error 0 drawn at {floor:.0e} ({rays} rays; one wrong ray = {:.1e})",
+            1.0 / rays.max(1) as f64
+        ),
+        _ => format!("error 0 drawn at {floor:.0e}"),
+    };
+    draw_notes(&mut chart, &zero, threads)?;
     root.present().map_err(|x| e(&x))?;
     Ok(())
 }
@@ -991,7 +1147,7 @@ fn draw_front<'a, DB: plotters::prelude::DrawingBackend + 'a>(
 ) -> std::result::Result<(), String> {
     use plotters::prelude::*;
     let e = |x: &dyn std::fmt::Display| x.to_string();
-    let pts: Vec<(f64, f64)> = finite.iter().map(|r| (r.seconds, r.error())).collect();
+    let pts: Vec<(f64, f64)> = finite.iter().map(|r| (r.seconds, y(r))).collect();
     let front = pareto_front(&pts);
     let mut line = Vec::new();
     for (n, &k) in front.iter().enumerate() {
@@ -1029,8 +1185,7 @@ fn draw_front<'a, DB: plotters::prelude::DrawingBackend + 'a>(
 /// Legend-only entries for the marker shapes and the error floor, then the legend.
 fn draw_notes<'a, DB: plotters::prelude::DrawingBackend + 'a>(
     chart: &mut Chart<'a, DB>,
-    floor: f64,
-    rays: usize,
+    zero: &str,
     threads: Option<usize>,
 ) -> std::result::Result<(), String> {
     use plotters::prelude::*;
@@ -1045,8 +1200,7 @@ fn draw_notes<'a, DB: plotters::prelude::DrawingBackend + 'a>(
         .draw_series(std::iter::empty::<Circle<(f64, f64), i32>>())
         .map_err(|x| e(&x))?
         .label(format!(
-            "error 0 drawn at {floor:.0e} ({rays} rays; one wrong ray = {:.1e}){}",
-            1.0 / rays.max(1) as f64,
+            "{zero}{}",
             threads.map_or(String::new(), |t| format!("; CPU: {t} threads"))
         ))
         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], grey));
@@ -1062,7 +1216,7 @@ fn draw_notes<'a, DB: plotters::prelude::DrawingBackend + 'a>(
 }
 
 /// Draw the plot of every (scene, size) into `dir`; returns the files written.
-pub fn write_plots(rows: &[Row], dir: &Path) -> Result<Vec<PathBuf>> {
+pub fn write_plots(rows: &[Row], dir: &Path, axis: ErrorAxis) -> Result<Vec<PathBuf>> {
     super::figures::register_fonts();
     let mut written = Vec::new();
     for g in groups(rows) {
@@ -1072,7 +1226,7 @@ pub fn write_plots(rows: &[Row], dir: &Path) -> Result<Vec<PathBuf>> {
         {
             use plotters::prelude::*;
             let root = BitMapBackend::with_buffer(&mut buf, (PLOT_W, PLOT_H)).into_drawing_area();
-            draw(&root, &g).map_err(fail)?;
+            draw(&root, &g, axis).map_err(fail)?;
         }
         let mut png = Vec::new();
         {
@@ -1094,7 +1248,7 @@ pub fn tradeoff(args: &TradeoffArgs) -> Result<()> {
     let rows = run(args, &mut |line| eprintln!("{line}"))?;
     let csv = args.out.join("tradeoff.csv");
     write_csv(&rows, &csv)?;
-    let plots = write_plots(&rows, &args.out)?;
+    let plots = write_plots(&rows, &args.out, args.error_axis)?;
     println!("tradeoff: every configuration against the float64 reference; error = wrong hit/miss + wrong primitive (ties within the float32 error bound excluded)");
     print!("{}", table(&rows));
     print!("{}", fastest_lines(&rows));
@@ -1183,6 +1337,7 @@ mod tests {
                 frames: 3,
                 build_s: 0.0,
                 upscale: 1,
+                image: ImageError::default(),
                 metrics: Metrics {
                     rays: 65536,
                     wrong_prim: wrong,
@@ -1232,7 +1387,7 @@ mod tests {
             {
                 use plotters::prelude::*;
                 let root = SVGBackend::with_string(&mut svg, (PLOT_W, PLOT_H)).into_drawing_area();
-                draw(&root, &g).unwrap();
+                draw(&root, &g, ErrorAxis::Prim).unwrap();
             }
             let labels = tick_labels(&svg);
             let row = |y: f64| {
