@@ -283,3 +283,69 @@ fn skipping_rays_outside_the_scene_changes_nothing_but_the_work() {
         }
     }
 }
+
+/// Early termination (`--cpu-traversal first-hit`) on the BVH and the Kd-tree, each build
+/// and test: the same hit/miss decision as the closest hit, a hit no nearer than it (the
+/// same `t` where it is the same primitive), and a primitive the ray really hits there.
+fn first_hit_is_a_real_hit_no_nearer(mesh: &Mesh, rays: &[Ray]) -> Result<(), String> {
+    for (kind, method) in [Kind::Bvh, Kind::Kd]
+        .into_iter()
+        .flat_map(|k| [Method::Faithful, Method::Sah].map(|m| (k, m)))
+    {
+        for test in Intersect::ALL {
+            let params = BuildParams {
+                method,
+                intersect: test,
+                ..Default::default()
+            };
+            let built = accel::Built::new(kind, mesh, &params);
+            let early = accel::FirstHit(&built);
+            for (k, ray) in rays.iter().enumerate() {
+                let c = &mut Counters::default();
+                let (want, got) = (built.accel().intersect(ray, c), early.intersect(ray, c));
+                let what = || {
+                    format!(
+                        "{} {method:?} {test:?} ray {k}: {want:?} {got:?}",
+                        kind.name()
+                    )
+                };
+                match (want, got) {
+                    (None, None) => {}
+                    (Some(w), Some(g)) => {
+                        let real = test.hit(ray, &mesh.tris[g.prim as usize]) == Some(g.t);
+                        if g.t < w.t || !real || (g.prim == w.prim && g.t != w.t) {
+                            return Err(what());
+                        }
+                    }
+                    _ => return Err(what()),
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+    #[test]
+    fn first_hit_on_random_soups(seed in 0u64..1_000_000, n in 1usize..400, size in 0.001f32..1.0) {
+        let mesh = soup::soup(seed, n, size);
+        prop_assert_eq!(first_hit_is_a_real_hit_no_nearer(&mesh, &soup::rays(seed, 300)), Ok(()));
+    }
+}
+
+#[test]
+fn first_hit_on_the_toys_errs_only_farther() {
+    let mesh = scene::resolve("toys").unwrap();
+    let rays = primary_rays(&mesh, 96, 1);
+    assert_eq!(first_hit_is_a_real_hit_no_nearer(&mesh, &rays), Ok(()));
+    // And it is an approximation there: some rays end on a farther triangle.
+    let built = accel::Built::new(Kind::Bvh, &mesh, &BuildParams::default());
+    let early = accel::FirstHit(&built);
+    let c = &mut Counters::default();
+    let farther = rays
+        .iter()
+        .filter(|r| built.accel().intersect(r, c) != early.intersect(r, c))
+        .count();
+    assert!(farther > 0);
+}

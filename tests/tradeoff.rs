@@ -116,7 +116,12 @@ fn tiny_run_writes_a_sane_csv_and_the_plots() {
         // Every configuration, once per unit (and per iterations-per-pass on the GPU).
         let cpu: Vec<(String, String, String)> = mine
             .iter()
-            .filter(|r| r["unit"] == "cpu" && r["precision"] == "f32" && r["upscale"] == "1")
+            .filter(|r| {
+                r["unit"] == "cpu"
+                    && r["precision"] == "f32"
+                    && r["upscale"] == "1"
+                    && r["termination"] == "closest"
+            })
             .map(|r| {
                 (
                     r["structure"].clone(),
@@ -286,6 +291,7 @@ fn watertight_rows_have_no_cracks_on_a_tessellated_quad() {
         "64",
         "--upscale",
         "1",
+        "--no-first-hit",
         "--frames",
         "1",
         "--out",
@@ -326,15 +332,15 @@ fn watertight_rows_have_no_cracks_on_a_tessellated_quad() {
     }
 }
 
-/// Each upscaled row's error is what comparing `render --upscale N`'s `--prim-out`,
-/// `--depth-out` and PNG with the float64 reference gives (wrong pixels, distance error,
-/// PSNR and SSIM), on both units; the exact rows of the same run still report no wrong
-/// pixel on a scene where none is wrong, and the exact CPU row the reference's image.
+/// Each approximate row's errors are what comparing `render`'s `--prim-out`,
+/// `--depth-out` and PNG, with the same approximation, with the float64 reference gives
+/// (wrong pixels, distance error, PSNR and SSIM): `--upscale N` on both units, and
+/// `--cpu-traversal first-hit` on the BVH and the Kd-tree; the exact rows of the same run
+/// still report no wrong pixel on a scene where none is wrong, and the exact CPU row the
+/// reference's image.
 #[test]
-fn upscaled_rows_equal_a_direct_comparison_of_render_outputs() {
+fn approximate_rows_equal_a_direct_comparison_of_render_outputs() {
     use wattcast::base::camera::Camera;
-    use wattcast::base::output::{read_npy, Frame};
-    use wattcast::study::accuracy;
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("t");
     let (scene, w, h) = ("toys", 48u32, 32u32);
@@ -370,81 +376,67 @@ fn upscaled_rows_equal_a_direct_comparison_of_render_outputs() {
     let rows = read_csv(&out.join("tradeoff.csv"));
     let mesh = wattcast::scene::resolve(scene).unwrap();
     let cam = Camera::default_for(&mesh.bounds).raygen(w, h).unwrap();
-    let want = wattcast::base::reference::render(mesh.tris.clone(), &mesh.active, &cam);
-    let grey = accuracy::reference_grey(&mesh, &cam, &want);
-    for unit in units {
+    let direct = Direct {
+        mesh: &mesh,
+        cam,
+        want: wattcast::base::reference::render(mesh.tris.clone(), &mesh.active, &cam),
+        dir: dir.path(),
+    };
+    for unit in &units {
         for f in ["2", "3"] {
             let row = rows
                 .iter()
-                .find(|r| r["unit"] == unit && r["upscale"] == f)
+                .find(|r| r["unit"] == *unit && r["upscale"] == f)
                 .unwrap_or_else(|| panic!("no {unit} upscale {f} row"));
-            assert_eq!(
-                (row["structure"].as_str(), row["build"].as_str()),
-                ("bvh", "sah")
-            );
-            let (prim, depth) = (dir.path().join("p.npy"), dir.path().join("d.npy"));
-            let png = dir.path().join("i.png");
-            let r = common::wattcast_json(&[
-                "render",
-                "--scene",
-                scene,
-                "--size",
-                "48x32",
-                "--unit",
-                unit,
-                "--structure",
-                "bvh",
-                "--build",
-                "sah",
-                "--upscale",
-                f,
-                "--prim-out",
-                prim.to_str().unwrap(),
-                "--depth-out",
-                depth.to_str().unwrap(),
-                "-o",
-                png.to_str().unwrap(),
-                "--json",
-            ]);
-            assert_eq!(r["upscale"].to_string(), f, "{r}");
-            let frame = Frame {
-                width: w,
-                height: h,
-                prim: read_npy::<u32>(&prim).unwrap().0,
-                depth: read_npy::<f32>(&depth).unwrap().0,
-                cost: vec![0; (w * h) as usize],
-                rgba: image::open(&png).unwrap().to_rgba8().into_raw(),
-            };
-            let m = wattcast::study::accuracy::compare(&mesh, &cam, &want, &frame).unwrap();
-            let img = accuracy::image_error(&grey, &frame).unwrap();
-            assert_eq!(num(row, "psnr_db"), img.psnr_db, "{row:?} against {img:?}");
-            assert!(
-                (num(row, "ssim") - img.ssim).abs() <= 1e-12,
-                "{row:?} against {img:?}"
-            );
-            assert!(img.psnr_db.is_finite() && img.ssim < 1.0, "{img:?}");
-            let share = |n: usize| n as f64 / m.rays as f64;
-            let what = format!("{unit} upscale {f}: {row:?} against {m:?}");
-            assert_eq!(num(row, "rays"), m.rays as f64, "{what}");
-            assert_eq!(
-                num(row, "wrong_hit_miss_share"),
-                share(m.wrong_hit_miss),
-                "{what}"
-            );
-            assert_eq!(num(row, "wrong_prim_share"), share(m.wrong_prim), "{what}");
-            assert_eq!(num(row, "ties"), m.ties as f64, "{what}");
-            assert!(
-                (num(row, "max_rel_dist_err") - m.max_rel).abs() <= 1e-12,
-                "{what}"
-            );
+            let key = (row["structure"].as_str(), row["build"].as_str());
+            assert_eq!(key, ("bvh", "sah"));
+            let args = ["--unit", unit, "--structure", "bvh", "--build", "sah"];
+            let m = direct.check(row, &[&args[..], &["--upscale", f]].concat());
             // Half the pixels or fewer per axis is not exact on the toys' edges.
-            assert!(m.wrong() > 0, "{what}");
+            assert!(m > 0, "{unit} upscale {f}: {row:?}");
         }
+    }
+    let mut early_wrong = 0;
+    for (st, b) in [
+        ("bvh", "sah"),
+        ("bvh", "faithful"),
+        ("kd", "sah"),
+        ("kd", "faithful"),
+    ] {
+        let row = rows
+            .iter()
+            .find(|r| r["termination"] == "first-hit" && r["structure"] == st && r["build"] == b)
+            .unwrap_or_else(|| panic!("no first-hit {st} {b} row"));
+        assert_eq!(
+            (row["unit"].as_str(), row["intersect"].as_str()),
+            ("cpu", "mt")
+        );
+        let args = [
+            "--structure",
+            st,
+            "--build",
+            b,
+            "--cpu-traversal",
+            "first-hit",
+        ];
+        early_wrong += direct.check(row, &args);
+    }
+    // The floor slab's leaves are met first for rays that then hit a toy.
+    assert!(early_wrong > 0);
+    assert_eq!(
+        rows.iter()
+            .filter(|r| r["termination"] == "first-hit")
+            .count(),
+        4,
+        "first-hit rows: the CPU BVH and Kd-tree, each build, mt"
+    );
+    for unit in units {
         let exact = rows
             .iter()
             .find(|r| {
                 r["unit"] == unit
                     && r["upscale"] == "1"
+                    && r["termination"] == "closest"
                     && r["structure"] == "bvh"
                     && r["build"] == "sah"
                     && r["intersect"] == "mt"
@@ -456,5 +448,65 @@ fn upscaled_rows_equal_a_direct_comparison_of_render_outputs() {
             assert_eq!(num(exact, "psnr_db"), f64::INFINITY, "{exact:?}");
             assert_eq!(num(exact, "ssim"), 1.0, "{exact:?}");
         }
+    }
+}
+
+/// The float64 reference of one scene and camera, and where `render`'s outputs go.
+struct Direct<'a> {
+    mesh: &'a wattcast::scene::Mesh,
+    cam: wattcast::base::camera::RayGen,
+    want: wattcast::base::reference::Reference,
+    dir: &'a Path,
+}
+
+impl Direct<'_> {
+    /// `render` with `args` at the camera's size, its outputs compared with the reference
+    /// as `tradeoff` compares; asserts that `row` says the same. Returns the wrong pixels.
+    fn check(&self, row: &Record, args: &[&str]) -> usize {
+        use wattcast::base::output::{read_npy, Frame};
+        use wattcast::study::accuracy;
+        let (w, h) = (self.cam.width, self.cam.height);
+        let (prim, depth) = (self.dir.join("p.npy"), self.dir.join("d.npy"));
+        let png = self.dir.join("i.png");
+        let size = format!("{w}x{h}");
+        let outs = [
+            "--prim-out",
+            prim.to_str().unwrap(),
+            "--depth-out",
+            depth.to_str().unwrap(),
+            "-o",
+            png.to_str().unwrap(),
+            "--json",
+        ];
+        let head = ["render", "--scene", &self.mesh.name, "--size", &size];
+        common::wattcast_json(&[&head[..], args, &outs].concat());
+        let frame = Frame {
+            width: w,
+            height: h,
+            prim: read_npy::<u32>(&prim).unwrap().0,
+            depth: read_npy::<f32>(&depth).unwrap().0,
+            cost: vec![0; (w * h) as usize],
+            rgba: image::open(&png).unwrap().to_rgba8().into_raw(),
+        };
+        let m = accuracy::compare(self.mesh, &self.cam, &self.want, &frame).unwrap();
+        let grey = accuracy::reference_grey(self.mesh, &self.cam, &self.want);
+        let img = accuracy::image_error(&grey, &frame).unwrap();
+        let share = |n: usize| n as f64 / m.rays as f64;
+        let what = format!("{args:?}: {row:?} against {m:?}, {img:?}");
+        assert_eq!(num(row, "rays"), m.rays as f64, "{what}");
+        assert_eq!(
+            num(row, "wrong_hit_miss_share"),
+            share(m.wrong_hit_miss),
+            "{what}"
+        );
+        assert_eq!(num(row, "wrong_prim_share"), share(m.wrong_prim), "{what}");
+        assert_eq!(num(row, "ties"), m.ties as f64, "{what}");
+        assert!(
+            (num(row, "max_rel_dist_err") - m.max_rel).abs() <= 1e-12,
+            "{what}"
+        );
+        assert_eq!(num(row, "psnr_db"), img.psnr_db, "{what}");
+        assert!((num(row, "ssim") - img.ssim).abs() <= 1e-12, "{what}");
+        m.wrong()
     }
 }

@@ -361,6 +361,40 @@ impl Built {
     }
 }
 
+/// Early termination (`--cpu-traversal first-hit`, an approximation): the BVH's and the
+/// Kd-tree's traversal ending at the first leaf that holds a hit (their `walk::<_, true>`);
+/// the grid and the naive caster stay exact.
+pub struct FirstHit<'a>(pub &'a Built);
+
+impl FirstHit<'_> {
+    /// Whether this structure terminates early (the BVH and the Kd-tree).
+    pub fn applies(&self) -> bool {
+        matches!(self.0, Built::Bvh(_) | Built::Kd(_))
+    }
+}
+
+impl Accel for FirstHit<'_> {
+    fn name(&self) -> &'static str {
+        self.0.accel().name()
+    }
+    fn intersect(&self, ray: &Ray, c: &mut Counters) -> Option<Hit> {
+        use crate::base::intersect::Intersect::{Mt, Watertight};
+        match (self.0, self.test()) {
+            (Built::Bvh(b), Mt) => b.walk::<false, true>(ray, c),
+            (Built::Bvh(b), Watertight) => b.walk::<true, true>(ray, c),
+            (Built::Kd(k), Mt) => k.walk::<false, true>(ray, c),
+            (Built::Kd(k), Watertight) => k.walk::<true, true>(ray, c),
+            (other, _) => other.accel().intersect(ray, c),
+        }
+    }
+    fn test(&self) -> crate::base::intersect::Intersect {
+        self.0.accel().test()
+    }
+    fn stats(&self) -> BuildStats {
+        self.0.accel().stats()
+    }
+}
+
 /// Build the structure `kind` over `mesh` (an SAH request for a structure without an SAH
 /// build is refused earlier by [`check_method`]; here it falls back to the faithful build).
 pub fn build(kind: Kind, mesh: &Mesh, params: &BuildParams) -> Box<dyn Accel> {

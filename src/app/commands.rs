@@ -158,9 +158,10 @@ pub struct RenderArgs {
     /// --faithful, else the value tuned on llvmpipe, see GpuOptions::improved).
     #[arg(long, value_parser = at_least_one::<u32>)]
     iters_per_pass: Option<u32>,
-    /// CPU traversal: scalar (the thesis', one ray at a time) or packet (8 rays at a time
-    /// through the BVH or Kd-tree, same hits; grid and naive stay scalar). Default: packet,
-    /// or scalar with --faithful.
+    /// CPU traversal: scalar (the thesis', one ray at a time), packet (8 rays at a time
+    /// through the BVH or Kd-tree, same hits; grid and naive stay scalar), tile (8 x 8 rays
+    /// through the BVH, same hits) or first-hit (an approximation: the BVH and Kd-tree stop
+    /// at the first leaf with a hit). Default: packet, or scalar with --faithful.
     #[arg(long, value_enum)]
     cpu_traversal: Option<cpu::Traversal>,
     /// CPU: cast the frame this many times and report the fastest (trace_ms, mrays_per_s).

@@ -1,17 +1,18 @@
 //! The CPU unit: one primary ray per pixel through any [`Accel`], bands of rows spread over
 //! threads with rayon (thesis section 3.2, ray casting only).
 //!
-//! Two traversals ([`Traversal`], `--cpu-traversal`): `scalar`, the structure's own
+//! The traversals ([`Traversal`], `--cpu-traversal`): `scalar`, the structure's own
 //! one-ray traversal (the thesis', and the default with `--faithful`), and `packet`, eight
 //! rays of 4 x 2 pixels at a time through the BVH ([`PacketBvh`]) or the Kd-tree
 //! ([`KdPackets`]) with AVX2, giving the same hit for every ray (the default otherwise),
-//! and `tile`, 8 x 8 rays at a time through the BVH ([`TileBvh`]: bands of [`TILE`] rows).
+//! and `tile`, 8 x 8 rays at a time through the BVH ([`TileBvh`]: bands of [`TILE`] rows);
+//! and an approximation, `first-hit`, early termination at the first leaf with a hit.
 
 pub use crate::accel::bvh::tile::TileBvh;
 use crate::accel::bvh::tile::{Tile, SIDE as TILE};
 pub use crate::accel::packet::{KdPackets, PacketBvh};
 use crate::accel::packet::{Packet, LANES};
-use crate::accel::{Accel, Built, Counters};
+use crate::accel::{Accel, Built, Counters, FirstHit};
 use crate::base::camera::{RayGen, RayTable};
 use crate::base::error::{Error, Result};
 use crate::base::geom::{Aabb, Hit, Ray, Triangle, Vec3, MISS};
@@ -106,6 +107,12 @@ pub enum Traversal {
     /// whole tile, the same hits ray for ray; the Kd-tree casts eight-ray packets, the grid
     /// and the naive caster one ray at a time.
     Tile,
+    /// An approximation, early termination: one ray at a time through the BVH or the
+    /// Kd-tree, ending at the first leaf that holds a hit ([`FirstHit`]); not the same hits
+    /// where boxes overlap along a ray (`tradeoff` measures how many differ). The grid and
+    /// the naive caster cast exactly, one ray at a time.
+    #[serde(rename = "first-hit")]
+    FirstHit,
 }
 
 impl Traversal {
@@ -114,6 +121,7 @@ impl Traversal {
             Traversal::Scalar => "scalar",
             Traversal::Packet => "packet",
             Traversal::Tile => "tile",
+            Traversal::FirstHit => "first-hit",
         }
     }
 }
@@ -148,6 +156,7 @@ pub struct CpuCaster<'a> {
     bvh: Option<PacketBvh<'a>>,
     kd: Option<KdPackets<'a>>,
     tile: Option<TileBvh<'a>>,
+    first: Option<FirstHit<'a>>,
 }
 
 impl<'a> CpuCaster<'a> {
@@ -168,10 +177,14 @@ impl<'a> CpuCaster<'a> {
                 Built::Bvh(b) if tile => Some(TileBvh::new(b)),
                 _ => None,
             },
+            first: (traversal == Traversal::FirstHit).then_some(FirstHit(built)),
         }
     }
     /// What [`render_frame`] casts through.
     pub fn caster(&self) -> Caster<'_> {
+        if let Some(f) = &self.first {
+            return Caster::Scalar(f);
+        }
         match (&self.bvh, &self.kd, &self.tile) {
             (_, _, Some(t)) => Caster::Tile(t),
             (Some(b), _, _) => Caster::Packet(b),
@@ -183,6 +196,11 @@ impl<'a> CpuCaster<'a> {
     /// (which says when it falls back to one ray at a time), and with `tile` on a structure
     /// other than the BVH, that tiles are for the BVH.
     pub fn describe(&self) -> &'static str {
+        match &self.first {
+            Some(f) if f.applies() => return "first-hit",
+            Some(_) => return "scalar (first-hit is for the BVH and the Kd-tree)",
+            None => {}
+        }
         let tile = self.traversal == Traversal::Tile;
         match (&self.bvh, &self.kd, &self.tile) {
             (_, _, Some(t)) => t.describe(),

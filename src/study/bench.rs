@@ -135,8 +135,10 @@ pub struct BenchArgs {
     /// writes them later).
     #[arg(long)]
     pub no_figures: bool,
-    /// CPU traversal: scalar (the thesis', one ray at a time, the default) or packet (8 rays
-    /// at a time through the BVH or Kd-tree, same hits; grid and naive stay scalar).
+    /// CPU traversal: scalar (the thesis', one ray at a time, the default), packet (8 rays
+    /// at a time through the BVH or Kd-tree, same hits; grid and naive stay scalar), tile
+    /// (8 x 8 rays through the BVH, same hits) or first-hit (an approximation, early
+    /// termination: its frames are not the thesis' answers).
     #[arg(long, value_enum, default_value_t = Traversal::Scalar)]
     pub cpu_traversal: Traversal,
     /// Skip what cannot hit: the CPU casts no ray outside the scene's screen rectangle and

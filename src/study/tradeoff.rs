@@ -13,6 +13,8 @@
 //!   configuration (structure `reference`, precision `f64`; its error is measured by
 //!   comparing a timed frame with the frame the others are judged against, so it is zero
 //!   unless the reference were not deterministic).
+//! - an approximation, early termination on the CPU (`--no-first-hit` leaves it out): the
+//!   BVH and the Kd-tree, each build, Möller–Trumbore, ending at the first leaf with a hit;
 //! - an approximation, reduced resolution with upscaling (`--upscale`, default 2 and 4):
 //!   the BVH (SAH, Möller–Trumbore) on each unit cast at 1/N of the width and height and
 //!   filled to the full frame ([`crate::base::upscale`]), the fill counted in its time.
@@ -36,7 +38,7 @@
 //! as a line and labelled. The table and the "fastest configuration within" each budget
 //! of [`BUDGETS`] go to standard output.
 
-use crate::accel::{Accel, BuildParams, Built, Kind, Method};
+use crate::accel::{Accel, BuildParams, Built, FirstHit, Kind, Method};
 use crate::base::camera::{Camera, RayGen};
 use crate::base::error::{Error, Result};
 use crate::base::intersect::Intersect;
@@ -86,6 +88,11 @@ pub struct TradeoffArgs {
     /// no such row.
     #[arg(long, num_args = 1.., value_delimiter = ',', default_values_t = [2u32, 4], value_parser = clap::value_parser!(u32).range(1..=16))]
     pub upscale: Vec<u32>,
+    /// Leave out the early-termination rows (the CPU BVH and Kd-tree, each build, with
+    /// Möller–Trumbore, ending at the first leaf that holds a hit: `render --cpu-traversal
+    /// first-hit`).
+    #[arg(long)]
+    pub no_first_hit: bool,
     /// The plots' error axis: `prim` (wrong hit/miss + wrong primitive share), `depth`
     /// (mean relative distance error where both hit) or `image` (1 - SSIM of the shading).
     #[arg(long = "error", value_enum, default_value_t = ErrorAxis::Prim)]
@@ -189,6 +196,8 @@ pub struct Row {
     /// Cast at 1/N of the width and height and upscaled ([`crate::base::upscale`]); 1 for
     /// a frame that casts every pixel.
     pub upscale: u32,
+    /// Early termination: the first leaf with a hit ends the traversal ([`FirstHit`]).
+    pub first_hit: bool,
     pub metrics: Metrics,
     /// The shaded frame against the reference's shading.
     pub image: ImageError,
@@ -247,6 +256,9 @@ impl Row {
         if let Some(i) = self.iters {
             s.push_str(&format!(" i{i}"));
         }
+        if self.first_hit {
+            s.push_str(" first-hit");
+        }
         if self.upscale > 1 {
             s.push_str(&format!(" up{}", self.upscale));
         }
@@ -275,6 +287,7 @@ struct CsvRow<'a> {
     frames: usize,
     build_s: f64,
     upscale: u32,
+    termination: &'static str,
     rays: usize,
     error_share: f64,
     wrong_hit_miss_share: f64,
@@ -451,6 +464,46 @@ struct Case<'a> {
     frames: usize,
 }
 
+/// The float64 reference of `mesh` seen by `cam`, built once: its warm-up frame is what
+/// every configuration is judged by (the case returned), and its timed frames its row
+/// (`r`, filled in).
+fn reference_case<'a>(
+    mesh: &'a Mesh,
+    cam: RayGen,
+    frames: usize,
+    pool: &rayon::ThreadPool,
+    mut r: Row,
+) -> Result<(Row, Case<'a>)> {
+    let t0 = Instant::now();
+    let bvh = RefBvh::build(mesh.tris.clone(), &mesh.active);
+    let ref_build = t0.elapsed().as_secs_f64();
+    let want = reference_frame(&bvh, &cam, pool);
+    let mut times = Vec::with_capacity(frames);
+    let mut last = None;
+    for _ in 0..frames {
+        let t = Instant::now();
+        let f = reference_frame(&bvh, &cam, pool);
+        times.push(t.elapsed().as_secs_f64());
+        last = Some(f);
+    }
+    r.threads = Some(pool.current_num_threads());
+    r.seconds = median(&mut times);
+    r.build_s = ref_build;
+    let last = last.as_ref().unwrap_or(&want);
+    r.metrics = compare64(&want, last);
+    let grey = reference_grey(mesh, &cam, &want);
+    let timed_grey = reference_grey(mesh, &cam, last);
+    r.image = image_error(&grey, &grey_frame(cam.width, cam.height, &timed_grey))?;
+    let case = Case {
+        mesh,
+        cam,
+        want,
+        grey,
+        frames,
+    };
+    Ok((r, case))
+}
+
 /// Measure every configuration of `mesh` at `w x h`; `log` gets one line per skipped
 /// configuration or failure.
 #[allow(clippy::too_many_arguments)]
@@ -481,40 +534,13 @@ fn measure(
         frames,
         build_s: 0.0,
         upscale: 1,
+        first_hit: false,
         metrics: Metrics::default(),
         image: ImageError::default(),
     };
 
-    // The float64 reference: built once, its warm-up frame is what everything is judged by.
-    let t0 = Instant::now();
-    let bvh = RefBvh::build(mesh.tris.clone(), &mesh.active);
-    let ref_build = t0.elapsed().as_secs_f64();
-    let want = reference_frame(&bvh, &cam, pool);
-    let mut times = Vec::with_capacity(frames);
-    let mut last = None;
-    for _ in 0..frames {
-        let t = Instant::now();
-        let f = reference_frame(&bvh, &cam, pool);
-        times.push(t.elapsed().as_secs_f64());
-        last = Some(f);
-    }
-    let mut r = row(Unit::Cpu, Caster::Reference);
-    r.threads = Some(threads);
-    r.seconds = median(&mut times);
-    r.build_s = ref_build;
-    r.metrics = compare64(&want, last.as_ref().unwrap_or(&want));
-    let grey = reference_grey(mesh, &cam, &want);
-    let timed_grey = reference_grey(mesh, &cam, last.as_ref().unwrap_or(&want));
-    r.image = image_error(&grey, &grey_frame(w, h, &timed_grey))?;
+    let (r, case) = reference_case(mesh, cam, frames, pool, row(Unit::Cpu, Caster::Reference))?;
     rows.push(r);
-    drop(bvh);
-    let case = Case {
-        mesh,
-        cam,
-        want,
-        grey,
-        frames,
-    };
 
     let naive_cost = mesh.active.len() as f64 * w as f64 * h as f64;
     for (kind, method) in Kind::BUILDS {
@@ -552,7 +578,16 @@ fn measure(
                     pool,
                     &mut cpu_cast(&case, built.accel(), pool),
                 )?);
-                rows.push(r);
+                let early = FirstHit(&built);
+                if !args.no_first_hit && early.applies() && test == Intersect::Mt {
+                    let mut e = r.clone();
+                    e.first_hit = true;
+                    e.set(timed(&case, 1, pool, &mut cpu_cast(&case, &early, pool))?);
+                    rows.push(r);
+                    rows.push(e);
+                } else {
+                    rows.push(r);
+                }
             }
             if let Gpu::Open(sess, renderer) = gpu {
                 for &iters in &args.iters_per_pass {
@@ -814,6 +849,7 @@ pub fn write_csv(rows: &[Row], path: &Path) -> Result<()> {
             frames: r.frames,
             build_s: r.build_s,
             upscale: r.upscale,
+            termination: if r.first_hit { "first-hit" } else { "closest" },
             rays: m.rays,
             error_share: r.error(),
             wrong_hit_miss_share: r.share(m.wrong_hit_miss),
@@ -1337,6 +1373,7 @@ mod tests {
                 frames: 3,
                 build_s: 0.0,
                 upscale: 1,
+                first_hit: false,
                 image: ImageError::default(),
                 metrics: Metrics {
                     rays: 65536,

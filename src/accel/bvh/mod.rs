@@ -204,6 +204,20 @@ impl Bvh {
     /// that rounding never culls a box holding a hit.
     #[inline(always)]
     fn trace<const WT: bool>(&self, ray: &Ray, c: &mut Counters) -> Option<Hit> {
+        self.walk::<WT, false>(ray, c)
+    }
+
+    /// The traversal ([`Self::trace`]); with `FIRST`, early termination (`--cpu-traversal
+    /// first-hit`, an approximation, [`crate::accel::FirstHit`]): nearer child first, it
+    /// ends at the first leaf that holds a hit (the closer of its triangles' hits). Exact
+    /// where no two boxes along the ray overlap; otherwise a farther triangle may be
+    /// returned.
+    #[inline(always)]
+    pub(crate) fn walk<const WT: bool, const FIRST: bool>(
+        &self,
+        ray: &Ray,
+        c: &mut Counters,
+    ) -> Option<Hit> {
         c.rays += 1;
         // The root's own box is not tested: an inner node tests its children's boxes, and a
         // root that is a leaf (a one- or two-triangle scene) costs only its triangle tests,
@@ -229,6 +243,9 @@ impl Bvh {
                             best = Hit { t, prim: id };
                         }
                     }
+                }
+                if FIRST && best.prim != MISS {
+                    return Some(best);
                 }
             } else {
                 // Step: test both children, visit the nearer, push the farther.

@@ -209,6 +209,19 @@ impl KdTree {
     /// lost), and a leaf's hit ends the traversal when `t <= tMax W`.
     #[inline(always)]
     fn trace<const WT: bool>(&self, ray: &Ray, c: &mut Counters) -> Option<Hit> {
+        self.walk::<WT, false>(ray, c)
+    }
+
+    /// The traversal ([`Self::trace`]); with `FIRST`, early termination (`--cpu-traversal
+    /// first-hit`, an approximation, [`crate::accel::FirstHit`]): front to back, it ends at
+    /// the first leaf that holds a hit even where the hit lies beyond the leaf (a triangle
+    /// reaching into later nodes, which may hold a closer one).
+    #[inline(always)]
+    pub(crate) fn walk<const WT: bool, const FIRST: bool>(
+        &self,
+        ray: &Ray,
+        c: &mut Counters,
+    ) -> Option<Hit> {
         c.rays += 1;
         let (mut tmin, mut tmax) = if WT {
             ray_box_conservative(ray, &self.bounds, 0.0, f32::INFINITY)?
@@ -266,7 +279,7 @@ impl KdTree {
                     keep_closer(&mut best, Hit { t, prim: id });
                 }
             }
-            if matches!(best, Some(h) if h.t <= tmax * w) {
+            if matches!(best, Some(h) if FIRST || h.t <= tmax * w) {
                 return best;
             }
             // Step: pop the next far child.
