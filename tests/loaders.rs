@@ -335,7 +335,7 @@ fn unreadable_file_a_directory() {
     let dir = tempfile::tempdir().unwrap();
     let d = dir.path().join("folder.ply");
     std::fs::create_dir(&d).unwrap();
-    input_error(&d, &["cannot read"]);
+    input_error(&d, &["not a regular file (a directory)"]);
 }
 
 #[test]
