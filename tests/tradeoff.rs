@@ -88,7 +88,9 @@ fn tiny_run_writes_a_sane_csv_and_the_plots() {
                 assert!(v >= 0.0 && v.is_finite(), "{k} {v}: {r:?}");
             }
             let e = num(r, "error_share");
-            let parts = num(r, "wrong_hit_miss_share") + num(r, "wrong_prim_share");
+            let parts = num(r, "wrong_hit_miss_share")
+                + num(r, "wrong_prim_share")
+                + num(r, "wrong_unfinished_share");
             assert!((e - parts).abs() < 1e-12, "{r:?}");
         }
         // The float64 reference against itself: no error at all.
@@ -163,8 +165,11 @@ fn tiny_run_writes_a_sane_csv_and_the_plots() {
         assert_eq!(ups("cpu"), ["bvh sah mt 2", "bvh sah mt 4"], "{scene}");
         let gpu: Vec<&&Record> = mine
             .iter()
-            .filter(|r| r["unit"] == "gpu" && r["upscale"] == "1")
+            .filter(|r| r["unit"] == "gpu" && r["upscale"] == "1" && r["resume"] == "yes")
             .collect();
+        // One pass at the caps below the largest (64 of 64, 2560): six, with mt.
+        let one_pass = mine.iter().filter(|r| r["resume"] == "no").count();
+        assert_eq!(one_pass, if gpu_skipped { 0 } else { 6 }, "{scene}");
         if gpu_skipped {
             assert!(gpu.is_empty());
         } else {
@@ -341,31 +346,18 @@ fn watertight_rows_have_no_cracks_on_a_tessellated_quad() {
 #[test]
 fn approximate_rows_equal_a_direct_comparison_of_render_outputs() {
     use wattcast::base::camera::Camera;
-    let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("t");
     let (scene, w, h) = ("toys", 48u32, 32u32);
-    let run = wattcast(&[
-        "tradeoff",
-        "--scene",
-        scene,
-        "--size",
-        "48x32",
-        "--quick",
+    let (dir, rows, gpu) = toys_run(&[
         "--iters-per-pass",
         "2560",
         "--upscale",
         "2,3",
         "--error",
         "image",
-        "--out",
-        out.to_str().unwrap(),
     ]);
-    let stderr = String::from_utf8_lossy(&run.stderr);
-    assert!(run.status.success(), "status {:?}: {stderr}", run.status);
+    let out = dir.path().join("t");
     let mut units = vec!["cpu"];
-    if stderr.contains("GPU ROWS SKIPPED") {
-        skip(Need::Gpu, &common::this_test(), &stderr);
-    } else {
+    if gpu {
         units.push("gpu");
     }
     // The plot of 1 - SSIM was drawn.
@@ -373,7 +365,6 @@ fn approximate_rows_equal_a_direct_comparison_of_render_outputs() {
         .unwrap()
         .to_rgb8();
     assert!(plot.pixels().filter(|p| p.0 != [255, 255, 255]).count() > 10_000);
-    let rows = read_csv(&out.join("tradeoff.csv"));
     let mesh = wattcast::scene::resolve(scene).unwrap();
     let cam = Camera::default_for(&mesh.bounds).raygen(w, h).unwrap();
     let direct = Direct {
@@ -451,6 +442,23 @@ fn approximate_rows_equal_a_direct_comparison_of_render_outputs() {
     }
 }
 
+/// `tradeoff --scene toys --size 48x32 --quick` with `extra` into a new directory: the
+/// directory (the output in `t`), the CSV's rows, and whether GPU rows were measured (the
+/// run skips them without a GL context: `skip`, which fails under CI).
+fn toys_run(extra: &[&str]) -> (tempfile::TempDir, Vec<Record>, bool) {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("t");
+    let head = ["tradeoff", "--scene", "toys", "--size", "48x32", "--quick"];
+    let run = wattcast(&[&head[..], extra, &["--out", out.to_str().unwrap()]].concat());
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    assert!(run.status.success(), "status {:?}: {stderr}", run.status);
+    let gpu = !stderr.contains("GPU ROWS SKIPPED");
+    if !gpu {
+        skip(Need::Gpu, &common::this_test(), &stderr);
+    }
+    (dir, read_csv(&out.join("tradeoff.csv")), gpu)
+}
+
 /// The float64 reference of one scene and camera, and where `render`'s outputs go.
 struct Direct<'a> {
     mesh: &'a wattcast::scene::Mesh,
@@ -508,5 +516,108 @@ impl Direct<'_> {
         assert_eq!(num(row, "psnr_db"), img.psnr_db, "{what}");
         assert!((num(row, "ssim") - img.ssim).abs() <= 1e-12, "{what}");
         m.wrong()
+    }
+}
+
+/// The GPU's iteration-cap rows (one pass, `--no-resume`): every unfinished ray counts as
+/// wrong, and the rest is judged as `render --no-resume`'s `--prim-out` of the same frame
+/// is, against the float64 reference; a cap that every ray finishes under is exact.
+#[test]
+fn capped_rows_count_unfinished_rays_as_wrong() {
+    use wattcast::accel::{BuildParams, Built, Kind, Method};
+    use wattcast::base::camera::Camera;
+    use wattcast::base::output::read_npy;
+    use wattcast::gpu::{GpuOptions, GpuTarget};
+    use wattcast::study::accuracy;
+    let (scene, w, h) = ("toys", 48u32, 32u32);
+    let args = [
+        "--unit",
+        "gpu",
+        "--iters-per-pass",
+        "64,2560",
+        "--upscale",
+        "1",
+    ];
+    let (dir, rows, gpu) = toys_run(&args);
+    if !gpu {
+        return;
+    }
+    let capped: Vec<&Record> = rows.iter().filter(|r| r["resume"] == "no").collect();
+    // Every structure and build with Möller–Trumbore, below the largest cap only.
+    assert_eq!(capped.len(), 6, "{capped:?}");
+    assert!(capped
+        .iter()
+        .all(|r| r["iters"] == "64" && r["intersect"] == "mt"));
+    let row = capped
+        .iter()
+        .find(|r| r["structure"] == "bvh" && r["build"] == "sah")
+        .unwrap();
+    let mesh = wattcast::scene::resolve(scene).unwrap();
+    let cam = Camera::default_for(&mesh.bounds).raygen(w, h).unwrap();
+    let want = wattcast::base::reference::render(mesh.tris.clone(), &mesh.active, &cam);
+    let prim = dir.path().join("p.npy");
+    common::wattcast_json(&[
+        "render",
+        "--scene",
+        scene,
+        "--size",
+        "48x32",
+        "--unit",
+        "gpu",
+        "--structure",
+        "bvh",
+        "--build",
+        "sah",
+        "--iters-per-pass",
+        "64",
+        "--no-resume",
+        "--no-skip",
+        "--prim-out",
+        prim.to_str().unwrap(),
+        "--json",
+    ]);
+    common::with_gpu(|sess| {
+        let params = BuildParams {
+            method: Method::Sah,
+            ..Default::default()
+        };
+        let built = Built::new(Kind::Bvh, &mesh, &params);
+        let opts = GpuOptions {
+            iters_per_pass: 64,
+            resume: false,
+            ..Default::default()
+        };
+        let f = sess
+            .render(&mesh, GpuTarget::from(&built), &cam, &opts)
+            .unwrap();
+        assert_eq!(f.unfinished_px.len() as u64, f.unfinished);
+        assert!(
+            f.unfinished > 0,
+            "64 iterations finish every ray of the toys"
+        );
+        assert_eq!(
+            f.frame.prim,
+            read_npy::<u32>(&prim).unwrap().0,
+            "render's frame"
+        );
+        let m = accuracy::compare_capped(&mesh, &cam, &want, &f.frame, &f.unfinished_px).unwrap();
+        let share = |n: usize| n as f64 / m.rays as f64;
+        let what = format!("{row:?} against {m:?}");
+        assert_eq!(m.wrong_unfinished as u64, f.unfinished, "{what}");
+        assert_eq!(num(row, "unfinished"), f.unfinished as f64, "{what}");
+        assert_eq!(
+            num(row, "wrong_unfinished_share"),
+            share(m.wrong_unfinished),
+            "{what}"
+        );
+        assert_eq!(num(row, "error_share"), share(m.wrong()), "{what}");
+        assert_eq!(num(row, "wrong_prim_share"), share(m.wrong_prim), "{what}");
+    });
+    // With resume, the same cap finishes every ray: no wrong pixel.
+    for r in rows.iter().filter(|r| r["resume"] == "yes") {
+        assert_eq!(
+            (num(r, "unfinished"), num(r, "wrong_unfinished_share")),
+            (0.0, 0.0)
+        );
     }
 }

@@ -212,6 +212,8 @@ pub struct GpuFrame {
     /// Rays still active after the last pass (cut off by `--no-resume` or `--max-passes`):
     /// their pixels hold the closest hit found so far, or a miss.
     pub unfinished: u64,
+    /// The pixels of those rays (`y * width + x`, rows from the top), ascending.
+    pub unfinished_px: Vec<u32>,
     /// GPU time of the frame's passes from a `GL_TIME_ELAPSED` query, where supported.
     pub gpu_ms: Option<f64>,
     /// Wall time from the first pass to a `glFinish` after the last (upload and read-back

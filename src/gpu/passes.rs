@@ -979,11 +979,13 @@ pub fn cast(
         let (wall_ms, gpu_ms) = clock.stop(gl);
         gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, None);
         gl_check(gl, &format!("the {} passes", c.data.pass.program.frag))?;
+        let (frame, unfinished_px) = read_back(gl, t, c, opts)?;
         Ok(GpuFrame {
-            frame: read_back(gl, t, c, opts)?,
+            frame,
             passes,
             idle_passes,
             unfinished: active,
+            unfinished_px,
             gpu_ms,
             wall_ms,
         })
@@ -1243,7 +1245,7 @@ impl Pipeline<'_> {
 }
 
 /// The frame's result record and shade image, read back (black without shading; with
-/// scissoring, a finished miss outside the rectangle).
+/// scissoring, a finished miss outside the rectangle), and the pixels of rays still active.
 ///
 /// # Safety
 /// After [`cast`]'s passes, on its targets.
@@ -1252,7 +1254,7 @@ unsafe fn read_back(
     t: &Targets,
     c: &Cast<'_>,
     opts: &GpuOptions,
-) -> Result<Frame> {
+) -> Result<(Frame, Vec<u32>)> {
     let (w, h) = (t.width, t.height);
     let attachment = glow::COLOR_ATTACHMENT0 + OUT_RESULT as u32;
     let mut result = unsafe { read_f32(gl, t.trace_fbo[0], attachment, w, h, 4) };
@@ -1266,7 +1268,24 @@ unsafe fn read_back(
     if opts.scissor {
         outside_is_miss((w, h), c.rect, &mut result, &mut shade, coding);
     }
-    Ok(assemble((w, h), &result, &shade, None, coding))
+    let active = active_pixels((w, h), &result);
+    Ok((assemble((w, h), &result, &shade, None, coding), active))
+}
+
+/// The pixels (rows from the top, ascending) whose result record (GL rows, bottom-up) is
+/// still [`HIT_ACTIVE`].
+fn active_pixels((w, h): (u32, u32), result: &[f32]) -> Vec<u32> {
+    let mut px: Vec<u32> = result
+        .chunks_exact(4)
+        .enumerate()
+        .filter(|(_, r)| r[HIT_DONE] == HIT_ACTIVE)
+        .map(|(src, _)| {
+            let (x, y) = (src as u32 % w, src as u32 / w);
+            (h - 1 - y) * w + x
+        })
+        .collect();
+    px.sort_unstable();
+    px
 }
 
 #[cfg(test)]

@@ -233,6 +233,7 @@ pub fn draw(
             passes: 1,
             idle_passes: 0,
             unfinished: 0,
+            unfinished_px: Vec::new(),
             gpu_ms,
             wall_ms,
         })

@@ -88,6 +88,9 @@ pub struct Metrics {
     pub max_rel: f64,
     pub sum_rel: f64,
     pub unfinished: u64,
+    /// Rays judged wrong because an iteration cap left them unfinished
+    /// ([`compare_capped`]), whatever their pixel holds.
+    pub wrong_unfinished: usize,
 }
 
 impl Metrics {
@@ -116,7 +119,7 @@ impl Metrics {
     }
     /// Wrong answers of either kind (ties excluded).
     pub fn wrong(&self) -> usize {
-        self.wrong_hit_miss + self.wrong_prim
+        self.wrong_hit_miss + self.wrong_prim + self.wrong_unfinished
     }
     fn pct(&self, n: usize) -> f64 {
         100.0 * n as f64 / self.rays.max(1) as f64
@@ -195,6 +198,20 @@ pub fn image_error(want_grey: &[u8], frame: &Frame) -> Result<ImageError> {
 
 /// Compare a frame with the reference frame (same camera, same size).
 pub fn compare(mesh: &Mesh, cam: &RayGen, want: &Reference, frame: &Frame) -> Result<Metrics> {
+    compare_capped(mesh, cam, want, frame, &[])
+}
+
+/// [`compare`] of a frame whose iteration cap left the rays of `unfinished_px` (pixel
+/// indices, ascending) active: those count as wrong ([`Metrics::wrong_unfinished`])
+/// whatever their pixel holds, and add no distance error; the others are judged as by
+/// [`compare`].
+pub fn compare_capped(
+    mesh: &Mesh,
+    cam: &RayGen,
+    want: &Reference,
+    frame: &Frame,
+    unfinished_px: &[u32],
+) -> Result<Metrics> {
     if frame.width != want.width || frame.height != want.height {
         return Err(Error::other(format!(
             "accuracy: frame {}x{} against reference {}x{}",
@@ -203,7 +220,13 @@ pub fn compare(mesh: &Mesh, cam: &RayGen, want: &Reference, frame: &Frame) -> Re
     }
     let mut m = Metrics::default();
     let w = want.width;
+    let mut cut = unfinished_px.iter().peekable();
     for k in 0..want.prim.len() {
+        if cut.next_if(|&&p| p as usize == k).is_some() {
+            m.rays += 1;
+            m.wrong_unfinished += 1;
+            continue;
+        }
         let ray = Ray64::from_ray(&cam.ray(k as u32 % w, k as u32 / w));
         let r = (want.prim[k] != MISS).then(|| Hit64 {
             t: want.t[k],

@@ -15,6 +15,9 @@
 //!   unless the reference were not deterministic).
 //! - an approximation, early termination on the CPU (`--no-first-hit` leaves it out): the
 //!   BVH and the Kd-tree, each build, Möller–Trumbore, ending at the first leaf with a hit;
+//! - an approximation on the GPU, iteration caps (`--no-capped` leaves them out): one
+//!   traversal pass (`--no-resume`, as the thesis measured) at each `--iters-per-pass`
+//!   below the largest, Möller–Trumbore, its unfinished rays counted as wrong;
 //! - an approximation, reduced resolution with upscaling (`--upscale`, default 2 and 4):
 //!   the BVH (SAH, Möller–Trumbore) on each unit cast at 1/N of the width and height and
 //!   filled to the full frame ([`crate::base::upscale`]), the fill counted in its time.
@@ -47,7 +50,7 @@ use crate::base::reference::{Ray64, RefBvh, Reference};
 use crate::base::upscale;
 use crate::gpu::{GpuOptions, GpuSession, GpuTarget};
 use crate::scene::{builtin, Mesh};
-use crate::study::accuracy::{compare, image_error, reference_grey, ImageError, Metrics};
+use crate::study::accuracy::{compare_capped, image_error, reference_grey, ImageError, Metrics};
 use crate::study::config::{at_least_one, Size, Unit};
 use crate::study::results::atomic_write;
 use std::path::{Path, PathBuf};
@@ -93,6 +96,11 @@ pub struct TradeoffArgs {
     /// first-hit`).
     #[arg(long)]
     pub no_first_hit: bool,
+    /// Leave out the GPU's iteration-cap rows: one traversal pass (`--no-resume`) at each
+    /// `--iters-per-pass` below the largest, with Möller–Trumbore, unfinished rays counted
+    /// as wrong.
+    #[arg(long)]
+    pub no_capped: bool,
     /// The plots' error axis: `prim` (wrong hit/miss + wrong primitive share), `depth`
     /// (mean relative distance error where both hit) or `image` (1 - SSIM of the shading).
     #[arg(long = "error", value_enum, default_value_t = ErrorAxis::Prim)]
@@ -198,6 +206,9 @@ pub struct Row {
     pub upscale: u32,
     /// Early termination: the first leaf with a hit ends the traversal ([`FirstHit`]).
     pub first_hit: bool,
+    /// GPU: one traversal pass at the row's iteration cap (`--no-resume`), its unfinished
+    /// rays counted as wrong.
+    pub capped: bool,
     pub metrics: Metrics,
     /// The shaded frame against the reference's shading.
     pub image: ImageError,
@@ -259,6 +270,9 @@ impl Row {
         if self.first_hit {
             s.push_str(" first-hit");
         }
+        if self.capped {
+            s.push_str(" one-pass");
+        }
         if self.upscale > 1 {
             s.push_str(&format!(" up{}", self.upscale));
         }
@@ -288,6 +302,7 @@ struct CsvRow<'a> {
     build_s: f64,
     upscale: u32,
     termination: &'static str,
+    resume: &'static str,
     rays: usize,
     error_share: f64,
     wrong_hit_miss_share: f64,
@@ -298,6 +313,7 @@ struct CsvRow<'a> {
     psnr_db: f64,
     ssim: f64,
     unfinished: u64,
+    wrong_unfinished_share: f64,
 }
 
 fn median(v: &mut [f64]) -> f64 {
@@ -535,6 +551,7 @@ fn measure(
         build_s: 0.0,
         upscale: 1,
         first_hit: false,
+        capped: false,
         metrics: Metrics::default(),
         image: ImageError::default(),
     };
@@ -590,31 +607,9 @@ fn measure(
                 }
             }
             if let Gpu::Open(sess, renderer) = gpu {
-                for &iters in &args.iters_per_pass {
-                    let opts = GpuOptions {
-                        iters_per_pass: iters,
-                        intersect: test,
-                        ..Default::default()
-                    };
-                    let mut cast = gpu_cast(&case, &built, sess, &opts);
-                    match timed(&case, 1, pool, &mut cast) {
-                        Ok(m) => {
-                            let mut r = row(Unit::Gpu, caster);
-                            r.iters = Some(iters);
-                            r.renderer = renderer.clone();
-                            r.build_s = build_s;
-                            r.set(m);
-                            gpu_rows.push(r);
-                        }
-                        Err(e) => log(format!(
-                            "{} {w}x{h}: gpu {} {} {} iters {iters}: failed: {e}",
-                            mesh.name,
-                            kind.name(),
-                            method.name(),
-                            test.name()
-                        )),
-                    }
-                }
+                let mut g = row(Unit::Gpu, caster);
+                (g.renderer, g.build_s) = (renderer.clone(), build_s);
+                gpu_rows.extend(gpu_rows_of(&case, &built, sess, &g, args, pool, log));
             }
             if (kind, method, test) == UPSCALED {
                 let mut r = row(Unit::Cpu, caster);
@@ -635,11 +630,58 @@ fn measure(
     Ok(rows)
 }
 
+/// The GPU rows of one built structure (`g`, its row to fill in): one per
+/// `--iters-per-pass`, the passes resumed until every ray finishes; and with
+/// Möller–Trumbore, unless `--no-capped`, one per value below the largest with a single
+/// pass (`--no-resume`, the thesis' measurement), its unfinished rays counted as wrong.
+fn gpu_rows_of(
+    case: &Case,
+    built: &Built,
+    sess: &mut GpuSession,
+    g: &Row,
+    args: &TradeoffArgs,
+    pool: &rayon::ThreadPool,
+    log: &mut dyn FnMut(String),
+) -> Vec<Row> {
+    let largest = args.iters_per_pass.iter().copied().max().unwrap_or(0);
+    let mut rows = Vec::new();
+    for &iters in &args.iters_per_pass {
+        let capped = !args.no_capped && iters < largest && g.intersect() == Intersect::Mt;
+        for resume in [true, false].into_iter().filter(|&r| r || capped) {
+            let opts = GpuOptions {
+                iters_per_pass: iters,
+                intersect: g.intersect(),
+                resume,
+                ..Default::default()
+            };
+            let mut cast = gpu_cast(case, built, sess, &opts);
+            match timed(case, 1, pool, &mut cast) {
+                Ok(m) => {
+                    let mut r = g.clone();
+                    (r.iters, r.capped) = (Some(iters), !resume);
+                    r.set(m);
+                    rows.push(r);
+                }
+                Err(e) => log(format!(
+                    "{} {}x{}: {} iters {iters}{}: failed: {e}",
+                    case.mesh.name,
+                    case.cam.width,
+                    case.cam.height,
+                    g.label(),
+                    if resume { "" } else { " one pass" }
+                )),
+            }
+        }
+    }
+    rows
+}
+
 /// The configuration measured with upscaling (`--upscale`): the BVH, SAH, Möller–Trumbore.
 const UPSCALED: (Kind, Method, Intersect) = (Kind::Bvh, Method::Sah, Intersect::Mt);
 
-/// Casts one frame of a camera: the frame, its seconds and its unfinished rays.
-type Cast<'a> = dyn FnMut(&RayGen) -> Result<(Frame, f64, u64)> + 'a;
+/// Casts one frame of a camera: the frame, its seconds and the pixels of its unfinished
+/// rays (ascending).
+type Cast<'a> = dyn FnMut(&RayGen) -> Result<(Frame, f64, Vec<u32>)> + 'a;
 
 /// The upscaled rows of one built structure.
 struct Upscaled<'a> {
@@ -725,10 +767,13 @@ fn timed(c: &Case, up: u32, pool: &rayon::ThreadPool, cast: &mut Cast) -> Result
         1 => f,
         _ => pool.install(|| upscale::fill(&f, &c.cam, &c.mesh.tris)),
     };
-    let (frame, _, unfinished) = cast(&low)?;
+    let (frame, _, cut) = cast(&low)?;
     let full = fill(frame);
-    let mut metrics = compare(c.mesh, &c.cam, &c.want, &full)?;
-    metrics.unfinished = unfinished;
+    // Unfinished rays count as wrong on the frame they were cast on (the low frame's are
+    // only counted: their pixels are not the full frame's).
+    let cut_here: &[u32] = if up == 1 { &cut } else { &[] };
+    let mut metrics = compare_capped(c.mesh, &c.cam, &c.want, &full, cut_here)?;
+    metrics.unfinished = cut.len() as u64;
     let image = image_error(&c.grey, &full)?;
     let mut times = Vec::with_capacity(c.frames);
     for _ in 0..c.frames {
@@ -749,10 +794,10 @@ fn cpu_cast<'a>(
     c: &'a Case,
     a: &'a dyn Accel,
     pool: &'a rayon::ThreadPool,
-) -> impl FnMut(&RayGen) -> Result<(Frame, f64, u64)> + 'a {
+) -> impl FnMut(&RayGen) -> Result<(Frame, f64, Vec<u32>)> + 'a {
     move |cam| {
         let f = crate::cpu::render(a, &c.mesh.tris, cam, pool);
-        Ok((f.frame, f.trace_ms * 1e-3, 0))
+        Ok((f.frame, f.trace_ms * 1e-3, Vec::new()))
     }
 }
 
@@ -762,10 +807,10 @@ fn gpu_cast<'a>(
     b: &'a Built,
     sess: &'a mut GpuSession,
     opts: &'a GpuOptions,
-) -> impl FnMut(&RayGen) -> Result<(Frame, f64, u64)> + 'a {
+) -> impl FnMut(&RayGen) -> Result<(Frame, f64, Vec<u32>)> + 'a {
     move |cam| {
         let g = sess.render(c.mesh, GpuTarget::from(b), cam, opts)?;
-        Ok((g.frame, g.wall_ms * 1e-3, g.unfinished))
+        Ok((g.frame, g.wall_ms * 1e-3, g.unfinished_px))
     }
 }
 
@@ -850,6 +895,11 @@ pub fn write_csv(rows: &[Row], path: &Path) -> Result<()> {
             build_s: r.build_s,
             upscale: r.upscale,
             termination: if r.first_hit { "first-hit" } else { "closest" },
+            resume: match (r.unit, r.capped) {
+                (Unit::Cpu, _) => "",
+                (_, false) => "yes",
+                (_, true) => "no",
+            },
             rays: m.rays,
             error_share: r.error(),
             wrong_hit_miss_share: r.share(m.wrong_hit_miss),
@@ -860,6 +910,7 @@ pub fn write_csv(rows: &[Row], path: &Path) -> Result<()> {
             psnr_db: r.image.psnr_db,
             ssim: r.image.ssim,
             unfinished: m.unfinished,
+            wrong_unfinished_share: r.share(m.wrong_unfinished),
         })
         .map_err(|e| err(&e))?;
     }
@@ -1285,7 +1336,7 @@ pub fn tradeoff(args: &TradeoffArgs) -> Result<()> {
     let csv = args.out.join("tradeoff.csv");
     write_csv(&rows, &csv)?;
     let plots = write_plots(&rows, &args.out, args.error_axis)?;
-    println!("tradeoff: every configuration against the float64 reference; error = wrong hit/miss + wrong primitive (ties within the float32 error bound excluded)");
+    println!("tradeoff: every configuration against the float64 reference; error = wrong hit/miss + wrong primitive (ties within the float32 error bound excluded) + rays an iteration cap left unfinished");
     print!("{}", table(&rows));
     print!("{}", fastest_lines(&rows));
     println!("wrote {}", csv.display());
@@ -1374,6 +1425,7 @@ mod tests {
                 build_s: 0.0,
                 upscale: 1,
                 first_hit: false,
+                capped: false,
                 image: ImageError::default(),
                 metrics: Metrics {
                     rays: 65536,
