@@ -2,7 +2,7 @@
 //! and `--depth-out` (`.npy`), and the `--cost-out` heat map.
 
 use crate::base::error::{Error, Result};
-use crate::base::geom::MISS;
+use crate::base::geom::{Triangle, Vec3, MISS};
 use npyz::WriterBuilder;
 use std::path::Path;
 
@@ -37,6 +37,13 @@ impl Frame {
 pub fn headlight(cos: f32) -> u8 {
     let s = 0.15 + 0.85 * cos.abs().min(1.0);
     (s * 255.0 + 0.5) as u8
+}
+
+/// The head-light shade of `tri` seen along the ray direction `d`: [`headlight`] of its
+/// unit geometric normal against `d`, as every CPU frame, upscaled frame and the reference's
+/// shading compute it.
+pub fn shade(tri: &Triangle, d: Vec3) -> u8 {
+    headlight(tri.normal().normalize().dot(d))
 }
 
 /// A file that cannot be written is the user's to fix (a path, a permission, a full disk):

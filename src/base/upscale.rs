@@ -9,7 +9,7 @@
 
 use crate::base::camera::RayGen;
 use crate::base::geom::{Triangle, MISS};
-use crate::base::output::{headlight, Frame};
+use crate::base::output::{shade, Frame};
 
 /// The low frame's size for `cam` cast `factor` times coarser on each axis.
 pub fn low_size(cam: &RayGen, factor: u32) -> (u32, u32) {
@@ -56,7 +56,7 @@ pub fn fill(low: &Frame, cam: &RayGen, tris: &[Triangle]) -> Frame {
                 let tri = &tris[p as usize];
                 prim[x] = p;
                 depth[x] = plane_distance(tri, cam, d).unwrap_or(low.depth[l]);
-                rgba[x * 4..x * 4 + 3].fill(headlight(tri.normal().normalize().dot(d)));
+                rgba[x * 4..x * 4 + 3].fill(shade(tri, d));
             }
         });
     f

@@ -16,7 +16,7 @@ use crate::accel::{Accel, Built, Counters, FirstHit};
 use crate::base::camera::{RayGen, RayTable};
 use crate::base::error::{Error, Result};
 use crate::base::geom::{Aabb, Hit, Ray, Triangle, Vec3, MISS};
-use crate::base::output::{headlight, Frame};
+use crate::base::output::{shade, Frame};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Instant;
@@ -432,8 +432,7 @@ impl BandPixels<'_> {
         if let Some(hit) = hit {
             self.prim[k] = hit.prim;
             self.depth[k] = hit.t;
-            let nrm = self.tris[hit.prim as usize].normal().normalize();
-            self.rgba[k * 4..k * 4 + 3].fill(headlight(nrm.dot(d)));
+            self.rgba[k * 4..k * 4 + 3].fill(shade(&self.tris[hit.prim as usize], d));
         }
     }
 }

@@ -979,7 +979,7 @@ pub fn cast(
         let (wall_ms, gpu_ms) = clock.stop(gl);
         gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, None);
         gl_check(gl, &format!("the {} passes", c.data.pass.program.frag))?;
-        let (frame, unfinished_px) = read_back(gl, t, c, opts)?;
+        let (frame, unfinished_px) = read_back(gl, t, c, opts, active)?;
         Ok(GpuFrame {
             frame,
             passes,
@@ -1245,7 +1245,8 @@ impl Pipeline<'_> {
 }
 
 /// The frame's result record and shade image, read back (black without shading; with
-/// scissoring, a finished miss outside the rectangle), and the pixels of rays still active.
+/// scissoring, a finished miss outside the rectangle), and the pixels of the `active` rays
+/// still active (looked for only when the last count says there are some).
 ///
 /// # Safety
 /// After [`cast`]'s passes, on its targets.
@@ -1254,6 +1255,7 @@ unsafe fn read_back(
     t: &Targets,
     c: &Cast<'_>,
     opts: &GpuOptions,
+    active: u64,
 ) -> Result<(Frame, Vec<u32>)> {
     let (w, h) = (t.width, t.height);
     let attachment = glow::COLOR_ATTACHMENT0 + OUT_RESULT as u32;
@@ -1268,24 +1270,23 @@ unsafe fn read_back(
     if opts.scissor {
         outside_is_miss((w, h), c.rect, &mut result, &mut shade, coding);
     }
-    let active = active_pixels((w, h), &result);
+    let active = match active {
+        0 => Vec::new(),
+        _ => active_pixels((w, h), &result),
+    };
     Ok((assemble((w, h), &result, &shade, None, coding), active))
 }
 
 /// The pixels (rows from the top, ascending) whose result record (GL rows, bottom-up) is
 /// still [`HIT_ACTIVE`].
 fn active_pixels((w, h): (u32, u32), result: &[f32]) -> Vec<u32> {
-    let mut px: Vec<u32> = result
-        .chunks_exact(4)
-        .enumerate()
-        .filter(|(_, r)| r[HIT_DONE] == HIT_ACTIVE)
-        .map(|(src, _)| {
-            let (x, y) = (src as u32 % w, src as u32 / w);
-            (h - 1 - y) * w + x
+    (0..h * w)
+        .filter(|&k| {
+            let (x, j) = (k % w, k / w);
+            let src = ((h - 1 - j) * w + x) as usize;
+            result[src * 4 + HIT_DONE] == HIT_ACTIVE
         })
-        .collect();
-    px.sort_unstable();
-    px
+        .collect()
 }
 
 #[cfg(test)]

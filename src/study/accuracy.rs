@@ -147,16 +147,16 @@ impl Default for ImageError {
     }
 }
 
-/// The reference frame shaded as every unit shades ([`crate::base::output::headlight`] of
-/// the hit triangle's normal against the pixel's float32 ray direction; a miss is black):
-/// one grey level per pixel.
+/// The reference frame shaded as every unit shades ([`crate::base::output::shade`] of the
+/// hit triangle along the pixel's float32 ray direction; a miss is black): one grey level
+/// per pixel.
 pub fn reference_grey(mesh: &Mesh, cam: &RayGen, want: &Reference) -> Vec<u8> {
     let table = cam.table();
     (0..want.prim.len())
         .map(|k| match mesh.tris.get(want.prim[k] as usize) {
             Some(tri) if want.prim[k] != MISS => {
                 let (i, j) = (k as u32 % want.width, k as u32 / want.width);
-                crate::base::output::headlight(tri.normal().normalize().dot(table.dir(i, j)))
+                crate::base::output::shade(tri, table.dir(i, j))
             }
             _ => 0,
         })
@@ -166,8 +166,12 @@ pub fn reference_grey(mesh: &Mesh, cam: &RayGen, want: &Reference) -> Vec<u8> {
 /// PSNR and SSIM of `frame`'s shading (its red channel: every unit shades in grey) against
 /// `want_grey` ([`reference_grey`] of the same camera).
 pub fn image_error(want_grey: &[u8], frame: &Frame) -> Result<ImageError> {
-    let (w, h) = (frame.width, frame.height);
     let got: Vec<u8> = frame.rgba.chunks_exact(4).map(|p| p[0]).collect();
+    grey_error(want_grey, got, (frame.width, frame.height))
+}
+
+/// PSNR and SSIM of the grey levels `got` against `want_grey`, both `w x h`.
+pub fn grey_error(want_grey: &[u8], got: Vec<u8>, (w, h): (u32, u32)) -> Result<ImageError> {
     if got.len() != want_grey.len() || got.len() != (w as usize) * (h as usize) {
         return Err(Error::other(format!(
             "image error: a {w}x{h} frame against {} reference pixels",

@@ -50,7 +50,9 @@ use crate::base::reference::{Ray64, RefBvh, Reference};
 use crate::base::upscale;
 use crate::gpu::{GpuOptions, GpuSession, GpuTarget};
 use crate::scene::{builtin, Mesh};
-use crate::study::accuracy::{compare_capped, image_error, reference_grey, ImageError, Metrics};
+use crate::study::accuracy::{
+    compare_capped, grey_error, image_error, reference_grey, ImageError, Metrics,
+};
 use crate::study::config::{at_least_one, Size, Unit};
 use crate::study::results::atomic_write;
 use std::path::{Path, PathBuf};
@@ -169,6 +171,40 @@ impl ErrorAxis {
     }
 }
 
+/// The approximation a row measures, if any.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Approx {
+    /// Every pixel cast, every ray to its closest hit.
+    Exact,
+    /// Cast at 1/N of the width and height and upscaled ([`crate::base::upscale`]).
+    Upscale(u32),
+    /// Early termination: the first leaf with a hit ends the traversal ([`FirstHit`]).
+    FirstHit,
+    /// GPU: one traversal pass at the row's iteration cap (`--no-resume`), its unfinished
+    /// rays counted as wrong.
+    OnePass,
+}
+
+impl Approx {
+    /// The factor of `--upscale` (1 for a frame that casts every pixel).
+    fn upscale(self) -> u32 {
+        match self {
+            Approx::Upscale(n) => n,
+            _ => 1,
+        }
+    }
+
+    /// What the label adds: "", " up2", " first-hit", " one-pass".
+    fn suffix(self) -> String {
+        match self {
+            Approx::Exact => String::new(),
+            Approx::Upscale(n) => format!(" up{n}"),
+            Approx::FirstHit => " first-hit".to_string(),
+            Approx::OnePass => " one-pass".to_string(),
+        }
+    }
+}
+
 /// What cast a row's rays: the float64 reference, or a structure on a unit.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub enum Caster {
@@ -201,14 +237,8 @@ pub struct Row {
     pub frames: usize,
     /// Seconds to build the structure (0 for the naive casters).
     pub build_s: f64,
-    /// Cast at 1/N of the width and height and upscaled ([`crate::base::upscale`]); 1 for
-    /// a frame that casts every pixel.
-    pub upscale: u32,
-    /// Early termination: the first leaf with a hit ends the traversal ([`FirstHit`]).
-    pub first_hit: bool,
-    /// GPU: one traversal pass at the row's iteration cap (`--no-resume`), its unfinished
-    /// rays counted as wrong.
-    pub capped: bool,
+    /// Exact, or the approximation the row measures.
+    pub approx: Approx,
     pub metrics: Metrics,
     /// The shaded frame against the reference's shading.
     pub image: ImageError,
@@ -267,15 +297,7 @@ impl Row {
         if let Some(i) = self.iters {
             s.push_str(&format!(" i{i}"));
         }
-        if self.first_hit {
-            s.push_str(" first-hit");
-        }
-        if self.capped {
-            s.push_str(" one-pass");
-        }
-        if self.upscale > 1 {
-            s.push_str(&format!(" up{}", self.upscale));
-        }
+        s.push_str(&self.approx.suffix());
         s
     }
 
@@ -424,19 +446,6 @@ fn reference_frame(bvh: &RefBvh, cam: &RayGen, pool: &rayon::ThreadPool) -> Refe
     }
 }
 
-/// A frame of grey levels only (no hits: for [`image_error`]).
-fn grey_frame(width: u32, height: u32, grey: &[u8]) -> Frame {
-    let n = grey.len();
-    Frame {
-        width,
-        height,
-        prim: vec![crate::base::geom::MISS; n],
-        depth: vec![f32::INFINITY; n],
-        cost: vec![0; n],
-        rgba: grey.iter().flat_map(|&g| [g, g, g, 255]).collect(),
-    }
-}
-
 /// Metrics of a float64 frame against the reference frame: the same rules as
 /// [`crate::study::accuracy::judge`], in float64 (a different primitive counts as wrong: there is
 /// no float32 rounding to excuse it).
@@ -509,7 +518,7 @@ fn reference_case<'a>(
     r.metrics = compare64(&want, last);
     let grey = reference_grey(mesh, &cam, &want);
     let timed_grey = reference_grey(mesh, &cam, last);
-    r.image = image_error(&grey, &grey_frame(cam.width, cam.height, &timed_grey))?;
+    r.image = grey_error(&grey, timed_grey, (cam.width, cam.height))?;
     let case = Case {
         mesh,
         cam,
@@ -549,9 +558,7 @@ fn measure(
         seconds: f64::NAN,
         frames,
         build_s: 0.0,
-        upscale: 1,
-        first_hit: false,
-        capped: false,
+        approx: Approx::Exact,
         metrics: Metrics::default(),
         image: ImageError::default(),
     };
@@ -587,42 +594,13 @@ fn measure(
             };
             if units.contains(&Unit::Cpu) {
                 let mut r = row(Unit::Cpu, caster);
-                r.threads = Some(threads);
-                r.build_s = build_s;
-                r.set(timed(
-                    &case,
-                    1,
-                    pool,
-                    &mut cpu_cast(&case, built.accel(), pool),
-                )?);
-                let early = FirstHit(&built);
-                if !args.no_first_hit && early.applies() && test == Intersect::Mt {
-                    let mut e = r.clone();
-                    e.first_hit = true;
-                    e.set(timed(&case, 1, pool, &mut cpu_cast(&case, &early, pool))?);
-                    rows.push(r);
-                    rows.push(e);
-                } else {
-                    rows.push(r);
-                }
+                (r.threads, r.build_s) = (Some(threads), build_s);
+                rows.extend(cpu_rows_of(&case, &built, &r, args, pool)?);
             }
             if let Gpu::Open(sess, renderer) = gpu {
                 let mut g = row(Unit::Gpu, caster);
                 (g.renderer, g.build_s) = (renderer.clone(), build_s);
                 gpu_rows.extend(gpu_rows_of(&case, &built, sess, &g, args, pool, log));
-            }
-            if (kind, method, test) == UPSCALED {
-                let mut r = row(Unit::Cpu, caster);
-                r.threads = Some(threads);
-                r.build_s = build_s;
-                let mut g = row(Unit::Gpu, caster);
-                g.build_s = build_s;
-                let up = Upscaled {
-                    case: &case,
-                    built: &built,
-                    args,
-                };
-                up.rows(units, (&r, &g), pool, gpu, &mut rows, &mut gpu_rows, log)?;
             }
         }
     }
@@ -630,10 +608,62 @@ fn measure(
     Ok(rows)
 }
 
+/// The approximations measured with a structure besides its exact frame: early
+/// termination for the BVH and the Kd-tree with Möller–Trumbore on the CPU (unless
+/// `--no-first-hit`), and each `--upscale` factor above 1 for [`UPSCALED`] on each unit.
+fn approximations(r: &Row, built: &Built, args: &TradeoffArgs) -> Vec<Approx> {
+    let mt = r.intersect() == Intersect::Mt;
+    let early = r.unit == Unit::Cpu && mt && !args.no_first_hit && FirstHit(built).applies();
+    let upscaled = match r.caster {
+        Caster::Structure {
+            kind,
+            build,
+            intersect,
+        } => (kind, build, intersect) == UPSCALED,
+        Caster::Reference => false,
+    };
+    let factors = args.upscale.iter().filter(|&&f| upscaled && f > 1);
+    early
+        .then_some(Approx::FirstHit)
+        .into_iter()
+        .chain(factors.map(|&f| Approx::Upscale(f)))
+        .collect()
+}
+
+/// The CPU rows of one built structure (`r`, its row to fill in): the exact frame, then
+/// its [`approximations`].
+fn cpu_rows_of(
+    case: &Case,
+    built: &Built,
+    r: &Row,
+    args: &TradeoffArgs,
+    pool: &rayon::ThreadPool,
+) -> Result<Vec<Row>> {
+    let early = FirstHit(built);
+    let mut rows = Vec::new();
+    for approx in std::iter::once(Approx::Exact).chain(approximations(r, built, args)) {
+        let a: &dyn Accel = match approx {
+            Approx::FirstHit => &early,
+            _ => built.accel(),
+        };
+        let mut row = r.clone();
+        row.approx = approx;
+        row.set(timed(
+            case,
+            approx.upscale(),
+            pool,
+            &mut cpu_cast(case, a, pool),
+        )?);
+        rows.push(row);
+    }
+    Ok(rows)
+}
+
 /// The GPU rows of one built structure (`g`, its row to fill in): one per
-/// `--iters-per-pass`, the passes resumed until every ray finishes; and with
-/// Möller–Trumbore, unless `--no-capped`, one per value below the largest with a single
-/// pass (`--no-resume`, the thesis' measurement), its unfinished rays counted as wrong.
+/// `--iters-per-pass`, the passes resumed until every ray finishes; with Möller–Trumbore,
+/// unless `--no-capped`, one per value below the largest with a single pass
+/// (`--no-resume`, the thesis' measurement), its unfinished rays counted as wrong; and its
+/// [`approximations`] at the largest value.
 fn gpu_rows_of(
     case: &Case,
     built: &Built,
@@ -644,33 +674,42 @@ fn gpu_rows_of(
     log: &mut dyn FnMut(String),
 ) -> Vec<Row> {
     let largest = args.iters_per_pass.iter().copied().max().unwrap_or(0);
-    let mut rows = Vec::new();
+    let capped = !args.no_capped && g.intersect() == Intersect::Mt;
+    let mut jobs = Vec::new();
     for &iters in &args.iters_per_pass {
-        let capped = !args.no_capped && iters < largest && g.intersect() == Intersect::Mt;
-        for resume in [true, false].into_iter().filter(|&r| r || capped) {
-            let opts = GpuOptions {
-                iters_per_pass: iters,
-                intersect: g.intersect(),
-                resume,
-                ..Default::default()
-            };
-            let mut cast = gpu_cast(case, built, sess, &opts);
-            match timed(case, 1, pool, &mut cast) {
-                Ok(m) => {
-                    let mut r = g.clone();
-                    (r.iters, r.capped) = (Some(iters), !resume);
-                    r.set(m);
-                    rows.push(r);
-                }
-                Err(e) => log(format!(
-                    "{} {}x{}: {} iters {iters}{}: failed: {e}",
-                    case.mesh.name,
-                    case.cam.width,
-                    case.cam.height,
-                    g.label(),
-                    if resume { "" } else { " one pass" }
-                )),
+        jobs.push((iters, Approx::Exact));
+        if capped && iters < largest {
+            jobs.push((iters, Approx::OnePass));
+        }
+    }
+    jobs.extend(
+        approximations(g, built, args)
+            .into_iter()
+            .map(|a| (largest, a)),
+    );
+    let mut rows = Vec::new();
+    for (iters, approx) in jobs {
+        let opts = GpuOptions {
+            iters_per_pass: iters,
+            intersect: g.intersect(),
+            resume: approx != Approx::OnePass,
+            ..Default::default()
+        };
+        let mut cast = gpu_cast(case, built, sess, &opts);
+        let mut r = g.clone();
+        (r.iters, r.approx) = (Some(iters), approx);
+        match timed(case, approx.upscale(), pool, &mut cast) {
+            Ok(m) => {
+                r.set(m);
+                rows.push(r);
             }
+            Err(e) => log(format!(
+                "{} {}x{}: {}: failed: {e}",
+                case.mesh.name,
+                case.cam.width,
+                case.cam.height,
+                r.label()
+            )),
         }
     }
     rows
@@ -682,66 +721,6 @@ const UPSCALED: (Kind, Method, Intersect) = (Kind::Bvh, Method::Sah, Intersect::
 /// Casts one frame of a camera: the frame, its seconds and the pixels of its unfinished
 /// rays (ascending).
 type Cast<'a> = dyn FnMut(&RayGen) -> Result<(Frame, f64, Vec<u32>)> + 'a;
-
-/// The upscaled rows of one built structure.
-struct Upscaled<'a> {
-    case: &'a Case<'a>,
-    built: &'a Built,
-    args: &'a TradeoffArgs,
-}
-
-impl Upscaled<'_> {
-    /// For each `--upscale` factor above 1: a CPU row (from `cpu`) and a GPU row (from
-    /// `gpu`, at the largest `--iters-per-pass`) into `rows` and `gpu_rows`.
-    #[allow(clippy::too_many_arguments)]
-    fn rows(
-        &self,
-        units: &[Unit],
-        (cpu, gpu_row): (&Row, &Row),
-        pool: &rayon::ThreadPool,
-        gpu: &mut Gpu,
-        rows: &mut Vec<Row>,
-        gpu_rows: &mut Vec<Row>,
-        log: &mut dyn FnMut(String),
-    ) -> Result<()> {
-        let iters = self
-            .args
-            .iters_per_pass
-            .iter()
-            .copied()
-            .max()
-            .unwrap_or(2560);
-        for &f in self.args.upscale.iter().filter(|&&f| f > 1) {
-            if units.contains(&Unit::Cpu) {
-                let mut r = cpu.clone();
-                r.upscale = f;
-                let mut cast = cpu_cast(self.case, self.built.accel(), pool);
-                r.set(timed(self.case, f, pool, &mut cast)?);
-                rows.push(r);
-            }
-            if let Gpu::Open(sess, renderer) = gpu {
-                let opts = GpuOptions {
-                    iters_per_pass: iters,
-                    ..Default::default()
-                };
-                let mut cast = gpu_cast(self.case, self.built, sess, &opts);
-                match timed(self.case, f, pool, &mut cast) {
-                    Ok(m) => {
-                        let mut r = gpu_row.clone();
-                        (r.upscale, r.iters, r.renderer) = (f, Some(iters), renderer.clone());
-                        r.set(m);
-                        gpu_rows.push(r);
-                    }
-                    Err(e) => log(format!(
-                        "{} {}x{}: gpu bvh sah mt upscale {f}: failed: {e}",
-                        self.case.mesh.name, self.case.cam.width, self.case.cam.height
-                    )),
-                }
-            }
-        }
-        Ok(())
-    }
-}
 
 /// What one configuration measured: seconds per frame (median), and the judged frame's
 /// metrics and image error.
@@ -893,12 +872,15 @@ pub fn write_csv(rows: &[Row], path: &Path) -> Result<()> {
             seconds_per_frame: r.seconds,
             frames: r.frames,
             build_s: r.build_s,
-            upscale: r.upscale,
-            termination: if r.first_hit { "first-hit" } else { "closest" },
-            resume: match (r.unit, r.capped) {
+            upscale: r.approx.upscale(),
+            termination: match r.approx {
+                Approx::FirstHit => "first-hit",
+                _ => "closest",
+            },
+            resume: match (r.unit, r.approx) {
                 (Unit::Cpu, _) => "",
-                (_, false) => "yes",
-                (_, true) => "no",
+                (_, Approx::OnePass) => "no",
+                _ => "yes",
             },
             rays: m.rays,
             error_share: r.error(),
@@ -1423,9 +1405,7 @@ mod tests {
                 seconds,
                 frames: 3,
                 build_s: 0.0,
-                upscale: 1,
-                first_hit: false,
-                capped: false,
+                approx: Approx::Exact,
                 image: ImageError::default(),
                 metrics: Metrics {
                     rays: 65536,
