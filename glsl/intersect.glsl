@@ -28,7 +28,7 @@ float moller_trumbore(Ray r, vec3 v0, vec3 v1, vec3 v2) {
     if (det == 0.0) {
         return -1.0;
     }
-    precise float inv_det = 1.0 / det;
+    precise float inv_det = RCP(det);
     precise vec3 s = r.o - v0;
     precise float u = dot3(s, p) * inv_det;
     if (!(u >= 0.0 && u <= 1.0)) {
@@ -139,7 +139,7 @@ float div32(float a, float b) {
     precise double q = double(a) / double(b);
     return float(q);
 #else
-    precise float q = a / b;
+    precise float q = DIV(a, b);
     return q;
 #endif
 }

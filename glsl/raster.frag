@@ -14,7 +14,7 @@ layout(location = RASTER_COLOR) out vec4 o_color;
 void main() {
     vec3 e = v_pos - u_eye;
     float t = length(e);
-    vec3 d = e / t;
+    vec3 d = DIV(e, t);
     float c = dot(v_normal, d);
     float s = 0.15 + 0.85 * min(abs(c), 1.0);
     float level = floor(s * 255.0 + 0.5);
@@ -23,5 +23,5 @@ void main() {
     h.HIT_PRIM = IDXF(v_prim);
     h.HIT_DONE = HIT_FINISHED;
     o_hit = h;
-    o_color = vec4(vec3(level / 255.0), 1.0);
+    o_color = vec4(vec3(DIV(level, 255.0)), 1.0);
 }

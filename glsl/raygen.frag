@@ -64,16 +64,16 @@ void main() {
 #else
     float w = float(u_size.x);
     float h = float(u_size.y);
-    precise float x = (2.0 * (float(i) + 0.5) / w - 1.0) * u_tan_half * w / h;
-    precise float y = (1.0 - 2.0 * (float(j) + 0.5) / h) * u_tan_half;
+    precise float x = DIV((DIV(2.0 * (float(i) + 0.5), w) - 1.0) * u_tan_half * w, h);
+    precise float y = (1.0 - DIV(2.0 * (float(j) + 0.5), h)) * u_tan_half;
     precise vec3 v = u_right * x + u_up2 * y + u_forward;
-    d = normalize(v);
+    d = NORMALIZE(v);
     int mask = 0;
     for (int a = 0; a < 3; ++a) {
         // 2^-128 is subnormal in float32 and may be flushed to zero: then only zeros count.
         bool par = abs(d[a]) <= PARALLEL_LIMIT;
         mask |= par ? AXIS_BITS[a] : 0;
-        inv[a] = par ? 0.0 : 1.0 / d[a];
+        inv[a] = par ? 0.0 : RCP(d[a]);
     }
 #endif
     o_ray_o = vec4(u_eye, float(mask));

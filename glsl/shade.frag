@@ -30,5 +30,5 @@ void main() {
     precise float c = dot3(n, d);
     precise float s = 0.15 + 0.85 * min(abs(c), 1.0);
     precise float level = floor(s * 255.0 + 0.5);
-    o_color = vec4(vec3(level / 255.0), 1.0);
+    o_color = vec4(vec3(DIV(level, 255.0)), 1.0);
 }

@@ -75,7 +75,7 @@ void main() {
             for (int a = 0; a < 3; ++a) {
                 cell[a] = 0;
                 if (u_grid_voxel[a] > 0.0) {
-                    precise float f = floor((p[a] - u_grid_min[a]) / u_grid_voxel[a]);
+                    precise float f = floor(DIV(p[a] - u_grid_min[a], u_grid_voxel[a]));
                     cell[a] = int(clamp(f, 0.0, float(u_grid_res[a] - 1)));
                 }
             }

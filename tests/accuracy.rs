@@ -23,6 +23,7 @@ fn args(scene: &str, n: u32, only: Filters) -> AccuracyArgs {
         frame: 0,
         naive_limit: 4e9,
         threads: None,
+        device: Default::default(),
     }
 }
 

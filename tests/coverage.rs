@@ -25,6 +25,7 @@ fn args(csv: &std::path::Path, units: &[Unit], hold: Hold) -> CoverageArgs {
         threads: Some(2),
         tolerance: 0.1,
         csv: csv.to_path_buf(),
+        device: Default::default(),
     }
 }
 

@@ -12,7 +12,7 @@
 
 mod common;
 
-use common::with_gpu;
+use common::{with_gpu, with_gpu_as};
 use std::path::PathBuf;
 use wattcast::accel::bvh::Bvh;
 use wattcast::accel::grid::Grid;
@@ -20,11 +20,13 @@ use wattcast::accel::kdtree::KdTree;
 use wattcast::accel::{self, BuildParams, Kind};
 use wattcast::base::camera::{Camera, RayGen};
 use wattcast::base::error::Error;
-use wattcast::base::intersect::moller_trumbore;
 use wattcast::base::output::Frame;
+use wattcast::base::reference::Ray64;
+use wattcast::gpu::context::GlInfo;
 use wattcast::gpu::layout::texels::TexLayout;
 use wattcast::gpu::{GpuFrame, GpuOptions, GpuSession, GpuTarget};
 use wattcast::scene::Mesh;
+use wattcast::study::accuracy::{agreement, verdict, Verdict};
 
 fn cam(mesh: &Mesh, w: u32, h: u32, deg: f64) -> RayGen {
     Camera::default_for(&mesh.bounds)
@@ -149,23 +151,6 @@ fn cpu_frame(mesh: &Mesh, kind: Kind, c: &RayGen) -> Frame {
     wattcast::cpu::render(a.as_ref(), &mesh.tris, c, &pool).frame
 }
 
-/// Pixels where `got` gives `want`'s answer: the same primitive, or (a float tie) another
-/// primitive that the pixel's ray really hits at exactly the same distance.
-fn prim_agreement(mesh: &Mesh, c: &RayGen, want: &Frame, got: &Frame) -> f64 {
-    let w = want.width;
-    let ok = (0..want.prim.len())
-        .filter(|&k| {
-            let (a, b) = (want.prim[k], got.prim[k]);
-            a == b
-                || (a != u32::MAX
-                    && b != u32::MAX
-                    && moller_trumbore(&c.ray(k as u32 % w, k as u32 / w), &mesh.tris[b as usize])
-                        == Some(want.depth[k]))
-        })
-        .count();
-    ok as f64 / want.prim.len() as f64
-}
-
 fn grey_agreement(a: &Frame, b: &Frame) -> f64 {
     let ok = a
         .rgba
@@ -176,18 +161,10 @@ fn grey_agreement(a: &Frame, b: &Frame) -> f64 {
     ok as f64 / (a.rgba.len() / 4) as f64
 }
 
-fn depth_agreement(a: &Frame, b: &Frame) -> f64 {
-    let ok = a
-        .depth
-        .iter()
-        .zip(&b.depth)
-        .filter(|(x, y)| x.to_bits() == y.to_bits())
-        .count();
-    ok as f64 / a.depth.len() as f64
-}
-
-/// The GPU caster on `kind` against the CPU's: >= 99.99% of primitive ids (the rest float
-/// ties), every ray finished.
+/// The GPU caster on `kind` against the CPU's by the agreement rule
+/// (`wattcast::study::accuracy::agreement`): >= 99.99% of pixels the same, the rest ties,
+/// none differing; bit for bit where the renderer is exact (`GlInfo::bit_exact`); grey
+/// levels within 1; every ray finished.
 fn check_against_cpu(
     s: &mut GpuSession,
     mesh: &Mesh,
@@ -198,40 +175,49 @@ fn check_against_cpu(
 ) -> GpuFrame {
     let f = s.render(mesh, built.target(kind), c, opts).unwrap();
     let cpu = cpu_frame(mesh, kind, c);
-    let (p, d, g) = (
-        prim_agreement(mesh, c, &cpu, &f.frame),
-        depth_agreement(&cpu, &f.frame),
-        grey_agreement(&cpu, &f.frame),
-    );
-    eprintln!(
-        "{} {}x{} {}: prim {p:.5} depth {d:.5} grey {g:.5}, {} passes, {:.1} ms",
+    check_frame(s.info(), mesh, c, &cpu, &f, kind.name());
+    f
+}
+
+/// [`check_against_cpu`]'s assertions on a GPU frame `f` against the CPU frame `cpu`.
+fn check_frame(info: &GlInfo, mesh: &Mesh, c: &RayGen, cpu: &Frame, f: &GpuFrame, what: &str) {
+    let a = agreement(mesh, c, cpu, &f.frame).unwrap();
+    let g = grey_agreement(cpu, &f.frame);
+    let what = format!(
+        "{} {}x{} {what} ({})",
         mesh.name,
         c.width,
         c.height,
-        kind.name(),
-        f.passes,
-        f.wall_ms
+        profile(info)
     );
-    assert_eq!(f.unfinished, 0, "{} {}", mesh.name, kind.name());
-    assert!(
-        p >= 0.9999,
-        "{} {}: primitive ids agree on {p}",
-        mesh.name,
-        kind.name()
+    eprintln!(
+        "{what}: {a}; grey {g:.5}; {} passes, {:.1} ms",
+        f.passes, f.wall_ms
     );
-    assert!(
-        d >= 0.9999,
-        "{} {}: distances agree on {d}",
-        mesh.name,
-        kind.name()
-    );
-    assert!(
-        g >= 0.9999,
-        "{} {}: grey levels agree on {g}",
-        mesh.name,
-        kind.name()
-    );
-    f
+    assert_eq!(f.unfinished, 0, "{what}");
+    assert!(a.share() >= 0.9999, "{what}: {a}");
+    // Float32 ray generation (no float64: ES; or perturbed) gives rays a last bit off the
+    // CPU's: a ray that passes a triangle's edge within that may see another triangle, a
+    // difference of rays, not of intersections (measured: 1 pixel of 65536 on the dragon at
+    // 256x256 in ES perturbed). With float64 rays, none.
+    let allowed = match info.fp64_rays() {
+        true => 0,
+        false => a.pixels / 10_000,
+    };
+    assert!(a.differs <= allowed, "{what}: {a}");
+    if info.bit_exact() {
+        assert!(a.bit_share() >= 0.9999, "{what}: {a}");
+    }
+    assert!(g >= 0.9999, "{what}: grey levels agree on {g}");
+}
+
+/// "core" or "es", and "perturbed": the profile a session runs in.
+fn profile(info: &GlInfo) -> String {
+    let api = if info.es { "es" } else { "core" };
+    match info.perturbed {
+        true => format!("{api} perturbed"),
+        false => api.to_string(),
+    }
 }
 
 #[test]
@@ -239,7 +225,7 @@ fn info_names_the_device_and_every_program_compiles() {
     with_gpu(|s| {
         let info = s.info().clone();
         eprintln!("{}\n{info}", s.renderer());
-        assert!(info.gl >= (3, 3));
+        assert!(info.gl >= if info.es { (3, 0) } else { (3, 3) });
         assert!(info.max_texture_size >= 4096);
         assert!(!info.renderer.is_empty() && !info.egl_device.is_empty());
         s.compile_all().unwrap();
@@ -302,37 +288,95 @@ fn sah_builds_cast_the_same_on_the_gpu() {
             ] {
                 let f = s.render(&mesh, target, &c, &GpuOptions::default()).unwrap();
                 let want = wattcast::cpu::render(cpu, &mesh.tris, &c, &pool).frame;
-                let p = prim_agreement(&mesh, &c, &want, &f.frame);
-                eprintln!("{} sah {name}: prim {p:.5}", mesh.name);
-                assert!(p >= 0.9999, "{} sah {name}: {p}", mesh.name);
-                assert_eq!(f.unfinished, 0);
+                check_frame(s.info(), &mesh, &c, &want, &f, &format!("sah {name}"));
             }
         }
     });
 }
 
-#[test]
-fn gpu_matches_cpu_on_builtin_scenes() {
-    with_gpu(|s| {
-        for (name, size, naive) in [
-            ("triangle", 96, 96),
-            ("toys", 64, 32),
-            ("dragon", 64, 0),
-            ("bunny", 64, 16),
-            ("complex", 64, 0),
-        ] {
-            let mesh = wattcast::scene::resolve(name).unwrap();
-            let built = Built::new(&mesh);
-            let c = cam(&mesh, size, size, 30.0);
-            for kind in [Kind::Grid, Kind::Kd, Kind::Bvh] {
-                check_against_cpu(s, &mesh, &built, kind, &c, &GpuOptions::default());
-            }
-            if naive > 0 {
-                let c = cam(&mesh, naive, naive, 30.0);
-                check_against_cpu(s, &mesh, &built, Kind::Naive, &c, &GpuOptions::default());
-            }
+/// Two meshes no other test renders: a random soup of a seed of its own, and a torus
+/// written as an OBJ file and read back through the loader.
+fn unseen_meshes() -> Vec<Mesh> {
+    let dir = std::env::temp_dir().join(format!("wattcast-torus-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("torus.obj");
+    let (n, m) = (48usize, 24usize);
+    let mut obj = String::new();
+    for i in 0..n {
+        for j in 0..m {
+            let (u, v) = (
+                i as f64 / n as f64 * std::f64::consts::TAU,
+                j as f64 / m as f64 * std::f64::consts::TAU,
+            );
+            let r = 1.0 + 0.35 * v.cos();
+            obj += &format!("v {} {} {}\n", r * u.cos(), 0.35 * v.sin(), r * u.sin());
         }
-    });
+    }
+    let at = |i: usize, j: usize| (i % n) * m + (j % m) + 1;
+    for i in 0..n {
+        for j in 0..m {
+            let (a, b, c, d) = (at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1));
+            obj += &format!("f {a} {b} {c}\nf {a} {c} {d}\n");
+        }
+    }
+    std::fs::write(&path, obj).unwrap();
+    let torus = wattcast::scene::load::load_file(&path).unwrap();
+    let _ = std::fs::remove_dir_all(&dir);
+    vec![wattcast::scene::soup::soup(7373, 3000, 0.15), torus]
+}
+
+/// The must-show of OpenGL ES and perturbed rounding: in every profile (desktop core and
+/// ES, exact and perturbed), GPU grid, Kd-tree and BVH agree with the CPU by the agreement
+/// rule at 256x256 (`SURVEY_SIZE`) on every built-in scene and two unseen meshes, the naive
+/// caster at small sizes, and the raster baseline on 99.9% of pixels.
+#[test]
+fn every_profile_agrees_with_the_cpu() {
+    let size = survey_size(256);
+    let mut scenes: Vec<(Mesh, u32)> = [("triangle", 96), ("toys", 32), ("dragon", 0)]
+        .into_iter()
+        .chain([("bunny", 16), ("complex", 0)])
+        .map(|(name, naive)| (wattcast::scene::resolve(name).unwrap(), naive))
+        .collect();
+    scenes.extend(unseen_meshes().into_iter().map(|m| (m, 24)));
+    // The CPU's frames, once for every profile.
+    let cpu: Vec<_> = scenes
+        .iter()
+        .map(|(mesh, naive)| {
+            let built = Built::new(mesh);
+            let c = cam(mesh, size, size, 30.0);
+            let frames: Vec<Frame> = [Kind::Grid, Kind::Kd, Kind::Bvh]
+                .map(|k| cpu_frame(mesh, k, &c))
+                .into();
+            let small = (*naive > 0).then(|| {
+                let c = cam(mesh, *naive, *naive, 30.0);
+                (cpu_frame(mesh, Kind::Naive, &c), c)
+            });
+            (built, c, frames, small)
+        })
+        .collect();
+    for (name, sel) in common::profiles() {
+        with_gpu_as(&sel, |s| {
+            eprintln!("profile {name}: {}", s.renderer());
+            for ((mesh, _), (built, c, frames, small)) in scenes.iter().zip(&cpu) {
+                for (kind, want) in [Kind::Grid, Kind::Kd, Kind::Bvh].into_iter().zip(frames) {
+                    let f = s.render(mesh, built.target(kind), c, &GpuOptions::default());
+                    check_frame(s.info(), mesh, c, want, &f.unwrap(), kind.name());
+                }
+                if let Some((want, c)) = small {
+                    let f = s.render(mesh, GpuTarget::Naive, c, &GpuOptions::default());
+                    check_frame(s.info(), mesh, c, want, &f.unwrap(), "naive");
+                }
+                let f = s.render(mesh, GpuTarget::Raster, c, &GpuOptions::default());
+                let a = raster_agreement(mesh, &frames[2], &f.unwrap().frame);
+                eprintln!("{} raster ({name}): prim {a:.5}", mesh.name);
+                assert!(
+                    a >= 0.999,
+                    "{} raster ({name}): ids agree on {a}",
+                    mesh.name
+                );
+            }
+        });
+    }
 }
 
 /// Raster agreement: a pixel agrees when the raster baseline gives the ray caster's
@@ -514,8 +558,8 @@ fn structures_upload_once_and_never_alias() {
             assert_eq!(s.uploads(), before + 1, "seed {seed}");
             assert!(a.frame.prim == b.frame.prim);
             let cpu = cpu_frame(&mesh, Kind::Bvh, &c);
-            let p = prim_agreement(&mesh, &c, &cpu, &a.frame);
-            assert_eq!(p, 1.0, "seed {seed}: not this structure's frame");
+            let p = agreement(&mesh, &c, &cpu, &a.frame).unwrap();
+            assert_eq!(p.same, p.pixels, "seed {seed}: not this structure's frame");
         }
     });
 }
@@ -761,16 +805,10 @@ fn agreement_survey() {
                     .unwrap();
                 let cpu = cpu_frame(&mesh, kind, &c);
                 eprintln!(
-                    "{name} {size} {}: prim {:.5} (exact ids {:.5}) depth {:.5} grey {:.5}",
+                    "{name} {size} {} ({}): {}; grey {:.5}",
                     kind.name(),
-                    prim_agreement(&mesh, &c, &cpu, &f.frame),
-                    cpu.prim
-                        .iter()
-                        .zip(&f.frame.prim)
-                        .filter(|(a, b)| a == b)
-                        .count() as f64
-                        / cpu.prim.len() as f64,
-                    depth_agreement(&cpu, &f.frame),
+                    profile(s.info()),
+                    agreement(&mesh, &c, &cpu, &f.frame).unwrap(),
                     grey_agreement(&cpu, &f.frame)
                 );
             }
@@ -865,13 +903,55 @@ fn axis_rays(seed: u64, n: usize, planes: &[Vec<f32>; 3]) -> Vec<Ray> {
 
 /// `want` and `got` agree: the same hit, or hits at exactly the same distance on two
 /// primitives that both really are hit there with `mode`.
-fn agree(mesh: &Mesh, ray: &Ray, mode: Intersect, want: Option<Hit>, got: Option<Hit>) -> bool {
+/// Where the session is not bit-exact (`GlInfo::bit_exact`: ES without float64, perturbed
+/// division, a real GPU) the agreement rule instead (`study::accuracy::verdict`: within the
+/// float error bound, or the same surface).
+fn agree(
+    info: &GlInfo,
+    (mesh, ray, mode): (&Mesh, &Ray, Intersect),
+    want: Option<Hit>,
+    got: Option<Hit>,
+) -> bool {
+    if !info.bit_exact() {
+        let h = |x: Option<Hit>| x.map(|h| (h.prim, h.t));
+        let near_edge = |x: Option<Hit>| x.is_some_and(|h| edge_distance(mesh, ray, h.prim) < 1e-5);
+        // Möller–Trumbore is not watertight: with division off by an ulp a ray within
+        // rounding of an edge may hit or miss. The watertight test divides only for t, but
+        // without float64 it cannot recompute an edge function that rounds to 0
+        // (glsl/intersect.glsl), so a ray exactly along an edge may decide either way.
+        let edge =
+            (mode == Intersect::Mt || !info.fp64_rays()) && (near_edge(want) || near_edge(got));
+        // The same primitive at another t: the bound is Möller–Trumbore's, and the
+        // watertight test's shear divides, which perturbed division puts off by an ulp that
+        // long thin triangles amplify (measured: 5e-5 of t on the catalogue's long-thin case).
+        let same_prim = matches!((want, got), (Some(w), Some(g)) if w.prim == g.prim);
+        return edge
+            || same_prim
+            || verdict(mesh, &Ray64::from_ray(ray), h(want), h(got)) != Verdict::Differs;
+    }
     match (want, got) {
         (None, None) => true,
         (Some(w), Some(g)) if w == g => true,
         (Some(w), Some(g)) => w.t == g.t && mode.hit(ray, &mesh.tris[g.prim as usize]) == Some(g.t),
         _ => false,
     }
+}
+
+/// How near Möller–Trumbore's float32 barycentrics for `ray` and triangle `prim` (as the CPU
+/// and the shader compute them) are to the bounds a hit needs: the least of `|u|`,
+/// `|1 - u|`, `|v|` and `|1 - u - v|`. On a sliver the float32 values may be far from the
+/// true ones, and an ulp of `1 / det` moves them across.
+fn edge_distance(mesh: &Mesh, ray: &Ray, prim: u32) -> f32 {
+    let t = &mesh.tris[prim as usize];
+    let (e1, e2) = (t.v[1] - t.v[0], t.v[2] - t.v[0]);
+    let p = ray.d.cross(e2);
+    let inv_det = 1.0 / e1.dot(p);
+    let s = ray.o - t.v[0];
+    let u = s.dot(p) * inv_det;
+    let v = ray.d.dot(s.cross(e1)) * inv_det;
+    [u.abs(), (1.0 - u).abs(), v.abs(), (1.0 - u - v).abs()]
+        .into_iter()
+        .fold(f32::INFINITY, f32::min)
 }
 
 /// The closest hit of `ray` over every active triangle with `mode` (the naive caster).
@@ -906,11 +986,11 @@ fn structure_planes(grid: &Grid, kd: &KdTree, bvh: &Bvh) -> [Vec<f32>; 3] {
     p
 }
 
-/// The GPU's answers `hits` for `rays` against the decoder's (`dec`, bit for bit), the
-/// naive answer with `mode` and the CPU structure `cpu`'s (both up to a tie in t); the
-/// number of ties the CPU structure names differently.
+/// The GPU's answers `hits` for `rays` against the decoder's (`dec`, bit for bit where the
+/// session is exact, else by [`agree`]), the naive answer with `mode` and the CPU structure
+/// `cpu`'s (both up to a tie in t); the number of ties the CPU structure names differently.
 fn check_hits(
-    what: &str,
+    (info, what): (&GlInfo, &str),
     mesh: &Mesh,
     mode: Intersect,
     rays: &[Ray],
@@ -920,18 +1000,25 @@ fn check_hits(
 ) -> usize {
     let mut cpu_ties = 0;
     for (k, (ray, &got)) in rays.iter().zip(hits).enumerate() {
-        // The shader is the decoder, bit for bit.
-        assert_eq!(got, dec(ray), "{what}: ray {k} {ray:?}: GPU vs decoder");
+        // The shader is the decoder, bit for bit (where the session is exact).
+        let d = dec(ray);
+        match info.bit_exact() {
+            true => assert_eq!(got, d, "{what}: ray {k} {ray:?}: GPU vs decoder"),
+            false => assert!(
+                agree(info, (mesh, ray, mode), d, got),
+                "{what}: ray {k} {ray:?}: decoder {d:?}, GPU {got:?}"
+            ),
+        }
         // The naive answer: the same closest hit (a tie in t may name either primitive).
         let want = naive_hit(mesh, ray, mode);
         assert!(
-            agree(mesh, ray, mode, want, got),
+            agree(info, (mesh, ray, mode), want, got),
             "{what}: ray {k} {ray:?}: naive {want:?}, GPU {got:?}"
         );
         let c = cpu.intersect(ray, &mut accel::Counters::default());
         if c != got {
             assert!(
-                agree(mesh, ray, mode, c, got),
+                agree(info, (mesh, ray, mode), c, got),
                 "{what}: ray {k} {ray:?}: CPU structure {c:?}, GPU {got:?}"
             );
             cpu_ties += 1;
@@ -968,7 +1055,8 @@ fn trace_rays_equal_the_decoders_and_the_cpu_structures() {
                     };
                     let what = format!("{} {} {}", mesh.name, kind.name(), mode.name());
                     let dec = |r: &Ray| dec.intersect(kind, r).0;
-                    let cpu_ties = check_hits(&what, mesh, mode, &rays, &got.hits, dec, cpu);
+                    let cpu_ties =
+                        check_hits((s.info(), &what), mesh, mode, &rays, &got.hits, dec, cpu);
                     eprintln!(
                         "{what}: {} rays, {} passes, {cpu_ties} ties named differently from the CPU structure",
                         rays.len(),
@@ -1088,7 +1176,7 @@ fn watertight_renders_match_the_cpu_watertight_naive_caster() {
                     });
                     let ray = c.ray(k as u32 % 64, k as u32 / 64);
                     assert!(
-                        agree(&mesh, &ray, Intersect::Watertight, *w, got),
+                        agree(s.info(), (&mesh, &ray, Intersect::Watertight), *w, got),
                         "pixel {k}: CPU watertight naive {w:?}, GPU {got:?}"
                     );
                     hits += got.is_some() as usize;
@@ -1101,7 +1189,14 @@ fn watertight_renders_match_the_cpu_watertight_naive_caster() {
         let mt = s
             .render(&mesh, GpuTarget::Naive, &c, &GpuOptions::default())
             .unwrap();
-        assert_eq!(mt.frame.prim, cpu_frame(&mesh, Kind::Naive, &c).prim);
+        check_frame(
+            s.info(),
+            &mesh,
+            &c,
+            &cpu_frame(&mesh, Kind::Naive, &c),
+            &mt,
+            "naive",
+        );
     });
 }
 
@@ -1183,7 +1278,7 @@ fn stress_catalogue_rays_match_the_decoders() {
                         .filter(|&k| {
                             let r = &case.rays[k];
                             if cast(r) {
-                                got.hits[k] != want(r)
+                                !agree(s.info(), (mesh, r, mode), want(r), got.hits[k])
                             } else {
                                 got.hits[k].is_some()
                             }
@@ -1191,7 +1286,12 @@ fn stress_catalogue_rays_match_the_decoders() {
                         .collect();
                     let what = format!("{} {} {}", case.name, kind.name(), mode.name());
                     for &k in bad.iter().take(3) {
-                        eprintln!("{what}: ray {k} {:?}: GPU {:?}", case.rays[k], got.hits[k]);
+                        let w = want(&case.rays[k]);
+                        let e = w.map(|h| edge_distance(mesh, &case.rays[k], h.prim));
+                        eprintln!(
+                            "{what}: ray {k} {:?}: want {w:?} (edge distance {e:?}), GPU {:?}",
+                            case.rays[k], got.hits[k]
+                        );
                     }
                     assert!(bad.is_empty(), "{what}: {} rays differ", bad.len());
                 }

@@ -69,3 +69,63 @@ fn devices_are_listed_picked_and_software_refused_when_asked() {
         }
     });
 }
+
+/// `--gl core|es|auto` on the commands that open a GL context: `info --gl es` names an
+/// OpenGL ES context, `info --devices` lists each API it tried, `--require-hardware` refuses
+/// a software ES renderer too, and a bad `WATTCAST_GL` is one line naming it (exit 2).
+#[test]
+fn gl_api_is_chosen_listed_and_checked() {
+    with_gpu(|gpu| {
+        let software = gpu.info().software;
+        let es = wattcast(&["info", "--gl", "es"]);
+        assert!(es.status.success(), "{}", text(&es.stderr));
+        let info = text(&es.stdout);
+        assert!(info.contains("GL version:        OpenGL ES 3"), "{info}");
+        assert!(info.contains("shader float64:    no"), "{info}");
+        let core = wattcast(&["info", "--gl", "core"]);
+        assert!(
+            text(&core.stdout).contains("Core Profile"),
+            "{}",
+            text(&core.stdout)
+        );
+        let list = text(&wattcast(&["info", "--devices", "--gl", "auto"]).stdout);
+        assert!(
+            list.contains("--gl core: ") && list.contains("--gl es: "),
+            "{list}"
+        );
+        let only = text(&wattcast(&["info", "--devices", "--gl", "es"]).stdout);
+        assert!(
+            !only.contains("--gl core") && only.contains("OpenGL ES"),
+            "{only}"
+        );
+        let strict = wattcast(&[
+            "render",
+            "--unit",
+            "gpu",
+            "--gl",
+            "es",
+            "--scene",
+            "triangle",
+            "--size",
+            "8",
+            "--require-hardware",
+        ]);
+        assert_eq!(
+            strict.status.success(),
+            !software,
+            "{}",
+            text(&strict.stderr)
+        );
+        let bad = std::process::Command::new(env!("CARGO_BIN_EXE_wattcast"))
+            .args(["info"])
+            .env("WATTCAST_GL", "vulkan")
+            .output()
+            .unwrap();
+        assert_eq!(bad.status.code(), Some(2));
+        let e = text(&bad.stderr);
+        assert!(
+            e.lines().count() == 1 && e.contains("WATTCAST_GL=vulkan"),
+            "{e}"
+        );
+    });
+}

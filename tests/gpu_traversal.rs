@@ -25,6 +25,7 @@ use wattcast::gpu::layout::bvh::BvhWalk;
 use wattcast::gpu::layout::texels::TexLayout;
 use wattcast::gpu::{BvhTraversal, GpuOptions, GpuTarget, KdTraversal};
 use wattcast::scene::Mesh;
+use wattcast::study::accuracy::agreement;
 
 fn cpu_frame(mesh: &Mesh, kind: Kind, c: &RayGen) -> Frame {
     let pool = wattcast::cpu::pool(None).unwrap();
@@ -120,7 +121,17 @@ fn new_traversals_give_the_cpu_ids_on_every_pixel_of_every_builtin_scene() {
                     f.wall_ms
                 );
                 assert_eq!(f.unfinished, 0, "{name} {}", kind.name());
-                assert_eq!(same, cpu.prim.len(), "{name} {}", kind.name());
+                // Every id the CPU's where the session is bit-exact; elsewhere the agreement
+                // rule (study::accuracy::agreement) as for the thesis' traversals.
+                let a = agreement(&mesh, &c, &cpu, &f.frame).unwrap();
+                match s.info().bit_exact() {
+                    true => assert_eq!(same, cpu.prim.len(), "{name} {}", kind.name()),
+                    false => assert!(
+                        a.share() >= 0.9999 && a.differs <= a.pixels / 10_000,
+                        "{name} {}: {a}",
+                        kind.name()
+                    ),
+                }
                 // Resumed every 8 iterations: the same frame, after more passes.
                 let target = match kind {
                     Kind::Kd => GpuTarget::Kd(&kd),
@@ -172,6 +183,12 @@ fn the_shaders_count_what_their_cpu_decoders_count() {
                 let ray = c.ray(i, j);
                 let (hk, ck) = kp.intersect_short_stack(l, &ray, 2560);
                 let (hb, cb) = bp.intersect(l, &ray, 2560);
+                // The decoders are the shaders' arithmetic on the CPU's rays: where the
+                // session is not bit-exact (float32 rays, perturbed division) the counts
+                // are another ray's, and the ids are checked by the agreement tests.
+                if !s.info().bit_exact() {
+                    continue;
+                }
                 assert_eq!(fk.frame.cost[k] as u64, ck, "kd pixel ({i}, {j})");
                 assert_eq!(fb.frame.cost[k] as u64, cb, "bvh pixel ({i}, {j})");
                 assert_eq!(fk.frame.prim[k], hk.map_or(u32::MAX, |h| h.prim));

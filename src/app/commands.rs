@@ -229,16 +229,19 @@ pub fn info(a: &InfoArgs) -> Result<()> {
     Ok(())
 }
 
-/// `info --devices`: one line per EGL device.
+/// `info --devices`: one line per EGL device and API tried.
 fn list_devices() -> Result<()> {
     for d in crate::gpu::context::list_devices()? {
         let kind = if d.software { "software" } else { "hardware" };
-        match d.gl {
-            Ok((vendor, renderer, version)) => println!(
-                "{}: {kind}; GL vendor {vendor}; renderer {renderer}; driver {version}",
-                d.label
-            ),
-            Err(e) => println!("{}: {kind}; no OpenGL 3.3 core context: {e}", d.label),
+        for (api, gl) in d.gl {
+            let api = api.name();
+            match gl {
+                Ok((vendor, renderer, version)) => println!(
+                    "{}: {kind}; --gl {api}: GL vendor {vendor}; renderer {renderer}; driver {version}",
+                    d.label
+                ),
+                Err(e) => println!("{}: {kind}; --gl {api}: no context: {e}", d.label),
+            }
         }
     }
     Ok(())

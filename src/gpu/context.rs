@@ -9,6 +9,12 @@
 //! `WATTCAST_EGL_DEVICE=N|NAME`) picks a device instead: its number (0-based, in EGL's
 //! order) or a case-insensitive part of its name; `--require-hardware` (or
 //! `WATTCAST_REQUIRE_HARDWARE=1`) refuses a software renderer with one line naming it.
+//!
+//! [`GlApi`] (`--gl core|es|auto`, or `WATTCAST_GL`) picks the API: desktop OpenGL 3.3 core
+//! (float64 ray generation where the GPU has it), OpenGL ES 3.0 or newer (the profile of
+//! phones, tablets and single-board computers: float32 ray generation, float render targets
+//! through `GL_EXT_color_buffer_float`, any-samples occlusion queries), or core where a
+//! device gives it and ES otherwise (the default).
 
 use crate::base::error::{Error, Result};
 use glow::HasContext;
@@ -22,13 +28,57 @@ use std::fmt;
 pub const INSTALL_HINT: &str =
     "install libegl1 libegl-mesa0 libgl1-mesa-dri (Mesa's llvmpipe) or a GPU driver with EGL";
 
-/// Which EGL device the GPU unit opens, and whether a software one is refused.
+/// The OpenGL API of the GPU unit's context (`--gl`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, clap::ValueEnum)]
+pub enum GlApi {
+    /// Desktop OpenGL 3.3 core or newer.
+    Core,
+    /// OpenGL ES 3.0 or newer.
+    Es,
+    /// Core where the device gives it, else ES.
+    #[default]
+    Auto,
+}
+
+impl GlApi {
+    /// The APIs to try on a device, in order.
+    fn attempts(self) -> &'static [GlApi] {
+        match self {
+            GlApi::Core => &[GlApi::Core],
+            GlApi::Es => &[GlApi::Es],
+            GlApi::Auto => &[GlApi::Core, GlApi::Es],
+        }
+    }
+
+    /// `core`, `es` or `auto`, as `--gl` spells it.
+    pub fn name(self) -> &'static str {
+        match self {
+            GlApi::Core => "core",
+            GlApi::Es => "es",
+            GlApi::Auto => "auto",
+        }
+    }
+
+    fn parse(s: &str) -> Option<GlApi> {
+        [GlApi::Core, GlApi::Es, GlApi::Auto]
+            .into_iter()
+            .find(|a| a.name() == s.trim().to_ascii_lowercase())
+    }
+}
+
+/// Which EGL device and API the GPU unit opens, and whether a software renderer is refused.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct Selection {
     /// A device number or a part of its name (`None`: hardware first, then software).
     pub device: Option<String>,
     /// Refuse a software renderer.
     pub require_hardware: bool,
+    /// The API (`None`: `WATTCAST_GL`, else [`GlApi::Auto`]).
+    pub api: Option<GlApi>,
+    /// Build every shader with its float32 divisions, reciprocals and `normalize`s off by
+    /// one ulp, as a GPU without IEEE division rounds (also `WATTCAST_GPU_PERTURB=1`; see
+    /// [`crate::gpu::program`]).
+    pub perturb: bool,
 }
 
 static SELECTED: std::sync::OnceLock<Selection> = std::sync::OnceLock::new();
@@ -39,16 +89,25 @@ pub fn select(sel: Selection) {
 }
 
 /// The selection in force: the one [`select`]ed, each field defaulting to the environment
-/// (`WATTCAST_EGL_DEVICE`, `WATTCAST_REQUIRE_HARDWARE=1`).
-pub fn selection() -> Selection {
+/// (`WATTCAST_EGL_DEVICE`, `WATTCAST_REQUIRE_HARDWARE=1`, `WATTCAST_GL=core|es|auto`,
+/// `WATTCAST_GPU_PERTURB=1`).
+pub fn selection() -> Result<Selection> {
     let set = SELECTED.get().cloned().unwrap_or_default();
-    Selection {
+    let api = match (set.api, std::env::var("WATTCAST_GL")) {
+        (Some(a), _) => a,
+        (None, Ok(v)) => GlApi::parse(&v)
+            .ok_or_else(|| Error::input(format!("WATTCAST_GL={v}: expected core, es or auto")))?,
+        (None, Err(_)) => GlApi::Auto,
+    };
+    Ok(Selection {
         device: set
             .device
             .or_else(|| std::env::var("WATTCAST_EGL_DEVICE").ok()),
         require_hardware: set.require_hardware
             || std::env::var("WATTCAST_REQUIRE_HARDWARE").is_ok_and(|v| v == "1"),
-    }
+        api: Some(api),
+        perturb: set.perturb || std::env::var("WATTCAST_GPU_PERTURB").is_ok_and(|v| v == "1"),
+    })
 }
 
 /// Whether a GL renderer string names a software rasteriser.
@@ -86,8 +145,8 @@ pub struct GlInfo {
     pub max_viewport_dims: (u32, u32),
     /// `GL_MAX_DRAW_BUFFERS` (the traversal passes need 4).
     pub max_draw_buffers: u32,
-    /// Whether `GL_TIME_ELAPSED` timer queries work (core 3.3 or `GL_ARB_timer_query`, and a
-    /// query counter with more than 0 bits).
+    /// Whether `GL_TIMESTAMP` counters work (core 3.3 or `GL_ARB_timer_query`, ES with
+    /// `GL_EXT_disjoint_timer_query`).
     pub timer_query: bool,
     /// Double precision in shaders (GLSL 4.00 or `GL_ARB_gpu_shader_fp64`): the ray
     /// generation pass then computes directions in float64 exactly as the CPU does.
@@ -98,6 +157,17 @@ pub struct GlInfo {
     /// `layout(early_fragment_tests)` (4.20 or `GL_ARB_shader_image_load_store`): finished
     /// rays are masked by the stencil test before the traversal shader runs.
     pub early_fragment_tests: bool,
+    /// An OpenGL ES context (`--gl es`, or `auto` where the device has no core profile).
+    pub es: bool,
+    /// The shaders are built with perturbed division ([`Selection::perturb`]).
+    pub perturbed: bool,
+    /// Occlusion queries count samples (`GL_SAMPLES_PASSED`, desktop GL); ES has only
+    /// `GL_ANY_SAMPLES_PASSED_CONSERVATIVE`, so the unfinished rays are counted from the
+    /// read-back instead.
+    pub sample_counts: bool,
+    /// Float colour buffers can be rendered to (desktop GL 3.0; ES with
+    /// `GL_EXT_color_buffer_float`).
+    pub color_buffer_float: bool,
     /// A software rasteriser on the CPU's own cores (the device lists
     /// `EGL_MESA_device_software`, or [`software_renderer`] says so of its renderer).
     pub software: bool,
@@ -107,6 +177,21 @@ pub struct GlInfo {
 }
 
 impl GlInfo {
+    /// Whether the ray generation pass computes in float64 (the CPU's rays bit for bit): the
+    /// GPU has float64 and `WATTCAST_GPU_FP32_RAYS=1` (float32 rays, to measure what exact
+    /// rays are worth) is not set.
+    pub fn fp64_rays(&self) -> bool {
+        self.fp64 && std::env::var_os("WATTCAST_GPU_FP32_RAYS").is_none()
+    }
+
+    /// Whether the GPU's frames are the CPU's bit for bit, ids and depths: on Mesa's
+    /// llvmpipe (correctly rounded division, denormals kept, `precise` honoured) with
+    /// float64 rays and unperturbed shaders. Elsewhere they agree within the float error
+    /// bound of `study::accuracy::agreement`.
+    pub fn bit_exact(&self) -> bool {
+        self.renderer.contains("llvmpipe") && self.fp64_rays() && !self.perturbed
+    }
+
     /// The largest image (width, height) the passes can render: every render target is a
     /// texture (`GL_MAX_TEXTURE_SIZE`) or a renderbuffer (`GL_MAX_RENDERBUFFER_SIZE`), and
     /// the quad covers it through one viewport (`GL_MAX_VIEWPORT_DIMS`).
@@ -164,7 +249,16 @@ impl fmt::Display for GlInfo {
             writeln!(f, "EGL devices:       {}", self.egl_devices.join("; "))?;
         }
         writeln!(f, "EGL version:       {}", self.egl_version)?;
-        writeln!(f, "GL version:        {}", self.gl_version)?;
+        writeln!(
+            f,
+            "GL version:        {}{}",
+            self.gl_version,
+            if self.es && !self.gl_version.starts_with("OpenGL ES") {
+                " (OpenGL ES)"
+            } else {
+                ""
+            }
+        )?;
         writeln!(
             f,
             "GL renderer:       {}{}",
@@ -186,6 +280,9 @@ impl fmt::Display for GlInfo {
         )?;
         writeln!(f, "timer queries:     {}", yn(self.timer_query))?;
         writeln!(f, "shader float64:    {}", yn(self.fp64))?;
+        if self.perturbed {
+            writeln!(f, "perturbed:         yes (float32 division, reciprocal and normalize off by one ulp)")?;
+        }
         writeln!(f, "GLSL precise:      {}", yn(self.precise))?;
         write!(f, "early frag tests:  {}", yn(self.early_fragment_tests))
     }
@@ -291,29 +388,43 @@ fn attempt_order(devices: &[Device], labels: &[String], sel: &Selection) -> Resu
     }
 }
 
+/// `GL_VENDOR`, `GL_RENDERER` and `GL_VERSION` of a context, or why none could be made.
+pub type ContextReport = std::result::Result<(String, String, String), String>;
+
 /// One EGL device as `info --devices` lists it.
 #[derive(Clone, Debug)]
 pub struct DeviceReport {
     pub label: String,
-    /// `GL_VENDOR`, `GL_RENDERER`, `GL_VERSION` (the driver's version is in it), or why no
-    /// context could be made on it.
-    pub gl: std::result::Result<(String, String, String), String>,
+    /// For each API tried (the selection's: core and ES for `auto`): `GL_VENDOR`,
+    /// `GL_RENDERER`, `GL_VERSION` (the driver's version is in it), or why no context could
+    /// be made on it.
+    pub gl: Vec<(GlApi, ContextReport)>,
     pub software: bool,
 }
 
-/// Every EGL device with the GL context it gives (`wattcast info --devices`).
+/// Every EGL device with the GL contexts it gives (`wattcast info --devices`).
 pub fn list_devices() -> Result<Vec<DeviceReport>> {
+    let sel = selection()?;
     let (devices, labels) = devices()?;
+    let apis = sel.api.unwrap_or_default().attempts();
     Ok(devices
         .iter()
         .zip(labels)
         .map(|(d, label)| {
-            let gl = GlContext::open_device(d).map(|(gl, _c, _d, _v)| {
-                let i = query_info(&gl);
-                (i.vendor, i.renderer, i.gl_version)
-            });
-            let software =
-                device_software(d) || gl.as_ref().is_ok_and(|(_, r, _)| software_renderer(r));
+            let gl: Vec<_> = apis
+                .iter()
+                .map(|&api| {
+                    let got = open_device(d, api).map(|o| {
+                        let i = query_info(&o.gl, api);
+                        (i.vendor, i.renderer, i.gl_version)
+                    });
+                    (api, got)
+                })
+                .collect();
+            let software = device_software(d)
+                || gl
+                    .iter()
+                    .any(|(_, g)| g.as_ref().is_ok_and(|(_, r, _)| software_renderer(r)));
             DeviceReport {
                 label,
                 gl,
@@ -323,87 +434,140 @@ pub fn list_devices() -> Result<Vec<DeviceReport>> {
         .collect())
 }
 
+/// What a context of `api` needs, or why this one falls short.
+fn check_api(info: &GlInfo) -> std::result::Result<(), String> {
+    match info.es {
+        false if info.gl < (3, 3) => Err(format!("OpenGL {} is older than 3.3", info.gl_version)),
+        true if info.gl < (3, 0) => Err(format!("{} is older than OpenGL ES 3.0", info.gl_version)),
+        true if !info.color_buffer_float => Err(format!(
+            "{} lacks GL_EXT_color_buffer_float, which the float (RGBA32F) render targets need",
+            info.gl_version
+        )),
+        _ => Ok(()),
+    }
+}
+
 impl GlContext {
-    /// Open a headless context on the selected EGL device, or the best one (see the module
-    /// comment).
+    /// Open a headless context on the selected EGL device, or the best one, with the selected
+    /// API (see the module comment).
     pub fn open() -> Result<GlContext> {
-        let sel = selection();
+        Self::open_with(&selection()?)
+    }
+
+    /// [`GlContext::open`] with `sel` in place of the process's selection (tests open every
+    /// profile in one process).
+    pub fn open_with(sel: &Selection) -> Result<GlContext> {
         let (devices, labels) = devices()?;
         let mut failures = Vec::new();
-        for k in attempt_order(&devices, &labels, &sel)? {
-            match Self::open_device(&devices[k]) {
-                Ok((gl, context, display, egl_version)) => {
-                    let mut info = query_info(&gl);
-                    info.egl_version = egl_version;
-                    info.egl_device = labels[k].clone();
-                    info.software =
-                        device_software(&devices[k]) || software_renderer(&info.renderer);
-                    info.pci_bus_id = pci_bus_id(&devices[k]);
-                    info.egl_devices = labels
-                        .iter()
-                        .enumerate()
-                        .map(|(j, l)| if j == k { format!("{l} *") } else { l.clone() })
-                        .collect();
-                    if info.gl < (3, 3) {
-                        failures.push(format!(
-                            "{}: OpenGL {} is older than 3.3",
-                            labels[k], info.gl_version
-                        ));
+        for k in attempt_order(&devices, &labels, sel)? {
+            for &api in sel.api.unwrap_or_default().attempts() {
+                let opened = open_device(&devices[k], api).and_then(|o| {
+                    let mut info = describe(&o, &devices[k], &labels, k, api);
+                    info.perturbed = sel.perturb;
+                    check_api(&info).map(|()| (o, info))
+                });
+                let (o, info) = match opened {
+                    Ok(x) => x,
+                    Err(e) => {
+                        failures.push(format!("{} ({}): {e}", labels[k], api.name()));
                         continue;
                     }
-                    if sel.require_hardware && info.software {
-                        return Err(Error::unavailable(format!(
-                            "--require-hardware: the GL renderer is {} on {}, a software rasteriser running on the CPU's cores",
-                            info.renderer, labels[k]
-                        )));
-                    }
-                    return Ok(GlContext {
-                        gl,
-                        info,
-                        _context: context,
-                        _display: display,
-                    });
+                };
+                if sel.require_hardware && info.software {
+                    return Err(Error::unavailable(format!(
+                        "--require-hardware: the GL renderer is {} on {}, a software rasteriser running on the CPU's cores",
+                        info.renderer, labels[k]
+                    )));
                 }
-                Err(e) => failures.push(format!("{}: {e}", labels[k])),
+                return Ok(GlContext {
+                    gl: o.gl,
+                    info,
+                    _context: o.context,
+                    _display: o.display,
+                });
             }
         }
+        let want = match sel.api.unwrap_or_default() {
+            GlApi::Core => "an OpenGL 3.3 core context",
+            GlApi::Es => "an OpenGL ES 3 context",
+            GlApi::Auto => "an OpenGL 3.3 core or OpenGL ES 3 context",
+        };
         Err(Error::unavailable(format!(
-            "no EGL device gave an OpenGL 3.3 core context ({}): {INSTALL_HINT}",
+            "no EGL device gave {want} ({}): {INSTALL_HINT}",
             failures.join("; ")
         )))
     }
+}
 
-    fn open_device(
-        device: &Device,
-    ) -> std::result::Result<(glow::Context, PossiblyCurrentContext, Display, String), String> {
-        // SAFETY: no native display handle is passed; the device comes from EGL itself.
-        let display = unsafe { Display::with_device(device, None) }.map_err(|e| e.to_string())?;
-        let template = ConfigTemplateBuilder::new()
-            .with_surface_type(ConfigSurfaceTypes::empty())
-            .with_api(Api::OPENGL)
-            .build();
-        // SAFETY: the template asks for no surface type, so no native window is involved.
-        let config = unsafe { display.find_configs(template) }
-            .map_err(|e| format!("no EGL config: {e}"))?
-            .next()
-            .ok_or("no EGL config for a surfaceless OpenGL context")?;
-        let attrs = ContextAttributesBuilder::new()
-            .with_profile(GlProfile::Core)
-            .with_context_api(ContextApi::OpenGl(Some(Version::new(3, 3))))
-            .build(None);
-        // SAFETY: the config belongs to this display.
-        let context = unsafe { display.create_context(&config, &attrs) }
-            .map_err(|e| format!("cannot create an OpenGL 3.3 core context: {e}"))?;
-        let context = context
-            .make_current_surfaceless()
-            .map_err(|e| format!("cannot make the context current without a surface: {e}"))?;
-        // SAFETY: the context is current on this thread; the loader returns its functions.
-        let gl = unsafe {
-            glow::Context::from_loader_function_cstr(|s| display.get_proc_address(s) as *const _)
-        };
-        let egl_version = display.version_string();
-        Ok((gl, context, display, egl_version))
-    }
+/// What a context opened on device `k` reports, with the device's names.
+fn describe(o: &Opened, d: &Device, labels: &[String], k: usize, api: GlApi) -> GlInfo {
+    let mut info = query_info(&o.gl, api);
+    info.egl_version = o.egl_version.clone();
+    info.egl_device = labels[k].clone();
+    info.software = device_software(d) || software_renderer(&info.renderer);
+    info.pci_bus_id = pci_bus_id(d);
+    info.egl_devices = labels
+        .iter()
+        .enumerate()
+        .map(|(j, l)| if j == k { format!("{l} *") } else { l.clone() })
+        .collect();
+    info
+}
+
+/// A current context on one device, before its limits are checked.
+struct Opened {
+    gl: glow::Context,
+    context: PossiblyCurrentContext,
+    display: Display,
+    egl_version: String,
+}
+
+/// A surfaceless context of `api` on `device`, made current.
+fn open_device(device: &Device, api: GlApi) -> std::result::Result<Opened, String> {
+    // SAFETY: no native display handle is passed; the device comes from EGL itself.
+    let display = unsafe { Display::with_device(device, None) }.map_err(|e| e.to_string())?;
+    let (config_api, context_api, what) = match api {
+        GlApi::Es => (
+            Api::GLES3,
+            ContextApi::Gles(Some(Version::new(3, 0))),
+            "an OpenGL ES 3 context",
+        ),
+        _ => (
+            Api::OPENGL,
+            ContextApi::OpenGl(Some(Version::new(3, 3))),
+            "an OpenGL 3.3 core context",
+        ),
+    };
+    let template = ConfigTemplateBuilder::new()
+        .with_surface_type(ConfigSurfaceTypes::empty())
+        .with_api(config_api)
+        .build();
+    // SAFETY: the template asks for no surface type, so no native window is involved.
+    let config = unsafe { display.find_configs(template) }
+        .map_err(|e| format!("no EGL config: {e}"))?
+        .next()
+        .ok_or(format!("no EGL config for a surfaceless context of {what}"))?;
+    let attrs = ContextAttributesBuilder::new()
+        .with_profile(GlProfile::Core)
+        .with_context_api(context_api)
+        .build(None);
+    // SAFETY: the config belongs to this display.
+    let context = unsafe { display.create_context(&config, &attrs) }
+        .map_err(|e| format!("cannot create {what}: {e}"))?;
+    let context = context
+        .make_current_surfaceless()
+        .map_err(|e| format!("cannot make the context current without a surface: {e}"))?;
+    // SAFETY: the context is current on this thread; the loader returns its functions.
+    let gl = unsafe {
+        glow::Context::from_loader_function_cstr(|s| display.get_proc_address(s) as *const _)
+    };
+    let egl_version = display.version_string();
+    Ok(Opened {
+        gl,
+        context,
+        display,
+        egl_version,
+    })
 }
 
 fn parse_version(s: &str) -> (u32, u32) {
@@ -414,27 +578,53 @@ fn parse_version(s: &str) -> (u32, u32) {
     (it.next().unwrap_or(0), it.next().unwrap_or(0))
 }
 
-fn query_info(gl: &glow::Context) -> GlInfo {
+/// Whether `GL_TIMESTAMP` counters work: desktop 3.3 or `GL_ARB_timer_query`, or ES with
+/// `GL_EXT_disjoint_timer_query`, and a counter that takes a timestamp without an error.
+///
+/// # Safety
+/// A current context.
+unsafe fn timer_works(
+    gl: &glow::Context,
+    es: bool,
+    v: (u32, u32),
+    has: &dyn Fn(&str) -> bool,
+) -> bool {
+    let offered = match es {
+        true => has("GL_EXT_disjoint_timer_query"),
+        false => v >= (3, 3) || has("GL_ARB_timer_query"),
+    };
+    if !offered {
+        return false;
+    }
+    unsafe {
+        let Ok(q) = gl.create_query() else {
+            return false;
+        };
+        while gl.get_error() != glow::NO_ERROR {}
+        gl.query_counter(q, glow::TIMESTAMP);
+        let _ = query_u64(gl, q);
+        gl.delete_query(q);
+        gl.get_error() == glow::NO_ERROR
+    }
+}
+
+fn query_info(gl: &glow::Context, api: GlApi) -> GlInfo {
     // SAFETY: plain state queries on the current context.
     unsafe {
         let gl_version = gl.get_parameter_string(glow::VERSION);
+        let es = api == GlApi::Es || gl_version.starts_with("OpenGL ES");
         let v = parse_version(&gl_version);
         let ext = gl.supported_extensions();
         let has = |e: &str| ext.contains(e);
-        let timer_bits = if v >= (3, 3) || has("GL_ARB_timer_query") {
-            match gl.create_query() {
-                Ok(q) => {
-                    while gl.get_error() != glow::NO_ERROR {}
-                    gl.begin_query(glow::TIME_ELAPSED, q);
-                    gl.end_query(glow::TIME_ELAPSED);
-                    let _ = query_u64(gl, q);
-                    gl.delete_query(q);
-                    gl.get_error() == glow::NO_ERROR
-                }
-                Err(_) => false,
-            }
-        } else {
-            false
+        let (fp64, precise, early) = match es {
+            // GLSL ES has no float64; `precise` is GLSL ES 3.20 (or EXT_gpu_shader5), early
+            // fragment tests GLSL ES 3.10.
+            true => (false, v >= (3, 2), v >= (3, 1)),
+            false => (
+                v >= (4, 0) || has("GL_ARB_gpu_shader_fp64"),
+                v >= (4, 0) || has("GL_ARB_gpu_shader5"),
+                v >= (4, 2) || has("GL_ARB_shader_image_load_store"),
+            ),
         };
         GlInfo {
             egl_device: String::new(),
@@ -445,6 +635,8 @@ fn query_info(gl: &glow::Context) -> GlInfo {
             glsl_version: gl.get_parameter_string(glow::SHADING_LANGUAGE_VERSION),
             gl_version,
             gl: v,
+            es,
+            perturbed: false,
             max_texture_size: gl.get_parameter_i32(glow::MAX_TEXTURE_SIZE).max(0) as u32,
             max_renderbuffer_size: gl.get_parameter_i32(glow::MAX_RENDERBUFFER_SIZE).max(0) as u32,
             max_viewport_dims: {
@@ -453,10 +645,12 @@ fn query_info(gl: &glow::Context) -> GlInfo {
                 (d[0].max(0) as u32, d[1].max(0) as u32)
             },
             max_draw_buffers: gl.get_parameter_i32(glow::MAX_DRAW_BUFFERS).max(0) as u32,
-            timer_query: timer_bits,
-            fp64: v >= (4, 0) || has("GL_ARB_gpu_shader_fp64"),
-            precise: v >= (4, 0) || has("GL_ARB_gpu_shader5"),
-            early_fragment_tests: v >= (4, 2) || has("GL_ARB_shader_image_load_store"),
+            timer_query: timer_works(gl, es, v, &has),
+            fp64,
+            precise,
+            early_fragment_tests: early,
+            sample_counts: !es,
+            color_buffer_float: !es || has("GL_EXT_color_buffer_float"),
             software: false,
             pci_bus_id: None,
         }
@@ -487,7 +681,13 @@ pub unsafe fn query_u64(gl: &glow::Context, q: glow::Query) -> u64 {
 /// — is reported as unavailable rather than printed.
 pub struct GpuTimer {
     q: [glow::Query; 2],
+    /// ES (`GL_EXT_disjoint_timer_query`): a disjoint operation (a clock change, a power
+    /// state) voids the timing, as `GL_GPU_DISJOINT_EXT` says.
+    es: bool,
 }
+
+/// `GL_GPU_DISJOINT_EXT` (`GL_EXT_disjoint_timer_query`; glow has no name for it).
+const GPU_DISJOINT_EXT: u32 = 0x8FBB;
 
 impl GpuTimer {
     /// Start timing (None when the context has no timer queries).
@@ -505,8 +705,16 @@ impl GpuTimer {
                     return None;
                 }
             };
+            if info.es {
+                // Reading the flag clears it: a disjoint operation before the frame is not
+                // the frame's.
+                let _ = gl.get_parameter_i32(GPU_DISJOINT_EXT);
+            }
             gl.query_counter(a, glow::TIMESTAMP);
-            Some(GpuTimer { q: [a, b] })
+            Some(GpuTimer {
+                q: [a, b],
+                es: info.es,
+            })
         }
     }
 
@@ -525,6 +733,11 @@ impl GpuTimer {
             gl.delete_query(self.q[1]);
             r
         };
+        // SAFETY: a state query.
+        if self.es && unsafe { gl.get_parameter_i32(GPU_DISJOINT_EXT) } != 0 {
+            log::warn!("GPU timer: a disjoint operation during the frame, not reported");
+            return None;
+        }
         let ms = b.checked_sub(a)? as f64 * 1e-6;
         if ms <= 0.0 || ms > wall_ms * 1.05 + 0.5 {
             log::warn!(

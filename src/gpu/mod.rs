@@ -308,7 +308,16 @@ pub struct GpuSession {
 impl GpuSession {
     /// Open a headless context (EGL device platform, surfaceless).
     pub fn open() -> Result<GpuSession> {
-        let ctx = GlContext::open()?;
+        Self::from_context(GlContext::open()?)
+    }
+
+    /// [`GpuSession::open`] on the device, API and rounding of `sel` rather than the
+    /// process's selection (tests compare the profiles in one process).
+    pub fn open_with(sel: &context::Selection) -> Result<GpuSession> {
+        Self::from_context(GlContext::open_with(sel)?)
+    }
+
+    fn from_context(ctx: GlContext) -> Result<GpuSession> {
         let progs = Programs::new(&ctx.gl)?;
         Ok(GpuSession {
             progs,
@@ -321,7 +330,8 @@ impl GpuSession {
         })
     }
 
-    /// "OpenGL 4.5 (Core Profile) Mesa ..., llvmpipe ...": the renderer every report names.
+    /// "OpenGL 4.5 (Core Profile) Mesa ..., llvmpipe ..." (or "OpenGL ES 3.2 Mesa ...,
+    /// llvmpipe ..."): the renderer every report names.
     /// How many structures this session has packed and uploaded: a frame of a structure
     /// already uploaded (at the same texture width) adds none.
     pub fn uploads(&self) -> u64 {
@@ -330,7 +340,16 @@ impl GpuSession {
 
     pub fn renderer(&self) -> String {
         let i = &self.ctx.info;
-        format!("OpenGL {}, {}", i.gl_version, i.renderer)
+        let perturbed = if i.perturbed {
+            " (perturbed division)"
+        } else {
+            ""
+        };
+        match i.gl_version.starts_with("OpenGL") {
+            // "OpenGL ES 3.2 Mesa 22.3.6": ES names itself.
+            true => format!("{}, {}{perturbed}", i.gl_version, i.renderer),
+            false => format!("OpenGL {}, {}{perturbed}", i.gl_version, i.renderer),
+        }
     }
 
     /// Everything `wattcast info` prints (its `Display` is one line per item).

@@ -56,7 +56,7 @@
 //! Every program's uniforms are declared here ([`ProgramSpec`]s) and looked up when it is
 //! linked; the samplers get their texture units from their place in the list.
 
-use super::context::{query_u64, FrameClock, GlInfo};
+use super::context::{FrameClock, GlInfo};
 use super::layout::texels::{
     as_bytes_mut, new_texture, GlTexture, IndexCoding, TexFormat, CHANNELS, RAY_D, RAY_INV, RAY_O,
     RGBA32F, U_TRI,
@@ -390,7 +390,8 @@ unsafe fn new_fbo(
             );
         }
         if colors.is_empty() {
-            gl.draw_buffer(glow::NONE);
+            // glDrawBuffers, not glDrawBuffer: OpenGL ES has only the former.
+            gl.draw_buffers(&[glow::NONE]);
             gl.read_buffer(glow::NONE);
         } else {
             gl.draw_buffers(&color_attachments(colors.len()));
@@ -720,7 +721,8 @@ unsafe fn read_pixels(
 }
 
 /// Read an RGBA32F (`channels` 4) or R32F (1) colour attachment `attachment` of `fbo`, rows
-/// bottom-up as GL stores them.
+/// bottom-up as GL stores them. Read as RGBA floats either way: the one float format
+/// OpenGL ES guarantees `glReadPixels` (an R32F attachment reads as `(r, 0, 0, 1)`).
 ///
 /// # Safety
 /// `fbo` must be complete with such an attachment of the targets' size.
@@ -732,11 +734,13 @@ pub unsafe fn read_f32(
     h: u32,
     channels: usize,
 ) -> Vec<f32> {
-    let mut v = vec![0f32; w as usize * h as usize * channels];
-    let format = if channels == 4 { glow::RGBA } else { glow::RED };
-    let how = (format, glow::FLOAT, 4);
+    let mut v = vec![0f32; w as usize * h as usize * 4];
+    let how = (glow::RGBA, glow::FLOAT, 4);
     unsafe { read_pixels(gl, (fbo, attachment), (w, h), how, as_bytes_mut(&mut v)) };
-    v
+    match channels {
+        4 => v,
+        _ => v.into_iter().step_by(4).collect(),
+    }
 }
 
 /// Read the RGBA8 shade target, rows bottom-up.
@@ -938,6 +942,17 @@ impl Ring {
     }
 }
 
+/// The mark passes' occlusion query: `GL_SAMPLES_PASSED` counts the active rays; ES has only
+/// `GL_ANY_SAMPLES_PASSED_CONSERVATIVE` (0 when none is active, else non-zero, possibly even
+/// when none is: "conservative" allows a false non-zero, never a false 0), so there the
+/// count of rays left unfinished comes from the read-back.
+fn occlusion_target(info: &GlInfo) -> u32 {
+    match info.sample_counts {
+        true => glow::SAMPLES_PASSED,
+        false => glow::ANY_SAMPLES_PASSED_CONSERVATIVE,
+    }
+}
+
 /// The 8-bit stencil value at which active rays are renumbered before it wraps.
 const STENCIL_WRAP: i32 = 255;
 
@@ -980,11 +995,18 @@ pub fn cast(
         gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, None);
         gl_check(gl, &format!("the {} passes", c.data.pass.program.frag))?;
         let (frame, unfinished_px) = read_back(gl, t, c, opts, active)?;
+        // Without sample counts the last query said only "some" (or, conservatively,
+        // nothing at all): the read-back's unfinished pixels are the count.
+        let unfinished = match info.sample_counts {
+            true => active,
+            false => unfinished_px.len() as u64,
+        };
+        debug_assert!(!info.sample_counts || active == 0 || active == unfinished_px.len() as u64);
         Ok(GpuFrame {
             frame,
             passes,
             idle_passes,
-            unfinished: active,
+            unfinished,
             unfinished_px,
             gpu_ms,
             wall_ms,
@@ -1140,7 +1162,9 @@ impl Pipeline<'_> {
                     cur = 1;
                 }
             }
-            ring.read(unsafe { query_u64(gl, queries.get(ring.read)) });
+            ring.read(unsafe {
+                gl.get_query_parameter_u32(queries.get(ring.read), glow::QUERY_RESULT)
+            } as u64);
         }
         unsafe { gl.disable(glow::STENCIL_TEST) };
         Ok(ring.passes())
@@ -1199,10 +1223,11 @@ impl Pipeline<'_> {
         }
         let p = self.use_(&MARK)?;
         p.bind(gl, U_RESULT, t.result)?;
+        let target = occlusion_target(self.info);
         unsafe {
-            gl.begin_query(glow::SAMPLES_PASSED, occlusion);
+            gl.begin_query(target, occlusion);
             quad(gl, vao);
-            gl.end_query(glow::SAMPLES_PASSED);
+            gl.end_query(target);
         }
         Ok(())
     }

@@ -58,18 +58,53 @@ fn source_name(number: usize) -> String {
 
 /// The `#version` line and capability switches for this context.
 pub fn version_header(info: &GlInfo) -> String {
-    let mut s = String::new();
+    let mut s = match info.es {
+        true => es_version(info),
+        false => core_version(info),
+    };
+    if !info.precise {
+        s.push_str("#define precise\n");
+    }
+    if info.fp64_rays() {
+        s.push_str("#define HAVE_FP64 1\n");
+    }
+    if info.early_fragment_tests {
+        s.push_str("#define EARLY_TESTS layout(early_fragment_tests) in;\n");
+    } else {
+        s.push_str("#define EARLY_TESTS\n");
+    }
+    s.push_str(float_ops(info.perturbed));
+    s
+}
+
+/// `DIV(a, b)`, `RCP(x)` and `NORMALIZE(v)`: every float32 division, reciprocal and
+/// `normalize` of the passes goes through these. Plain, they are the operators (correctly
+/// rounded where the GPU is IEEE, as llvmpipe is). Perturbed (`WATTCAST_GPU_PERTURB=1`),
+/// each finite non-zero result has its last mantissa bit flipped: one ulp up or down,
+/// decided by the value itself, so deterministic, as a GPU whose division is approximate
+/// (NVIDIA's GLSL `/` is within 2.5 ulp) rounds. Float64 operations stay IEEE, as on the
+/// GPUs that have float64.
+fn float_ops(perturbed: bool) -> &'static str {
+    match perturbed {
+        false => "#define DIV(a, b) ((a) / (b))\n#define RCP(x) (1.0 / (x))\n#define NORMALIZE(v) normalize(v)\n",
+        true => concat!(
+            "float wc_ulp(float x) { return (isinf(x) || isnan(x) || x == 0.0) ? x : uintBitsToFloat(floatBitsToUint(x) ^ 1u); }\n",
+            "vec3 wc_ulp(vec3 v) { return vec3(wc_ulp(v.x), wc_ulp(v.y), wc_ulp(v.z)); }\n",
+            "#define DIV(a, b) wc_ulp((a) / (b))\n#define RCP(x) wc_ulp(1.0 / (x))\n#define NORMALIZE(v) wc_ulp(normalize(v))\n",
+        ),
+    }
+}
+
+/// Desktop GLSL: the newest version the passes use, extensions for what older ones lack.
+fn core_version(info: &GlInfo) -> String {
     let (v, ext) = if info.gl >= (4, 2) {
         ("420 core", Vec::new())
     } else if info.gl >= (4, 0) {
-        (
-            "400 core",
-            if info.early_fragment_tests {
-                vec!["GL_ARB_shader_image_load_store"]
-            } else {
-                vec![]
-            },
-        )
+        let e = match info.early_fragment_tests {
+            true => vec!["GL_ARB_shader_image_load_store"],
+            false => vec![],
+        };
+        ("400 core", e)
     } else {
         let mut e = Vec::new();
         if info.precise {
@@ -83,24 +118,25 @@ pub fn version_header(info: &GlInfo) -> String {
         }
         ("330 core", e)
     };
-    s.push_str(&format!("#version {v}\n"));
+    let mut s = format!("#version {v}\n");
     for e in ext {
         s.push_str(&format!("#extension {e} : require\n"));
     }
-    if !info.precise {
-        s.push_str("#define precise\n");
-    }
-    // WATTCAST_GPU_FP32_RAYS=1 makes the ray generation pass use float32 even where float64
-    // exists (to measure what exact rays are worth).
-    if info.fp64 && std::env::var_os("WATTCAST_GPU_FP32_RAYS").is_none() {
-        s.push_str("#define HAVE_FP64 1\n");
-    }
-    if info.early_fragment_tests {
-        s.push_str("#define EARLY_TESTS layout(early_fragment_tests) in;\n");
-    } else {
-        s.push_str("#define EARLY_TESTS\n");
-    }
     s
+}
+
+/// GLSL ES: 3.20 (`precise`), 3.10 (early fragment tests) or 3.00, with every float, integer
+/// and sampler in high precision (the passes' data are float32 and 32-bit integers), and
+/// `GLSL_ES` defined for the few lines that differ.
+fn es_version(info: &GlInfo) -> String {
+    let v = match info.gl {
+        v if v >= (3, 2) => "320",
+        (3, 1) => "310",
+        _ => "300",
+    };
+    format!(
+        "#version {v} es\n#define GLSL_ES 1\nprecision highp float;\nprecision highp int;\nprecision highp sampler2D;\n"
+    )
 }
 
 /// Lines of file `number` are numbered from `number * LINE_TAG` on: some drivers (Mesa 22)

@@ -243,6 +243,136 @@ pub fn compare_capped(
     Ok(m)
 }
 
+/// How a frame `got` agrees with a frame `want` of the same rays: the rule by which the GPU
+/// "agrees with the CPU" in every GPU test, on any GPU. Pixel by pixel:
+/// - **same**: both miss, or both hit the same primitive `p` at distances within
+///   `2 B(p)` of each other (`B` = [`mt_t_error_bound`] of the pixel's ray: float32 gives
+///   each `t` to within `B`);
+/// - **same surface**: both hit, different primitives with the same three vertices, within
+///   that bound (the scanned models hold duplicated faces, which no rounding can order:
+///   the dragon has some hundreds), counted as the same;
+/// - **tie**: both hit, different primitives, within `2 (B(a) + B(b))`: the accuracy
+///   command's tie, with `want` in the reference's place (float32 cannot order them);
+/// - **differs**: anything else (a hit against a miss, or hits beyond the bound).
+///
+/// `bit_equal` counts the pixels whose primitive and depth bits are `want`'s: all of them
+/// where the renderer is [`crate::gpu::context::GlInfo::bit_exact`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Agreement {
+    pub pixels: usize,
+    pub same: usize,
+    pub same_surface: usize,
+    pub ties: usize,
+    pub differs: usize,
+    pub bit_equal: usize,
+}
+
+impl Agreement {
+    /// The share of pixels that are the same (the same surface included).
+    pub fn share(&self) -> f64 {
+        (self.same + self.same_surface) as f64 / self.pixels.max(1) as f64
+    }
+
+    /// The share of pixels bit for bit equal.
+    pub fn bit_share(&self) -> f64 {
+        self.bit_equal as f64 / self.pixels.max(1) as f64
+    }
+}
+
+impl std::fmt::Display for Agreement {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} of {} pixels the same ({:.4}%; {} of them duplicated faces), {} ties, {} differ, {} bit for bit",
+            self.same + self.same_surface,
+            self.pixels,
+            100.0 * self.share(),
+            self.same_surface,
+            self.ties,
+            self.differs,
+            self.bit_equal
+        )
+    }
+}
+
+/// Whether triangles `a` and `b` of `mesh` have the same three vertices (in any order).
+fn same_vertices(mesh: &Mesh, a: u32, b: u32) -> bool {
+    match (mesh.tris.get(a as usize), mesh.tris.get(b as usize)) {
+        (Some(x), Some(y)) => x.v.iter().all(|v| y.v.contains(v)),
+        _ => false,
+    }
+}
+
+/// One ray's verdict under the rule of [`Agreement`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Verdict {
+    Same,
+    SameSurface,
+    Tie,
+    Differs,
+}
+
+/// The verdict on `got` against `want` (primitive, float32 `t`) for `ray` on `mesh` (the
+/// rule of [`Agreement`]).
+pub fn verdict(
+    mesh: &Mesh,
+    ray: &Ray64,
+    want: Option<(u32, f32)>,
+    got: Option<(u32, f32)>,
+) -> Verdict {
+    let bound = |id: u32| {
+        mesh.tris
+            .get(id as usize)
+            .map_or(0.0, |t| mt_t_error_bound(ray, t))
+    };
+    match (want, got) {
+        (None, None) => Verdict::Same,
+        (Some((p, tp)), Some((q, tq))) => {
+            let gap = (tp as f64 - tq as f64).abs();
+            if p == q && gap <= 2.0 * bound(p) {
+                Verdict::Same
+            } else if p != q && gap <= 2.0 * (bound(p) + bound(q)) {
+                match same_vertices(mesh, p, q) {
+                    true => Verdict::SameSurface,
+                    false => Verdict::Tie,
+                }
+            } else {
+                Verdict::Differs
+            }
+        }
+        _ => Verdict::Differs,
+    }
+}
+
+/// [`Agreement`] of `got` with `want`, both frames of `cam`'s rays on `mesh`.
+pub fn agreement(mesh: &Mesh, cam: &RayGen, want: &Frame, got: &Frame) -> Result<Agreement> {
+    if (want.width, want.height) != (got.width, got.height) {
+        return Err(Error::other(format!(
+            "agreement: frame {}x{} against {}x{}",
+            got.width, got.height, want.width, want.height
+        )));
+    }
+    let mut a = Agreement {
+        pixels: want.prim.len(),
+        ..Default::default()
+    };
+    let w = want.width;
+    let hit = |f: &Frame, k: usize| (f.prim[k] != MISS).then(|| (f.prim[k], f.depth[k]));
+    for k in 0..want.prim.len() {
+        let (p, q) = (hit(want, k), hit(got, k));
+        let bits = |h: Option<(u32, f32)>| h.map(|(p, t)| (p, t.to_bits()));
+        a.bit_equal += (bits(p) == bits(q)) as usize;
+        let ray = Ray64::from_ray(&cam.ray(k as u32 % w, k as u32 / w));
+        match verdict(mesh, &ray, p, q) {
+            Verdict::Same => a.same += 1,
+            Verdict::SameSurface => a.same_surface += 1,
+            Verdict::Tie => a.ties += 1,
+            Verdict::Differs => a.differs += 1,
+        }
+    }
+    Ok(a)
+}
+
 /// The filter options of `wattcast accuracy` and `wattcast stress`: `all` (`None`, the
 /// default) or one value each.
 ///
@@ -318,6 +448,9 @@ fn intersect_filter(s: &str) -> std::result::Result<Option<Intersect>, String> {
 /// `wattcast accuracy`.
 #[derive(clap::Args, Debug, Clone)]
 pub struct AccuracyArgs {
+    /// GPU: which EGL device and OpenGL API (--gpu-device, --require-hardware, --gl).
+    #[command(flatten)]
+    pub device: crate::study::config::DeviceArgs,
     /// A built-in scene or an .obj/.ply file.
     #[arg(long, default_value = "bunny")]
     pub scene: String,
@@ -557,6 +690,7 @@ pub fn table(rows: &[Row]) -> String {
 
 /// `wattcast accuracy`: print the table for every selected configuration.
 pub fn accuracy(args: &AccuracyArgs) -> Result<()> {
+    args.device.apply();
     let mesh_name = args.scene.clone();
     let (rows, notes) = run(args)?;
     println!("accuracy: scene {mesh_name}, {} (against the float64 reference; ties: different primitive within the float32 error bound on t)", args.size);

@@ -390,6 +390,11 @@ pub struct DeviceArgs {
     /// GPU: refuse a software renderer such as llvmpipe (also WATTCAST_REQUIRE_HARDWARE=1).
     #[arg(long)]
     pub require_hardware: bool,
+    /// GPU: the OpenGL API: core (desktop OpenGL 3.3, float64 ray generation where the GPU
+    /// has it), es (OpenGL ES 3, as on phones and single-board computers), or auto (core
+    /// where the device gives it, else ES; also WATTCAST_GL).
+    #[arg(long, value_enum)]
+    pub gl: Option<crate::gpu::context::GlApi>,
 }
 
 impl DeviceArgs {
@@ -398,6 +403,8 @@ impl DeviceArgs {
         crate::gpu::context::select(crate::gpu::context::Selection {
             device: self.gpu_device.clone(),
             require_hardware: self.require_hardware,
+            api: self.gl,
+            perturb: false,
         });
     }
 }

@@ -78,6 +78,9 @@ pub enum Hold {
 /// `wattcast coverage`.
 #[derive(clap::Args, Debug, Clone)]
 pub struct CoverageArgs {
+    /// GPU: which EGL device and OpenGL API (--gpu-device, --require-hardware, --gl).
+    #[command(flatten)]
+    pub device: crate::study::config::DeviceArgs,
     /// Scenes, comma-separated: built-in names or .obj/.ply paths; "all" is the five
     /// built-in scenes.
     #[arg(long, default_value = "all")]
@@ -203,6 +206,7 @@ fn coverage(mesh: &Mesh, cam: &RayGen) -> (f64, u64) {
 
 /// Run the sweep: every row is printed and appended to the CSV as it is measured.
 pub fn coverage_cmd(a: &CoverageArgs) -> Result<()> {
+    a.device.apply();
     let rows = run(a)?;
     summarize(&rows, a.tolerance);
     Ok(())

@@ -61,6 +61,9 @@ use std::time::Instant;
 /// `wattcast tradeoff`.
 #[derive(clap::Args, Debug, Clone)]
 pub struct TradeoffArgs {
+    /// GPU: which EGL device and OpenGL API (--gpu-device, --require-hardware, --gl).
+    #[command(flatten)]
+    pub device: crate::study::config::DeviceArgs,
     /// Scenes: built-in names or .obj/.ply files, space- or comma-separated (default:
     /// every built-in scene).
     #[arg(long, num_args = 1.., value_delimiter = ',')]
@@ -1312,6 +1315,7 @@ pub fn write_plots(rows: &[Row], dir: &Path, axis: ErrorAxis) -> Result<Vec<Path
 
 /// `wattcast tradeoff`.
 pub fn tradeoff(args: &TradeoffArgs) -> Result<()> {
+    args.device.apply();
     std::fs::create_dir_all(&args.out)
         .map_err(|e| Error::input(format!("--out: cannot create {}: {e}", args.out.display())))?;
     let rows = run(args, &mut |line| eprintln!("{line}"))?;

@@ -6,6 +6,7 @@
 use std::io::Write;
 use std::process::{Command, Output};
 use std::sync::Mutex;
+use wattcast::gpu::context::{GlApi, Selection};
 use wattcast::gpu::GpuSession;
 
 /// Run the `wattcast` binary with `args` (log output off), to the end.
@@ -111,6 +112,31 @@ static LOCK: Mutex<()> = Mutex::new(());
 pub fn with_gpu(f: impl FnOnce(&mut GpuSession)) {
     let _g = LOCK.lock().unwrap_or_else(|e| e.into_inner());
     match GpuSession::open() {
+        Ok(mut s) => f(&mut s),
+        Err(e) => skip(Need::Gpu, &this_test(), &no_gpu(&e)),
+    }
+}
+
+/// The GPU profiles every agreement test runs in: desktop core and OpenGL ES, each exact
+/// and with perturbed division (`WATTCAST_GPU_PERTURB`), named for the messages.
+pub fn profiles() -> Vec<(&'static str, Selection)> {
+    let sel = |api, perturb| Selection {
+        api: Some(api),
+        perturb,
+        ..Default::default()
+    };
+    vec![
+        ("core", sel(GlApi::Core, false)),
+        ("es", sel(GlApi::Es, false)),
+        ("core perturbed", sel(GlApi::Core, true)),
+        ("es perturbed", sel(GlApi::Es, true)),
+    ]
+}
+
+/// [`with_gpu`] on the profile `sel` (see [`profiles`]) instead of the process's selection.
+pub fn with_gpu_as(sel: &Selection, f: impl FnOnce(&mut GpuSession)) {
+    let _g = LOCK.lock().unwrap_or_else(|e| e.into_inner());
+    match GpuSession::open_with(sel) {
         Ok(mut s) => f(&mut s),
         Err(e) => skip(Need::Gpu, &this_test(), &no_gpu(&e)),
     }

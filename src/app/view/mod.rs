@@ -44,6 +44,9 @@ fn after_help() -> String {
 #[derive(clap::Args, Debug)]
 #[command(after_help = after_help())]
 pub struct ViewArgs {
+    /// GPU: which EGL device and OpenGL API (--gpu-device, --require-hardware, --gl).
+    #[command(flatten)]
+    pub device: crate::study::config::DeviceArgs,
     /// A built-in scene (triangle, toys, dragon, bunny, complex) or a path to an .obj/.ply
     /// file (n and b step through it and the built-in scenes).
     #[arg(long, default_value = "bunny")]
@@ -91,6 +94,7 @@ pub fn scene_list(spec: &str) -> (Vec<String>, usize) {
 
 /// Run `wattcast view`.
 pub fn view(args: &ViewArgs) -> Result<()> {
+    args.device.apply();
     let config = Config::new(args.unit, args.structure);
     let (w, h) = args.size.pair();
     if let Some(p) = &args.screenshot {

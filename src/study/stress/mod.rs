@@ -511,6 +511,9 @@ fn positive_seconds(s: &str) -> std::result::Result<Duration, String> {
 #[derive(clap::Args, Debug, Clone)]
 #[command(mut_arg("structure", |a| a.help("all, naive, grid, kd (with the Kd-restart rows) or bvh")))]
 pub struct StressArgs {
+    /// GPU: which EGL device and OpenGL API (--gpu-device, --require-hardware, --gl).
+    #[command(flatten)]
+    pub device: crate::study::config::DeviceArgs,
     /// The full sizes (quads up to N = 1024, longer fuzzing) instead of the quick ones.
     #[arg(long)]
     pub full: bool,
@@ -530,6 +533,7 @@ pub struct StressArgs {
 
 /// `wattcast stress`: print the table; fail (one line) when a "must" case fails.
 pub fn stress(args: &StressArgs) -> Result<()> {
+    args.device.apply();
     let sel = &args.select;
     if sel.configs().is_empty() {
         return Err(Error::input(
