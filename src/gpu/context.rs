@@ -162,8 +162,8 @@ pub struct GlInfo {
     /// The shaders are built with perturbed division ([`Selection::perturb`]).
     pub perturbed: bool,
     /// Occlusion queries count samples (`GL_SAMPLES_PASSED`, desktop GL); ES has only
-    /// `GL_ANY_SAMPLES_PASSED_CONSERVATIVE`, so the unfinished rays are counted from the
-    /// read-back instead.
+    /// `GL_ANY_SAMPLES_PASSED`, so the unfinished rays are counted from the read-back
+    /// instead.
     pub sample_counts: bool,
     /// Float colour buffers can be rendered to (desktop GL 3.0; ES with
     /// `GL_EXT_color_buffer_float`).

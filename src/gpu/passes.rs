@@ -942,14 +942,15 @@ impl Ring {
     }
 }
 
-/// The mark passes' occlusion query: `GL_SAMPLES_PASSED` counts the active rays; ES has only
-/// `GL_ANY_SAMPLES_PASSED_CONSERVATIVE` (0 when none is active, else non-zero, possibly even
-/// when none is: "conservative" allows a false non-zero, never a false 0), so there the
-/// count of rays left unfinished comes from the read-back.
+/// The mark passes' occlusion query: `GL_SAMPLES_PASSED` counts the active rays; ES has
+/// only `GL_ANY_SAMPLES_PASSED` (0 when none is active, else 1), so there the count of rays
+/// left unfinished comes from the read-back. Not `GL_ANY_SAMPLES_PASSED_CONSERVATIVE`: it
+/// may answer 1 with no ray active (a tiler may test before the mark shader discards the
+/// finished rays), and the loop would then run to `--max-passes`.
 fn occlusion_target(info: &GlInfo) -> u32 {
     match info.sample_counts {
         true => glow::SAMPLES_PASSED,
-        false => glow::ANY_SAMPLES_PASSED_CONSERVATIVE,
+        false => glow::ANY_SAMPLES_PASSED,
     }
 }
 
@@ -995,8 +996,8 @@ pub fn cast(
         gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, None);
         gl_check(gl, &format!("the {} passes", c.data.pass.program.frag))?;
         let (frame, unfinished_px) = read_back(gl, t, c, opts, active)?;
-        // Without sample counts the last query said only "some" (or, conservatively,
-        // nothing at all): the read-back's unfinished pixels are the count.
+        // Without sample counts the last query said only "some": the read-back's
+        // unfinished pixels are the count.
         let unfinished = match info.sample_counts {
             true => active,
             false => unfinished_px.len() as u64,
