@@ -123,6 +123,7 @@ fn tiny_run_writes_a_sane_csv_and_the_plots() {
                     && r["precision"] == "f32"
                     && r["upscale"] == "1"
                     && r["termination"] == "closest"
+                    && r["adaptive"].is_empty()
             })
             .map(|r| {
                 (
@@ -138,11 +139,12 @@ fn tiny_run_writes_a_sane_csv_and_the_plots() {
             assert!(num(r, "threads") >= 1.0);
             assert_eq!(num(r, "unfinished"), 0.0);
         }
-        // One triangle facing the camera: every float32 CPU configuration finds it.
+        // One triangle facing the camera: every exact float32 CPU configuration finds it
+        // (blocks of 8 whose corners all miss lose its tip at 24x16).
         if scene == "triangle" {
             for r in mine
                 .iter()
-                .filter(|r| r["unit"] == "cpu" && r["upscale"] == "1")
+                .filter(|r| r["unit"] == "cpu" && r["upscale"] == "1" && r["adaptive"].is_empty())
             {
                 assert!(num(r, "error_share") < 0.05, "{r:?}");
             }
@@ -248,6 +250,19 @@ fn bad_options_are_one_line_errors() {
     bad(&["tradeoff", "--upscale", "0", "--out", o], "--upscale");
     bad(&["tradeoff", "--error", "psnr", "--out", o], "--error");
     bad(&["render", "--upscale", "17"], "--upscale");
+    bad(&["render", "--adaptive", "1"], "--adaptive");
+    bad(
+        &["render", "--adaptive", "4", "--unit", "gpu"],
+        "--adaptive",
+    );
+    bad(
+        &["render", "--adaptive", "4", "--upscale", "2"],
+        "--adaptive",
+    );
+    bad(
+        &["tradeoff", "--adaptive-agree", "edges", "--out", o],
+        "--adaptive-agree",
+    );
     bad(
         &["tradeoff", "--scene", "no-such-scene", "--out", o],
         "no-such-scene",
@@ -297,6 +312,7 @@ fn watertight_rows_have_no_cracks_on_a_tessellated_quad() {
         "--upscale",
         "1",
         "--no-first-hit",
+        "--no-adaptive",
         "--frames",
         "1",
         "--out",
@@ -414,6 +430,26 @@ fn approximate_rows_equal_a_direct_comparison_of_render_outputs() {
     }
     // The floor slab's leaves are met first for rays that then hit a toy.
     assert!(early_wrong > 0);
+    // Adaptive sampling, the default blocks of 4 and 8 under both rules, on the CPU BVH.
+    let mut adaptive = 0;
+    for block in ["4", "8"] {
+        for agree in ["corners", "centre"] {
+            let row = rows
+                .iter()
+                .find(|r| r["adaptive"] == format!("{block} {agree}"))
+                .unwrap_or_else(|| panic!("no adaptive {block} {agree} row"));
+            let key = (
+                row["unit"].as_str(),
+                row["structure"].as_str(),
+                row["build"].as_str(),
+            );
+            assert_eq!(key, ("cpu", "bvh", "sah"));
+            let args = ["--structure", "bvh", "--build", "sah", "--adaptive", block];
+            adaptive += direct.check(row, &[&args[..], &["--adaptive-agree", agree]].concat());
+        }
+    }
+    assert_eq!(rows.iter().filter(|r| !r["adaptive"].is_empty()).count(), 4);
+    eprintln!("adaptive rows: {adaptive} wrong pixels in all");
     assert_eq!(
         rows.iter()
             .filter(|r| r["termination"] == "first-hit")

@@ -3,7 +3,7 @@
 
 use crate::accel::{self, Built, Kind};
 use crate::base::camera::{Camera, RayGen};
-use crate::base::error::Result;
+use crate::base::error::{Error, Result};
 use crate::base::output::{self, Frame};
 use crate::base::{system, upscale};
 use crate::cpu;
@@ -173,6 +173,16 @@ pub struct RenderArgs {
     /// pixel (exact).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=16))]
     upscale: u32,
+    /// An approximation (CPU): adaptive sampling in blocks of B x B pixels: the blocks'
+    /// corner rays are cast, a block whose corners agree (--adaptive-agree) is filled from
+    /// them (each pixel its own distance to their triangle's plane and its own shade), the
+    /// others are cast in full; rays one at a time through the structure.
+    #[arg(long, value_parser = clap::value_parser!(u32).range(2..=256))]
+    adaptive: Option<u32>,
+    /// When a block's corners agree for --adaptive: corners (the four hit one primitive or
+    /// all miss), or centre (and the block's centre ray, cast for it, too).
+    #[arg(long, value_enum, default_value_t = cpu::adaptive::Agree::Corners)]
+    adaptive_agree: cpu::adaptive::Agree,
 }
 
 impl RenderArgs {
@@ -353,16 +363,27 @@ fn render_cpu(job: &Job, report: &mut Value) -> Result<Frame> {
     let t2 = Instant::now();
     let caster = cpu::CpuCaster::new(&built, traversal);
     let layout_ms = ms(t2);
-    let f = cpu::fastest(a.repeat, || {
-        cpu::render_frame(caster.caster(), &job.mesh.tris, &job.cam, &pool, &opts)
+    let adaptive = a.adaptive.map(|block| cpu::adaptive::Adaptive {
+        block,
+        agree: a.adaptive_agree,
     });
+    let f = cpu::fastest(a.repeat, || match adaptive {
+        Some(ad) => cpu::adaptive::render(built.accel(), &job.mesh.tris, &job.cam, &pool, ad),
+        None => cpu::render_frame(caster.caster(), &job.mesh.tris, &job.cam, &pool, &opts),
+    });
+    if let Some(ad) = adaptive {
+        report["adaptive"] = json!({"block": ad.block, "agree": ad.agree.name()});
+    }
     let c = f.counters;
     let fields = json!({
         "repeat": a.repeat,
         "eye": (job.cam.eye64 * job.mesh.scale).to_array(),
         "target": (a.camera.camera(&job.mesh).target * job.mesh.scale).to_array(),
         "skipping": a.skips(),
-        "cpu_traversal": caster.describe(),
+        "cpu_traversal": match adaptive {
+            Some(_) => "scalar (adaptive sampling)",
+            None => caster.describe(),
+        },
         "structure": job.kind.name(),
         "method": job.params.method.name(),
         "build_ms": build_ms,
@@ -465,6 +486,17 @@ fn merge(report: &mut Value, fields: Value) {
 
 /// Every output named is writable, before any work starts.
 fn check_outputs(a: &RenderArgs) -> Result<()> {
+    match (a.adaptive, a.unit, a.upscale) {
+        (Some(_), Unit::Gpu | Unit::Raster, _) => {
+            return Err(Error::input("--adaptive: the CPU unit only (--unit cpu)"));
+        }
+        (Some(_), _, 2..) => {
+            return Err(Error::input(
+                "--adaptive and --upscale: two approximations of the pixels; choose one",
+            ));
+        }
+        _ => {}
+    }
     let outs = [
         ("-o", &a.output),
         ("--prim-out", &a.prim_out),

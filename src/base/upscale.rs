@@ -70,7 +70,7 @@ fn nearest(x: usize, big: usize, small: usize) -> usize {
 
 /// The distance along `d` from the eye to the plane of `tri`, in float64, where it is
 /// finite and ahead of the eye.
-fn plane_distance(tri: &Triangle, cam: &RayGen, d: glam::Vec3) -> Option<f32> {
+pub(crate) fn plane_distance(tri: &Triangle, cam: &RayGen, d: glam::Vec3) -> Option<f32> {
     let n = tri.normal().as_dvec3();
     let denom = n.dot(d.as_dvec3());
     let t = n.dot(tri.v[0].as_dvec3() - cam.eye.as_dvec3()) / denom;

@@ -7,6 +7,9 @@
 //! ([`KdPackets`]) with AVX2, giving the same hit for every ray (the default otherwise),
 //! and `tile`, 8 x 8 rays at a time through the BVH ([`TileBvh`]: bands of [`TILE`] rows);
 //! and an approximation, `first-hit`, early termination at the first leaf with a hit.
+//! Another approximation, adaptive sampling, is [`adaptive`].
+
+pub mod adaptive;
 
 pub use crate::accel::bvh::tile::TileBvh;
 use crate::accel::bvh::tile::{Tile, SIDE as TILE};

@@ -20,7 +20,10 @@
 //!   below the largest, Möller–Trumbore, its unfinished rays counted as wrong;
 //! - an approximation, reduced resolution with upscaling (`--upscale`, default 2 and 4):
 //!   the BVH (SAH, Möller–Trumbore) on each unit cast at 1/N of the width and height and
-//!   filled to the full frame ([`crate::base::upscale`]), the fill counted in its time.
+//!   filled to the full frame ([`crate::base::upscale`]), the fill counted in its time;
+//! - an approximation on the CPU, adaptive sampling (`--adaptive`, default blocks of 4 and
+//!   8, each `--adaptive-agree` rule; `--no-adaptive` leaves it out): the same BVH, blocks
+//!   filled from their corners where they agree ([`crate::cpu::adaptive`]).
 //!
 //! Seconds per frame are the median of `--frames` frames after one warm-up frame (the
 //! warm-up's answers are the ones judged: every frame of a configuration is the same
@@ -48,6 +51,7 @@ use crate::base::intersect::Intersect;
 use crate::base::output::Frame;
 use crate::base::reference::{Ray64, RefBvh, Reference};
 use crate::base::upscale;
+use crate::cpu::adaptive::{Adaptive, Agree};
 use crate::gpu::{GpuOptions, GpuSession, GpuTarget};
 use crate::scene::{builtin, Mesh};
 use crate::study::accuracy::{
@@ -106,6 +110,16 @@ pub struct TradeoffArgs {
     /// as wrong.
     #[arg(long)]
     pub no_capped: bool,
+    /// Adaptive sampling (`render --adaptive B`): the CPU BVH (SAH, Möller–Trumbore) is also
+    /// measured sampling blocks of each B here under each --adaptive-agree rule.
+    #[arg(long, num_args = 1.., value_delimiter = ',', default_values_t = [4u32, 8], value_parser = clap::value_parser!(u32).range(2..=256))]
+    pub adaptive: Vec<u32>,
+    /// The agreement rules of the adaptive rows: corners, centre.
+    #[arg(long, num_args = 1.., value_delimiter = ',', value_enum, default_values_t = [Agree::Corners, Agree::Centre])]
+    pub adaptive_agree: Vec<Agree>,
+    /// Leave out the adaptive-sampling rows.
+    #[arg(long)]
+    pub no_adaptive: bool,
     /// The plots' error axis: `prim` (wrong hit/miss + wrong primitive share), `depth`
     /// (mean relative distance error where both hit) or `image` (1 - SSIM of the shading).
     #[arg(long = "error", value_enum, default_value_t = ErrorAxis::Prim)]
@@ -186,6 +200,8 @@ pub enum Approx {
     /// GPU: one traversal pass at the row's iteration cap (`--no-resume`), its unfinished
     /// rays counted as wrong.
     OnePass,
+    /// CPU: adaptive sampling ([`crate::cpu::adaptive`]).
+    Adaptive(Adaptive),
 }
 
 impl Approx {
@@ -204,6 +220,7 @@ impl Approx {
             Approx::Upscale(n) => format!(" up{n}"),
             Approx::FirstHit => " first-hit".to_string(),
             Approx::OnePass => " one-pass".to_string(),
+            Approx::Adaptive(a) => format!(" adapt{} {}", a.block, a.agree.name()),
         }
     }
 }
@@ -327,6 +344,8 @@ struct CsvRow<'a> {
     build_s: f64,
     upscale: u32,
     termination: &'static str,
+    /// Adaptive sampling's block size and rule ("4 corners"), or "".
+    adaptive: String,
     resume: &'static str,
     rays: usize,
     error_share: f64,
@@ -626,10 +645,18 @@ fn approximations(r: &Row, built: &Built, args: &TradeoffArgs) -> Vec<Approx> {
         Caster::Reference => false,
     };
     let factors = args.upscale.iter().filter(|&&f| upscaled && f > 1);
+    let adaptive = upscaled && r.unit == Unit::Cpu && !args.no_adaptive;
+    let blocks = args.adaptive.iter().filter(|_| adaptive);
+    let sampled = blocks.flat_map(|&block| {
+        args.adaptive_agree
+            .iter()
+            .map(move |&agree| Approx::Adaptive(Adaptive { block, agree }))
+    });
     early
         .then_some(Approx::FirstHit)
         .into_iter()
         .chain(factors.map(|&f| Approx::Upscale(f)))
+        .chain(sampled)
         .collect()
 }
 
@@ -651,12 +678,11 @@ fn cpu_rows_of(
         };
         let mut row = r.clone();
         row.approx = approx;
-        row.set(timed(
-            case,
-            approx.upscale(),
-            pool,
-            &mut cpu_cast(case, a, pool),
-        )?);
+        let m = match approx {
+            Approx::Adaptive(ad) => timed(case, 1, pool, &mut adaptive_cast(case, a, pool, ad)),
+            _ => timed(case, approx.upscale(), pool, &mut cpu_cast(case, a, pool)),
+        };
+        row.set(m?);
         rows.push(row);
     }
     Ok(rows)
@@ -783,6 +809,19 @@ fn cpu_cast<'a>(
     }
 }
 
+/// A CPU frame sampled adaptively with `ad`.
+fn adaptive_cast<'a>(
+    c: &'a Case,
+    a: &'a dyn Accel,
+    pool: &'a rayon::ThreadPool,
+    ad: Adaptive,
+) -> impl FnMut(&RayGen) -> Result<(Frame, f64, Vec<u32>)> + 'a {
+    move |cam| {
+        let f = crate::cpu::adaptive::render(a, &c.mesh.tris, cam, pool, ad);
+        Ok((f.frame, f.trace_ms * 1e-3, Vec::new()))
+    }
+}
+
 /// A GPU frame: the wall time of the passes to a `glFinish`.
 fn gpu_cast<'a>(
     c: &'a Case,
@@ -879,6 +918,10 @@ pub fn write_csv(rows: &[Row], path: &Path) -> Result<()> {
             termination: match r.approx {
                 Approx::FirstHit => "first-hit",
                 _ => "closest",
+            },
+            adaptive: match r.approx {
+                Approx::Adaptive(a) => format!("{} {}", a.block, a.agree.name()),
+                _ => String::new(),
             },
             resume: match (r.unit, r.approx) {
                 (Unit::Cpu, _) => "",
