@@ -149,22 +149,33 @@ fn tiny_run_writes_a_sane_csv_and_the_plots() {
                 assert!(num(r, "error_share") < 0.05, "{r:?}");
             }
         }
-        // The default --upscale 2,4: the CPU BVH (SAH, mt) cast at 1/2 and 1/4 per axis.
+        // The default --upscale 2,4: the CPU BVH (SAH, mt) cast at 1/2 and 1/4 per axis,
+        // each with both filters.
         let ups = |unit: &str| {
             let mut v: Vec<String> = mine
                 .iter()
                 .filter(|r| r["unit"] == unit && r["upscale"] != "1")
                 .map(|r| {
                     format!(
-                        "{} {} {} {}",
-                        r["structure"], r["build"], r["intersect"], r["upscale"]
+                        "{} {} {} {} {}",
+                        r["structure"],
+                        r["build"],
+                        r["intersect"],
+                        r["upscale"],
+                        r["upscale_filter"]
                     )
                 })
                 .collect();
             v.sort();
             v
         };
-        assert_eq!(ups("cpu"), ["bvh sah mt 2", "bvh sah mt 4"], "{scene}");
+        let want = [
+            "bvh sah mt 2 bilinear",
+            "bvh sah mt 2 nearest",
+            "bvh sah mt 4 bilinear",
+            "bvh sah mt 4 nearest",
+        ];
+        assert_eq!(ups("cpu"), want, "{scene}");
         let gpu: Vec<&&Record> = mine
             .iter()
             .filter(|r| r["unit"] == "gpu" && r["upscale"] == "1" && r["resume"] == "yes")
@@ -197,7 +208,7 @@ fn tiny_run_writes_a_sane_csv_and_the_plots() {
             for r in &gpu {
                 assert!(!r["renderer"].is_empty(), "{r:?}");
             }
-            assert_eq!(ups("gpu"), ["bvh sah mt 2", "bvh sah mt 4"], "{scene}");
+            assert_eq!(ups("gpu"), want, "{scene}");
         }
         // The plot: a PNG of the stated size.
         let png = out.join(format!("tradeoff-{scene}-24x16.png"));
@@ -390,18 +401,30 @@ fn approximate_rows_equal_a_direct_comparison_of_render_outputs() {
         dir: dir.path(),
     };
     for unit in &units {
-        for f in ["2", "3"] {
+        for (f, filter) in [("2", "nearest"), ("3", "nearest"), ("2", "bilinear")] {
             let row = rows
                 .iter()
-                .find(|r| r["unit"] == *unit && r["upscale"] == f)
-                .unwrap_or_else(|| panic!("no {unit} upscale {f} row"));
+                .find(|r| r["unit"] == *unit && r["upscale"] == f && r["upscale_filter"] == filter)
+                .unwrap_or_else(|| panic!("no {unit} upscale {f} {filter} row"));
             let key = (row["structure"].as_str(), row["build"].as_str());
             assert_eq!(key, ("bvh", "sah"));
             let args = ["--unit", unit, "--structure", "bvh", "--build", "sah"];
-            let m = direct.check(row, &[&args[..], &["--upscale", f]].concat());
+            let up = ["--upscale", f, "--upscale-filter", filter];
+            let m = direct.check(row, &[&args[..], &up].concat());
             // Half the pixels or fewer per axis is not exact on the toys' edges.
             assert!(m > 0, "{unit} upscale {f}: {row:?}");
         }
+        // The filters differ in the image only.
+        let pick = |filter: &str| {
+            rows.iter()
+                .find(|r| {
+                    r["unit"] == *unit && r["upscale"] == "2" && r["upscale_filter"] == filter
+                })
+                .unwrap()
+        };
+        let (n, b) = (pick("nearest"), pick("bilinear"));
+        assert_eq!(n["error_share"], b["error_share"]);
+        assert_ne!(n["psnr_db"], b["psnr_db"]);
     }
     let mut early_wrong = 0;
     for (st, b) in [

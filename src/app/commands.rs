@@ -173,6 +173,10 @@ pub struct RenderArgs {
     /// pixel (exact).
     #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=16))]
     upscale: u32,
+    /// How --upscale shades: nearest (each pixel from its sample's triangle), or bilinear
+    /// (pixels whose four surrounding samples see different triangles blend their greys).
+    #[arg(long, value_enum, default_value_t = upscale::Filter::Nearest)]
+    upscale_filter: upscale::Filter,
     /// An approximation (CPU): adaptive sampling in blocks of B x B pixels: the blocks'
     /// corner rays are cast, a block whose corners agree (--adaptive-agree) is filled from
     /// them (each pixel its own distance to their triangle's plane and its own shade), the
@@ -322,7 +326,8 @@ pub fn render(a: &RenderArgs) -> Result<()> {
         // On --threads threads, as a CPU frame.
         let pool = cpu::pool(a.threads)?;
         let t = Instant::now();
-        frame = pool.install(|| upscale::fill(&frame, &full, &job.mesh.tris));
+        frame = pool.install(|| upscale::fill(&frame, &full, &job.mesh.tris, a.upscale_filter));
+        report["upscale_filter"] = a.upscale_filter.name().into();
         report["upscale_ms"] = ms(t).into();
     }
     report["hits"] = frame.hits().into();

@@ -6,10 +6,35 @@
 //! the right triangle gets (up to rounding) the exact frame's distance and shade. Pixels
 //! near silhouettes and small triangles take a wrong id; `tradeoff` measures how many
 //! against the float64 reference.
+//!
+//! [`Filter::Bilinear`] changes only the shading where the four low samples around a pixel
+//! do not all see one triangle (silhouettes, edges between triangles): there the pixel's
+//! grey is the bilinear blend of those four samples' greys (a miss is black), so edges are
+//! smoothed rather than stepped. Ids and distances are the nearest filter's.
 
 use crate::base::camera::RayGen;
 use crate::base::geom::{Triangle, MISS};
 use crate::base::output::{shade, Frame};
+
+/// How the full frame's shading is made from the low frame's (`--upscale-filter`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, clap::ValueEnum)]
+pub enum Filter {
+    /// Every pixel from the low sample it falls in.
+    #[default]
+    Nearest,
+    /// As `nearest`, but the grey of a pixel whose four surrounding samples see different
+    /// triangles (or some miss) is their bilinear blend.
+    Bilinear,
+}
+
+impl Filter {
+    pub fn name(self) -> &'static str {
+        match self {
+            Filter::Nearest => "nearest",
+            Filter::Bilinear => "bilinear",
+        }
+    }
+}
 
 /// The low frame's size for `cam` cast `factor` times coarser on each axis.
 pub fn low_size(cam: &RayGen, factor: u32) -> (u32, u32) {
@@ -22,8 +47,9 @@ pub fn low_size(cam: &RayGen, factor: u32) -> (u32, u32) {
 /// centre is nearest its own (the one it falls in), the distance along its own ray to that
 /// triangle's plane (the low sample's distance if its ray is parallel to the plane or
 /// meets it behind the eye) and the head-light shade of its own ray; a miss stays a miss.
-/// The cost map is the low pixel's: the work of the ray that filled the pixel.
-pub fn fill(low: &Frame, cam: &RayGen, tris: &[Triangle]) -> Frame {
+/// The cost map is the low pixel's: the work of the ray that filled the pixel. With
+/// [`Filter::Bilinear`] the grey of edge pixels is blended ([`blend`]).
+pub fn fill(low: &Frame, cam: &RayGen, tris: &[Triangle], filter: Filter) -> Frame {
     use rayon::prelude::*;
     let (w, h) = (cam.width as usize, cam.height as usize);
     let n = w * h;
@@ -58,8 +84,42 @@ pub fn fill(low: &Frame, cam: &RayGen, tris: &[Triangle]) -> Frame {
                 depth[x] = plane_distance(tri, cam, d).unwrap_or(low.depth[l]);
                 rgba[x * 4..x * 4 + 3].fill(shade(tri, d));
             }
+            if filter == Filter::Bilinear {
+                for x in 0..w {
+                    if let Some(g) = blend(low, (x, w), (y, h)) {
+                        rgba[x * 4..x * 4 + 3].fill(g);
+                    }
+                }
+            }
         });
     f
+}
+
+/// The low samples around the centre of pixel `x` of `big` along an axis (`small` of
+/// them): the two nearest and the weight of the second.
+fn around(x: usize, big: usize, small: usize) -> (usize, usize, f64) {
+    let u = ((x as f64 + 0.5) * small as f64 / big as f64 - 0.5).max(0.0);
+    let a = (u.floor() as usize).min(small - 1);
+    (a, (a + 1).min(small - 1), u - a as f64)
+}
+
+/// The bilinear blend of the greys of the four low samples around pixel `(x, y)` of the
+/// full frame (`(x, w)`, `(y, h)`), where they do not all see one primitive; `None` where
+/// they do (the pixel keeps its own ray's shade).
+fn blend(low: &Frame, (x, w): (usize, usize), (y, h): (usize, usize)) -> Option<u8> {
+    let (lw, lh) = (low.width as usize, low.height as usize);
+    let (x0, x1, fx) = around(x, w, lw);
+    let (y0, y1, fy) = around(y, h, lh);
+    let at = |i: usize, j: usize| j * lw + i;
+    let s = [at(x0, y0), at(x1, y0), at(x0, y1), at(x1, y1)];
+    let p = low.prim[s[0]];
+    if p != MISS && s.iter().all(|&k| low.prim[k] == p) {
+        return None;
+    }
+    let g = |k: usize| low.rgba[k * 4] as f64;
+    let top = g(s[0]) * (1.0 - fx) + g(s[1]) * fx;
+    let bottom = g(s[2]) * (1.0 - fx) + g(s[3]) * fx;
+    Some((top * (1.0 - fy) + bottom * fy).round() as u8)
 }
 
 /// The low pixel (of `small` along an axis) whose area holds the centre of pixel `x` of
@@ -133,7 +193,7 @@ mod tests {
         let (lw, lh) = low_size(&cam, 2);
         assert_eq!((lw, lh), (4, 3));
         let low = ray(&cam.resized(lw, lh).unwrap());
-        let full = fill(&low, &cam, &tris);
+        let full = fill(&low, &cam, &tris, Filter::Nearest);
         let exact = ray(&cam);
         assert!(full.prim.iter().all(|&p| p == 0));
         assert_eq!(full.depth, exact.depth);
@@ -144,6 +204,26 @@ mod tests {
         // Misses stay misses.
         let mut none = low.clone();
         none.prim.fill(MISS);
-        assert_eq!(fill(&none, &cam, &tris).hits(), 0);
+        assert_eq!(fill(&none, &cam, &tris, Filter::Nearest).hits(), 0);
+        // One triangle everywhere: the bilinear filter changes nothing.
+        assert_eq!(fill(&low, &cam, &tris, Filter::Bilinear).rgba, full.rgba);
+    }
+
+    #[test]
+    fn bilinear_blends_the_greys_across_an_edge() {
+        // A low frame of 2 x 1: a white hit beside a miss.
+        let low = Frame {
+            width: 2,
+            height: 1,
+            prim: vec![0, MISS],
+            depth: vec![1.0, f32::INFINITY],
+            cost: vec![1, 1],
+            rgba: vec![200, 200, 200, 255, 0, 0, 0, 255],
+        };
+        // Four full pixels per row: centres at low coordinates -0.25, 0.25, 0.75, 1.25.
+        let g: Vec<Option<u8>> = (0..4).map(|x| blend(&low, (x, 4), (0, 1))).collect();
+        assert_eq!(g, [Some(200), Some(150), Some(50), Some(0)]);
+        assert_eq!(around(0, 4, 2), (0, 1, 0.0));
+        assert_eq!(around(3, 4, 2), (1, 1, 0.25));
     }
 }

@@ -50,7 +50,7 @@ use crate::base::error::{Error, Result};
 use crate::base::intersect::Intersect;
 use crate::base::output::Frame;
 use crate::base::reference::{Ray64, RefBvh, Reference};
-use crate::base::upscale;
+use crate::base::upscale::{self, Filter};
 use crate::cpu::adaptive::{Adaptive, Agree};
 use crate::gpu::{GpuOptions, GpuSession, GpuTarget};
 use crate::scene::{builtin, Mesh};
@@ -100,6 +100,9 @@ pub struct TradeoffArgs {
     /// no such row.
     #[arg(long, num_args = 1.., value_delimiter = ',', default_values_t = [2u32, 4], value_parser = clap::value_parser!(u32).range(1..=16))]
     pub upscale: Vec<u32>,
+    /// The filters of the upscaled rows (`render --upscale-filter`): nearest, bilinear.
+    #[arg(long, num_args = 1.., value_delimiter = ',', value_enum, default_values_t = [Filter::Nearest, Filter::Bilinear])]
+    pub upscale_filter: Vec<Filter>,
     /// Leave out the early-termination rows (the CPU BVH and Kd-tree, each build, with
     /// Möller–Trumbore, ending at the first leaf that holds a hit: `render --cpu-traversal
     /// first-hit`).
@@ -193,8 +196,9 @@ impl ErrorAxis {
 pub enum Approx {
     /// Every pixel cast, every ray to its closest hit.
     Exact,
-    /// Cast at 1/N of the width and height and upscaled ([`crate::base::upscale`]).
-    Upscale(u32),
+    /// Cast at 1/N of the width and height and upscaled ([`crate::base::upscale`]) with
+    /// the filter.
+    Upscale(u32, Filter),
     /// Early termination: the first leaf with a hit ends the traversal ([`FirstHit`]).
     FirstHit,
     /// GPU: one traversal pass at the row's iteration cap (`--no-resume`), its unfinished
@@ -205,11 +209,11 @@ pub enum Approx {
 }
 
 impl Approx {
-    /// The factor of `--upscale` (1 for a frame that casts every pixel).
-    fn upscale(self) -> u32 {
+    /// The factor of `--upscale` (1 for a frame that casts every pixel) and its filter.
+    fn upscale(self) -> (u32, Filter) {
         match self {
-            Approx::Upscale(n) => n,
-            _ => 1,
+            Approx::Upscale(n, f) => (n, f),
+            _ => (1, Filter::Nearest),
         }
     }
 
@@ -217,7 +221,8 @@ impl Approx {
     fn suffix(self) -> String {
         match self {
             Approx::Exact => String::new(),
-            Approx::Upscale(n) => format!(" up{n}"),
+            Approx::Upscale(n, Filter::Nearest) => format!(" up{n}"),
+            Approx::Upscale(n, f) => format!(" up{n} {}", f.name()),
             Approx::FirstHit => " first-hit".to_string(),
             Approx::OnePass => " one-pass".to_string(),
             Approx::Adaptive(a) => format!(" adapt{} {}", a.block, a.agree.name()),
@@ -343,6 +348,8 @@ struct CsvRow<'a> {
     frames: usize,
     build_s: f64,
     upscale: u32,
+    /// The upscaling filter (nearest, bilinear), or "" for a frame cast at full size.
+    upscale_filter: &'static str,
     termination: &'static str,
     /// Adaptive sampling's block size and rule ("4 corners"), or "".
     adaptive: String,
@@ -655,7 +662,11 @@ fn approximations(r: &Row, built: &Built, args: &TradeoffArgs) -> Vec<Approx> {
     early
         .then_some(Approx::FirstHit)
         .into_iter()
-        .chain(factors.map(|&f| Approx::Upscale(f)))
+        .chain(factors.flat_map(|&n| {
+            args.upscale_filter
+                .iter()
+                .map(move |&f| Approx::Upscale(n, f))
+        }))
         .chain(sampled)
         .collect()
 }
@@ -679,7 +690,12 @@ fn cpu_rows_of(
         let mut row = r.clone();
         row.approx = approx;
         let m = match approx {
-            Approx::Adaptive(ad) => timed(case, 1, pool, &mut adaptive_cast(case, a, pool, ad)),
+            Approx::Adaptive(ad) => timed(
+                case,
+                Approx::Exact.upscale(),
+                pool,
+                &mut adaptive_cast(case, a, pool, ad),
+            ),
             _ => timed(case, approx.upscale(), pool, &mut cpu_cast(case, a, pool)),
         };
         row.set(m?);
@@ -768,12 +784,17 @@ impl Row {
 /// Frames cast by `cast` (frame, seconds, unfinished rays) of the case's camera or, for
 /// `up` above 1, at 1/`up` of its size and filled to it ([`upscale::fill`], counted in the
 /// time): a warm-up frame (judged), then the median of the timed frames.
-fn timed(c: &Case, up: u32, pool: &rayon::ThreadPool, cast: &mut Cast) -> Result<Measured> {
+fn timed(
+    c: &Case,
+    (up, filter): (u32, Filter),
+    pool: &rayon::ThreadPool,
+    cast: &mut Cast,
+) -> Result<Measured> {
     let (lw, lh) = upscale::low_size(&c.cam, up);
     let low = c.cam.resized(lw, lh).unwrap_or(c.cam);
     let fill = |f: Frame| match up {
         1 => f,
-        _ => pool.install(|| upscale::fill(&f, &c.cam, &c.mesh.tris)),
+        _ => pool.install(|| upscale::fill(&f, &c.cam, &c.mesh.tris, filter)),
     };
     let (frame, _, cut) = cast(&low)?;
     let full = fill(frame);
@@ -914,7 +935,11 @@ pub fn write_csv(rows: &[Row], path: &Path) -> Result<()> {
             seconds_per_frame: r.seconds,
             frames: r.frames,
             build_s: r.build_s,
-            upscale: r.approx.upscale(),
+            upscale: r.approx.upscale().0,
+            upscale_filter: match r.approx {
+                Approx::Upscale(_, f) => f.name(),
+                _ => "",
+            },
             termination: match r.approx {
                 Approx::FirstHit => "first-hit",
                 _ => "closest",
