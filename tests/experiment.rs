@@ -311,6 +311,79 @@ fn findings_are_judged_from_the_numbers() {
     assert!(x.measured.ends_with("(time)"), "{}", x.measured);
 }
 
+/// Every finding that differs gives the reasons this run departs from the thesis' set-up,
+/// from the run's own record: a software GPU (named, with the CPU's threads) for the
+/// findings about the GPU, no meter where time stood in for energy, the CPU's threads, and
+/// for the GPU Kd-tree's failures the loop iterations its rays needed; none that does not
+/// apply.
+#[test]
+fn differing_findings_say_why_from_the_run() {
+    let flip = |mut r: Row, energy: bool| {
+        if r.config == Config::Cpu(Kind::Grid) {
+            r.joules_per_frame = Some(1e-3);
+            r.s_per_frame = Some(1e-5);
+        }
+        if !energy {
+            r.joules_per_frame = None;
+            r.energy = Energy::Unavailable("no meter".into());
+        }
+        r.passes_max = Some(1);
+        r.iterations_per_ray = (r.config == Config::Gpu(Kind::Kd)).then_some(912.0);
+        r
+    };
+    let on_llvmpipe = |rows: Vec<Row>| {
+        let mut run = run_of(rows);
+        run.machine.logical_cpus = 2;
+        run.machine.gl = Some(results::GlSummary {
+            vendor: "Mesa".into(),
+            renderer: "llvmpipe (LLVM 15.0.6, 256 bits)".into(),
+            version: "4.5 (Core Profile) Mesa 22.3.6".into(),
+            glsl: "4.50".into(),
+            egl_device: "#0".into(),
+        });
+        run
+    };
+    let get = |f: &[report::Finding], needle: &str| {
+        let x = f
+            .iter()
+            .find(|x| x.thesis.contains(needle))
+            .unwrap()
+            .clone();
+        assert_eq!(x.verdict, Verdict::Differs, "{needle}: {x:?}");
+        x.why.join("; ")
+    };
+    let rows = |energy: bool| thesis_like().into_iter().map(|r| flip(r, energy)).collect();
+    let f = report::findings(&on_llvmpipe(rows(true)));
+    for x in &f {
+        assert!(x.verdict == Verdict::Differs || x.why.is_empty(), "{x:?}");
+    }
+    let gpu = get(&f, "GPU BVH is the most efficient at 256x256");
+    assert!(
+        gpu.contains(
+            "llvmpipe (LLVM 15.0.6, 256 bits), a software renderer on the CPU's own 2 threads"
+        ),
+        "{gpu}"
+    );
+    assert!(gpu.contains("the CPU cells used 2 threads"), "{gpu}");
+    assert!(!gpu.contains("meter"), "energy was measured: {gpu}");
+    let kd = get(&f, "could not fully traverse");
+    assert!(kd.contains("912 per ray on average, 1 pass(es)"), "{kd}");
+    let cpu = get(
+        &f,
+        "the Kd-tree and BVH are both more efficient than the uniform grid",
+    );
+    assert!(cpu.is_empty(), "a CPU finding, energy measured: {cpu}");
+    // Without a meter every finding judged on time says so.
+    let f = report::findings(&on_llvmpipe(rows(false)));
+    let cpu = get(
+        &f,
+        "the Kd-tree and BVH are both more efficient than the uniform grid",
+    );
+    assert!(cpu.starts_with("no energy meter could be read"), "{cpu}");
+    let kd = get(&f, "could not fully traverse");
+    assert!(!kd.contains("meter"), "judged on passes: {kd}");
+}
+
 #[test]
 fn bad_input_is_one_line_and_exit_status_2() {
     let bad = |f: &dyn Fn(&mut BenchArgs), needle: &str| {

@@ -55,6 +55,9 @@ pub struct Finding {
     pub thesis: String,
     pub measured: String,
     pub verdict: Verdict,
+    /// For a finding that differs: what about this run departs from the thesis' set-up and
+    /// bears on it ([`reasons`]), each with the run's own figures.
+    pub why: Vec<String>,
 }
 
 const CPU_GRID: Config = Config::Cpu(Kind::Grid);
@@ -103,8 +106,19 @@ struct Claim {
     /// The scene the finding is about: without its cells it is not measured.
     scene: Option<&'static str>,
     basis: Basis,
+    /// Which units the finding compares (what a reason for a difference may be about).
+    scope: Scope,
     /// Measures the finding on the run and judges it.
     check: fn(&Ev) -> Check,
+}
+
+/// The units a finding is about.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Scope {
+    /// CPU structures against each other.
+    Cpu,
+    /// GPU structures, or GPU against CPU.
+    Gpu,
 }
 
 /// A finding about `scene`, measured on energy (or time).
@@ -127,7 +141,16 @@ const fn over_all(section: &'static str, thesis: &'static str, check: fn(&Ev) ->
         thesis,
         scene: None,
         basis: Basis::Cost,
+        scope: Scope::Gpu,
         check,
+    }
+}
+
+/// `c`, about the CPU's structures alone.
+const fn cpu_only(c: Claim) -> Claim {
+    Claim {
+        scope: Scope::Cpu,
+        ..c
     }
 }
 
@@ -145,8 +168,8 @@ const CLAIMS: &[Claim] = &[
     on("6.1.1", TRI, "Single Triangle: at 128x128 the CPU takes less energy per frame than the GPU", tri_cpu_wins_at_128),
     on("6.1.1", TRI, "Single Triangle: from 256x256 up the GPU is the more efficient unit", tri_gpu_wins_from_256),
     on("6.1.1", TRI, "Single Triangle: at 1024x1024 the CPU structures take roughly 10 times the energy of their GPU counterparts", tri_cpu_over_gpu_at_1024),
-    on("6.1.1", TRI, "Single Triangle, CPU: the BasicAS and the BVH are the most efficient structures and the Kd-tree less so (no box test before the one triangle)", tri_cpu_order),
-    on("6.1.1", TRI, "Single Triangle, CPU: the BasicAS and the BVH reach 60% of the CPU grid's energy at best, the Kd-tree 90%", tri_cpu_best_shares),
+    cpu_only(on("6.1.1", TRI, "Single Triangle, CPU: the BasicAS and the BVH are the most efficient structures and the Kd-tree less so (no box test before the one triangle)", tri_cpu_order)),
+    cpu_only(on("6.1.1", TRI, "Single Triangle, CPU: the BasicAS and the BVH reach 60% of the CPU grid's energy at best, the Kd-tree 90%", tri_cpu_best_shares)),
     on("6.1.1", TRI, "Single Triangle: at 128x128 the GPU ray casters take about 1.6 times the CPU grid's energy", tri_gpu_share_at_128),
     on("6.1.1", TRI, "Single Triangle: at 1024x1024 the GPU is more than 10 times as efficient as the CPU grid", tri_gpu_share_at_1024),
     on("6.1.1", TRI, "Single Triangle: OpenGL draws less power (~28 W) than the ray casters (36-47 W)", tri_opengl_power),
@@ -155,10 +178,10 @@ const CLAIMS: &[Claim] = &[
     on("6.1.2", TOYS, "Toy Scene: the GPU Kd-tree takes 2 to 6 times the CPU grid's energy at every resolution", toys_gpu_kd_share),
     on("6.1.2", TOYS, "Toy Scene: the other GPU structures take ~1.6 times the CPU grid's energy at 128x128", |ev| toys_gpu_shares(ev, 128, 1.6)),
     on("6.1.2", TOYS, "Toy Scene: ...and are ~10 times more efficient than it at high resolutions (1024x1024)", |ev| toys_gpu_shares(ev, 1024, 0.1)),
-    on("6.1.2", TOYS, "Toy Scene: where the CPU is the more efficient unit, the Kd-tree is its best structure", toys_cpu_best_is_kd),
+    cpu_only(on("6.1.2", TOYS, "Toy Scene: where the CPU is the more efficient unit, the Kd-tree is its best structure", toys_cpu_best_is_kd)),
     on("6.1.2", TOYS, "Toy Scene: at high resolutions the GPU wins, the GPU grid slightly better than the GPU BVH", toys_gpu_grid_wins_largest),
     // 6.1.3 The Small Dragon.
-    on("6.1.3", DRAGON, "Small Dragon: the CPU BVH and CPU Kd-tree take less than half the CPU grid's energy per frame", dragon_cpu_trees_share),
+    cpu_only(on("6.1.3", DRAGON, "Small Dragon: the CPU BVH and CPU Kd-tree take less than half the CPU grid's energy per frame", dragon_cpu_trees_share)),
     on("6.1.3", DRAGON, "Small Dragon: at small resolutions (128x128) the GPU structures take 1.1 to 3.25 times the CPU grid's energy", dragon_gpu_share_at_128),
     on("6.1.3", DRAGON, "Small Dragon: every GPU structure beats the CPU grid at 768x768 and above", dragon_gpu_wins_from_768),
     on("6.1.3", DRAGON, "Small Dragon: the GPU BVH is the best GPU structure, under 1/10 of the CPU grid's energy", dragon_gpu_bvh_best),
@@ -187,14 +210,88 @@ const CLAIMS: &[Claim] = &[
     // Chapter 7.
     over_all("7", "At small resolutions (~128x128) the CPU is the most efficient processing unit", cpu_wins_at_128),
     over_all("7", "At 256x256 and higher the GPU is the most efficient processing unit", gpu_wins_from_256),
-    over_all("7", "At small resolutions the Kd-tree and BVH are both more efficient than the uniform grid (CPU, 128x128)", cpu_trees_beat_grid_at_128),
+    cpu_only(over_all("7", "At small resolutions the Kd-tree and BVH are both more efficient than the uniform grid (CPU, 128x128)", cpu_trees_beat_grid_at_128)),
     over_all("7", "The uniform grid's cost per frame grows with the triangle count; the BVH's stays nearly constant (GPU, largest size)", grid_grows_bvh_constant),
 ];
 
 /// Compute every finding.
 pub fn findings(run: &Run) -> Vec<Finding> {
     let ev = Ev::of(run);
-    CLAIMS.iter().map(|c| judge(&ev, c)).collect()
+    CLAIMS
+        .iter()
+        .map(|c| {
+            let mut f = judge(&ev, c);
+            if f.verdict == Verdict::Differs {
+                f.why = reasons(run, c);
+            }
+            f
+        })
+        .collect()
+}
+
+/// What about `run` departs from the thesis' set-up and bears on claim `c`: a software GPU
+/// (for a finding about the GPU), no energy meter (for one judged on energy), the CPU's
+/// threads (the thesis' CPU caster ran on one core), and for the GPU Kd-tree's failures the
+/// loop iterations its rays needed here against the thesis' limit of 2560 per pass. Empty
+/// when none applies.
+fn reasons(run: &Run, c: &Claim) -> Vec<String> {
+    let mut why = Vec::new();
+    let gpu = c.scope == Scope::Gpu;
+    if let (true, Some(gl)) = (gpu, &run.machine.gl) {
+        if crate::gpu::context::software_renderer(&gl.renderer) {
+            why.push(format!(
+                "the GPU cells ran on {}, a software renderer on the CPU's own {} threads, not on a GPU: GPU against CPU compares two programs on one processor",
+                gl.renderer, run.machine.logical_cpus
+            ));
+        }
+    }
+    if c.basis == Basis::Cost && !casters_measure(run).is_energy() {
+        let meters: Vec<String> = run
+            .machine
+            .meters
+            .iter()
+            .map(|m| format!("{}: {}", m.name, m.availability))
+            .collect();
+        why.push(format!(
+            "no energy meter could be read ({}), so seconds per frame stand in for joules: the units' different power draw, which the thesis measured, is left out",
+            if meters.is_empty() { "none was tried".to_string() } else { meters.join("; ") }
+        ));
+    }
+    let threads = run.settings.threads.unwrap_or(run.machine.logical_cpus);
+    if gpu && c.basis == Basis::Cost && threads > 1 {
+        why.push(format!(
+            "the CPU cells used {threads} threads; the thesis' CPU ray caster ran on one core (`--threads 1` reproduces it)"
+        ));
+    }
+    if c.basis == Basis::Passes {
+        why.extend(kd_iterations(run, c.scene));
+    }
+    why
+}
+
+/// The GPU Kd-tree's loop iterations per ray in `scene` at each size, against the
+/// thesis' 2560 per pass.
+fn kd_iterations(run: &Run, scene: Option<&str>) -> Option<String> {
+    let cells: Vec<String> = run
+        .rows
+        .iter()
+        .filter(|r| Some(r.scene.as_str()) == scene && r.config == GPU_KD && r.ok())
+        .filter_map(|r| {
+            let it = r.iterations_per_ray?;
+            Some(format!(
+                "{}: {it:.0} per ray on average, {} pass(es)",
+                sz((r.width, r.height)),
+                r.passes_max.unwrap_or(0)
+            ))
+        })
+        .collect();
+    (!cells.is_empty()).then(|| {
+        format!(
+            "our Kd-restart's rays needed these loop iterations (the thesis' loop limit: 2560 per pass, this run's --iters-per-pass {}): {}",
+            run.settings.iters_per_pass,
+            cells.join(", ")
+        )
+    })
 }
 
 /// One claim measured and judged on the run.
@@ -222,6 +319,7 @@ fn judge(ev: &Ev, c: &Claim) -> Finding {
         thesis: c.thesis.to_string(),
         measured,
         verdict,
+        why: Vec::new(),
     }
 }
 
@@ -1619,16 +1717,26 @@ fn side_by_side(o: &mut String, run: &Run) -> fmt::Result {
         f.len() - agree - differ
     )?;
     writeln!(o)?;
-    writeln!(o, "| § | the thesis | measured here | verdict |")?;
-    writeln!(o, "|---|---|---|---|")?;
+    writeln!(
+        o,
+        "| § | the thesis | measured here | verdict | why it may differ here |"
+    )?;
+    writeln!(o, "|---|---|---|---|---|")?;
     for x in &f {
+        let why = match (&x.verdict, x.why.is_empty()) {
+            (Verdict::Differs, true) => {
+                "nothing in this run's set-up departs from the thesis' for this finding".to_string()
+            }
+            _ => x.why.join("; "),
+        };
         writeln!(
             o,
-            "| {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} |",
             x.section,
             x.thesis.replace('|', "\\|"),
             x.measured.replace('|', "\\|"),
-            x.verdict.text()
+            x.verdict.text(),
+            why.replace('|', "\\|")
         )?;
     }
     writeln!(o)
