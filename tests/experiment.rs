@@ -536,6 +536,12 @@ fn tiny_bench_end_to_end_writes_figures_table_and_report() {
         } else {
             assert!(r.passes_max.unwrap() >= 1);
             assert_eq!(r.unfinished, Some(0), "resume finishes every ray");
+            if r.unit == Unit::Gpu {
+                // The distribution of loop iterations per ray: ordered, and around the mean.
+                let q = [r.iterations_p50, r.iterations_p99, r.iterations_max].map(Option::unwrap);
+                assert!(q[0] <= q[1] && q[1] <= q[2] && q[2] > 0, "{q:?}");
+                assert!(r.iterations_per_ray.unwrap() <= q[2] as f64, "{}", r.id());
+            }
             assert!(r.renderer.starts_with("OpenGL "), "{}", r.renderer);
             assert!(
                 r.model_joules_per_frame.is_none(),
@@ -581,6 +587,11 @@ fn tiny_bench_end_to_end_writes_figures_table_and_report() {
     let png = image::open(figs.join("fig5-7_total.png")).unwrap();
     assert_eq!((png.width(), png.height()), (1100, 680));
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    if configs == "all" {
+        let fig = figs.join("bun_zipper_res4_iterations.png");
+        assert!(fig.exists(), "{}", fig.display());
+        assert!(report.contains("## Loop iterations per ray against the thesis' limit"));
+    }
     for needle in [
         "## Machine",
         "## Energy meters",
@@ -600,7 +611,9 @@ fn tiny_bench_end_to_end_writes_figures_table_and_report() {
 
     // `wattcast figures DIR` again: the same files, from the run directory alone.
     let w = wattcast::study::figures::write_all(&out).unwrap();
-    assert_eq!(w.figures.len(), 8);
+    // The study's eight, plus the GPU's loop iterations where it ran.
+    let gpu_figures = if configs == "all" { 1 } else { 0 };
+    assert_eq!(w.figures.len(), 8 + gpu_figures);
 }
 
 #[test]

@@ -1287,6 +1287,18 @@ struct Rendered {
     passes: Option<u32>,
     unfinished: Option<u64>,
     hits: u64,
+    /// GPU: the frame's median, 99th percentile and largest loop iterations per ray.
+    work_quantiles: Option<[u32; 3]>,
+}
+
+/// The median, 99th percentile and largest of `cost` (not empty).
+fn quantiles(cost: &[u32]) -> [u32; 3] {
+    let mut v = cost.to_vec();
+    let mut at = |q: f64| {
+        let k = ((v.len() - 1) as f64 * q).round() as usize;
+        *v.select_nth_unstable(k).1
+    };
+    [at(0.5), at(0.99), at(1.0)]
 }
 
 fn render_one(
@@ -1312,6 +1324,7 @@ fn render_one(
                 passes: None,
                 unfinished: None,
                 hits: f.frame.hits() as u64,
+                work_quantiles: None,
             })
         }
         Config::Gpu(_) | Config::Raster => {
@@ -1333,6 +1346,8 @@ fn render_one(
                 passes: Some(f.passes),
                 unfinished: Some(f.unfinished),
                 hits: f.frame.hits() as u64,
+                work_quantiles: (c != Config::Raster && !f.frame.cost.is_empty())
+                    .then(|| quantiles(&f.frame.cost)),
             })
         }
     }
@@ -1468,6 +1483,9 @@ fn measure_frames(
             passes: r.passes,
             unfinished: r.unfinished,
             hits: r.hits,
+            work_p50: r.work_quantiles.map(|q| q[0]),
+            work_p99: r.work_quantiles.map(|q| q[1]),
+            work_max: r.work_quantiles.map(|q| q[2]),
         });
         let done = frames.len() as u64;
         let el = t0.elapsed().as_secs_f64();
@@ -1544,6 +1562,10 @@ fn cell_figures(row: &mut Row, mesh: &Mesh, c: Config, through: Through, m: &Mea
             row.passes_mean =
                 Some(passes.iter().map(|&p| p as f64).sum::<f64>() / passes.len().max(1) as f64);
             row.passes_max = passes.iter().copied().max();
+            let most = |q: fn(&FrameRecord) -> Option<u32>| frames.iter().filter_map(q).max();
+            row.iterations_p50 = most(|f| f.work_p50);
+            row.iterations_p99 = most(|f| f.work_p99);
+            row.iterations_max = most(|f| f.work_max);
             row.unfinished = Some(frames.iter().filter_map(|f| f.unfinished).sum());
             row.unfinished_frames = Some(
                 frames
@@ -1638,6 +1660,15 @@ pub fn thesis_sizes() -> Vec<Size> {
 
 #[cfg(test)]
 mod tests {
+
+    #[test]
+    fn quantiles_are_the_median_the_99th_percentile_and_the_largest() {
+        assert_eq!(super::quantiles(&[5, 1, 3, 2, 4]), [3, 5, 5]);
+        let v: Vec<u32> = (1..=100).rev().collect();
+        assert_eq!(super::quantiles(&v), [51, 99, 100]);
+        assert_eq!(super::quantiles(&[7]), [7, 7, 7]);
+    }
+
     use super::*;
 
     #[test]

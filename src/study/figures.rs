@@ -702,6 +702,7 @@ pub fn draw_all(run: &Run, dir: &Path) -> Result<Vec<FigureInfo>> {
         power(&mut out, &v)?;
         energy_and_time(&mut out, &v)?;
         relative(&mut out, &v)?;
+        iterations(&mut out, &v)?;
     }
     for &sz in &d.sizes {
         against_triangles(&mut out, &d, sz)?;
@@ -1015,6 +1016,36 @@ fn relative(out: &mut Out, v: &SceneView) -> Result<()> {
     );
     c.reference = Some((1.0, "CPU uniform grid = 1".into()));
     out.emit(c, &v.stem("relative"), t, from_time)
+}
+
+/// The GPU structures' loop iterations per ray against size, the largest ray's of a frame
+/// (the median and 99th percentile are in `results.csv` and the report), against the
+/// thesis' loop limit of 2560 per pass. Drawn where the run has GPU structure cells.
+fn iterations(out: &mut Out, v: &SceneView) -> Result<()> {
+    let gpu = |s: &Series| matches!(s.config, Config::Gpu(_));
+    let max: Vec<Series> = v
+        .series(&|r| r.iterations_max.map(f64::from))
+        .into_iter()
+        .filter(gpu)
+        .collect();
+    if max.is_empty() {
+        return Ok(());
+    }
+    let title = format!(
+        "loop iterations per ray for {}: the largest over every ray of a frame",
+        v.name
+    );
+    let mut c = v.chart(
+        title,
+        "loop iterations per ray (summed over passes)",
+        true,
+        max,
+    );
+    c.reference = Some((2560.0, "thesis' loop limit: 2560 per pass".into()));
+    c.notes = vec![
+        "a ray above the line could not finish in the thesis' single pass; the median and 99th percentile per cell: report.md, 'Loop iterations'".into(),
+    ];
+    out.emit(c, &v.stem("iterations"), None, false)
 }
 
 /// Energy (or time) per frame against triangle count at one size.

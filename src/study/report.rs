@@ -230,14 +230,15 @@ pub fn findings(run: &Run) -> Vec<Finding> {
 }
 
 /// What about `run` departs from the thesis' set-up and bears on claim `c`: a software GPU
-/// (for a finding about the GPU), no energy meter (for one judged on energy), the CPU's
+/// (for a finding about the GPU's cost), no energy meter (for one judged on energy), the CPU's
 /// threads (the thesis' CPU caster ran on one core), and for the GPU Kd-tree's failures the
 /// loop iterations its rays needed here against the thesis' limit of 2560 per pass. Empty
 /// when none applies.
 fn reasons(run: &Run, c: &Claim) -> Vec<String> {
     let mut why = Vec::new();
     let gpu = c.scope == Scope::Gpu;
-    if let (true, Some(gl)) = (gpu, &run.machine.gl) {
+    // The passes a ray needs are the algorithm's, not the renderer's speed.
+    if let (true, Some(gl)) = (gpu && c.basis == Basis::Cost, &run.machine.gl) {
         if crate::gpu::context::software_renderer(&gl.renderer) {
             why.push(format!(
                 "the GPU cells ran on {}, a software renderer on the CPU's own {} threads, not on a GPU: GPU against CPU compares two programs on one processor",
@@ -278,8 +279,12 @@ fn kd_iterations(run: &Run, scene: Option<&str>) -> Option<String> {
         .filter(|r| Some(r.scene.as_str()) == scene && r.config == GPU_KD && r.ok())
         .filter_map(|r| {
             let it = r.iterations_per_ray?;
+            let most = r
+                .iterations_max
+                .map(|m| format!(", {m} at most"))
+                .unwrap_or_default();
             Some(format!(
-                "{}: {it:.0} per ray on average, {} pass(es)",
+                "{}: {it:.0} per ray on average{most}, {} pass(es)",
                 sz((r.width, r.height)),
                 r.passes_max.unwrap_or(0)
             ))
@@ -1166,6 +1171,7 @@ fn render(
     figures(&mut o, figs)?;
     table_7_1(&mut o, run, table71)?;
     side_by_side(&mut o, run)?;
+    iterations(&mut o, &run.rows)?;
     model(&mut o, &run.rows)?;
     Ok(o)
 }
@@ -1738,6 +1744,61 @@ fn side_by_side(o: &mut String, run: &Run) -> fmt::Result {
             x.verdict.text(),
             why.replace('|', "\\|")
         )?;
+    }
+    writeln!(o)
+}
+
+/// "## Loop iterations per ray against the thesis' limit": for each scene and size, the
+/// GPU grid's, Kd-restart's and BVH's median, 99th percentile and largest loop iterations
+/// per ray (summed over passes: what one pass would need), and whether the thesis' single
+/// pass of 2560 finishes the Kd-tree's every ray (sections 6.1.4 and 6.1.5: its
+/// failures appear at the limit the largest ray needs).
+fn iterations(o: &mut String, rows: &[Row]) -> fmt::Result {
+    let gpu = [Config::Gpu(Kind::Grid), GPU_KD, GPU_BVH];
+    let has = |r: &&Row| r.iterations_max.is_some() && gpu.contains(&r.config);
+    if !rows.iter().any(|r| has(&r)) {
+        return Ok(());
+    }
+    writeln!(o, "## Loop iterations per ray against the thesis' limit")?;
+    writeln!(o)?;
+    writeln!(o, "Median / 99th percentile / largest loop iterations per ray, summed over passes (so what a single pass would need); the largest of each over the cell's frames. The thesis ran one pass of 2560 (256 x 10): a Kd-tree cell whose largest ray needs more is one the thesis could not render, and that number is the loop limit at which its failures appear.")?;
+    writeln!(o)?;
+    table_head(
+        o,
+        &["scene", "size"],
+        &[
+            "gpu-grid".to_string(),
+            "gpu-kd".to_string(),
+            "gpu-bvh".to_string(),
+            "gpu-kd in one pass of 2560".to_string(),
+        ],
+    )?;
+    for (scene, _) in table::scenes(rows) {
+        for szv in table::sizes(rows) {
+            let cell = |c: Config| table::find(rows, &scene, c, szv).filter(|r| has(r));
+            if gpu.iter().all(|&c| cell(c).is_none()) {
+                continue;
+            }
+            write!(o, "| {scene} | {} |", sz(szv))?;
+            for &c in &gpu {
+                match cell(c) {
+                    Some(r) => write!(
+                        o,
+                        " {} / {} / {} |",
+                        r.iterations_p50.unwrap_or(0),
+                        r.iterations_p99.unwrap_or(0),
+                        r.iterations_max.unwrap_or(0)
+                    )?,
+                    None => write!(o, " — |")?,
+                }
+            }
+            let kd = cell(GPU_KD).and_then(|r| r.iterations_max);
+            match kd {
+                Some(m) if m <= 2560 => writeln!(o, " finishes (largest ray {m}) |")?,
+                Some(m) => writeln!(o, " **fails**: needs a limit of {m} |")?,
+                None => writeln!(o, " — |")?,
+            }
+        }
     }
     writeln!(o)
 }

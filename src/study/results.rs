@@ -118,6 +118,14 @@ pub struct Row {
     /// casts none there, the GPU scissors its passes to it); empty for OpenGL.
     #[serde(default)]
     pub skip: Option<bool>,
+    /// GPU: loop iterations per ray (summed over passes), the largest over the frames of
+    /// each frame's median, 99th percentile and maximum: the loop limit one pass needs.
+    #[serde(default)]
+    pub iterations_p50: Option<u32>,
+    #[serde(default)]
+    pub iterations_p99: Option<u32>,
+    #[serde(default)]
+    pub iterations_max: Option<u32>,
     /// UTC start of the cell.
     pub started: String,
 }
@@ -171,6 +179,9 @@ impl Row {
             cpu_traversal: String::new(),
             gpu_traversal: String::new(),
             skip: None,
+            iterations_p50: None,
+            iterations_p99: None,
+            iterations_max: None,
             started: String::new(),
         }
     }
@@ -333,6 +344,14 @@ pub struct FrameRecord {
     pub passes: Option<u32>,
     pub unfinished: Option<u64>,
     pub hits: u64,
+    /// GPU: the median, 99th percentile and largest per-pixel work of the frame (loop
+    /// iterations per ray, summed over passes).
+    #[serde(default)]
+    pub work_p50: Option<u32>,
+    #[serde(default)]
+    pub work_p99: Option<u32>,
+    #[serde(default)]
+    pub work_max: Option<u32>,
 }
 
 /// One raw meter reading.
@@ -1002,16 +1021,16 @@ mod tests {
                  unfinished,unfinished_frames,hits_per_frame,meter,energy,joules,joules_per_frame,\
                  watts,joules_per_pixel,energy_samples,idle_watts,net_joules_per_frame,\
                  model_joules_per_frame,renderer,threads,gpu_resume,build,cpu_traversal,\
-                 gpu_traversal,skip,started",
+                 gpu_traversal,skip,iterations_p50,iterations_p99,iterations_max,started",
                 "bunny,948,gpu-bvh,gpu,bvh,16,8,128,ok,,2,0,,0.25,,,,,,,,,,3,,,,rapl+nvml,measured,\
-                 ,1.5,,,,,,,,,true,faithful,,escape,false,2025-01-31T12:34:56Z",
+                 ,1.5,,,,,,,,,true,faithful,,escape,false,,,,2025-01-31T12:34:56Z",
                 "toys,0,cpu-grid,cpu,grid,0,0,0,ok,,0,0,,,,,,,,,,,,,,,,,\
                  \"unavailable: rapl: no \"\"energy\"\", none\",,,,,,,,,,2,,,\
-                 \"scalar (no packets, grid)\",,,",
+                 \"scalar (no packets, grid)\",,,,,,",
                 "toys,0,cpu-naive,cpu,naive,0,0,0,skipped,naive: over --naive-budget,0,0,,,,,,,,,,,,,\
-                 ,,,,not measured: cell skipped,,,,,,,,,,,,,,,,",
+                 ,,,,not measured: cell skipped,,,,,,,,,,,,,,,,,,,",
                 "triangle,0,opengl,opengl,raster,0,0,0,failed,,0,0,,,,,,,,,,,,,,,,,\
-                 not measured: cell failed,,,,,,,,,,,,,,,,",
+                 not measured: cell failed,,,,,,,,,,,,,,,,,,,",
             ]
         );
         let back: Vec<Row> = from_csv(text.as_bytes(), Path::new("results.csv")).unwrap();
