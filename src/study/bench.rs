@@ -1287,13 +1287,13 @@ struct Rendered {
     passes: Option<u32>,
     unfinished: Option<u64>,
     hits: u64,
-    /// GPU: the frame's median, 99th percentile and largest loop iterations per ray.
-    work_quantiles: Option<[u32; 3]>,
+    /// GPU: the frame's loop iterations per ray (its cost map, moved out of the frame),
+    /// summarised by [`quantiles`] after the frame's wall time is taken.
+    iterations: Option<Vec<u32>>,
 }
 
-/// The median, 99th percentile and largest of `cost` (not empty).
-fn quantiles(cost: &[u32]) -> [u32; 3] {
-    let mut v = cost.to_vec();
+/// The median, 99th percentile and largest of `v` (not empty; reordered).
+fn quantiles(v: &mut [u32]) -> [u32; 3] {
     let mut at = |q: f64| {
         let k = ((v.len() - 1) as f64 * q).round() as usize;
         *v.select_nth_unstable(k).1
@@ -1324,7 +1324,7 @@ fn render_one(
                 passes: None,
                 unfinished: None,
                 hits: f.frame.hits() as u64,
-                work_quantiles: None,
+                iterations: None,
             })
         }
         Config::Gpu(_) | Config::Raster => {
@@ -1346,8 +1346,8 @@ fn render_one(
                 passes: Some(f.passes),
                 unfinished: Some(f.unfinished),
                 hits: f.frame.hits() as u64,
-                work_quantiles: (c != Config::Raster && !f.frame.cost.is_empty())
-                    .then(|| quantiles(&f.frame.cost)),
+                iterations: (c != Config::Raster && !f.frame.cost.is_empty())
+                    .then_some(f.frame.cost),
             })
         }
     }
@@ -1459,7 +1459,7 @@ fn measure_frames(
             }
         };
         let f0 = Instant::now();
-        let r = match render_one(ctx, mesh, c, through, &cam, opts) {
+        let mut r = match render_one(ctx, mesh, c, through, &cam, opts) {
             Ok(r) => r,
             Err(e) => {
                 failure = Some(e);
@@ -1467,6 +1467,7 @@ fn measure_frames(
             }
         };
         let wall_ms = f0.elapsed().as_secs_f64() * 1e3;
+        let q = r.iterations.as_mut().map(|v| quantiles(v));
         if let Some(k) = &r.counters {
             total.add(k);
         }
@@ -1483,9 +1484,9 @@ fn measure_frames(
             passes: r.passes,
             unfinished: r.unfinished,
             hits: r.hits,
-            work_p50: r.work_quantiles.map(|q| q[0]),
-            work_p99: r.work_quantiles.map(|q| q[1]),
-            work_max: r.work_quantiles.map(|q| q[2]),
+            work_p50: q.map(|q| q[0]),
+            work_p99: q.map(|q| q[1]),
+            work_max: q.map(|q| q[2]),
         });
         let done = frames.len() as u64;
         let el = t0.elapsed().as_secs_f64();
@@ -1663,10 +1664,10 @@ mod tests {
 
     #[test]
     fn quantiles_are_the_median_the_99th_percentile_and_the_largest() {
-        assert_eq!(super::quantiles(&[5, 1, 3, 2, 4]), [3, 5, 5]);
-        let v: Vec<u32> = (1..=100).rev().collect();
-        assert_eq!(super::quantiles(&v), [51, 99, 100]);
-        assert_eq!(super::quantiles(&[7]), [7, 7, 7]);
+        assert_eq!(super::quantiles(&mut [5, 1, 3, 2, 4]), [3, 5, 5]);
+        let mut v: Vec<u32> = (1..=100).rev().collect();
+        assert_eq!(super::quantiles(&mut v), [51, 99, 100]);
+        assert_eq!(super::quantiles(&mut [7]), [7, 7, 7]);
     }
 
     use super::*;

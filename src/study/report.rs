@@ -222,7 +222,7 @@ pub fn findings(run: &Run) -> Vec<Finding> {
         .map(|c| {
             let mut f = judge(&ev, c);
             if f.verdict == Verdict::Differs {
-                f.why = reasons(run, c);
+                f.why = reasons(run, &ev, c);
             }
             f
         })
@@ -234,7 +234,7 @@ pub fn findings(run: &Run) -> Vec<Finding> {
 /// threads (the thesis' CPU caster ran on one core), and for the GPU Kd-tree's failures the
 /// loop iterations its rays needed here against the thesis' limit of 2560 per pass. Empty
 /// when none applies.
-fn reasons(run: &Run, c: &Claim) -> Vec<String> {
+fn reasons(run: &Run, ev: &Ev, c: &Claim) -> Vec<String> {
     let mut why = Vec::new();
     let gpu = c.scope == Scope::Gpu;
     // The passes a ray needs are the algorithm's, not the renderer's speed.
@@ -246,7 +246,7 @@ fn reasons(run: &Run, c: &Claim) -> Vec<String> {
             ));
         }
     }
-    if c.basis == Basis::Cost && !casters_measure(run).is_energy() {
+    if c.basis == Basis::Cost && !ev.m.is_energy() {
         let meters: Vec<String> = run
             .machine
             .meters
