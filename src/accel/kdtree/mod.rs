@@ -1,5 +1,6 @@
 //! Kd-tree (thesis section 4.2), built and traversed as the thesis says.
 
+pub mod fast_build;
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod packet;
 pub mod sah;
@@ -67,7 +68,8 @@ impl KdTree {
     pub fn build_with(mesh: &Mesh, params: &BuildParams) -> KdTree {
         let mut tree = match params.method {
             Method::Faithful => Self::build(mesh, params),
-            Method::Sah => sah::build(
+            // The same tree as `sah::build`, built in O(n log n) (tested in `fast_build`).
+            Method::Sah => fast_build::build(
                 mesh,
                 params.sah_leaf_size,
                 params

@@ -20,9 +20,9 @@ pub const EMPTY_BONUS: f32 = 0.5;
 pub const BAD_REFINES: u32 = 3;
 /// Subtrees with at least this many triangles are built on their own rayon task.
 const PAR_MIN: usize = 1024;
-const START: u8 = 0;
-const END: u8 = 1;
-const FLAT: u8 = 2;
+pub(super) const START: u8 = 0;
+pub(super) const END: u8 = 1;
+pub(super) const FLAT: u8 = 2;
 
 struct Sub {
     nodes: Vec<KdNode>,
@@ -121,19 +121,13 @@ impl Ctx<'_> {
 
     /// The cheapest plane by the SAH among the triangles' box faces inside the node.
     fn best_plane(&self, bounds: &Aabb, ids: &[u32]) -> Option<(usize, f32, f32)> {
-        let ext = bounds.extent();
-        let total = bounds.surface_area();
-        if total <= 0.0 {
-            return None;
-        }
-        let inv_total = 1.0 / total;
         let n = ids.len();
         let mut best: Option<(usize, f32, f32)> = None;
         let mut edges: Vec<(f32, u8)> = Vec::with_capacity(2 * n);
         for axis in 0..3 {
-            if ext[axis] <= 0.0 {
+            let Some(model) = AxisCost::new(bounds, axis) else {
                 continue;
-            }
+            };
             edges.clear();
             for &id in ids {
                 let b = &self.tb[id as usize];
@@ -145,43 +139,108 @@ impl Ctx<'_> {
                 }
             }
             edges.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
-            let (o1, o2) = ((axis + 1) % 3, (axis + 2) % 3);
-            // Sweep: `n_below` counts triangles with min < pos, `n_above` those with max > pos
-            // (flat ones included until their position is passed).
-            let (mut n_below, mut n_above) = (0usize, n);
-            let mut k = 0;
-            while k < edges.len() {
-                let pos = edges[k].0;
-                let (mut starts, mut ends, mut flats) = (0, 0, 0);
-                let mut m = k;
-                while m < edges.len() && edges[m].0 == pos {
-                    match edges[m].1 {
-                        START => starts += 1,
-                        END => ends += 1,
-                        _ => flats += 1,
-                    }
-                    m += 1;
-                }
-                n_above -= ends + flats;
-                if pos > bounds.min[axis] && pos < bounds.max[axis] {
-                    // Classified as in `node`: triangles lying in the plane go to both sides.
-                    let (nb, na) = (n_below + flats, n_above + flats);
-                    let below_area =
-                        2.0 * (ext[o1] * ext[o2] + (pos - bounds.min[axis]) * (ext[o1] + ext[o2]));
-                    let above_area =
-                        2.0 * (ext[o1] * ext[o2] + (bounds.max[axis] - pos) * (ext[o1] + ext[o2]));
-                    let (pb, pa) = (below_area * inv_total, above_area * inv_total);
-                    let bonus = if nb == 0 || na == 0 { EMPTY_BONUS } else { 0.0 };
-                    let cost = C_TRAV + C_ISECT * (1.0 - bonus) * (pb * nb as f32 + pa * na as f32);
-                    if best.is_none_or(|b| cost < b.2) {
-                        best = Some((axis, pos, cost));
-                    }
-                }
-                n_below += starts + flats;
-                k = m;
-            }
+            sweep(&edges, n, axis, &model, &mut best);
         }
         best
+    }
+}
+
+/// An edge event of the sweep: a triangle's box face, [`START`], [`END`] or [`FLAT`].
+pub(super) trait Edge {
+    fn pos(&self) -> f32;
+    fn kind(&self) -> u8;
+}
+
+impl Edge for (f32, u8) {
+    fn pos(&self) -> f32 {
+        self.0
+    }
+    fn kind(&self) -> u8 {
+        self.1
+    }
+}
+
+/// The sweep over one axis' events of `n` triangles, sorted by position: `n_below` counts
+/// the triangles with min < pos, `n_above` those with max > pos (flat ones included until
+/// their position is passed); each plane inside the box replaces `best` where strictly
+/// cheaper (so the first cheapest wins).
+pub(super) fn sweep<E: Edge>(
+    edges: &[E],
+    n: usize,
+    axis: usize,
+    model: &AxisCost,
+    best: &mut Option<(usize, f32, f32)>,
+) {
+    let (mut n_below, mut n_above) = (0usize, n);
+    let mut k = 0;
+    while k < edges.len() {
+        let pos = edges[k].pos();
+        let (mut starts, mut ends, mut flats) = (0, 0, 0);
+        // Branch-free counts: the kinds come in no predictable order.
+        for e in edges[k..].iter().take_while(|e| e.pos() == pos) {
+            let kind = e.kind();
+            starts += (kind == START) as usize;
+            ends += (kind == END) as usize;
+            flats += (kind == FLAT) as usize;
+        }
+        k += starts + ends + flats;
+        n_above -= ends + flats;
+        if model.inside(pos) {
+            // Classified as in `node`: triangles lying in the plane go to both sides.
+            let cost = model.cost(pos, n_below + flats, n_above + flats);
+            if best.is_none_or(|b| cost < b.2) {
+                *best = Some((axis, pos, cost));
+            }
+        }
+        n_below += starts + flats;
+    }
+}
+
+/// The SAH cost of planes across one axis of a node's box (shared with
+/// [`super::fast_build`], so that both builds compute every cost with the same float32
+/// operations).
+pub(super) struct AxisCost {
+    lo: f32,
+    hi: f32,
+    /// The area of the box's face across the axis and the perimeter factor beside it.
+    face: f32,
+    side: f32,
+    inv_total: f32,
+}
+
+impl AxisCost {
+    /// `None` where the box is flat along `axis` or has no area.
+    pub(super) fn new(bounds: &Aabb, axis: usize) -> Option<AxisCost> {
+        let ext = bounds.extent();
+        let total = bounds.surface_area();
+        if total <= 0.0 || ext[axis] <= 0.0 {
+            return None;
+        }
+        let (o1, o2) = ((axis + 1) % 3, (axis + 2) % 3);
+        Some(AxisCost {
+            lo: bounds.min[axis],
+            hi: bounds.max[axis],
+            face: ext[o1] * ext[o2],
+            side: ext[o1] + ext[o2],
+            inv_total: 1.0 / total,
+        })
+    }
+
+    /// Whether a plane at `pos` lies strictly inside the box (a candidate).
+    #[inline(always)]
+    pub(super) fn inside(&self, pos: f32) -> bool {
+        pos > self.lo && pos < self.hi
+    }
+
+    /// `C_trav + (1 - b_empty) (A_below N_below + A_above N_above) / A C_isect` for the
+    /// plane at `pos` with `nb` triangles below and `na` above.
+    #[inline(always)]
+    pub(super) fn cost(&self, pos: f32, nb: usize, na: usize) -> f32 {
+        let below_area = 2.0 * (self.face + (pos - self.lo) * self.side);
+        let above_area = 2.0 * (self.face + (self.hi - pos) * self.side);
+        let (pb, pa) = (below_area * self.inv_total, above_area * self.inv_total);
+        let bonus = if nb == 0 || na == 0 { EMPTY_BONUS } else { 0.0 };
+        C_TRAV + C_ISECT * (1.0 - bonus) * (pb * nb as f32 + pa * na as f32)
     }
 }
 
