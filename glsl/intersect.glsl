@@ -8,39 +8,47 @@
 // reassociation. Dot and cross products are spelled out in the CPU's order (glam's).
 // The traversal passes call them as hit_triangle() and ray_box(): with WATERTIGHT defined
 // (--intersect watertight) those are the watertight pair at the end of this file.
+// ISECT_P qualifies the arithmetic of Möller–Trumbore and the slab tests: empty (the
+// default float precision, highp), or `mediump` with --gpu-precision mediump, where the
+// tests' inputs, intermediates and results are mediump and everything else (indices, the
+// loop's state, the ray record) stays highp.
 
-float dot3(vec3 a, vec3 b) {
-    precise float r = a.x * b.x + a.y * b.y + a.z * b.z;
+#ifndef ISECT_P
+#define ISECT_P
+#endif
+
+ISECT_P float dot3(ISECT_P vec3 a, ISECT_P vec3 b) {
+    precise ISECT_P float r = a.x * b.x + a.y * b.y + a.z * b.z;
     return r;
 }
 
-vec3 cross3(vec3 a, vec3 b) {
-    precise vec3 r = vec3(a.y * b.z - b.y * a.z, a.z * b.x - b.z * a.x, a.x * b.y - b.x * a.y);
+ISECT_P vec3 cross3(ISECT_P vec3 a, ISECT_P vec3 b) {
+    precise ISECT_P vec3 r = vec3(a.y * b.z - b.y * a.z, a.z * b.x - b.z * a.x, a.x * b.y - b.x * a.y);
     return r;
 }
 
 // The distance t > 0 at which the ray crosses triangle (v0, v1, v2), or -1 for none.
-float moller_trumbore(Ray r, vec3 v0, vec3 v1, vec3 v2) {
-    precise vec3 e1 = v1 - v0;
-    precise vec3 e2 = v2 - v0;
-    precise vec3 p = cross3(r.d, e2);
-    precise float det = dot3(e1, p);
+float moller_trumbore(Ray r, ISECT_P vec3 v0, ISECT_P vec3 v1, ISECT_P vec3 v2) {
+    precise ISECT_P vec3 e1 = v1 - v0;
+    precise ISECT_P vec3 e2 = v2 - v0;
+    precise ISECT_P vec3 p = cross3(r.d, e2);
+    precise ISECT_P float det = dot3(e1, p);
     if (det == 0.0) {
         return -1.0;
     }
-    precise float inv_det = RCP(det);
-    precise vec3 s = r.o - v0;
-    precise float u = dot3(s, p) * inv_det;
+    precise ISECT_P float inv_det = RCP(det);
+    precise ISECT_P vec3 s = r.o - v0;
+    precise ISECT_P float u = dot3(s, p) * inv_det;
     if (!(u >= 0.0 && u <= 1.0)) {
         return -1.0;
     }
-    precise vec3 q = cross3(s, e1);
-    precise float v = dot3(r.d, q) * inv_det;
-    precise float uv = u + v;
+    precise ISECT_P vec3 q = cross3(s, e1);
+    precise ISECT_P float v = dot3(r.d, q) * inv_det;
+    precise ISECT_P float uv = u + v;
     if (v < 0.0 || uv > 1.0) {
         return -1.0;
     }
-    precise float t = dot3(e2, q) * inv_det;
+    precise ISECT_P float t = dot3(e2, q) * inv_det;
     return (t > 0.0) ? t : -1.0;
 }
 
@@ -49,7 +57,7 @@ float moller_trumbore(Ray r, vec3 v0, vec3 v1, vec3 v2) {
 // [bmin, bmax] within [t_min, t_max]; the interval is returned in t0, t1. Written so that
 // a NaN fails the test (as pbrt-v4's; the thesis' test never meets one: its inputs and
 // reciprocals are finite, and multiplying by 1 is exact).
-bool slab_test(Ray r, vec3 bmin, vec3 bmax, float t_min, float t_max, float widen, out float t0, out float t1) {
+bool slab_test(Ray r, ISECT_P vec3 bmin, ISECT_P vec3 bmax, float t_min, float t_max, float widen, out float t0, out float t1) {
     precise float a0 = t_min;
     precise float a1 = t_max;
     t0 = a0;
@@ -61,10 +69,10 @@ bool slab_test(Ray r, vec3 bmin, vec3 bmax, float t_min, float t_max, float wide
             }
             continue;
         }
-        precise float tn = (bmin[a] - r.o[a]) * r.inv[a];
-        precise float tf = (bmax[a] - r.o[a]) * r.inv[a];
+        precise ISECT_P float tn = (bmin[a] - r.o[a]) * r.inv[a];
+        precise ISECT_P float tf = (bmax[a] - r.o[a]) * r.inv[a];
         if (tn > tf) {
-            precise float x = tn;
+            precise ISECT_P float x = tn;
             tn = tf;
             tf = x;
         }
@@ -96,9 +104,9 @@ bool ray_box(Ray r, vec3 bmin, vec3 bmax, float t_min, float t_max, out float t0
 // the origin decides), so no slab distance is NaN and min/max pick what ray_box's swaps
 // and comparisons pick; the interval only shrinks, so one test at the end decides as the
 // per-axis early exits do. A SIMD driver (llvmpipe) runs it without masking.
-bool ray_box_hit(Ray r, vec3 bmin, vec3 bmax, float t_max) {
-    precise vec3 tn = (bmin - r.o) * r.inv;
-    precise vec3 tf = (bmax - r.o) * r.inv;
+bool ray_box_hit(Ray r, ISECT_P vec3 bmin, ISECT_P vec3 bmax, float t_max) {
+    precise ISECT_P vec3 tn = (bmin - r.o) * r.inv;
+    precise ISECT_P vec3 tf = (bmax - r.o) * r.inv;
     vec3 lo = mix(min(tn, tf), vec3(-INF), r.par);
     vec3 hi = mix(max(tn, tf), vec3(INF), r.par);
     float a0 = max(0.0, max(lo.x, max(lo.y, lo.z)));

@@ -70,6 +70,37 @@ fn devices_are_listed_picked_and_software_refused_when_asked() {
     });
 }
 
+/// The mediump probe measures what a renderer's mediump arithmetic keeps: the 23 bits of
+/// float32 in desktop GL (whose GLSL ignores precision qualifiers), and in OpenGL ES at
+/// least the 10 bits the ES specification requires and at most float32's; `info` prints
+/// the measurement beside what `glGetShaderPrecisionFormat` reports.
+#[test]
+fn mediump_probe_measures_the_renderers_arithmetic() {
+    for (name, sel) in common::profiles()
+        .into_iter()
+        .filter(|(n, _)| !n.contains("perturbed"))
+    {
+        common::with_gpu_as(&sel, |gpu| {
+            let bits = gpu.mediump_bits().unwrap();
+            match gpu.info().es {
+                false => assert_eq!(bits, 23, "{name}"),
+                true => assert!((10..=23).contains(&bits), "{name}: {bits}"),
+            }
+            let applies = gpu.mediump_applies();
+            assert_eq!(
+                applies.is_ok(),
+                gpu.info().es && bits < 23,
+                "{name}: {applies:?}"
+            );
+        });
+    }
+    let es = text(&wattcast(&["info", "--gl", "es"]).stdout);
+    assert!(
+        es.contains("mediump measured:  ") && es.contains("(as reported)"),
+        "{es}"
+    );
+}
+
 /// `--gl core|es|auto` on the commands that open a GL context: `info --gl es` names an
 /// OpenGL ES context, `info --devices` lists each API it tried, `--require-hardware` refuses
 /// a software ES renderer too, and a bad `WATTCAST_GL` is one line naming it (exit 2).

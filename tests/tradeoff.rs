@@ -124,6 +124,7 @@ fn tiny_run_writes_a_sane_csv_and_the_plots() {
                     && r["upscale"] == "1"
                     && r["termination"] == "closest"
                     && r["adaptive"].is_empty()
+                    && r["vertices"] == "f32"
             })
             .map(|r| {
                 (
@@ -151,19 +152,14 @@ fn tiny_run_writes_a_sane_csv_and_the_plots() {
         }
         // The default --upscale 2,4: the CPU BVH (SAH, mt) cast at 1/2 and 1/4 per axis,
         // each with both filters.
-        let ups = |unit: &str| {
+        // `unit`'s rows that `pick` keeps, each as "structure build intersect" and `fields`.
+        let described = |unit: &str, pick: &dyn Fn(&Record) -> bool, fields: &[&str]| {
             let mut v: Vec<String> = mine
                 .iter()
-                .filter(|r| r["unit"] == unit && r["upscale"] != "1")
+                .filter(|r| r["unit"] == unit && pick(r))
                 .map(|r| {
-                    format!(
-                        "{} {} {} {} {}",
-                        r["structure"],
-                        r["build"],
-                        r["intersect"],
-                        r["upscale"],
-                        r["upscale_filter"]
-                    )
+                    let keys = ["structure", "build", "intersect"].iter().chain(fields);
+                    keys.map(|k| r[*k].as_str()).collect::<Vec<_>>().join(" ")
                 })
                 .collect();
             v.sort();
@@ -175,10 +171,30 @@ fn tiny_run_writes_a_sane_csv_and_the_plots() {
             "bvh sah mt 4 bilinear",
             "bvh sah mt 4 nearest",
         ];
-        assert_eq!(ups("cpu"), want, "{scene}");
+        let upscaled = |r: &Record| r["upscale"] != "1";
+        let ups = described("cpu", &upscaled, &["upscale", "upscale_filter"]);
+        assert_eq!(ups, want, "{scene}");
+        // The default --vertices unorm16,f16: the BVH (SAH, mt) over each, on each unit.
+        for unit in ["cpu", "gpu"] {
+            let stored = |r: &Record| r["vertices"] != "f32";
+            let want = match (unit, gpu_skipped) {
+                ("gpu", true) => vec![],
+                _ => vec!["bvh sah mt f16", "bvh sah mt unorm16"],
+            };
+            assert_eq!(
+                described(unit, &stored, &["vertices"]),
+                want,
+                "{scene} {unit}"
+            );
+        }
         let gpu: Vec<&&Record> = mine
             .iter()
-            .filter(|r| r["unit"] == "gpu" && r["upscale"] == "1" && r["resume"] == "yes")
+            .filter(|r| {
+                r["unit"] == "gpu"
+                    && r["upscale"] == "1"
+                    && r["resume"] == "yes"
+                    && r["vertices"] == "f32"
+            })
             .collect();
         // One pass at the caps below the largest (64 of 64, 2560): six, with mt.
         let one_pass = mine.iter().filter(|r| r["resume"] == "no").count();
@@ -208,7 +224,11 @@ fn tiny_run_writes_a_sane_csv_and_the_plots() {
             for r in &gpu {
                 assert!(!r["renderer"].is_empty(), "{r:?}");
             }
-            assert_eq!(ups("gpu"), want, "{scene}");
+            assert_eq!(
+                described("gpu", &upscaled, &["upscale", "upscale_filter"]),
+                want,
+                "{scene}"
+            );
         }
         // The plot: a PNG of the stated size.
         let png = out.join(format!("tradeoff-{scene}-24x16.png"));
@@ -324,6 +344,7 @@ fn watertight_rows_have_no_cracks_on_a_tessellated_quad() {
         "1",
         "--no-first-hit",
         "--no-adaptive",
+        "--no-vertices",
         "--frames",
         "1",
         "--out",
@@ -473,6 +494,19 @@ fn approximate_rows_equal_a_direct_comparison_of_render_outputs() {
     }
     assert_eq!(rows.iter().filter(|r| !r["adaptive"].is_empty()).count(), 4);
     eprintln!("adaptive rows: {adaptive} wrong pixels in all");
+    // Vertices stored in 16 bits, on each unit: the BVH (SAH, mt) built over them.
+    for unit in &units {
+        for format in ["unorm16", "f16"] {
+            let row = rows
+                .iter()
+                .find(|r| r["unit"] == *unit && r["vertices"] == format)
+                .unwrap_or_else(|| panic!("no {unit} {format} row"));
+            let key = (row["structure"].as_str(), row["build"].as_str());
+            assert_eq!(key, ("bvh", "sah"));
+            let args = ["--unit", unit, "--structure", "bvh", "--build", "sah"];
+            direct.check(row, &[&args[..], &["--vertices", format]].concat());
+        }
+    }
     assert_eq!(
         rows.iter()
             .filter(|r| r["termination"] == "first-hit")
@@ -501,6 +535,60 @@ fn approximate_rows_equal_a_direct_comparison_of_render_outputs() {
     }
 }
 
+/// The GPU's mediump rows (OpenGL ES): where the renderer's mediump keeps fewer bits than
+/// float32 (a probe measures it), the row equals a direct comparison of `render --gl es
+/// --gpu-precision mediump`'s outputs; where it does not, there is no row and the run says
+/// why. Desktop GL never has one (precision qualifiers do nothing there).
+#[test]
+fn mediump_rows_equal_a_direct_comparison_or_say_why_there_are_none() {
+    use wattcast::base::camera::Camera;
+    let only = ["--unit", "gpu", "--iters-per-pass", "2560", "--no-capped"];
+    let few = ["--upscale", "1", "--no-vertices"];
+    let (dir, rows, _) = toys_run(&[&only[..], &few, &["--gl", "es"]].concat());
+    let log = std::fs::read_to_string(dir.path().join("stderr.txt")).unwrap();
+    let mediump: Vec<&Record> = rows
+        .iter()
+        .filter(|r| r["gpu_precision"] == "mediump")
+        .collect();
+    if log.contains("no mediump rows") {
+        assert!(mediump.is_empty(), "{log}");
+        assert!(
+            log.contains("mantissa bits") || log.contains("probe"),
+            "{log}"
+        );
+    } else {
+        assert!(log.contains("tradeoff: mediump rows: "), "{log}");
+        assert_eq!(mediump.len(), 1, "{mediump:?}");
+        let row = mediump[0];
+        assert!(row["renderer"].contains("OpenGL ES"), "{row:?}");
+        let key = (
+            row["structure"].as_str(),
+            row["build"].as_str(),
+            row["intersect"].as_str(),
+        );
+        assert_eq!(key, ("bvh", "sah", "mt"));
+        let mesh = wattcast::scene::resolve("toys").unwrap();
+        let cam = Camera::default_for(&mesh.bounds).raygen(48, 32).unwrap();
+        let direct = Direct {
+            mesh: &mesh,
+            cam,
+            want: wattcast::base::reference::render(mesh.tris.clone(), &mesh.active, &cam),
+            dir: dir.path(),
+        };
+        let args = "--gl es --unit gpu --structure bvh --build sah --gpu-precision mediump";
+        let wrong = direct.check(row, &args.split(' ').collect::<Vec<_>>());
+        eprintln!("mediump row: {wrong} wrong pixels");
+    }
+    // In desktop GL the run says there are none, and why.
+    let (dir, rows, _) = toys_run(&[&only[..], &few, &["--gl", "core"]].concat());
+    let log = std::fs::read_to_string(dir.path().join("stderr.txt")).unwrap();
+    assert!(
+        log.contains("no mediump rows: desktop GLSL ignores precision qualifiers"),
+        "{log}"
+    );
+    assert!(rows.iter().all(|r| r["gpu_precision"] != "mediump"));
+}
+
 /// `tradeoff --scene toys --size 48x32 --quick` with `extra` into a new directory: the
 /// directory (the output in `t`), the CSV's rows, and whether GPU rows were measured (the
 /// run skips them without a GL context: `skip`, which fails under CI).
@@ -511,6 +599,7 @@ fn toys_run(extra: &[&str]) -> (tempfile::TempDir, Vec<Record>, bool) {
     let run = wattcast(&[&head[..], extra, &["--out", out.to_str().unwrap()]].concat());
     let stderr = String::from_utf8_lossy(&run.stderr);
     assert!(run.status.success(), "status {:?}: {stderr}", run.status);
+    std::fs::write(dir.path().join("stderr.txt"), stderr.as_bytes()).unwrap();
     let gpu = !stderr.contains("GPU ROWS SKIPPED");
     if !gpu {
         skip(Need::Gpu, &common::this_test(), &stderr);

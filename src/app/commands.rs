@@ -187,6 +187,17 @@ pub struct RenderArgs {
     /// all miss), or centre (and the block's centre ray, cast for it, too).
     #[arg(long, value_enum, default_value_t = cpu::adaptive::Agree::Corners)]
     adaptive_agree: cpu::adaptive::Agree,
+    /// An approximation: store the vertices as f32 (exact), unorm16 (16-bit integers on a
+    /// lattice across the scene's box) or f16 (half floats, as an RGBA16F texture holds
+    /// them), decoded to float32 before the build; the camera stays the float32 scene's.
+    #[arg(long, value_enum, default_value_t = scene::quantize::VertexFormat::F32)]
+    vertices: scene::quantize::VertexFormat,
+    /// GPU: the traversal passes' float precision: highp (float32), or mediump (an
+    /// approximation in OpenGL ES where the renderer gives mediump fewer bits; `wattcast
+    /// info` prints both, and a renderer that computes mediump at full precision is named
+    /// in a warning).
+    #[arg(long, value_enum, default_value_t = crate::gpu::FloatPrecision::Highp)]
+    gpu_precision: crate::gpu::FloatPrecision,
 }
 
 impl RenderArgs {
@@ -238,8 +249,12 @@ pub fn info(a: &InfoArgs) -> Result<()> {
     if a.devices {
         return list_devices();
     }
-    let gpu = GpuSession::open()?;
+    let mut gpu = GpuSession::open()?;
     println!("{}", gpu.info());
+    match gpu.mediump_bits() {
+        Ok(bits) => println!("mediump measured:  {bits} mantissa bits (glsl/probe_mediump.frag)"),
+        Err(e) => println!("mediump measured:  the probe failed: {e}"),
+    }
     Ok(())
 }
 
@@ -280,6 +295,7 @@ pub fn render(a: &RenderArgs) -> Result<()> {
     let load_ms = ms(t0);
     let (w, h) = a.size.pair();
     let full = a.camera.camera(&mesh).raygen(w, h)?;
+    let mesh = scene::quantize::quantized(&mesh, a.vertices)?;
     let (lw, lh) = upscale::low_size(&full, a.upscale);
     let cam = full.resized(lw, lh).unwrap_or(full);
     let auto_why = (a.structure == Pick::Auto).then(|| auto_structure(a.unit, &mesh, w, h));
@@ -304,6 +320,9 @@ pub fn render(a: &RenderArgs) -> Result<()> {
         "load_ms": load_ms,
     });
     let rays = lw as f64 * lh as f64;
+    if a.vertices != scene::quantize::VertexFormat::F32 {
+        report["vertices"] = a.vertices.name().into();
+    }
     if a.upscale > 1 {
         report["upscale"] = a.upscale.into();
         report["cast_size"] = json!([lw, lh]);
@@ -430,15 +449,25 @@ fn gpu_options(a: &RenderArgs, job: &Job) -> Result<GpuOptions> {
         kd_traversal,
         bvh_traversal,
         scissor: base.scissor && a.skips(),
+        precision: a.gpu_precision,
         ..base
     })
 }
 
-/// The frame on the GPU unit (a structure's traversal, or the raster baseline).
+/// Warn where `--gpu-precision mediump` cannot change the frame.
+fn warn_precision(gpu: &mut GpuSession, precision: crate::gpu::FloatPrecision) {
+    if precision == crate::gpu::FloatPrecision::Mediump {
+        if let Err(why) = gpu.mediump_applies() {
+            log::warn!("--gpu-precision mediump: {why}: the frame is highp's");
+        }
+    }
+}
+
 fn render_gpu(job: &Job, report: &mut Value) -> Result<Frame> {
     let unit = job.a.unit;
     let mut gpu = GpuSession::open()?;
     let opts = gpu_options(job.a, job)?;
+    warn_precision(&mut gpu, opts.precision);
     let used = config::gpu_traversal_used(job.kind, opts.kd_traversal, opts.bvh_traversal);
     merge(
         report,
@@ -447,6 +476,8 @@ fn render_gpu(job: &Job, report: &mut Value) -> Result<Frame> {
             "shaded": opts.shade,
             "iters_per_pass": opts.iters_per_pass,
             "gpu_traversal": used,
+            "gpu_precision": opts.precision.name(),
+            "float_bits": gpu.info().float_bits.map(|(h, m)| json!({"highp": h, "mediump": m})),
         }),
     );
     let t1 = Instant::now();

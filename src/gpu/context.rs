@@ -174,6 +174,11 @@ pub struct GlInfo {
     /// The device's PCI address (`0000:01:00.0`), from its DRM node in sysfs, where it has
     /// one: how the NVML meter finds the GPU that renders.
     pub pci_bus_id: Option<String>,
+    /// Mantissa bits of a fragment shader's `highp` and `mediump` float, as the renderer
+    /// reports them (`glGetShaderPrecisionFormat`; `None` where it does not). A report, not
+    /// a measurement: llvmpipe says 10 for mediump and computes 23
+    /// ([`crate::gpu::GpuSession::mediump_bits`] measures).
+    pub float_bits: Option<(i32, i32)>,
 }
 
 impl GlInfo {
@@ -284,6 +289,12 @@ impl fmt::Display for GlInfo {
             writeln!(f, "perturbed:         yes (float32 division, reciprocal and normalize off by one ulp)")?;
         }
         writeln!(f, "GLSL precise:      {}", yn(self.precise))?;
+        if let Some((high, medium)) = self.float_bits {
+            writeln!(
+                f,
+                "float precision:   highp {high} bits, mediump {medium} bits (as reported)"
+            )?;
+        }
         write!(f, "early frag tests:  {}", yn(self.early_fragment_tests))
     }
 }
@@ -653,8 +664,20 @@ fn query_info(gl: &glow::Context, api: GlApi) -> GlInfo {
             color_buffer_float: !es || has("GL_EXT_color_buffer_float"),
             software: false,
             pci_bus_id: None,
+            float_bits: float_bits(gl),
         }
     }
+}
+
+/// `(highp, mediump)` mantissa bits of fragment-shader floats.
+///
+/// # Safety
+/// `gl` must be current.
+unsafe fn float_bits(gl: &glow::Context) -> Option<(i32, i32)> {
+    let bits = |p| unsafe { gl.get_shader_precision_format(glow::FRAGMENT_SHADER, p) };
+    let out = bits(glow::HIGH_FLOAT).zip(bits(glow::MEDIUM_FLOAT));
+    while unsafe { gl.get_error() } != glow::NO_ERROR {}
+    out.map(|(h, m)| (h.precision, m.precision))
 }
 
 /// The 64-bit result of a finished query (waits for it).

@@ -106,6 +106,31 @@ pub struct GpuOptions {
     /// frame is the same bit for bit; up to this many idle passes may run after the last
     /// ray finishes.
     pub query_lag: u32,
+    /// The precision of the traversal passes' intersection tests (`--gpu-precision`):
+    /// `highp`, or `mediump` (an approximation where the renderer computes mediump with
+    /// fewer bits, [`GpuSession::mediump_applies`]).
+    pub precision: FloatPrecision,
+}
+
+/// The float precision of the traversal shaders' intersection tests (`--gpu-precision`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, clap::ValueEnum)]
+pub enum FloatPrecision {
+    /// Float32 (`precision highp float`), as every other pass.
+    #[default]
+    Highp,
+    /// Möller–Trumbore and the slab tests in `mediump` (at least 10 mantissa bits in
+    /// OpenGL ES; desktop GLSL ignores precision qualifiers); indices and the traversal's
+    /// state stay highp.
+    Mediump,
+}
+
+impl FloatPrecision {
+    pub fn name(self) -> &'static str {
+        match self {
+            FloatPrecision::Highp => "highp",
+            FloatPrecision::Mediump => "mediump",
+        }
+    }
 }
 
 /// The GPU Kd-tree traversals (`--gpu-traversal restart|short-stack`).
@@ -177,6 +202,7 @@ impl Default for GpuOptions {
             bvh_traversal: BvhTraversal::Escape,
             index_bits: false,
             query_lag: 0,
+            precision: FloatPrecision::Highp,
         }
     }
 }
@@ -357,19 +383,48 @@ impl GpuSession {
         &self.ctx.info
     }
 
+    /// The mantissa bits this renderer's `mediump` arithmetic keeps, measured by a probe
+    /// (`glsl/probe_mediump.frag`) rather than taken from `glGetShaderPrecisionFormat`,
+    /// which llvmpipe answers with 10 while it computes every float at 23.
+    pub fn mediump_bits(&mut self) -> Result<u32> {
+        passes::mediump_bits(&self.ctx.gl, &self.ctx.info, &mut self.progs)
+    }
+
+    /// Whether `--gpu-precision mediump` can change a frame here: an OpenGL ES context
+    /// (desktop GLSL ignores precision qualifiers) whose mediump arithmetic keeps fewer
+    /// bits than float32's 23, as measured ([`GpuSession::mediump_bits`]). `Err` names why
+    /// not.
+    pub fn mediump_applies(&mut self) -> std::result::Result<u32, String> {
+        if !self.ctx.info.es {
+            return Err("desktop GLSL ignores precision qualifiers (mediump needs --gl es)".into());
+        }
+        match self.mediump_bits() {
+            Ok(b) if b < 23 => Ok(b),
+            Ok(b) => Err(format!(
+                "{} computes mediump floats with {b} mantissa bits, as highp (it reports {}), so precision qualifiers change nothing",
+                self.ctx.info.renderer,
+                self.ctx.info.float_bits.map_or("nothing".to_string(), |(_, m)| m.to_string())
+            )),
+            Err(e) => Err(format!("the mediump probe failed: {e}")),
+        }
+    }
+
     /// Compile every program of the GPU unit (a check; rendering compiles on first use).
     pub fn compile_all(&mut self) -> Result<()> {
         // The traversal passes in both variants (Möller–Trumbore and watertight), each with
         // both texel addressings (a power-of-two width, and any other) in the thesis' index
         // coding, and with the power-of-two one in the bit coding.
+        // And in mediump, with the thesis' coding.
         let variants = [
-            (4096, IndexCoding::Float),
-            (3, IndexCoding::Float),
-            (4096, IndexCoding::Bits),
+            (4096, IndexCoding::Float, FloatPrecision::Highp),
+            (3, IndexCoding::Float, FloatPrecision::Highp),
+            (4096, IndexCoding::Bits, FloatPrecision::Highp),
+            (4096, IndexCoding::Float, FloatPrecision::Mediump),
         ];
-        for (width, coding) in variants {
+        for (width, coding, precision) in variants {
             self.progs.set_tex_width(width);
             self.progs.set_coding(coding);
+            self.progs.set_precision(precision);
             for mode in Intersect::ALL {
                 self.progs.set_intersect(mode);
                 for spec in passes::ALL_PROGRAMS {
@@ -377,8 +432,9 @@ impl GpuSession {
                 }
             }
         }
-        self.progs.set_intersect(Intersect::Mt);
         self.progs.set_coding(IndexCoding::Float);
+        self.progs.set_precision(FloatPrecision::Highp);
+        self.progs.set_intersect(Intersect::Mt);
         Ok(())
     }
 

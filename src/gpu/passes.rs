@@ -63,7 +63,7 @@ use super::layout::texels::{
 };
 use super::layout::{bvh, grid, kd, naive};
 use super::program::{Program, ProgramSpec, Uniform, Value};
-use super::{GpuFrame, GpuOptions};
+use super::{FloatPrecision, GpuFrame, GpuOptions};
 use crate::base::camera::RayGen;
 use crate::base::error::{Error, Result};
 use crate::base::geom::MISS;
@@ -292,8 +292,42 @@ const SHADE: ProgramSpec = ProgramSpec {
     uniforms: &[&[U_RESULT, U_RAYS[RAY_D], U_NORMALS, U_TEX_WIDTH]],
 };
 
+const PROBE_MEDIUMP: ProgramSpec = ProgramSpec {
+    vert: "quad.vert",
+    frag: "probe_mediump.frag",
+    uniforms: &[],
+};
+
+/// The mantissa bits of mediump arithmetic as the renderer computes it
+/// (`glsl/probe_mediump.frag` on a one-pixel R32F target).
+pub fn mediump_bits(gl: &glow::Context, info: &GlInfo, progs: &mut Programs) -> Result<u32> {
+    let vao = progs.vao;
+    let prog = progs.use_(gl, info, &PROBE_MEDIUMP)?;
+    let _ = prog;
+    // SAFETY: objects of the current context, deleted before returning.
+    unsafe {
+        let tex = new_target(gl, 1, 1, R32F)?;
+        let fbo = new_fbo(gl, &[tex], None, "precision probe");
+        let bits = fbo.map(|fbo| {
+            gl.bind_framebuffer(glow::FRAMEBUFFER, Some(fbo));
+            gl.viewport(0, 0, 1, 1);
+            gl.disable(glow::STENCIL_TEST);
+            gl.disable(glow::SCISSOR_TEST);
+            quad(gl, vao);
+            let v = read_f32(gl, fbo, glow::COLOR_ATTACHMENT0, 1, 1, 1);
+            gl.bind_framebuffer(glow::FRAMEBUFFER, None);
+            gl.delete_framebuffer(fbo);
+            v[0]
+        });
+        gl.delete_texture(tex);
+        gl_check(gl, "the mediump precision probe")?;
+        Ok(bits? as u32)
+    }
+}
+
 /// Every program of the crate's passes (for checking that they all compile).
 pub const ALL_PROGRAMS: &[&ProgramSpec] = &[
+    &PROBE_MEDIUMP,
     &RAYGEN,
     &TRACE_NAIVE.program,
     &TRACE_GRID.program,
@@ -526,11 +560,21 @@ pub struct Programs {
     /// with that coding's `IDX`/`IDXF` (`IndexCoding::glsl_defines`). Set per frame by
     /// [`Programs::set_coding`].
     coding: IndexCoding,
+    /// The precision of the traversal programs' intersection tests: `mediump` defines
+    /// `ISECT_P mediump` (`glsl/intersect.glsl`). Set per frame by
+    /// [`Programs::set_precision`].
+    precision: FloatPrecision,
 }
 
 /// A program variant: the fragment shader, its ray–triangle test, its texel addressing,
-/// its index coding.
-type Key = (&'static str, Intersect, Option<u32>, IndexCoding);
+/// its index coding, its float precision.
+type Key = (
+    &'static str,
+    Intersect,
+    Option<u32>,
+    IndexCoding,
+    FloatPrecision,
+);
 
 impl Programs {
     pub fn new(gl: &glow::Context) -> Result<Programs> {
@@ -544,7 +588,13 @@ impl Programs {
             intersect: Intersect::Mt,
             tex_shift: None,
             coding: IndexCoding::Float,
+            precision: FloatPrecision::Highp,
         })
+    }
+
+    /// Build (and look up) the traversal programs in `precision` from now on.
+    pub fn set_precision(&mut self, precision: FloatPrecision) {
+        self.precision = precision;
     }
 
     /// Build (and look up) the programs for integers stored as `coding` from now on.
@@ -565,9 +615,16 @@ impl Programs {
     /// The variant key of `frag`: only the traversal passes include `intersect.glsl`.
     fn key(&self, frag: &'static str) -> Key {
         if frag.starts_with("trace_") {
-            (frag, self.intersect, self.tex_shift, self.coding)
+            (
+                frag,
+                self.intersect,
+                self.tex_shift,
+                self.coding,
+                self.precision,
+            )
         } else {
-            (frag, Intersect::Mt, self.tex_shift, self.coding)
+            let high = FloatPrecision::Highp;
+            (frag, Intersect::Mt, self.tex_shift, self.coding, high)
         }
     }
 
@@ -578,7 +635,11 @@ impl Programs {
             .2
             .map(|s| format!("#define TEX_SHIFT {s}\n"))
             .unwrap_or_default()
-            + &key.3.glsl_defines();
+            + &key.3.glsl_defines()
+            + match key.4 {
+                FloatPrecision::Highp => "",
+                FloatPrecision::Mediump => "#define ISECT_P mediump\n",
+            };
         match key.1 {
             Intersect::Mt => format!("{}{shift}", self.defines),
             Intersect::Watertight => {
@@ -641,7 +702,8 @@ impl Programs {
             uniforms: &[],
         };
         for &m in modes {
-            let defines = self.defines_for(("", m, self.tex_shift, self.coding));
+            let key = ("", m, self.tex_shift, self.coding, FloatPrecision::Highp);
+            let defines = self.defines_for(key);
             let p = Program::build(gl, info, &defines, &spec, Some(text))?;
             // SAFETY: the program was just built on this context.
             unsafe { p.delete(gl) };
@@ -1024,6 +1086,7 @@ fn prepare(
     opts: &GpuOptions,
 ) -> Result<()> {
     progs.set_intersect(opts.intersect);
+    progs.set_precision(opts.precision);
     progs.set_tex_width(c.tex_width);
     progs.set_coding(c.data.coding);
     let trace = &c.data.pass.program;

@@ -41,6 +41,7 @@ pub const SOURCES: &[(&str, &str)] = glsl_files![
     "raster_count.frag",
     "trace_kd_shortstack.frag",
     "trace_bvh_ordered.frag",
+    "probe_mediump.frag",
 ];
 
 fn source_number(name: &str) -> Option<usize> {

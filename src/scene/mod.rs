@@ -8,6 +8,7 @@
 
 pub mod builtin;
 pub mod load;
+pub mod quantize;
 pub mod soup;
 
 use crate::base::error::{Error, Result};

@@ -23,7 +23,14 @@
 //!   filled to the full frame ([`crate::base::upscale`]), the fill counted in its time;
 //! - an approximation on the CPU, adaptive sampling (`--adaptive`, default blocks of 4 and
 //!   8, each `--adaptive-agree` rule; `--no-adaptive` leaves it out): the same BVH, blocks
-//!   filled from their corners where they agree ([`crate::cpu::adaptive`]).
+//!   filled from their corners where they agree ([`crate::cpu::adaptive`]);
+//! - reduced-precision vertices on each unit (`--vertices`, default unorm16 and f16;
+//!   `--no-vertices` leaves them out): the same BVH built over vertices stored in 16 bits
+//!   and decoded ([`crate::scene::quantize`]); measured for their error only
+//!   ([`Approx::timed`]);
+//! - on the GPU in OpenGL ES, the same BVH's intersection tests in `mediump`
+//!   (`--no-mediump` leaves it out), only where a probe finds the renderer's mediump
+//!   narrower than float32 ([`GpuSession::mediump_applies`]; otherwise the run says why).
 //!
 //! Seconds per frame are the median of `--frames` frames after one warm-up frame (the
 //! warm-up's answers are the ones judged: every frame of a configuration is the same
@@ -52,7 +59,8 @@ use crate::base::output::Frame;
 use crate::base::reference::{Ray64, RefBvh, Reference};
 use crate::base::upscale::{self, Filter};
 use crate::cpu::adaptive::{Adaptive, Agree};
-use crate::gpu::{GpuOptions, GpuSession, GpuTarget};
+use crate::gpu::{FloatPrecision, GpuOptions, GpuSession, GpuTarget};
+use crate::scene::quantize::{quantized, VertexFormat};
 use crate::scene::{builtin, Mesh};
 use crate::study::accuracy::{
     compare_capped, grey_error, image_error, reference_grey, ImageError, Metrics,
@@ -123,6 +131,20 @@ pub struct TradeoffArgs {
     /// Leave out the adaptive-sampling rows.
     #[arg(long)]
     pub no_adaptive: bool,
+    /// Reduced-precision vertices (`render --vertices`): the BVH (SAH, Möller–Trumbore) on
+    /// each unit is also built and measured over the vertices stored in each format here
+    /// (unorm16, f16; f32 adds no row).
+    #[arg(long, num_args = 1.., value_delimiter = ',', value_enum, default_values_t = [VertexFormat::Unorm16, VertexFormat::F16])]
+    pub vertices: Vec<VertexFormat>,
+    /// Leave out the reduced-precision vertex rows.
+    #[arg(long)]
+    pub no_vertices: bool,
+    /// Leave out the GPU's mediump rows (`render --gpu-precision mediump`: the BVH, SAH,
+    /// Möller–Trumbore with its intersection tests in mediump). They run only in OpenGL ES
+    /// (`--gl es`) on a renderer whose mediump arithmetic keeps fewer bits than float32's,
+    /// as a probe measures; otherwise the run says why there are none.
+    #[arg(long)]
+    pub no_mediump: bool,
     /// The plots' error axis: `prim` (wrong hit/miss + wrong primitive share), `depth`
     /// (mean relative distance error where both hit) or `image` (1 - SSIM of the shading).
     #[arg(long = "error", value_enum, default_value_t = ErrorAxis::Prim)]
@@ -206,9 +228,23 @@ pub enum Approx {
     OnePass,
     /// CPU: adaptive sampling ([`crate::cpu::adaptive`]).
     Adaptive(Adaptive),
+    /// Vertices stored in 16 bits ([`crate::scene::quantize`]), the structure built over
+    /// them.
+    Vertices(VertexFormat),
+    /// GPU: the intersection tests in `mediump` ([`FloatPrecision::Mediump`]).
+    Mediump,
 }
 
 impl Approx {
+    /// Whether the row's time is what the approximation costs. Not for
+    /// [`Approx::Vertices`]: the vertices are decoded to float32 before the build, so the
+    /// row's time is a float32 structure's (over moved vertices), and its difference from
+    /// the exact row's is noise. Such rows are measured for their error and never chosen
+    /// as fastest nor put on the Pareto front.
+    pub fn timed(self) -> bool {
+        !matches!(self, Approx::Vertices(_))
+    }
+
     /// The factor of `--upscale` (1 for a frame that casts every pixel) and its filter.
     fn upscale(self) -> (u32, Filter) {
         match self {
@@ -226,6 +262,8 @@ impl Approx {
             Approx::FirstHit => " first-hit".to_string(),
             Approx::OnePass => " one-pass".to_string(),
             Approx::Adaptive(a) => format!(" adapt{} {}", a.block, a.agree.name()),
+            Approx::Vertices(f) => format!(" {}", f.name()),
+            Approx::Mediump => " mediump".to_string(),
         }
     }
 }
@@ -353,6 +391,10 @@ struct CsvRow<'a> {
     termination: &'static str,
     /// Adaptive sampling's block size and rule ("4 corners"), or "".
     adaptive: String,
+    /// How the vertices were stored: f32, unorm16 or f16.
+    vertices: &'static str,
+    /// GPU: the intersection tests' precision, highp or mediump ("" on the CPU).
+    gpu_precision: &'static str,
     resume: &'static str,
     rays: usize,
     error_share: f64,
@@ -443,10 +485,11 @@ pub const BUDGETS: [Budget; 6] = [
     Budget::Psnr(30.0),
 ];
 
-/// The fastest row within budget `b`.
+/// The fastest row within budget `b` (of the rows whose time is their approximation's,
+/// [`Approx::timed`]).
 pub fn fastest_within(rows: &[&Row], b: Budget) -> Option<usize> {
     (0..rows.len())
-        .filter(|&k| b.admits(rows[k]))
+        .filter(|&k| b.admits(rows[k]) && rows[k].approx.timed())
         .min_by(|&a, &b| rows[a].seconds.total_cmp(&rows[b].seconds))
 }
 
@@ -503,7 +546,8 @@ fn compare64(want: &Reference, got: &Reference) -> Metrics {
 
 /// The GPU session, or why there is none.
 enum Gpu {
-    Open(Box<GpuSession>, String),
+    /// The session, its renderer, and whether mediump rows are measured.
+    Open(Box<GpuSession>, String, bool),
     Unavailable(String),
     NotAsked,
 }
@@ -626,14 +670,95 @@ fn measure(
                 (r.threads, r.build_s) = (Some(threads), build_s);
                 rows.extend(cpu_rows_of(&case, &built, &r, args, pool)?);
             }
-            if let Gpu::Open(sess, renderer) = gpu {
+            if let Gpu::Open(sess, renderer, mediump) = gpu {
                 let mut g = row(Unit::Gpu, caster);
                 (g.renderer, g.build_s) = (renderer.clone(), build_s);
-                gpu_rows.extend(gpu_rows_of(&case, &built, sess, &g, args, pool, log));
+                let jobs = gpu_jobs(&g, &built, args, *mediump);
+                gpu_rows.extend(gpu_rows_of(&case, &built, sess, &g, &jobs, pool, log));
             }
         }
     }
+    rows.extend(vertex_rows(&case, args, units, pool, gpu, &row, log)?);
     rows.append(&mut gpu_rows);
+    Ok(rows)
+}
+
+/// The rows of [`UPSCALED`]'s structure built over each `--vertices` format, on each unit.
+fn vertex_rows(
+    case: &Case,
+    args: &TradeoffArgs,
+    units: &[Unit],
+    pool: &rayon::ThreadPool,
+    gpu: &mut Gpu,
+    row: &dyn Fn(Unit, Caster) -> Row,
+    log: &mut dyn FnMut(String),
+) -> Result<Vec<Row>> {
+    let formats = args
+        .vertices
+        .iter()
+        .filter(|f| !args.no_vertices && **f != VertexFormat::F32);
+    let (kind, build, intersect) = UPSCALED;
+    let caster = Caster::from(UPSCALED);
+    let params = BuildParams {
+        method: build,
+        intersect,
+        ..Default::default()
+    };
+    let mut rows = Vec::new();
+    for &format in formats {
+        let mesh = quantized(case.mesh, format)?;
+        let t = Instant::now();
+        let built = pool.install(|| Built::new(kind, &mesh, &params));
+        let build_s = t.elapsed().as_secs_f64();
+        if units.contains(&Unit::Cpu) {
+            let mut r = row(Unit::Cpu, caster);
+            (r.threads, r.build_s, r.approx) = (
+                Some(pool.current_num_threads()),
+                build_s,
+                Approx::Vertices(format),
+            );
+            r.set(timed(
+                case,
+                Approx::Exact.upscale(),
+                pool,
+                &mut cpu_cast(&mesh, built.accel(), pool),
+            )?);
+            rows.push(r);
+        }
+        if let Gpu::Open(sess, renderer, _) = gpu {
+            let mut g = row(Unit::Gpu, caster);
+            // At the largest --iters-per-pass, as the other approximations.
+            let opts = GpuOptions {
+                iters_per_pass: args.iters_per_pass.iter().copied().max().unwrap_or(2560),
+                ..Default::default()
+            };
+            (g.renderer, g.build_s, g.approx, g.iters) = (
+                renderer.clone(),
+                build_s,
+                Approx::Vertices(format),
+                Some(opts.iters_per_pass),
+            );
+            let measured = timed(
+                case,
+                Approx::Exact.upscale(),
+                pool,
+                &mut gpu_cast(&mesh, &built, sess, &opts),
+            );
+            match measured {
+                Ok(m) => {
+                    g.set(m);
+                    rows.push(g);
+                }
+                Err(e) => log(format!(
+                    "{} {}x{}: {}: failed: {e}",
+                    case.mesh.name,
+                    case.cam.width,
+                    case.cam.height,
+                    g.label()
+                )),
+            }
+        }
+    }
     Ok(rows)
 }
 
@@ -696,7 +821,12 @@ fn cpu_rows_of(
                 pool,
                 &mut adaptive_cast(case, a, pool, ad),
             ),
-            _ => timed(case, approx.upscale(), pool, &mut cpu_cast(case, a, pool)),
+            _ => timed(
+                case,
+                approx.upscale(),
+                pool,
+                &mut cpu_cast(case.mesh, a, pool),
+            ),
         };
         row.set(m?);
         rows.push(row);
@@ -704,20 +834,13 @@ fn cpu_rows_of(
     Ok(rows)
 }
 
-/// The GPU rows of one built structure (`g`, its row to fill in): one per
+/// What the GPU measures of one built structure (`g`, its row): one frame per
 /// `--iters-per-pass`, the passes resumed until every ray finishes; with Möller–Trumbore,
 /// unless `--no-capped`, one per value below the largest with a single pass
-/// (`--no-resume`, the thesis' measurement), its unfinished rays counted as wrong; and its
-/// [`approximations`] at the largest value.
-fn gpu_rows_of(
-    case: &Case,
-    built: &Built,
-    sess: &mut GpuSession,
-    g: &Row,
-    args: &TradeoffArgs,
-    pool: &rayon::ThreadPool,
-    log: &mut dyn FnMut(String),
-) -> Vec<Row> {
+/// (`--no-resume`, the thesis' measurement), its unfinished rays counted as wrong; its
+/// [`approximations`] at the largest value, and for [`UPSCALED`] the mediump tests where
+/// `mediump` (they apply here).
+fn gpu_jobs(g: &Row, built: &Built, args: &TradeoffArgs, mediump: bool) -> Vec<(u32, Approx)> {
     let largest = args.iters_per_pass.iter().copied().max().unwrap_or(0);
     let capped = !args.no_capped && g.intersect() == Intersect::Mt;
     let mut jobs = Vec::new();
@@ -727,20 +850,38 @@ fn gpu_rows_of(
             jobs.push((iters, Approx::OnePass));
         }
     }
-    jobs.extend(
-        approximations(g, built, args)
-            .into_iter()
-            .map(|a| (largest, a)),
-    );
+    let mut approx = approximations(g, built, args);
+    if mediump && g.caster == UPSCALED.into() {
+        approx.push(Approx::Mediump);
+    }
+    jobs.extend(approx.into_iter().map(|a| (largest, a)));
+    jobs
+}
+
+/// The GPU rows of one built structure (`g`, its row to fill in): one per job of
+/// [`gpu_jobs`] (iterations per pass and approximation).
+fn gpu_rows_of(
+    case: &Case,
+    built: &Built,
+    sess: &mut GpuSession,
+    g: &Row,
+    jobs: &[(u32, Approx)],
+    pool: &rayon::ThreadPool,
+    log: &mut dyn FnMut(String),
+) -> Vec<Row> {
     let mut rows = Vec::new();
-    for (iters, approx) in jobs {
+    for &(iters, approx) in jobs {
         let opts = GpuOptions {
             iters_per_pass: iters,
             intersect: g.intersect(),
             resume: approx != Approx::OnePass,
+            precision: match approx {
+                Approx::Mediump => FloatPrecision::Mediump,
+                _ => FloatPrecision::Highp,
+            },
             ..Default::default()
         };
-        let mut cast = gpu_cast(case, built, sess, &opts);
+        let mut cast = gpu_cast(case.mesh, built, sess, &opts);
         let mut r = g.clone();
         (r.iters, r.approx) = (Some(iters), approx);
         match timed(case, approx.upscale(), pool, &mut cast) {
@@ -762,6 +903,16 @@ fn gpu_rows_of(
 
 /// The configuration measured with upscaling (`--upscale`): the BVH, SAH, Möller–Trumbore.
 const UPSCALED: (Kind, Method, Intersect) = (Kind::Bvh, Method::Sah, Intersect::Mt);
+
+impl From<(Kind, Method, Intersect)> for Caster {
+    fn from((kind, build, intersect): (Kind, Method, Intersect)) -> Caster {
+        Caster::Structure {
+            kind,
+            build,
+            intersect,
+        }
+    }
+}
 
 /// Casts one frame of a camera: the frame, its seconds and the pixels of its unfinished
 /// rays (ascending).
@@ -818,14 +969,14 @@ fn timed(
     })
 }
 
-/// A CPU frame: the trace's time (not the build's).
+/// A CPU frame of `mesh` (shaded with its triangles): the trace's time (not the build's).
 fn cpu_cast<'a>(
-    c: &'a Case,
+    mesh: &'a Mesh,
     a: &'a dyn Accel,
     pool: &'a rayon::ThreadPool,
 ) -> impl FnMut(&RayGen) -> Result<(Frame, f64, Vec<u32>)> + 'a {
     move |cam| {
-        let f = crate::cpu::render(a, &c.mesh.tris, cam, pool);
+        let f = crate::cpu::render(a, &mesh.tris, cam, pool);
         Ok((f.frame, f.trace_ms * 1e-3, Vec::new()))
     }
 }
@@ -843,15 +994,16 @@ fn adaptive_cast<'a>(
     }
 }
 
-/// A GPU frame: the wall time of the passes to a `glFinish`.
+/// A GPU frame of `mesh` with `b` built over it: the wall time of the passes to a
+/// `glFinish`.
 fn gpu_cast<'a>(
-    c: &'a Case,
+    mesh: &'a Mesh,
     b: &'a Built,
     sess: &'a mut GpuSession,
     opts: &'a GpuOptions,
 ) -> impl FnMut(&RayGen) -> Result<(Frame, f64, Vec<u32>)> + 'a {
     move |cam| {
-        let g = sess.render(c.mesh, GpuTarget::from(b), cam, opts)?;
+        let g = sess.render(mesh, GpuTarget::from(b), cam, opts)?;
         Ok((g.frame, g.wall_ms * 1e-3, g.unfinished_px))
     }
 }
@@ -885,9 +1037,10 @@ pub fn run(args: &TradeoffArgs, log: &mut dyn FnMut(String)) -> Result<Vec<Row>>
         .collect::<Result<_>>()?;
     let mut gpu = if units.contains(&Unit::Gpu) {
         match GpuSession::open() {
-            Ok(s) => {
+            Ok(mut s) => {
                 let r = s.renderer();
-                Gpu::Open(Box::new(s), r)
+                let mediump = !args.no_mediump && mediump_rows(&mut s, log);
+                Gpu::Open(Box::new(s), r, mediump)
             }
             Err(e) => Gpu::Unavailable(e.to_string()),
         }
@@ -913,6 +1066,24 @@ pub fn run(args: &TradeoffArgs, log: &mut dyn FnMut(String)) -> Result<Vec<Row>>
         }
     }
     Ok(rows)
+}
+
+/// Whether the GPU's mediump rows are measured in `sess`; where not, `log` says why (no
+/// row is shown for a tradeoff the renderer cannot make).
+fn mediump_rows(sess: &mut GpuSession, log: &mut dyn FnMut(String)) -> bool {
+    match sess.mediump_applies() {
+        Ok(bits) => {
+            log(format!(
+                "tradeoff: mediump rows: {} computes mediump with {bits} mantissa bits (measured by glsl/probe_mediump.frag)",
+                sess.renderer()
+            ));
+            true
+        }
+        Err(why) => {
+            log(format!("tradeoff: no mediump rows: {why}"));
+            false
+        }
+    }
 }
 
 /// Write `rows` as CSV.
@@ -947,6 +1118,15 @@ pub fn write_csv(rows: &[Row], path: &Path) -> Result<()> {
             adaptive: match r.approx {
                 Approx::Adaptive(a) => format!("{} {}", a.block, a.agree.name()),
                 _ => String::new(),
+            },
+            vertices: match r.approx {
+                Approx::Vertices(f) => f.name(),
+                _ => VertexFormat::F32.name(),
+            },
+            gpu_precision: match (r.unit, r.approx) {
+                (Unit::Cpu, _) => "",
+                (_, Approx::Mediump) => FloatPrecision::Mediump.name(),
+                _ => FloatPrecision::Highp.name(),
             },
             resume: match (r.unit, r.approx) {
                 (Unit::Cpu, _) => "",
@@ -1287,7 +1467,14 @@ fn draw_front<'a, DB: plotters::prelude::DrawingBackend + 'a>(
 ) -> std::result::Result<(), String> {
     use plotters::prelude::*;
     let e = |x: &dyn std::fmt::Display| x.to_string();
-    let pts: Vec<(f64, f64)> = finite.iter().map(|r| (r.seconds, y(r))).collect();
+    // Rows whose time is not their approximation's are drawn, but never on the front.
+    let pts: Vec<(f64, f64)> = finite
+        .iter()
+        .map(|r| match r.approx.timed() {
+            true => (r.seconds, y(r)),
+            false => (f64::NAN, f64::NAN),
+        })
+        .collect();
     let front = pareto_front(&pts);
     let mut line = Vec::new();
     for (n, &k) in front.iter().enumerate() {
@@ -1486,6 +1673,19 @@ mod tests {
                 },
             })
             .collect()
+    }
+
+    /// A row whose time is not its approximation's (vertices decoded to float32) is never
+    /// the fastest within a budget, however fast it was measured.
+    #[test]
+    fn untimed_rows_are_never_the_fastest() {
+        let mut r = rows(&[(0.010, 0), (0.001, 0)]);
+        r[1].approx = Approx::Vertices(VertexFormat::Unorm16);
+        let refs: Vec<&Row> = r.iter().collect();
+        assert_eq!(fastest_within(&refs, Budget::Wrong(0.0)), Some(0));
+        r[1].approx = Approx::Exact;
+        let refs: Vec<&Row> = r.iter().collect();
+        assert_eq!(fastest_within(&refs, Budget::Wrong(0.0)), Some(1));
     }
 
     /// The tick labels of an SVG plot: `(x, y, text)` of every `<text>` that is a number.
