@@ -68,6 +68,14 @@ impl Box3 {
     fn aabb(self) -> Aabb {
         Aabb::new(Vec3::from(self.min), Vec3::from(self.max))
     }
+    /// [`Aabb::surface_area`] of a non-empty box, the same float operations in the same
+    /// order (`2 ((x y + y z) + z x)` of the extent) on the SSE lanes.
+    #[inline(always)]
+    fn area(self) -> f32 {
+        let e = self.max - self.min;
+        let p = e * Vec3A::new(e.y, e.z, e.x);
+        2.0 * (p.x + p.y + p.z)
+    }
 }
 
 /// A split: the left count and both sides' boxes and centroid bounds.
@@ -124,11 +132,7 @@ pub fn build(mesh: &Mesh, max_leaf: usize) -> Bvh {
             |a, b| (a.0.union(b.0), a.1.union(b.1)),
         );
     let part = build_par(&mut items, bounds, cb, 0, max_leaf);
-    let mut out = Seq {
-        nodes: Vec::with_capacity(2 * items.len()),
-        prims: Vec::with_capacity(items.len()),
-        depth: 0,
-    };
+    let mut out = Seq::default();
     flatten(part, &mut out);
     Bvh {
         tris: mesh.tris.clone(),
@@ -202,28 +206,79 @@ fn build_seq(
     build_seq(r, sp.right.0, sp.right.1, depth + 1, max_leaf, out);
 }
 
-/// Lay the parallel parts out as `[node, left subtree, right subtree]`.
+/// Lay the parallel parts out as `[node, left subtree, right subtree]`: the joins placed
+/// and every sequential part's offsets found in one walk, then the parts copied into
+/// their places on the pool's threads.
 fn flatten(p: Part, out: &mut Seq) {
-    match p {
-        Part::Seq(s) => {
-            let (no, po) = (out.nodes.len() as u32, out.prims.len() as u32);
-            out.nodes.extend(s.nodes.iter().map(|n| BvhNode {
+    let mut plan = Plan::default();
+    plan.walk(p);
+    let blank = BvhNode {
+        bounds: Aabb::EMPTY,
+        index: 0,
+        count: 0,
+    };
+    // Filled in parallel first, so that the fresh pages are touched on both threads.
+    out.nodes
+        .par_extend(rayon::iter::repeat_n(blank, plan.nodes));
+    out.prims.par_extend(rayon::iter::repeat_n(0, plan.prims));
+    for &(k, node) in &plan.joins {
+        out.nodes[k] = node;
+    }
+    // Each part's own slices of the arrays, in order.
+    let (mut nodes, mut prims) = (&mut out.nodes[..], &mut out.prims[..]);
+    let (mut at_node, mut at_prim) = (0, 0);
+    let mut jobs = Vec::with_capacity(plan.seqs.len());
+    for (no, po, s) in &plan.seqs {
+        let (_, rest) = std::mem::take(&mut nodes).split_at_mut(no - at_node);
+        let (mine, rest) = rest.split_at_mut(s.nodes.len());
+        let (pm, prest) = std::mem::take(&mut prims).split_at_mut(s.prims.len());
+        debug_assert_eq!(*po, at_prim);
+        (nodes, prims, at_node, at_prim) = (rest, prest, no + s.nodes.len(), po + s.prims.len());
+        jobs.push((mine, pm, *no as u32, *po as u32, s));
+    }
+    jobs.into_par_iter().for_each(|(mine, pm, no, po, s)| {
+        for (d, n) in mine.iter_mut().zip(&s.nodes) {
+            *d = BvhNode {
                 index: n.index + if n.is_leaf() { po } else { no },
                 ..*n
-            }));
-            out.prims.extend_from_slice(&s.prims);
-            out.depth = out.depth.max(s.depth);
+            };
         }
-        Part::Join(bounds, l, r) => {
-            let me = out.nodes.len();
-            out.nodes.push(BvhNode {
-                bounds,
-                index: 0,
-                count: 0,
-            });
-            flatten(*l, out);
-            out.nodes[me].index = out.nodes.len() as u32;
-            flatten(*r, out);
+        pm.copy_from_slice(&s.prims);
+    });
+    out.depth = plan.seqs.iter().map(|(_, _, s)| s.depth).max().unwrap_or(0);
+}
+
+/// Where [`flatten`] puts each part: the join nodes (their slot and contents), each
+/// sequential part's first node and first prim, and the totals.
+#[derive(Default)]
+struct Plan {
+    joins: Vec<(usize, BvhNode)>,
+    seqs: Vec<(usize, usize, Seq)>,
+    nodes: usize,
+    prims: usize,
+}
+
+impl Plan {
+    fn walk(&mut self, p: Part) {
+        match p {
+            Part::Seq(s) => {
+                let (n, k) = (s.nodes.len(), s.prims.len());
+                self.seqs.push((self.nodes, self.prims, s));
+                (self.nodes, self.prims) = (self.nodes + n, self.prims + k);
+            }
+            Part::Join(bounds, l, r) => {
+                let me = self.nodes;
+                self.nodes += 1;
+                self.walk(*l);
+                let right = self.nodes as u32;
+                self.walk(*r);
+                let node = BvhNode {
+                    bounds,
+                    index: right,
+                    count: 0,
+                };
+                self.joins.push((me, node));
+            }
         }
     }
 }
@@ -306,6 +361,8 @@ fn choose(
     );
     let mut counts = [[0u32; BINS]; 3];
     let mut boxes = [[Box3::EMPTY; BINS]; 3];
+    // Each axis' non-empty bins as bits, so that small nodes visit only those.
+    let mut occupied = [0u32; 3];
     for it in items.iter() {
         // An axis with no extent gives NaN or infinite bins here; it is not used below.
         let bins = bin3((it.centroid() - cb.min) * scale);
@@ -317,6 +374,7 @@ fn choose(
             let k = bins[a];
             counts[a][k] += 1;
             boxes[a][k] = boxes[a][k].union(b);
+            occupied[a] |= 1 << k;
         }
     }
     // The cost sweep of `sah` evaluated only at the boundaries just after a non-empty bin:
@@ -330,11 +388,11 @@ fn choose(
         let (counts, boxes) = (&counts[axis], &boxes[axis]);
         let mut used = [0usize; BINS];
         let mut m = 0;
-        for (k, &c) in counts.iter().enumerate() {
-            if c > 0 {
-                used[m] = k;
-                m += 1;
-            }
+        let mut bits = occupied[axis];
+        while bits != 0 {
+            used[m] = bits.trailing_zeros() as usize;
+            bits &= bits - 1;
+            m += 1;
         }
         // right[q]: area and count of the non-empty bins from the q-th on.
         let mut right_area = [0f32; BINS + 1];
@@ -343,7 +401,7 @@ fn choose(
         for q in (1..m).rev() {
             acc = acc.union(boxes[used[q]]);
             cnt += counts[used[q]] as usize;
-            right_area[q] = acc.aabb().surface_area();
+            right_area[q] = acc.area();
             right_count[q] = cnt;
         }
         let (mut acc, mut cnt) = (Box3::EMPTY, 0usize);
@@ -352,8 +410,7 @@ fn choose(
             acc = acc.union(boxes[k]);
             cnt += counts[k] as usize;
             let cost = C_TRAV
-                + (acc.aabb().surface_area() * cnt as f32
-                    + right_area[q + 1] * right_count[q + 1] as f32)
+                + (acc.area() * cnt as f32 + right_area[q + 1] * right_count[q + 1] as f32)
                     / parent_area
                     * C_ISECT;
             if cost < best.0 {
@@ -371,11 +428,13 @@ fn choose(
     let scale = BINS as f32 / ext[axis];
     let lo = cb.min[axis];
     let (mut lb, mut rb) = (Box3::EMPTY, Box3::EMPTY);
-    for (k, b) in boxes[axis].iter().enumerate() {
-        if k < boundary {
-            lb = lb.union(*b);
-        } else {
-            rb = rb.union(*b);
+    let mut bits = occupied[axis];
+    while bits != 0 {
+        let k = bits.trailing_zeros() as usize;
+        bits &= bits - 1;
+        match k < boundary {
+            true => lb = lb.union(boxes[axis][k]),
+            false => rb = rb.union(boxes[axis][k]),
         }
     }
     // The two-pointer partition of `sah`, gathering each side's centroid bounds.
