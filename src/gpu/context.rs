@@ -176,8 +176,9 @@ pub struct GlInfo {
     pub pci_bus_id: Option<String>,
     /// Mantissa bits of a fragment shader's `highp` and `mediump` float, as the renderer
     /// reports them (`glGetShaderPrecisionFormat`; `None` where it does not). A report, not
-    /// a measurement: llvmpipe says 10 for mediump and computes 23
-    /// ([`crate::gpu::GpuSession::mediump_bits`] measures).
+    /// a measurement: llvmpipe (Mesa 22.3) says 10 for mediump in both APIs, and computes
+    /// 10 in OpenGL ES but 23 in desktop GL ([`crate::gpu::GpuSession::mediump_bits`]
+    /// measures).
     pub float_bits: Option<(i32, i32)>,
 }
 

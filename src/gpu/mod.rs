@@ -385,7 +385,7 @@ impl GpuSession {
 
     /// The mantissa bits this renderer's `mediump` arithmetic keeps, measured by a probe
     /// (`glsl/probe_mediump.frag`) rather than taken from `glGetShaderPrecisionFormat`,
-    /// which llvmpipe answers with 10 while it computes every float at 23.
+    /// which llvmpipe answers with 10 in desktop GL too, where it computes 23.
     pub fn mediump_bits(&mut self) -> Result<u32> {
         passes::mediump_bits(&self.ctx.gl, &self.ctx.info, &mut self.progs)
     }

@@ -302,8 +302,7 @@ const PROBE_MEDIUMP: ProgramSpec = ProgramSpec {
 /// (`glsl/probe_mediump.frag` on a one-pixel R32F target).
 pub fn mediump_bits(gl: &glow::Context, info: &GlInfo, progs: &mut Programs) -> Result<u32> {
     let vao = progs.vao;
-    let prog = progs.use_(gl, info, &PROBE_MEDIUMP)?;
-    let _ = prog;
+    progs.use_(gl, info, &PROBE_MEDIUMP)?;
     // SAFETY: objects of the current context, deleted before returning.
     unsafe {
         let tex = new_target(gl, 1, 1, R32F)?;

@@ -706,7 +706,19 @@ fn vertex_rows(
     };
     let mut rows = Vec::new();
     for &format in formats {
-        let mesh = quantized(case.mesh, format)?;
+        // A scene beyond half floats' range has no f16 rows; the run goes on.
+        let mesh = match quantized(case.mesh, format) {
+            Ok(m) => m,
+            Err(e) => {
+                let (w, h) = (case.cam.width, case.cam.height);
+                log(format!(
+                    "{} {w}x{h}: no {} rows: {e}",
+                    case.mesh.name,
+                    format.name()
+                ));
+                continue;
+            }
+        };
         let t = Instant::now();
         let built = pool.install(|| Built::new(kind, &mesh, &params));
         let build_s = t.elapsed().as_secs_f64();

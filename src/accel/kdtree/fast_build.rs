@@ -103,10 +103,10 @@ enum Part {
 
 /// The same tree as [`super::sah::build`]`(mesh, max_leaf, max_depth)`.
 pub fn build(mesh: &Mesh, max_leaf: usize, max_depth: usize) -> KdTree {
-    assert!(
-        mesh.active.len() < MAX_TRIS,
-        "more triangles than a Kd-tree event can name"
-    );
+    if mesh.active.len() >= MAX_TRIS {
+        // More triangles than an event can name: the same tree, built the slow way.
+        return super::sah::build(mesh, max_leaf, max_depth);
+    }
     let ctx = Ctx {
         max_leaf: max_leaf.max(1),
         max_depth: max_depth.min(64),
