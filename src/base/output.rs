@@ -2,7 +2,7 @@
 //! and `--depth-out` (`.npy`), and the `--cost-out` heat map.
 
 use crate::base::error::{Error, Result};
-use crate::base::geom::{Triangle, Vec3, MISS};
+use crate::base::geom::{Hit, Triangle, Vec3, MISS};
 use npyz::WriterBuilder;
 use std::path::Path;
 
@@ -22,12 +22,81 @@ pub struct Frame {
 }
 
 impl Frame {
+    /// A `width` x `height` frame of misses (black, no work), every page of every buffer
+    /// written: a zeroed allocation would take its page faults on first write, inside
+    /// whatever is timed next.
+    pub fn blank(width: u32, height: u32) -> Frame {
+        let n = width as usize * height as usize;
+        #[allow(clippy::slow_vector_initialization)]
+        let cost = {
+            let mut c = Vec::with_capacity(n);
+            c.resize(n, 0u32);
+            c
+        };
+        Frame {
+            width,
+            height,
+            prim: vec![MISS; n],
+            depth: vec![f32::INFINITY; n],
+            cost,
+            rgba: [0u8, 0, 0, 255].repeat(n),
+        }
+    }
+
     pub fn pixels(&self) -> usize {
         self.width as usize * self.height as usize
     }
 
     pub fn hits(&self) -> usize {
         self.prim.iter().filter(|&&p| p != MISS).count()
+    }
+
+    /// Rows `rows` of the frame in bands of `band` rows (the last may be shorter), each band
+    /// its four buffers' slices, for threads to write in parallel: `(band index, rows)`.
+    pub fn par_bands(
+        &mut self,
+        rows: std::ops::Range<usize>,
+        band: usize,
+    ) -> impl rayon::iter::IndexedParallelIterator<Item = (usize, Rows<'_>)> {
+        use rayon::prelude::*;
+        let w = self.width as usize;
+        let (a, b, len) = (rows.start * w, rows.end * w, band * w);
+        self.prim[a..b]
+            .par_chunks_mut(len)
+            .zip(self.depth[a..b].par_chunks_mut(len))
+            .zip(self.cost[a..b].par_chunks_mut(len))
+            .zip(self.rgba[a * 4..b * 4].par_chunks_mut(len * 4))
+            .map(move |(((prim, depth), cost), rgba)| Rows {
+                width: w,
+                prim,
+                depth,
+                cost,
+                rgba,
+            })
+            .enumerate()
+    }
+}
+
+/// Some rows of a [`Frame`], its four buffers' slices of them ([`Frame::par_bands`]).
+pub struct Rows<'f> {
+    pub width: usize,
+    pub prim: &'f mut [u32],
+    pub depth: &'f mut [f32],
+    pub cost: &'f mut [u32],
+    pub rgba: &'f mut [u8],
+}
+
+impl Rows<'_> {
+    /// Pixel `k` of the rows: its work, and its hit (a miss leaves the pixel as it is)
+    /// shaded by the head light along `d` ([`shade`] of its triangle in `tris`).
+    #[inline]
+    pub fn put(&mut self, k: usize, tris: &[Triangle], d: Vec3, hit: Option<Hit>, work: u64) {
+        self.cost[k] = work.min(u32::MAX as u64) as u32;
+        if let Some(hit) = hit {
+            self.prim[k] = hit.prim;
+            self.depth[k] = hit.t;
+            self.rgba[k * 4..k * 4 + 3].fill(shade(&tris[hit.prim as usize], d));
+        }
     }
 }
 

@@ -13,8 +13,8 @@
 //! smoothed rather than stepped. Ids and distances are the nearest filter's.
 
 use crate::base::camera::RayGen;
-use crate::base::geom::{Triangle, MISS};
-use crate::base::output::{shade, Frame};
+use crate::base::geom::{Hit, Triangle, MISS};
+use crate::base::output::Frame;
 
 /// How the full frame's shading is made from the low frame's (`--upscale-filter`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, clap::ValueEnum)]
@@ -52,46 +52,30 @@ pub fn low_size(cam: &RayGen, factor: u32) -> (u32, u32) {
 pub fn fill(low: &Frame, cam: &RayGen, tris: &[Triangle], filter: Filter) -> Frame {
     use rayon::prelude::*;
     let (w, h) = (cam.width as usize, cam.height as usize);
-    let n = w * h;
-    let mut f = Frame {
-        width: cam.width,
-        height: cam.height,
-        prim: vec![MISS; n],
-        depth: vec![f32::INFINITY; n],
-        cost: vec![0; n],
-        rgba: [0u8, 0, 0, 255].repeat(n),
-    };
+    let mut f = Frame::blank(cam.width, cam.height);
     let table = cam.table();
     // Rows in parallel (on the rayon pool the caller installed).
-    f.prim
-        .par_chunks_mut(w)
-        .zip(f.depth.par_chunks_mut(w))
-        .zip(f.cost.par_chunks_mut(w))
-        .zip(f.rgba.par_chunks_mut(4 * w))
-        .enumerate()
-        .for_each(|(y, (((prim, depth), cost), rgba))| {
-            let ly = nearest(y, h, low.height as usize);
+    f.par_bands(0..h, 1).for_each(|(y, mut px)| {
+        let ly = nearest(y, h, low.height as usize);
+        for x in 0..w {
+            let l = ly * low.width as usize + nearest(x, w, low.width as usize);
+            let p = low.prim[l];
+            let d = table.dir(x as u32, y as u32);
+            // A miss stays a miss; a hit is moved to the pixel's own ray.
+            let hit = (p != MISS).then(|| {
+                let t = plane_distance(&tris[p as usize], cam, d).unwrap_or(low.depth[l]);
+                Hit { t, prim: p }
+            });
+            px.put(x, tris, d, hit, low.cost[l] as u64);
+        }
+        if filter == Filter::Bilinear {
             for x in 0..w {
-                let l = ly * low.width as usize + nearest(x, w, low.width as usize);
-                cost[x] = low.cost[l];
-                let p = low.prim[l];
-                if p == MISS {
-                    continue;
-                }
-                let d = table.dir(x as u32, y as u32);
-                let tri = &tris[p as usize];
-                prim[x] = p;
-                depth[x] = plane_distance(tri, cam, d).unwrap_or(low.depth[l]);
-                rgba[x * 4..x * 4 + 3].fill(shade(tri, d));
-            }
-            if filter == Filter::Bilinear {
-                for x in 0..w {
-                    if let Some(g) = blend(low, (x, w), (y, h)) {
-                        rgba[x * 4..x * 4 + 3].fill(g);
-                    }
+                if let Some(g) = blend(low, (x, w), (y, h)) {
+                    px.rgba[x * 4..x * 4 + 3].fill(g);
                 }
             }
-        });
+        }
+    });
     f
 }
 

@@ -12,11 +12,11 @@
 //! block's (the last block of a row or column up to the image's edge), so the pixels on a
 //! shared edge are decided once. The cost map counts the rays cast: 0 on a filled pixel.
 
-use super::{blank_frame, CpuFrame};
+use super::CpuFrame;
 use crate::accel::{Accel, Counters};
 use crate::base::camera::{RayGen, RayTable};
 use crate::base::geom::{Hit, Triangle, MISS};
-use crate::base::output::shade;
+use crate::base::output::{Frame, Rows};
 use crate::base::upscale::plane_distance;
 use rayon::prelude::*;
 use std::time::Instant;
@@ -174,25 +174,12 @@ pub fn render(
     let (frame, counters) = pool.install(|| {
         let l = Lattice::cast(accel, cam, opts.block.max(2));
         let (blocks, centres) = l.decide(accel, cam, opts.agree);
-        let mut f = blank_frame(cam);
-        let w = cam.width as usize;
+        let mut f = Frame::blank(cam.width, cam.height);
         let table = cam.table();
+        let h = cam.height as usize;
         let work = f
-            .prim
-            .par_chunks_mut(w)
-            .zip(f.depth.par_chunks_mut(w))
-            .zip(f.cost.par_chunks_mut(w))
-            .zip(f.rgba.par_chunks_mut(4 * w))
-            .enumerate()
-            .map(|(y, (((prim, depth), cost), rgba))| {
-                let mut px = Row {
-                    prim,
-                    depth,
-                    cost,
-                    rgba,
-                };
-                fill_row(accel, tris, cam, (&l, &blocks, &table), y as u32, &mut px)
-            })
+            .par_bands(0..h, 1)
+            .map(|(y, mut px)| fill_row(accel, tris, cam, (&l, &blocks, &table), y as u32, &mut px))
             .reduce(Counters::default, sum);
         let lattice = l.hits.iter().fold(Counters::default(), |a, h| sum(a, h.1));
         (f, sum(sum(work, centres), lattice))
@@ -204,14 +191,6 @@ pub fn render(
     }
 }
 
-/// One row of the frame being written.
-struct Row<'a> {
-    prim: &'a mut [u32],
-    depth: &'a mut [f32],
-    cost: &'a mut [u32],
-    rgba: &'a mut [u8],
-}
-
 /// Row `y`: lattice pixels from the lattice, the pixels of filled blocks from their corner's
 /// triangle, the others cast; the work of the rays cast here.
 fn fill_row(
@@ -220,7 +199,7 @@ fn fill_row(
     cam: &RayGen,
     (l, blocks, table): (&Lattice, &[Block], &RayTable),
     y: u32,
-    px: &mut Row,
+    px: &mut Rows,
 ) -> Counters {
     let (bx, by) = l.blocks();
     let iy = block_of(y, l.block, by);
@@ -240,13 +219,7 @@ fn fill_row(
                 (h, c.work())
             }
         };
-        let x = x as usize;
-        px.cost[x] = cost.min(u32::MAX as u64) as u32;
-        if let Some(h) = hit {
-            px.prim[x] = h.prim;
-            px.depth[x] = h.t;
-            px.rgba[x * 4..x * 4 + 3].fill(shade(&tris[h.prim as usize], d));
-        }
+        px.put(x as usize, tris, d, hit, cost);
     }
     work
 }

@@ -18,8 +18,8 @@ use crate::accel::packet::{Packet, LANES};
 use crate::accel::{Accel, Built, Counters, FirstHit};
 use crate::base::camera::{RayGen, RayTable};
 use crate::base::error::{Error, Result};
-use crate::base::geom::{Aabb, Hit, Ray, Triangle, Vec3, MISS};
-use crate::base::output::{shade, Frame};
+use crate::base::geom::{Aabb, Hit, Ray, Triangle, Vec3};
+use crate::base::output::{Frame, Rows};
 use rayon::prelude::*;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Instant;
@@ -307,7 +307,9 @@ fn render_caster(
     opts: &CpuOptions,
     progress: &Progress,
 ) -> Option<CpuFrame> {
-    let mut frame = blank_frame(cam);
+    // Every page written before the clock starts (the GPU's render targets are likewise
+    // allocated outside its timing).
+    let mut frame = Frame::blank(cam.width, cam.height);
     let start = Instant::now();
     let table = cam.table();
     let band_rows = caster.band_rows();
@@ -316,29 +318,17 @@ fn render_caster(
     let rows = |b: usize| (b * band_rows).min(h);
     let (r0, r1) = (rows(rect.b0), rows(rect.b1));
     progress.add_rows(h - (r1 - r0));
-    let band = |(k, (((prim, depth), cost), rgba))| {
+    let band = |(k, rows): (usize, Rows<'_>)| {
         if !progress.go_on() {
             return Counters::default();
         }
-        let mut px = BandPixels {
-            width: w,
-            tris,
-            prim,
-            depth,
-            cost,
-            rgba,
-        };
-        progress.add_rows(px.prim.len() / w);
+        progress.add_rows(rows.prim.len() / w);
+        let mut px = BandPixels { tris, rows };
         cast_band(caster, &table, &rect, rect.b0 + k, &mut px)
     };
     let counters = pool.install(|| {
-        let band_len = w * band_rows;
-        frame.prim[r0 * w..r1 * w]
-            .par_chunks_mut(band_len)
-            .zip(frame.depth[r0 * w..r1 * w].par_chunks_mut(band_len))
-            .zip(frame.cost[r0 * w..r1 * w].par_chunks_mut(band_len))
-            .zip(frame.rgba[r0 * w * 4..r1 * w * 4].par_chunks_mut(band_len * 4))
-            .enumerate()
+        frame
+            .par_bands(r0..r1, band_rows)
             .map(band)
             .reduce(Counters::default, |mut a, b| {
                 a.add(&b);
@@ -354,28 +344,6 @@ fn render_caster(
         counters,
         trace_ms,
     })
-}
-
-/// The frame's buffers as misses, every page written before the clock starts: a zeroed
-/// allocation would otherwise take its page faults inside the timed loop, where the threads
-/// contend for them (the GPU's render targets are likewise allocated outside its timing).
-fn blank_frame(cam: &RayGen) -> Frame {
-    let n = cam.width as usize * cam.height as usize;
-    // Not `vec![0; n]`: that is a zeroed allocation whose pages fault in on first write.
-    #[allow(clippy::slow_vector_initialization)]
-    let cost = {
-        let mut c = Vec::with_capacity(n);
-        c.resize(n, 0u32);
-        c
-    };
-    Frame {
-        width: cam.width,
-        height: cam.height,
-        prim: vec![MISS; n],
-        depth: vec![f32::INFINITY; n],
-        cost,
-        rgba: [0u8, 0, 0, 255].repeat(n),
-    }
 }
 
 /// The pixels that are cast: columns `i0..i1` of rows `j0..j1` (the whole image, the
@@ -416,13 +384,9 @@ impl Rect {
 
 /// One band's rows of the frame's buffers.
 struct BandPixels<'f> {
-    width: usize,
     /// The scene's triangles, for shading.
     tris: &'f [Triangle],
-    prim: &'f mut [u32],
-    depth: &'f mut [f32],
-    cost: &'f mut [u32],
-    rgba: &'f mut [u8],
+    rows: Rows<'f>,
 }
 
 impl BandPixels<'_> {
@@ -430,13 +394,8 @@ impl BandPixels<'_> {
     /// shaded by the head light along `d`.
     #[inline]
     fn put(&mut self, r: usize, i: usize, d: Vec3, hit: Option<Hit>, work: u64) {
-        let k = r * self.width + i;
-        self.cost[k] = work.min(u32::MAX as u64) as u32;
-        if let Some(hit) = hit {
-            self.prim[k] = hit.prim;
-            self.depth[k] = hit.t;
-            self.rgba[k * 4..k * 4 + 3].fill(shade(&self.tris[hit.prim as usize], d));
-        }
+        let k = r * self.rows.width + i;
+        self.rows.put(k, self.tris, d, hit, work);
     }
 }
 
@@ -489,7 +448,7 @@ fn cast_band(
     band: usize,
     px: &mut BandPixels,
 ) -> Counters {
-    let rows = px.prim.len() / px.width;
+    let rows = px.rows.prim.len() / px.rows.width;
     let jb = band * caster.band_rows();
     // The band's rows inside the rectangle, as offsets 0..rows.
     let (ra, rb) = (

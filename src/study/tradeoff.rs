@@ -674,7 +674,15 @@ fn measure(
                 let mut g = row(Unit::Gpu, caster);
                 (g.renderer, g.build_s) = (renderer.clone(), build_s);
                 let jobs = gpu_jobs(&g, &built, args, *mediump);
-                gpu_rows.extend(gpu_rows_of(&case, &built, sess, &g, &jobs, pool, log));
+                gpu_rows.extend(gpu_rows_of(
+                    &case,
+                    (mesh, &built),
+                    sess,
+                    &g,
+                    &jobs,
+                    pool,
+                    log,
+                ));
             }
         }
     }
@@ -739,36 +747,18 @@ fn vertex_rows(
         }
         if let Gpu::Open(sess, renderer, _) = gpu {
             let mut g = row(Unit::Gpu, caster);
+            (g.renderer, g.build_s) = (renderer.clone(), build_s);
             // At the largest --iters-per-pass, as the other approximations.
-            let opts = GpuOptions {
-                iters_per_pass: args.iters_per_pass.iter().copied().max().unwrap_or(2560),
-                ..Default::default()
-            };
-            (g.renderer, g.build_s, g.approx, g.iters) = (
-                renderer.clone(),
-                build_s,
-                Approx::Vertices(format),
-                Some(opts.iters_per_pass),
-            );
-            let measured = timed(
+            let jobs = [(largest_iters(args), Approx::Vertices(format))];
+            rows.extend(gpu_rows_of(
                 case,
-                Approx::Exact.upscale(),
+                (&mesh, &built),
+                sess,
+                &g,
+                &jobs,
                 pool,
-                &mut gpu_cast(&mesh, &built, sess, &opts),
-            );
-            match measured {
-                Ok(m) => {
-                    g.set(m);
-                    rows.push(g);
-                }
-                Err(e) => log(format!(
-                    "{} {}x{}: {}: failed: {e}",
-                    case.mesh.name,
-                    case.cam.width,
-                    case.cam.height,
-                    g.label()
-                )),
-            }
+                log,
+            ));
         }
     }
     Ok(rows)
@@ -846,6 +836,11 @@ fn cpu_rows_of(
     Ok(rows)
 }
 
+/// The largest `--iters-per-pass`: the GPU's approximations run there.
+fn largest_iters(args: &TradeoffArgs) -> u32 {
+    args.iters_per_pass.iter().copied().max().unwrap_or(2560)
+}
+
 /// What the GPU measures of one built structure (`g`, its row): one frame per
 /// `--iters-per-pass`, the passes resumed until every ray finishes; with Möller–Trumbore,
 /// unless `--no-capped`, one per value below the largest with a single pass
@@ -853,7 +848,7 @@ fn cpu_rows_of(
 /// [`approximations`] at the largest value, and for [`UPSCALED`] the mediump tests where
 /// `mediump` (they apply here).
 fn gpu_jobs(g: &Row, built: &Built, args: &TradeoffArgs, mediump: bool) -> Vec<(u32, Approx)> {
-    let largest = args.iters_per_pass.iter().copied().max().unwrap_or(0);
+    let largest = largest_iters(args);
     let capped = !args.no_capped && g.intersect() == Intersect::Mt;
     let mut jobs = Vec::new();
     for &iters in &args.iters_per_pass {
@@ -870,11 +865,11 @@ fn gpu_jobs(g: &Row, built: &Built, args: &TradeoffArgs, mediump: bool) -> Vec<(
     jobs
 }
 
-/// The GPU rows of one built structure (`g`, its row to fill in): one per job of
-/// [`gpu_jobs`] (iterations per pass and approximation).
+/// The GPU rows of `built`, a structure over `mesh` (`g`, its row to fill in): one per job
+/// of [`gpu_jobs`] (iterations per pass and approximation).
 fn gpu_rows_of(
     case: &Case,
-    built: &Built,
+    (mesh, built): (&Mesh, &Built),
     sess: &mut GpuSession,
     g: &Row,
     jobs: &[(u32, Approx)],
@@ -893,7 +888,7 @@ fn gpu_rows_of(
             },
             ..Default::default()
         };
-        let mut cast = gpu_cast(case.mesh, built, sess, &opts);
+        let mut cast = gpu_cast(mesh, built, sess, &opts);
         let mut r = g.clone();
         (r.iters, r.approx) = (Some(iters), approx);
         match timed(case, approx.upscale(), pool, &mut cast) {
