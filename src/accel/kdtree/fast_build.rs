@@ -9,18 +9,23 @@
 //! and the leaf rules. What changes is the bookkeeping:
 //!
 //! - each node holds its triangles' edge events per axis already sorted, so the sweep is a
-//!   linear pass; a split partitions the three lists stably into its children's, which stay
-//!   sorted, and since the boxes are not clipped a child's events are its parent's;
+//!   linear pass ([`super::sweep`], eight events at a time); a split partitions the three
+//!   lists stably into its children's, which stay sorted, and since the boxes are not
+//!   clipped a child's events are its parent's; a child that the leaf rules make a leaf
+//!   before any sweep (by its count or its depth) gets its triangles only;
 //! - a triangle is named in the events by its index in the node's own list (global ids
 //!   ascending, as [`super::sah`]'s lists are), so classification reads a small array of
 //!   the node's, not the scene's triangle boxes;
 //! - subtrees below [`PAR_MIN`] triangles are built depth-first on one stack of lists (a
-//!   node's children are pushed above its own and popped once built) with scratch arrays
-//!   reused from node to node, so they allocate nothing per node, and are written straight
-//!   into one node array in the final layout; the levels built in parallel are assembled
-//!   once at the end, instead of every level copying its children's arrays.
+//!   node's children are written above its own lists and overwritten once built) with
+//!   scratch arrays reused from node to node, so they allocate nothing per node, and are
+//!   written straight into one node array in the final layout; the levels built in
+//!   parallel are assembled once at the end (in parallel too), instead of every level
+//!   copying its children's arrays;
+//! - the root's events are sorted by a radix sort, three axes at once.
 
-use super::sah::{sweep, AxisCost, Edge, BAD_REFINES, C_ISECT, END, FLAT, START};
+use super::sah::{AxisCost, Edge, BAD_REFINES, C_ISECT, END, FLAT, START};
+use super::sweep::sweep;
 use super::{KdNode, KdTree, LEAF};
 use crate::accel::StructId;
 use crate::base::geom::Aabb;
@@ -33,25 +38,41 @@ pub const PAR_MIN: usize = 4096;
 /// Event codes hold a triangle's index in its node's list above two bits of kind.
 const MAX_TRIS: usize = 1 << 30;
 
-/// An edge event: a triangle's box face on one axis (`code = local index << 2 | kind`).
+/// An edge event: a triangle's box face on one axis, its position's bits in the low half
+/// and `code = local index << 2 | kind` in the high half, so that an event is moved with
+/// one 64-bit load and store. In memory (x86 is little-endian) the position comes first
+/// and the code second: [`super::sweep`] loads eight at a time.
 #[derive(Clone, Copy)]
-struct Ev {
-    pos: f32,
-    code: u32,
-}
+#[repr(transparent)]
+pub(super) struct Ev(u64);
+
+const BLANK: Ev = Ev(0);
 
 impl Ev {
+    pub(super) fn new(pos: f32, code: u32) -> Ev {
+        Ev(pos.to_bits() as u64 | (code as u64) << 32)
+    }
+
+    fn code(self) -> u32 {
+        (self.0 >> 32) as u32
+    }
+
     fn local(self) -> usize {
-        (self.code >> 2) as usize
+        (self.code() >> 2) as usize
+    }
+
+    /// This event with its triangle's local index `local` (any bits above 30 are lost).
+    fn renumbered(self, local: u32) -> Ev {
+        Ev(self.0 & ((1 << 34) - 1) | (local as u64) << 34)
     }
 }
 
 impl Edge for Ev {
     fn pos(&self) -> f32 {
-        self.pos
+        f32::from_bits(self.0 as u32)
     }
     fn kind(&self) -> u8 {
-        (self.code & 3) as u8
+        (self.code() & 3) as u8
     }
 }
 
@@ -75,16 +96,55 @@ impl Node {
     fn len(&self) -> usize {
         self.ids.len()
     }
+
+    /// Its events on the three axes.
+    fn events(&self) -> usize {
+        self.ev.iter().map(|r| r.len()).sum()
+    }
 }
 
-/// The arrays of a split, reused from node to node: each triangle's sides, its index in
-/// each child's list, and the children's lists before they are placed.
+/// The arrays of a split, reused from node to node: each triangle's sides and its index in
+/// each child's list.
 #[derive(Default)]
 struct Scratch {
     sides: Vec<u8>,
     local: Vec<[u32; 2]>,
-    below: Store,
-    above: Store,
+}
+
+/// A plane chosen by [`Ctx::decide`]: its axis and position, the refinements that cost more
+/// than a leaf so far, and the triangles on each side.
+struct Split {
+    axis: usize,
+    pos: f32,
+    bad: u32,
+    counts: [usize; 2],
+}
+
+/// Where [`partition`] writes a child's lists, each with one spare slot for its branch-free
+/// writes; `events` is false for a child without events (a leaf by the rules).
+struct Out<'a> {
+    ids: &'a mut [u32],
+    ev: &'a mut [Ev],
+    events: bool,
+}
+
+/// What [`partition`] wrote of a child: its triangles and its events on each axis.
+#[derive(Clone, Copy)]
+struct Written {
+    ids: usize,
+    ev: [usize; 3],
+}
+
+impl Written {
+    /// The child's node, its lists written at `ids` and `ev` on in its store.
+    fn node(self, bounds: Aabb, ids: usize, ev: usize) -> Node {
+        let [x, y, z] = self.ev;
+        Node {
+            bounds,
+            ids: ids..ids + self.ids,
+            ev: [ev..ev + x, ev + x..ev + x + y, ev + x + y..ev + x + y + z],
+        }
+    }
 }
 
 /// A subtree in the final layout with indices local to it (its root is node 0).
@@ -93,6 +153,13 @@ struct Seq {
     nodes: Vec<KdNode>,
     leaf_tris: Vec<u32>,
     depth: usize,
+}
+
+/// What [`Ctx::seq`] works with: its stack of lists, its scratch arrays and its subtree.
+struct Work {
+    st: Store,
+    scratch: Scratch,
+    seq: Seq,
 }
 
 /// The upper levels, built in parallel, assembled once at the end.
@@ -113,16 +180,19 @@ pub fn build(mesh: &Mesh, max_leaf: usize, max_depth: usize) -> KdTree {
     };
     let (store, node) = root(mesh);
     let part = ctx.part(store, node, 0, 0);
-    let mut out = Seq::default();
-    out.nodes.push(leaf_node(0, 0));
-    assemble(part, 0, &mut out);
+    let (n, l) = size(&part);
+    let mut nodes = Vec::with_capacity(1 + n);
+    nodes.par_extend(rayon::iter::repeat_n(leaf_node(0, 0), 1 + n));
+    let mut leaf_tris = vec![0; l];
+    let (root, rest) = nodes.split_at_mut(1);
+    let depth = place(part, &mut root[0], rest, 1, &mut leaf_tris, 0);
     KdTree {
         tris: mesh.tris.clone(),
         bounds: mesh.bounds,
-        nodes: out.nodes,
-        leaf_tris: out.leaf_tris,
+        nodes,
+        leaf_tris,
         max_depth: ctx.max_depth,
-        depth: out.depth,
+        depth,
         id: StructId::fresh(),
         intersect: Default::default(),
     }
@@ -131,47 +201,114 @@ pub fn build(mesh: &Mesh, max_leaf: usize, max_depth: usize) -> KdTree {
 /// The root: every active triangle, its events sorted once per axis.
 fn root(mesh: &Mesh) -> (Store, Node) {
     let ids = mesh.active.clone();
-    let boxes: Vec<Aabb> = ids
-        .par_iter()
-        .map(|&id| mesh.tris[id as usize].bounds())
-        .collect();
-    let axis_events = |axis: usize| {
-        let mut ev = Vec::with_capacity(2 * boxes.len());
-        for (k, b) in boxes.iter().enumerate() {
-            let code = (k as u32) << 2;
-            let (lo, hi) = (b.min[axis], b.max[axis]);
-            if lo == hi {
-                ev.push(Ev {
-                    pos: lo,
-                    code: code | FLAT as u32,
-                });
-            } else {
-                ev.push(Ev {
-                    pos: lo,
-                    code: code | START as u32,
-                });
-                ev.push(Ev {
-                    pos: hi,
-                    code: code | END as u32,
-                });
-            }
-        }
-        ev.par_sort_unstable_by(|a, b| a.pos.total_cmp(&b.pos));
-        ev
+    let bounds = |k: usize| mesh.tris[ids[k] as usize].bounds();
+    // Each axis' events: two per triangle less one per triangle flat on it.
+    let flats = (0..ids.len())
+        .into_par_iter()
+        .map(|k| {
+            let b = bounds(k);
+            [0, 1, 2].map(|a| (b.min[a] == b.max[a]) as usize)
+        })
+        .reduce(|| [0; 3], |x, y| [x[0] + y[0], x[1] + y[1], x[2] + y[2]]);
+    let [nx, ny, nz] = flats.map(|f| 2 * ids.len() - f);
+    let mut ev = Vec::with_capacity(nx + ny + nz);
+    ev.par_extend(rayon::iter::repeat_n(BLANK, nx + ny + nz));
+    let (x, yz) = ev.split_at_mut(nx);
+    let (y, z) = yz.split_at_mut(ny);
+    let sort = |axis: usize, out: &mut [Ev]| {
+        radix_sort(
+            ids.len(),
+            |k| (bounds(k).min[axis], bounds(k).max[axis]),
+            out,
+        )
     };
-    let (mut ev, (y, z)) = rayon::join(
-        || axis_events(0),
-        || rayon::join(|| axis_events(1), || axis_events(2)),
-    );
-    let (nx, ny) = (ev.len(), y.len());
+    rayon::join(|| sort(0, x), || rayon::join(|| sort(1, y), || sort(2, z)));
     let node = Node {
         bounds: mesh.bounds,
         ids: 0..ids.len(),
-        ev: [0..nx, nx..nx + ny, nx + ny..nx + ny + z.len()],
+        ev: [0..nx, nx..nx + ny, nx + ny..nx + ny + nz],
     };
-    ev.extend_from_slice(&y);
-    ev.extend_from_slice(&z);
     (Store { ids, ev }, node)
+}
+
+/// Call `f` with the events of the boxes `(lo, hi)` of triangles `0..n` on one axis, in
+/// triangle order.
+fn for_events(n: usize, range: impl Fn(usize) -> (f32, f32), mut f: impl FnMut(Ev)) {
+    for k in 0..n {
+        let code = (k as u32) << 2;
+        let (lo, hi) = range(k);
+        if lo == hi {
+            f(Ev::new(lo, code | FLAT as u32));
+        } else {
+            f(Ev::new(lo, code | START as u32));
+            f(Ev::new(hi, code | END as u32));
+        }
+    }
+}
+
+/// The root's order: by position (as `f32::total_cmp`), the starts after the other events
+/// of their position (the order [`super::sweep`] counts in; children keep it).
+pub(super) fn sort_key(e: &Ev) -> u64 {
+    let bits = e.0 as u32;
+    // `total_cmp`'s key: negative numbers' magnitude bits flipped, then the sign.
+    let total = (bits ^ ((((bits as i32) >> 31) as u32) >> 1)) ^ (1 << 31);
+    (total as u64) << 1 | (e.kind() == START) as u64
+}
+
+/// The events of the boxes `range(k)` of triangles `0..n` on one axis, sorted by
+/// [`sort_key`] into `out` (as long): a least significant digit radix sort of the key's 33
+/// bits, 11 a pass, whose first pass reads the boxes (the three axes are sorted at once,
+/// one thread each).
+fn radix_sort(n: usize, range: impl Fn(usize) -> (f32, f32), out: &mut [Ev]) {
+    const BITS: u32 = 11;
+    const DIGITS: usize = 1 << BITS;
+    let digit = |e: &Ev, pass: u32| (sort_key(e) >> (pass * BITS)) as usize & (DIGITS - 1);
+    let mut counts = vec![[0usize; DIGITS]; 3];
+    for_events(n, &range, |e| {
+        for (pass, c) in counts.iter_mut().enumerate() {
+            c[digit(&e, pass as u32)] += 1;
+        }
+    });
+    // A pass where every key has the same digit keeps the order: skipped.
+    let passes: Vec<u32> = (0..3)
+        .filter(|&p| !counts[p as usize].contains(&out.len()))
+        .collect();
+    for c in &mut counts {
+        // Each digit's first slot.
+        let mut sum = 0;
+        for slot in c.iter_mut() {
+            (*slot, sum) = (sum, sum + *slot);
+        }
+    }
+    let Some((&first, rest)) = passes.split_first() else {
+        let mut k = 0;
+        for_events(n, &range, |e| {
+            out[k] = e;
+            k += 1;
+        });
+        return;
+    };
+    // The passes alternate between `tmp` and `out`, the last one writing `out`.
+    let mut tmp = vec![BLANK; if rest.is_empty() { 0 } else { out.len() }];
+    let (mut src, mut dst): (&mut [Ev], &mut [Ev]) = match rest.len() % 2 {
+        0 => (&mut tmp, out),
+        _ => (out, &mut tmp),
+    };
+    let c = &mut counts[first as usize];
+    for_events(n, &range, |e| {
+        let d = digit(&e, first);
+        dst[c[d]] = e;
+        c[d] += 1;
+    });
+    for &pass in rest {
+        (src, dst) = (dst, src);
+        let c = &mut counts[pass as usize];
+        for e in src.iter() {
+            let d = digit(e, pass);
+            dst[c[d]] = *e;
+            c[d] += 1;
+        }
+    }
 }
 
 fn leaf_node(index: u32, count: u32) -> KdNode {
@@ -198,6 +335,11 @@ struct Ctx {
 }
 
 impl Ctx {
+    /// Whether a node of `n` triangles at `depth` is a leaf before any sweep.
+    fn small(&self, n: usize, depth: usize) -> bool {
+        n <= self.max_leaf || depth >= self.max_depth
+    }
+
     /// [`super::sah`]'s rules: the plane to split `nd` at (with `scratch.sides`
     /// classified), or `None` for a leaf: when small, deep, without a plane, too costly,
     /// or when the plane leaves every triangle on both sides.
@@ -207,80 +349,164 @@ impl Ctx {
         nd: &Node,
         (depth, bad): (usize, u32),
         scratch: &mut Scratch,
-    ) -> Option<(usize, f32, u32)> {
+    ) -> Option<Split> {
         let n = nd.len();
-        if n <= self.max_leaf || depth >= self.max_depth {
+        if self.small(n, depth) {
             return None;
         }
-        let (axis, split, cost) = best_plane(st, nd)?;
+        let (axis, pos, cost) = best_plane(st, nd)?;
         let leaf_cost = C_ISECT * n as f32;
         let bad = bad + (cost > leaf_cost) as u32;
         if (cost > 4.0 * leaf_cost && n < 16) || bad >= BAD_REFINES {
             return None;
         }
-        classify(&st.ev[nd.ev[axis].clone()], n, split, &mut scratch.sides);
-        let (nb, na) = scratch.sides.iter().fold((0, 0), |(b, a), &s| {
-            (b + (s & BELOW != 0) as usize, a + (s & ABOVE != 0) as usize)
-        });
-        (nb < n || na < n).then_some((axis, split, bad))
+        let counts = classify(&st.ev[nd.ev[axis].clone()], n, pos, &mut scratch.sides);
+        (counts[0] < n || counts[1] < n).then_some(Split {
+            axis,
+            pos,
+            bad,
+            counts,
+        })
+    }
+
+    /// Which children of a node at `depth` split as `s` need their events.
+    fn events(&self, s: &Split, depth: usize) -> [bool; 2] {
+        s.counts.map(|c| !self.small(c, depth + 1))
     }
 
     /// A subtree: split in parallel down to [`PAR_MIN`] triangles, then built in sequence
     /// with `st` as its stack.
-    fn part(&self, mut st: Store, nd: Node, depth: usize, bad: u32) -> Part {
+    fn part(&self, st: Store, nd: Node, depth: usize, bad: u32) -> Part {
         let mut seq = Seq::default();
         seq.nodes.push(leaf_node(0, 0));
         let mut scratch = Scratch::default();
         if nd.len() < PAR_MIN {
-            self.seq(&mut st, nd, (depth, bad), 0, &mut seq, &mut scratch);
-            return Part::Seq(seq);
+            let top = (st.ids.len(), st.ev.len());
+            let mut work = Work { st, scratch, seq };
+            self.seq(&mut work, top, nd, (depth, bad), 0);
+            return Part::Seq(work.seq);
         }
-        let Some((axis, split, bad)) = self.decide(&st, &nd, (depth, bad), &mut scratch) else {
+        let Some(s) = self.decide(&st, &nd, (depth, bad), &mut scratch) else {
             leaf(&st, &nd, depth, 0, &mut seq);
             return Part::Seq(seq);
         };
-        let (below, above) = partition(&st, &nd, axis, split, &mut scratch);
+        let events = self.events(&s, depth);
+        let e = nd.events();
+        let child = |k: usize| Store {
+            ids: vec![0; s.counts[k] + 1],
+            ev: vec![BLANK; if events[k] { room(e, s.counts[k]) } else { 0 }],
+        };
+        let (mut sb, mut sa) = (child(0), child(1));
+        let outs = [
+            Out {
+                ids: &mut sb.ids,
+                ev: &mut sb.ev,
+                events: events[0],
+            },
+            Out {
+                ids: &mut sa.ids,
+                ev: &mut sa.ev,
+                events: events[1],
+            },
+        ];
+        let [wb, wa] = partition(&st, &nd, &mut scratch, outs);
         drop(st);
-        let Scratch {
-            below: sb,
-            above: sa,
-            ..
-        } = scratch;
+        for (c, w) in [(&mut sb, wb), (&mut sa, wa)] {
+            c.ids.truncate(w.ids);
+            c.ev.truncate(w.ev.iter().sum());
+        }
+        let [lb, ub] = child_bounds(&nd.bounds, s.axis, s.pos);
+        let (below, above) = (wb.node(lb, 0, 0), wa.node(ub, 0, 0));
         let (l, r) = rayon::join(
-            || self.part(sb, below, depth + 1, bad),
-            || self.part(sa, above, depth + 1, bad),
+            || self.part(sb, below, depth + 1, s.bad),
+            || self.part(sa, above, depth + 1, s.bad),
         );
-        Part::Join(axis, split, Box::new(l), Box::new(r))
+        Part::Join(s.axis, s.pos, Box::new(l), Box::new(r))
     }
 
-    /// Build `nd` into `seq.nodes[slot]`, its children's pair appended, then the left
+    /// Build `nd` into `w.seq.nodes[slot]`, its children's pair appended, then the left
     /// subtree's rest, then the right's (the layout of [`super::sah`]'s `join`). The
-    /// children's lists are pushed on `st` above `nd`'s, and popped once built.
+    /// children's lists are written on `w.st` from `top` on (`nd`'s lie below it), and the
+    /// space is reused once they are built.
     fn seq(
         &self,
-        st: &mut Store,
+        w: &mut Work,
+        top: (usize, usize),
         nd: Node,
         (depth, bad): (usize, u32),
         slot: usize,
-        seq: &mut Seq,
-        scratch: &mut Scratch,
     ) {
-        let Some((axis, split, bad)) = self.decide(st, &nd, (depth, bad), scratch) else {
-            return leaf(st, &nd, depth, slot, seq);
+        let Some(s) = self.decide(&w.st, &nd, (depth, bad), &mut w.scratch) else {
+            return leaf(&w.st, &nd, depth, slot, &mut w.seq);
         };
-        let mark = (st.ids.len(), st.ev.len());
-        let (below, above) = partition(st, &nd, axis, split, scratch);
-        let below = push(st, &scratch.below, below);
-        let above = push(st, &scratch.above, above);
-        let c = seq.nodes.len();
-        seq.nodes[slot] = inner(axis, split, c);
-        seq.nodes.extend([leaf_node(0, 0); 2]);
-        // The below subtree pops what it pushes, so the above child's lists stay in place.
-        self.seq(st, below, (depth + 1, bad), c, seq, scratch);
-        self.seq(st, above, (depth + 1, bad), c + 1, seq, scratch);
-        st.ids.truncate(mark.0);
-        st.ev.truncate(mark.1);
+        let events = self.events(&s, depth);
+        let (below, above, top) = split_on_stack(&mut w.st, top, &nd, &s, events, &mut w.scratch);
+        let c = w.seq.nodes.len();
+        w.seq.nodes[slot] = inner(s.axis, s.pos, c);
+        w.seq.nodes.extend([leaf_node(0, 0); 2]);
+        self.seq(w, top, below, (depth + 1, s.bad), c);
+        self.seq(w, top, above, (depth + 1, s.bad), c + 1);
     }
+}
+
+/// The children's event list sizes at most: two events per axis of each triangle, and
+/// at most the parent's `e`; plus the spare slot.
+fn room(e: usize, n: usize) -> usize {
+    e.min(6 * n) + 1
+}
+
+/// The boxes below and above the plane at `pos` on `axis`.
+fn child_bounds(bounds: &Aabb, axis: usize, pos: f32) -> [Aabb; 2] {
+    let (mut lb, mut ub) = (*bounds, *bounds);
+    lb.max[axis] = pos;
+    ub.min[axis] = pos;
+    [lb, ub]
+}
+
+/// Split `nd` as `s` says into children written on `st` from `top` on: below's lists,
+/// then above's, each with room for all it may hold; the top above them is returned.
+fn split_on_stack(
+    st: &mut Store,
+    top: (usize, usize),
+    nd: &Node,
+    s: &Split,
+    events: [bool; 2],
+    scratch: &mut Scratch,
+) -> (Node, Node, (usize, usize)) {
+    let e = nd.events();
+    let ids_room = s.counts.map(|c| c + 1);
+    let ev_room = [0, 1].map(|k| if events[k] { room(e, s.counts[k]) } else { 0 });
+    let end = (
+        top.0 + ids_room[0] + ids_room[1],
+        top.1 + ev_room[0] + ev_room[1],
+    );
+    if st.ids.len() < end.0 {
+        st.ids.resize(end.0, 0);
+    }
+    if st.ev.len() < end.1 {
+        st.ev.resize(end.1, BLANK);
+    }
+    let (ids, ids_up) = st.ids.split_at_mut(top.0);
+    let (ev, ev_up) = st.ev.split_at_mut(top.1);
+    let (ids_b, ids_a) = ids_up.split_at_mut(ids_room[0]);
+    let (ev_b, ev_a) = ev_up.split_at_mut(ev_room[0]);
+    let outs = [
+        Out {
+            ids: ids_b,
+            ev: ev_b,
+            events: events[0],
+        },
+        Out {
+            ids: ids_a,
+            ev: ev_a,
+            events: events[1],
+        },
+    ];
+    let [wb, wa] = partition_lists(ids, ev, nd, scratch, outs);
+    let [lb, ub] = child_bounds(&nd.bounds, s.axis, s.pos);
+    let below = wb.node(lb, top.0, top.1);
+    let above = wa.node(ub, top.0 + ids_room[0], top.1 + ev_room[0]);
+    (below, above, end)
 }
 
 fn leaf(st: &Store, nd: &Node, depth: usize, slot: usize, seq: &mut Seq) {
@@ -289,37 +515,59 @@ fn leaf(st: &Store, nd: &Node, depth: usize, slot: usize, seq: &mut Seq) {
     seq.depth = seq.depth.max(depth);
 }
 
-/// Append the lists `nd` names in `from` to `st`; `nd` moved to them.
-fn push(st: &mut Store, from: &Store, nd: Node) -> Node {
-    let (i0, e0) = (st.ids.len(), st.ev.len());
-    st.ids.extend_from_slice(&from.ids[nd.ids.clone()]);
-    st.ev
-        .extend_from_slice(&from.ev[nd.ev[0].start..nd.ev[2].end]);
-    let shift = |r: &Range<usize>| e0 + r.start..e0 + r.end;
-    Node {
-        bounds: nd.bounds,
-        ids: i0 + nd.ids.start..i0 + nd.ids.end,
-        ev: [shift(&nd.ev[0]), shift(&nd.ev[1]), shift(&nd.ev[2])],
+/// The nodes `part` adds after its root, and its leaf references.
+fn size(part: &Part) -> (usize, usize) {
+    match part {
+        Part::Join(_, _, l, r) => {
+            let ((ln, ll), (rn, rl)) = (size(l), size(r));
+            (2 + ln + rn, ll + rl)
+        }
+        Part::Seq(s) => (s.nodes.len() - 1, s.leaf_tris.len()),
     }
 }
 
-/// Place `part` at `out.nodes[slot]`, appending its rest as [`Ctx::seq`] would.
-fn assemble(part: Part, slot: usize, out: &mut Seq) {
+/// Write `part` in the final layout (as [`Ctx::seq`] would have), in parallel: its root
+/// into `root`, the rest into `rest` (node `base` on), its leaf lists into `leaves`
+/// (reference `leaf_off` on). Returns its depth.
+fn place(
+    part: Part,
+    root: &mut KdNode,
+    rest: &mut [KdNode],
+    base: usize,
+    leaves: &mut [u32],
+    leaf_off: usize,
+) -> usize {
     match part {
         Part::Join(axis, split, l, r) => {
-            let c = out.nodes.len();
-            out.nodes[slot] = inner(axis, split, c);
-            out.nodes.extend([leaf_node(0, 0); 2]);
-            assemble(*l, c, out);
-            assemble(*r, c + 1, out);
+            *root = inner(axis, split, base);
+            let (pair, rest) = rest.split_at_mut(2);
+            let (lroot, rroot) = pair.split_at_mut(1);
+            let (ln, ll) = size(&l);
+            let (lrest, rrest) = rest.split_at_mut(ln);
+            let (lleaves, rleaves) = leaves.split_at_mut(ll);
+            let (dl, dr) = rayon::join(
+                || place(*l, &mut lroot[0], lrest, base + 2, lleaves, leaf_off),
+                || {
+                    place(
+                        *r,
+                        &mut rroot[0],
+                        rrest,
+                        base + 2 + ln,
+                        rleaves,
+                        leaf_off + ll,
+                    )
+                },
+            );
+            dl.max(dr)
         }
         Part::Seq(s) => {
-            let (base, leaf_off) = (out.nodes.len() as u32, out.leaf_tris.len() as u32);
-            out.nodes[slot] = relocate(&s.nodes[0], base, leaf_off);
-            out.nodes
-                .extend(s.nodes[1..].iter().map(|n| relocate(n, base, leaf_off)));
-            out.leaf_tris.extend_from_slice(&s.leaf_tris);
-            out.depth = out.depth.max(s.depth);
+            let (base, leaf_off) = (base as u32, leaf_off as u32);
+            *root = relocate(&s.nodes[0], base, leaf_off);
+            for (to, n) in rest.iter_mut().zip(&s.nodes[1..]) {
+                *to = relocate(n, base, leaf_off);
+            }
+            leaves.copy_from_slice(&s.leaf_tris);
+            s.depth
         }
     }
 }
@@ -353,103 +601,106 @@ const ABOVE: u8 = 2;
 
 /// Each triangle's sides of the plane at `split` into `sides`, from its events on the
 /// split axis: below when its box starts below the plane, above when it ends above, both
-/// when it lies in it (as [`super::sah`] classifies a triangle by its box).
-fn classify(edges: &[Ev], n: usize, split: f32, sides: &mut Vec<u8>) {
+/// when it lies in it (as [`super::sah`] classifies a triangle by its box). Returns the
+/// triangles below and above.
+fn classify(edges: &[Ev], n: usize, split: f32, sides: &mut Vec<u8>) -> [usize; 2] {
     sides.clear();
     sides.resize(n, 0);
+    // A triangle has one event that can put it below (its start or its flat event) and one
+    // that can put it above, so the sides are counted by events.
+    let (mut nb, mut na) = (0, 0);
     for e in edges {
         // Branch-free: the kinds come in no predictable order.
         let kind = e.kind();
-        let below = ((kind == START) & (e.pos < split)) | ((kind == FLAT) & (e.pos <= split));
-        let above = ((kind == END) & (e.pos > split)) | ((kind == FLAT) & (e.pos >= split));
+        let pos = e.pos();
+        let below = ((kind == START) & (pos < split)) | ((kind == FLAT) & (pos <= split));
+        let above = ((kind == END) & (pos > split)) | ((kind == FLAT) & (pos >= split));
         sides[e.local()] |= (below as u8 * BELOW) | (above as u8 * ABOVE);
+        nb += below as usize;
+        na += above as usize;
     }
+    [nb, na]
 }
 
-/// The children of `nd` split at `split` on `axis` (`scratch.sides` classified): their
-/// boxes, and their lists written to `scratch.below` and `scratch.above` (stable, so still
-/// sorted), each triangle renumbered in its child's list; the nodes returned name ranges
-/// of those two stores.
-fn partition(
-    st: &Store,
+/// [`partition_lists`] of a node's own store.
+fn partition(st: &Store, nd: &Node, scratch: &mut Scratch, out: [Out; 2]) -> [Written; 2] {
+    partition_lists(&st.ids, &st.ev, nd, scratch, out)
+}
+
+/// The children of `nd` (`scratch.sides` classified): their lists written to `out` (stable,
+/// so still sorted), each triangle renumbered in its child's list.
+fn partition_lists(
+    ids: &[u32],
+    ev: &[Ev],
     nd: &Node,
-    axis: usize,
-    split: f32,
     scratch: &mut Scratch,
-) -> (Node, Node) {
-    let Scratch {
-        sides,
-        local,
-        below,
-        above,
-    } = scratch;
+    out: [Out; 2],
+) -> [Written; 2] {
+    let Scratch { sides, local } = scratch;
+    let [below, above] = out;
+    let (mut nb, mut na) = (0, 0);
     local.clear();
-    local.resize(nd.len(), [u32::MAX; 2]);
-    below.ids.clear();
-    above.ids.clear();
-    for (k, &id) in st.ids[nd.ids.clone()].iter().enumerate() {
-        if sides[k] & BELOW != 0 {
-            local[k][0] = below.ids.len() as u32;
-            below.ids.push(id);
-        }
-        if sides[k] & ABOVE != 0 {
-            local[k][1] = above.ids.len() as u32;
-            above.ids.push(id);
-        }
+    // Branch-free, as in `split_both`.
+    for (&id, &s) in ids[nd.ids.clone()].iter().zip(sides.iter()) {
+        let (b, a) = (s & BELOW != 0, s & ABOVE != 0);
+        below.ids[nb] = id;
+        above.ids[na] = id;
+        local.push([
+            if b { nb as u32 } else { u32::MAX },
+            if a { na as u32 } else { u32::MAX },
+        ]);
+        nb += b as usize;
+        na += a as usize;
     }
-    below.ev.clear();
-    above.ev.clear();
-    let (mut eb, mut ea) = ([0..0, 0..0, 0..0], [0..0, 0..0, 0..0]);
-    for a in 0..3 {
-        let (b0, a0) = (below.ev.len(), above.ev.len());
-        split_events(
-            &st.ev[nd.ev[a].clone()],
-            local,
-            &mut below.ev,
-            &mut above.ev,
-        );
-        (eb[a], ea[a]) = (b0..below.ev.len(), a0..above.ev.len());
+    let mut w = [
+        Written {
+            ids: nb,
+            ev: [0; 3],
+        },
+        Written {
+            ids: na,
+            ev: [0; 3],
+        },
+    ];
+    let (mut eb, mut ea) = (0, 0);
+    for (a, range) in nd.ev.iter().enumerate() {
+        let edges = &ev[range.clone()];
+        let (b, c) = match (below.events, above.events) {
+            (true, true) => split_both(edges, local, &mut below.ev[eb..], &mut above.ev[ea..]),
+            (true, false) => (split_one(edges, local, 0, &mut below.ev[eb..]), 0),
+            (false, true) => (0, split_one(edges, local, 1, &mut above.ev[ea..])),
+            (false, false) => (0, 0),
+        };
+        (w[0].ev[a], w[1].ev[a]) = (b, c);
+        (eb, ea) = (eb + b, ea + c);
     }
-    let (mut lb, mut ub) = (nd.bounds, nd.bounds);
-    lb.max[axis] = split;
-    ub.min[axis] = split;
-    let below = Node {
-        bounds: lb,
-        ids: 0..below.ids.len(),
-        ev: eb,
-    };
-    let above = Node {
-        bounds: ub,
-        ids: 0..above.ids.len(),
-        ev: ea,
-    };
-    (below, above)
+    w
 }
 
-/// Append each event of `edges` to the side(s) its triangle belongs to, renumbered.
-/// Branch-free: every event is written to both sides, and a side's end moves on only
-/// where the triangle belongs to it (one spare slot takes the last write).
-fn split_events(edges: &[Ev], local: &[[u32; 2]], b: &mut Vec<Ev>, a: &mut Vec<Ev>) {
-    let blank = Ev { pos: 0.0, code: 0 };
-    let (mut nb, mut na) = (b.len(), a.len());
-    b.resize(nb + edges.len() + 1, blank);
-    a.resize(na + edges.len() + 1, blank);
+/// Write each event of `edges` to the side(s) its triangle belongs to, renumbered; the
+/// counts written. Branch-free: every event is written to both sides, and a side's end
+/// moves on only where the triangle belongs to it (one spare slot takes the last write).
+fn split_both(edges: &[Ev], local: &[[u32; 2]], b: &mut [Ev], a: &mut [Ev]) -> (usize, usize) {
+    let (mut nb, mut na) = (0, 0);
     for e in edges {
         let [lb, la] = local[e.local()];
-        let kind = e.code & 3;
-        b[nb] = Ev {
-            pos: e.pos,
-            code: lb << 2 | kind,
-        };
-        a[na] = Ev {
-            pos: e.pos,
-            code: la << 2 | kind,
-        };
+        b[nb] = e.renumbered(lb);
+        a[na] = e.renumbered(la);
         nb += (lb != u32::MAX) as usize;
         na += (la != u32::MAX) as usize;
     }
-    b.truncate(nb);
-    a.truncate(na);
+    (nb, na)
+}
+
+/// [`split_both`] for side `side` alone (the other child needs no events).
+fn split_one(edges: &[Ev], local: &[[u32; 2]], side: usize, out: &mut [Ev]) -> usize {
+    let mut n = 0;
+    for e in edges {
+        let l = local[e.local()][side];
+        out[n] = e.renumbered(l);
+        n += (l != u32::MAX) as usize;
+    }
+    n
 }
 
 #[cfg(test)]

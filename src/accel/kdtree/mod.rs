@@ -4,6 +4,7 @@ pub mod fast_build;
 #[cfg(target_arch = "x86_64")]
 pub(crate) mod packet;
 pub mod sah;
+mod sweep;
 
 use super::{BuildParams, BuildStats, Counters, Kind, Method, StructId};
 use crate::base::error::Result;

@@ -200,12 +200,12 @@ pub(super) fn sweep<E: Edge>(
 /// [`super::fast_build`], so that both builds compute every cost with the same float32
 /// operations).
 pub(super) struct AxisCost {
-    lo: f32,
-    hi: f32,
+    pub(super) lo: f32,
+    pub(super) hi: f32,
     /// The area of the box's face across the axis and the perimeter factor beside it.
-    face: f32,
-    side: f32,
-    inv_total: f32,
+    pub(super) face: f32,
+    pub(super) side: f32,
+    pub(super) inv_total: f32,
 }
 
 impl AxisCost {
