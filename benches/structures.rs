@@ -12,9 +12,10 @@
 //!
 //! Group `primary-1024` (issue 15): the SAH BVH's primary rays at 1024 x 1024 on the bunny
 //! and the dragon, one thread, every pixel cast ([`CpuOptions::faithful`]), through the
-//! scalar traversal, the eight-ray packets and the 8 x 8 tiles; before criterion's
-//! samples it prints each one's Mrays/s over interleaved rounds (the fastest frame of each)
-//! and the median ratio of tile to packet and to scalar over the rounds.
+//! scalar traversal, the eight-ray packets, the 8 x 8 tiles and the eight-wide BVH (one ray
+//! at a time); before criterion's samples it prints each one's Mrays/s over interleaved
+//! rounds (the fastest frame of each) and the median ratios of tile to packet and to scalar
+//! and of wide to scalar over the rounds.
 //!
 //! `cargo bench --bench structures` for the full run, `-- --quick` for a short one;
 //! `cargo test --all-targets` runs each benchmark once (a few seconds).
@@ -26,7 +27,7 @@ use wattcast::accel::bvh::Bvh;
 use wattcast::accel::{self, BuildParams, Counters, Kind, Method};
 use wattcast::base::camera::{Camera, RayGen};
 use wattcast::base::geom::Ray;
-use wattcast::cpu::{self, Caster, CpuOptions, PacketBvh, TileBvh};
+use wattcast::cpu::{self, Caster, CpuOptions, PacketBvh, TileBvh, WideBvh};
 use wattcast::scene::{builtin, Mesh};
 
 /// Image side of the traced frame.
@@ -163,7 +164,7 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-/// Group `primary-1024`: scalar, packet and tile through the SAH BVH (module docs).
+/// Group `primary-1024`: scalar, packet, tile and wide through the SAH BVH (module docs).
 fn primary(c: &mut Criterion) {
     let full = std::env::args().any(|a| a == "--bench");
     let mut g = c.benchmark_group("primary-1024");
@@ -177,7 +178,7 @@ fn primary(c: &mut Criterion) {
                 ..Default::default()
             },
         );
-        let (packets, tiles) = (PacketBvh::new(&bvh), TileBvh::new(&bvh));
+        let (packets, tiles, wide) = (PacketBvh::new(&bvh), TileBvh::new(&bvh), WideBvh::new(&bvh));
         let cam = Camera::default_for(&mesh.bounds)
             .raygen(1024, 1024)
             .expect("a valid camera");
@@ -185,6 +186,7 @@ fn primary(c: &mut Criterion) {
             ("scalar", Caster::Scalar(&bvh)),
             ("packet", Caster::Packet(&packets)),
             ("tile", Caster::Tile(&tiles)),
+            ("wide", Caster::Scalar(&wide)),
         ];
         let speed = interleaved(&casters, &mesh, &cam, if full { 7 } else { 1 });
         let best = |k: usize| speed[k].iter().cloned().fold(0.0, f64::max);
@@ -196,8 +198,8 @@ fn primary(c: &mut Criterion) {
             )
         };
         println!(
-            "{scene} 1024x1024, 1 thread, SAH BVH, {}: scalar {:.2}, packet {:.2}, tile {:.2} Mrays/s (fastest of {} interleaved rounds); median ratio tile/packet {:.3}, tile/scalar {:.3}",
-            tiles.describe(), best(0), best(1), best(2), speed[0].len(), ratio(2, 1), ratio(2, 0)
+            "{scene} 1024x1024, 1 thread, SAH BVH, {}, {}: scalar {:.2}, packet {:.2}, tile {:.2}, wide {:.2} Mrays/s (fastest of {} interleaved rounds); median ratio tile/packet {:.3}, tile/scalar {:.3}, wide/scalar {:.3}",
+            tiles.describe(), wide.describe(), best(0), best(1), best(2), best(3), speed[0].len(), ratio(2, 1), ratio(2, 0), ratio(3, 0)
         );
         let pool = cpu::pool(Some(1)).expect("a one-thread pool");
         g.throughput(Throughput::Elements(1024 * 1024));

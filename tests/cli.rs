@@ -236,3 +236,25 @@ fn render_json_times_the_build_and_the_packet_layout_apart() {
         assert_eq!(used != "scalar", layout, "{used}");
     }
 }
+
+/// `render --cpu-traversal wide` says what cast the frame and gives the scalar frame's hits.
+#[test]
+fn render_casts_through_the_wide_bvh_and_says_so() {
+    let run = |structure: &str, traversal: &str| {
+        let args = format!(
+            "render --scene bunny --size 48x40 --frame 70 --structure {structure} --build sah \
+             --threads 1 --cpu-traversal {traversal} --json"
+        );
+        wattcast_json(&args.split_whitespace().collect::<Vec<_>>())
+    };
+    let (wide, scalar) = (run("bvh", "wide"), run("bvh", "scalar"));
+    let used = wide["cpu_traversal"].as_str().unwrap();
+    assert!(used.starts_with("wide (8-wide BVH, "), "{used}");
+    assert_eq!(wide["hits"], scalar["hits"]);
+    assert!(wide["hits"].as_u64().unwrap() > 0);
+    let kd = run("kd", "wide");
+    assert_eq!(
+        kd["cpu_traversal"],
+        "scalar (the wide layout is for the BVH)"
+    );
+}

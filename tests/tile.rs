@@ -4,12 +4,14 @@
 //! and without the skipping rectangle, on each lane set (AVX-512, AVX2, portable), and
 //! through `CpuCaster` with its fallbacks.
 
+mod common;
+
 use wattcast::accel::bvh::tile::{Lanes, TileBvh};
 use wattcast::accel::bvh::Bvh;
-use wattcast::accel::{BuildParams, Built, Kind, Method};
+use wattcast::accel::{BuildParams, Kind, Method};
 use wattcast::base::camera::{Camera, RayGen};
 use wattcast::base::intersect::Intersect;
-use wattcast::cpu::{self, Caster, CpuCaster, CpuOptions, Traversal};
+use wattcast::cpu::{self, Caster, CpuOptions, Traversal};
 use wattcast::scene::{self, Mesh};
 
 fn params(method: Method, leaf: usize) -> BuildParams {
@@ -93,32 +95,12 @@ fn threads_do_not_change_tile_frames() {
 /// for the Kd-tree, one ray at a time for the grid and the naive caster, each saying so.
 #[test]
 fn the_caster_says_what_runs_tiles() {
-    let mesh = scene::resolve("toys").unwrap();
-    let cam = Camera::default_for(&mesh.bounds).raygen(45, 31).unwrap();
-    let pool = cpu::pool(Some(1)).unwrap();
-    for kind in Kind::ALL {
-        for intersect in Intersect::ALL {
-            let p = BuildParams {
-                intersect,
-                ..BuildParams::default()
-            };
-            let built = Built::new(kind, &mesh, &p);
-            let c = CpuCaster::new(&built, Traversal::Tile);
-            let d = c.describe();
-            match (kind, intersect) {
-                (Kind::Bvh, Intersect::Mt) => assert!(d.starts_with("tile"), "{d}"),
-                (Kind::Bvh, _) => assert!(d.starts_with("scalar (tiles need"), "{d}"),
-                (Kind::Kd, _) => assert!(d.contains("packet") || d.starts_with("scalar"), "{d}"),
-                _ => assert_eq!(d, "scalar (tiles are for the BVH)"),
-            }
-            let opts = CpuOptions::faithful();
-            let want = cpu::render_with(built.accel(), &mesh.tris, &cam, &pool, &opts);
-            let got = cpu::render_frame(c.caster(), &mesh.tris, &cam, &pool, &opts);
-            assert!(want.frame.prim == got.frame.prim, "{kind:?} {intersect:?}");
-            assert!(
-                want.frame.depth == got.frame.depth,
-                "{kind:?} {intersect:?}"
-            );
+    common::caster_frames_equal_scalar(Traversal::Tile, |kind, intersect, d| {
+        match (kind, intersect) {
+            (Kind::Bvh, Intersect::Mt) => assert!(d.starts_with("tile"), "{d}"),
+            (Kind::Bvh, _) => assert!(d.starts_with("scalar (tiles need"), "{d}"),
+            (Kind::Kd, _) => assert!(d.contains("packet") || d.starts_with("scalar"), "{d}"),
+            _ => assert_eq!(d, "scalar (tiles are for the BVH)"),
         }
-    }
+    });
 }

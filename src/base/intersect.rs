@@ -6,7 +6,7 @@
 //!
 //! The GLSL versions in `glsl/intersect.glsl` perform the same operations in the same order.
 
-use crate::base::geom::{Aabb, Ray, Triangle};
+use crate::base::geom::{Aabb, Ray, Triangle, Vec3};
 
 /// Which ray–triangle test a unit uses (`--intersect mt|watertight`): the thesis'
 /// Möller–Trumbore (the default) or the watertight test of Woop, Benthin and Wald (2013)
@@ -60,15 +60,20 @@ impl Intersect {
 /// needs `u >= 0`, `v >= 0`, `u + v <= 1` and `t > 0`.
 #[inline(always)]
 pub fn moller_trumbore(ray: &Ray, tri: &Triangle) -> Option<f32> {
-    let e1 = tri.v[1] - tri.v[0];
-    let e2 = tri.v[2] - tri.v[0];
+    moller_trumbore_edges(ray, tri.v[0], tri.v[1] - tri.v[0], tri.v[2] - tri.v[0])
+}
+
+/// [`moller_trumbore`] of the triangle with first vertex `v0` and edges `e1 = v1 - v0`,
+/// `e2 = v2 - v0` computed beforehand (the same float32 values, so the same answer).
+#[inline(always)]
+pub fn moller_trumbore_edges(ray: &Ray, v0: Vec3, e1: Vec3, e2: Vec3) -> Option<f32> {
     let p = ray.d.cross(e2);
     let det = e1.dot(p);
     if det == 0.0 {
         return None;
     }
     let inv_det = 1.0 / det;
-    let s = ray.o - tri.v[0];
+    let s = ray.o - v0;
     let u = s.dot(p) * inv_det;
     if !(0.0..=1.0).contains(&u) {
         return None;

@@ -6,6 +6,8 @@
 //! rays of 4 x 2 pixels at a time through the BVH ([`PacketBvh`]) or the Kd-tree
 //! ([`KdPackets`]) with AVX2, giving the same hit for every ray (the default otherwise),
 //! and `tile`, 8 x 8 rays at a time through the BVH ([`TileBvh`]: bands of [`TILE`] rows);
+//! `wide`, one ray at a time through the BVH collapsed to eight children per node
+//! ([`WideBvh`]), for rays that are not coherent;
 //! and an approximation, `first-hit`, early termination at the first leaf with a hit.
 //! Another approximation, adaptive sampling, is [`adaptive`].
 
@@ -13,6 +15,7 @@ pub mod adaptive;
 
 pub use crate::accel::bvh::tile::TileBvh;
 use crate::accel::bvh::tile::{Tile, SIDE as TILE};
+pub use crate::accel::bvh::wide::WideBvh;
 pub use crate::accel::packet::{KdPackets, PacketBvh};
 use crate::accel::packet::{Packet, LANES};
 use crate::accel::{Accel, Built, Counters, FirstHit};
@@ -110,6 +113,11 @@ pub enum Traversal {
     /// whole tile, the same hits ray for ray; the Kd-tree casts eight-ray packets, the grid
     /// and the naive caster one ray at a time.
     Tile,
+    /// One ray at a time through the BVH collapsed to eight children per node, the eight
+    /// boxes tested in one SIMD vector ([`WideBvh`]), for rays that are not coherent; the
+    /// same hit as `scalar` but on ties within rounding. The Kd-tree, the grid and the naive
+    /// caster cast `scalar`.
+    Wide,
     /// An approximation, early termination: one ray at a time through the BVH or the
     /// Kd-tree, ending at the first leaf that holds a hit ([`FirstHit`]); not the same hits
     /// where boxes overlap along a ray (`tradeoff` measures how many differ). The grid and
@@ -124,6 +132,7 @@ impl Traversal {
             Traversal::Scalar => "scalar",
             Traversal::Packet => "packet",
             Traversal::Tile => "tile",
+            Traversal::Wide => "wide",
             Traversal::FirstHit => "first-hit",
         }
     }
@@ -151,7 +160,7 @@ impl Caster<'_> {
 
 /// A built structure with the layout that `traversal` needs: the BVH's and the Kd-tree's
 /// packets for [`Traversal::Packet`], the BVH's tiles for [`Traversal::Tile`] (with which
-/// the Kd-tree casts packets); the grid and the naive caster (and every structure with
+/// the Kd-tree casts packets), the BVH's wide layout for [`Traversal::Wide`]; the grid and the naive caster (and every structure with
 /// [`Traversal::Scalar`]) cast one ray at a time.
 pub struct CpuCaster<'a> {
     built: &'a Built,
@@ -159,6 +168,7 @@ pub struct CpuCaster<'a> {
     bvh: Option<PacketBvh<'a>>,
     kd: Option<KdPackets<'a>>,
     tile: Option<TileBvh<'a>>,
+    wide: Option<WideBvh<'a>>,
     first: Option<FirstHit<'a>>,
 }
 
@@ -180,6 +190,10 @@ impl<'a> CpuCaster<'a> {
                 Built::Bvh(b) if tile => Some(TileBvh::new(b)),
                 _ => None,
             },
+            wide: match built {
+                Built::Bvh(b) if traversal == Traversal::Wide => Some(WideBvh::new(b)),
+                _ => None,
+            },
             first: (traversal == Traversal::FirstHit).then_some(FirstHit(built)),
         }
     }
@@ -187,6 +201,9 @@ impl<'a> CpuCaster<'a> {
     pub fn caster(&self) -> Caster<'_> {
         if let Some(f) = &self.first {
             return Caster::Scalar(f);
+        }
+        if let Some(w) = &self.wide {
+            return Caster::Scalar(w);
         }
         match (&self.bvh, &self.kd, &self.tile) {
             (_, _, Some(t)) => Caster::Tile(t),
@@ -202,6 +219,13 @@ impl<'a> CpuCaster<'a> {
         match &self.first {
             Some(f) if f.applies() => return "first-hit",
             Some(_) => return "scalar (first-hit is for the BVH and the Kd-tree)",
+            None => {}
+        }
+        match &self.wide {
+            Some(w) => return w.describe(),
+            None if self.traversal == Traversal::Wide => {
+                return "scalar (the wide layout is for the BVH)"
+            }
             None => {}
         }
         let tile = self.traversal == Traversal::Tile;

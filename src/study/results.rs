@@ -106,8 +106,9 @@ pub struct Row {
     /// the naive caster have the faithful build only); empty for OpenGL.
     #[serde(default)]
     pub build: String,
-    /// CPU: the traversal that ran (`--cpu-traversal`): `scalar`, `packet`, or
-    /// `scalar (why)` where packets were asked for but could not run; empty on the GPU.
+    /// CPU: the traversal that ran (`--cpu-traversal`): `scalar`, `packet`, `tile`,
+    /// `wide`, `first-hit` (each path's own description, saying its lanes), or
+    /// `scalar (why)` where the one asked for could not run; empty on the GPU.
     #[serde(default)]
     pub cpu_traversal: String,
     /// GPU: the traversal that ran (`--gpu-traversal`): `restart` or `short-stack` (kd),
@@ -407,7 +408,7 @@ pub struct Settings {
     /// before it was recorded: the machine's memory).
     #[serde(default)]
     pub max_memory: Option<u64>,
-    /// `--cpu-traversal`: `scalar` (the thesis') or `packet`.
+    /// `--cpu-traversal`: `scalar` (the thesis'), `packet`, `tile`, `wide` or `first-hit`.
     #[serde(default)]
     pub cpu_traversal: Traversal,
     /// `--gpu-traversal`: `thesis`, or `restart`, `short-stack`, `escape`, `ordered`,

@@ -146,3 +146,39 @@ pub fn with_gpu_as(sel: &Selection, f: impl FnOnce(&mut GpuSession)) {
 pub fn no_gpu(e: &dyn std::fmt::Display) -> String {
     format!("no GL context: {e}")
 }
+
+/// `CpuCaster` with `traversal` on every structure built for every ray–triangle test (the
+/// toy scene, 45 x 31): `says(kind, test, description)` checks what it says runs, and its
+/// frame must be the structure's own scalar frame (ids and distances).
+pub fn caster_frames_equal_scalar(
+    traversal: wattcast::cpu::Traversal,
+    says: impl Fn(wattcast::accel::Kind, wattcast::base::intersect::Intersect, &str),
+) {
+    use wattcast::accel::{BuildParams, Built, Kind};
+    use wattcast::base::intersect::Intersect;
+    use wattcast::cpu::{self, CpuCaster, CpuOptions};
+    let mesh = wattcast::scene::resolve("toys").unwrap();
+    let cam = wattcast::base::camera::Camera::default_for(&mesh.bounds)
+        .raygen(45, 31)
+        .unwrap();
+    let pool = cpu::pool(Some(1)).unwrap();
+    for kind in Kind::ALL {
+        for intersect in Intersect::ALL {
+            let p = BuildParams {
+                intersect,
+                ..BuildParams::default()
+            };
+            let built = Built::new(kind, &mesh, &p);
+            let c = CpuCaster::new(&built, traversal);
+            says(kind, intersect, c.describe());
+            let opts = CpuOptions::faithful();
+            let want = cpu::render_with(built.accel(), &mesh.tris, &cam, &pool, &opts);
+            let got = cpu::render_frame(c.caster(), &mesh.tris, &cam, &pool, &opts);
+            assert!(want.frame.prim == got.frame.prim, "{kind:?} {intersect:?}");
+            assert!(
+                want.frame.depth == got.frame.depth,
+                "{kind:?} {intersect:?}"
+            );
+        }
+    }
+}

@@ -18,6 +18,7 @@ pub mod fast_build;
 pub(crate) mod packet;
 pub mod sah;
 pub mod tile;
+pub mod wide;
 
 use super::stack::Stack;
 use super::{BuildParams, BuildStats, Counters, Method, StructId};

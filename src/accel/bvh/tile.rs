@@ -93,7 +93,7 @@ impl Lanes {
     }
 
     /// `self` if this CPU runs it, else [`Lanes::Plain`].
-    fn supported(self) -> Lanes {
+    pub(super) fn supported(self) -> Lanes {
         #[cfg(target_arch = "x86_64")]
         {
             let ok = match self {
@@ -112,15 +112,15 @@ impl Lanes {
 /// A triangle as the lanes read it: first vertex, the two edges from it (Möller–Trumbore's
 /// own `v1 - v0`, `v2 - v0`) and its id.
 #[derive(Clone, Copy, Debug)]
-struct TTri {
-    v0: Vec3,
-    e1: Vec3,
-    e2: Vec3,
-    id: u32,
+pub(super) struct TTri {
+    pub(super) v0: Vec3,
+    pub(super) e1: Vec3,
+    pub(super) e2: Vec3,
+    pub(super) id: u32,
 }
 
 impl TTri {
-    fn new(t: &Triangle, id: u32) -> TTri {
+    pub(super) fn new(t: &Triangle, id: u32) -> TTri {
         TTri {
             v0: t.v[0],
             e1: t.v[1] - t.v[0],
