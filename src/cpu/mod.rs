@@ -160,8 +160,9 @@ impl Caster<'_> {
 
 /// A built structure with the layout that `traversal` needs: the BVH's and the Kd-tree's
 /// packets for [`Traversal::Packet`], the BVH's tiles for [`Traversal::Tile`] (with which
-/// the Kd-tree casts packets), the BVH's wide layout for [`Traversal::Wide`]; the grid and the naive caster (and every structure with
-/// [`Traversal::Scalar`]) cast one ray at a time.
+/// the Kd-tree casts packets), the BVH's wide layout for [`Traversal::Wide`]; the grid and
+/// the naive caster (and every structure with [`Traversal::Scalar`]) cast one ray at a
+/// time.
 pub struct CpuCaster<'a> {
     built: &'a Built,
     traversal: Traversal,

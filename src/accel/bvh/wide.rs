@@ -20,15 +20,20 @@
 //! [`crate::base::intersect::moller_trumbore`] (on the same edges) and keep the least
 //! `(t, prim id)` ([`Hit::closer_than`]).
 //!
-//! **Same answer.** Every box test is the binary traversal's test of that box, and a box
-//! inside another gives a float interval inside the other's (`(x - o) * inv` is monotone in
-//! `x`), so a leaf the binary traversal reaches passes the wide test too. The two visit the
-//! leaves in different orders, so they can differ only where two triangles are hit within
-//! rounding of each other (checked against the binary traversal and the naive caster, ties
-//! allowed as in `tests/crosscheck.rs`). Rays with a zero or subnormal direction component
-//! (the slab test's careful path), every ray of a hierarchy built for `--intersect
-//! watertight`, a hierarchy that is one leaf and one with a leaf of more than
-//! [`MAX_LEAF`] triangles go through [`Bvh`]'s own traversal.
+//! **Same answer.** Every box test is the binary traversal's test of that box, with
+//! `t_max` the closest hit so far; a box inside another gives a float interval inside the
+//! other's (`(x - o) * inv` is monotone in `x`), and a larger `t_max` passes whatever a
+//! smaller one passes. So where one traversal tests a triangle that the other never tests,
+//! the other dropped its leaf with a `t_max` at least the closest hit it returns: if that
+//! triangle's hit were the nearer, the leaf's own slab test would fail at that hit's
+//! distance, that is the hit would lie outside its leaf's box by rounding. The two visit
+//! the leaves in different orders, so their answers can differ only there, or where two
+//! triangles are hit within rounding of each other (checked pixel by pixel against the
+//! binary traversal and against the naive caster, ties allowed as in
+//! `tests/crosscheck.rs`: no pixel differed in the views tested). Rays with a zero or
+//! subnormal direction component (the slab test's careful path), every ray of a hierarchy
+//! built for `--intersect watertight`, a hierarchy that is one leaf and one with a leaf of
+//! more than [`MAX_LEAF`] triangles go through [`Bvh`]'s own traversal.
 //!
 //! **Work counters**: one box test per child in use of each node visited, one test per
 //! triangle.
@@ -116,24 +121,26 @@ impl<'a> WideBvh<'a> {
     /// The wide layout of `bvh` on `lanes` (AVX-512 takes AVX2's eight lanes; a set the
     /// CPU lacks falls back to [`Lanes::Plain`]).
     pub fn with_lanes(bvh: &'a Bvh, lanes: Lanes) -> WideBvh<'a> {
-        let lanes = match lanes.supported() {
-            Lanes::Avx512 | Lanes::Avx2 => Lanes::Avx2,
+        let lanes = match lanes {
             Lanes::Plain => Lanes::Plain,
+            Lanes::Avx512 | Lanes::Avx2 => Lanes::Avx2.supported(),
         };
         let fits = bvh.nodes.iter().all(|n| n.count as usize <= MAX_LEAF);
         let wide = bvh.intersect == Intersect::Mt && bvh.nodes.len() > 1 && fits;
+        // Triangles in leaf order with their edges, as the tiles read them.
+        let tris = || {
+            let tri = |&id: &u32| TTri::new(&bvh.tris[id as usize], id);
+            bvh.prims.iter().map(tri).collect()
+        };
+        let (nodes, tris) = if wide {
+            (collapse(&bvh.nodes), tris())
+        } else {
+            (Vec::new(), Vec::new())
+        };
         WideBvh {
             bvh,
-            nodes: if wide {
-                collapse(&bvh.nodes)
-            } else {
-                Vec::new()
-            },
-            tris: bvh
-                .prims
-                .iter()
-                .map(|&id| TTri::new(&bvh.tris[id as usize], id))
-                .collect(),
+            nodes,
+            tris,
             lanes: wide.then_some(lanes),
         }
     }
