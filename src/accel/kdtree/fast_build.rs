@@ -22,10 +22,15 @@
 //!   written straight into one node array in the final layout; the levels built in
 //!   parallel are assembled once at the end (in parallel too), instead of every level
 //!   copying its children's arrays;
+//! - the levels split in parallel write the child below's lists over their node's own (each
+//!   axis' events within that axis' range, so a node's three ranges need not touch) and
+//!   allocate only the child above's; large lists are allocated zeroed and untouched, with
+//!   huge pages asked for, so that no pass fills them before they are written;
+//! - a large node sweeps and splits its three axes on their own rayon tasks;
 //! - the root's events are sorted by a radix sort, three axes at once.
 
 use super::sah::{AxisCost, Edge, BAD_REFINES, C_ISECT, END, FLAT, START};
-use super::sweep::sweep;
+use super::sweep::{classify_blocks, sweep};
 use super::{KdNode, KdTree, LEAF};
 use crate::accel::StructId;
 use crate::base::geom::Aabb;
@@ -34,7 +39,10 @@ use rayon::prelude::*;
 use std::ops::Range;
 
 /// Nodes with at least this many triangles split their children on their own rayon tasks.
-pub const PAR_MIN: usize = 4096;
+pub const PAR_MIN: usize = 16384;
+/// Nodes with at least this many events sweep and split their three axes on their own
+/// rayon tasks.
+const PAR_AXES: usize = 1 << 16;
 /// Event codes hold a triangle's index in its node's list above two bits of kind.
 const MAX_TRIS: usize = 1 << 30;
 
@@ -120,7 +128,7 @@ struct Split {
     counts: [usize; 2],
 }
 
-/// Where [`partition`] writes a child's lists, each with one spare slot for its branch-free
+/// Where [`partition_lists`] writes a child's lists, each with one spare slot for its branch-free
 /// writes; `events` is false for a child without events (a leaf by the rules).
 struct Out<'a> {
     ids: &'a mut [u32],
@@ -128,7 +136,7 @@ struct Out<'a> {
     events: bool,
 }
 
-/// What [`partition`] wrote of a child: its triangles and its events on each axis.
+/// What [`partition_lists`] wrote of a child: its triangles and its events on each axis.
 #[derive(Clone, Copy)]
 struct Written {
     ids: usize,
@@ -181,9 +189,8 @@ pub fn build(mesh: &Mesh, max_leaf: usize, max_depth: usize) -> KdTree {
     let (store, node) = root(mesh);
     let part = ctx.part(store, node, 0, 0);
     let (n, l) = size(&part);
-    let mut nodes = Vec::with_capacity(1 + n);
-    nodes.par_extend(rayon::iter::repeat_n(leaf_node(0, 0), 1 + n));
-    let mut leaf_tris = vec![0; l];
+    let mut nodes = zeroed_nodes(1 + n);
+    let mut leaf_tris = zeroed_u32(l);
     let (root, rest) = nodes.split_at_mut(1);
     let depth = place(part, &mut root[0], rest, 1, &mut leaf_tris, 0);
     KdTree {
@@ -211,8 +218,7 @@ fn root(mesh: &Mesh) -> (Store, Node) {
         })
         .reduce(|| [0; 3], |x, y| [x[0] + y[0], x[1] + y[1], x[2] + y[2]]);
     let [nx, ny, nz] = flats.map(|f| 2 * ids.len() - f);
-    let mut ev = Vec::with_capacity(nx + ny + nz);
-    ev.par_extend(rayon::iter::repeat_n(BLANK, nx + ny + nz));
+    let mut ev = zeroed_events(nx + ny + nz);
     let (x, yz) = ev.split_at_mut(nx);
     let (y, z) = yz.split_at_mut(ny);
     let sort = |axis: usize, out: &mut [Ev]| {
@@ -289,7 +295,7 @@ fn radix_sort(n: usize, range: impl Fn(usize) -> (f32, f32), out: &mut [Ev]) {
         return;
     };
     // The passes alternate between `tmp` and `out`, the last one writing `out`.
-    let mut tmp = vec![BLANK; if rest.is_empty() { 0 } else { out.len() }];
+    let mut tmp = zeroed_events(if rest.is_empty() { 0 } else { out.len() });
     let (mut src, mut dst): (&mut [Ev], &mut [Ev]) = match rest.len() % 2 {
         0 => (&mut tmp, out),
         _ => (out, &mut tmp),
@@ -391,32 +397,7 @@ impl Ctx {
             return Part::Seq(seq);
         };
         let events = self.events(&s, depth);
-        let e = nd.events();
-        let child = |k: usize| Store {
-            ids: vec![0; s.counts[k] + 1],
-            ev: vec![BLANK; if events[k] { room(e, s.counts[k]) } else { 0 }],
-        };
-        let (mut sb, mut sa) = (child(0), child(1));
-        let outs = [
-            Out {
-                ids: &mut sb.ids,
-                ev: &mut sb.ev,
-                events: events[0],
-            },
-            Out {
-                ids: &mut sa.ids,
-                ev: &mut sa.ev,
-                events: events[1],
-            },
-        ];
-        let [wb, wa] = partition(&st, &nd, &mut scratch, outs);
-        drop(st);
-        for (c, w) in [(&mut sb, wb), (&mut sa, wa)] {
-            c.ids.truncate(w.ids);
-            c.ev.truncate(w.ev.iter().sum());
-        }
-        let [lb, ub] = child_bounds(&nd.bounds, s.axis, s.pos);
-        let (below, above) = (wb.node(lb, 0, 0), wa.node(ub, 0, 0));
+        let (sb, below, sa, above) = split_in_place(st, &nd, &s, events, &mut scratch);
         let (l, r) = rayon::join(
             || self.part(sb, below, depth + 1, s.bad),
             || self.part(sa, above, depth + 1, s.bad),
@@ -509,6 +490,216 @@ fn split_on_stack(
     (below, above, end)
 }
 
+/// Split `nd`, the whole of `st` (its lists each start where their range does), as `s`
+/// says, for [`Ctx::part`]: the child below is written over `nd`'s own lists and keeps
+/// `st`, so that the large upper levels fault in and zero only the fresh store of the
+/// child above. Each axis' events stay in their own range (the child below's start where
+/// `nd`'s do, the child above's in a slot per axis), so that the axes of a large node can
+/// be split on their own rayon tasks.
+fn split_in_place(
+    mut st: Store,
+    nd: &Node,
+    s: &Split,
+    events: [bool; 2],
+    scratch: &mut Scratch,
+) -> (Store, Node, Store, Node) {
+    let mut up = Store {
+        ids: zeroed_u32(s.counts[1] + 1),
+        ev: Vec::new(),
+    };
+    let [nb, na] = split_ids_in_place(&mut st.ids, nd.ids.clone(), scratch, &mut up.ids);
+    // Room for the child above's events on each axis, with a spare slot.
+    let room = nd.ev.clone().map(|r| match events[1] {
+        true => r.len().min(2 * na) + 1,
+        false => 0,
+    });
+    up.ev = zeroed_events(room.iter().sum());
+    let [(bx, ax), (by, ay), (bz, az)] =
+        split_axes_in_place(&mut st.ev, nd, &scratch.local, &mut up.ev, room, events);
+    let [ux, uy] = [room[0], room[0] + room[1]];
+    let [lb, ub] = child_bounds(&nd.bounds, s.axis, s.pos);
+    let [rx, ry, rz] = nd.ev.clone();
+    let below = Node {
+        bounds: lb,
+        ids: nd.ids.start..nd.ids.start + nb,
+        ev: [
+            rx.start..rx.start + bx,
+            ry.start..ry.start + by,
+            rz.start..rz.start + bz,
+        ],
+    };
+    let above = Node {
+        bounds: ub,
+        ids: 0..na,
+        ev: [0..ax, ux..ux + ay, uy..uy + az],
+    };
+    // The stores end where their nodes' lists do ([`Ctx::seq`] stacks children above).
+    st.ids.truncate(below.ids.end);
+    st.ev.truncate(below.ev[2].end);
+    up.ids.truncate(na);
+    up.ev.truncate(above.ev[2].end);
+    (st, below, up, above)
+}
+
+/// [`split_axis_in_place`] of `nd`'s three axes in `ev`, the child above's into `up` in
+/// slots of `room` events per axis, on three rayon tasks for a large node. Returns the
+/// counts written per axis.
+fn split_axes_in_place(
+    ev: &mut [Ev],
+    nd: &Node,
+    local: &[[u32; 2]],
+    up: &mut [Ev],
+    room: [usize; 3],
+    events: [bool; 2],
+) -> [(usize, usize); 3] {
+    let [rx, ry, rz] = nd.ev.clone();
+    // The ranges are in axis order and apart, as is every node's.
+    let (head, z) = ev.split_at_mut(rz.start);
+    let (head, y) = head.split_at_mut(ry.start);
+    let x = &mut head[rx.start..];
+    let (ux, uyz) = up.split_at_mut(room[0]);
+    let (uy, uz) = uyz.split_at_mut(room[1]);
+    let mut jobs = [
+        (&mut x[..rx.len()], ux),
+        (&mut y[..ry.len()], uy),
+        (&mut z[..rz.len()], uz),
+    ];
+    let split = |(b, a): &mut (&mut [Ev], &mut [Ev])| split_axis_in_place(b, local, a, events);
+    if nd.events() < PAR_AXES {
+        return jobs.each_mut().map(split);
+    }
+    let [jx, jy, jz] = &mut jobs;
+    let (x, (y, z)) = rayon::join(|| split(jx), || rayon::join(|| split(jy), || split(jz)));
+    [x, y, z]
+}
+
+/// [`partition_lists`]' triangle pass in place: the child below's ids over `ids[range]`
+/// (a triangle's slot below is never after its own), the child above's into `above`
+/// (one spare slot), `scratch.local` filled. Returns the children's counts.
+fn split_ids_in_place(
+    ids: &mut [u32],
+    range: Range<usize>,
+    scratch: &mut Scratch,
+    above: &mut [u32],
+) -> [usize; 2] {
+    let Scratch { sides, local } = scratch;
+    let ids = &mut ids[range];
+    let (mut nb, mut na) = (0, 0);
+    local.clear();
+    for k in 0..ids.len() {
+        let (id, s) = (ids[k], sides[k]);
+        let (b, a) = (s & BELOW != 0, s & ABOVE != 0);
+        ids[nb] = id;
+        above[na] = id;
+        local.push([
+            if b { nb as u32 } else { u32::MAX },
+            if a { na as u32 } else { u32::MAX },
+        ]);
+        nb += b as usize;
+        na += a as usize;
+    }
+    [nb, na]
+}
+
+/// [`split_both`] of one axis' events in place: the child below's over `own` (an event's
+/// slot below is never after its own, so nothing is overwritten before it is read), the
+/// child above's into `above`; a child whose `events` is false gets none. Returns the
+/// counts written.
+fn split_axis_in_place(
+    own: &mut [Ev],
+    local: &[[u32; 2]],
+    above: &mut [Ev],
+    events: [bool; 2],
+) -> (usize, usize) {
+    let (mut nb, mut na) = (0, 0);
+    match events {
+        [true, true] => {
+            for k in 0..own.len() {
+                // The events ahead are not yet overwritten (the writes are at most at `k`).
+                prefetch(local, own.get(k + AHEAD).map_or(usize::MAX, |e| e.local()));
+                let e = own[k];
+                let [lb, la] = local[e.local()];
+                own[nb] = e.renumbered(lb);
+                above[na] = e.renumbered(la);
+                nb += (lb != u32::MAX) as usize;
+                na += (la != u32::MAX) as usize;
+            }
+        }
+        [true, false] => {
+            for k in 0..own.len() {
+                prefetch(local, own.get(k + AHEAD).map_or(usize::MAX, |e| e.local()));
+                let e = own[k];
+                let lb = local[e.local()][0];
+                own[nb] = e.renumbered(lb);
+                nb += (lb != u32::MAX) as usize;
+            }
+        }
+        [false, true] => na = split_one(own, local, 1, above),
+        [false, false] => {}
+    }
+    (nb, na)
+}
+
+/// `n` placeholder nodes (all zero: leaves of no triangles), allocated as
+/// [`zeroed_events`] are, to be overwritten.
+fn zeroed_nodes(n: usize) -> Vec<KdNode> {
+    let mut v = std::mem::ManuallyDrop::new(vec![[0u32; 4]; n]);
+    huge_pages(&v);
+    // SAFETY: `KdNode` is `repr(C)` of four 4-byte fields (size 16, alignment 4, as
+    // `[u32; 4]`), any bits are valid for each, and the allocation is handed over whole.
+    unsafe { Vec::from_raw_parts(v.as_mut_ptr() as *mut KdNode, v.len(), v.capacity()) }
+}
+
+/// `n` zeros as [`zeroed_events`] are allocated.
+fn zeroed_u32(n: usize) -> Vec<u32> {
+    let v = vec![0; n];
+    huge_pages(&v);
+    v
+}
+
+/// Ask Linux to back the whole 2 MiB pages of a large allocation not yet touched with huge
+/// pages: the upper levels' lists are written once or twice each, and with 4 KiB pages the
+/// page faults cost about as much as the writes. Only advice: it changes no contents.
+fn huge_pages<T>(v: &[T]) {
+    #[cfg(target_os = "linux")]
+    {
+        const HUGE: usize = 2 << 20;
+        let bytes = std::mem::size_of_val(v);
+        if bytes < 4 * HUGE {
+            return;
+        }
+        let start = v.as_ptr() as usize;
+        let (lo, hi) = (start.next_multiple_of(HUGE), (start + bytes) / HUGE * HUGE);
+        // SAFETY: `lo..hi` lies inside `v`'s allocation, and the advice changes no contents.
+        unsafe { libc::madvise(lo as *mut libc::c_void, hi - lo, libc::MADV_HUGEPAGE) };
+    }
+}
+
+/// How many events ahead the large nodes' passes ask for their triangles' entries.
+const AHEAD: usize = 16;
+
+/// Ask the cache for `slice[k]` (if there is one) ahead of its use: in a large node the
+/// events' triangles come in no order, and their entries are far apart.
+#[inline(always)]
+fn prefetch<T>(slice: &[T], k: usize) {
+    #[cfg(target_arch = "x86_64")]
+    if let Some(p) = slice.get(k) {
+        use std::arch::x86_64::{_mm_prefetch, _MM_HINT_T0};
+        // SAFETY: x86_64 has SSE, and a prefetch reads nothing (`p` is valid anyway).
+        unsafe { _mm_prefetch::<_MM_HINT_T0>(p as *const T as *const i8) };
+    }
+}
+
+/// `n` zero events (`Ev(0)`), allocated zeroed (for large lists the kernel's fresh pages,
+/// with no pass writing them, and [`huge_pages`]), to be overwritten.
+fn zeroed_events(n: usize) -> Vec<Ev> {
+    let mut v = std::mem::ManuallyDrop::new(vec![0u64; n]);
+    huge_pages(&v);
+    // SAFETY: `Ev` is `repr(transparent)` over `u64` (same size, alignment and valid
+    // values), and the vector's allocation is handed over whole, not freed.
+    unsafe { Vec::from_raw_parts(v.as_mut_ptr() as *mut Ev, v.len(), v.capacity()) }
+}
+
 fn leaf(st: &Store, nd: &Node, depth: usize, slot: usize, seq: &mut Seq) {
     seq.nodes[slot] = leaf_node(seq.leaf_tris.len() as u32, nd.len() as u32);
     seq.leaf_tris.extend_from_slice(&st.ids[nd.ids.clone()]);
@@ -583,17 +774,53 @@ fn relocate(n: &KdNode, base: u32, leaf_off: u32) -> KdNode {
 }
 
 /// The cheapest plane by the SAH among the triangles' box faces inside the node: the sweep
-/// of [`super::sah`]'s `best_plane`, over lists already sorted.
+/// of [`super::sah`]'s `best_plane`, over lists already sorted. A large node sweeps its
+/// axes on their own rayon tasks.
 fn best_plane(st: &Store, nd: &Node) -> Option<(usize, f32, f32)> {
-    let n = nd.len();
-    let mut best: Option<(usize, f32, f32)> = None;
-    for (axis, range) in nd.ev.iter().enumerate() {
-        let Some(model) = AxisCost::new(&nd.bounds, axis) else {
-            continue;
-        };
-        sweep(&st.ev[range.clone()], n, axis, &model, &mut best);
+    if nd.events() < PAR_AXES {
+        let mut best = None;
+        for axis in 0..3 {
+            sweep_axis(st, nd, axis, &mut best);
+        }
+        return best;
     }
-    best
+    let one = |axis: usize| {
+        let mut best = None;
+        sweep_axis(st, nd, axis, &mut best);
+        best
+    };
+    let (x, (y, z)) = rayon::join(|| one(0), || rayon::join(|| one(1), || one(2)));
+    merge_axes([x, y, z]).unwrap_or_else(|| {
+        let mut best = None;
+        for axis in 0..3 {
+            sweep_axis(st, nd, axis, &mut best);
+        }
+        best
+    })
+}
+
+/// The planes of the axes' sweeps, each from no plane, as one sweep over the axes in order
+/// would have chosen (the first of the least cost); `None` where an axis' first candidate
+/// cost NaN, for which the running sweep's choice may differ (it would have kept comparing
+/// that axis' later candidates with the earlier axes' plane).
+fn merge_axes(found: [Option<(usize, f32, f32)>; 3]) -> Option<Option<(usize, f32, f32)>> {
+    let mut best: Option<(usize, f32, f32)> = None;
+    for f in found.into_iter().flatten() {
+        if f.2.is_nan() {
+            return None;
+        }
+        if best.is_none_or(|b| f.2 < b.2) {
+            best = Some(f);
+        }
+    }
+    Some(best)
+}
+
+/// [`super::sweep`] of `nd`'s events on `axis` into `best`.
+fn sweep_axis(st: &Store, nd: &Node, axis: usize, best: &mut Option<(usize, f32, f32)>) {
+    if let Some(model) = AxisCost::new(&nd.bounds, axis) {
+        sweep(&st.ev[nd.ev[axis].clone()], nd.len(), axis, &model, best);
+    }
 }
 
 const BELOW: u8 = 1;
@@ -606,6 +833,14 @@ const ABOVE: u8 = 2;
 fn classify(edges: &[Ev], n: usize, split: f32, sides: &mut Vec<u8>) -> [usize; 2] {
     sides.clear();
     sides.resize(n, 0);
+    // Eight at a time where the CPU allows, the rest one by one.
+    let ([nb, na], done) = classify_blocks(edges, split, sides);
+    let [rb, ra] = classify_each(&edges[done..], split, sides);
+    [nb + rb, na + ra]
+}
+
+/// [`classify`] event by event.
+fn classify_each(edges: &[Ev], split: f32, sides: &mut [u8]) -> [usize; 2] {
     // A triangle has one event that can put it below (its start or its flat event) and one
     // that can put it above, so the sides are counted by events.
     let (mut nb, mut na) = (0, 0);
@@ -620,11 +855,6 @@ fn classify(edges: &[Ev], n: usize, split: f32, sides: &mut Vec<u8>) -> [usize; 
         na += above as usize;
     }
     [nb, na]
-}
-
-/// [`partition_lists`] of a node's own store.
-fn partition(st: &Store, nd: &Node, scratch: &mut Scratch, out: [Out; 2]) -> [Written; 2] {
-    partition_lists(&st.ids, &st.ev, nd, scratch, out)
 }
 
 /// The children of `nd` (`scratch.sides` classified): their lists written to `out` (stable,
@@ -730,7 +960,8 @@ mod tests {
     }
 
     /// Flat and coincident triangles (events of one position, triangles in the plane) and
-    /// random soups, including ones large enough to be split in parallel.
+    /// random soups, including ones large enough to be split in parallel (the largest over
+    /// two levels split in place, its axes on their own tasks).
     #[test]
     fn same_tree_as_sah_on_flat_stacked_and_random_soups() {
         let v = |x: f32, y: f32, z: f32| Vec3::new(x, y, z);
@@ -750,7 +981,7 @@ mod tests {
         }
         let flat = Mesh::new("flat", "flat and stacked triangles", tris).unwrap();
         same(&flat, 1, 20);
-        for (seed, n) in [(1u64, 300usize), (2, 5000), (3, 20000)] {
+        for (seed, n) in [(1u64, 300usize), (2, 5000), (3, 20000), (4, 60000)] {
             let soup = crate::scene::soup::soup(seed, n, 0.05);
             same(&soup, 2, KdTree::default_max_depth(n));
         }

@@ -9,6 +9,8 @@
 //! flat event (a triangle lying across it counts on both sides, which breaks that order), or
 //! with `-0.0` and `0.0` in one run (which the sort orders apart), or with a cost that is
 //! not finite (whose ties the scalar rule resolves differently), goes to the scalar sweep.
+//!
+//! [`classify_blocks`] computes a split's side bits eight events at a time the same way.
 
 use super::fast_build::Ev;
 use super::sah::{self, AxisCost};
@@ -36,11 +38,77 @@ pub(super) fn sweep(
     sah::sweep(edges, n, axis, model, best)
 }
 
+/// [`super::fast_build`]'s classification of the events `edges` against the plane at
+/// `split` (each event's side bits OR-ed into `sides` at its triangle), eight events at a
+/// time where the CPU has AVX2: the triangles counted below and above, and how many of the
+/// first events were done (the rest are the caller's).
+pub(super) fn classify_blocks(edges: &[Ev], split: f32, sides: &mut [u8]) -> ([usize; 2], usize) {
+    #[cfg(target_arch = "x86_64")]
+    if crate::accel::packet::avx2() {
+        // SAFETY: this CPU has AVX2.
+        return unsafe { avx2::classify(edges, split, sides) };
+    }
+    ([0, 0], 0)
+}
+
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
     use super::super::fast_build::Ev;
-    use super::super::sah::{AxisCost, Edge, C_ISECT, C_TRAV, EMPTY_BONUS, START};
+    use super::super::sah::{AxisCost, Edge, C_ISECT, C_TRAV, EMPTY_BONUS, FLAT, START};
     use std::arch::x86_64::*;
+
+    /// [`super::classify_blocks`]: the side bits of eight events at a time (below: a start
+    /// before the plane or a flat event not after it, bit 1; above: an end after it or a
+    /// flat event not before it, bit 2, the same float32 comparisons as the scalar
+    /// classification), OR-ed into `sides` one by one.
+    ///
+    /// # Safety
+    /// The CPU must have AVX2.
+    #[target_feature(enable = "avx2")]
+    pub(super) unsafe fn classify(
+        edges: &[Ev],
+        split: f32,
+        sides: &mut [u8],
+    ) -> ([usize; 2], usize) {
+        let plane = _mm256_set1_ps(split);
+        let (mut nb, mut na) = (0, 0);
+        let mut k = 0;
+        let (mut bits, mut tris) = ([0u32; 8], [0u32; 8]);
+        while k + 8 <= edges.len() {
+            // SAFETY: events k..k + 8 are in `edges`.
+            let (pos, code) = load(edges.as_ptr().add(k));
+            let kind = _mm256_and_si256(code, _mm256_set1_epi32(3));
+            let start =
+                _mm256_castsi256_ps(_mm256_cmpeq_epi32(kind, _mm256_set1_epi32(START as i32)));
+            let end = _mm256_castsi256_ps(_mm256_cmpeq_epi32(kind, _mm256_set1_epi32(1)));
+            let flat =
+                _mm256_castsi256_ps(_mm256_cmpeq_epi32(kind, _mm256_set1_epi32(FLAT as i32)));
+            let below = _mm256_or_ps(
+                _mm256_and_ps(start, _mm256_cmp_ps::<_CMP_LT_OQ>(pos, plane)),
+                _mm256_and_ps(flat, _mm256_cmp_ps::<_CMP_LE_OQ>(pos, plane)),
+            );
+            let above = _mm256_or_ps(
+                _mm256_and_ps(end, _mm256_cmp_ps::<_CMP_GT_OQ>(pos, plane)),
+                _mm256_and_ps(flat, _mm256_cmp_ps::<_CMP_GE_OQ>(pos, plane)),
+            );
+            nb += _mm256_movemask_ps(below).count_ones() as usize;
+            na += _mm256_movemask_ps(above).count_ones() as usize;
+            let side = _mm256_or_si256(
+                _mm256_and_si256(_mm256_castps_si256(below), _mm256_set1_epi32(1)),
+                _mm256_and_si256(_mm256_castps_si256(above), _mm256_set1_epi32(2)),
+            );
+            _mm256_storeu_si256(bits.as_mut_ptr() as *mut __m256i, side);
+            _mm256_storeu_si256(
+                tris.as_mut_ptr() as *mut __m256i,
+                _mm256_srli_epi32::<2>(code),
+            );
+            for (&t, &b) in tris.iter().zip(&bits) {
+                sides[t as usize] |= b as u8;
+            }
+            k += 8;
+        }
+        ([nb, na], k)
+    }
 
     /// What the sweep carries from one block of eight events to the next.
     struct State {
