@@ -224,7 +224,10 @@ fn root(mesh: &Mesh) -> (Store, Node) {
     let sort = |axis: usize, out: &mut [Ev]| {
         radix_sort(
             ids.len(),
-            |k| (bounds(k).min[axis], bounds(k).max[axis]),
+            |k| {
+                let b = bounds(k);
+                (b.min[axis], b.max[axis])
+            },
             out,
         )
     };
@@ -777,12 +780,15 @@ fn relocate(n: &KdNode, base: u32, leaf_off: u32) -> KdNode {
 /// of [`super::sah`]'s `best_plane`, over lists already sorted. A large node sweeps its
 /// axes on their own rayon tasks.
 fn best_plane(st: &Store, nd: &Node) -> Option<(usize, f32, f32)> {
-    if nd.events() < PAR_AXES {
+    let in_turn = || {
         let mut best = None;
         for axis in 0..3 {
             sweep_axis(st, nd, axis, &mut best);
         }
-        return best;
+        best
+    };
+    if nd.events() < PAR_AXES {
+        return in_turn();
     }
     let one = |axis: usize| {
         let mut best = None;
@@ -790,13 +796,7 @@ fn best_plane(st: &Store, nd: &Node) -> Option<(usize, f32, f32)> {
         best
     };
     let (x, (y, z)) = rayon::join(|| one(0), || rayon::join(|| one(1), || one(2)));
-    merge_axes([x, y, z]).unwrap_or_else(|| {
-        let mut best = None;
-        for axis in 0..3 {
-            sweep_axis(st, nd, axis, &mut best);
-        }
-        best
-    })
+    merge_axes([x, y, z]).unwrap_or_else(in_turn)
 }
 
 /// The planes of the axes' sweeps, each from no plane, as one sweep over the axes in order

@@ -54,7 +54,7 @@ pub(super) fn classify_blocks(edges: &[Ev], split: f32, sides: &mut [u8]) -> ([u
 #[cfg(target_arch = "x86_64")]
 mod avx2 {
     use super::super::fast_build::Ev;
-    use super::super::sah::{AxisCost, Edge, C_ISECT, C_TRAV, EMPTY_BONUS, FLAT, START};
+    use super::super::sah::{AxisCost, Edge, C_ISECT, C_TRAV, EMPTY_BONUS, END, FLAT, START};
     use std::arch::x86_64::*;
 
     /// [`super::classify_blocks`]: the side bits of eight events at a time (below: a start
@@ -80,7 +80,7 @@ mod avx2 {
             let kind = _mm256_and_si256(code, _mm256_set1_epi32(3));
             let start =
                 _mm256_castsi256_ps(_mm256_cmpeq_epi32(kind, _mm256_set1_epi32(START as i32)));
-            let end = _mm256_castsi256_ps(_mm256_cmpeq_epi32(kind, _mm256_set1_epi32(1)));
+            let end = _mm256_castsi256_ps(_mm256_cmpeq_epi32(kind, _mm256_set1_epi32(END as i32)));
             let flat =
                 _mm256_castsi256_ps(_mm256_cmpeq_epi32(kind, _mm256_set1_epi32(FLAT as i32)));
             let below = _mm256_or_ps(
@@ -214,7 +214,7 @@ mod avx2 {
         let (pos, code) = deinterleave(v0, v1);
         let valid = _mm256_cmpgt_epi32(_mm256_set1_epi32(r as i32), lanes);
         let pos = _mm256_blendv_ps(_mm256_set1_ps(f32::NAN), pos, _mm256_castsi256_ps(valid));
-        let code = _mm256_blendv_epi8(_mm256_set1_epi32(1), code, valid);
+        let code = _mm256_blendv_epi8(_mm256_set1_epi32(END as i32), code, valid);
         (pos, code)
     }
 
@@ -261,7 +261,7 @@ mod avx2 {
     unsafe fn block(pos: __m256, code: __m256i, next: f32, m: &Model, st: &mut State) -> bool {
         let kind = _mm256_and_si256(code, _mm256_set1_epi32(3));
         let start = _mm256_cmpeq_epi32(kind, _mm256_set1_epi32(START as i32));
-        let end = _mm256_cmpeq_epi32(kind, _mm256_set1_epi32(1));
+        let end = _mm256_cmpeq_epi32(kind, _mm256_set1_epi32(END as i32));
 
         // The previous and next lanes' positions, and the previous lanes' start masks.
         let rot = _mm256_setr_epi32(7, 0, 1, 2, 3, 4, 5, 6);
