@@ -12,8 +12,14 @@ use wattcast::base::camera::Camera;
 use wattcast::cpu;
 use wattcast::scene;
 
+/// `tests/golden` of the checkout, or of `WATTCAST_TEST_ROOT` (a GPU bundle's folder: the
+/// bundle's tests run on machines without the build tree).
 fn golden_dir() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden")
+    std::env::var_os("WATTCAST_TEST_ROOT")
+        .filter(|p| !p.is_empty())
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")))
+        .join("tests/golden")
 }
 
 #[test]

@@ -13,7 +13,6 @@
 mod common;
 
 use common::{with_gpu, with_gpu_as};
-use std::path::PathBuf;
 use wattcast::accel::bvh::Bvh;
 use wattcast::accel::grid::Grid;
 use wattcast::accel::kdtree::KdTree;
@@ -36,7 +35,7 @@ fn cam(mesh: &Mesh, w: u32, h: u32, deg: f64) -> RayGen {
 }
 
 fn bunny4() -> Mesh {
-    let p = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenes/bun_zipper_res4.ply");
+    let p = common::root().join("scenes/bun_zipper_res4.ply");
     wattcast::scene::load::load_file(&p).unwrap()
 }
 
@@ -200,9 +199,11 @@ fn check_frame(info: &GlInfo, mesh: &Mesh, c: &RayGen, cpu: &Frame, f: &GpuFrame
     // CPU's: a ray that passes a triangle's edge within that may see another triangle, a
     // difference of rays, not of intersections (measured: 1 pixel of 65536 on the dragon at
     // 256x256 in ES perturbed). With float64 rays, none.
+    // One in 10,000 pixels, rounded up: at 64x64 (softpipe in tools/test) one pixel may
+    // differ (measured there: 1 of 4096 on the toys' grid, ES perturbed).
     let allowed = match info.fp64_rays() {
         true => 0,
-        false => a.pixels / 10_000,
+        false => a.pixels.div_ceil(10_000),
     };
     assert!(a.differs <= allowed, "{what}: {a}");
     if info.bit_exact() {
@@ -697,7 +698,7 @@ fn golden_renders() {
         let mesh = bunny4();
         let built = Built::new(&mesh);
         let c = cam(&mesh, 64, 64, 30.0);
-        let dir = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/golden");
+        let dir = common::root().join("tests/golden");
         let bless = std::env::var("WATTCAST_BLESS").is_ok_and(|v| v == "1");
         let mut cases: Vec<(&str, GpuTarget<'_>, f64)> = Kind::ALL
             .iter()

@@ -52,7 +52,7 @@ fn devices_are_listed_picked_and_software_refused_when_asked() {
             "render", "--unit", "gpu", "--scene", "triangle", "--size", "8",
         ];
         let by_flag = wattcast(&[&strict[..], &["--require-hardware"]].concat());
-        let by_env = std::process::Command::new(env!("CARGO_BIN_EXE_wattcast"))
+        let by_env = std::process::Command::new(common::bin())
             .args(strict)
             .env("WATTCAST_REQUIRE_HARDWARE", "1")
             .output()
@@ -147,7 +147,7 @@ fn gl_api_is_chosen_listed_and_checked() {
             "{}",
             text(&strict.stderr)
         );
-        let bad = std::process::Command::new(env!("CARGO_BIN_EXE_wattcast"))
+        let bad = std::process::Command::new(common::bin())
             .args(["info"])
             .env("WATTCAST_GL", "vulkan")
             .output()

@@ -159,8 +159,7 @@ fn new_traversals_give_the_cpu_ids_on_every_pixel_of_every_builtin_scene() {
 #[test]
 fn the_shaders_count_what_their_cpu_decoders_count() {
     with_gpu(|s| {
-        let p =
-            std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenes/bun_zipper_res4.ply");
+        let p = common::root().join("scenes/bun_zipper_res4.ply");
         let mesh = wattcast::scene::load::load_file(&p).unwrap();
         let kd = KdTree::build(&mesh, &BuildParams::default());
         let bvh = Bvh::build(&mesh);

@@ -100,11 +100,14 @@ fn scaled_all(name: &str) -> Vec<Mesh> {
 }
 
 /// The small bunny (948 triangles) for the naive caster, which tests every triangle.
-const SMALL: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/scenes/bun_zipper_res4.ply");
 
 #[test]
 fn every_cpu_structure_casts_the_same_ids_at_any_scale() {
-    let (toys, small) = (scaled_all("toys"), scaled_all(SMALL));
+    let small_path = common::root().join("scenes/bun_zipper_res4.ply");
+    let (toys, small) = (
+        scaled_all("toys"),
+        scaled_all(&small_path.to_string_lossy()),
+    );
     let pool = cpu::pool(None).unwrap();
     for (kind, method) in Kind::BUILDS {
         let meshes = if kind == Kind::Naive { &small } else { &toys };

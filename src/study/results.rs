@@ -930,7 +930,15 @@ pub fn machine_info() -> Machine {
 
 /// The commit of the source tree this binary was built from (`git rev-parse HEAD` there, or
 /// in the current directory), with "-dirty" for uncommitted changes; "unknown" without git.
+/// `WATTCAST_COMMIT` where set: a GPU bundle runs where its source tree is not
+/// (`tools/gpu-bundle` records the commit it was built from).
 pub fn git_commit() -> String {
+    if let Some(c) = std::env::var("WATTCAST_COMMIT")
+        .ok()
+        .filter(|c| !c.is_empty())
+    {
+        return c;
+    }
     let run = |dir: &str, args: &[&str]| {
         std::process::Command::new("git")
             .arg("-C")

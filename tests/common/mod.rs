@@ -4,14 +4,33 @@
 #![allow(dead_code)]
 
 use std::io::Write;
+use std::path::PathBuf;
 use std::process::{Command, Output};
 use std::sync::Mutex;
 use wattcast::gpu::context::{GlApi, Selection};
 use wattcast::gpu::GpuSession;
 
+/// The `wattcast` binary the tests run: `WATTCAST_BIN` where set (a GPU bundle's tests run
+/// on a machine without the build tree: `tools/gpu-bundle`), else the one cargo built.
+pub fn bin() -> PathBuf {
+    std::env::var_os("WATTCAST_BIN")
+        .filter(|p| !p.is_empty())
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_BIN_EXE_wattcast")))
+}
+
+/// The checkout's root, where `scenes/` and `tests/golden/` are read from:
+/// `WATTCAST_TEST_ROOT` where set (a GPU bundle's folder), else the crate's own.
+pub fn root() -> PathBuf {
+    std::env::var_os("WATTCAST_TEST_ROOT")
+        .filter(|p| !p.is_empty())
+        .map(PathBuf::from)
+        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")))
+}
+
 /// Run the `wattcast` binary with `args` (log output off), to the end.
 pub fn wattcast(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_wattcast"))
+    Command::new(bin())
         .args(args)
         .env("RUST_LOG", "error")
         .output()
@@ -119,7 +138,27 @@ pub fn with_gpu(f: impl FnOnce(&mut GpuSession)) {
 
 /// The GPU profiles every agreement test runs in: desktop core and OpenGL ES, each exact
 /// and with perturbed division (`WATTCAST_GPU_PERTURB`), named for the messages.
+/// `WATTCAST_TEST_PROFILES=core,es perturbed` keeps those named (tools/test runs two on the
+/// slow softpipe); a name that is not a profile fails the test.
 pub fn profiles() -> Vec<(&'static str, Selection)> {
+    let all = every_profile();
+    let Some(want) = std::env::var("WATTCAST_TEST_PROFILES")
+        .ok()
+        .filter(|v| !v.is_empty())
+    else {
+        return all;
+    };
+    want.split(',')
+        .map(|w| {
+            all.iter()
+                .find(|(n, _)| *n == w.trim())
+                .cloned()
+                .unwrap_or_else(|| panic!("WATTCAST_TEST_PROFILES: no profile '{w}'"))
+        })
+        .collect()
+}
+
+fn every_profile() -> Vec<(&'static str, Selection)> {
     let sel = |api, perturb| Selection {
         api: Some(api),
         perturb,
