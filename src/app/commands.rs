@@ -164,7 +164,9 @@ pub struct RenderArgs {
     /// at the first leaf with a hit). Default: packet, or scalar with --faithful.
     #[arg(long, value_enum)]
     cpu_traversal: Option<cpu::Traversal>,
-    /// CPU: cast the frame this many times and report the fastest (trace_ms, mrays_per_s).
+    /// Cast the frame this many times and report the fastest (CPU: trace_ms; GPU and
+    /// OpenGL: frame_ms, with its wall_ms and gpu_ms; and mrays_per_s from it). The GPU
+    /// reads back only the last (readback_ms), the image written out.
     #[arg(long, default_value_t = 1, value_parser = at_least_one::<u32>)]
     repeat: u32,
     /// An approximation: cast N times fewer pixels along each axis (about 1/N^2 of the
@@ -487,7 +489,13 @@ fn render_gpu(job: &Job, report: &mut Value) -> Result<Frame> {
     };
     let target = built.as_ref().map_or(GpuTarget::Raster, GpuTarget::from);
     let build_ms = ms(t1);
-    let f = gpu.render(&job.mesh, target, &job.cam, &opts)?;
+    let f = fastest_gpu(job.a.repeat, |read_back| {
+        let o = GpuOptions {
+            read_back,
+            ..opts.clone()
+        };
+        gpu.render(&job.mesh, target, &job.cam, &o)
+    })?;
     if unit == Unit::Gpu {
         merge(
             report,
@@ -505,12 +513,70 @@ fn render_gpu(job: &Job, report: &mut Value) -> Result<Frame> {
             "passes": f.passes,
             "idle_passes": f.idle_passes,
             "unfinished": f.unfinished,
+            "repeat": job.a.repeat,
+            "frame_ms": f.frame_ms,
+            "frame_clock": f.clock.name(),
             "gpu_ms": f.gpu_ms,
             "wall_ms": f.wall_ms,
-            "mrays_per_s": job.rays / f.wall_ms / 1e3,
+            "readback_ms": f.readback_ms,
+            "mrays_per_s": job.rays / f.frame_ms / 1e3,
         }),
     );
     Ok(f.frame)
+}
+
+/// What `render` reports of `--repeat` GPU frames: the fastest frame's times, and the
+/// frame and read-back time of the last, the one read back.
+struct Repeated {
+    frame_ms: f64,
+    clock: crate::gpu::FrameClockKind,
+    gpu_ms: Option<f64>,
+    wall_ms: f64,
+    readback_ms: f64,
+    frame: Frame,
+    passes: u32,
+    idle_passes: u32,
+    unfinished: u64,
+}
+
+/// `n` (at least one) GPU renders of the same frame, `render(read_back)` reading back the
+/// last only: the fastest by its frame time ([`crate::gpu::GpuFrame::frame_ms`]), on one
+/// clock (the GPU timer where it timed every frame, else `glFinish`'s).
+fn fastest_gpu(
+    n: u32,
+    mut render: impl FnMut(bool) -> Result<crate::gpu::GpuFrame>,
+) -> Result<Repeated> {
+    let mut times = Vec::new();
+    for _ in 1..n {
+        let f = render(false)?;
+        times.push((f.gpu_ms, f.wall_ms));
+    }
+    let last = render(true)?;
+    times.push((last.gpu_ms, last.wall_ms));
+    let timer = times.iter().all(|t| t.0.is_some());
+    let on_clock = |t: &(Option<f64>, f64)| match timer {
+        true => t.0.unwrap_or(t.1),
+        false => t.1,
+    };
+    let best = times
+        .iter()
+        .min_by(|a, b| on_clock(a).total_cmp(&on_clock(b)))
+        .copied()
+        .expect("at least one frame");
+    Ok(Repeated {
+        frame_ms: on_clock(&best),
+        clock: match timer {
+            true => crate::gpu::FrameClockKind::GpuTimer,
+            false => crate::gpu::FrameClockKind::Finish,
+        },
+        gpu_ms: best.0,
+        wall_ms: best.1,
+        readback_ms: last.readback_ms,
+        frame: last.frame,
+        passes: last.passes,
+        idle_passes: last.idle_passes,
+        unfinished: last.unfinished,
+    })
 }
 
 /// Add every field of the object `fields` to the object `report`.
@@ -638,13 +704,23 @@ fn print_report(r: &serde_json::Value) {
             .as_f64()
             .map_or("n/a".to_string(), |g| format!("{g:.2} ms"));
         println!(
-            "{}x{}: wall {:.2} ms (GPU {gpu}), {:.2} Mrays/s, {} passes, {} rays unfinished",
+            "{}x{}: frame {:.2} ms by the {} clock (wall {:.2} ms, GPU {gpu}), {:.2} Mrays/s, {} passes, {} rays unfinished",
             r["width"],
             r["height"],
+            f("frame_ms"),
+            r["frame_clock"].as_str().unwrap_or("-"),
             f("wall_ms"),
             f("mrays_per_s"),
             r["passes"],
             r["unfinished"]
+        );
+        println!(
+            "read-back {:.2} ms (not in the frame time){}",
+            f("readback_ms"),
+            match r["repeat"].as_u64() {
+                Some(n) if n > 1 => format!("; the fastest of {n} frames, the last read back"),
+                _ => String::new(),
+            }
         );
     } else {
         println!(

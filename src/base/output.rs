@@ -43,6 +43,19 @@ impl Frame {
         }
     }
 
+    /// A `width` x `height` frame with no pixels (every buffer empty): a GPU frame that was
+    /// not read back (`GpuOptions::read_back`).
+    pub fn unread(width: u32, height: u32) -> Frame {
+        Frame {
+            width,
+            height,
+            prim: Vec::new(),
+            depth: Vec::new(),
+            cost: Vec::new(),
+            rgba: Vec::new(),
+        }
+    }
+
     pub fn pixels(&self) -> usize {
         self.width as usize * self.height as usize
     }

@@ -51,6 +51,7 @@ use std::sync::Arc;
 use upload::{StructTex, Uploader};
 
 /// What the GPU casts with.
+#[derive(Clone, Copy)]
 pub enum GpuTarget<'a> {
     Naive,
     Grid(&'a Grid),
@@ -110,6 +111,12 @@ pub struct GpuOptions {
     /// `highp`, or `mediump` (an approximation where the renderer computes mediump with
     /// fewer bits, [`GpuSession::mediump_applies`]).
     pub precision: FloatPrecision,
+    /// Read the frame back to the CPU after its passes (`true`, the default): the ids,
+    /// distances, costs and shaded image of [`GpuFrame::frame`], timed apart as
+    /// [`GpuFrame::readback_ms`]. `false` ends the frame on the GPU, as a displayed frame
+    /// ends: [`GpuFrame::frame`] has no pixels and `readback_ms` is 0 (bench reads back only
+    /// the frames it checks, `--check-every`).
+    pub read_back: bool,
 }
 
 /// The float precision of the traversal shaders' intersection tests (`--gpu-precision`).
@@ -203,6 +210,7 @@ impl Default for GpuOptions {
             index_bits: false,
             query_lag: 0,
             precision: FloatPrecision::Highp,
+            read_back: true,
         }
     }
 }
@@ -224,11 +232,38 @@ pub struct GpuRays {
 /// textures and render targets are at most this many texels wide and high).
 pub const TRACE_RAYS_BATCH_SIDE: u32 = 1024;
 
+/// The clock that timed a GPU frame: its passes from ray generation to the shading pass
+/// into the displayed image (the raster baseline: its draw), ended by the GPU, read-back
+/// excluded. `gpu-timer` or `finish` in `frames.csv` and `results.csv`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum FrameClockKind {
+    /// The GPU's own clock: two `GL_TIMESTAMP` queries around the passes
+    /// ([`GpuFrame::gpu_ms`]).
+    GpuTimer,
+    /// The wall clock from a `glFinish` before the first pass to one after the last
+    /// ([`GpuFrame::wall_ms`]), where the context has no usable timer.
+    Finish,
+}
+
+impl FrameClockKind {
+    pub fn name(self) -> &'static str {
+        match self {
+            FrameClockKind::GpuTimer => "gpu-timer",
+            FrameClockKind::Finish => "finish",
+        }
+    }
+}
+
 /// One GPU frame and what it cost.
 pub struct GpuFrame {
     /// Primitive ids, distances, the shaded image, and per-pixel loop iterations summed over
-    /// passes (raster: fragments rasterised per pixel).
+    /// passes (raster: fragments rasterised per pixel). Without read-back
+    /// ([`GpuOptions::read_back`] false) it has the image's size and no pixels (every
+    /// buffer empty).
     pub frame: Frame,
+    /// Whether the frame was read back ([`GpuOptions::read_back`]).
+    pub read_back: bool,
     /// Traversal passes until no ray was active, or all that ran when rays stayed active
     /// (1 for the raster baseline): the same whatever [`GpuOptions::query_lag`].
     pub passes: u32,
@@ -236,15 +271,36 @@ pub struct GpuFrame {
     /// [`GpuOptions::query_lag`]); they run no fragment.
     pub idle_passes: u32,
     /// Rays still active after the last pass (cut off by `--no-resume` or `--max-passes`):
-    /// their pixels hold the closest hit found so far, or a miss.
+    /// their pixels hold the closest hit found so far, or a miss. Where the occlusion query
+    /// counts samples (desktop GL) this is the last query's count; on OpenGL ES, whose query
+    /// says only whether any ray is active, it is counted in the read-back, and a frame not
+    /// read back says 1 for "some rays unfinished" (0: none).
     pub unfinished: u64,
-    /// The pixels of those rays (`y * width + x`, rows from the top), ascending.
+    /// The pixels of those rays (`y * width + x`, rows from the top), ascending; empty
+    /// without read-back.
     pub unfinished_px: Vec<u32>,
-    /// GPU time of the frame's passes from a `GL_TIME_ELAPSED` query, where supported.
+    /// GPU time of the frame's passes from the GPU timer (`context::GpuTimer`), where the
+    /// context has one and its answer is plausible.
     pub gpu_ms: Option<f64>,
     /// Wall time from the first pass to a `glFinish` after the last (upload and read-back
     /// excluded).
     pub wall_ms: f64,
+    /// Wall time of the read-back for the checks, apart from the frame's time: reading the
+    /// render targets to the CPU and assembling [`GpuFrame::frame`] (the raster baseline:
+    /// also the untimed depth-complexity draw that makes its cost map). 0 without read-back.
+    /// `WATTCAST_TEST_READBACK_DELAY_MS` (test-only) adds a sleep inside it.
+    pub readback_ms: f64,
+}
+
+impl GpuFrame {
+    /// The frame's time in milliseconds and the clock that gave it: the GPU timer where it
+    /// gave a time ([`GpuFrame::gpu_ms`]), else the `glFinish`-ended wall time.
+    pub fn frame_ms(&self) -> (f64, FrameClockKind) {
+        match self.gpu_ms {
+            Some(g) => (g, FrameClockKind::GpuTimer),
+            None => (self.wall_ms, FrameClockKind::Finish),
+        }
+    }
 }
 
 /// A mesh's uploads, kept while the session holds its triangle array.
@@ -520,7 +576,8 @@ impl GpuSession {
             let (gl, info) = (&self.ctx.gl, &self.ctx.info);
             // Primitive ids are the only integers the raster pass writes.
             let coding = IndexCoding::for_max(mesh.tris.len(), opts.index_bits, "raster")?;
-            return raster::draw(gl, info, &mut self.progs, t, (rm, mesh), cam, coding);
+            let rb = opts.read_back;
+            return raster::draw(gl, info, &mut self.progs, t, (rm, mesh), cam, coding, rb);
         }
         let ordered = opts.bvh_traversal == BvhTraversal::Ordered;
         let si = self.struct_entry(mesh, &target, layout, (ordered, opts.index_bits))?;

@@ -1056,24 +1056,74 @@ pub fn cast(
         let (wall_ms, gpu_ms) = clock.stop(gl);
         gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, None);
         gl_check(gl, &format!("the {} passes", c.data.pass.program.frag))?;
-        let (frame, unfinished_px) = read_back(gl, t, c, opts, active)?;
+        let ((frame, unfinished_px), readback_ms) = match opts.read_back {
+            true => timed_read_back(|| read_back(gl, t, c, opts, active))?,
+            false => ((Frame::unread(w, h), Vec::new()), 0.0),
+        };
         // Without sample counts the last query said only "some": the read-back's
-        // unfinished pixels are the count.
-        let unfinished = match info.sample_counts {
+        // unfinished pixels are the count (without read-back, the query's 0 or 1).
+        let unfinished = match info.sample_counts || !opts.read_back {
             true => active,
             false => unfinished_px.len() as u64,
         };
-        debug_assert!(!info.sample_counts || active == 0 || active == unfinished_px.len() as u64);
+        debug_assert!(
+            !info.sample_counts
+                || !opts.read_back
+                || active == 0
+                || active == unfinished_px.len() as u64
+        );
         Ok(GpuFrame {
             frame,
+            read_back: opts.read_back,
             passes,
             idle_passes,
             unfinished,
             unfinished_px,
             gpu_ms,
             wall_ms,
+            readback_ms,
         })
     }
+}
+
+/// The test-only delay of every read-back: `WATTCAST_TEST_READBACK_DELAY_MS=D` (a
+/// non-negative number of milliseconds) sleeps D ms inside the timed read-back, so that a
+/// test can show the read-back is kept out of the frame's time. Read once per process.
+pub const TEST_READBACK_DELAY_VAR: &str = "WATTCAST_TEST_READBACK_DELAY_MS";
+
+/// [`TEST_READBACK_DELAY_VAR`]'s delay (none where it is unset or empty), or one line
+/// naming the variable and its bad value.
+fn test_readback_delay() -> Result<Option<std::time::Duration>> {
+    static DELAY: std::sync::OnceLock<std::result::Result<Option<f64>, String>> =
+        std::sync::OnceLock::new();
+    let d = DELAY.get_or_init(|| {
+        let Some(v) = std::env::var_os(TEST_READBACK_DELAY_VAR).filter(|v| !v.is_empty()) else {
+            return Ok(None);
+        };
+        let v = v.to_string_lossy();
+        match v.trim().parse::<f64>() {
+            Ok(ms) if ms.is_finite() && ms >= 0.0 => Ok(Some(ms)),
+            _ => Err(format!(
+                "{TEST_READBACK_DELAY_VAR}: '{v}' is not a non-negative number of milliseconds"
+            )),
+        }
+    });
+    match d {
+        Ok(ms) => Ok(ms.map(|ms| std::time::Duration::from_secs_f64(ms * 1e-3))),
+        Err(e) => Err(Error::input(e.clone())),
+    }
+}
+
+/// Run `read` (a frame's read-back and assembly) on the wall clock, with the test-only
+/// delay of [`TEST_READBACK_DELAY_VAR`] inside: what it gives and its milliseconds.
+pub fn timed_read_back<T>(read: impl FnOnce() -> Result<T>) -> Result<(T, f64)> {
+    let delay = test_readback_delay()?;
+    let t = std::time::Instant::now();
+    let out = read()?;
+    if let Some(d) = delay {
+        std::thread::sleep(d);
+    }
+    Ok((out, t.elapsed().as_secs_f64() * 1e3))
 }
 
 /// Compile everything before the clock starts (the traversal pass with `--intersect`).

@@ -16,12 +16,14 @@
 use super::context::{FrameClock, GlInfo};
 use super::layout::texels::IndexCoding;
 use super::passes::{
-    assemble, gl_check, miss_record, read_f32, read_rgba8, Programs, Targets, U_EYE,
+    assemble, gl_check, miss_record, read_f32, read_rgba8, timed_read_back, Programs, Targets,
+    U_EYE,
 };
 use super::program::{ProgramSpec, Uniform, Value};
 use super::GpuFrame;
 use crate::base::camera::RayGen;
 use crate::base::error::{Error, Result};
+use crate::base::output::Frame;
 use crate::scene::Mesh;
 use glam::{DMat4, DVec3, DVec4};
 use glow::HasContext;
@@ -181,7 +183,9 @@ pub fn view_projection(cam: &RayGen, mesh: &Mesh) -> DMat4 {
     proj * view
 }
 
-/// Draw one raster frame, its primitive ids written in `coding`.
+/// Draw one raster frame, its primitive ids written in `coding`; read it back (and make
+/// its cost map) where `read_back` says.
+#[allow(clippy::too_many_arguments)]
 pub fn draw(
     gl: &glow::Context,
     info: &GlInfo,
@@ -190,6 +194,7 @@ pub fn draw(
     (rm, mesh): (&RasterMesh, &Mesh),
     cam: &RayGen,
     coding: IndexCoding,
+    read_back: bool,
 ) -> Result<GpuFrame> {
     let (w, h) = (t.width, t.height);
     let mvp = view_projection(cam, mesh);
@@ -222,21 +227,50 @@ pub fn draw(
         gl.draw_arrays(glow::TRIANGLES, 0, rm.vertices);
         gl.disable(glow::DEPTH_TEST);
         let (wall_ms, gpu_ms) = clock.stop(gl);
-        let count = depth_complexity(gl, info, progs, t, rm, &m)?;
-        let hit = glow::COLOR_ATTACHMENT0 + RASTER_HIT as u32;
-        let color = glow::COLOR_ATTACHMENT0 + RASTER_COLOR as u32;
-        let result = read_f32(gl, t.raster_fbo, hit, w, h, 4);
-        let shade = read_rgba8(gl, t.raster_fbo, color, w, h);
         gl_check(gl, "the raster baseline")?;
+        let (frame, readback_ms) = match read_back {
+            true => timed_read_back(|| read_frame(gl, info, progs, t, (rm, &m), coding))?,
+            false => (Frame::unread(w, h), 0.0),
+        };
+        gl.bind_vertex_array(None);
+        gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, None);
         Ok(GpuFrame {
-            frame: assemble((w, h), &result, &shade, Some(&count), coding),
+            frame,
+            read_back,
             passes: 1,
             idle_passes: 0,
             unfinished: 0,
             unfinished_px: Vec::new(),
             gpu_ms,
             wall_ms,
+            readback_ms,
         })
+    }
+}
+
+/// The raster frame read back for the checks: its hit records and grey levels, and its
+/// cost map from [`depth_complexity`], assembled.
+///
+/// # Safety
+/// Called by [`draw`] after its timed draw, with its GL state, the vertex array of `rm`
+/// bound.
+unsafe fn read_frame(
+    gl: &glow::Context,
+    info: &GlInfo,
+    progs: &mut Programs,
+    t: &Targets,
+    (rm, m): (&RasterMesh, &[f32; 16]),
+    coding: IndexCoding,
+) -> Result<Frame> {
+    let (w, h) = (t.width, t.height);
+    unsafe {
+        let count = depth_complexity(gl, info, progs, t, rm, m)?;
+        let hit = glow::COLOR_ATTACHMENT0 + RASTER_HIT as u32;
+        let color = glow::COLOR_ATTACHMENT0 + RASTER_COLOR as u32;
+        let result = read_f32(gl, t.raster_fbo, hit, w, h, 4);
+        let shade = read_rgba8(gl, t.raster_fbo, color, w, h);
+        gl_check(gl, "reading back the raster baseline")?;
+        Ok(assemble((w, h), &result, &shade, Some(&count), coding))
     }
 }
 
