@@ -59,22 +59,29 @@ fn settings(dir: &Path) -> Settings {
     RunDir::open(dir).unwrap().settings().unwrap()
 }
 
-/// A measured cell with a Mrays/s figure that is positive and agrees with its frames,
-/// pixels and seconds.
+/// A measured cell with a Mrays/s figure that is positive and agrees with its pixels and
+/// frame time, the frames' times within the cell's wall time (less the GPU timer's
+/// tolerance against the wall clock: 5 % and 0.5 ms a frame).
 fn assert_sensible_mrays(r: &Row) {
     assert_eq!(r.status, Status::Ok, "{}: {}", r.id(), r.reason);
     let m = r
         .mrays_per_s
         .unwrap_or_else(|| panic!("{}: no mrays_per_s", r.id()));
     assert!(m.is_finite() && m > 0.0, "{}: {m} Mrays/s", r.id());
-    let s = r.seconds.unwrap();
-    let want = (r.frames * r.pixels) as f64 / s / 1e6;
+    let (s, spf) = (r.seconds.unwrap(), r.s_per_frame.unwrap());
+    let want = r.pixels as f64 / spf / 1e6;
     assert!(
         (m - want).abs() <= 1e-9 * want,
-        "{}: {m} Mrays/s, but {} frames of {} pixels in {s} s is {want}",
+        "{}: {m} Mrays/s, but {} pixels in {spf} s a frame is {want}",
         r.id(),
-        r.frames,
         r.pixels
+    );
+    let frames_s = spf * r.frames as f64;
+    assert!(
+        frames_s <= s * 1.05 + 0.5e-3 * r.frames as f64,
+        "{}: {} frames of {spf} s in a cell of {s} s",
+        r.id(),
+        r.frames
     );
 }
 

@@ -16,6 +16,16 @@
 //! only: on the 11k-triangle Toy Scene it "would not finish ... during the five minute
 //! test duration"). Skipped cells are written with the reason.
 //!
+//! A cell's `s_per_frame`, `fps` and `mrays_per_s` come from its frames' own times, not
+//! its wall time (`seconds`, kept beside them): a CPU frame's time is `render_frame`'s
+//! trace time (ray table and cast; its buffers allocated before); a GPU or OpenGL frame's
+//! is ray generation, the traversal passes and the shading pass into the image (OpenGL:
+//! the draw), ended by the GPU: the GPU timer where it timed every frame of the cell, else
+//! a `glFinish` (the cell's `frame_clock`). The read-back of a GPU frame to the CPU for
+//! the study's checks is timed apart (`readback_ms`) and is in none of these figures, and
+//! is done only for the checked frames, `--check-every N` (frame 0 of each cell, then every
+//! Nth): hits, loop iterations and unfinished rays are the checked frames'.
+//!
 //! GPU cells resume unfinished rays in further passes by default (correct images), and
 //! record the passes and unfinished rays; `--no-resume` runs one pass only, as the thesis
 //! measured, and so reproduces its GPU Kd-tree failures.
@@ -50,7 +60,7 @@ use crate::base::error::{Error, Result};
 use crate::base::system;
 use crate::cpu::{Caster, CpuCaster, CpuOptions, Traversal};
 use crate::energy::{self, model, Meter, MeterChoice, Meters, Roots, Sample, Sampler};
-use crate::gpu::{BvhTraversal, GpuOptions, GpuSession, GpuTarget, KdTraversal};
+use crate::gpu::{BvhTraversal, FrameClockKind, GpuOptions, GpuSession, GpuTarget, KdTraversal};
 use crate::scene::{self, builtin, Mesh};
 use std::collections::BTreeSet;
 use std::io::Write;
@@ -145,6 +155,12 @@ pub struct BenchArgs {
     /// the GPU scissors its passes to it (same images, less work). Off: the thesis' casters.
     #[arg(long)]
     pub skip: bool,
+    /// Check every Nth measured frame of a cell (frame 0 always): GPU and OpenGL frames
+    /// are read back to the CPU only then, and the cell's hits, loop iterations and
+    /// unfinished rays come from the checked frames. The read-back is timed apart
+    /// (`readback_ms`) and never in the frame time; 1 reads back every frame.
+    #[arg(long, default_value_t = 10, value_parser = at_least_one::<u64>)]
+    pub check_every: u64,
 }
 
 /// One value of `--configs`: a configuration, or a group of them.
@@ -440,6 +456,7 @@ pub fn settings_from(args: &BenchArgs, label: &str) -> Result<Settings> {
         cpu_traversal: args.cpu_traversal,
         gpu_traversal: gpu_traversal.join(","),
         skip: args.skip,
+        check_every: args.check_every,
     })
 }
 
@@ -691,6 +708,7 @@ const SAVED_VALUES: &[SavedValue] = &[
     ("max_memory", |s| shown(&s.max_memory)),
     ("naive_budget", |s| s.naive_budget.to_string()),
     ("cpu_traversal", |s| s.cpu_traversal.name().into()),
+    ("check_every", |s| s.check_every.to_string()),
 ];
 
 /// A flag a resumed run's options are checked against: its clap id and whether the
@@ -1282,9 +1300,17 @@ enum CellEnd {
 struct Rendered {
     trace_ms: f64,
     gpu_ms: Option<f64>,
+    /// GPU and OpenGL: the read-back's time, for a frame read back.
+    readback_ms: Option<f64>,
     counters: Option<Counters>,
-    work: u64,
     passes: Option<u32>,
+    /// What the frame's pixels say, for a checked frame (see [`Checked`]).
+    checked: Option<Checked>,
+}
+
+/// What a checked frame's pixels say.
+struct Checked {
+    work: u64,
     unfinished: Option<u64>,
     hits: u64,
     /// GPU: the frame's loop iterations per ray (its cost map, moved out of the frame),
@@ -1301,13 +1327,14 @@ fn quantiles(v: &mut [u32]) -> [u32; 3] {
     [at(0.5), at(0.99), at(1.0)]
 }
 
+/// Render one frame of the cell; `check`: read a GPU frame back and count what its pixels
+/// say (a CPU frame is always in memory, and always counted).
 fn render_one(
     ctx: &mut Ctx,
-    mesh: &Mesh,
-    c: Config,
-    through: Through,
+    (mesh, c, through): (&Mesh, Config, Through),
     cam: &crate::base::camera::RayGen,
     opts: &FrameOpts,
+    check: bool,
 ) -> Result<Rendered> {
     match c {
         Config::Cpu(_) => {
@@ -1319,12 +1346,15 @@ fn render_one(
             Ok(Rendered {
                 trace_ms: f.trace_ms,
                 gpu_ms: None,
+                readback_ms: None,
                 counters: Some(f.counters),
-                work: f.frame.cost.iter().map(|&x| x as u64).sum(),
                 passes: None,
-                unfinished: None,
-                hits: f.frame.hits() as u64,
-                iterations: None,
+                checked: Some(Checked {
+                    work: f.frame.cost.iter().map(|&x| x as u64).sum(),
+                    unfinished: None,
+                    hits: f.frame.hits() as u64,
+                    iterations: None,
+                }),
             })
         }
         Config::Gpu(_) | Config::Raster => {
@@ -1337,17 +1367,25 @@ fn render_one(
                 (_, Some(b)) => GpuTarget::from(b),
                 (_, None) => return Err(Error::other("GPU cell without a structure")),
             };
-            let f = gpu.render(mesh, target, cam, &opts.gpu)?;
-            Ok(Rendered {
-                trace_ms: f.wall_ms,
-                gpu_ms: f.gpu_ms,
-                counters: None,
+            let o = GpuOptions {
+                read_back: check,
+                ..opts.gpu.clone()
+            };
+            let f = gpu.render(mesh, target, cam, &o)?;
+            let checked = f.read_back.then(|| Checked {
                 work: f.frame.cost.iter().map(|&x| x as u64).sum(),
-                passes: Some(f.passes),
                 unfinished: Some(f.unfinished),
                 hits: f.frame.hits() as u64,
                 iterations: (c != Config::Raster && !f.frame.cost.is_empty())
                     .then_some(f.frame.cost),
+            });
+            Ok(Rendered {
+                trace_ms: f.wall_ms,
+                gpu_ms: f.gpu_ms,
+                readback_ms: f.read_back.then_some(f.readback_ms),
+                counters: None,
+                passes: Some(f.passes),
+                checked,
             })
         }
     }
@@ -1410,16 +1448,18 @@ fn run_cell(
     // Warm-up: unmeasured frames from the first view.
     let cam0 = Camera::default_for(&mesh.bounds).raygen(w, h)?;
     for _ in 0..ctx.settings.warmup {
-        render_one(ctx, mesh, c, through, &cam0, &opts)?;
+        // Read back as the checked frames are, so that the read-back path is warm too.
+        render_one(ctx, (mesh, c, through), &cam0, &opts, true)?;
         if stopping(&ctx.stop) {
             return Ok(CellEnd::Interrupted);
         }
     }
-    let m = match measure_frames(ctx, cell, bar, &opts)? {
+    let mut m = match measure_frames(ctx, cell, bar, &opts)? {
         Some(m) => m,
         None => return Ok(CellEnd::Interrupted),
     };
-    cell_figures(row, mesh, c, through, &m);
+    // The frame times first: cell_energy reads row.s_per_frame.
+    cell_figures(row, mesh, c, through, &mut m);
     cell_energy(row, ctx, &m);
     let samples = sample_records(&m.traces);
     Ok(CellEnd::Done(m.frames, samples))
@@ -1459,7 +1499,8 @@ fn measure_frames(
             }
         };
         let f0 = Instant::now();
-        let mut r = match render_one(ctx, mesh, c, through, &cam, opts) {
+        let check = n % s.check_every.max(1) == 0;
+        let r = match render_one(ctx, (mesh, c, through), &cam, opts, check) {
             Ok(r) => r,
             Err(e) => {
                 failure = Some(e);
@@ -1467,27 +1508,10 @@ fn measure_frames(
             }
         };
         let wall_ms = f0.elapsed().as_secs_f64() * 1e3;
-        let q = r.iterations.as_mut().map(|v| quantiles(v));
         if let Some(k) = &r.counters {
             total.add(k);
         }
-        frames.push(FrameRecord {
-            frame: n,
-            degrees: n as f64,
-            wall_ms,
-            trace_ms: r.trace_ms,
-            gpu_ms: r.gpu_ms,
-            rays: w as u64 * h as u64,
-            nodes: r.counters.map(|k| k.nodes),
-            tri_tests: r.counters.map(|k| k.tri_tests),
-            work: r.work,
-            passes: r.passes,
-            unfinished: r.unfinished,
-            hits: r.hits,
-            work_p50: q.map(|q| q[0]),
-            work_p99: q.map(|q| q[1]),
-            work_max: q.map(|q| q[2]),
-        });
+        frames.push(frame_record(n, wall_ms, w as u64 * h as u64, r));
         let done = frames.len() as u64;
         let el = t0.elapsed().as_secs_f64();
         if last_msg.elapsed() > Duration::from_millis(200) {
@@ -1534,21 +1558,89 @@ fn measure_frames(
     }))
 }
 
-/// The cell's time and work figures.
-fn cell_figures(row: &mut Row, mesh: &Mesh, c: Config, through: Through, m: &Measured) {
-    let (frames, total, seconds) = (&m.frames, m.total, m.seconds);
+/// The record of measured frame `n`, `wall_ms` around its render call, of `rays` rays;
+/// its frame time and clock are settled for the whole cell by [`settle_frame_times`].
+fn frame_record(n: u64, wall_ms: f64, rays: u64, r: Rendered) -> FrameRecord {
+    let mut checked = r.checked;
+    let q = checked
+        .as_mut()
+        .and_then(|k| k.iterations.as_mut())
+        .map(|v| quantiles(v));
+    FrameRecord {
+        frame: n,
+        degrees: n as f64,
+        wall_ms,
+        trace_ms: r.trace_ms,
+        gpu_ms: r.gpu_ms,
+        frame_ms: None,
+        frame_clock: None,
+        checked: checked.is_some(),
+        readback_ms: r.readback_ms,
+        rays,
+        nodes: r.counters.map(|k| k.nodes),
+        tri_tests: r.counters.map(|k| k.tri_tests),
+        work: checked.as_ref().map(|k| k.work),
+        passes: r.passes,
+        unfinished: checked.as_ref().and_then(|k| k.unfinished),
+        hits: checked.as_ref().map(|k| k.hits),
+        work_p50: q.map(|q| q[0]),
+        work_p99: q.map(|q| q[1]),
+        work_max: q.map(|q| q[2]),
+    }
+}
+
+/// Each frame's time, on one clock for the whole cell, and that clock (`None` on the
+/// CPU): a CPU frame's is its trace time (`render_frame`'s own clock, around the cast, its
+/// buffers allocated before it starts); a GPU or OpenGL frame's is the GPU timer's where it
+/// timed every frame of the cell, else the `glFinish`-ended wall time of the passes.
+/// Neither counts the read-back.
+fn settle_frame_times(c: Config, frames: &mut [FrameRecord]) -> Option<FrameClockKind> {
+    let clock = match c {
+        Config::Cpu(_) => None,
+        _ if frames.iter().all(|f| f.gpu_ms.is_some()) => Some(FrameClockKind::GpuTimer),
+        _ => Some(FrameClockKind::Finish),
+    };
+    for f in frames.iter_mut() {
+        f.frame_clock = clock;
+        f.frame_ms = Some(match clock {
+            Some(FrameClockKind::GpuTimer) => f.gpu_ms.unwrap_or(f.trace_ms),
+            _ => f.trace_ms,
+        });
+    }
+    clock
+}
+
+/// The cell's time figures from its frames' own times (see [`settle_frame_times`]);
+/// `seconds` stays the cell's wall time.
+fn cell_times(row: &mut Row, c: Config, frames: &mut [FrameRecord], seconds: f64) {
+    row.frame_clock = settle_frame_times(c, frames);
+    let ms: Vec<f64> = frames.iter().filter_map(|f| f.frame_ms).collect();
+    let spf = ms.iter().sum::<f64>() * 1e-3 / ms.len().max(1) as f64;
+    row.frames = frames.len() as u64;
+    row.seconds = Some(seconds);
+    row.s_per_frame = Some(spf);
+    row.fps = Some(1.0 / spf);
+    row.mrays_per_s = Some(row.pixels as f64 / spf / 1e6);
+    row.frame_ms_min = ms.iter().copied().reduce(f64::min);
+    row.frame_ms_max = ms.iter().copied().reduce(f64::max);
+    let rb: Vec<f64> = frames.iter().filter_map(|f| f.readback_ms).collect();
+    row.readback_ms = (!rb.is_empty()).then(|| rb.iter().sum::<f64>() / rb.len() as f64);
+}
+
+/// The cell's time and work figures: times over every measured frame, what the pixels say
+/// over the checked ones.
+fn cell_figures(row: &mut Row, mesh: &Mesh, c: Config, through: Through, m: &mut Measured) {
+    cell_times(row, c, &mut m.frames, m.seconds);
+    let (frames, total) = (&m.frames, m.total);
     let nf = frames.len() as u64;
     let pixels = row.pixels;
     let rays = (nf * pixels) as f64;
-    row.frames = nf;
-    row.seconds = Some(seconds);
-    row.s_per_frame = Some(seconds / nf as f64);
-    row.fps = Some(nf as f64 / seconds);
-    row.mrays_per_s = Some(rays / seconds / 1e6);
-    row.frame_ms_min = frames.iter().map(|f| f.wall_ms).reduce(f64::min);
-    row.frame_ms_max = frames.iter().map(|f| f.wall_ms).reduce(f64::max);
-    row.hits_per_frame = Some(frames.iter().map(|f| f.hits as f64).sum::<f64>() / nf as f64);
-    let work: u64 = frames.iter().map(|f| f.work).sum();
+    let checked: Vec<&FrameRecord> = frames.iter().filter(|f| f.checked).collect();
+    let nc = checked.len() as u64;
+    row.checked_frames = Some(nc);
+    let hits: u64 = checked.iter().filter_map(|f| f.hits).sum();
+    row.hits_per_frame = Some(hits as f64 / nc.max(1) as f64);
+    let work: u64 = checked.iter().filter_map(|f| f.work).sum();
     match c {
         Config::Cpu(kind) => {
             row.nodes_per_ray = Some(total.nodes as f64 / rays);
@@ -1558,18 +1650,19 @@ fn cell_figures(row: &mut Row, mesh: &Mesh, c: Config, through: Through, m: &Mea
             row.model_joules_per_frame = Some(model::joules(kind, &total, bytes) / nf as f64);
         }
         Config::Gpu(_) | Config::Raster => {
-            row.iterations_per_ray = Some(work as f64 / rays);
+            row.iterations_per_ray = Some(work as f64 / (nc.max(1) * pixels) as f64);
             let passes: Vec<u32> = frames.iter().filter_map(|f| f.passes).collect();
             row.passes_mean =
                 Some(passes.iter().map(|&p| p as f64).sum::<f64>() / passes.len().max(1) as f64);
             row.passes_max = passes.iter().copied().max();
-            let most = |q: fn(&FrameRecord) -> Option<u32>| frames.iter().filter_map(q).max();
+            let most =
+                |q: fn(&FrameRecord) -> Option<u32>| checked.iter().filter_map(|f| q(f)).max();
             row.iterations_p50 = most(|f| f.work_p50);
             row.iterations_p99 = most(|f| f.work_p99);
             row.iterations_max = most(|f| f.work_max);
-            row.unfinished = Some(frames.iter().filter_map(|f| f.unfinished).sum());
+            row.unfinished = Some(checked.iter().filter_map(|f| f.unfinished).sum());
             row.unfinished_frames = Some(
-                frames
+                checked
                     .iter()
                     .filter(|f| f.unfinished.unwrap_or(0) > 0)
                     .count() as u64,
@@ -1671,6 +1764,104 @@ mod tests {
     }
 
     use super::*;
+
+    /// A GPU frame record: `gpu_ms` from the timer (or none), `trace_ms` from `glFinish`,
+    /// read back (checked, with `hits`) or not.
+    fn gpu_frame(n: u64, trace_ms: f64, gpu_ms: Option<f64>, hits: Option<u64>) -> FrameRecord {
+        FrameRecord {
+            frame: n,
+            wall_ms: trace_ms + 50.0,
+            trace_ms,
+            gpu_ms,
+            checked: hits.is_some(),
+            readback_ms: hits.map(|_| 40.0 + n as f64),
+            hits,
+            work: hits.map(|h| 10 * h),
+            unfinished: hits.map(|_| 0),
+            passes: Some(1),
+            rays: 100,
+            ..FrameRecord::default()
+        }
+    }
+
+    fn measured(frames: Vec<FrameRecord>, seconds: f64) -> Measured {
+        Measured {
+            frames,
+            total: Counters::default(),
+            seconds,
+            traces: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn frame_times_leave_the_read_back_and_the_cell_s_wall_time_out() {
+        let mesh = crate::scene::resolve("triangle").unwrap();
+        let through = Through {
+            built: None,
+            caster: None,
+        };
+        let c = Config::Gpu(Kind::Bvh);
+        let mut row = Row {
+            pixels: 100,
+            ..Row::new(c)
+        };
+        // The GPU timer timed every frame: its times, whatever the wall clocks say.
+        let frames = vec![
+            gpu_frame(0, 12.0, Some(10.0), Some(30)),
+            gpu_frame(1, 13.0, Some(20.0), None),
+            gpu_frame(2, 14.0, Some(30.0), Some(50)),
+            gpu_frame(3, 15.0, Some(40.0), None),
+        ];
+        let mut m = measured(frames, 9.0);
+        cell_figures(&mut row, &mesh, c, through, &mut m);
+        assert_eq!(row.frame_clock, Some(FrameClockKind::GpuTimer));
+        assert_eq!(row.seconds, Some(9.0), "the cell's wall time, as it was");
+        assert!((row.s_per_frame.unwrap() - 0.025).abs() < 1e-15);
+        assert!((row.fps.unwrap() - 40.0).abs() < 1e-9);
+        assert!((row.mrays_per_s.unwrap() - 100.0 / 0.025 / 1e6).abs() < 1e-12);
+        assert_eq!(
+            (row.frame_ms_min, row.frame_ms_max),
+            (Some(10.0), Some(40.0))
+        );
+        let ms: Vec<Option<f64>> = m.frames.iter().map(|f| f.frame_ms).collect();
+        assert_eq!(ms, [Some(10.0), Some(20.0), Some(30.0), Some(40.0)]);
+        // What the pixels say, over the checked frames 0 and 2 only.
+        assert_eq!(row.checked_frames, Some(2));
+        assert_eq!(row.readback_ms, Some(41.0));
+        assert_eq!(row.hits_per_frame, Some(40.0));
+        assert_eq!(row.iterations_per_ray, Some(800.0 / 200.0));
+        assert_eq!((row.unfinished, row.unfinished_frames), (Some(0), Some(0)));
+        assert_eq!(row.passes_mean, Some(1.0), "passes of every frame");
+
+        // One frame without a timer's answer: the whole cell on glFinish's clock.
+        let mut frames = vec![
+            gpu_frame(0, 12.0, Some(10.0), Some(30)),
+            gpu_frame(1, 14.0, None, None),
+        ];
+        assert_eq!(
+            settle_frame_times(c, &mut frames),
+            Some(FrameClockKind::Finish)
+        );
+        let ms: Vec<Option<f64>> = frames.iter().map(|f| f.frame_ms).collect();
+        assert_eq!(ms, [Some(12.0), Some(14.0)]);
+        assert!(frames
+            .iter()
+            .all(|f| f.frame_clock == Some(FrameClockKind::Finish)));
+
+        // The CPU: the trace time, no GPU clock.
+        let cpu = Config::Cpu(Kind::Bvh);
+        let mut frames = vec![FrameRecord {
+            trace_ms: 5.0,
+            wall_ms: 9.0,
+            checked: true,
+            ..FrameRecord::default()
+        }];
+        assert_eq!(settle_frame_times(cpu, &mut frames), None);
+        assert_eq!(
+            (frames[0].frame_ms, frames[0].frame_clock),
+            (Some(5.0), None)
+        );
+    }
 
     #[test]
     fn the_checked_settings_name_bench_options() {

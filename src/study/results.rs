@@ -30,6 +30,7 @@ use crate::base::error::{Error, Result};
 use crate::base::intersect::Intersect;
 use crate::cpu::Traversal;
 use crate::energy::MeterStatus;
+use crate::gpu::FrameClockKind;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::io::Write as _;
@@ -57,13 +58,29 @@ pub struct Row {
     /// Measured frames (warm-up excluded).
     pub frames: u64,
     pub warmup: u64,
-    /// Wall time of the measured frames, first start to last end.
+    /// Wall time of the measured frames, first start to last end (read-backs, the
+    /// figures' bookkeeping and the camera's turns included).
     pub seconds: Option<f64>,
+    /// The mean of the measured frames' own times ([`FrameRecord::frame_ms`]), read-back
+    /// excluded; `fps` and `mrays_per_s` are its inverse, and the pixels over it.
     pub s_per_frame: Option<f64>,
     pub fps: Option<f64>,
     pub mrays_per_s: Option<f64>,
+    /// The shortest and longest frame time ([`FrameRecord::frame_ms`]).
     pub frame_ms_min: Option<f64>,
     pub frame_ms_max: Option<f64>,
+    /// GPU and OpenGL: the clock of the frame times (`gpu-timer` or `finish`, see
+    /// [`FrameClockKind`]); empty on the CPU, whose frame time is its trace time.
+    #[serde(default)]
+    pub frame_clock: Option<FrameClockKind>,
+    /// GPU and OpenGL: the mean read-back time of the checked frames, not counted in the
+    /// frame times ([`FrameRecord::readback_ms`]).
+    #[serde(default)]
+    pub readback_ms: Option<f64>,
+    /// The frames checked (`--check-every`): read back and counted in `hits_per_frame`,
+    /// `iterations_per_ray`, the iteration quantiles and `unfinished` (CPU: every frame).
+    #[serde(default)]
+    pub checked_frames: Option<u64>,
     /// Structure build time (not in the frame figures); CPU packet cells add the time of
     /// the packet layout over the structure.
     pub build_ms: Option<f64>,
@@ -76,9 +93,11 @@ pub struct Row {
     /// GPU: traversal passes per frame.
     pub passes_mean: Option<f64>,
     pub passes_max: Option<u32>,
-    /// GPU: rays left unfinished, summed over the frames, and frames with any.
+    /// GPU: rays left unfinished, summed over the checked frames, and checked frames with
+    /// any.
     pub unfinished: Option<u64>,
     pub unfinished_frames: Option<u64>,
+    /// Hits per checked frame.
     pub hits_per_frame: Option<f64>,
     /// The meters read, `rapl+nvml`, or `none` (the energy meters' own names, joined).
     pub meter: String,
@@ -119,7 +138,8 @@ pub struct Row {
     /// casts none there, the GPU scissors its passes to it); empty for OpenGL.
     #[serde(default)]
     pub skip: Option<bool>,
-    /// GPU: loop iterations per ray (summed over passes), the largest over the frames of
+    /// GPU: loop iterations per ray (summed over passes), the largest over the checked
+    /// frames of
     /// each frame's median, 99th percentile and maximum: the loop limit one pass needs.
     #[serde(default)]
     pub iterations_p50: Option<u32>,
@@ -154,6 +174,9 @@ impl Row {
             mrays_per_s: None,
             frame_ms_min: None,
             frame_ms_max: None,
+            frame_clock: None,
+            readback_ms: None,
+            checked_frames: None,
             build_ms: None,
             nodes_per_ray: None,
             tri_tests_per_ray: None,
@@ -323,7 +346,8 @@ pub fn cell_id(scene: &str, config: &str, w: u32, h: u32) -> String {
     format!("{clean}_{config}_{w}x{h}")
 }
 
-/// One measured frame.
+/// One measured frame. Fields read from the frame's pixels exist only for the frames
+/// checked (`--check-every`: read back, on the GPU); they are empty for the others.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct FrameRecord {
     /// The measured frame's number, from 0, and the camera's turn for it (1 degree a
@@ -334,25 +358,50 @@ pub struct FrameRecord {
     pub wall_ms: f64,
     /// CPU: the trace time; GPU: first pass to glFinish.
     pub trace_ms: f64,
-    /// GPU: `GL_TIME_ELAPSED` where supported.
+    /// GPU: the GPU timer's time of the passes, where it gave one.
     pub gpu_ms: Option<f64>,
+    /// The frame's time, what the cell's `s_per_frame` averages: CPU, the trace time
+    /// (`render_frame`'s, its buffers allocated before); GPU and OpenGL, the time on the
+    /// cell's [`FrameRecord::frame_clock`]. Empty in runs written before it was recorded.
+    #[serde(default)]
+    pub frame_ms: Option<f64>,
+    /// GPU and OpenGL: the clock of `frame_ms`, one for the whole cell: the GPU timer where
+    /// it timed every frame, else `glFinish`.
+    #[serde(default)]
+    pub frame_clock: Option<FrameClockKind>,
+    /// Whether the frame was checked: read back (GPU) and counted in the cell's hits, work,
+    /// iteration quantiles and unfinished rays. CPU frames always are. Runs written before
+    /// it was recorded read back every frame.
+    #[serde(default = "checked_by_default")]
+    pub checked: bool,
+    /// GPU and OpenGL, checked frames: the read-back's wall time, outside `frame_ms`.
+    #[serde(default)]
+    pub readback_ms: Option<f64>,
     pub rays: u64,
     /// CPU counters.
     pub nodes: Option<u64>,
     pub tri_tests: Option<u64>,
-    /// Per-pixel work summed: CPU nodes + tests, GPU loop iterations, OpenGL fragments.
-    pub work: u64,
+    /// Checked frames: per-pixel work summed (CPU nodes + tests, GPU loop iterations,
+    /// OpenGL fragments).
+    pub work: Option<u64>,
     pub passes: Option<u32>,
+    /// GPU and OpenGL, checked frames: rays left active.
     pub unfinished: Option<u64>,
-    pub hits: u64,
-    /// GPU: the median, 99th percentile and largest per-pixel work of the frame (loop
-    /// iterations per ray, summed over passes).
+    /// Checked frames: pixels that hit.
+    pub hits: Option<u64>,
+    /// GPU, checked frames: the median, 99th percentile and largest per-pixel work of the
+    /// frame (loop iterations per ray, summed over passes).
     #[serde(default)]
     pub work_p50: Option<u32>,
     #[serde(default)]
     pub work_p99: Option<u32>,
     #[serde(default)]
     pub work_max: Option<u32>,
+}
+
+/// [`FrameRecord::checked`] of a run that does not say: every frame was read back.
+fn checked_by_default() -> bool {
+    true
 }
 
 /// One raw meter reading.
@@ -423,6 +472,16 @@ pub struct Settings {
     /// before it was recorded: 0, the thesis' loop).
     #[serde(default)]
     pub query_lag: u32,
+    /// `--check-every N`: the GPU reads back (and the cell's hits, work and unfinished rays
+    /// count) frames 0, N, 2N, ... of each cell only (runs written before it was recorded:
+    /// 1, every frame).
+    #[serde(default = "default_check_every")]
+    pub check_every: u64,
+}
+
+/// [`Settings::check_every`] of a run that does not say: every frame was read back.
+fn default_check_every() -> u64 {
+    1
 }
 
 /// [`Settings::sah_leaf_size`] of a run that does not say: the build's default.
@@ -1017,20 +1076,21 @@ mod tests {
             lines,
             [
                 "scene,triangles,config,unit,structure,width,height,pixels,status,reason,frames,\
-                 warmup,seconds,s_per_frame,fps,mrays_per_s,frame_ms_min,frame_ms_max,build_ms,\
-                 nodes_per_ray,tri_tests_per_ray,iterations_per_ray,passes_mean,passes_max,\
+                 warmup,seconds,s_per_frame,fps,mrays_per_s,frame_ms_min,frame_ms_max,frame_clock,\
+                 readback_ms,checked_frames,build_ms,nodes_per_ray,tri_tests_per_ray,\
+                 iterations_per_ray,passes_mean,passes_max,\
                  unfinished,unfinished_frames,hits_per_frame,meter,energy,joules,joules_per_frame,\
                  watts,joules_per_pixel,energy_samples,idle_watts,net_joules_per_frame,\
                  model_joules_per_frame,renderer,threads,gpu_resume,build,cpu_traversal,\
                  gpu_traversal,skip,iterations_p50,iterations_p99,iterations_max,started",
-                "bunny,948,gpu-bvh,gpu,bvh,16,8,128,ok,,2,0,,0.25,,,,,,,,,,3,,,,rapl+nvml,measured,\
+                "bunny,948,gpu-bvh,gpu,bvh,16,8,128,ok,,2,0,,0.25,,,,,,,,,,,,,3,,,,rapl+nvml,measured,\
                  ,1.5,,,,,,,,,true,faithful,,escape,false,,,,2025-01-31T12:34:56Z",
-                "toys,0,cpu-grid,cpu,grid,0,0,0,ok,,0,0,,,,,,,,,,,,,,,,,\
+                "toys,0,cpu-grid,cpu,grid,0,0,0,ok,,0,0,,,,,,,,,,,,,,,,,,,,\
                  \"unavailable: rapl: no \"\"energy\"\", none\",,,,,,,,,,2,,,\
                  \"scalar (no packets, grid)\",,,,,,",
                 "toys,0,cpu-naive,cpu,naive,0,0,0,skipped,naive: over --naive-budget,0,0,,,,,,,,,,,,,\
-                 ,,,,not measured: cell skipped,,,,,,,,,,,,,,,,,,,",
-                "triangle,0,opengl,opengl,raster,0,0,0,failed,,0,0,,,,,,,,,,,,,,,,,\
+                 ,,,,,,,not measured: cell skipped,,,,,,,,,,,,,,,,,,,",
+                "triangle,0,opengl,opengl,raster,0,0,0,failed,,0,0,,,,,,,,,,,,,,,,,,,,\
                  not measured: cell failed,,,,,,,,,,,,,,,,,,,",
             ]
         );
