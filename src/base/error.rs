@@ -11,6 +11,9 @@ pub enum Error {
     Unavailable(String),
     /// Any other failure (I/O while writing results, a GL error). Exit status 1.
     Other(String),
+    /// The GL context was lost (a GPU reset, `glGetGraphicsResetStatus`): nothing more can
+    /// be drawn with it, a new one must be opened. Exit status 1.
+    GpuLost(String),
 }
 
 pub type Result<T> = std::result::Result<T, Error>;
@@ -25,10 +28,18 @@ impl Error {
     pub fn other(msg: impl Into<String>) -> Error {
         Error::Other(msg.into())
     }
+    pub fn gpu_lost(msg: impl Into<String>) -> Error {
+        Error::GpuLost(msg.into())
+    }
+    /// Whether this is a lost GL context ([`Error::GpuLost`]): the session that gave it
+    /// must be replaced by a new one.
+    pub fn is_gpu_lost(&self) -> bool {
+        matches!(self, Error::GpuLost(_))
+    }
     pub fn exit_code(&self) -> u8 {
         match self {
             Error::Input(_) => 2,
-            Error::Unavailable(_) | Error::Other(_) => 1,
+            Error::Unavailable(_) | Error::Other(_) | Error::GpuLost(_) => 1,
         }
     }
 }
@@ -36,7 +47,9 @@ impl Error {
 impl fmt::Display for Error {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self {
-            Error::Input(m) | Error::Unavailable(m) | Error::Other(m) => f.write_str(m),
+            Error::Input(m) | Error::Unavailable(m) | Error::Other(m) | Error::GpuLost(m) => {
+                f.write_str(m)
+            }
         }
     }
 }

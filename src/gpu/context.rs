@@ -15,14 +15,36 @@
 //! phones, tablets and single-board computers: float32 ray generation, float render targets
 //! through `GL_EXT_color_buffer_float`, any-samples occlusion queries), or core where a
 //! device gives it and ES otherwise (the default).
+//!
+//! Every device is tried, hardware first: one that fails is named with its error (a
+//! warning) before the next is tried. Where EGL cannot list devices (no
+//! `EGL_EXT_device_enumeration`: Android, some vendor drivers) or lists none, the context is
+//! opened on `EGL_DEFAULT_DISPLAY` instead ([`EglPath::DefaultDisplay`];
+//! `WATTCAST_EGL_NO_DEVICES=1` forces it, to test it on Mesa). Either way the context is
+//! surfaceless where the display has `EGL_KHR_surfaceless_context`, else current on a 1x1
+//! pbuffer (`WATTCAST_EGL_PBUFFER=1` forces the pbuffer). A robust context (lose context on
+//! reset) is asked for where EGL offers one, and a plain one made where it is refused;
+//! [`GlContext::check_reset`] turns a reset into [`Error::GpuLost`].
+//!
+//! Forcing the fallbacks of drivers without a feature, to test them here:
+//! `WATTCAST_GL_NO_FLOAT_BLEND=1` (the raster cost map counted without float blending, see
+//! [`GlInfo::float_blend`]) and `WATTCAST_GL_NO_TIMESTAMP=1` (timestamps taken as 0 bits,
+//! so frames are timed with `GL_TIME_ELAPSED`, see [`TimerKind`]). Test-only:
+//! `WATTCAST_TEST_LOSE_CONTEXT_AT=N` makes the N-th GPU frame of the process report a lost
+//! context ([`GlContext::check_reset`]).
 
 use crate::base::error::{Error, Result};
 use glow::HasContext;
-use glutin::api::egl::{context::PossiblyCurrentContext, device::Device, display::Display};
+use glutin::api::egl::context::{NotCurrentContext, PossiblyCurrentContext};
+use glutin::api::egl::{device::Device, display::Display, surface::Surface};
 use glutin::config::{Api, ConfigSurfaceTypes, ConfigTemplateBuilder};
-use glutin::context::{ContextApi, ContextAttributesBuilder, GlProfile, Version};
+use glutin::context::{ContextApi, ContextAttributesBuilder, GlProfile, Robustness, Version};
+use glutin::display::{DisplayFeatures, GetDisplayExtensions};
 use glutin::prelude::*;
+use glutin::surface::{PbufferSurface, SurfaceAttributesBuilder};
 use std::fmt;
+use std::num::NonZeroU32;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 /// What to install when no EGL device can be opened (Debian and Ubuntu package names).
 pub const INSTALL_HINT: &str =
@@ -145,8 +167,8 @@ pub struct GlInfo {
     pub max_viewport_dims: (u32, u32),
     /// `GL_MAX_DRAW_BUFFERS` (the traversal passes need 4).
     pub max_draw_buffers: u32,
-    /// Whether `GL_TIMESTAMP` counters work (core 3.3 or `GL_ARB_timer_query`, ES with
-    /// `GL_EXT_disjoint_timer_query`).
+    /// Whether timer queries time the frames (core 3.3 or `GL_ARB_timer_query`, ES with
+    /// `GL_EXT_disjoint_timer_query`, and counter bits: [`GlInfo::timer`] says which).
     pub timer_query: bool,
     /// Double precision in shaders (GLSL 4.00 or `GL_ARB_gpu_shader_fp64`): the ray
     /// generation pass then computes directions in float64 exactly as the CPU does.
@@ -180,6 +202,79 @@ pub struct GlInfo {
     /// 10 in OpenGL ES but 23 in desktop GL ([`crate::gpu::GpuSession::mediump_bits`]
     /// measures).
     pub float_bits: Option<(i32, i32)>,
+    /// How the EGL display was reached (device enumeration or `EGL_DEFAULT_DISPLAY`).
+    pub egl_path: EglPath,
+    /// The context is current on a 1x1 pbuffer (the display has no
+    /// `EGL_KHR_surfaceless_context`, or `WATTCAST_EGL_PBUFFER=1`), not surfaceless.
+    pub pbuffer: bool,
+    /// Float (R32F) render targets blend (desktop GL; ES with `GL_EXT_float_blend`): the
+    /// raster cost map adds its fragments there. Without it the count goes through the
+    /// stencil buffer into an RGBA8 target (`src/gpu/raster.rs`);
+    /// `WATTCAST_GL_NO_FLOAT_BLEND=1` forces that path.
+    pub float_blend: bool,
+    /// How a frame's GPU time is measured ([`GlInfo::timer_query`] says whether it is).
+    pub timer: TimerKind,
+    /// The context is robust (`EGL_CONTEXT_OPENGL_ROBUST_ACCESS`, lose context on reset):
+    /// EGL offered it. Either way [`GlContext::check_reset`] asks
+    /// `glGetGraphicsResetStatus` where the context has it.
+    pub robust: bool,
+}
+
+/// How the GPU unit reached its EGL display.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub enum EglPath {
+    /// EGL listed its devices (`EGL_EXT_device_enumeration`), each opened as a display of
+    /// its own (`EGL_EXT_platform_device`).
+    #[default]
+    Devices,
+    /// `EGL_DEFAULT_DISPLAY` (`EGL_KHR_platform_android` where offered, else
+    /// `eglGetDisplay`), because device enumeration gave nothing: the reason.
+    DefaultDisplay(String),
+}
+
+impl fmt::Display for EglPath {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            EglPath::Devices => f.write_str("device enumeration (EGL_EXT_device_enumeration)"),
+            EglPath::DefaultDisplay(why) => write!(f, "EGL_DEFAULT_DISPLAY ({why})"),
+        }
+    }
+}
+
+/// How a frame's GPU time is measured.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum TimerKind {
+    /// No timer query works: frames are timed by the wall clock around `glFinish` only.
+    #[default]
+    None,
+    /// Two `GL_TIMESTAMP` counters (`glQueryCounter`) around the frame, their difference.
+    Timestamp,
+    /// One `GL_TIME_ELAPSED` query around the frame: where timestamps have 0 bits
+    /// (`GL_QUERY_COUNTER_BITS`, as OpenGL ES's `GL_EXT_disjoint_timer_query` allows).
+    Elapsed,
+}
+
+impl TimerKind {
+    /// The timer of a context whose timer queries are `offered`, given the counter bits of
+    /// `GL_TIMESTAMP` and `GL_TIME_ELAPSED`: timestamps where they have bits (Mesa 22's
+    /// llvmpipe reports the end timestamp for `GL_TIME_ELAPSED`, so it is not preferred),
+    /// else elapsed time where it has bits, else none.
+    pub fn choose(offered: bool, timestamp_bits: i32, elapsed_bits: i32) -> TimerKind {
+        match (offered, timestamp_bits > 0, elapsed_bits > 0) {
+            (false, _, _) => TimerKind::None,
+            (true, true, _) => TimerKind::Timestamp,
+            (true, false, true) => TimerKind::Elapsed,
+            (true, false, false) => TimerKind::None,
+        }
+    }
+
+    fn describe(self) -> &'static str {
+        match self {
+            TimerKind::None => "no",
+            TimerKind::Timestamp => "yes (GL_TIMESTAMP)",
+            TimerKind::Elapsed => "yes (GL_TIME_ELAPSED: timestamps have 0 bits)",
+        }
+    }
 }
 
 impl GlInfo {
@@ -257,6 +352,16 @@ impl fmt::Display for GlInfo {
         writeln!(f, "EGL version:       {}", self.egl_version)?;
         writeln!(
             f,
+            "EGL display:       {}, {}",
+            self.egl_path,
+            if self.pbuffer {
+                "current on a 1x1 pbuffer"
+            } else {
+                "surfaceless"
+            }
+        )?;
+        writeln!(
+            f,
             "GL version:        {}{}",
             self.gl_version,
             if self.es && !self.gl_version.starts_with("OpenGL ES") {
@@ -284,7 +389,16 @@ impl fmt::Display for GlInfo {
             self.max_image().0,
             self.max_image().1
         )?;
-        writeln!(f, "timer queries:     {}", yn(self.timer_query))?;
+        writeln!(f, "timer queries:     {}", self.timer.describe())?;
+        writeln!(
+            f,
+            "float blending:    {}",
+            match self.float_blend {
+                true => "yes (the raster cost map blends into R32F)",
+                false => "no (the raster cost map counts through the stencil buffer into RGBA8)",
+            }
+        )?;
+        writeln!(f, "robust context:    {}", yn(self.robust))?;
         writeln!(f, "shader float64:    {}", yn(self.fp64))?;
         if self.perturbed {
             writeln!(f, "perturbed:         yes (float32 division, reciprocal and normalize off by one ulp)")?;
@@ -301,12 +415,141 @@ impl fmt::Display for GlInfo {
 }
 
 /// A current GL context and the EGL objects that keep it alive (dropped in field order: GL
-/// functions, then the context, then the display).
+/// functions, then the context, its pbuffer if any, then the display).
 pub struct GlContext {
     pub gl: glow::Context,
     pub info: GlInfo,
+    /// `glGetGraphicsResetStatus` (or its ARB, EXT or KHR name), where the context has it.
+    reset_status: Option<ResetStatusFn>,
+    /// Why the context was lost, once it was ([`GlContext::check_reset`]).
+    lost: Option<String>,
     _context: PossiblyCurrentContext,
+    _surface: Option<Surface<PbufferSurface>>,
     _display: Display,
+}
+
+/// `GLenum glGetGraphicsResetStatus(void)`.
+type ResetStatusFn = unsafe extern "system" fn() -> u32;
+
+/// `GL_CONTEXT_LOST` (a `glGetError` value of GL 4.5, `GL_KHR_robustness`).
+const CONTEXT_LOST: u32 = 0x0507;
+
+/// GPU frames checked by [`GlContext::check_reset`] in this process (for the test-only
+/// `WATTCAST_TEST_LOSE_CONTEXT_AT`).
+static FRAMES_CHECKED: AtomicU64 = AtomicU64::new(0);
+
+/// The name and meaning of a `glGetGraphicsResetStatus` value other than `GL_NO_ERROR`.
+fn reset_meaning(status: u32) -> (&'static str, &'static str) {
+    match status {
+        glow::GUILTY_CONTEXT_RESET => (
+            "GUILTY_CONTEXT_RESET",
+            "a GPU reset caused by this context's commands, such as a frame past the driver's watchdog",
+        ),
+        glow::INNOCENT_CONTEXT_RESET => (
+            "INNOCENT_CONTEXT_RESET",
+            "a GPU reset caused by another context",
+        ),
+        CONTEXT_LOST => ("GL_CONTEXT_LOST", "glGetError reports the context lost"),
+        _ => ("UNKNOWN_CONTEXT_RESET", "a GPU reset of unknown cause"),
+    }
+}
+
+/// The frame number at which the test-only `WATTCAST_TEST_LOSE_CONTEXT_AT` simulates a lost
+/// context, if set.
+fn simulated_loss_at() -> Result<Option<u64>> {
+    let Ok(v) = std::env::var("WATTCAST_TEST_LOSE_CONTEXT_AT") else {
+        return Ok(None);
+    };
+    match v.trim().parse::<u64>() {
+        Ok(n) if n >= 1 => Ok(Some(n)),
+        _ => Err(Error::input(format!(
+            "WATTCAST_TEST_LOSE_CONTEXT_AT={v}: expected a GPU frame number, 1 or more"
+        ))),
+    }
+}
+
+impl GlContext {
+    /// Check the context after a GPU frame: [`Error::GpuLost`] (one line: "GPU context lost
+    /// (GUILTY_CONTEXT_RESET: ...)") when `glGetGraphicsResetStatus` reports a reset or
+    /// `glGetError` `GL_CONTEXT_LOST`, and on every call after; nothing drawn since can be
+    /// trusted, and the caller must open a new context. The test-only
+    /// `WATTCAST_TEST_LOSE_CONTEXT_AT=N` makes the N-th check of the process (its N-th GPU
+    /// frame) report `GUILTY_CONTEXT_RESET`, so that recovery can be tested on any driver.
+    pub fn check_reset(&mut self) -> Result<()> {
+        if let Some(why) = &self.lost {
+            return Err(Error::gpu_lost(why.clone()));
+        }
+        let frame = FRAMES_CHECKED.fetch_add(1, Ordering::Relaxed) + 1;
+        let why = match simulated_loss_at()? {
+            Some(n) if n == frame => Some(format!(
+                "GPU context lost (GUILTY_CONTEXT_RESET, simulated at GPU frame {n} of this process by the test-only WATTCAST_TEST_LOSE_CONTEXT_AT={n})"
+            )),
+            _ => self.reset_status().map(|status| {
+                let (name, meaning) = reset_meaning(status);
+                format!(
+                    "GPU context lost ({name}: {meaning}) on {}",
+                    self.info.renderer
+                )
+            }),
+        };
+        match why {
+            Some(why) => {
+                self.lost = Some(why.clone());
+                Err(Error::gpu_lost(why))
+            }
+            None => Ok(()),
+        }
+    }
+
+    /// `Err` once the context is known to be lost ([`GlContext::check_reset`]).
+    pub fn alive(&self) -> Result<()> {
+        match &self.lost {
+            Some(why) => Err(Error::gpu_lost(why.clone())),
+            None => Ok(()),
+        }
+    }
+
+    /// The reset status, `None` for `GL_NO_ERROR` (or a context that cannot tell).
+    fn reset_status(&self) -> Option<u32> {
+        // SAFETY: the function was loaded for this context, which is current.
+        let status = self.reset_status.map_or(glow::NO_ERROR, |f| unsafe { f() });
+        if status != glow::NO_ERROR {
+            return Some(status);
+        }
+        // SAFETY: a state query on the current context. Other errors are left for the
+        // frame's own checks (read and cleared here, they are not lost: gl_check runs
+        // inside the frame, before this).
+        (unsafe { self.gl.get_error() } == CONTEXT_LOST).then_some(CONTEXT_LOST)
+    }
+}
+
+/// Where a context can be opened: an EGL device, or the default display.
+enum Source {
+    Device(Device),
+    /// `EGL_DEFAULT_DISPLAY`, where EGL lists no device.
+    Default,
+}
+
+/// One place the GPU unit can open a context, and its label (`#k ...`, as `--gpu-device`
+/// and `info --devices` name it).
+struct Candidate {
+    source: Source,
+    label: String,
+}
+
+impl Candidate {
+    /// A software rasteriser by what EGL says of the device (`EGL_MESA_device_software`);
+    /// the renderer's name says more once a context is open.
+    fn software(&self) -> bool {
+        matches!(&self.source, Source::Device(d) if device_software(d))
+    }
+
+    fn pci_bus_id(&self) -> Option<String> {
+        match &self.source {
+            Source::Device(d) => pci_bus_id(d),
+            Source::Default => None,
+        }
+    }
 }
 
 fn device_label(k: usize, d: &Device) -> String {
@@ -324,26 +567,45 @@ fn device_label(k: usize, d: &Device) -> String {
     s
 }
 
-/// Every EGL device, in EGL's order, with its label (see `device_label`).
-fn devices() -> Result<(Vec<Device>, Vec<String>)> {
-    let devices: Vec<Device> = Device::query_devices()
-        .map_err(|e| {
-            Error::unavailable(format!(
-                "no EGL device could be listed ({e}): {INSTALL_HINT}"
-            ))
-        })?
-        .collect();
-    if devices.is_empty() {
-        return Err(Error::unavailable(format!(
-            "EGL lists no device: {INSTALL_HINT}"
-        )));
+/// Why the EGL devices are not used: `WATTCAST_EGL_NO_DEVICES=1`, or EGL cannot list them,
+/// or lists none; `None` with the devices where it lists some.
+fn enumerate() -> std::result::Result<Vec<Device>, String> {
+    if std::env::var("WATTCAST_EGL_NO_DEVICES").is_ok_and(|v| v == "1") {
+        return Err("WATTCAST_EGL_NO_DEVICES=1".into());
     }
-    let labels = devices
-        .iter()
-        .enumerate()
-        .map(|(k, d)| device_label(k, d))
+    let devices: Vec<Device> = Device::query_devices()
+        .map_err(|e| format!("EGL cannot list devices: {e}"))?
         .collect();
-    Ok((devices, labels))
+    match devices.is_empty() {
+        true => Err("EGL lists no device".into()),
+        false => Ok(devices),
+    }
+}
+
+/// Every place a context can be opened, in EGL's order, and how they were found: the EGL
+/// devices, or `EGL_DEFAULT_DISPLAY` alone where there are none (labelled `#0
+/// EGL_DEFAULT_DISPLAY (why)`).
+fn candidates() -> (Vec<Candidate>, EglPath) {
+    match enumerate() {
+        Ok(devices) => {
+            let c = devices
+                .into_iter()
+                .enumerate()
+                .map(|(k, d)| Candidate {
+                    label: device_label(k, &d),
+                    source: Source::Device(d),
+                })
+                .collect();
+            (c, EglPath::Devices)
+        }
+        Err(why) => {
+            let c = Candidate {
+                source: Source::Default,
+                label: format!("#0 EGL_DEFAULT_DISPLAY (no device enumeration: {why})"),
+            };
+            (vec![c], EglPath::DefaultDisplay(why))
+        }
+    }
 }
 
 /// The PCI address of a device with a DRM node: `/sys/class/drm/<node>/device` links to
@@ -365,22 +627,21 @@ fn device_software(d: &Device) -> bool {
     d.extensions().contains("EGL_MESA_device_software")
 }
 
-/// The devices to try, in order: the selected one alone, else hardware before software.
-fn attempt_order(devices: &[Device], labels: &[String], sel: &Selection) -> Result<Vec<usize>> {
+/// The candidates to try, in order: the selected one alone, else hardware before software.
+fn attempt_order(cands: &[Candidate], sel: &Selection) -> Result<Vec<usize>> {
     let Some(want) = &sel.device else {
-        let mut o: Vec<usize> = (0..devices.len())
-            .filter(|&k| !device_software(&devices[k]))
-            .collect();
-        o.extend((0..devices.len()).filter(|&k| device_software(&devices[k])));
+        let mut o: Vec<usize> = (0..cands.len()).filter(|&k| !cands[k].software()).collect();
+        o.extend((0..cands.len()).filter(|&k| cands[k].software()));
         return Ok(o);
     };
+    let labels: Vec<&str> = cands.iter().map(|c| c.label.as_str()).collect();
     let all = labels.join("; ");
     if let Ok(k) = want.trim().parse::<usize>() {
-        return match k < devices.len() {
+        return match k < cands.len() {
             true => Ok(vec![k]),
             false => Err(Error::input(format!(
                 "--gpu-device {k}: only {} EGL devices ({all})",
-                devices.len()
+                cands.len()
             ))),
         };
     }
@@ -406,6 +667,8 @@ pub type ContextReport = std::result::Result<(String, String, String), String>;
 /// One EGL device as `info --devices` lists it.
 #[derive(Clone, Debug)]
 pub struct DeviceReport {
+    /// `#k` and the device's name and DRM node, or `#0 EGL_DEFAULT_DISPLAY (why)` where EGL
+    /// lists no device.
     pub label: String,
     /// For each API tried (the selection's: core and ES for `auto`): `GL_VENDOR`,
     /// `GL_RENDERER`, `GL_VERSION` (the driver's version is in it), or why no context could
@@ -414,31 +677,31 @@ pub struct DeviceReport {
     pub software: bool,
 }
 
-/// Every EGL device with the GL contexts it gives (`wattcast info --devices`).
+/// Every EGL device with the GL contexts it gives (`wattcast info --devices`); where EGL
+/// lists none, the default display (see [`EglPath`]).
 pub fn list_devices() -> Result<Vec<DeviceReport>> {
     let sel = selection()?;
-    let (devices, labels) = devices()?;
+    let (cands, _) = candidates();
     let apis = sel.api.unwrap_or_default().attempts();
-    Ok(devices
+    Ok(cands
         .iter()
-        .zip(labels)
-        .map(|(d, label)| {
+        .map(|c| {
             let gl: Vec<_> = apis
                 .iter()
                 .map(|&api| {
-                    let got = open_device(d, api).map(|o| {
+                    let got = open_on(&c.source, api).map(|o| {
                         let i = query_info(&o.gl, api);
                         (i.vendor, i.renderer, i.gl_version)
                     });
                     (api, got)
                 })
                 .collect();
-            let software = device_software(d)
+            let software = c.software()
                 || gl
                     .iter()
                     .any(|(_, g)| g.as_ref().is_ok_and(|(_, r, _)| software_renderer(r)));
             DeviceReport {
-                label,
+                label: c.label.clone(),
                 gl,
                 software,
             }
@@ -459,6 +722,47 @@ fn check_api(info: &GlInfo) -> std::result::Result<(), String> {
     }
 }
 
+/// What trying the candidates gave, for the error when none is used.
+#[derive(Default)]
+struct Attempts {
+    /// `label: --gl api: why; ...` of every candidate that gave no context (or none that
+    /// meets [`check_api`]).
+    failures: Vec<String>,
+    /// `renderer on label` of every software context `--require-hardware` refused.
+    refused: Vec<String>,
+}
+
+impl Attempts {
+    /// The one-line error when no candidate gave a context `sel` accepts.
+    fn error(self, sel: &Selection) -> Error {
+        let failed = match self.failures.is_empty() {
+            true => String::new(),
+            false => format!(" ({})", self.failures.join("; ")),
+        };
+        if sel.require_hardware {
+            let refused = match self.refused.is_empty() {
+                true => String::new(),
+                false => format!(
+                    "; refused the software rasteriser{} running on the CPU's cores: {}",
+                    if self.refused.len() > 1 { "s" } else { "" },
+                    self.refused.join("; ")
+                ),
+            };
+            let none = match self.failures.is_empty() {
+                true => "no hardware EGL device here",
+                false => "no hardware EGL device gave a context",
+            };
+            return Error::unavailable(format!("--require-hardware: {none}{failed}{refused}"));
+        }
+        let want = match sel.api.unwrap_or_default() {
+            GlApi::Core => "an OpenGL 3.3 core context",
+            GlApi::Es => "an OpenGL ES 3 context",
+            GlApi::Auto => "an OpenGL 3.3 core or OpenGL ES 3 context",
+        };
+        Error::unavailable(format!("no EGL device gave {want}{failed}: {INSTALL_HINT}"))
+    }
+}
+
 impl GlContext {
     /// Open a headless context on the selected EGL device, or the best one, with the selected
     /// API (see the module comment).
@@ -467,62 +771,100 @@ impl GlContext {
     }
 
     /// [`GlContext::open`] with `sel` in place of the process's selection (tests open every
-    /// profile in one process).
+    /// profile in one process). Every candidate in [`attempt_order`] is tried; a hardware one
+    /// that fails is named with its errors in a warning before the next is tried, and with
+    /// `sel.require_hardware` every software one is refused (opened only to name its
+    /// renderer), the error listing each failure and each refusal.
     pub fn open_with(sel: &Selection) -> Result<GlContext> {
-        let (devices, labels) = devices()?;
-        let mut failures = Vec::new();
-        for k in attempt_order(&devices, &labels, sel)? {
-            for &api in sel.api.unwrap_or_default().attempts() {
-                let opened = open_device(&devices[k], api).and_then(|o| {
-                    let mut info = describe(&o, &devices[k], &labels, k, api);
-                    info.perturbed = sel.perturb;
-                    check_api(&info).map(|()| (o, info))
-                });
-                let (o, info) = match opened {
-                    Ok(x) => x,
-                    Err(e) => {
-                        failures.push(format!("{} ({}): {e}", labels[k], api.name()));
-                        continue;
-                    }
-                };
-                if sel.require_hardware && info.software {
-                    return Err(Error::unavailable(format!(
-                        "--require-hardware: the GL renderer is {} on {}, a software rasteriser running on the CPU's cores",
-                        info.renderer, labels[k]
-                    )));
+        let (cands, path) = candidates();
+        let mut tried = Attempts::default();
+        let order = attempt_order(&cands, sel)?;
+        for (n, &k) in order.iter().enumerate() {
+            let Some(ctx) = Self::open_candidate(&cands, k, &path, sel, &mut tried) else {
+                if !cands[k].software() {
+                    log::warn!(
+                        "EGL device {}{}",
+                        tried.failures.last().expect("a failure was recorded"),
+                        if n + 1 < order.len() {
+                            "; trying the next device"
+                        } else {
+                            ""
+                        }
+                    );
                 }
-                return Ok(GlContext {
-                    gl: o.gl,
-                    info,
-                    _context: o.context,
-                    _display: o.display,
-                });
+                continue;
+            };
+            if sel.require_hardware && ctx.info.software {
+                tried
+                    .refused
+                    .push(format!("{} on {}", ctx.info.renderer, cands[k].label));
+                continue;
+            }
+            return Ok(ctx);
+        }
+        Err(tried.error(sel))
+    }
+
+    /// The first API of the selection that gives a context on candidate `k` meeting
+    /// [`check_api`]; each failure recorded in `tried`.
+    fn open_candidate(
+        cands: &[Candidate],
+        k: usize,
+        path: &EglPath,
+        sel: &Selection,
+        tried: &mut Attempts,
+    ) -> Option<GlContext> {
+        let c = &cands[k];
+        let mut why = Vec::new();
+        for &api in sel.api.unwrap_or_default().attempts() {
+            let opened = open_on(&c.source, api).and_then(|o| {
+                let mut info = describe(&o, cands, k, api);
+                info.egl_path = path.clone();
+                info.perturbed = sel.perturb;
+                check_api(&info).map(|()| (o, info))
+            });
+            match opened {
+                Ok((o, info)) => {
+                    return Some(GlContext {
+                        gl: o.gl,
+                        info,
+                        reset_status: o.reset_status,
+                        lost: None,
+                        _context: o.context,
+                        _surface: o.surface,
+                        _display: o.display,
+                    })
+                }
+                Err(e) => why.push(format!("--gl {}: {e}", api.name())),
             }
         }
-        let want = match sel.api.unwrap_or_default() {
-            GlApi::Core => "an OpenGL 3.3 core context",
-            GlApi::Es => "an OpenGL ES 3 context",
-            GlApi::Auto => "an OpenGL 3.3 core or OpenGL ES 3 context",
-        };
-        Err(Error::unavailable(format!(
-            "no EGL device gave {want} ({}): {INSTALL_HINT}",
-            failures.join("; ")
-        )))
+        tried
+            .failures
+            .push(format!("{}: {}", c.label, why.join("; ")));
+        None
     }
 }
 
-/// What a context opened on device `k` reports, with the device's names.
-fn describe(o: &Opened, d: &Device, labels: &[String], k: usize, api: GlApi) -> GlInfo {
+/// What a context opened on candidate `k` reports, with the candidates' names.
+fn describe(o: &Opened, cands: &[Candidate], k: usize, api: GlApi) -> GlInfo {
     let mut info = query_info(&o.gl, api);
     info.egl_version = o.egl_version.clone();
-    info.egl_device = labels[k].clone();
-    info.software = device_software(d) || software_renderer(&info.renderer);
-    info.pci_bus_id = pci_bus_id(d);
-    info.egl_devices = labels
+    info.egl_device = cands[k].label.clone();
+    info.software = cands[k].software() || software_renderer(&info.renderer);
+    info.pci_bus_id = cands[k].pci_bus_id();
+    info.egl_devices = cands
         .iter()
         .enumerate()
-        .map(|(j, l)| if j == k { format!("{l} *") } else { l.clone() })
+        .map(|(j, c)| match j == k {
+            true => format!("{} *", c.label),
+            false => c.label.clone(),
+        })
         .collect();
+    info.pbuffer = o.surface.is_some();
+    info.robust = o.robust;
+    // SAFETY: the context is current.
+    info.timer = unsafe { timer_kind(&o.gl, &o.display, &info) };
+    info.timer_query = info.timer != TimerKind::None;
     info
 }
 
@@ -530,14 +872,72 @@ fn describe(o: &Opened, d: &Device, labels: &[String], k: usize, api: GlApi) -> 
 struct Opened {
     gl: glow::Context,
     context: PossiblyCurrentContext,
+    surface: Option<Surface<PbufferSurface>>,
     display: Display,
     egl_version: String,
+    robust: bool,
+    reset_status: Option<ResetStatusFn>,
 }
 
-/// A surfaceless context of `api` on `device`, made current.
-fn open_device(device: &Device, api: GlApi) -> std::result::Result<Opened, String> {
-    // SAFETY: no native display handle is passed; the device comes from EGL itself.
-    let display = unsafe { Display::with_device(device, None) }.map_err(|e| e.to_string())?;
+/// The EGL display of `source`.
+fn display_of(source: &Source) -> std::result::Result<Display, String> {
+    match source {
+        // SAFETY: no native display handle is passed; the device comes from EGL itself.
+        Source::Device(d) => unsafe { Display::with_device(d, None) },
+        // SAFETY: the Android handle carries no pointer: glutin asks for EGL_DEFAULT_DISPLAY
+        // (eglGetPlatformDisplay with EGL_PLATFORM_ANDROID_KHR where EGL offers it, else
+        // eglGetDisplay(EGL_DEFAULT_DISPLAY)).
+        Source::Default => unsafe {
+            use winit::raw_window_handle::{AndroidDisplayHandle, RawDisplayHandle};
+            Display::new(RawDisplayHandle::Android(AndroidDisplayHandle::new()))
+        },
+    }
+    .map_err(|e| match source {
+        Source::Device(_) => e.to_string(),
+        Source::Default if std::env::var_os("EGL_PLATFORM").is_none() => format!(
+            "EGL_DEFAULT_DISPLAY: {e} (without a window system, Mesa needs EGL_PLATFORM=surfaceless)"
+        ),
+        Source::Default => format!("EGL_DEFAULT_DISPLAY: {e}"),
+    })
+}
+
+/// A context of `context_api` for `config`: robust (lose context on reset) where the
+/// display offers robustness and the driver accepts it, else a plain one; and whether it is
+/// robust.
+fn create_context(
+    display: &Display,
+    config: &glutin::api::egl::config::Config,
+    context_api: ContextApi,
+    what: &str,
+) -> std::result::Result<(NotCurrentContext, bool), String> {
+    let attrs = |r| {
+        ContextAttributesBuilder::new()
+            .with_profile(GlProfile::Core)
+            .with_context_api(context_api)
+            .with_robustness(r)
+            .build(None)
+    };
+    if display
+        .supported_features()
+        .contains(DisplayFeatures::CONTEXT_ROBUSTNESS)
+    {
+        let robust = attrs(Robustness::RobustLoseContextOnReset);
+        // SAFETY: the config belongs to this display.
+        if let Ok(c) = unsafe { display.create_context(config, &robust) } {
+            return Ok((c, true));
+        }
+    }
+    // SAFETY: as above.
+    unsafe { display.create_context(config, &attrs(Robustness::NotRobust)) }
+        .map(|c| (c, false))
+        .map_err(|e| format!("cannot create {what}: {e}"))
+}
+
+/// A context of `api` on `source`, made current: surfaceless where the display has
+/// `EGL_KHR_surfaceless_context` (and `WATTCAST_EGL_PBUFFER=1` is not set), else on a 1x1
+/// pbuffer.
+fn open_on(source: &Source, api: GlApi) -> std::result::Result<Opened, String> {
+    let display = display_of(source)?;
     let (config_api, context_api, what) = match api {
         GlApi::Es => (
             Api::GLES3,
@@ -550,36 +950,83 @@ fn open_device(device: &Device, api: GlApi) -> std::result::Result<Opened, Strin
             "an OpenGL 3.3 core context",
         ),
     };
+    let pbuffer = !display.extensions().contains("EGL_KHR_surfaceless_context")
+        || std::env::var("WATTCAST_EGL_PBUFFER").is_ok_and(|v| v == "1");
+    let surface_type = match pbuffer {
+        true => ConfigSurfaceTypes::PBUFFER,
+        false => ConfigSurfaceTypes::empty(),
+    };
     let template = ConfigTemplateBuilder::new()
-        .with_surface_type(ConfigSurfaceTypes::empty())
+        .with_surface_type(surface_type)
         .with_api(config_api)
         .build();
-    // SAFETY: the template asks for no surface type, so no native window is involved.
+    let kind = if pbuffer { "a pbuffer" } else { "no surface" };
+    // SAFETY: the template asks for no window surface, so no native window is involved.
     let config = unsafe { display.find_configs(template) }
         .map_err(|e| format!("no EGL config: {e}"))?
         .next()
-        .ok_or(format!("no EGL config for a surfaceless context of {what}"))?;
-    let attrs = ContextAttributesBuilder::new()
-        .with_profile(GlProfile::Core)
-        .with_context_api(context_api)
-        .build(None);
-    // SAFETY: the config belongs to this display.
-    let context = unsafe { display.create_context(&config, &attrs) }
-        .map_err(|e| format!("cannot create {what}: {e}"))?;
-    let context = context
-        .make_current_surfaceless()
-        .map_err(|e| format!("cannot make the context current without a surface: {e}"))?;
+        .ok_or(format!("no EGL config with {kind} for {what}"))?;
+    let (context, robust) = create_context(&display, &config, context_api, what)?;
+    let (context, surface) = match pbuffer {
+        false => (
+            context
+                .make_current_surfaceless()
+                .map_err(|e| format!("cannot make the context current without a surface: {e}"))?,
+            None,
+        ),
+        true => {
+            let one = NonZeroU32::MIN;
+            let attrs = SurfaceAttributesBuilder::<PbufferSurface>::new().build(one, one);
+            // SAFETY: the config belongs to this display and has the pbuffer surface type.
+            let surface = unsafe { display.create_pbuffer_surface(&config, &attrs) }
+                .map_err(|e| format!("cannot create a 1x1 pbuffer: {e}"))?;
+            let context = context
+                .make_current(&surface)
+                .map_err(|e| format!("cannot make the context current on a pbuffer: {e}"))?;
+            (context, Some(surface))
+        }
+    };
     // SAFETY: the context is current on this thread; the loader returns its functions.
     let gl = unsafe {
         glow::Context::from_loader_function_cstr(|s| display.get_proc_address(s) as *const _)
     };
+    let reset_status = load_reset_status(&gl, &display);
     let egl_version = display.version_string();
     Ok(Opened {
         gl,
         context,
+        surface,
         display,
         egl_version,
+        robust,
+        reset_status,
     })
+}
+
+/// `glGetGraphicsResetStatus` under the name the context has it by: core in OpenGL 4.5 and
+/// OpenGL ES 3.2, else from `GL_KHR_robustness` (suffix KHR in ES), `GL_ARB_robustness` or
+/// `GL_EXT_robustness`; `None` where it has none of them.
+fn load_reset_status(gl: &glow::Context, display: &Display) -> Option<ResetStatusFn> {
+    let v = gl.version();
+    let ext = gl.supported_extensions();
+    let has = |e: &str| ext.contains(e);
+    let core = match v.is_embedded {
+        true => (v.major, v.minor) >= (3, 2),
+        false => (v.major, v.minor) >= (4, 5),
+    };
+    let name: &std::ffi::CStr = match () {
+        _ if core => c"glGetGraphicsResetStatus",
+        _ if has("GL_KHR_robustness") && v.is_embedded => c"glGetGraphicsResetStatusKHR",
+        _ if has("GL_KHR_robustness") => c"glGetGraphicsResetStatus",
+        _ if has("GL_ARB_robustness") => c"glGetGraphicsResetStatusARB",
+        _ if has("GL_EXT_robustness") => c"glGetGraphicsResetStatusEXT",
+        _ => return None,
+    };
+    let p = display.get_proc_address(name);
+    // SAFETY: a non-null address EGL gives for this name is that function, whose type is
+    // `GLenum (void)`.
+    (!p.is_null())
+        .then(|| unsafe { std::mem::transmute::<*const std::ffi::c_void, ResetStatusFn>(p) })
 }
 
 fn parse_version(s: &str) -> (u32, u32) {
@@ -590,24 +1037,62 @@ fn parse_version(s: &str) -> (u32, u32) {
     (it.next().unwrap_or(0), it.next().unwrap_or(0))
 }
 
-/// Whether `GL_TIMESTAMP` counters work: desktop 3.3 or `GL_ARB_timer_query`, or ES with
-/// `GL_EXT_disjoint_timer_query`, and a counter that takes a timestamp without an error.
+/// How this context times frames ([`TimerKind::choose`]): its timer queries are offered
+/// (desktop 3.3 or `GL_ARB_timer_query`, ES with `GL_EXT_disjoint_timer_query`) and a
+/// timestamp counter is taken without an error, with the counter bits of `GL_TIMESTAMP`
+/// and `GL_TIME_ELAPSED` (`glGetQueryiv(target, GL_QUERY_COUNTER_BITS)`; ES:
+/// `glGetQueryivEXT`). `WATTCAST_GL_NO_TIMESTAMP=1` takes timestamps as 0 bits.
 ///
 /// # Safety
-/// A current context.
-unsafe fn timer_works(
-    gl: &glow::Context,
-    es: bool,
-    v: (u32, u32),
-    has: &dyn Fn(&str) -> bool,
-) -> bool {
-    let offered = match es {
-        true => has("GL_EXT_disjoint_timer_query"),
-        false => v >= (3, 3) || has("GL_ARB_timer_query"),
+/// `gl` current, loaded from `display`.
+unsafe fn timer_kind(gl: &glow::Context, display: &Display, info: &GlInfo) -> TimerKind {
+    let ext = gl.supported_extensions();
+    let offered = match info.es {
+        true => ext.contains("GL_EXT_disjoint_timer_query"),
+        false => info.gl >= (3, 3) || ext.contains("GL_ARB_timer_query"),
     };
     if !offered {
-        return false;
+        return TimerKind::None;
     }
+    type GetQueryiv = unsafe extern "system" fn(u32, u32, *mut i32);
+    let name = if info.es {
+        c"glGetQueryivEXT"
+    } else {
+        c"glGetQueryiv"
+    };
+    let p = display.get_proc_address(name);
+    if p.is_null() {
+        return TimerKind::None;
+    }
+    // SAFETY: EGL gave this address for glGetQueryiv(EXT), `void (GLenum, GLenum, GLint *)`.
+    let get: GetQueryiv = unsafe { std::mem::transmute::<*const std::ffi::c_void, GetQueryiv>(p) };
+    let bits = |target: u32| {
+        let mut b = 0i32;
+        // SAFETY: a state query writing one GLint; errors (a target the context lacks) are
+        // cleared and read as 0 bits.
+        unsafe {
+            while gl.get_error() != glow::NO_ERROR {}
+            get(target, glow::QUERY_COUNTER_BITS, &mut b);
+            if gl.get_error() != glow::NO_ERROR {
+                b = 0;
+            }
+        }
+        b
+    };
+    let forced = std::env::var("WATTCAST_GL_NO_TIMESTAMP").is_ok_and(|v| v == "1");
+    let stamp = match forced {
+        // SAFETY: the context is current.
+        false if unsafe { timestamp_works(gl) } => bits(glow::TIMESTAMP),
+        _ => 0,
+    };
+    TimerKind::choose(true, stamp, bits(glow::TIME_ELAPSED))
+}
+
+/// Whether a `GL_TIMESTAMP` counter is taken without an error.
+///
+/// # Safety
+/// A current context with timer queries.
+unsafe fn timestamp_works(gl: &glow::Context) -> bool {
     unsafe {
         let Ok(q) = gl.create_query() else {
             return false;
@@ -657,7 +1142,8 @@ fn query_info(gl: &glow::Context, api: GlApi) -> GlInfo {
                 (d[0].max(0) as u32, d[1].max(0) as u32)
             },
             max_draw_buffers: gl.get_parameter_i32(glow::MAX_DRAW_BUFFERS).max(0) as u32,
-            timer_query: timer_works(gl, es, v, &has),
+            // Set by `describe` (`timer_kind`), which has the EGL loader.
+            timer_query: false,
             fp64,
             precise,
             early_fragment_tests: early,
@@ -666,8 +1152,20 @@ fn query_info(gl: &glow::Context, api: GlApi) -> GlInfo {
             software: false,
             pci_bus_id: None,
             float_bits: float_bits(gl),
+            egl_path: EglPath::Devices,
+            pbuffer: false,
+            float_blend: float_blend(es, &has),
+            timer: TimerKind::None,
+            robust: false,
         }
     }
+}
+
+/// Whether R32F targets blend: desktop GL (3.0 and newer) always, ES with
+/// `GL_EXT_float_blend`; never with `WATTCAST_GL_NO_FLOAT_BLEND=1`.
+fn float_blend(es: bool, has: &dyn Fn(&str) -> bool) -> bool {
+    let forced_off = std::env::var("WATTCAST_GL_NO_FLOAT_BLEND").is_ok_and(|v| v == "1");
+    !forced_off && (!es || has("GL_EXT_float_blend"))
 }
 
 /// `(highp, mediump)` mantissa bits of fragment-shader floats.
@@ -699,12 +1197,16 @@ pub unsafe fn query_u64(gl: &glow::Context, q: glow::Query) -> u64 {
     out
 }
 
-/// GPU time of a stretch of commands: two `GL_TIMESTAMP` queries (`glQueryCounter`), their
-/// difference. (Not `GL_TIME_ELAPSED`: Mesa 22's llvmpipe reports the end timestamp for it.)
-/// A result that cannot be right — zero, or longer than the wall time around a `glFinish`
-/// — is reported as unavailable rather than printed.
+/// GPU time of a stretch of commands, as [`GlInfo::timer`] says: two `GL_TIMESTAMP`
+/// queries (`glQueryCounter`) and their difference, or where timestamps have 0 bits one
+/// `GL_TIME_ELAPSED` query around it (timestamps are preferred: Mesa 22's llvmpipe reports
+/// the end timestamp for `GL_TIME_ELAPSED`). A result that cannot be right — zero, or
+/// longer than the wall time around a `glFinish` — is reported as unavailable rather than
+/// printed.
 pub struct GpuTimer {
+    /// The start and end timestamps, or the elapsed-time query twice.
     q: [glow::Query; 2],
+    kind: TimerKind,
     /// ES (`GL_EXT_disjoint_timer_query`): a disjoint operation (a clock change, a power
     /// state) voids the timing, as `GL_GPU_DISJOINT_EXT` says.
     es: bool,
@@ -716,27 +1218,34 @@ const GPU_DISJOINT_EXT: u32 = 0x8FBB;
 impl GpuTimer {
     /// Start timing (None when the context has no timer queries).
     pub fn start(gl: &glow::Context, info: &GlInfo) -> Option<GpuTimer> {
-        if !info.timer_query {
+        if !info.timer_query || info.timer == TimerKind::None {
             return None;
         }
         // SAFETY: query objects of the current context.
         unsafe {
             let a = gl.create_query().ok()?;
-            let b = match gl.create_query() {
-                Ok(b) => b,
-                Err(_) => {
-                    gl.delete_query(a);
-                    return None;
-                }
+            let b = match info.timer {
+                TimerKind::Timestamp => match gl.create_query() {
+                    Ok(b) => b,
+                    Err(_) => {
+                        gl.delete_query(a);
+                        return None;
+                    }
+                },
+                _ => a,
             };
             if info.es {
                 // Reading the flag clears it: a disjoint operation before the frame is not
                 // the frame's.
                 let _ = gl.get_parameter_i32(GPU_DISJOINT_EXT);
             }
-            gl.query_counter(a, glow::TIMESTAMP);
+            match info.timer {
+                TimerKind::Timestamp => gl.query_counter(a, glow::TIMESTAMP),
+                _ => gl.begin_query(glow::TIME_ELAPSED, a),
+            }
             Some(GpuTimer {
                 q: [a, b],
+                kind: info.timer,
                 es: info.es,
             })
         }
@@ -745,16 +1254,28 @@ impl GpuTimer {
     /// Mark the end (before the `glFinish` that ends the wall time).
     pub fn stop(&self, gl: &glow::Context) {
         // SAFETY: as above.
-        unsafe { gl.query_counter(self.q[1], glow::TIMESTAMP) };
+        unsafe {
+            match self.kind {
+                TimerKind::Timestamp => gl.query_counter(self.q[1], glow::TIMESTAMP),
+                _ => gl.end_query(glow::TIME_ELAPSED),
+            }
+        }
     }
 
     /// The elapsed GPU time in milliseconds, checked against `wall_ms`.
     pub fn ms(self, gl: &glow::Context, wall_ms: f64) -> Option<f64> {
-        // SAFETY: both queries have been issued.
-        let (a, b) = unsafe {
-            let r = (query_u64(gl, self.q[0]), query_u64(gl, self.q[1]));
+        // SAFETY: the queries have been issued and ended.
+        let ns = unsafe {
+            let r = match self.kind {
+                TimerKind::Timestamp => {
+                    query_u64(gl, self.q[1]).checked_sub(query_u64(gl, self.q[0]))
+                }
+                _ => Some(query_u64(gl, self.q[0])),
+            };
             gl.delete_query(self.q[0]);
-            gl.delete_query(self.q[1]);
+            if self.q[1] != self.q[0] {
+                gl.delete_query(self.q[1]);
+            }
             r
         };
         // SAFETY: a state query.
@@ -762,7 +1283,7 @@ impl GpuTimer {
             log::warn!("GPU timer: a disjoint operation during the frame, not reported");
             return None;
         }
-        let ms = b.checked_sub(a)? as f64 * 1e-6;
+        let ms = ns? as f64 * 1e-6;
         if ms <= 0.0 || ms > wall_ms * 1.05 + 0.5 {
             log::warn!(
                 "GPU timer query gave {ms:.3} ms for {wall_ms:.3} ms of wall time: not reported"
@@ -801,5 +1322,59 @@ impl FrameClock {
         unsafe { gl.finish() };
         let wall_ms = self.start.elapsed().as_secs_f64() * 1e3;
         (wall_ms, self.timer.and_then(|tm| tm.ms(gl, wall_ms)))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_refusal_lists_every_failure_and_every_software_renderer_in_one_line() {
+        let tried = Attempts {
+            failures: vec![
+                "#0 NVIDIA Corporation GPU: --gl core: cannot create an OpenGL 3.3 core context: bad match".into(),
+                "#1 AMD GPU /dev/dri/renderD129: --gl core: no EGL config".into(),
+            ],
+            refused: vec!["llvmpipe (LLVM 15) on #2 software rasteriser".into()],
+        };
+        let sel = Selection {
+            require_hardware: true,
+            ..Default::default()
+        };
+        let e = tried.error(&sel).to_string();
+        assert_eq!(e.lines().count(), 1, "{e}");
+        for part in [
+            "#0 NVIDIA",
+            "bad match",
+            "#1 AMD",
+            "no EGL config",
+            "llvmpipe (LLVM 15) on #2",
+            "software",
+        ] {
+            assert!(e.contains(part), "{part}: {e}");
+        }
+        let none = Attempts {
+            failures: Vec::new(),
+            refused: vec!["llvmpipe on #0".into()],
+        };
+        let e = none.error(&sel).to_string();
+        assert!(
+            e.starts_with("--require-hardware: no hardware EGL device here; refused"),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn without_require_hardware_the_error_says_what_to_install() {
+        let tried = Attempts {
+            failures: vec!["#0 EGL_DEFAULT_DISPLAY (no device enumeration: EGL lists no device): --gl core: EGL_DEFAULT_DISPLAY: not found".into()],
+            refused: Vec::new(),
+        };
+        let e = tried.error(&Selection::default()).to_string();
+        assert!(
+            e.contains("EGL_DEFAULT_DISPLAY") && e.contains(INSTALL_HINT),
+            "{e}"
+        );
     }
 }

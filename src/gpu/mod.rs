@@ -485,8 +485,24 @@ impl GpuSession {
         Ok(layout)
     }
 
-    /// Render one frame of `mesh` with `target` from `cam`.
+    /// Render one frame of `mesh` with `target` from `cam`. A lost context (a GPU reset,
+    /// [`GlContext::check_reset`]) is [`Error::GpuLost`], for this frame and every later
+    /// one: the session must be replaced.
     pub fn render(
+        &mut self,
+        mesh: &Mesh,
+        target: GpuTarget<'_>,
+        cam: &RayGen,
+        opts: &GpuOptions,
+    ) -> Result<GpuFrame> {
+        self.ctx.alive()?;
+        let frame = self.render_frame(mesh, target, cam, opts);
+        self.ctx.check_reset()?;
+        frame
+    }
+
+    /// [`GpuSession::render`] before the context is checked.
+    fn render_frame(
         &mut self,
         mesh: &Mesh,
         target: GpuTarget<'_>,
@@ -566,6 +582,7 @@ impl GpuSession {
             ));
         }
         check_passes(opts)?;
+        self.ctx.alive()?;
         let layout = self.data_layout(opts)?;
         let mut out = GpuRays {
             hits: vec![None; rays.len()],
@@ -594,7 +611,9 @@ impl GpuSession {
         let side = TRACE_RAYS_BATCH_SIDE.min(lw).min(lh).max(1) as usize;
         for batch in cast.chunks(side * side) {
             let batch_rays: Vec<Ray> = batch.iter().map(|&k| rays[k]).collect();
-            let (hits, f) = self.trace_batch(si, &batch_rays, side, layout, &opts)?;
+            let got = self.trace_batch(si, &batch_rays, side, layout, &opts);
+            self.ctx.check_reset()?;
+            let (hits, f) = got?;
             out.passes = out.passes.max(f.passes);
             for (r, &k) in hits.chunks(4).zip(batch) {
                 let prim = coding.get(r[passes::HIT_PRIM]);

@@ -339,6 +339,7 @@ pub const ALL_PROGRAMS: &[&ProgramSpec] = &[
     &SHADE,
     &super::raster::RASTER,
     &super::raster::RASTER_COUNT,
+    &super::raster::RASTER_COUNT_BITS,
 ];
 
 /// What a traversal pass binds: its program, its data textures and uniforms, and how the
@@ -370,6 +371,9 @@ pub struct Targets {
     /// The raster baseline's depth buffer and framebuffers (result + shade as colour).
     pub raster_depth: glow::Renderbuffer,
     pub raster_fbo: glow::Framebuffer,
+    /// The raster cost map: R32F (a count per pixel) where [`GlInfo::float_blend`], else
+    /// RGBA8 (count / 256 in red, count mod 256 in green, each / 255), its framebuffer then
+    /// with the stencil buffer too (`raster::depth_complexity`).
     pub count: glow::Texture,
     pub count_fbo: glow::Framebuffer,
 }
@@ -483,7 +487,9 @@ impl Targets {
             let sets = [three(gl)?, three(gl)?];
             let result = f32tex(gl)?;
             let shade = new_target(gl, w, h, RGBA8)?;
-            let count = new_target(gl, w, h, R32F)?;
+            // The raster cost map: R32F where float targets blend, else RGBA8 with the
+            // stencil buffer (the layout in src/gpu/raster.rs, `depth_complexity`).
+            let count = new_target(gl, w, h, if info.float_blend { R32F } else { RGBA8 })?;
             let depth_stencil = new_rb(gl, glow::DEPTH24_STENCIL8, w, h)?;
             let raster_depth = new_rb(gl, glow::DEPTH_COMPONENT32F, w, h)?;
             let ds = Some((glow::DEPTH_STENCIL_ATTACHMENT, depth_stencil));
@@ -508,7 +514,12 @@ impl Targets {
                     "raster",
                 )?,
                 count,
-                count_fbo: new_fbo(gl, &[count], None, "raster cost")?,
+                count_fbo: new_fbo(
+                    gl,
+                    &[count],
+                    if info.float_blend { None } else { ds },
+                    "raster cost",
+                )?,
             })
         }
     }
@@ -733,7 +744,7 @@ fn f64_words(x: f64) -> [u32; 2] {
 ///
 /// # Safety
 /// A program and framebuffer must be bound.
-unsafe fn quad(gl: &glow::Context, vao: glow::VertexArray) {
+pub unsafe fn quad(gl: &glow::Context, vao: glow::VertexArray) {
     unsafe {
         gl.bind_vertex_array(Some(vao));
         gl.draw_arrays(glow::TRIANGLE_STRIP, 0, 4);

@@ -39,6 +39,7 @@ pub const SOURCES: &[(&str, &str)] = glsl_files![
     "raster.vert",
     "raster.frag",
     "raster_count.frag",
+    "raster_count_bits.frag",
     "trace_kd_shortstack.frag",
     "trace_bvh_ordered.frag",
     "probe_mediump.frag",

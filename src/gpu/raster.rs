@@ -11,12 +11,14 @@
 //! index coding of [`crate::gpu::layout::texels`]: the thesis' float below 2^24 triangles,
 //! bits from there on) and the same head-light grey.
 //! The cost map is the depth complexity: every fragment rasterised, counted in a second,
-//! untimed draw with additive blending.
+//! untimed draw with additive blending: into R32F where float targets blend
+//! ([`GlInfo::float_blend`]), else through the stencil buffer into RGBA8 (see
+//! `depth_complexity`), the same counts up to 65,279 fragments a pixel.
 
 use super::context::{FrameClock, GlInfo};
 use super::layout::texels::IndexCoding;
 use super::passes::{
-    assemble, gl_check, miss_record, read_f32, read_rgba8, Programs, Targets, U_EYE,
+    assemble, gl_check, miss_record, quad, read_f32, read_rgba8, Programs, Targets, U_EYE,
 };
 use super::program::{ProgramSpec, Uniform, Value};
 use super::GpuFrame;
@@ -51,6 +53,12 @@ pub const RASTER_COUNT: ProgramSpec = ProgramSpec {
     vert: "raster.vert",
     frag: "raster_count.frag",
     uniforms: &[&[U_MVP]],
+};
+/// The stencil value's bits into the RGBA8 count (without float blending).
+pub const RASTER_COUNT_BITS: ProgramSpec = ProgramSpec {
+    vert: "quad.vert",
+    frag: "raster_count_bits.frag",
+    uniforms: &[],
 };
 
 /// The GLSL constants of the raster baseline.
@@ -241,7 +249,8 @@ pub fn draw(
 }
 
 /// Untimed, for the cost map: every fragment rasterised with the view-projection `m`,
-/// counted per pixel by additive blending (read back, GL rows bottom-up).
+/// counted per pixel by additive blending (read back, GL rows bottom-up): into the R32F
+/// count target where float targets blend, else [`count_without_float_blend`].
 ///
 /// # Safety
 /// Called by [`draw`] with its GL state, the vertex array of `rm` bound.
@@ -257,10 +266,13 @@ unsafe fn depth_complexity(
         gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, Some(t.count_fbo));
         gl.clear_buffer_f32_slice(glow::COLOR, 0, &[0.0; 4]);
         gl.enable(glow::BLEND);
-        gl.blend_func(glow::ONE, glow::ONE);
         let p = progs.get(gl, info, &RASTER_COUNT)?;
         p.use_(gl);
         p.set(gl, U_MVP, Value::Mat4(m))?;
+        if !info.float_blend {
+            return count_without_float_blend(gl, info, progs, t, rm);
+        }
+        gl.blend_func(glow::ONE, glow::ONE);
         gl.draw_arrays(glow::TRIANGLES, 0, rm.vertices);
         gl.disable(glow::BLEND);
         gl.bind_vertex_array(None);
@@ -273,5 +285,86 @@ unsafe fn depth_complexity(
             t.height,
             1,
         ))
+    }
+}
+
+/// The count where float targets do not blend (OpenGL ES without `GL_EXT_float_blend`),
+/// exact below 65,280 fragments a pixel with what OpenGL ES 3.0 always has (RGBA8 blending,
+/// an 8-bit stencil buffer). The RGBA8 count target's layout: red = count / 256 and green
+/// = count mod 256, each as a byte (v / 255); blue and alpha 0.
+///
+/// 1. Every fragment increments the stencil value, wrapping (`GL_INCR_WRAP`), and the one
+///    that finds it at 255 (the wrap) also adds 1/255 to red: red counts the wraps.
+/// 2. Eight screen-aligned quads copy the stencil value's bits into green: quad b passes
+///    the stencil test where bit b is set and adds 2^b/255 (`glsl/raster_count_bits.frag`).
+///
+/// A pixel with red at 255 has 65,280 or more fragments; its count is capped there, with a
+/// warning.
+///
+/// # Safety
+/// Called by [`depth_complexity`] with the count framebuffer bound, blending on and the
+/// count program in use on the vertex array of `rm`.
+unsafe fn count_without_float_blend(
+    gl: &glow::Context,
+    info: &GlInfo,
+    progs: &mut Programs,
+    t: &Targets,
+    rm: &RasterMesh,
+) -> Result<Vec<f32>> {
+    unsafe {
+        gl.stencil_mask(0xFF);
+        gl.clear_buffer_i32_slice(glow::STENCIL, 0, &[0]);
+        gl.enable(glow::STENCIL_TEST);
+        gl.blend_func(glow::CONSTANT_COLOR, glow::ONE);
+        // 1. The wraps into red.
+        gl.stencil_func(glow::EQUAL, 255, 0xFF);
+        gl.stencil_op(glow::INCR_WRAP, glow::INCR_WRAP, glow::INCR_WRAP);
+        gl.color_mask(true, false, false, false);
+        gl.blend_color(1.0 / 255.0, 0.0, 0.0, 0.0);
+        gl.draw_arrays(glow::TRIANGLES, 0, rm.vertices);
+        // 2. The stencil value's bits into green.
+        gl.stencil_op(glow::KEEP, glow::KEEP, glow::KEEP);
+        gl.stencil_mask(0x00);
+        gl.color_mask(false, true, false, false);
+        let p = progs.get(gl, info, &RASTER_COUNT_BITS)?;
+        p.use_(gl);
+        for b in 0..8 {
+            gl.stencil_func(glow::EQUAL, 1 << b, 1 << b);
+            gl.blend_color(0.0, (1 << b) as f32 / 255.0, 0.0, 0.0);
+            quad(gl, progs.vao);
+        }
+        gl.color_mask(true, true, true, true);
+        gl.stencil_mask(0xFF);
+        gl.disable(glow::STENCIL_TEST);
+        gl.disable(glow::BLEND);
+        gl.bind_vertex_array(None);
+        gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, None);
+        let bytes = read_rgba8(gl, t.count_fbo, glow::COLOR_ATTACHMENT0, t.width, t.height);
+        Ok(counts_from_rgba8(&bytes))
+    }
+}
+
+/// The counts of an RGBA8 count target (red = count / 256, green = count mod 256).
+fn counts_from_rgba8(bytes: &[u8]) -> Vec<f32> {
+    let capped = bytes.chunks(4).filter(|px| px[0] == 255).count();
+    if capped > 0 {
+        log::warn!(
+            "raster cost map: {capped} pixels have 65,280 or more fragments, counted as that many (no float blending here)"
+        );
+    }
+    bytes
+        .chunks(4)
+        .map(|px| (px[0] as u32 * 256 + px[1] as u32) as f32)
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::counts_from_rgba8;
+
+    #[test]
+    fn rgba8_counts_are_wraps_times_256_plus_the_low_byte() {
+        let px = [0, 0, 0, 0, 0, 7, 0, 0, 1, 0, 0, 0, 3, 255, 0, 0];
+        assert_eq!(counts_from_rgba8(&px), vec![0.0, 7.0, 256.0, 1023.0]);
     }
 }
