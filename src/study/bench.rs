@@ -922,7 +922,32 @@ fn one_cell(
         Ok(CellEnd::Interrupted) => None,
         Err(e) => {
             fail(&mut row, e.to_string());
+            if e.is_gpu_lost() {
+                ctx.reopen_gpu(&e);
+            }
             Some(Ended::without_frames(row))
+        }
+    }
+}
+
+impl Ctx {
+    /// After the GL context was lost (`why`, which fails the cell that saw it): a new
+    /// context for the cells after, or the reason there is none (their cells are skipped
+    /// with it).
+    fn reopen_gpu(&mut self, why: &Error) {
+        // The old session first: its GL objects are deleted while its context is current.
+        drop(self.gpu.take());
+        match GpuSession::open() {
+            Ok(g) => {
+                log::warn!("{why}: the next cells run on a new GL context");
+                self.gpu = Some(g);
+            }
+            Err(e) => {
+                log::warn!("{why}: no new GL context could be opened: {e}");
+                self.gpu_reason = Some(format!(
+                    "the GL context was lost ({why}) and a new one could not be opened: {e}"
+                ));
+            }
         }
     }
 }
