@@ -1,7 +1,12 @@
 //! Each energy meter against fake sysfs trees in a temp dir: normal readings, wrap-around,
-//! permission denied, a counter that never moves; the NVML path when the library is absent;
-//! the sampler thread and the meter selection.
+//! permission denied, a counter that never moves, how often a counter updates; the NVML
+//! path when the library is absent; the sampler thread and the meter selection; and bench
+//! runs on fake meters, each cell charged by domain (RAPL and NVML together, NVML alone, a
+//! counter too slow for a 3-frame cell).
 
+mod common;
+
+use common::{fake_nvml, no_gpu, skip, this_test, Need};
 use std::io::Write;
 use std::path::Path;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -11,7 +16,12 @@ use wattcast::energy::battery::BatteryMeter;
 use wattcast::energy::nvml::NvmlMeter;
 use wattcast::energy::perf::{PerfMeter, RawCounter};
 use wattcast::energy::rapl::RaplMeter;
-use wattcast::energy::{self, Availability, Meter, MeterChoice, Roots, Sample, Sampler};
+use wattcast::energy::{
+    self, Availability, Covers, Domain, Meter, MeterChoice, Roots, Sample, Sampler,
+};
+use wattcast::study::bench::{self, BenchArgs, ConfigPick, RunOptions};
+use wattcast::study::results::{Energy, Row, Run, Status};
+use wattcast::study::Unit;
 
 fn put(dir: &Path, rel: &str, text: &str) {
     let p = dir.join(rel);
@@ -491,43 +501,306 @@ fn select_reports_every_meter_and_reads_none_here() {
     assert!(none.active.is_empty() && none.why_none().contains("--meter none"));
 }
 
+/// A fake RAPL package counter that gains 1 mJ every `every` on its own thread, until
+/// dropped.
+struct Ticker {
+    stop: Arc<AtomicBool>,
+    handle: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Ticker {
+    /// Tick the package counter of the powercap tree at `powercap` ([`rapl_tree`]).
+    fn start(powercap: &Path, every: Duration) -> Ticker {
+        let stop = Arc::new(AtomicBool::new(false));
+        let (st, p) = (stop.clone(), powercap.join("intel-rapl:0/energy_uj"));
+        let handle = std::thread::spawn(move || {
+            let mut uj = 1_000_000u64;
+            while !st.load(Ordering::SeqCst) {
+                uj += 1000;
+                // Renamed into place: a reader never sees a half-written file.
+                let tmp = p.with_extension("tmp");
+                let _ = std::fs::write(&tmp, format!("{uj}\n"));
+                let _ = std::fs::rename(&tmp, &p);
+                std::thread::sleep(every);
+            }
+        });
+        Ticker {
+            stop,
+            handle: Some(handle),
+        }
+    }
+}
+
+impl Drop for Ticker {
+    fn drop(&mut self) {
+        self.stop.store(true, Ordering::SeqCst);
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
 #[test]
 fn select_auto_prefers_the_battery_then_rapl() {
     let t = tempfile::tempdir().unwrap();
     let roots = fake_roots(t.path());
     rapl_tree(&roots.powercap, 1 << 40);
     // A RAPL counter that moves while the meter is probed.
-    let stop = Arc::new(AtomicBool::new(false));
-    let (st, p) = (stop.clone(), roots.powercap.join("intel-rapl:0/energy_uj"));
-    let ticker = std::thread::spawn(move || {
-        let mut uj = 1_000_000u64;
-        while !st.load(Ordering::SeqCst) {
-            uj += 1000;
-            // Renamed into place: a reader never sees a half-written file.
-            let tmp = p.with_extension("tmp");
-            let _ = std::fs::write(&tmp, format!("{uj}\n"));
-            let _ = std::fs::rename(&tmp, &p);
-            std::thread::sleep(Duration::from_millis(2));
-        }
-    });
-    let m = energy::select(MeterChoice::Auto, &roots, Duration::from_millis(30));
+    let ticker = Ticker::start(&roots.powercap, Duration::from_millis(2));
+    let m = energy::select(MeterChoice::Auto, &roots, Duration::from_millis(100));
     assert_eq!(m.label(), "rapl", "{:?}", m.status);
     battery(
         &roots.power_supply,
         "BAT0",
         &[("status", "Discharging"), ("power_now", "9000000")],
     );
-    let m = energy::select(MeterChoice::Auto, &roots, Duration::from_millis(30));
+    let m = energy::select(MeterChoice::Auto, &roots, Duration::from_millis(100));
     assert_eq!(m.label(), "battery", "{:?}", m.status);
     let rapl = m.status.iter().find(|s| s.name == "rapl").unwrap();
     assert!(
         !rapl.used && rapl.availability.starts_with("available, not read"),
         "{rapl:?}"
     );
-    let m = energy::select(MeterChoice::Rapl, &roots, Duration::from_millis(30));
+    let m = energy::select(MeterChoice::Rapl, &roots, Duration::from_millis(100));
     assert_eq!(m.label(), "rapl");
-    stop.store(true, Ordering::SeqCst);
-    ticker.join().unwrap();
+    drop(ticker);
+}
+
+#[test]
+fn probe_measures_how_often_a_counter_updates() {
+    let t = tempfile::tempdir().unwrap();
+    rapl_tree(t.path(), 1 << 40);
+    let _tick = Ticker::start(t.path(), Duration::from_millis(100));
+    let mut m = RaplMeter::open_at(t.path());
+    assert_eq!(m.domain(), Domain::CpuPackage);
+    let a = energy::probe(&mut m, Duration::from_millis(450));
+    assert!(a.is_available(), "{a}");
+    let p = m
+        .update_period()
+        .expect("the counter moved: its period is known");
+    assert!(
+        p >= Duration::from_millis(90) && p <= Duration::from_millis(200),
+        "a counter ticking every 100 ms measured at {p:?}"
+    );
+    // A steady power reading: available, its update period unknown (never guessed).
+    let b = tempfile::tempdir().unwrap();
+    battery(
+        b.path(),
+        "BAT0",
+        &[("status", "Discharging"), ("power_now", "9000000")],
+    );
+    let mut m = BatteryMeter::open_at(b.path());
+    assert!(energy::probe(&mut m, Duration::from_millis(20)).is_available());
+    assert_eq!((m.domain(), m.update_period()), (Domain::Machine, None));
+}
+
+/// Fake meter roots under `t`: the powercap tree at `t/powercap` (made by the caller),
+/// NVML from `nvml` (absent when `None`), no perf PMU and no battery.
+fn bench_roots(t: &Path, nvml: Option<&Path>) -> Roots {
+    Roots {
+        powercap: t.join("powercap"),
+        perf_pmu: t.join("none"),
+        power_supply: t.join("none"),
+        nvml_lib: nvml.map_or("libnvidia-ml-absent.so.1".into(), |p| {
+            p.to_string_lossy().into_owned()
+        }),
+        nvml_gpu: None,
+    }
+}
+
+/// A bench of the Single Triangle at 16x16, no warm-up and no idle baseline, into `out`.
+fn tiny(out: &Path, configs: &str) -> BenchArgs {
+    BenchArgs {
+        scenes: "triangle".into(),
+        configs: configs
+            .split(',')
+            .map(|c| c.parse().unwrap())
+            .collect::<Vec<ConfigPick>>(),
+        sizes: vec!["16".parse().unwrap()],
+        warmup: 0,
+        idle: 0.0,
+        no_figures: true,
+        out: Some(out.to_path_buf()),
+        ..BenchArgs::default()
+    }
+}
+
+fn quiet(probe_ms: u64) -> RunOptions {
+    let mut o = RunOptions::new("test");
+    o.progress = false;
+    o.probe = Duration::from_millis(probe_ms);
+    o
+}
+
+/// `cpu-grid` and, where a GL context opens (`software`: only on a software renderer),
+/// `gpu-grid` and `opengl`.
+fn configs_here(software_only: bool) -> String {
+    match wattcast::gpu::GpuSession::open() {
+        Ok(g) if software_only && !g.info().software => {
+            let _ = writeln!(
+                std::io::stderr(),
+                "{}: GPU cells left out: {} is a hardware GPU, which the fake NVML cannot match",
+                this_test(),
+                g.renderer()
+            );
+            "cpu-grid".into()
+        }
+        Ok(_) => "cpu-grid,gpu-grid,opengl".into(),
+        Err(e) => {
+            let why = format!("the GPU cells: {}", no_gpu(&e));
+            skip(Need::Gpu, &this_test(), &why);
+            "cpu-grid".into()
+        }
+    }
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-9 * a.abs().max(b.abs())
+}
+
+/// The run's rows, every one run to its end.
+fn ok_rows(out: &Path) -> Vec<Row> {
+    let rows = Run::load(out).unwrap().rows;
+    assert!(!rows.is_empty());
+    for r in &rows {
+        assert_eq!(r.status, Status::Ok, "{}: {}", r.id(), r.reason);
+    }
+    rows
+}
+
+#[test]
+fn bench_with_rapl_and_nvml_gives_every_cell_both_domains_and_their_sum() {
+    let t = tempfile::tempdir().unwrap();
+    let Some(lib) = fake_nvml(t.path(), "libfake-nvml.so", &[]) else {
+        return;
+    };
+    rapl_tree(&t.path().join("powercap"), 1 << 40);
+    let _tick = Ticker::start(&t.path().join("powercap"), Duration::from_millis(2));
+    let mut opts = quiet(150);
+    opts.roots = bench_roots(t.path(), Some(&lib));
+    let out = t.path().join("run");
+    let mut a = tiny(&out, &configs_here(false));
+    a.duration = Some(0.05);
+    a.no_figures = false;
+    bench::run(&a, &opts).unwrap();
+    for r in ok_rows(&out) {
+        assert_eq!(r.meter, "rapl+nvml", "{}", r.id());
+        assert_eq!(r.energy, Energy::Measured, "{}", r.id());
+        assert_eq!(r.energy_domain, Some(Covers::Total), "{}", r.id());
+        let (cpu, gpu) = (r.joules_cpu_package.unwrap(), r.joules_gpu_board.unwrap());
+        assert!(cpu > 0.0 && gpu > 0.0, "{}: {cpu} J, {gpu} J", r.id());
+        assert!(close(r.joules.unwrap(), cpu + gpu), "{}", r.id());
+        assert!(r.joules_machine.is_none());
+        let jpf = r.joules_per_frame.unwrap();
+        assert!(
+            close(jpf, r.watts.unwrap() * r.s_per_frame.unwrap()),
+            "{}",
+            r.id()
+        );
+    }
+    // What the joules cover is on the figures' axes and in the report.
+    let label = "J/frame (CPU package + GPU board, RAPL + NVML)";
+    let svg = std::fs::read_to_string(out.join("figures/triangle_energy.svg")).unwrap();
+    assert!(
+        svg.contains(label),
+        "the energy figure's axis lacks '{label}'"
+    );
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    for needle in [
+        "energy per frame (CPU package + GPU board, RAPL + NVML)",
+        "cpu: total (CPU package + GPU board, RAPL + NVML)",
+        "| rapl | yes | the CPU package |",
+        "| nvml | yes | the GPU board |",
+    ] {
+        assert!(report.contains(needle), "report.md lacks '{needle}'");
+    }
+}
+
+#[test]
+fn bench_with_nvml_alone_gives_cpu_cells_no_joules() {
+    let t = tempfile::tempdir().unwrap();
+    let Some(lib) = fake_nvml(t.path(), "libfake-nvml.so", &[]) else {
+        return;
+    };
+    let mut opts = quiet(20);
+    opts.roots = bench_roots(t.path(), Some(&lib));
+    let out = t.path().join("run");
+    let mut a = tiny(&out, &configs_here(true));
+    a.duration = Some(0.05);
+    bench::run(&a, &opts).unwrap();
+    for r in ok_rows(&out) {
+        assert_eq!(r.meter, "nvml", "{}", r.id());
+        // The board's energy is kept apart, never passed off as the CPU's: CPU cells, and
+        // GPU cells on a software renderer (they run on the CPU), have no joules.
+        assert!(r.joules_gpu_board.unwrap() > 0.0, "{}", r.id());
+        assert_eq!(
+            r.energy,
+            Energy::NotMeasured("only the GPU board is metered".into()),
+            "{} ({:?})",
+            r.id(),
+            r.unit
+        );
+        assert!(r.joules.is_none() && r.joules_per_frame.is_none() && r.watts.is_none());
+        assert_eq!(r.energy_domain, None);
+        assert!(matches!(r.unit, Unit::Cpu | Unit::Gpu | Unit::Raster));
+    }
+}
+
+/// A run of the Single Triangle's CPU grid in `out` on a RAPL counter ticking every 100 ms
+/// (`args` sets how long a cell runs): its row and the counter's measured period in seconds.
+fn on_a_slow_counter(t: &Path, out: &Path, args: impl Fn(&mut BenchArgs)) -> (Row, f64) {
+    let mut opts = quiet(350);
+    opts.roots = bench_roots(t, None);
+    let mut a = tiny(out, "cpu-grid");
+    args(&mut a);
+    bench::run(&a, &opts).unwrap();
+    let run = Run::load(out).unwrap();
+    let rapl = run
+        .machine
+        .meters
+        .iter()
+        .find(|m| m.name == "rapl")
+        .unwrap();
+    let period = rapl.update_ms.expect("the probe measured the period") * 1e-3;
+    assert!((0.09..0.2).contains(&period), "{period} s");
+    (ok_rows(out).remove(0), period)
+}
+
+#[test]
+fn a_three_frame_cell_on_a_100_ms_counter_is_extended_or_marked() {
+    let t = tempfile::tempdir().unwrap();
+    rapl_tree(&t.path().join("powercap"), 1 << 40);
+    let _tick = Ticker::start(&t.path().join("powercap"), Duration::from_millis(100));
+    // --frames 3: a few milliseconds, under one update: no joules, and why.
+    let (r, _) = on_a_slow_counter(t.path(), &t.path().join("frames"), |a| a.frames = Some(3));
+    assert_eq!(r.frames, 3);
+    let Energy::Unavailable(why) = &r.energy else {
+        panic!("{}", r.energy)
+    };
+    for part in [
+        "3 frame(s)",
+        "updates every",
+        "10 updates need",
+        "--duration",
+    ] {
+        assert!(why.contains(part), "'{part}' not in: {why}");
+    }
+    assert!(
+        r.joules.is_none() && r.joules_cpu_package.is_none(),
+        "never 0 J"
+    );
+    // --duration: the cell runs on until the counter has updated ten times.
+    let (r, period) = on_a_slow_counter(t.path(), &t.path().join("duration"), |a| {
+        a.duration = Some(0.01)
+    });
+    let s = r.seconds.unwrap();
+    assert!(
+        s >= 10.0 * period,
+        "{s} s for a counter updating every {period} s"
+    );
+    assert_eq!(r.energy, Energy::Measured, "{}", r.energy);
+    assert_eq!(r.energy_domain, Some(Covers::CpuPackage));
+    assert!(r.joules_cpu_package.unwrap() > 0.0);
 }
 
 #[test]

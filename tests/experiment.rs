@@ -12,7 +12,7 @@ use std::path::{Path, PathBuf};
 use std::sync::atomic::Ordering;
 use std::time::Duration;
 use wattcast::accel::Kind;
-use wattcast::energy::Roots;
+use wattcast::energy::{Covers, Roots};
 use wattcast::study::bench::{self, BenchArgs, ConfigPick, RunOptions};
 use wattcast::study::report::{self, Verdict};
 use wattcast::study::results::{self, Energy, Machine, Row, Run, RunDir, Settings, Status};
@@ -524,7 +524,12 @@ fn tiny_bench_end_to_end_writes_figures_table_and_report() {
             j >= 20.0 * s * 0.999 && j <= 20.0 * (s + 0.05),
             "energy spans the cell: {j} J over {s} s"
         );
-        assert!((r.joules_per_frame.unwrap() - j / 2.0).abs() <= 1e-12 * j);
+        // The battery covers the whole machine; joules per frame are its mean power over
+        // each frame's time.
+        assert_eq!(r.energy_domain, Some(Covers::Machine));
+        assert_eq!(r.joules_machine, Some(j));
+        let jpf = r.joules_per_frame.unwrap();
+        assert!((jpf - w * r.s_per_frame.unwrap()).abs() <= 1e-12 * jpf);
         assert!(
             r.net_joules_per_frame.is_some(),
             "idle baseline subtracted beside"

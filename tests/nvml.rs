@@ -1,42 +1,26 @@
 //! The NVML meter's reading path against a stand-in library (`tests/data/fake_nvml.c`,
 //! compiled here with the C compiler the Rust toolchain links with): it meters only the GPU
-//! that renders, found by its PCI bus id or its name, says which it could not match, reads
-//! the energy counter or else power, and never reports zero joules from a meter it cannot
-//! read.
+//! that renders, found by its PCI bus id, its UUID or its name, says which it could not
+//! match, reads the energy counter or else power, reports a board in MIG mode as shared,
+//! and never reports zero joules from a meter it cannot read.
 
 mod common;
 
-use common::{skip, this_test, Need};
+use common::fake_nvml;
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 use wattcast::energy::nvml::{GpuMatch, NvmlMeter};
-use wattcast::energy::{Meter, Sample};
+use wattcast::energy::{select, Domain, Meter, MeterChoice, Roots, Sample};
 
-/// Build the stand-in library into `dir`, or `None` (skipped, loudly) without a compiler.
-fn fake_nvml(dir: &Path) -> Option<PathBuf> {
-    let src = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/fake_nvml.c");
-    let lib = dir.join("libfake-nvml.so");
-    let out = std::process::Command::new("cc")
-        .args(["-shared", "-fPIC", "-O1", "-o"])
-        .arg(&lib)
-        .arg(src)
-        .output();
-    match out {
-        Ok(o) if o.status.success() => Some(lib),
-        Ok(o) => panic!("cc failed: {}", String::from_utf8_lossy(&o.stderr)),
-        Err(e) => {
-            skip(
-                Need::Tool,
-                &this_test(),
-                &format!("no C compiler (cc): {e}"),
-            );
-            None
-        }
-    }
+/// Build the stand-in library into `dir`.
+fn fake(dir: &Path) -> Option<PathBuf> {
+    fake_nvml(dir, "libfake-nvml.so", &[])
 }
 
 fn want(bus: Option<&str>, name: Option<&str>) -> GpuMatch {
     GpuMatch {
         pci_bus_id: bus.map(str::to_string),
+        uuid: None,
         name: name.map(str::to_string),
     }
 }
@@ -52,7 +36,7 @@ fn joules(m: &mut NvmlMeter) -> f64 {
 #[test]
 fn nvml_meters_only_the_gpu_that_renders() {
     let dir = tempfile::tempdir().unwrap();
-    let Some(lib) = fake_nvml(dir.path()) else {
+    let Some(lib) = fake(dir.path()) else {
         return;
     };
     let lib = lib.to_str().unwrap();
@@ -88,12 +72,99 @@ fn nvml_meters_only_the_gpu_that_renders() {
         why.contains("llvmpipe") && why.contains("Fake GPU A at 00000000:01:00.0"),
         "{why}"
     );
+    assert_eq!(NvmlMeter::open(lib, None).domain(), Domain::GpuBoard);
+}
+
+#[test]
+fn nvml_matches_the_uuid_where_the_bus_id_is_not_visible() {
+    let dir = tempfile::tempdir().unwrap();
+    let Some(lib) = fake(dir.path()) else {
+        return;
+    };
+    let lib = lib.to_str().unwrap();
+    // No bus id: the UUID (GL's 16 bytes in hex, no prefix, upper case) before the name,
+    // which here names the other GPU.
+    let by_uuid = GpuMatch {
+        uuid: Some("00000000-0000-0000-0000-00000000000B".into()),
+        ..want(None, Some("Fake GPU A"))
+    };
+    let b = NvmlMeter::open(lib, Some(&by_uuid));
+    assert_eq!(b.gpus(), vec![("Fake GPU B".to_string(), true)]);
+    drop(b);
+    // A UUID NVML does not list: unavailable, naming the UUIDs it lists.
+    let other = GpuMatch {
+        uuid: Some("GPU-ffffffff-0000-0000-0000-000000000000".into()),
+        ..want(None, Some("Fake GPU A"))
+    };
+    let none = NvmlMeter::open(lib, Some(&other));
+    let why = none.availability().to_string();
+    assert!(
+        why.contains("UUID GPU-ffffffff")
+            && why.contains("GPU-00000000-0000-0000-0000-00000000000a"),
+        "{why}"
+    );
+    drop(none);
+    // The bus id, where both sides see it, decides.
+    let by_bus = GpuMatch {
+        uuid: Some("GPU-00000000-0000-0000-0000-00000000000b".into()),
+        ..want(Some("0000:01:00.0"), None)
+    };
+    let a = NvmlMeter::open(lib, Some(&by_bus));
+    assert_eq!(a.gpus(), vec![("Fake GPU A".to_string(), true)]);
+}
+
+#[test]
+fn nvml_reports_a_board_in_mig_mode_as_shared() {
+    let dir = tempfile::tempdir().unwrap();
+    let Some(plain) = fake(dir.path()) else {
+        return;
+    };
+    let Some(mig) = fake_nvml(dir.path(), "libfake-nvml-mig.so", &["-DFAKE_NVML_MIG"]) else {
+        return;
+    };
+    let plain = NvmlMeter::open(plain.to_str().unwrap(), None);
+    assert!(plain.shared().is_none() && plain.mig_gpus().is_empty());
+    drop(plain);
+    let mut m = NvmlMeter::open(mig.to_str().unwrap(), None);
+    assert!(m.availability().is_available(), "{}", m.availability());
+    assert_eq!(m.mig_gpus(), ["Fake GPU B"]);
+    let shared = m.shared().expect("MIG is reported");
+    assert!(
+        shared.contains("MIG") && shared.contains("Fake GPU B"),
+        "{shared}"
+    );
+    assert!(m.describe().contains("MIG enabled"), "{}", m.describe());
+    assert!(m.caveats().iter().any(|c| c.contains("MIG")));
+    // Still read: the board's energy, labelled shared.
+    assert!((joules(&mut m) - 6.0).abs() < 1e-9);
+    drop(m);
+    // GPU A alone (no MIG): not shared.
+    let a = NvmlMeter::open(
+        mig.to_str().unwrap(),
+        Some(&want(Some("0000:01:00.0"), None)),
+    );
+    assert!(a.shared().is_none());
+    drop(a);
+    // The run's meters: labelled shared, and machine.json says why.
+    let roots = Roots {
+        nvml_lib: mig.to_str().unwrap().into(),
+        ..Roots::default()
+    };
+    let m = select(MeterChoice::Nvml, &roots, Duration::from_millis(20));
+    assert_eq!(m.label(), "nvml (shared: MIG)");
+    let st = &m.status[0];
+    assert!(
+        st.used && st.shared.as_deref().is_some_and(|s| s.contains("MIG")),
+        "{st:?}"
+    );
+    assert_eq!(st.domain, Some(Domain::GpuBoard));
+    assert!(st.update_ms.is_some_and(|t| t > 0.0 && t < 20.0), "{st:?}");
 }
 
 #[test]
 fn nvml_power_readings_when_there_is_no_energy_counter() {
     let dir = tempfile::tempdir().unwrap();
-    let Some(lib) = fake_nvml(dir.path()) else {
+    let Some(lib) = fake(dir.path()) else {
         return;
     };
     // A child process: the stand-in reads FAKE_NVML_POWER, and the environment is shared.

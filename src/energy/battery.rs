@@ -7,8 +7,9 @@
 //! battery measures the whole machine, screen and radios included, and only while the
 //! machine runs on it: on mains power it reports charging, not consumption.
 
-use super::{described, io_reason, read_text, read_u64, Availability, Meter, Sample};
+use super::{described, io_reason, read_text, read_u64, Availability, Domain, Meter, Sample};
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 /// The power-supply class directory.
 pub const POWER_SUPPLY: &str = "/sys/class/power_supply";
@@ -33,6 +34,8 @@ pub struct BatteryMeter {
     root: PathBuf,
     pub batteries: Vec<Battery>,
     availability: Availability,
+    /// How often the readings update, as probed.
+    period: Option<Duration>,
 }
 
 impl BatteryMeter {
@@ -42,6 +45,7 @@ impl BatteryMeter {
             root: root.to_path_buf(),
             batteries: Vec::new(),
             availability: Availability::Available,
+            period: None,
         };
         if let Err(r) = m.setup() {
             m.availability = Availability::Unavailable(r);
@@ -154,6 +158,18 @@ impl BatteryMeter {
 impl Meter for BatteryMeter {
     fn name(&self) -> &'static str {
         "battery"
+    }
+
+    fn domain(&self) -> Domain {
+        Domain::Machine
+    }
+
+    fn update_period(&self) -> Option<Duration> {
+        self.period
+    }
+
+    fn set_update_period(&mut self, period: Option<Duration>) {
+        self.period = period;
     }
 
     fn describe(&self) -> String {

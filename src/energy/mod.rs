@@ -17,12 +17,19 @@
 //! A meter that cannot be read, or whose counter does not move, is *unavailable* with a
 //! reason; nothing here ever turns an unreadable meter into zero joules. Every sysfs path
 //! is a parameter ([`Roots`]) so that the meters are tested against fake trees.
+//!
+//! Each meter covers one [`Domain`] (the CPU package, the GPU board, the whole machine),
+//! and [`probe`] measures how often its reading updates; [`domain`] charges each cell with
+//! the domains that cover the unit that ran it.
 
 pub mod battery;
+pub mod domain;
 pub mod model;
 pub mod nvml;
 pub mod perf;
 pub mod rapl;
+
+pub use self::domain::{Covers, Domain};
 
 use crate::base::error::{Error, Result};
 use serde::{Deserialize, Serialize};
@@ -95,6 +102,18 @@ impl fmt::Display for Availability {
 pub trait Meter: Send {
     /// `rapl`, `perf`, `nvml` or `battery`.
     fn name(&self) -> &'static str;
+    /// What its joules cover.
+    fn domain(&self) -> Domain;
+    /// How often its reading updates, as [`probe`] measured it (`None`: not measured, or a
+    /// power reading that did not change while probed).
+    fn update_period(&self) -> Option<Duration>;
+    /// Set what [`probe`] measured.
+    fn set_update_period(&mut self, period: Option<Duration>);
+    /// Why its domain's energy is shared with work outside the run, if it is (NVML: a
+    /// board in MIG mode is shared by its GPU instances).
+    fn shared(&self) -> Option<String> {
+        None
+    }
     /// What it reads: the domains, devices or batteries summed.
     fn describe(&self) -> String;
     /// Whether it can be read now (set when it was opened, or by a failed probe).
@@ -202,6 +221,15 @@ pub struct MeterStatus {
     /// Whether it is one of the meters read during the run.
     pub used: bool,
     pub caveats: Vec<String>,
+    /// What its joules cover (absent in runs written before domains were kept).
+    #[serde(default)]
+    pub domain: Option<Domain>,
+    /// How often its reading updated while probed, in milliseconds.
+    #[serde(default)]
+    pub update_ms: Option<f64>,
+    /// Why its domain's energy is shared with work outside the run (NVML in MIG mode).
+    #[serde(default)]
+    pub shared: Option<String>,
 }
 
 /// The meters of a run: those read, and the status of every meter tried.
@@ -222,11 +250,15 @@ impl Meters {
     }
 }
 
+/// The meters' names joined, a shared one marked: `rapl+nvml`, `nvml (shared: MIG)`.
 fn label_of(m: &[Box<dyn Meter>]) -> String {
     if m.is_empty() {
-        "none".into()
-    } else {
-        m.iter().map(|m| m.name()).collect::<Vec<_>>().join("+")
+        return "none".into();
+    }
+    let names = m.iter().map(|m| m.name()).collect::<Vec<_>>().join("+");
+    match m.iter().any(|m| m.shared().is_some()) {
+        true => format!("{names} (shared: MIG)"),
+        false => names,
     }
 }
 
@@ -243,16 +275,21 @@ pub fn why_none(status: &[MeterStatus]) -> String {
         .join("; ")
 }
 
-/// Check that a meter moves: two readings `wait` apart must differ (a counter) or be above
-/// zero (a power reading). A meter that fails is marked unavailable.
+/// How often [`probe`] reads a meter while it watches it.
+pub const PROBE_POLL: Duration = Duration::from_micros(500);
+
+/// Check that a meter moves: readings over `wait` must differ (a counter) or be above zero
+/// (a power reading), first against last. A meter that fails is marked unavailable. The
+/// meter is read every [`PROBE_POLL`] meanwhile, and the times its reading changed give its
+/// update period ([`Meter::set_update_period`]): the mean interval between the first and
+/// the last change; with one change only, the time watched (the period is then at least
+/// half of it); none, for a power reading that did not change.
 pub fn probe(meter: &mut dyn Meter, wait: Duration) -> Availability {
     if let Availability::Unavailable(r) = meter.availability() {
         return Availability::Unavailable(r);
     }
     let verdict = (|| {
-        let a = meter.sample()?;
-        thread::sleep(wait);
-        let b = meter.sample()?;
+        let (a, b, period) = watch(meter, wait)?;
         match (a, b) {
             (Sample::Joules(x), Sample::Joules(y)) => {
                 if !(x.is_finite() && y.is_finite()) {
@@ -265,12 +302,12 @@ pub fn probe(meter: &mut dyn Meter, wait: Duration) -> Availability {
                 } else if y < x {
                     Err(format!("the counter went backwards ({x} J then {y} J)"))
                 } else {
-                    Ok(())
+                    Ok(period)
                 }
             }
             (Sample::Watts(x), Sample::Watts(y)) => {
                 if x.is_finite() && y.is_finite() && x > 0.0 && y > 0.0 {
-                    Ok(())
+                    Ok(period)
                 } else {
                     Err(format!("the power reads {x} W then {y} W"))
                 }
@@ -279,12 +316,45 @@ pub fn probe(meter: &mut dyn Meter, wait: Duration) -> Availability {
         }
     })();
     match verdict {
-        Ok(()) => Availability::Available,
+        Ok(period) => {
+            meter.set_update_period(period);
+            Availability::Available
+        }
         Err(r) => {
             meter.set_unavailable(r.clone());
             Availability::Unavailable(r)
         }
     }
+}
+
+/// Read `meter` every [`PROBE_POLL`] for `wait`: its first and last readings, and its
+/// update period (see [`probe`]).
+fn watch(
+    meter: &mut dyn Meter,
+    wait: Duration,
+) -> std::result::Result<(Sample, Sample, Option<Duration>), String> {
+    let first = meter.sample()?;
+    let t0 = Instant::now();
+    let mut last = first;
+    let mut changes: Vec<Duration> = Vec::new();
+    loop {
+        let left = wait.saturating_sub(t0.elapsed());
+        if left.is_zero() {
+            break;
+        }
+        thread::sleep(PROBE_POLL.min(left));
+        let s = meter.sample()?;
+        if s != last {
+            changes.push(t0.elapsed());
+            last = s;
+        }
+    }
+    let period = match changes.as_slice() {
+        [] => None,
+        [_] => Some(t0.elapsed()),
+        [a, .., b] => Some((*b - *a) / (changes.len() as u32 - 1)),
+    };
+    Ok((first, last, period))
 }
 
 /// Open the meters `choice` names (every one of them for `auto`), probe each for `wait`,
@@ -360,6 +430,9 @@ pub fn select(choice: MeterChoice, roots: &Roots, wait: Duration) -> Meters {
             availability,
             used: is_used,
             caveats: m.caveats(),
+            domain: Some(m.domain()),
+            update_ms: m.update_period().map(|p| p.as_secs_f64() * 1e3),
+            shared: m.shared(),
         });
         if is_used {
             active.push(m);
@@ -369,10 +442,26 @@ pub fn select(choice: MeterChoice, roots: &Roots, wait: Duration) -> Meters {
 }
 
 /// The readings of one meter over an interval, seconds from the sampler's start.
-#[derive(Clone, Debug, Default)]
+#[derive(Clone, Debug)]
 pub struct Trace {
     pub meter: String,
+    /// What the meter's joules cover.
+    pub domain: Domain,
+    /// How often its reading updates ([`Meter::update_period`]).
+    pub period: Option<Duration>,
     pub readings: Vec<(f64, std::result::Result<Sample, String>)>,
+}
+
+impl Trace {
+    /// The trace of `meter`, with no reading yet.
+    pub fn of(meter: &dyn Meter) -> Trace {
+        Trace {
+            meter: meter.name().to_string(),
+            domain: meter.domain(),
+            period: meter.update_period(),
+            readings: Vec::new(),
+        }
+    }
 }
 
 /// The energy one meter measured over an interval.
@@ -513,13 +602,7 @@ impl Sampler {
             .spawn(move || {
                 let mut meters = meters;
                 let t0 = Instant::now();
-                let mut traces: Vec<Trace> = meters
-                    .iter()
-                    .map(|m| Trace {
-                        meter: m.name().to_string(),
-                        readings: Vec::new(),
-                    })
-                    .collect();
+                let mut traces: Vec<Trace> = meters.iter().map(|m| Trace::of(&**m)).collect();
                 let read_all = |meters: &mut Vec<Box<dyn Meter>>, traces: &mut Vec<Trace>| {
                     for (m, tr) in meters.iter_mut().zip(traces.iter_mut()) {
                         let r = m.sample();
@@ -586,6 +669,8 @@ mod tests {
     fn trace(r: Vec<(f64, std::result::Result<Sample, String>)>) -> Trace {
         Trace {
             meter: "test".into(),
+            domain: Domain::CpuPackage,
+            period: None,
             readings: r,
         }
     }

@@ -5,32 +5,46 @@
 //! millijoules since the driver loaded); older ones report only power
 //! (`nvmlDeviceGetPowerUsage`, milliwatts), which the sampler integrates. Where the GPU unit
 //! renders on an NVIDIA device, only that GPU is metered ([`GpuMatch`]: found by its PCI bus
-//! id, else by its name; a GPU that cannot be matched makes the meter unavailable, naming
-//! what it looked for and what NVML lists); otherwise every GPU NVML lists is summed. NVML
-//! refreshes these values every 20-100 ms, so a single frame's energy
-//! is never taken from it: per-frame energy always comes from whole cells.
+//! id, else by its UUID (`nvmlDeviceGetUUID`), else by its name; a GPU that cannot be
+//! matched makes the meter unavailable, naming what it looked for and what NVML lists);
+//! otherwise every GPU NVML lists is summed. NVML refreshes these values every 20-100 ms,
+//! so a single frame's energy is never taken from it: per-frame energy always comes from
+//! whole cells, each long enough for ten updates ([`super::domain`]).
+//!
+//! A board in MIG mode (`nvmlDeviceGetMigMode`, current mode enabled) is split into GPU
+//! instances that may run other work: its energy counts them all. The meter says so in its
+//! description, caveats and [`Meter::shared`], and its label is marked (`nvml (shared: MIG)`).
 
-use super::{described, Availability, Meter, Sample};
+use super::{described, Availability, Domain, Meter, Sample};
 use libloading::Library;
 use std::ffi::{c_char, c_int, c_uint, c_ulonglong, c_void, CStr};
+use std::time::Duration;
 
 /// The library loaded.
 pub const LIBRARY: &str = "libnvidia-ml.so.1";
 
 /// The GPU that renders, as the GL side knows it: its PCI bus id (`0000:01:00.0`, from the
-/// EGL device's DRM node) and its GL renderer name.
+/// EGL device's DRM node), its device UUID (`EXT_device_persistent_id`, or
+/// `GL_EXT_memory_object`'s `GL_DEVICE_UUID_EXT`) and its GL renderer name.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct GpuMatch {
     pub pci_bus_id: Option<String>,
+    /// The device's 16-byte UUID in hex, dashes and a `GPU-` prefix allowed (NVML writes
+    /// `GPU-5e7b3b2a-1c2d-...`).
+    pub uuid: Option<String>,
     pub name: Option<String>,
 }
 
 impl GpuMatch {
-    /// Whether NVML's GPU `name` at `bus` (NVML's `domain:bus:device.function` in hex) is
-    /// this one: the same bus id when both are known, else one name containing the other.
-    fn matches(&self, name: &str, bus: Option<&str>) -> bool {
+    /// Whether NVML's GPU `name` at `bus` (NVML's `domain:bus:device.function` in hex) with
+    /// `uuid` is this one: the same bus id when both are known, else the same UUID when
+    /// both are known, else one name containing the other.
+    fn matches(&self, name: &str, bus: Option<&str>, uuid: Option<&str>) -> bool {
         if let (Some(a), Some(b)) = (&self.pci_bus_id, bus) {
             return same_bus(a, b);
+        }
+        if let (Some(a), Some(b)) = (&self.uuid, uuid) {
+            return same_uuid(a, b);
         }
         match &self.name {
             Some(n) => {
@@ -58,9 +72,27 @@ fn same_bus(a: &str, b: &str) -> bool {
     matches!((parse(a), parse(b)), (Some(x), Some(y)) if x == y)
 }
 
+/// UUIDs equal as 32 hex digits: case, dashes and NVML's `GPU-` prefix aside.
+fn same_uuid(a: &str, b: &str) -> bool {
+    let digits = |s: &str| -> Option<String> {
+        let s = s.trim().trim_end_matches('\0');
+        let s = s
+            .strip_prefix("GPU-")
+            .or_else(|| s.strip_prefix("gpu-"))
+            .unwrap_or(s);
+        let d: String = s.chars().filter(|c| *c != '-').collect();
+        (d.len() == 32 && d.chars().all(|c| c.is_ascii_hexdigit())).then(|| d.to_lowercase())
+    };
+    matches!((digits(a), digits(b)), (Some(x), Some(y)) if x == y)
+}
+
 type Ret = c_int;
 type Device = *mut c_void;
 const NVML_SUCCESS: Ret = 0;
+/// `NVML_DEVICE_MIG_ENABLE`.
+const MIG_ENABLE: c_uint = 1;
+/// `NVML_DEVICE_UUID_V2_BUFFER_SIZE`.
+const UUID_BUFFER: usize = 96;
 
 /// `nvmlPciInfo_t` (NVML 11 and later: `nvmlDeviceGetPciInfo_v3`).
 #[repr(C)]
@@ -94,7 +126,10 @@ struct Gpu {
     handle: Device,
     name: String,
     bus: Option<String>,
+    uuid: Option<String>,
     energy_counter: bool,
+    /// MIG mode is enabled now: the board is shared by its GPU instances.
+    mig: bool,
 }
 
 pub struct NvmlMeter {
@@ -107,6 +142,8 @@ pub struct NvmlMeter {
     availability: Availability,
     /// The GPU to meter alone, if any.
     want: Option<GpuMatch>,
+    /// How often the readings update, as probed.
+    period: Option<Duration>,
 }
 
 // SAFETY: NVML is thread-safe, and its device handles are plain tokens usable from any
@@ -125,6 +162,7 @@ impl NvmlMeter {
             _lib: None,
             availability: Availability::Available,
             want: want.cloned(),
+            period: None,
         };
         if let Err(r) = m.setup().and_then(|()| m.keep_wanted()) {
             m.availability = Availability::Unavailable(r);
@@ -140,14 +178,22 @@ impl NvmlMeter {
         let k = self
             .gpus
             .iter()
-            .position(|g| want.matches(&g.name, g.bus.as_deref()))
+            .position(|g| want.matches(&g.name, g.bus.as_deref(), g.uuid.as_deref()))
             .ok_or_else(|| {
                 let listed: Vec<String> = (self.gpus.iter())
-                    .map(|g| format!("{} at {}", g.name, g.bus.as_deref().unwrap_or("?")))
+                    .map(|g| {
+                        format!(
+                            "{} at {} ({})",
+                            g.name,
+                            g.bus.as_deref().unwrap_or("?"),
+                            g.uuid.as_deref().unwrap_or("no UUID")
+                        )
+                    })
                     .collect();
                 format!(
-                    "no NVML GPU matches the renderer (PCI bus id {}, name {}); NVML lists {}",
+                    "no NVML GPU matches the renderer (PCI bus id {}, UUID {}, name {}); NVML lists {}",
                     want.pci_bus_id.as_deref().unwrap_or("unknown"),
+                    want.uuid.as_deref().unwrap_or("unknown"),
                     want.name.as_deref().unwrap_or("unknown"),
                     listed.join(", ")
                 )
@@ -162,6 +208,13 @@ impl NvmlMeter {
         self.gpus
             .iter()
             .map(|g| (g.name.clone(), g.energy_counter))
+            .collect()
+    }
+
+    /// The GPUs metered that are in MIG mode.
+    pub fn mig_gpus(&self) -> Vec<String> {
+        (self.gpus.iter().filter(|g| g.mig))
+            .map(|g| g.name.clone())
             .collect()
     }
 
@@ -193,6 +246,18 @@ impl NvmlMeter {
             let get_pci = lib
                 .get::<unsafe extern "C" fn(Device, *mut PciInfo) -> Ret>(
                     b"nvmlDeviceGetPciInfo_v3\0",
+                )
+                .ok()
+                .map(|f| *f);
+            let get_uuid = lib
+                .get::<unsafe extern "C" fn(Device, *mut c_char, c_uint) -> Ret>(
+                    b"nvmlDeviceGetUUID\0",
+                )
+                .ok()
+                .map(|f| *f);
+            let get_mig = lib
+                .get::<unsafe extern "C" fn(Device, *mut c_uint, *mut c_uint) -> Ret>(
+                    b"nvmlDeviceGetMigMode\0",
                 )
                 .ok()
                 .map(|f| *f);
@@ -266,12 +331,24 @@ impl NvmlMeter {
                     let mut info = PciInfo::default();
                     (f(h, &mut info) == NVML_SUCCESS).then(|| info.bus_id())
                 });
+                let uuid = get_uuid.and_then(|f| {
+                    let mut buf = [0 as c_char; UUID_BUFFER];
+                    (f(h, buf.as_mut_ptr(), buf.len() as c_uint) == NVML_SUCCESS)
+                        .then(|| CStr::from_ptr(buf.as_ptr()).to_string_lossy().into_owned())
+                });
+                // Not supported (a GPU without MIG, an older driver): not in MIG mode.
+                let mig = get_mig.is_some_and(|f| {
+                    let (mut current, mut pending): (c_uint, c_uint) = (0, 0);
+                    f(h, &mut current, &mut pending) == NVML_SUCCESS && current == MIG_ENABLE
+                });
                 self.first_mj.push(mj);
                 self.gpus.push(Gpu {
                     handle: h,
                     name,
                     bus,
+                    uuid,
                     energy_counter,
+                    mig,
                 });
             }
             self.api = Some(api);
@@ -313,10 +390,34 @@ impl Meter for NvmlMeter {
         "nvml"
     }
 
+    fn domain(&self) -> Domain {
+        Domain::GpuBoard
+    }
+
+    fn update_period(&self) -> Option<Duration> {
+        self.period
+    }
+
+    fn set_update_period(&mut self, period: Option<Duration>) {
+        self.period = period;
+    }
+
+    fn shared(&self) -> Option<String> {
+        let mig = self.mig_gpus();
+        (!mig.is_empty()).then(|| {
+            format!(
+                "MIG mode is enabled on {}: the board's energy is shared by its GPU instances, whatever runs on them",
+                mig.join(", ")
+            )
+        })
+    }
+
     fn describe(&self) -> String {
-        let how = |counter: bool| match counter {
-            true => "total energy counter",
-            false => "power readings, integrated",
+        let how = |g: &Gpu| match (g.energy_counter, g.mig) {
+            (true, false) => "total energy counter",
+            (false, false) => "power readings, integrated",
+            (true, true) => "total energy counter; MIG enabled: shared by its GPU instances",
+            (false, true) => "power readings, integrated; MIG enabled: shared by its GPU instances",
         };
         described(
             format!("NVIDIA GPUs through NVML ({})", self.lib_name),
@@ -326,7 +427,7 @@ impl Meter for NvmlMeter {
                 "sums "
             },
             (self.gpus.iter())
-                .map(|g| format!("{} ({})", g.name, how(g.energy_counter)))
+                .map(|g| format!("{} ({})", g.name, how(g)))
                 .collect(),
         )
     }
@@ -341,10 +442,12 @@ impl Meter for NvmlMeter {
     }
 
     fn caveats(&self) -> Vec<String> {
-        vec![
+        let mut v: Vec<String> = vec![
             "NVML counts the GPU board only".into(),
-            "NVML updates its energy and power every 20-100 ms: per-frame energy is taken from whole cells, never from single frames".into(),
-        ]
+            "NVML updates its energy and power every 20-100 ms: per-frame energy is taken from whole cells of at least ten updates, never from single frames".into(),
+        ];
+        v.extend(self.shared());
+        v
     }
 
     fn set_unavailable(&mut self, reason: String) {

@@ -11,9 +11,10 @@
 //! What is summed: `energy-psys` alone where it exists, otherwise `energy-pkg` plus
 //! `energy-ram` (cores and gpu are parts of the package).
 
-use super::{io_reason, read_text, Availability, Meter, Sample};
+use super::{io_reason, read_text, Availability, Domain, Meter, Sample};
 use std::io;
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 /// The power PMU's directory.
 pub const POWER_PMU: &str = "/sys/bus/event_source/devices/power";
@@ -44,6 +45,8 @@ pub struct PerfMeter {
     pub cpus: Vec<i32>,
     counters: Vec<(usize, Box<dyn RawCounter>)>,
     availability: Availability,
+    /// How often the counters update, as probed.
+    period: Option<Duration>,
 }
 
 impl PerfMeter {
@@ -60,6 +63,7 @@ impl PerfMeter {
             cpus: Vec::new(),
             counters: Vec::new(),
             availability: Availability::Available,
+            period: None,
         };
         if let Err(r) = m.setup(opener) {
             m.counters.clear();
@@ -284,6 +288,18 @@ pub fn syscall_opener(ty: u32, config: u64, cpu: i32) -> io::Result<Box<dyn RawC
 impl Meter for PerfMeter {
     fn name(&self) -> &'static str {
         "perf"
+    }
+
+    fn domain(&self) -> Domain {
+        Domain::CpuPackage
+    }
+
+    fn update_period(&self) -> Option<Duration> {
+        self.period
+    }
+
+    fn set_update_period(&mut self, period: Option<Duration>) {
+        self.period = period;
     }
 
     fn describe(&self) -> String {

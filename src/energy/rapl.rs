@@ -12,9 +12,10 @@
 //! Since November 2020 (CVE-2020-8694, "PLATYPUS") `energy_uj` is readable by root only on
 //! most kernels; the meter then says so, and how to grant access.
 
-use super::{io_reason, Availability, Meter, Sample};
+use super::{io_reason, Availability, Domain, Meter, Sample};
 use std::io;
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 
 /// The powercap class directory.
 pub const POWERCAP: &str = "/sys/class/powercap";
@@ -46,6 +47,8 @@ pub struct RaplMeter {
     zones: Vec<Zone>,
     read: ReadFn,
     availability: Availability,
+    /// How often the counters update, as probed.
+    period: Option<Duration>,
 }
 
 fn read_with(read: ReadFn, path: &Path) -> Result<String, String> {
@@ -67,6 +70,7 @@ impl RaplMeter {
             zones: Vec::new(),
             read,
             availability: Availability::Available,
+            period: None,
         };
         if let Err(r) = m.discover() {
             m.availability = Availability::Unavailable(r);
@@ -187,6 +191,18 @@ pub fn wrapped_delta(last: u64, now: u64, max: u64) -> u64 {
 impl Meter for RaplMeter {
     fn name(&self) -> &'static str {
         "rapl"
+    }
+
+    fn domain(&self) -> Domain {
+        Domain::CpuPackage
+    }
+
+    fn update_period(&self) -> Option<Duration> {
+        self.period
+    }
+
+    fn set_update_period(&mut self, period: Option<Duration>) {
+        self.period = period;
     }
 
     fn describe(&self) -> String {

@@ -9,6 +9,12 @@
 //! the measured frames and their readings processed after the cell. An idle baseline is
 //! taken before and after the run (thesis Figure 5-6).
 //!
+//! Each cell records each metered domain's joules apart (CPU package, GPU board, whole
+//! machine) and is charged with those that cover its unit ([`energy::domain`]): a total
+//! where both units are metered, else its own unit's domain, else none, with the reason.
+//! A `--duration` cell runs until every meter's counter has updated ten times; a `--frames`
+//! cell shorter than that has that meter's energy unavailable, saying why.
+//!
 //! The naive caster runs only where a frame can finish: where active triangles x pixels is
 //! at most `--naive-budget` ray-triangle tests per frame. The default, 2 x 10^7, is about a
 //! tenth of a second per frame on two 2020s cores and admits the Single Triangle at every
@@ -49,6 +55,7 @@ use crate::base::camera::Camera;
 use crate::base::error::{Error, Result};
 use crate::base::system;
 use crate::cpu::{Caster, CpuCaster, CpuOptions, Traversal};
+use crate::energy::domain::{self, Domain, Missing, Span};
 use crate::energy::{self, model, Meter, MeterChoice, Meters, Roots, Sample, Sampler};
 use crate::gpu::{BvhTraversal, GpuOptions, GpuSession, GpuTarget, KdTraversal};
 use crate::scene::{self, builtin, Mesh};
@@ -516,7 +523,11 @@ struct Ctx {
     meter_status: Vec<energy::MeterStatus>,
     meter_label: String,
     why_no_meter: String,
+    /// The shortest cell the meters' counters allow ([`domain::min_cell_seconds`]).
+    meter_min_s: f64,
     gpu: Option<GpuSession>,
+    /// The GL renderer is a software one: GPU cells run on the CPU package.
+    gpu_software: bool,
     gpu_reason: Option<String>,
     renderer: String,
     cpu_label: String,
@@ -1009,10 +1020,13 @@ impl Ctx {
         }
         let choice = MeterChoice::parse(&settings.meter)?;
         let mut roots = opts.roots.clone();
-        if let Some(g) = &gpu {
-            // NVML meters the GPU that renders, not every GPU of the machine.
+        let gpu_software = gpu.as_ref().is_some_and(|g| g.info().software);
+        if let Some(g) = gpu.as_ref().filter(|_| !gpu_software) {
+            // NVML meters the GPU that renders, not every GPU of the machine (a software
+            // renderer is none of them: every board is metered).
             roots.nvml_gpu = Some(energy::nvml::GpuMatch {
                 pci_bus_id: g.info().pci_bus_id.clone(),
+                uuid: None,
                 name: Some(g.info().renderer.clone()),
             });
         }
@@ -1049,6 +1063,8 @@ impl Ctx {
             dir,
             meter_label: meters.label(),
             why_no_meter: meters.why_none(),
+            meter_min_s: domain::min_cell_seconds(&meters.active),
+            gpu_software,
             meter_status: meters.status,
             meters: meters.active,
             gpu,
@@ -1122,12 +1138,61 @@ impl Ctx {
         } else {
             for s in self.meter_status.iter().filter(|s| s.used) {
                 let _ = writeln!(e, "energy: {} ({})", s.name, s.description);
+                if let Some(d) = s.domain {
+                    let every = s.update_ms.map_or("update period unknown".into(), |t| {
+                        format!("updates every {t:.1} ms")
+                    });
+                    let _ = writeln!(e, "  covers {}; {every}", d.noun());
+                }
                 for c in &s.caveats {
                     let _ = writeln!(e, "  caveat: {c}");
                 }
             }
+            let _ = writeln!(e, "{}", self.energy_plan(cells));
         }
     }
+
+    /// What each kind of cell of `cells` is charged with, on one line: "energy per cell:
+    /// cpu: not measured (only the GPU board is metered); gpu: GPU board, NVML".
+    fn energy_plan(&self, cells: &[CellSpec]) -> String {
+        let metered: Vec<Domain> = self.meters.iter().map(|m| m.domain()).collect();
+        let mut seen = BTreeSet::new();
+        let parts: Vec<String> = (cells.iter().map(|(_, c, _)| *c))
+            .filter(|c| seen.insert(c.unit().name()))
+            .map(|c| {
+                let covers = domain::covers(&metered, unit_domain(self, c));
+                let what = match covers {
+                    Ok(v) => format!("{v} ({})", v.label()),
+                    Err(why) => format!("not measured ({why})"),
+                };
+                format!("{}: {what}", c.unit().name())
+            })
+            .collect();
+        let min = if self.meter_min_s > 0.0 {
+            format!(
+                "; a cell needs at least {:.2} s for ten counter updates{}",
+                self.meter_min_s,
+                match self.settings.duration_s {
+                    Some(_) => " (--duration cells run that long)",
+                    None => " (shorter --frames cells have no energy)",
+                }
+            )
+        } else {
+            String::new()
+        };
+        format!("energy per cell: {}{min}", parts.join("; "))
+    }
+}
+
+/// The domain of the unit that runs cells of `c` ([`domain::unit_domain`]).
+fn unit_domain(ctx: &Ctx, c: Config) -> Domain {
+    domain::unit_domain(c.on_gpu(), ctx.gpu_software)
+}
+
+/// Whether a cell `el` seconds long is long enough for every meter's counter to have
+/// updated ten times (a `--duration` cell runs on until it is).
+fn meters_resolved(ctx: &Ctx, el: f64) -> bool {
+    el >= ctx.meter_min_s
 }
 
 /// This session's machine, with a warning where the run's earlier sessions ran on another.
@@ -1189,9 +1254,10 @@ fn cell_line(r: &Row) -> String {
             r.frames,
             r.s_per_frame.unwrap_or(f64::NAN),
             r.mrays_per_s.unwrap_or(f64::NAN),
-            match r.joules_per_frame {
-                Some(j) => format!(", {j:.3} J/frame"),
-                None => String::new(),
+            match (r.joules_per_frame, r.energy_domain) {
+                (Some(j), Some(d)) => format!(", {j:.3} J/frame ({})", d.label()),
+                (Some(j), None) => format!(", {j:.3} J/frame"),
+                (None, _) => String::new(),
             },
             match r.unfinished {
                 Some(u) if u > 0 => format!(", {u} rays unfinished"),
@@ -1506,7 +1572,9 @@ fn measure_frames(
             break;
         }
         let by_frames = s.frames.is_some_and(|f| done >= f);
-        let by_time = s.duration_s.is_some_and(|d| el >= d) && done >= s.min_frames;
+        let by_time = s.duration_s.is_some_and(|d| el >= d)
+            && done >= s.min_frames
+            && meters_resolved(ctx, el);
         if by_frames || by_time {
             break;
         }
@@ -1578,23 +1646,36 @@ fn cell_figures(row: &mut Row, mesh: &Mesh, c: Config, through: Through, m: &Mea
     }
 }
 
-/// The cell's energy, from the meters' traces over the whole cell.
+/// The cell's energy, from the meters' traces over the whole cell: each domain apart, and
+/// the figure of the domains that cover its unit ([`domain::cell_energy`]); joules per
+/// frame are the figure's mean power times `s_per_frame`.
 fn cell_energy(row: &mut Row, ctx: &Ctx, m: &Measured) {
-    let (traces, nf, pixels) = (&m.traces, m.frames.len() as u64, row.pixels);
-    if traces.is_empty() {
+    if m.traces.is_empty() {
         row.energy = Energy::Unavailable(ctx.why_no_meter.clone());
-    } else {
-        match energy::total(traces) {
-            Ok(e) => {
-                row.energy = Energy::Measured;
-                row.joules = Some(e.joules);
-                row.joules_per_frame = Some(e.joules / nf as f64);
-                row.watts = Some(e.watts());
-                row.joules_per_pixel = Some(e.joules / nf as f64 / pixels as f64);
-                row.energy_samples = Some(e.samples as u64);
-            }
-            Err(r) => row.energy = Energy::Unavailable(r),
+        return;
+    }
+    let span = Span {
+        frames: m.frames.len() as u64,
+        seconds: m.seconds,
+    };
+    let e = domain::cell_energy(&m.traces, unit_domain(ctx, row.config), span);
+    let joules = |d: Domain| e.of(d).map(|x| x.joules);
+    row.joules_cpu_package = joules(Domain::CpuPackage);
+    row.joules_gpu_board = joules(Domain::GpuBoard);
+    row.joules_machine = joules(Domain::Machine);
+    match e.figure {
+        Ok((covers, fig)) => {
+            let jpf = row.s_per_frame.map(|s| fig.watts() * s);
+            row.energy = Energy::Measured;
+            row.energy_domain = Some(covers);
+            row.joules = Some(fig.joules);
+            row.watts = Some(fig.watts());
+            row.joules_per_frame = jpf;
+            row.joules_per_pixel = jpf.map(|j| j / row.pixels as f64);
+            row.energy_samples = Some(fig.samples as u64);
         }
+        Err(Missing::NotMetered(why)) => row.energy = Energy::NotMeasured(why),
+        Err(Missing::Unavailable(why)) => row.energy = Energy::Unavailable(why),
     }
 }
 

@@ -17,6 +17,9 @@
 //! energy figures become seconds per frame, the power figures frames per second, and the
 //! thesis' number stays on the figure it stands in for. Cells that did not finish every ray
 //! (GPU with `--no-resume`) are left out, as the thesis left out its unrenderable ones.
+//! Every joule and watt axis says what its figures cover ("J/frame (GPU board, NVML)": see
+//! [`crate::energy::domain`]); cells whose joules cover different domains are drawn from
+//! time, never compared.
 
 use super::results::{atomic_write, Row, Run};
 use super::table::{self, Measure};
@@ -771,6 +774,17 @@ fn skipped_note(rs: &[&Row]) -> Option<String> {
     })
 }
 
+/// " (GPU board, NVML)": what the energy figures of `m` cover, or nothing where it is time
+/// or unrecorded.
+fn covered(m: Measure) -> String {
+    match m {
+        Measure::Energy {
+            covers: Some(c), ..
+        } => format!(" ({})", c.label()),
+        _ => String::new(),
+    }
+}
+
 /// "Figure 6-3: ", or "Figure 6-3 (from time): ", or nothing where the thesis has no
 /// such figure.
 fn numbered(t: Option<&str>, from_time: bool) -> String {
@@ -811,13 +825,13 @@ fn totals(out: &mut Out, d: &Data) -> Result<()> {
         (
             per_cfg(&|r| r.joules),
             "Figure 5-7: total energy of each configuration over its cells".to_string(),
-            "joules (sum over the cells)",
+            format!("joules (sum over the cells){}", covered(m)),
         )
     } else {
         (
             per_cfg(&|r| r.seconds),
             format!("Figure 5-7 (from time): total seconds of measured frames per configuration (energy unavailable: {why})"),
-            "seconds (sum over the cells)",
+            "seconds (sum over the cells)".to_string(),
         )
     };
     let mut notes = vec![format!("cells per configuration: {counts}")];
@@ -834,7 +848,7 @@ fn totals(out: &mut Out, d: &Data) -> Result<()> {
         reference: None,
     };
     out.emit(
-        bars(title, notes, y_desc, false, series),
+        bars(title, notes, &y_desc, false, series),
         "fig5-7_total",
         Some("Figure 5-7"),
         !m.is_energy(),
@@ -937,7 +951,8 @@ fn power(out: &mut Out, v: &SceneView) -> Result<()> {
         v.chart(title, "frames per second", true, v.series(&|r| r.fps))
     } else {
         let title = format!("{tn}power while ray casting {}", v.name);
-        v.chart(title, "watts", false, v.series(&|r| r.watts))
+        let y = format!("watts{}", covered(v.m));
+        v.chart(title, &y, false, v.series(&|r| r.watts))
     };
     c.notes.push(if from_time {
         "power cannot be drawn from time: the thesis' power figure is stood in for by the frame rate; why each meter is unavailable: report.md, 'Energy meters'"
@@ -973,7 +988,7 @@ fn energy_and_time(out: &mut Out, v: &SceneView) -> Result<()> {
         numbered(te, false),
         v.name
     );
-    let c = v.chart(title, m.unit(), true, v.series(&|r| m.value(r)));
+    let c = v.chart(title, &m.unit(), true, v.series(&|r| m.value(r)));
     out.emit(c, &v.stem("energy"), te, false)?;
     let title = format!(
         "{}time per frame of ray casting {}",
@@ -1010,7 +1025,7 @@ fn relative(out: &mut Out, v: &SceneView) -> Result<()> {
     let what = if from_time { "time" } else { "energy" };
     let mut c = v.chart(
         title,
-        &format!("{what} per frame / CPU uniform grid's"),
+        &format!("{what} per frame / CPU uniform grid's{}", covered(m)),
         true,
         v.series(&rel),
     );
@@ -1086,11 +1101,10 @@ fn against_triangles(out: &mut Out, d: &Data, sz: (u32, u32)) -> Result<()> {
         x: XAxis::Linear { max: max_tris },
         x_desc: "triangles in the scene".into(),
         y_desc: if from_time {
-            "seconds per frame"
+            "seconds per frame".into()
         } else {
-            "joules per frame"
-        }
-        .into(),
+            m.unit()
+        },
         y_log: true,
         series,
         bars: false,

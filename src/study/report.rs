@@ -957,7 +957,7 @@ fn complex_gpu_bvh_shares(ev: &Ev) -> Check {
 /// Section 6.2's choice at `n`x`n` is `want`.
 fn chosen_at(ev: &Ev, n: u32, want: Config) -> Check {
     let s = ev.size(n)?;
-    let net = matches!(ev.m, Measure::Energy { net: true });
+    let net = matches!(ev.m, Measure::Energy { net: true, .. });
     let ch = table::choose(ev.rows, s, &|_| true, net);
     let best = ch
         .best()
@@ -1190,7 +1190,11 @@ fn head(o: &mut String, run: &Run) -> fmt::Result {
     writeln!(o)?;
     if !casters_measure(run).is_energy() {
         let why = if run.rows.iter().any(|r| r.joules_per_frame.is_some()) {
-            "some cells have no energy".to_string()
+            let casters = run.rows.iter().filter(|r| r.unit != Unit::Raster);
+            format!(
+                "some cells have no energy, or not of one domain: {}",
+                table::energy_reason(casters)
+            )
         } else {
             crate::energy::why_none(&run.machine.meters)
         };
@@ -1370,14 +1374,19 @@ fn meters(o: &mut String, m: &Machine, idle: &[Idle]) -> fmt::Result {
     if m.meters.is_empty() {
         writeln!(o, "No meter was tried (`--meter none`).")?;
     } else {
-        writeln!(o, "| meter | read | availability | what |")?;
-        writeln!(o, "|---|---|---|---|")?;
+        writeln!(
+            o,
+            "| meter | read | covers | updates every | availability | what |"
+        )?;
+        writeln!(o, "|---|---|---|---|---|---|")?;
         for ms in &m.meters {
             writeln!(
                 o,
-                "| {} | {} | {} | {} |",
+                "| {} | {} | {} | {} | {} | {} |",
                 ms.name,
                 if ms.used { "yes" } else { "no" },
+                ms.domain.map_or("—", |d| d.noun()),
+                ms.update_ms.map_or("—".into(), |t| format!("{t:.1} ms")),
                 ms.availability.replace('|', "\\|"),
                 ms.description.replace('|', "\\|")
             )?;
@@ -1387,6 +1396,8 @@ fn meters(o: &mut String, m: &Machine, idle: &[Idle]) -> fmt::Result {
                 writeln!(o, "- {}: {c}", ms.name)?;
             }
         }
+        writeln!(o)?;
+        writeln!(o, "Each cell's joules are kept by domain in `results.csv` (`joules_cpu_package`, `joules_gpu_board`, `joules_machine`). Its `joules`, `joules_per_frame` and `watts` cover what `energy_domain` says: `machine` (a battery) or `total` (the CPU package and the GPU board summed) where both processing units are metered, otherwise the domain of the unit that ran the cell alone (a GPU cell on a software renderer runs on the CPU package), otherwise none. A cell shorter than ten updates of a meter's counter has no energy from it.")?;
     }
     writeln!(o)?;
     writeln!(o, "### Idle baseline (thesis Figure 5-6)")?;
@@ -1565,6 +1576,14 @@ fn results(o: &mut String, rows: &[Row]) -> fmt::Result {
     writeln!(o)?;
     writeln!(o, "Seconds per frame{} per cell; `—` where the cell was skipped, failed or left rays unfinished. All columns are in `results.csv`; per-frame records in `frames/`.", if energy_any { " and joules per frame" } else { "" })?;
     writeln!(o)?;
+    if energy_any {
+        writeln!(
+            o,
+            "Joules per frame cover, by unit: {}.",
+            domains_by_unit(rows)
+        )?;
+        writeln!(o)?;
+    }
     let configs = table::configs(rows);
     let names: Vec<String> = configs.iter().map(|c| c.name()).collect();
     for (scene, tris) in table::scenes(rows) {
@@ -1586,6 +1605,38 @@ fn results(o: &mut String, rows: &[Row]) -> fmt::Result {
         writeln!(o)?;
     }
     Ok(())
+}
+
+/// What the joules per frame of each unit's cells cover: "cpu: total (CPU package + GPU
+/// board, RAPL + NVML); gpu: GPU board, NVML", several where a resumed run mixed them.
+fn domains_by_unit(rows: &[Row]) -> String {
+    let mut units: Vec<Unit> = rows.iter().map(|r| r.unit).collect();
+    units.sort_by_key(|u| u.name());
+    units.dedup();
+    let parts: Vec<String> = units
+        .into_iter()
+        .map(|u| {
+            let mut v: Vec<String> = (rows.iter())
+                .filter(|r| r.unit == u && r.joules_per_frame.is_some())
+                .map(|r| match r.energy_domain {
+                    Some(c) => format!("{} ({})", c.name(), c.label()),
+                    None => "not recorded".into(),
+                })
+                .collect();
+            v.sort();
+            v.dedup();
+            if v.is_empty() {
+                let why: Vec<String> = (rows.iter())
+                    .filter(|r| r.unit == u && r.ok())
+                    .map(|r| r.energy.to_string())
+                    .take(1)
+                    .collect();
+                v.push(format!("none ({})", why.join("")));
+            }
+            format!("{}: {}", u.name(), v.join(", "))
+        })
+        .collect();
+    parts.join("; ")
 }
 
 /// One cell of a results table: "0.0123 s, 1.234 J (3 passes)", or "—".

@@ -29,7 +29,7 @@ use crate::accel::{Kind, Method};
 use crate::base::error::{Error, Result};
 use crate::base::intersect::Intersect;
 use crate::cpu::Traversal;
-use crate::energy::MeterStatus;
+use crate::energy::{Covers, MeterStatus};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::io::Write as _;
@@ -80,16 +80,32 @@ pub struct Row {
     pub unfinished: Option<u64>,
     pub unfinished_frames: Option<u64>,
     pub hits_per_frame: Option<f64>,
-    /// The meters read, `rapl+nvml`, or `none` (the energy meters' own names, joined).
+    /// The meters read, `rapl+nvml`, or `none` (the energy meters' own names, joined;
+    /// `nvml (shared: MIG)` where a board is shared).
     pub meter: String,
     pub energy: Energy,
+    /// What `joules`, `joules_per_frame`, `watts` and `joules_per_pixel` cover
+    /// ([`crate::energy::domain`]): `total` (CPU package + GPU board), `machine` (a
+    /// battery), or the cell's own unit's domain alone (`cpu-package`, `gpu-board`).
+    #[serde(default)]
+    pub energy_domain: Option<Covers>,
+    /// The energy of the measured frames (the meters' integral over the cell).
     pub joules: Option<f64>,
+    /// The mean power times `s_per_frame`.
     pub joules_per_frame: Option<f64>,
     /// Mean power over the measured frames.
     pub watts: Option<f64>,
     pub joules_per_pixel: Option<f64>,
     /// Meter readings the energy was drawn from.
     pub energy_samples: Option<u64>,
+    /// Each domain's energy over the cell apart, where it was metered and measured: the CPU
+    /// package (RAPL), the GPU board (NVML), the whole machine (a battery).
+    #[serde(default)]
+    pub joules_cpu_package: Option<f64>,
+    #[serde(default)]
+    pub joules_gpu_board: Option<f64>,
+    #[serde(default)]
+    pub joules_machine: Option<f64>,
     /// The mean idle baseline of the run (filled in results.csv from idle.json).
     pub idle_watts: Option<f64>,
     /// Joules per frame less the idle power over the frame's time.
@@ -165,11 +181,15 @@ impl Row {
             hits_per_frame: None,
             meter: String::new(),
             energy: Energy::Pending,
+            energy_domain: None,
             joules: None,
             joules_per_frame: None,
             watts: None,
             joules_per_pixel: None,
             energy_samples: None,
+            joules_cpu_package: None,
+            joules_gpu_board: None,
+            joules_machine: None,
             idle_watts: None,
             net_joules_per_frame: None,
             model_joules_per_frame: None,
@@ -222,7 +242,8 @@ impl fmt::Display for Status {
 }
 
 /// Whether a cell's energy was measured, and why not: `measured`, `unavailable: why` (the
-/// meters gave nothing) or `not measured: why` (the cell did not run) in `results.csv`.
+/// meters gave nothing) or `not measured: why` (the cell did not run, or no meter reads
+/// its unit) in `results.csv`.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Energy {
     /// Not settled yet: a row being filled in (empty in CSV; bench settles it before a
@@ -231,7 +252,8 @@ pub enum Energy {
     Measured,
     /// The meters gave no energy for the cell.
     Unavailable(String),
-    /// The cell ran no measured frames (`cell skipped`, `cell failed`).
+    /// The cell ran no measured frames (`cell skipped`, `cell failed`), or no meter read
+    /// the domain of its unit (`only the GPU board is metered`).
     NotMeasured(String),
 }
 
@@ -977,7 +999,10 @@ mod tests {
             passes_max: Some(3),
             meter: "rapl+nvml".into(),
             energy: Energy::Measured,
+            energy_domain: Some(Covers::Total),
             joules_per_frame: Some(1.5),
+            joules_cpu_package: Some(1.0),
+            joules_gpu_board: Some(2.0),
             gpu_resume: Some(true),
             build: "faithful".into(),
             gpu_traversal: "escape".into(),
@@ -1019,19 +1044,20 @@ mod tests {
                 "scene,triangles,config,unit,structure,width,height,pixels,status,reason,frames,\
                  warmup,seconds,s_per_frame,fps,mrays_per_s,frame_ms_min,frame_ms_max,build_ms,\
                  nodes_per_ray,tri_tests_per_ray,iterations_per_ray,passes_mean,passes_max,\
-                 unfinished,unfinished_frames,hits_per_frame,meter,energy,joules,joules_per_frame,\
-                 watts,joules_per_pixel,energy_samples,idle_watts,net_joules_per_frame,\
+                 unfinished,unfinished_frames,hits_per_frame,meter,energy,energy_domain,joules,\
+                 joules_per_frame,watts,joules_per_pixel,energy_samples,joules_cpu_package,\
+                 joules_gpu_board,joules_machine,idle_watts,net_joules_per_frame,\
                  model_joules_per_frame,renderer,threads,gpu_resume,build,cpu_traversal,\
                  gpu_traversal,skip,iterations_p50,iterations_p99,iterations_max,started",
                 "bunny,948,gpu-bvh,gpu,bvh,16,8,128,ok,,2,0,,0.25,,,,,,,,,,3,,,,rapl+nvml,measured,\
-                 ,1.5,,,,,,,,,true,faithful,,escape,false,,,,2025-01-31T12:34:56Z",
+                 total,,1.5,,,,1.0,2.0,,,,,,,true,faithful,,escape,false,,,,2025-01-31T12:34:56Z",
                 "toys,0,cpu-grid,cpu,grid,0,0,0,ok,,0,0,,,,,,,,,,,,,,,,,\
-                 \"unavailable: rapl: no \"\"energy\"\", none\",,,,,,,,,,2,,,\
+                 \"unavailable: rapl: no \"\"energy\"\", none\",,,,,,,,,,,,,,2,,,\
                  \"scalar (no packets, grid)\",,,,,,",
                 "toys,0,cpu-naive,cpu,naive,0,0,0,skipped,naive: over --naive-budget,0,0,,,,,,,,,,,,,\
-                 ,,,,not measured: cell skipped,,,,,,,,,,,,,,,,,,,",
+                 ,,,,not measured: cell skipped,,,,,,,,,,,,,,,,,,,,,,,",
                 "triangle,0,opengl,opengl,raster,0,0,0,failed,,0,0,,,,,,,,,,,,,,,,,\
-                 not measured: cell failed,,,,,,,,,,,,,,,,,,,",
+                 not measured: cell failed,,,,,,,,,,,,,,,,,,,,,,,",
             ]
         );
         let back: Vec<Row> = from_csv(text.as_bytes(), Path::new("results.csv")).unwrap();

@@ -23,18 +23,21 @@
 //!   that size, "assuming the implementation can fully render the scene" (chapter 7).
 //! - The average of Equation 6-1 is over the scenes other than the Single Triangle, as the
 //!   thesis averaged at 256x256 and above (at 128x128 its 2.76 J included the triangle).
-//! - Where energy was not measured for every candidate cell at that size, the choice and
-//!   the averages use seconds per frame instead, and say so.
+//! - Where energy was not measured for every candidate cell at that size, or the cells'
+//!   joules cover different domains (one the GPU board's, another the total), the choice
+//!   and the averages use seconds per frame instead, and say so.
 
 use super::results::{Row, Run};
 use super::{size_name, Config};
+use crate::energy::Covers;
 use serde::Serialize;
 
 /// What the comparisons are made on.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Measure {
-    /// Joules per frame (`net`: less the idle baseline).
-    Energy { net: bool },
+    /// Joules per frame (`net`: less the idle baseline), every one covering `covers`
+    /// (`None`: cells written before the domain was recorded).
+    Energy { net: bool, covers: Option<Covers> },
     /// Seconds per frame.
     Time,
 }
@@ -42,25 +45,31 @@ pub enum Measure {
 impl Measure {
     pub fn value(self, r: &Row) -> Option<f64> {
         match self {
-            Measure::Energy { net: false } => r.joules_per_frame,
-            Measure::Energy { net: true } => r.net_joules_per_frame,
+            Measure::Energy { net: false, .. } => r.joules_per_frame,
+            Measure::Energy { net: true, .. } => r.net_joules_per_frame,
             Measure::Time => r.s_per_frame,
         }
         .filter(|v| v.is_finite())
     }
-    /// "J/frame", "s/frame".
-    pub fn unit(self) -> &'static str {
+    /// "J/frame (GPU board, NVML)", "J/frame", "s/frame".
+    pub fn unit(self) -> String {
         match self {
-            Measure::Energy { .. } => "J/frame",
-            Measure::Time => "s/frame",
+            Measure::Energy {
+                covers: Some(c), ..
+            } => format!("J/frame ({})", c.label()),
+            Measure::Energy { covers: None, .. } => "J/frame".into(),
+            Measure::Time => "s/frame".into(),
         }
     }
-    /// "energy per frame", "time per frame".
-    pub fn noun(self) -> &'static str {
+    /// "energy per frame (GPU board, NVML)", "time per frame".
+    pub fn noun(self) -> String {
+        let of = |c: Option<Covers>| c.map_or(String::new(), |c| format!(" ({})", c.label()));
         match self {
-            Measure::Energy { net: false } => "energy per frame",
-            Measure::Energy { net: true } => "energy per frame less the idle baseline",
-            Measure::Time => "time per frame",
+            Measure::Energy { net: false, covers } => format!("energy per frame{}", of(covers)),
+            Measure::Energy { net: true, covers } => {
+                format!("energy per frame{} less the idle baseline", of(covers))
+            }
+            Measure::Time => "time per frame".into(),
         }
     }
     pub fn is_energy(self) -> bool {
@@ -68,30 +77,44 @@ impl Measure {
     }
 }
 
-/// Energy if every complete row of `rows` has it, otherwise time.
+/// Energy if every complete row of `rows` has it, covering one domain, otherwise time.
 pub fn measure_for<'a>(rows: impl IntoIterator<Item = &'a Row>, net: bool) -> Measure {
-    let e = Measure::Energy { net };
-    let mut any = false;
+    let mut covers: Option<Option<Covers>> = None;
     for r in rows.into_iter().filter(|r| r.complete()) {
-        any = true;
-        if e.value(r).is_none() {
+        let e = Measure::Energy {
+            net,
+            covers: r.energy_domain,
+        };
+        if e.value(r).is_none() || covers.is_some_and(|c| c != r.energy_domain) {
             return Measure::Time;
         }
+        covers = Some(r.energy_domain);
     }
-    if any {
-        e
-    } else {
-        Measure::Time
+    match covers {
+        Some(covers) => Measure::Energy { net, covers },
+        None => Measure::Time,
     }
 }
 
-/// Why energy was not used: the first reason the rows give.
+/// Why energy was not used: the first reason the rows give, or the domains the cells'
+/// joules cover where they differ.
 pub fn energy_reason<'a>(rows: impl IntoIterator<Item = &'a Row>) -> String {
-    rows.into_iter()
-        .filter(|r| r.complete() && r.joules_per_frame.is_none())
-        .map(|r| r.energy.why())
-        .next()
-        .unwrap_or_else(|| "no measured cell".into())
+    let complete: Vec<&Row> = rows.into_iter().filter(|r| r.complete()).collect();
+    if let Some(r) = complete.iter().find(|r| r.joules_per_frame.is_none()) {
+        return r.energy.why();
+    }
+    let mut domains: Vec<&str> = (complete.iter())
+        .map(|r| r.energy_domain.map_or("unrecorded", Covers::name))
+        .collect();
+    domains.sort();
+    domains.dedup();
+    if domains.len() > 1 {
+        return format!(
+            "the cells' joules cover different domains ({})",
+            domains.join(", ")
+        );
+    }
+    "no measured cell".into()
 }
 
 /// A reason short enough for a figure's title: "no meter could be read (battery, rapl,
@@ -263,7 +286,7 @@ pub fn choose(rows: &[Row], size: (u32, u32), allow: &dyn Fn(Config) -> bool, ne
     ranking.sort_by(|a, b| a.worst.total_cmp(&b.worst));
     Choice {
         size,
-        measure: m.unit().into(),
+        measure: m.unit(),
         energy: m.is_energy(),
         scenes: scene_list,
         ranking,

@@ -105,6 +105,37 @@ pub fn this_test() -> String {
         .to_string()
 }
 
+/// Build the stand-in for NVML (`tests/data/fake_nvml.c`) with the C `defines`
+/// (`-DFAKE_NVML_MIG`) into `dir/name`, with the C compiler the Rust toolchain links with;
+/// `None` (skipped, loudly) without one.
+pub fn fake_nvml(
+    dir: &std::path::Path,
+    name: &str,
+    defines: &[&str],
+) -> Option<std::path::PathBuf> {
+    let src = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/fake_nvml.c");
+    let lib = dir.join(name);
+    let out = Command::new("cc")
+        .args(["-shared", "-fPIC", "-O1"])
+        .args(defines)
+        .arg("-o")
+        .arg(&lib)
+        .arg(src)
+        .output();
+    match out {
+        Ok(o) if o.status.success() => Some(lib),
+        Ok(o) => panic!("cc failed: {}", String::from_utf8_lossy(&o.stderr)),
+        Err(e) => {
+            skip(
+                Need::Tool,
+                &this_test(),
+                &format!("no C compiler (cc): {e}"),
+            );
+            None
+        }
+    }
+}
+
 /// One GL context at a time in a test binary.
 static LOCK: Mutex<()> = Mutex::new(());
 

@@ -1,7 +1,9 @@
 /* A stand-in for libnvidia-ml.so.1 with two GPUs, for tests/nvml.rs: NVML's C signatures,
  * deterministic readings. GPU 0 "Fake GPU A" at 00000000:01:00.0 counts 1000 mJ per
  * reading, GPU 1 "Fake GPU B" at 00000000:02:00.0 counts 5000 mJ. With FAKE_NVML_POWER=1
- * neither has the energy counter and both report power: 30 W and 70 W. */
+ * neither has the energy counter and both report power: 30 W and 70 W. Their UUIDs are
+ * GPU-00000000-0000-0000-0000-00000000000a and ...0b. Compiled with -DFAKE_NVML_MIG, GPU B
+ * is in MIG mode; GPU A never supports MIG (NVML_ERROR_NOT_SUPPORTED). */
 #include <stdlib.h>
 #include <string.h>
 
@@ -46,5 +48,21 @@ int nvmlDeviceGetTotalEnergyConsumption(void *h, unsigned long long *out) {
 }
 int nvmlDeviceGetPowerUsage(void *h, unsigned int *mw) {
     *mw = ((dev_t_ *)h)->id == 0 ? 30000 : 70000;
+    return 0;
+}
+int nvmlDeviceGetUUID(void *h, char *buf, unsigned int len) {
+    const char *u = ((dev_t_ *)h)->id == 0 ? "GPU-00000000-0000-0000-0000-00000000000a"
+                                           : "GPU-00000000-0000-0000-0000-00000000000b";
+    if (len < strlen(u) + 1) return 7; /* NVML_ERROR_INSUFFICIENT_SIZE */
+    strcpy(buf, u);
+    return 0;
+}
+int nvmlDeviceGetMigMode(void *h, unsigned int *current, unsigned int *pending) {
+    if (((dev_t_ *)h)->id == 0) return 3;
+#ifdef FAKE_NVML_MIG
+    *current = *pending = 1;
+#else
+    *current = *pending = 0;
+#endif
     return 0;
 }

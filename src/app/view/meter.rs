@@ -98,7 +98,6 @@ impl PowerWindow {
             .iter()
             .enumerate()
             .map(|(k, m)| Trace {
-                meter: m.name().to_string(),
                 readings: self
                     .hist
                     .iter()
@@ -109,6 +108,7 @@ impl PowerWindow {
                         )
                     })
                     .collect(),
+                ..Trace::of(&**m)
             })
             .collect();
         let e = energy::total(&traces)?;
@@ -140,6 +140,13 @@ mod tests {
                 "rapl"
             }
         }
+        fn domain(&self) -> crate::energy::Domain {
+            crate::energy::Domain::CpuPackage
+        }
+        fn update_period(&self) -> Option<std::time::Duration> {
+            None
+        }
+        fn set_update_period(&mut self, _: Option<std::time::Duration>) {}
         fn describe(&self) -> String {
             "fake".into()
         }
