@@ -1172,9 +1172,10 @@ impl Ctx {
             format!(
                 "; a cell needs at least {:.2} s for ten counter updates{}",
                 self.meter_min_s,
-                match self.settings.duration_s {
-                    Some(_) => " (--duration cells run that long)",
-                    None => " (shorter --frames cells have no energy)",
+                match self.settings.frames {
+                    None => " (--duration cells run that long)",
+                    Some(_) =>
+                        " (a --frames cell that ends sooner has no energy from the slower meters)",
                 }
             )
         } else {
