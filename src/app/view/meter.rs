@@ -4,7 +4,8 @@
 //! status shows the mean power over the last [`WINDOW`] and that energy divided by the frames
 //! finished in it. Like the thesis' battery readings this is the whole machine's (or the
 //! package's, for RAPL) energy while the viewer renders continuously, not one frame's in
-//! isolation. The integration is the bench's ([`energy::total`]): all meters or none.
+//! isolation. The viewer sums every meter read ([`energy::total`]: all meters or none);
+//! the bench charges each cell by domain instead ([`energy::domain`]).
 
 use crate::energy::{self, Meter, Trace};
 use std::collections::VecDeque;
