@@ -218,6 +218,10 @@ pub struct GlInfo {
     /// EGL offered it. Either way [`GlContext::check_reset`] asks
     /// `glGetGraphicsResetStatus` where the context has it.
     pub robust: bool,
+    /// The device's UUID as `GL_EXT_memory_object` gives it (`GL_DEVICE_UUID_EXT`, 16
+    /// bytes in hex), where the context has that extension: how the NVML meter finds the GPU
+    /// that renders when its PCI address is not visible (a GPU in a VM).
+    pub device_uuid: Option<String>,
 }
 
 /// How the GPU unit reached its EGL display.
@@ -399,6 +403,13 @@ impl fmt::Display for GlInfo {
             }
         )?;
         writeln!(f, "robust context:    {}", yn(self.robust))?;
+        writeln!(
+            f,
+            "device UUID:       {}",
+            self.device_uuid
+                .as_deref()
+                .unwrap_or("unknown (no GL_EXT_memory_object)")
+        )?;
         writeln!(f, "shader float64:    {}", yn(self.fp64))?;
         if self.perturbed {
             writeln!(f, "perturbed:         yes (float32 division, reciprocal and normalize off by one ulp)")?;
@@ -865,7 +876,38 @@ fn describe(o: &Opened, cands: &[Candidate], k: usize, api: GlApi) -> GlInfo {
     // SAFETY: the context is current.
     info.timer = unsafe { timer_kind(&o.gl, &o.display, &info) };
     info.timer_query = info.timer != TimerKind::None;
+    // SAFETY: as above.
+    info.device_uuid = unsafe { device_uuid(&o.gl, &o.display) };
     info
+}
+
+/// `GL_DEVICE_UUID_EXT` of device 0 (`glGetUnsignedBytei_vEXT`, `GL_EXT_memory_object`)
+/// as 32 hex digits, or `None` without the extension or where the query fails.
+///
+/// # Safety
+/// `gl` current, loaded from `display`.
+unsafe fn device_uuid(gl: &glow::Context, display: &Display) -> Option<String> {
+    const DEVICE_UUID_EXT: u32 = 0x9597;
+    if !gl.supported_extensions().contains("GL_EXT_memory_object") {
+        return None;
+    }
+    type GetUnsignedBytei = unsafe extern "system" fn(u32, u32, *mut u8);
+    let p = display.get_proc_address(c"glGetUnsignedBytei_vEXT");
+    if p.is_null() {
+        return None;
+    }
+    // SAFETY: EGL gave this address for glGetUnsignedBytei_vEXT,
+    // `void (GLenum, GLuint, GLubyte *)`; GL_DEVICE_UUID_EXT writes 16 bytes (GL_UUID_SIZE_EXT).
+    let get = unsafe { std::mem::transmute::<*const std::ffi::c_void, GetUnsignedBytei>(p) };
+    let mut uuid = [0u8; 16];
+    unsafe {
+        while gl.get_error() != glow::NO_ERROR {}
+        get(DEVICE_UUID_EXT, 0, uuid.as_mut_ptr());
+        if gl.get_error() != glow::NO_ERROR {
+            return None;
+        }
+    }
+    (uuid != [0; 16]).then(|| uuid.iter().map(|b| format!("{b:02x}")).collect())
 }
 
 /// A current context on one device, before its limits are checked.
@@ -1157,6 +1199,7 @@ fn query_info(gl: &glow::Context, api: GlApi) -> GlInfo {
             float_blend: float_blend(es, &has),
             timer: TimerKind::None,
             robust: false,
+            device_uuid: None,
         }
     }
 }

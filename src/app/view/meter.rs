@@ -4,7 +4,8 @@
 //! status shows the mean power over the last [`WINDOW`] and that energy divided by the frames
 //! finished in it. Like the thesis' battery readings this is the whole machine's (or the
 //! package's, for RAPL) energy while the viewer renders continuously, not one frame's in
-//! isolation. The integration is the bench's ([`energy::total`]): all meters or none.
+//! isolation. The viewer sums every meter read ([`energy::total`]: all meters or none);
+//! the bench charges each cell by domain instead ([`energy::domain`]).
 
 use crate::energy::{self, Meter, Trace};
 use std::collections::VecDeque;
@@ -98,7 +99,6 @@ impl PowerWindow {
             .iter()
             .enumerate()
             .map(|(k, m)| Trace {
-                meter: m.name().to_string(),
                 readings: self
                     .hist
                     .iter()
@@ -109,6 +109,7 @@ impl PowerWindow {
                         )
                     })
                     .collect(),
+                ..Trace::of(&**m)
             })
             .collect();
         let e = energy::total(&traces)?;
@@ -140,6 +141,13 @@ mod tests {
                 "rapl"
             }
         }
+        fn domain(&self) -> crate::energy::Domain {
+            crate::energy::Domain::CpuPackage
+        }
+        fn update_period(&self) -> Option<std::time::Duration> {
+            None
+        }
+        fn set_update_period(&mut self, _: Option<std::time::Duration>) {}
         fn describe(&self) -> String {
             "fake".into()
         }
