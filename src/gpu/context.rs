@@ -17,6 +17,7 @@
 //! device gives it and ES otherwise (the default).
 
 use crate::base::error::{Error, Result};
+use crate::gpu::probe::Exactness;
 use glow::HasContext;
 use glutin::api::egl::{context::PossiblyCurrentContext, device::Device, display::Display};
 use glutin::config::{Api, ConfigSurfaceTypes, ConfigTemplateBuilder};
@@ -118,6 +119,53 @@ pub fn software_renderer(renderer: &str) -> bool {
         .any(|s| r.contains(s))
 }
 
+/// The profile of a context, as it reports it (`GL_CONTEXT_PROFILE_MASK` in desktop GL;
+/// an OpenGL ES context has none).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ContextProfile {
+    /// `GL_CONTEXT_CORE_PROFILE_BIT`.
+    Core,
+    /// `GL_CONTEXT_COMPATIBILITY_PROFILE_BIT`.
+    Compatibility,
+    /// OpenGL ES.
+    Es,
+    /// A desktop context whose mask has neither bit (the value it gave).
+    Unreported(i32),
+}
+
+impl ContextProfile {
+    /// The profile of the current context (`es`: an OpenGL ES context).
+    ///
+    /// # Safety
+    /// `gl` must be current.
+    unsafe fn query(gl: &glow::Context, es: bool) -> ContextProfile {
+        if es {
+            return ContextProfile::Es;
+        }
+        let mask = unsafe { gl.get_parameter_i32(glow::CONTEXT_PROFILE_MASK) };
+        // Older than 3.2, the query is an error and the mask 0.
+        while unsafe { gl.get_error() } != glow::NO_ERROR {}
+        match mask as u32 {
+            m if m & glow::CONTEXT_CORE_PROFILE_BIT != 0 => ContextProfile::Core,
+            m if m & glow::CONTEXT_COMPATIBILITY_PROFILE_BIT != 0 => ContextProfile::Compatibility,
+            _ => ContextProfile::Unreported(mask),
+        }
+    }
+}
+
+impl fmt::Display for ContextProfile {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            ContextProfile::Core => write!(f, "core"),
+            ContextProfile::Compatibility => write!(f, "compatibility"),
+            ContextProfile::Es => write!(f, "OpenGL ES"),
+            ContextProfile::Unreported(m) => {
+                write!(f, "not reported (GL_CONTEXT_PROFILE_MASK {m:#x})")
+            }
+        }
+    }
+}
+
 /// What `wattcast info` prints about the GPU unit.
 #[derive(Clone, Debug)]
 pub struct GlInfo {
@@ -159,6 +207,8 @@ pub struct GlInfo {
     pub early_fragment_tests: bool,
     /// An OpenGL ES context (`--gl es`, or `auto` where the device has no core profile).
     pub es: bool,
+    /// The context's profile, as it reports it (not read from `GL_VERSION`).
+    pub profile: ContextProfile,
     /// The shaders are built with perturbed division ([`Selection::perturb`]).
     pub perturbed: bool,
     /// Occlusion queries count samples (`GL_SAMPLES_PASSED`, desktop GL); ES has only
@@ -180,6 +230,10 @@ pub struct GlInfo {
     /// 10 in OpenGL ES but 23 in desktop GL ([`crate::gpu::GpuSession::mediump_bits`]
     /// measures).
     pub float_bits: Option<(i32, i32)>,
+    /// Whether float32 division, reciprocal, `sqrt` and `normalize` and float64 division and
+    /// `sqrt` give the CPU's bits on the probe's hard cases (`glsl/probe_exact.frag`): run by
+    /// the session once its context is open ([`crate::gpu::probe::run`]).
+    pub exactness: Exactness,
 }
 
 impl GlInfo {
@@ -190,12 +244,25 @@ impl GlInfo {
         self.fp64 && std::env::var_os("WATTCAST_GPU_FP32_RAYS").is_none()
     }
 
-    /// Whether the GPU's frames are the CPU's bit for bit, ids and depths: on Mesa's
-    /// llvmpipe (correctly rounded division, denormals kept, `precise` honoured) with
-    /// float64 rays and unperturbed shaders. Elsewhere they agree within the float error
-    /// bound of `study::accuracy::agreement`.
+    /// Whether the GPU's frames are the CPU's bit for bit, ids and depths: the bit-exactness
+    /// probe found every operation it checks correctly rounded ([`GlInfo::exactness`]; the
+    /// passes' `DIV`, `RCP` and `NORMALIZE`, so perturbed shaders are not), and the rays are
+    /// computed in float64. Elsewhere they agree within the float error bound of
+    /// `study::accuracy::agreement`.
     pub fn bit_exact(&self) -> bool {
-        self.renderer.contains("llvmpipe") && self.fp64_rays() && !self.perturbed
+        self.exactness.exact() && self.fp64_rays()
+    }
+
+    /// Why the frames are not the CPU's bit for bit ([`GlInfo::bit_exact`]), or `None`.
+    pub fn why_not_bit_exact(&self) -> Option<String> {
+        if !self.exactness.exact() {
+            return Some("the bit-exactness probe does not say exact".into());
+        }
+        match (self.fp64, self.fp64_rays()) {
+            (false, _) => Some("float32 ray generation (no shader float64)".into()),
+            (true, false) => Some("float32 ray generation (WATTCAST_GPU_FP32_RAYS)".into()),
+            _ => None,
+        }
     }
 
     /// The largest image (width, height) the passes can render: every render target is a
@@ -276,6 +343,7 @@ impl fmt::Display for GlInfo {
             }
         )?;
         writeln!(f, "GL vendor:         {}", self.vendor)?;
+        writeln!(f, "GL profile:        {}", self.profile)?;
         writeln!(f, "GLSL version:      {}", self.glsl_version)?;
         writeln!(f, "max texture size:  {}", self.max_texture_size)?;
         writeln!(
@@ -296,7 +364,19 @@ impl fmt::Display for GlInfo {
                 "float precision:   highp {high} bits, mediump {medium} bits (as reported)"
             )?;
         }
-        write!(f, "early frag tests:  {}", yn(self.early_fragment_tests))
+        writeln!(f, "early frag tests:  {}", yn(self.early_fragment_tests))?;
+        writeln!(
+            f,
+            "bit-exact probe:   {} (glsl/probe_exact.frag)",
+            self.exactness
+        )?;
+        for e in self.exactness.examples() {
+            writeln!(f, "  first off:       {e}")?;
+        }
+        match self.why_not_bit_exact() {
+            None => write!(f, "CPU bit for bit:   yes"),
+            Some(why) => write!(f, "CPU bit for bit:   no: {why}"),
+        }
     }
 }
 
@@ -648,6 +728,7 @@ fn query_info(gl: &glow::Context, api: GlApi) -> GlInfo {
             gl_version,
             gl: v,
             es,
+            profile: ContextProfile::query(gl, es),
             perturbed: false,
             max_texture_size: gl.get_parameter_i32(glow::MAX_TEXTURE_SIZE).max(0) as u32,
             max_renderbuffer_size: gl.get_parameter_i32(glow::MAX_RENDERBUFFER_SIZE).max(0) as u32,
@@ -666,6 +747,7 @@ fn query_info(gl: &glow::Context, api: GlApi) -> GlInfo {
             software: false,
             pci_bus_id: None,
             float_bits: float_bits(gl),
+            exactness: Exactness::NotProbed,
         }
     }
 }

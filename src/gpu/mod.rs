@@ -31,6 +31,7 @@
 pub mod context;
 pub mod layout;
 pub mod passes;
+pub mod probe;
 pub mod program;
 pub mod raster;
 mod upload;
@@ -343,8 +344,17 @@ impl GpuSession {
         Self::from_context(GlContext::open_with(sel)?)
     }
 
-    fn from_context(ctx: GlContext) -> Result<GpuSession> {
+    /// The session on `ctx`, whose bit-exactness is measured first ([`probe::run`], stored
+    /// in [`GlInfo::exactness`]).
+    fn from_context(mut ctx: GlContext) -> Result<GpuSession> {
         let progs = Programs::new(&ctx.gl)?;
+        let t0 = std::time::Instant::now();
+        ctx.info.exactness = probe::run(&ctx.gl, &ctx.info, progs.vao);
+        log::debug!(
+            "bit-exactness probe: {} ({:.1} ms)",
+            ctx.info.exactness,
+            t0.elapsed().as_secs_f64() * 1e3
+        );
         Ok(GpuSession {
             progs,
             targets: None,

@@ -394,7 +394,7 @@ unsafe fn new_target(gl: &glow::Context, w: u32, h: u32, f: TexFormat) -> Result
 
 /// # Safety
 /// Object creation on the current context; `colors` and `depth` of one size.
-unsafe fn new_fbo(
+pub(super) unsafe fn new_fbo(
     gl: &glow::Context,
     colors: &[glow::Texture],
     depth: Option<(u32, glow::Renderbuffer)>,
@@ -733,7 +733,7 @@ fn f64_words(x: f64) -> [u32; 2] {
 ///
 /// # Safety
 /// A program and framebuffer must be bound.
-unsafe fn quad(gl: &glow::Context, vao: glow::VertexArray) {
+pub(super) unsafe fn quad(gl: &glow::Context, vao: glow::VertexArray) {
     unsafe {
         gl.bind_vertex_array(Some(vao));
         gl.draw_arrays(glow::TRIANGLE_STRIP, 0, 4);
@@ -757,7 +757,7 @@ pub fn gl_check(gl: &glow::Context, what: &str) -> Result<()> {
 ///
 /// # Safety
 /// `fbo` must be complete with such an attachment of `w` x `h`, and `out` its size.
-unsafe fn read_pixels(
+pub(super) unsafe fn read_pixels(
     gl: &glow::Context,
     (fbo, attachment): (glow::Framebuffer, u32),
     (w, h): (u32, u32),

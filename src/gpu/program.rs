@@ -42,6 +42,7 @@ pub const SOURCES: &[(&str, &str)] = glsl_files![
     "trace_kd_shortstack.frag",
     "trace_bvh_ordered.frag",
     "probe_mediump.frag",
+    "probe_exact.frag",
 ];
 
 fn source_number(name: &str) -> Option<usize> {
