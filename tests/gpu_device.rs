@@ -11,6 +11,38 @@ fn text(b: &[u8]) -> String {
     String::from_utf8_lossy(b).into_owned()
 }
 
+/// The device number a line of `info --devices` starts with ("#3 ...: ").
+fn device_number(line: &str) -> Option<usize> {
+    line.strip_prefix('#')?.split(' ').next()?.parse().ok()
+}
+
+/// `info --devices` lists every device, in EGL's order, on at least one line each (one per
+/// API tried; how many is the driver's business): the lines' device numbers run 0, 1, ...
+/// with none left out. The session's device `used` is among them, each of its lines saying
+/// whether it is software as the session found, one of them naming its renderer.
+fn check_listing(list: &str, used: &str, software: bool, renderer: &str) {
+    let numbers: Vec<usize> = list
+        .lines()
+        .map(|l| device_number(l).unwrap_or_else(|| panic!("a line names no device: {l}")))
+        .collect();
+    let mut devices = numbers.clone();
+    devices.dedup();
+    assert!(!devices.is_empty(), "{list}");
+    assert_eq!(devices, (0..devices.len()).collect::<Vec<_>>(), "{list}");
+    let mine: Vec<&str> = list
+        .lines()
+        .filter(|l| l.starts_with(&format!("{used}: ")))
+        .collect();
+    assert!(!mine.is_empty(), "{used} is not listed: {list}");
+    let kind = if software { "software" } else { "hardware" };
+    assert!(
+        mine.iter()
+            .all(|l| l.starts_with(&format!("{used}: {kind}; "))),
+        "{list}"
+    );
+    assert!(mine.iter().any(|l| l.contains(renderer)), "{list}");
+}
+
 #[test]
 fn devices_are_listed_picked_and_software_refused_when_asked() {
     with_gpu(|gpu| {
@@ -19,15 +51,7 @@ fn devices_are_listed_picked_and_software_refused_when_asked() {
         let out = wattcast(&["info", "--devices"]);
         assert!(out.status.success(), "{}", text(&out.stderr));
         let list = text(&out.stdout);
-        assert!(
-            list.lines().count() >= 1 && list.contains(&renderer),
-            "{list}"
-        );
-        assert!(list.starts_with("#0 "), "{list}");
-        assert_eq!(
-            list.contains("software;"),
-            software || list.lines().count() > 1
-        );
+        check_listing(&list, &gpu.info().egl_device, software, &renderer);
 
         let picked = wattcast(&["info", "--gpu-device", "0"]);
         assert!(picked.status.success(), "{}", text(&picked.stderr));
@@ -113,9 +137,12 @@ fn gl_api_is_chosen_listed_and_checked() {
         let info = text(&es.stdout);
         assert!(info.contains("GL version:        OpenGL ES 3"), "{info}");
         assert!(info.contains("shader float64:    no"), "{info}");
+        assert!(info.contains("GL profile:        OpenGL ES"), "{info}");
+        // The profile as the context reports it (GL_CONTEXT_PROFILE_MASK), whatever its
+        // GL_VERSION says ("4.5 (Core Profile) Mesa ...", "4.6.0 NVIDIA ...").
         let core = wattcast(&["info", "--gl", "core"]);
         assert!(
-            text(&core.stdout).contains("Core Profile"),
+            text(&core.stdout).contains("GL profile:        core\n"),
             "{}",
             text(&core.stdout)
         );

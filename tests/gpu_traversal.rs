@@ -20,12 +20,14 @@ use wattcast::accel::bvh::Bvh;
 use wattcast::accel::kdtree::KdTree;
 use wattcast::accel::{self, BuildParams, Kind};
 use wattcast::base::camera::{Camera, RayGen};
+use wattcast::base::geom::MISS;
 use wattcast::base::output::Frame;
+use wattcast::base::reference::Ray64;
 use wattcast::gpu::layout::bvh::BvhWalk;
 use wattcast::gpu::layout::texels::TexLayout;
 use wattcast::gpu::{BvhTraversal, GpuOptions, GpuTarget, KdTraversal};
 use wattcast::scene::Mesh;
-use wattcast::study::accuracy::agreement;
+use wattcast::study::accuracy::{agreement, verdict, Verdict};
 
 fn cpu_frame(mesh: &Mesh, kind: Kind, c: &RayGen) -> Frame {
     let pool = wattcast::cpu::pool(None).unwrap();
@@ -177,23 +179,51 @@ fn the_shaders_count_what_their_cpu_decoders_count() {
         let fb = s
             .render(&mesh, GpuTarget::Bvh(&bvh), &c, &ordered())
             .unwrap();
+        let exact = s.info().bit_exact();
+        let (mut differ, mut counts_equal, mut answers) = (0, 0, 0);
         for j in 0..48 {
             for i in 0..48 {
                 let k = (j * 48 + i) as usize;
                 let ray = c.ray(i, j);
                 let (hk, ck) = kp.intersect_short_stack(l, &ray, 2560);
                 let (hb, cb) = bp.intersect(l, &ray, 2560);
-                // The decoders are the shaders' arithmetic on the CPU's rays: where the
-                // session is not bit-exact (float32 rays, perturbed division) the counts
-                // are another ray's, and the ids are checked by the agreement tests.
-                if !s.info().bit_exact() {
+                if exact {
+                    assert_eq!(fk.frame.cost[k] as u64, ck, "kd pixel ({i}, {j})");
+                    assert_eq!(fb.frame.cost[k] as u64, cb, "bvh pixel ({i}, {j})");
+                    assert_eq!(fk.frame.prim[k], hk.map_or(MISS, |h| h.prim));
+                    assert_eq!(fb.frame.prim[k], hb.map_or(MISS, |h| h.prim));
                     continue;
                 }
-                assert_eq!(fk.frame.cost[k] as u64, ck, "kd pixel ({i}, {j})");
-                assert_eq!(fb.frame.cost[k] as u64, cb, "bvh pixel ({i}, {j})");
-                assert_eq!(fk.frame.prim[k], hk.map_or(u32::MAX, |h| h.prim));
-                assert_eq!(fb.frame.prim[k], hb.map_or(u32::MAX, |h| h.prim));
+                // Not bit-exact (float32 rays, perturbed division, a GPU that rounds
+                // otherwise): the decoders are the shaders' arithmetic on the CPU's rays,
+                // the GPU's rays may differ from them in the last bits, so the ids are
+                // judged by the agreement rule and the counts compared in total.
+                let r64 = Ray64::from_ray(&ray);
+                for (f, h, cost) in [(&fk.frame, hk, ck), (&fb.frame, hb, cb)] {
+                    let got = (f.prim[k] != MISS).then(|| (f.prim[k], f.depth[k]));
+                    let v = verdict(&mesh, &r64, h.map(|h| (h.prim, h.t)), got);
+                    differ += (v == Verdict::Differs) as usize;
+                    counts_equal += (f.cost[k] as u64 == cost) as usize;
+                    answers += 1;
+                }
             }
+        }
+        if !exact {
+            eprintln!(
+                "not bit-exact ({}): {differ} of {answers} ids differ from the decoders' by the agreement rule, {counts_equal} counts equal",
+                s.info().why_not_bit_exact().unwrap_or_default()
+            );
+            // As check_frame (tests/gpu.rs) allows float32 rays: none at 48 x 48.
+            assert!(
+                differ <= answers / 20_000,
+                "{differ} of {answers} ids differ"
+            );
+            // A count changes only where a ray a last bit off the CPU's passes a split
+            // plane or box face on the other side: rare.
+            assert!(
+                counts_equal * 100 >= answers * 99,
+                "{counts_equal} of {answers} counts equal"
+            );
         }
     });
 }
