@@ -15,7 +15,7 @@ fn a_lost_context_fails_its_cell_and_later_cells_run_on_a_new_one() {
         let t = tempfile::tempdir().unwrap();
         let out = t.path().join("run");
         // One frame per cell, no warm-up: the second GPU cell's frame is GPU frame 2.
-        let o = Command::new(env!("CARGO_BIN_EXE_wattcast"))
+        let o = Command::new(common::bin())
             .args([
                 "bench",
                 "--scenes",

@@ -6,6 +6,8 @@
 //! `WATTCAST_BLESS=1 cargo test --test golden` after a deliberate change, and look at the
 //! images before committing them.
 
+mod common;
+
 use std::path::PathBuf;
 use wattcast::accel::{self, BuildParams, Kind};
 use wattcast::base::camera::Camera;
@@ -15,11 +17,7 @@ use wattcast::scene;
 /// `tests/golden` of the checkout, or of `WATTCAST_TEST_ROOT` (a GPU bundle's folder: the
 /// bundle's tests run on machines without the build tree).
 fn golden_dir() -> PathBuf {
-    std::env::var_os("WATTCAST_TEST_ROOT")
-        .filter(|p| !p.is_empty())
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")))
-        .join("tests/golden")
+    common::root().join("tests/golden")
 }
 
 #[test]

@@ -194,22 +194,28 @@ fn check_frame(info: &GlInfo, mesh: &Mesh, c: &RayGen, cpu: &Frame, f: &GpuFrame
         f.passes, f.wall_ms
     );
     assert_eq!(f.unfinished, 0, "{what}");
-    assert!(a.share() >= 0.9999, "{what}: {a}");
+    // At most one pixel in 10,000 (rounded up to whole pixels: at 64x64, softpipe's size in
+    // tools/test, one of 4096) may differ, in id or in grey level.
+    let rate = a.pixels.div_ceil(10_000);
+    assert!(a.pixels - a.same - a.same_surface <= rate, "{what}: {a}");
     // Float32 ray generation (no float64: ES; or perturbed) gives rays a last bit off the
     // CPU's: a ray that passes a triangle's edge within that may see another triangle, a
     // difference of rays, not of intersections (measured: 1 pixel of 65536 on the dragon at
-    // 256x256 in ES perturbed). With float64 rays, none.
-    // One in 10,000 pixels, rounded up: at 64x64 (softpipe in tools/test) one pixel may
-    // differ (measured there: 1 of 4096 on the toys' grid, ES perturbed).
+    // 256x256 in ES perturbed on llvmpipe, 1 of 4096 on the toys' grid at 64x64 on
+    // softpipe). With float64 rays, none.
     let allowed = match info.fp64_rays() {
         true => 0,
-        false => a.pixels.div_ceil(10_000),
+        false => rate,
     };
     assert!(a.differs <= allowed, "{what}: {a}");
     if info.bit_exact() {
-        assert!(a.bit_share() >= 0.9999, "{what}: {a}");
+        assert!(a.pixels - a.bit_equal <= rate, "{what}: {a}");
     }
-    assert!(g >= 0.9999, "{what}: grey levels agree on {g}");
+    let grey_off = ((1.0 - g) * a.pixels as f64).round() as usize;
+    assert!(
+        grey_off <= rate,
+        "{what}: grey levels agree on {g} ({grey_off} pixels off)"
+    );
 }
 
 /// "core" or "es", and "perturbed": the profile a session runs in.
@@ -468,6 +474,52 @@ fn small_iteration_budgets_give_the_same_frame_in_more_passes() {
                 assert_eq!(a.frame.rgba, b.frame.rgba);
                 assert_eq!(a.frame.cost, b.frame.cost);
             }
+        }
+    });
+}
+
+/// A pass time limit of 0 ms (every pass over it) halves the iterations after every pass
+/// down to 1: the same frame, bit for bit, in more passes; with `--no-resume` nothing is
+/// split. On a software renderer the default limit is none, so the default frames are the
+/// thesis' passes.
+#[test]
+fn a_pass_time_limit_splits_passes_into_the_same_frame() {
+    use wattcast::gpu::PassLimit;
+    with_gpu(|s| {
+        let mesh = bunny4();
+        let built = Built::new(&mesh);
+        let c = cam(&mesh, 40, 40, 45.0);
+        for kind in [Kind::Grid, Kind::Kd, Kind::Bvh] {
+            let a = s
+                .render(&mesh, built.target(kind), &c, &with_iters(64))
+                .unwrap();
+            let limited = GpuOptions {
+                pass_limit: PassLimit::Ms(0.0),
+                ..with_iters(64)
+            };
+            let b = s.render(&mesh, built.target(kind), &c, &limited).unwrap();
+            eprintln!(
+                "{}: {} passes, {} with a 0 ms limit ({} splits)",
+                kind.name(),
+                a.passes,
+                b.passes,
+                b.pass_splits
+            );
+            if s.info().software {
+                assert_eq!(a.pass_splits, 0, "{}: no limit on software", kind.name());
+            }
+            assert!(b.pass_splits > 0 && b.passes > a.passes, "{}", kind.name());
+            assert_eq!((a.unfinished, b.unfinished), (0, 0));
+            assert_eq!(a.frame.prim, b.frame.prim);
+            assert_eq!(a.frame.depth, b.frame.depth);
+            assert_eq!(a.frame.rgba, b.frame.rgba);
+            assert_eq!(a.frame.cost, b.frame.cost);
+            let one = GpuOptions {
+                resume: false,
+                ..limited
+            };
+            let f = s.render(&mesh, built.target(kind), &c, &one).unwrap();
+            assert_eq!((f.passes, f.pass_splits), (1, 0), "{}", kind.name());
         }
     });
 }

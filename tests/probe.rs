@@ -95,7 +95,7 @@ fn info_prints_the_probes_answer() {
     common::with_gpu_as(&sel, |gpu| {
         let info = gpu.info().clone();
         let run = |perturb: &str| {
-            let out = std::process::Command::new(env!("CARGO_BIN_EXE_wattcast"))
+            let out = std::process::Command::new(common::bin())
                 .arg("info")
                 .env("WATTCAST_GPU_PERTURB", perturb)
                 .env("RUST_LOG", "error")

@@ -56,7 +56,7 @@ fn bench(out: &Path, configs: &str, check_every: u64, delay_ms: Option<f64>) -> 
         "--out",
         out.to_str().unwrap(),
     ];
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_wattcast"));
+    let mut cmd = Command::new(common::bin());
     cmd.args(args).env("RUST_LOG", "error");
     match delay_ms {
         Some(d) => cmd.env("WATTCAST_TEST_READBACK_DELAY_MS", d.to_string()),

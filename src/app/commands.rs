@@ -443,6 +443,10 @@ fn gpu_options(a: &RenderArgs, job: &Job) -> Result<GpuOptions> {
         max_passes: a.gpu.max_passes,
         resume: !a.gpu.no_resume,
         query_lag: a.gpu.query_lag,
+        pass_limit: a
+            .gpu
+            .pass_ms_limit
+            .map_or(crate::gpu::PassLimit::Auto, crate::gpu::PassLimit::Ms),
         intersect: job.params.intersect,
         // No shading pass when only ids, depths or costs are written.
         shade: a.faithful
@@ -512,6 +516,7 @@ fn render_gpu(job: &Job, report: &mut Value) -> Result<Frame> {
             "renderer": gpu.renderer(),
             "passes": f.passes,
             "idle_passes": f.idle_passes,
+            "pass_splits": f.pass_splits,
             "unfinished": f.unfinished,
             "repeat": job.a.repeat,
             "frame_ms": f.frame_ms,
@@ -536,6 +541,8 @@ struct Repeated {
     frame: Frame,
     passes: u32,
     idle_passes: u32,
+    /// Passes after which the iterations were halved (`--pass-ms-limit`).
+    pass_splits: u32,
     unfinished: u64,
 }
 
@@ -575,6 +582,7 @@ fn fastest_gpu(
         frame: last.frame,
         passes: last.passes,
         idle_passes: last.idle_passes,
+        pass_splits: last.pass_splits,
         unfinished: last.unfinished,
     })
 }

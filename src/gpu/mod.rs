@@ -118,6 +118,40 @@ pub struct GpuOptions {
     /// ends: [`GpuFrame::frame`] has no pixels and `readback_ms` is 0 (bench reads back only
     /// the frames it checks, `--check-every`).
     pub read_back: bool,
+    /// The longest a traversal pass may take before the passes after it run fewer loop
+    /// iterations (`--pass-ms-limit`), so that no draw outlasts a display driver's watchdog
+    /// (Windows' is 2 s): [`PassLimit`].
+    pub pass_limit: PassLimit,
+}
+
+/// How long one traversal pass may run ([`GpuOptions::pass_limit`]). A pass is timed from
+/// the previous occlusion count read to its own (with `--query-lag 0` the pass and its mark
+/// pass alone). A pass over the limit halves the iterations of every pass after it (down
+/// to 1), so that later passes stay under it; the frame is the same, since each pass
+/// resumes where the last stopped, in more passes. Not with `--no-resume` (one pass only,
+/// the thesis' measurement): there a pass over the limit is only reported.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub enum PassLimit {
+    /// [`PassLimit::HARDWARE_MS`] on a hardware renderer; none on a software one, which
+    /// has no watchdog (llvmpipe's frames keep the thesis' iterations per pass).
+    #[default]
+    Auto,
+    /// This many milliseconds, on any renderer.
+    Ms(f64),
+}
+
+impl PassLimit {
+    /// The automatic limit on hardware: half of Windows' 2 s display watchdog (TDR).
+    pub const HARDWARE_MS: f64 = 1000.0;
+
+    /// The limit in force on a renderer that is `software` or not, if any.
+    pub fn ms(self, software: bool) -> Option<f64> {
+        match (self, software) {
+            (PassLimit::Ms(ms), _) => Some(ms),
+            (PassLimit::Auto, false) => Some(PassLimit::HARDWARE_MS),
+            (PassLimit::Auto, true) => None,
+        }
+    }
 }
 
 /// The float precision of the traversal shaders' intersection tests (`--gpu-precision`).
@@ -212,6 +246,7 @@ impl Default for GpuOptions {
             query_lag: 0,
             precision: FloatPrecision::Highp,
             read_back: true,
+            pass_limit: PassLimit::Auto,
         }
     }
 }
@@ -271,6 +306,9 @@ pub struct GpuFrame {
     /// Passes issued after the last ray finished, before its count was read (only with a
     /// [`GpuOptions::query_lag`]); they run no fragment.
     pub idle_passes: u32,
+    /// Traversal passes after which the iterations per pass were halved, each having taken
+    /// longer than the [`GpuOptions::pass_limit`] (0 in a frame whose passes stayed under it).
+    pub pass_splits: u32,
     /// Rays still active after the last pass (cut off by `--no-resume` or `--max-passes`):
     /// their pixels hold the closest hit found so far, or a miss. Where the occlusion query
     /// counts samples (desktop GL) this is the last query's count; on OpenGL ES, whose query
@@ -860,6 +898,19 @@ impl Drop for GpuSession {
             }
             self.progs.delete(gl);
         }
+    }
+}
+
+#[cfg(test)]
+mod pass_limit_tests {
+    use super::PassLimit;
+
+    #[test]
+    fn the_automatic_limit_applies_to_hardware_only() {
+        assert_eq!(PassLimit::Auto.ms(false), Some(PassLimit::HARDWARE_MS));
+        assert_eq!(PassLimit::Auto.ms(true), None);
+        assert_eq!(PassLimit::Ms(5.0).ms(true), Some(5.0));
+        assert_eq!(PassLimit::Ms(0.0).ms(false), Some(0.0));
     }
 }
 

@@ -1026,6 +1026,52 @@ fn occlusion_target(info: &GlInfo) -> u32 {
     }
 }
 
+/// The pass time limit of one frame ([`crate::gpu::PassLimit`]): the time from one
+/// occlusion count read to the next, and the iterations for the passes issued after it.
+struct PassClock {
+    limit_ms: Option<f64>,
+    /// Passes may be split (resume is on: a split pass is finished by the next).
+    resume: bool,
+    last: std::time::Instant,
+    /// Times the iterations were halved.
+    splits: u32,
+    warned: bool,
+}
+
+impl PassClock {
+    fn new(limit_ms: Option<f64>, resume: bool) -> PassClock {
+        PassClock {
+            limit_ms,
+            resume,
+            last: std::time::Instant::now(),
+            splits: 0,
+            warned: false,
+        }
+    }
+
+    /// After a count was read: the iterations of the passes issued next, `iters` halved
+    /// (down to 1) where the pass just counted took longer than the limit.
+    fn next_iters(&mut self, iters: i32) -> i32 {
+        let ms = self.last.elapsed().as_secs_f64() * 1e3;
+        self.last = std::time::Instant::now();
+        let Some(limit) = self.limit_ms.filter(|&l| ms > l) else {
+            return iters;
+        };
+        if !self.resume || iters <= 1 {
+            if !self.warned {
+                log::warn!(
+                    "a traversal pass took {ms:.0} ms, over the pass time limit of {limit:.0} ms, and cannot be split ({})",
+                    if self.resume { "1 iteration a pass already" } else { "--no-resume: one pass only" }
+                );
+                self.warned = true;
+            }
+            return iters;
+        }
+        self.splits += 1;
+        (iters / 2).max(1)
+    }
+}
+
 /// The 8-bit stencil value at which active rays are renumbered before it wraps.
 const STENCIL_WRAP: i32 = 255;
 
@@ -1054,11 +1100,14 @@ pub fn cast(
         let active = if visible { w as u64 * h as u64 } else { 0 };
         let run = p.traverse(c, opts, &queries, active);
         queries.delete(gl);
-        let Passes {
-            needed: passes,
-            idle: idle_passes,
-            active,
-        } = run?;
+        let (
+            Passes {
+                needed: passes,
+                idle: idle_passes,
+                active,
+            },
+            pass_splits,
+        ) = run?;
         // Shading (skipped when only ids, depths or costs are wanted).
         if let (true, Some(normals)) = (opts.shade && visible, c.normals) {
             p.shade(normals, c.tex_width)?;
@@ -1088,6 +1137,7 @@ pub fn cast(
             read_back: opts.read_back,
             passes,
             idle_passes,
+            pass_splits,
             unfinished,
             unfinished_px,
             gpu_ms,
@@ -1255,9 +1305,10 @@ impl Pipeline<'_> {
         opts: &GpuOptions,
         queries: &Queries,
         active: u64,
-    ) -> Result<Passes> {
+    ) -> Result<(Passes, u32)> {
         let gl = self.gl;
-        let iters = opts.iters_per_pass.clamp(1, i32::MAX as u32) as i32;
+        let mut iters = opts.iters_per_pass.clamp(1, i32::MAX as u32) as i32;
+        let mut limit = PassClock::new(opts.pass_limit.ms(self.info.software), opts.resume);
         let max_passes = if opts.resume {
             opts.max_passes.max(1)
         } else {
@@ -1289,9 +1340,10 @@ impl Pipeline<'_> {
             ring.read(unsafe {
                 gl.get_query_parameter_u32(queries.get(ring.read), glow::QUERY_RESULT)
             } as u64);
+            iters = limit.next_iters(iters);
         }
         unsafe { gl.disable(glow::STENCIL_TEST) };
-        Ok(ring.passes())
+        Ok((ring.passes(), limit.splits))
     }
 
     /// Traversal pass number `pass` (reading set `pass % 2`, writing the other): only rays

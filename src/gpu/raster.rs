@@ -247,6 +247,7 @@ pub fn draw(
             read_back,
             passes: 1,
             idle_passes: 0,
+            pass_splits: 0,
             unfinished: 0,
             unfinished_px: Vec::new(),
             gpu_ms,

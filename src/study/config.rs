@@ -434,6 +434,20 @@ pub struct GpuArgs {
     /// frame; up to that many idle passes run after the last ray finishes.
     #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u32).range(0..=MAX_QUERY_LAG as i64))]
     pub query_lag: u32,
+    /// GPU: the longest one traversal pass may take, in milliseconds, before the passes
+    /// after it run half the loop iterations (the same frame in more passes), so that no
+    /// draw outlasts a display driver's watchdog. Default: 1000 on a hardware renderer,
+    /// none on a software one.
+    #[arg(long, value_parser = pass_ms)]
+    pub pass_ms_limit: Option<f64>,
+}
+
+/// `--pass-ms-limit`: a finite number of milliseconds, 0 or more.
+fn pass_ms(s: &str) -> std::result::Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v >= 0.0 => Ok(v),
+        _ => Err(format!("'{s}': expected milliseconds, a number 0 or more")),
+    }
 }
 
 /// The most passes `--query-lag` may keep queued.
@@ -448,6 +462,7 @@ impl Default for GpuArgs {
             no_resume: false,
             gpu_traversal: vec![GpuTraversal::Thesis],
             query_lag: 0,
+            pass_ms_limit: None,
         }
     }
 }
