@@ -16,26 +16,10 @@ fn a_lost_context_fails_its_cell_and_later_cells_run_on_a_new_one() {
         let out = t.path().join("run");
         // One frame per cell, no warm-up: the second GPU cell's frame is GPU frame 2.
         let o = Command::new(common::bin())
-            .args([
-                "bench",
-                "--scenes",
-                "triangle",
-                "--configs",
-                "gpu-grid,gpu-kd,gpu-bvh,opengl",
-                "--sizes",
-                "16",
-                "--frames",
-                "1",
-                "--warmup",
-                "0",
-                "--idle",
-                "0",
-                "--meter",
-                "none",
-                "--no-figures",
-                "--out",
-                out.to_str().unwrap(),
-            ])
+            .args(["bench", "--scenes", "triangle"])
+            .args(["--configs", "gpu-grid,gpu-kd,gpu-bvh,opengl"])
+            .args(common::TINY_BENCH)
+            .args(["--out", out.to_str().unwrap()])
             .env("WATTCAST_TEST_LOSE_CONTEXT_AT", "2")
             .env("RUST_LOG", "error")
             .output()

@@ -18,21 +18,6 @@ use std::time::{Duration, Instant};
 use wattcast::study::lock::{self, Holder};
 use wattcast::study::results::{Row, RunDir, Status};
 
-/// The options of a tiny bench: one measured frame per cell, no warm-up, idle or meter.
-const TINY: [&str; 11] = [
-    "--sizes",
-    "16",
-    "--frames",
-    "1",
-    "--warmup",
-    "0",
-    "--idle",
-    "0",
-    "--meter",
-    "none",
-    "--no-figures",
-];
-
 fn text(b: &[u8]) -> String {
     String::from_utf8_lossy(b).into_owned()
 }
@@ -55,7 +40,7 @@ fn bench_ok(args: &[&str]) -> Output {
 /// A new tiny bench of `scenes` x `configs` into `out`, with `extra` options.
 fn tiny(out: &Path, scenes: &str, configs: &str, extra: &[&str]) -> Output {
     let mut args = vec!["--scenes", scenes, "--configs", configs];
-    args.extend_from_slice(&TINY);
+    args.extend_from_slice(&common::TINY_BENCH);
     args.extend_from_slice(extra);
     args.extend_from_slice(&["--out", out.to_str().unwrap()]);
     bench_ok(&args)

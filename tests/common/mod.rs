@@ -28,6 +28,21 @@ pub fn root() -> PathBuf {
         .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")))
 }
 
+/// The options of a tiny bench: one measured frame per cell, no warm-up, idle or meter.
+pub const TINY_BENCH: [&str; 11] = [
+    "--sizes",
+    "16",
+    "--frames",
+    "1",
+    "--warmup",
+    "0",
+    "--idle",
+    "0",
+    "--meter",
+    "none",
+    "--no-figures",
+];
+
 /// Run the `wattcast` binary with `args` (log output off), to the end.
 pub fn wattcast(args: &[&str]) -> Output {
     Command::new(bin())
