@@ -122,6 +122,12 @@ pub struct GpuOptions {
     /// iterations (`--pass-ms-limit`), so that no draw outlasts a display driver's watchdog
     /// (Windows' is 2 s): [`PassLimit`].
     pub pass_limit: PassLimit,
+    /// The fragment pipeline (the thesis', the default) or the compute one
+    /// (`--gpu-pipeline`).
+    pub pipeline: GpuPipeline,
+    /// The fragment pipeline's quad split into this many tiles per side (`--gpu-tiles`),
+    /// each with its own passes and occlusion query; 1, the default, is the thesis' one quad.
+    pub tiles: u32,
 }
 
 /// How long one traversal pass may run ([`GpuOptions::pass_limit`]). A pass is timed from
@@ -172,6 +178,109 @@ impl FloatPrecision {
             FloatPrecision::Highp => "highp",
             FloatPrecision::Mediump => "mediump",
         }
+    }
+}
+
+/// How the GPU casts its rays (`--gpu-pipeline`).
+#[derive(
+    Clone,
+    Copy,
+    Debug,
+    Default,
+    PartialEq,
+    Eq,
+    Hash,
+    clap::ValueEnum,
+    serde::Serialize,
+    serde::Deserialize,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum GpuPipeline {
+    /// The thesis' design: a screen-aligned quad per pass, ray state in float textures,
+    /// occlusion queries deciding when to stop ([`passes`]).
+    #[default]
+    Fragment,
+    /// One compute dispatch per frame: each invocation traverses its ray to the end over
+    /// the same structure data, no loop limit, no ray state, no occlusion query.
+    Compute,
+}
+
+impl GpuPipeline {
+    pub const ALL: [GpuPipeline; 2] = [GpuPipeline::Fragment, GpuPipeline::Compute];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            GpuPipeline::Fragment => "fragment",
+            GpuPipeline::Compute => "compute",
+        }
+    }
+}
+
+/// The kinds of GPU pass a frame's time is split into ([`PassTimes`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum PassKind {
+    /// Ray generation (`raygen.frag`); in the compute pipeline, part of its one dispatch,
+    /// timed under [`PassKind::Trace`].
+    RayGen,
+    /// Traversal and intersection: every traversal pass, or the compute dispatch.
+    Trace,
+    /// The finished-ray mark passes with their occlusion queries (and stencil renumbering);
+    /// none in the compute pipeline.
+    Mark,
+    /// Shading (`shade.frag`).
+    Shade,
+}
+
+impl PassKind {
+    pub const ALL: [PassKind; 4] = [
+        PassKind::RayGen,
+        PassKind::Trace,
+        PassKind::Mark,
+        PassKind::Shade,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            PassKind::RayGen => "raygen",
+            PassKind::Trace => "trace",
+            PassKind::Mark => "mark",
+            PassKind::Shade => "shade",
+        }
+    }
+}
+
+/// A frame's GPU time by pass kind, in milliseconds, from timer queries around each pass
+/// (a kind that did not run is 0).
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize)]
+pub struct PassTimes {
+    pub raygen_ms: f64,
+    pub trace_ms: f64,
+    pub mark_ms: f64,
+    pub shade_ms: f64,
+}
+
+impl PassTimes {
+    pub fn get(&self, kind: PassKind) -> f64 {
+        match kind {
+            PassKind::RayGen => self.raygen_ms,
+            PassKind::Trace => self.trace_ms,
+            PassKind::Mark => self.mark_ms,
+            PassKind::Shade => self.shade_ms,
+        }
+    }
+
+    pub fn add(&mut self, kind: PassKind, ms: f64) {
+        match kind {
+            PassKind::RayGen => self.raygen_ms += ms,
+            PassKind::Trace => self.trace_ms += ms,
+            PassKind::Mark => self.mark_ms += ms,
+            PassKind::Shade => self.shade_ms += ms,
+        }
+    }
+
+    /// The sum over every kind.
+    pub fn total_ms(&self) -> f64 {
+        PassKind::ALL.iter().map(|&k| self.get(k)).sum()
     }
 }
 
@@ -247,6 +356,8 @@ impl Default for GpuOptions {
             precision: FloatPrecision::Highp,
             read_back: true,
             pass_limit: PassLimit::Auto,
+            pipeline: GpuPipeline::Fragment,
+            tiles: 1,
         }
     }
 }
@@ -329,6 +440,8 @@ pub struct GpuFrame {
     /// also the untimed depth-complexity draw that makes its cost map). 0 without read-back.
     /// `WATTCAST_TEST_READBACK_DELAY_MS` (test-only) adds a sleep inside it.
     pub readback_ms: f64,
+    /// The frame's GPU time by pass kind, where the context has a GPU timer.
+    pub pass_times: Option<PassTimes>,
 }
 
 impl GpuFrame {
@@ -409,6 +522,13 @@ fn check_passes(opts: &GpuOptions) -> Result<()> {
     }
     if opts.max_passes == 0 {
         return Err(Error::input("--max-passes: must be at least 1"));
+    }
+    // Placeholders while the compute pipeline and the tiles are built (issue 24).
+    if opts.pipeline == GpuPipeline::Compute {
+        return Err(Error::unavailable("--gpu-pipeline compute: not built yet"));
+    }
+    if opts.tiles != 1 {
+        return Err(Error::unavailable("--gpu-tiles: not built yet"));
     }
     Ok(())
 }

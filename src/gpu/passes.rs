@@ -1143,6 +1143,7 @@ pub fn cast(
             gpu_ms,
             wall_ms,
             readback_ms,
+            pass_times: None,
         })
     }
 }

@@ -253,6 +253,7 @@ pub fn draw(
             gpu_ms,
             wall_ms,
             readback_ms,
+            pass_times: None,
         })
     }
 }
