@@ -306,6 +306,70 @@ fn no_skip_casts_every_pixel_and_keeps_the_other_options() {
     assert_ne!(all["cpu_traversal"], "scalar");
 }
 
+/// `render --trace-only` reports the kernel beside the whole frame (which keeps its figures),
+/// with the frame's ids and distances, for every CPU traversal, skipping or not; the GPU
+/// unit and adaptive sampling refuse it with one line and exit 2.
+#[test]
+fn trace_only_reports_the_kernel_beside_the_frame() {
+    for trav in ["scalar", "packet", "tile"] {
+        for extra in [&[][..], &["--no-skip"]] {
+            let args = [
+                &[
+                    "render",
+                    "--scene",
+                    "bunny",
+                    "--size",
+                    "37x29",
+                    "--structure",
+                    "bvh",
+                    "--build",
+                    "sah",
+                    "--json",
+                    "--trace-only",
+                    "--repeat",
+                    "2",
+                    "--cpu-traversal",
+                    trav,
+                ][..],
+                extra,
+            ]
+            .concat();
+            let r = common::wattcast_json(&args);
+            assert_eq!(r["trace_only_same_hits"], true, "{args:?}: {r}");
+            for k in [
+                "trace_only_ms",
+                "trace_only_mrays_per_s",
+                "trace_ms",
+                "mrays_per_s",
+            ] {
+                assert!(r[k].as_f64().is_some_and(|x| x > 0.0), "{args:?}: {k}: {r}");
+            }
+        }
+    }
+    for bad in [&["--unit", "gpu"][..], &["--adaptive", "4"]] {
+        let out = common::wattcast(
+            &[
+                &[
+                    "render",
+                    "--scene",
+                    "bunny",
+                    "--size",
+                    "8x8",
+                    "--trace-only",
+                ][..],
+                bad,
+            ]
+            .concat(),
+        );
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{bad:?}: {err}");
+        assert!(
+            err.contains("--trace-only") && err.trim().lines().count() == 1,
+            "{bad:?}: {err}"
+        );
+    }
+}
+
 /// On the GPU `--no-skip` turns the scissor off and keeps the tuned iterations per pass.
 #[test]
 fn no_skip_unscissors_the_gpu() {

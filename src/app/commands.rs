@@ -146,6 +146,12 @@ pub struct RenderArgs {
     /// Print the figures as one JSON object.
     #[arg(long)]
     json: bool,
+    /// CPU: also time the kernel alone, beside the whole frame (which stays the headline):
+    /// every ray made before the clock starts, the clock around the traversal and the id
+    /// and distance writes, nothing counted or shaded (trace_only_ms,
+    /// trace_only_mrays_per_s; the fastest of --repeat, as the frame).
+    #[arg(long)]
+    trace_only: bool,
     /// CPU threads (default: one per core; 1 reproduces the thesis' single core; at most 4
     /// per core).
     #[arg(long, value_parser = config::thread_count)]
@@ -400,6 +406,9 @@ fn render_cpu(job: &Job, report: &mut Value) -> Result<Frame> {
     if let Some(ad) = adaptive {
         report["adaptive"] = json!({"block": ad.block, "agree": ad.agree.name()});
     }
+    if a.trace_only {
+        trace_only(job, &caster, &pool, &opts, &f.frame, report);
+    }
     let c = f.counters;
     let fields = json!({
         "repeat": a.repeat,
@@ -424,6 +433,33 @@ fn render_cpu(job: &Job, report: &mut Value) -> Result<Frame> {
     });
     merge(report, fields);
     Ok(f.frame)
+}
+
+/// `--trace-only`: the kernel of the same frame (rays made beforehand, the traversal and
+/// the id and distance writes timed), its figures added to `report`, and whether its ids
+/// and distances are the whole frame's bit for bit (`trace_only_same_hits`).
+fn trace_only(
+    job: &Job,
+    caster: &cpu::CpuCaster,
+    pool: &rayon::ThreadPool,
+    opts: &cpu::CpuOptions,
+    frame: &Frame,
+    report: &mut Value,
+) {
+    let rays = cpu::kernel::FrameRays::new(&job.cam);
+    let k = cpu::kernel::fastest(job.a.repeat, || {
+        cpu::kernel::trace_only(caster.caster(), &rays, pool, opts, &job.cam)
+    });
+    let bits = |d: &[f32]| d.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    let same = k.prim == frame.prim && bits(&k.depth) == bits(&frame.depth);
+    merge(
+        report,
+        json!({
+            "trace_only_ms": k.trace_ms,
+            "trace_only_mrays_per_s": job.rays / k.trace_ms / 1e3,
+            "trace_only_same_hits": same,
+        }),
+    );
 }
 
 /// The GPU options of a render: the thesis' with `--faithful`, else the improved mode.
@@ -600,6 +636,14 @@ fn check_outputs(a: &RenderArgs) -> Result<()> {
         (Some(_), Unit::Gpu | Unit::Raster, _) => {
             return Err(Error::input("--adaptive: the CPU unit only (--unit cpu)"));
         }
+        (_, Unit::Gpu | Unit::Raster, _) if a.trace_only => {
+            return Err(Error::input("--trace-only: the CPU unit only (--unit cpu)"));
+        }
+        (Some(_), _, _) if a.trace_only => {
+            return Err(Error::input(
+                "--trace-only and --adaptive: the kernel casts every pixel; choose one",
+            ));
+        }
         (Some(_), _, 2..) => {
             return Err(Error::input(
                 "--adaptive and --upscale: two approximations of the pixels; choose one",
@@ -739,6 +783,17 @@ fn print_report(r: &serde_json::Value) {
             r["threads"],
             f("mrays_per_s")
         );
+        if let Some(k) = r["trace_only_ms"].as_f64() {
+            println!(
+                "kernel (--trace-only: rays made beforehand, ids and distances written): {k:.2} ms, {:.2} Mrays/s{}",
+                f("trace_only_mrays_per_s"),
+                if r["trace_only_same_hits"] == true {
+                    ", the frame's ids and distances"
+                } else {
+                    "; NOT the frame's ids and distances"
+                }
+            );
+        }
         println!(
             "per ray: {:.2} nodes or voxels visited, {:.2} triangle tests",
             f("nodes_per_ray"),

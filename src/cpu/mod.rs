@@ -12,6 +12,7 @@
 //! Another approximation, adaptive sampling, is [`adaptive`].
 
 pub mod adaptive;
+pub mod kernel;
 
 pub use crate::accel::bvh::tile::TileBvh;
 use crate::accel::bvh::tile::{Tile, SIDE as TILE};
