@@ -1,37 +1,52 @@
-/* Native Intel Embree 3 on wattcast's primary rays: the build and three ways of tracing.
+/* Native Intel Embree 3 on wattcast's primary rays: the build, and two measurements of
+ * three ways of tracing, a lean harness in the manner of Embree's own examples.
  *
- * Built and run by tools/embree-compare (cc -O2 -ffp-contract=off ... -lembree3 -lpthread;
- * Debian's libembree-dev, Embree 3.13). Reads a mesh as an OBJ (`v` and `f` lines; a
- * polygon becomes the fan (v0, vk, vk+1); triangle k is primitive k, as in wattcast and
- * scene::write_obj; or the binary PLY that --obj-out writes), builds one scene with RTC_BUILD_QUALITY_MEDIUM on the device's
- * `threads=N` (timed: geometry, buffers and rtcCommitScene), then casts every pixel's
- * primary ray through the camera of README's "Camera convention":
+ * Built and run by tools/embree-compare (cc -O3 -march=native ... -lembree3 -lpthread, as
+ * Embree's examples are compiled; Debian's libembree-dev, Embree 3.13). Reads a mesh as an
+ * OBJ (`v` and `f` lines; a polygon becomes the fan (v0, vk, vk+1); triangle k is
+ * primitive k, as in wattcast and scene::write_obj; or the binary PLY that --obj-out
+ * writes), builds one scene with RTC_BUILD_QUALITY_MEDIUM on the device's `threads=N`
+ * (timed: geometry, buffers and rtcCommitScene), then casts every pixel's primary ray
+ * through the camera of README's "Camera convention":
  *
  *   forward = normalize(target - eye); right = normalize(cross(forward, up)); up2 = cross(right, forward)
  *   x = (2 (i + 0.5) / W - 1) tan(fov / 2) W / H;  y = (1 - 2 (j + 0.5) / H) tan(fov / 2)
  *   direction = normalize(x right + y up2 + forward), origin = eye, t in (0, inf)
  *
- * computed in double and rounded to float once, in wattcast's order of operations (its
- * RayTable: right x per column and up2 y per row once a frame, then per pixel
- * (right x + up2 y) + forward, normalised as v * (1 / sqrt(v.v))), so both casters start
- * from bit-identical rays. Ray generation runs inside the timed frame, as wattcast's does;
- * --precomputed times the traversal alone over rays made beforehand.
+ * Two works (--work kernel,frame; both by default), each timed as the fastest of --repeat:
+ *
+ *   kernel  (--precomputed: this alone) the traversal and the id and distance writes
+ *           alone, over rays made before the clock starts in one flat array per direction
+ *           component: wattcast's own rays, computed in double and rounded to float once
+ *           in its order of operations (its RayTable: right x per column and up2 y per row,
+ *           then per pixel (right x + up2 y) + forward, normalised as v * (1 / sqrt(v.v)),
+ *           no fused multiply-adds), so that the ids can be checked against wattcast's
+ *           pixel for pixel. The counterpart of `wattcast render --trace-only`.
+ *   frame   a wattcast frame's work: the rays made inline in float as a renderer written
+ *           for Embree makes them (base + i vx + j vy, normalised; fusing allowed), the
+ *           head-light grey of wattcast's base/output.rs from the hit's geometric normal,
+ *           and the same four buffers (cost, id, depth, RGBA8 grey). Embree counts no
+ *           work, so the cost buffer gets 1 per ray cast. The counterpart of `wattcast
+ *           render`'s trace_ms.
  *
  * Modes: 1 = rtcIntersect1 pixel by pixel (row-major, default context), 8 = rtcIntersect8
- * over 4x2-pixel packets and 16 = rtcIntersect16 over 4x4-pixel packets, both with
- * RTC_INTERSECT_CONTEXT_FLAG_COHERENT. The image is cut into 16x16-pixel tiles handed out
- * to --trace-threads threads (1: the calling thread alone); each mode reports its fastest
- * of --repeat frames. Prints one JSON object on stdout.
+ * over 4x2-pixel packets and 16 = rtcIntersect16 over 4x4-pixel packets, lanes row-major,
+ * both with RTC_INTERSECT_CONTEXT_FLAG_COHERENT. The packets are filled from the flat
+ * arrays (or the float camera) and written back by straight loops over the lanes, with no
+ * branch or division per lane; the ray fields Embree does not write are set once per tile.
+ * The image is cut into 16x16-pixel tiles handed out to --trace-threads threads (1: the
+ * calling thread alone). Prints one JSON object on stdout.
  *
  * Usage: embree-native MESH.obj --size WxH --eye x,y,z --target x,y,z [--up 0,1,0]
  *        [--fov 45] [--threads N] [--trace-threads N] [--repeat 5] [--modes 1,8,16]
- *        [--build-repeat 1] [--precomputed] [--prim-out P.npy] [--depth-out D.npy]
+ *        [--work kernel,frame] [--precomputed] [--build-repeat 1]
+ *        [--prim-out P.npy] [--depth-out D.npy]
  *        [--copies N --obj-out OUT.obj|OUT.ply]  (N copies of the mesh side by side, written
  *        out as an OBJ or, named .ply, a binary PLY)
  *
- * --prim-out writes the primitive ids of the last mode as a .npy uint32 (H, W),
- * 0xFFFFFFFF on a miss; --depth-out the distances, float32, inf on a miss: the layout of
- * `wattcast render --prim-out/--depth-out`.
+ * --prim-out writes the primitive ids of the last mode's last work (the kernel's where it
+ * runs) as a .npy uint32 (H, W), 0xFFFFFFFF on a miss; --depth-out the distances,
+ * float32, inf on a miss: the layout of `wattcast render --prim-out/--depth-out`.
  */
 #define _GNU_SOURCE
 #include <embree3/rtcore.h>
@@ -211,6 +226,15 @@ static void write_obj(const Mesh *m, const char *path) {
 
 /* ---- camera (wattcast's RayGen and RayTable) ---------------------------------------- */
 
+/* No fused multiply-adds in the double camera, so that its rays round exactly as wattcast's
+ * (the rest of the program is compiled -O3 -march=native, which lets GCC fuse). */
+#if defined(__clang__)
+#pragma clang fp contract(off)
+#elif defined(__GNUC__)
+#pragma GCC push_options
+#pragma GCC optimize("fp-contract=off")
+#endif
+
 typedef struct { double x, y, z; } D3;
 static D3 d3(double x, double y, double z) { D3 r = {x, y, z}; return r; }
 static D3 sub(D3 a, D3 b) { return d3(a.x - b.x, a.y - b.y, a.z - b.z); }
@@ -260,87 +284,174 @@ static inline void dir(const Cam *c, int i, int j, float *dx, float *dy, float *
     *dx = (float)(x * r), *dy = (float)(y * r), *dz = (float)(z * r);
 }
 
+#if defined(__clang__)
+#pragma clang fp contract(on)
+#elif defined(__GNUC__)
+#pragma GCC pop_options
+#endif
+
 /* ---- tracing ------------------------------------------------------------------------ */
 
+/* The float camera of a renderer written for Embree (as its tutorials' ISPCCamera): the
+ * unnormalised direction through pixel (i, j) is base + i vx + j vy, made per lane in float
+ * and normalised as v * (1 / sqrt(v.v)); the compiler may fuse (-O3 -march=native). */
+typedef struct { float base[3], vx[3], vy[3]; } FCam;
+
+static FCam fcam(D3 eye, D3 target, D3 up, double fov, int w, int h) {
+    D3 fwd = normalize(sub(target, eye)), right = normalize(cross(fwd, normalize(up)));
+    D3 up2 = cross(right, fwd);
+    double th = tan(fov * (M_PI / 180.0) * 0.5), W = w, H = h;
+    /* x_i = (2 (i + 0.5) / W - 1) th W / H = i sx + ox;  y_j = (1 - 2 (j + 0.5) / H) th = j sy + oy */
+    double sx = 2.0 * th / H, ox = (1.0 / W - 1.0) * th * W / H, sy = -2.0 * th / H, oy = (1.0 - 1.0 / H) * th;
+    D3 base = d3(fwd.x + ox * right.x + oy * up2.x, fwd.y + ox * right.y + oy * up2.y, fwd.z + ox * right.z + oy * up2.z);
+    FCam c = {{(float)base.x, (float)base.y, (float)base.z},
+              {(float)(sx * right.x), (float)(sx * right.y), (float)(sx * right.z)},
+              {(float)(sy * up2.x), (float)(sy * up2.y), (float)(sy * up2.z)}};
+    return c;
+}
+
+/* The head-light grey of wattcast's base/output.rs (0.15 + 0.85 |cos| between the ray and
+ * the unit geometric normal, rounded to 8 bits), from the hit's Ng as an Embree renderer
+ * reads it, as an RGBA8 pixel (a miss: black); branch-free. */
+static inline uint32_t grey(int hit, float nx, float ny, float nz, float dx, float dy, float dz) {
+    float r = 1.0f / sqrtf(nx * nx + ny * ny + nz * nz);
+    float c = fminf(fabsf((nx * dx + ny * dy + nz * dz) * r), 1.0f);
+    uint32_t g = (uint32_t)((0.15f + 0.85f * c) * 255.0f + 0.5f);
+    return 0xFF000000u | (hit ? g * 0x010101u : 0u);
+}
+
+/* What is traced: the kernel (rays precomputed in flat arrays, ids and distances written)
+ * or the whole frame (rays made inline in float, shaded, four buffers written). */
+enum { KERNEL = 0, FRAME = 1 };
+
+/* The four buffers of a frame, row-major, pixel (i, j) at j W + i: prim (0xFFFFFFFF on a
+ * miss), depth (inf on a miss), and for FRAME also cost (Embree counts no work: 1 per ray
+ * cast, written so that the frame writes what wattcast's does) and rgba (RGBA8 grey). */
 typedef struct {
     RTCScene scene;
-    const Cam *cam;
-    int mode;
-    const float *pre; /* precomputed directions, 3 floats per pixel, or NULL */
-    uint32_t *prim;
+    int w, h, mode, work;
+    float eye[3];
+    const float *dx, *dy, *dz; /* KERNEL: the directions, one array per component */
+    FCam fc;                   /* FRAME: the float camera */
+    uint32_t *prim, *cost, *rgba;
     float *depth;
     atomic_int next;
     int tiles_x, tiles;
     atomic_ullong hits;
 } Job;
 
-static inline void get_dir(const Job *jb, int i, int j, float *dx, float *dy, float *dz) {
-    if (jb->pre) {
-        const float *p = jb->pre + 3 * ((size_t)j * jb->cam->w + i);
-        *dx = p[0], *dy = p[1], *dz = p[2];
-    } else {
-        dir(jb->cam, i, j, dx, dy, dz);
-    }
-}
-
-static inline void store(Job *jb, int i, int j, unsigned geom, unsigned prim, float t, unsigned long long *hits) {
-    size_t k = (size_t)j * jb->cam->w + i;
-    if (geom == RTC_INVALID_GEOMETRY_ID) {
-        jb->prim[k] = 0xFFFFFFFFu, jb->depth[k] = INFINITY;
-    } else {
-        jb->prim[k] = prim, jb->depth[k] = t, (*hits)++;
-    }
-}
-
 static void tile1(Job *jb, int i0, int j0, int i1, int j1, unsigned long long *hits) {
-    const Cam *c = jb->cam;
     struct RTCIntersectContext ctx;
     rtcInitIntersectContext(&ctx);
+    struct RTCRayHit rh;
+    rh.ray.org_x = jb->eye[0], rh.ray.org_y = jb->eye[1], rh.ray.org_z = jb->eye[2];
+    rh.ray.tnear = 0.0f, rh.ray.time = 0.0f, rh.ray.mask = 0xFFFFFFFFu, rh.ray.id = 0, rh.ray.flags = 0;
+    const FCam *c = &jb->fc;
+    unsigned long long nh = 0;
     for (int j = j0; j < j1; j++)
         for (int i = i0; i < i1; i++) {
-            struct RTCRayHit rh;
-            rh.ray.org_x = c->eye[0], rh.ray.org_y = c->eye[1], rh.ray.org_z = c->eye[2];
-            get_dir(jb, i, j, &rh.ray.dir_x, &rh.ray.dir_y, &rh.ray.dir_z);
-            rh.ray.tnear = 0.0f, rh.ray.tfar = INFINITY, rh.ray.time = 0.0f;
-            rh.ray.mask = 0xFFFFFFFFu, rh.ray.id = 0, rh.ray.flags = 0;
+            size_t q = (size_t)j * jb->w + i;
+            if (jb->work == KERNEL) {
+                rh.ray.dir_x = jb->dx[q], rh.ray.dir_y = jb->dy[q], rh.ray.dir_z = jb->dz[q];
+            } else {
+                float fi = (float)i, fj = (float)j;
+                float x = c->base[0] + fi * c->vx[0] + fj * c->vy[0];
+                float y = c->base[1] + fi * c->vx[1] + fj * c->vy[1];
+                float z = c->base[2] + fi * c->vx[2] + fj * c->vy[2];
+                float r = 1.0f / sqrtf(x * x + y * y + z * z);
+                rh.ray.dir_x = x * r, rh.ray.dir_y = y * r, rh.ray.dir_z = z * r;
+            }
+            rh.ray.tfar = INFINITY;
             rh.hit.geomID = RTC_INVALID_GEOMETRY_ID, rh.hit.instID[0] = RTC_INVALID_GEOMETRY_ID;
             rtcIntersect1(jb->scene, &ctx, &rh);
-            store(jb, i, j, rh.hit.geomID, rh.hit.primID, rh.ray.tfar, hits);
+            int hit = rh.hit.geomID != RTC_INVALID_GEOMETRY_ID;
+            jb->prim[q] = hit ? rh.hit.primID : 0xFFFFFFFFu;
+            jb->depth[q] = rh.ray.tfar;
+            nh += hit;
+            if (jb->work == FRAME) {
+                jb->cost[q] = 1;
+                jb->rgba[q] = grey(hit, rh.hit.Ng_x, rh.hit.Ng_y, rh.hit.Ng_z, rh.ray.dir_x, rh.ray.dir_y, rh.ray.dir_z);
+            }
         }
+    *hits += nh;
 }
 
-/* One packet of N = PW x PH lanes, written out per width so that the structs keep their
- * own types and alignment. */
-#define PACKET_TILE(NAME, N, PW, PH, RAYHIT, INTERSECT)                                                    \
-    static void NAME(Job *jb, int i0, int j0, int i1, int j1, unsigned long long *hits) {                 \
-        const Cam *c = jb->cam;                                                                           \
-        struct RTCIntersectContext ctx;                                                                   \
-        rtcInitIntersectContext(&ctx);                                                                    \
-        ctx.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;                                                  \
-        RAYHIT rh __attribute__((aligned(64)));                                                           \
-        int valid[N] __attribute__((aligned(64)));                                                        \
-        for (int pj = j0; pj < j1; pj += PH)                                                              \
-            for (int pi = i0; pi < i1; pi += PW) {                                                        \
-                for (int k = 0; k < N; k++) {                                                             \
-                    int i = pi + k % PW, j = pj + k / PW;                                                 \
-                    valid[k] = (i < i1 && j < j1) ? -1 : 0;                                               \
-                    if (!valid[k]) i = pi, j = pj;                                                        \
-                    rh.ray.org_x[k] = c->eye[0], rh.ray.org_y[k] = c->eye[1], rh.ray.org_z[k] = c->eye[2]; \
-                    get_dir(jb, i, j, &rh.ray.dir_x[k], &rh.ray.dir_y[k], &rh.ray.dir_z[k]);              \
-                    rh.ray.tnear[k] = 0.0f, rh.ray.tfar[k] = INFINITY, rh.ray.time[k] = 0.0f;             \
-                    rh.ray.mask[k] = 0xFFFFFFFFu, rh.ray.id[k] = 0, rh.ray.flags[k] = 0;                  \
-                    rh.hit.geomID[k] = RTC_INVALID_GEOMETRY_ID;                                           \
-                    rh.hit.instID[0][k] = RTC_INVALID_GEOMETRY_ID;                                        \
-                }                                                                                         \
-                INTERSECT(valid, jb->scene, &ctx, &rh);                                                   \
-                for (int k = 0; k < N; k++)                                                               \
-                    if (valid[k])                                                                         \
-                        store(jb, pi + k % PW, pj + k / PW, rh.hit.geomID[k], rh.hit.primID[k],           \
-                              rh.ray.tfar[k], hits);                                                      \
-            }                                                                                             \
+/* Packets of N = 4 x PH lanes, row-major (lane 4 r + c: row r, column c of the packet),
+ * written out per width so that the structs keep their own types and alignment. The ray
+ * fields Embree does not write (origin, tnear, time, mask, id, flags) are set once; per
+ * packet the directions are filled and tfar and the ids reset by straight loops over the
+ * lanes, and the hits written back the same way (no branch or division per lane). A packet
+ * that the tile's edge cuts (only where W is not a multiple of 4 or H of PH) takes the
+ * same code with its lanes outside the tile masked: `full` is a constant at both calls. */
+#define PACKET_TILE(NAME, N, PH, RAYHIT, INTERSECT)                                                         \
+    static inline __attribute__((always_inline)) unsigned long long NAME##_packet(                         \
+        Job *jb, struct RTCIntersectContext *ctx, RAYHIT *rh, int *valid, int pi, int pj, int i1, int j1,   \
+        const int full) {                                                                                  \
+        const int w = jb->w, work = jb->work;                                                              \
+        const FCam *c = &jb->fc;                                                                           \
+        for (int r = 0; r < PH; r++)                                                                       \
+            for (int l = 0; l < 4; l++) {                                                                  \
+                int k = 4 * r + l, ok = full || (pi + l < i1 && pj + r < j1);                              \
+                if (!full) valid[k] = ok ? -1 : 0;                                                         \
+                size_t q = ok ? (size_t)(pj + r) * w + pi + l : (size_t)pj * w + pi;                       \
+                if (work == KERNEL) {                                                                      \
+                    rh->ray.dir_x[k] = jb->dx[q], rh->ray.dir_y[k] = jb->dy[q], rh->ray.dir_z[k] = jb->dz[q]; \
+                } else {                                                                                   \
+                    float fi = (float)(pi + l), fj = (float)(pj + r);                                      \
+                    float x = c->base[0] + fi * c->vx[0] + fj * c->vy[0];                                  \
+                    float y = c->base[1] + fi * c->vx[1] + fj * c->vy[1];                                  \
+                    float z = c->base[2] + fi * c->vx[2] + fj * c->vy[2];                                  \
+                    float s = 1.0f / sqrtf(x * x + y * y + z * z);                                         \
+                    rh->ray.dir_x[k] = x * s, rh->ray.dir_y[k] = y * s, rh->ray.dir_z[k] = z * s;          \
+                }                                                                                          \
+                rh->ray.tfar[k] = INFINITY;                                                                \
+                rh->hit.geomID[k] = RTC_INVALID_GEOMETRY_ID, rh->hit.instID[0][k] = RTC_INVALID_GEOMETRY_ID; \
+            }                                                                                              \
+        INTERSECT(valid, jb->scene, ctx, rh);                                                              \
+        unsigned long long nh = 0;                                                                         \
+        for (int r = 0; r < PH; r++)                                                                       \
+            for (int l = 0; l < 4; l++) {                                                                  \
+                int k = 4 * r + l;                                                                         \
+                if (!full && !valid[k]) continue;                                                          \
+                size_t q = (size_t)(pj + r) * w + pi + l;                                                  \
+                int hit = rh->hit.geomID[k] != RTC_INVALID_GEOMETRY_ID;                                    \
+                jb->prim[q] = hit ? rh->hit.primID[k] : 0xFFFFFFFFu;                                       \
+                jb->depth[q] = rh->ray.tfar[k];                                                            \
+                nh += hit;                                                                                 \
+                if (work == FRAME) {                                                                       \
+                    jb->cost[q] = 1;                                                                       \
+                    jb->rgba[q] = grey(hit, rh->hit.Ng_x[k], rh->hit.Ng_y[k], rh->hit.Ng_z[k],             \
+                                       rh->ray.dir_x[k], rh->ray.dir_y[k], rh->ray.dir_z[k]);              \
+                }                                                                                          \
+            }                                                                                              \
+        return nh;                                                                                         \
+    }                                                                                                      \
+    static void NAME(Job *jb, int i0, int j0, int i1, int j1, unsigned long long *hits) {                  \
+        struct RTCIntersectContext ctx;                                                                    \
+        rtcInitIntersectContext(&ctx);                                                                     \
+        ctx.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;                                                   \
+        RAYHIT rh __attribute__((aligned(64)));                                                            \
+        int valid[N] __attribute__((aligned(64)));                                                         \
+        for (int k = 0; k < N; k++) {                                                                      \
+            rh.ray.org_x[k] = jb->eye[0], rh.ray.org_y[k] = jb->eye[1], rh.ray.org_z[k] = jb->eye[2];      \
+            rh.ray.tnear[k] = 0.0f, rh.ray.time[k] = 0.0f;                                                 \
+            rh.ray.mask[k] = 0xFFFFFFFFu, rh.ray.id[k] = 0, rh.ray.flags[k] = 0;                           \
+            valid[k] = -1;                                                                                 \
+        }                                                                                                  \
+        unsigned long long nh = 0;                                                                         \
+        for (int pj = j0; pj < j1; pj += PH)                                                               \
+            for (int pi = i0; pi < i1; pi += 4) {                                                          \
+                if (pi + 4 <= i1 && pj + PH <= j1) {                                                       \
+                    nh += NAME##_packet(jb, &ctx, &rh, valid, pi, pj, i1, j1, 1);                          \
+                } else {                                                                                   \
+                    nh += NAME##_packet(jb, &ctx, &rh, valid, pi, pj, i1, j1, 0);                          \
+                    for (int k = 0; k < N; k++) valid[k] = -1;                                             \
+                }                                                                                          \
+            }                                                                                              \
+        *hits += nh;                                                                                       \
     }
-PACKET_TILE(tile8, 8, 4, 2, struct RTCRayHit8, rtcIntersect8)
-PACKET_TILE(tile16, 16, 4, 4, struct RTCRayHit16, rtcIntersect16)
+PACKET_TILE(tile8, 8, 2, struct RTCRayHit8, rtcIntersect8)
+PACKET_TILE(tile16, 16, 4, struct RTCRayHit16, rtcIntersect16)
 
 static void *worker(void *arg) {
     Job *jb = arg;
@@ -349,8 +460,8 @@ static void *worker(void *arg) {
         int t = atomic_fetch_add(&jb->next, 1);
         if (t >= jb->tiles) break;
         int i0 = (t % jb->tiles_x) * TILE, j0 = (t / jb->tiles_x) * TILE;
-        int i1 = i0 + TILE < jb->cam->w ? i0 + TILE : jb->cam->w;
-        int j1 = j0 + TILE < jb->cam->h ? j0 + TILE : jb->cam->h;
+        int i1 = i0 + TILE < jb->w ? i0 + TILE : jb->w;
+        int j1 = j0 + TILE < jb->h ? j0 + TILE : jb->h;
         if (jb->mode == 1) tile1(jb, i0, j0, i1, j1, &hits);
         else if (jb->mode == 8) tile8(jb, i0, j0, i1, j1, &hits);
         else tile16(jb, i0, j0, i1, j1, &hits);
@@ -403,6 +514,21 @@ static D3 parse3(const char *s, const char *what) {
     return v;
 }
 
+/* --work: a comma-separated list of kernel and frame. */
+static int parse_work(const char *s) {
+    int works = 0;
+    for (const char *p = s; *p;) {
+        size_t len = strcspn(p, ",");
+        if (len == 6 && !strncmp(p, "kernel", 6)) works |= 1 << KERNEL;
+        else if (len == 5 && !strncmp(p, "frame", 5)) works |= 1 << FRAME;
+        else die("--work: each of kernel, frame", s);
+        p += len;
+        if (*p) p++;
+    }
+    if (!works) die("--work: each of kernel, frame", s);
+    return works;
+}
+
 static void on_error(void *user, enum RTCError code, const char *str) {
     (void)user;
     fprintf(stderr, "embree-native: Embree error %d: %s\n", (int)code, str ? str : "");
@@ -411,7 +537,7 @@ static void on_error(void *user, enum RTCError code, const char *str) {
 
 int main(int argc, char **argv) {
     const char *mesh_path = NULL, *prim_out = NULL, *depth_out = NULL, *obj_out = NULL, *modes_s = "1,8,16";
-    int w = 1024, h = 1024, threads = 1, trace_threads = 1, repeat = 5, build_repeat = 1, precomputed = 0, ncopies = 1;
+    int w = 1024, h = 1024, threads = 1, trace_threads = 1, repeat = 5, build_repeat = 1, works = (1 << KERNEL) | (1 << FRAME), ncopies = 1;
     int have_eye = 0, have_target = 0;
     D3 eye = {0, 0, 0}, target = {0, 0, 0}, up = {0, 1, 0};
     double fov = 45.0;
@@ -435,7 +561,8 @@ int main(int argc, char **argv) {
         else if (!strcmp(a, "--repeat")) repeat = atoi(VAL());
         else if (!strcmp(a, "--build-repeat")) build_repeat = atoi(VAL());
         else if (!strcmp(a, "--modes")) modes_s = VAL();
-        else if (!strcmp(a, "--precomputed")) precomputed = 1;
+        else if (!strcmp(a, "--precomputed")) works = 1 << KERNEL;
+        else if (!strcmp(a, "--work")) works = parse_work(VAL());
         else if (!strcmp(a, "--prim-out")) prim_out = VAL();
         else if (!strcmp(a, "--depth-out")) depth_out = VAL();
         else if (!strcmp(a, "--copies")) ncopies = atoi(VAL());
@@ -501,39 +628,51 @@ int main(int argc, char **argv) {
            threads, build_first, build_best, build_repeat);
 
     if (have_eye && have_target && nmodes > 0) {
-        Cam cam = camera(eye, target, up, fov, w, h);
         size_t n = (size_t)w * h;
         Job jb;
         memset(&jb, 0, sizeof jb);
-        jb.scene = scene, jb.cam = &cam;
-        jb.prim = malloc(n * sizeof(uint32_t));
-        jb.depth = malloc(n * sizeof(float));
-        memset(jb.prim, 0xFF, n * sizeof(uint32_t)); /* touched before any clock starts */
-        memset(jb.depth, 0, n * sizeof(float));
-        float *pre = NULL;
-        if (precomputed) {
-            pre = malloc(3 * n * sizeof(float));
+        jb.scene = scene, jb.w = w, jb.h = h;
+        jb.eye[0] = (float)eye.x, jb.eye[1] = (float)eye.y, jb.eye[2] = (float)eye.z;
+        jb.fc = fcam(eye, target, up, fov, w, h);
+        /* every buffer written before any clock starts */
+        jb.prim = malloc(n * sizeof(uint32_t)), jb.depth = malloc(n * sizeof(float));
+        jb.cost = malloc(n * sizeof(uint32_t)), jb.rgba = malloc(n * sizeof(uint32_t));
+        float *pre = malloc(3 * n * sizeof(float));
+        if (!jb.prim || !jb.depth || !jb.cost || !jb.rgba || !pre) die("out of memory", NULL);
+        memset(jb.prim, 0xFF, n * sizeof(uint32_t)), memset(jb.depth, 0, n * sizeof(float));
+        memset(jb.cost, 0, n * sizeof(uint32_t)), memset(jb.rgba, 0, n * sizeof(uint32_t));
+        if (works & (1 << KERNEL)) { /* wattcast's rays (double, rounded once), made beforehand */
+            Cam cam = camera(eye, target, up, fov, w, h);
             for (int j = 0; j < h; j++)
                 for (int i = 0; i < w; i++) {
-                    float *p = pre + 3 * ((size_t)j * w + i);
-                    dir(&cam, i, j, &p[0], &p[1], &p[2]);
+                    size_t q = (size_t)j * w + i;
+                    dir(&cam, i, j, &pre[q], &pre[n + q], &pre[2 * n + q]);
                 }
         }
-        jb.pre = pre;
+        jb.dx = pre, jb.dy = pre + n, jb.dz = pre + 2 * n;
         jb.tiles_x = (w + TILE - 1) / TILE;
         jb.tiles = jb.tiles_x * ((h + TILE - 1) / TILE);
-        printf(", \"width\": %d, \"height\": %d, \"trace_threads\": %d, \"repeat\": %d, \"raygen\": \"%s\", \"modes\": {",
-               w, h, trace_threads, repeat, precomputed ? "precomputed" : "inline");
+        printf(", \"width\": %d, \"height\": %d, \"trace_threads\": %d, \"repeat\": %d, \"modes\": {",
+               w, h, trace_threads, repeat);
         for (int q = 0; q < nmodes; q++) {
             jb.mode = modes[q];
-            /* the fastest of --repeat frames, no separate warm-up: as wattcast render --repeat */
-            double best = INFINITY;
-            for (int r = 0; r < repeat; r++) {
-                double ms = frame(&jb, trace_threads);
-                if (ms < best) best = ms;
+            printf("%s\"%d\": {", q ? ", " : "", modes[q]);
+            /* the frame first, then the kernel (as wattcast render --trace-only); each the
+             * fastest of --repeat, no separate warm-up */
+            for (int k = 0, first = 1; k < 2; k++) {
+                int work = k == 0 ? FRAME : KERNEL;
+                if (!(works & (1 << work))) continue;
+                jb.work = work;
+                double best = INFINITY;
+                for (int r = 0; r < repeat; r++) {
+                    double ms = frame(&jb, trace_threads);
+                    if (ms < best) best = ms;
+                }
+                printf("%s\"%s\": {\"ms\": %.4f, \"mrays_per_s\": %.4f, \"hits\": %llu}", first ? "" : ", ",
+                       work == FRAME ? "frame" : "kernel", best, n / best / 1e3, (unsigned long long)atomic_load(&jb.hits));
+                first = 0;
             }
-            printf("%s\"%d\": {\"trace_ms\": %.4f, \"mrays_per_s\": %.4f, \"hits\": %llu}", q ? ", " : "", modes[q], best,
-                   n / best / 1e3, (unsigned long long)atomic_load(&jb.hits));
+            printf("}");
         }
         printf("}");
         if (prim_out) write_npy(prim_out, "<u4", jb.prim, 4, h, w);
