@@ -182,6 +182,9 @@ pub type KdPackets<'a> = Packets<'a, KdTree>;
 pub struct Packets<'a, A: PacketCast> {
     acc: &'a A,
     tris: Vec<PTri>,
+    /// The structure's triangles' unit geometric normals by primitive id, for the frame's
+    /// shading ([`crate::base::output::Rows::put_unit`]).
+    normals: Vec<Vec3>,
     /// Whether the packet path may run: Möller–Trumbore structure and an AVX2 CPU.
     fast: bool,
 }
@@ -195,8 +198,14 @@ impl<'a, A: PacketCast> Packets<'a, A> {
                 .iter()
                 .map(|&id| PTri::new(&tris[id as usize], id))
                 .collect(),
+            normals: crate::base::output::unit_normals(tris),
             fast: acc.test() == Intersect::Mt && avx2(),
         }
+    }
+
+    /// The unit geometric normals of the structure's triangles, by primitive id.
+    pub fn normals(&self) -> &[Vec3] {
+        &self.normals
     }
 
     /// The structure the packets walk.

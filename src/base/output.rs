@@ -113,6 +113,26 @@ impl Rows<'_> {
     }
 }
 
+impl Rows<'_> {
+    /// [`Rows::put`] with the scene's unit geometric normals given by primitive id
+    /// (`normals[p]` = `tris[p].normal().normalize()`, as [`unit_normals`] makes them): the
+    /// same bytes, without the normal's cross product and square root per hit.
+    #[inline]
+    pub fn put_unit(&mut self, k: usize, normals: &[Vec3], d: Vec3, hit: Option<Hit>, work: u64) {
+        self.cost[k] = work.min(u32::MAX as u64) as u32;
+        if let Some(hit) = hit {
+            self.prim[k] = hit.prim;
+            self.depth[k] = hit.t;
+            self.rgba[k * 4..k * 4 + 3].fill(headlight(normals[hit.prim as usize].dot(d)));
+        }
+    }
+}
+
+/// Each triangle's unit geometric normal, by primitive id, as [`shade`] computes it.
+pub fn unit_normals(tris: &[Triangle]) -> Vec<Vec3> {
+    tris.iter().map(|t| t.normal().normalize()).collect()
+}
+
 /// The flat head-light shade of a hit: `0.15 + 0.85 |cos|` between the ray and the
 /// geometric normal, as an 8-bit grey level. Misses are black. Shared by every unit so
 /// that images compare pixel for pixel.

@@ -129,6 +129,18 @@ pub fn fastest(n: u32, mut trace: impl FnMut() -> Traced) -> Traced {
     best
 }
 
+/// The first `n` elements of `src` into `dst`: a packet's row of four or a tile's of eight
+/// as one fixed-size copy (no call to `memmove`), a shorter row at the cast rectangle's edge
+/// element by element.
+#[inline(always)]
+fn copy<T: Copy>(dst: &mut [T], src: &[T], n: usize) {
+    match n {
+        4 => dst[..4].copy_from_slice(&src[..4]),
+        8 => dst[..8].copy_from_slice(&src[..8]),
+        _ => dst[..n].copy_from_slice(&src[..n]),
+    }
+}
+
 /// One band's rows of the id and distance buffers (row `r` from the band's first).
 struct Out<'a> {
     w: usize,
@@ -141,8 +153,8 @@ impl Out<'_> {
     #[inline]
     fn put<const N: usize>(&mut self, r: usize, i: usize, hits: &Hits<N>, l: usize, n: usize) {
         let k = r * self.w + i;
-        self.prim[k..k + n].copy_from_slice(&hits.prim[l..l + n]);
-        self.depth[k..k + n].copy_from_slice(&hits.t[l..l + n]);
+        copy(&mut self.prim[k..], &hits.prim[l..], n);
+        copy(&mut self.depth[k..], &hits.t[l..], n);
     }
 }
 
@@ -187,9 +199,9 @@ impl<'a> Band<'a> {
         n: usize,
     ) {
         let k = self.at(r, i);
-        d.0[l..l + n].copy_from_slice(&self.rays.dx[k..k + n]);
-        d.1[l..l + n].copy_from_slice(&self.rays.dy[k..k + n]);
-        d.2[l..l + n].copy_from_slice(&self.rays.dz[k..k + n]);
+        copy(&mut d.0[l..], &self.rays.dx[k..], n);
+        copy(&mut d.1[l..], &self.rays.dy[k..], n);
+        copy(&mut d.2[l..], &self.rays.dz[k..], n);
     }
 
     /// One ray at a time through the structure's own traversal.

@@ -487,8 +487,8 @@ fn cast_band(
     let dirs = BandDirs::new(table, jb, (ra, rb), (rect.i0, rect.i1));
     match caster {
         Caster::Scalar(accel) => cast_rays(accel, &dirs, px),
-        Caster::Packet(b) => cast_packets(|p| b.intersect(p), &dirs, px),
-        Caster::KdPacket(k) => cast_packets(|p| k.intersect(p), &dirs, px),
+        Caster::Packet(b) => cast_packets(|p| b.intersect(p), b.normals(), &dirs, px),
+        Caster::KdPacket(k) => cast_packets(|p| k.intersect(p), k.normals(), &dirs, px),
         Caster::Tile(t) => cast_tiles(t, &dirs, px),
     }
 }
@@ -509,13 +509,15 @@ fn cast_rays(accel: &dyn Accel, dirs: &BandDirs, px: &mut BandPixels) -> Counter
     total
 }
 
-/// The band's rays in packets of 4 x 2 pixels through `trace`; lanes outside the band's
-/// rows or columns carry no ray.
+/// The band's rays in packets of 4 x 2 pixels through `trace`, shaded from the structure's
+/// unit `normals`; lanes outside the band's rows or columns carry no ray.
 fn cast_packets(
     trace: impl Fn(&Packet) -> crate::accel::packet::PacketHits,
+    normals: &[Vec3],
     dirs: &BandDirs,
     px: &mut BandPixels,
 ) -> Counters {
+    debug_assert_eq!(normals.len(), px.tris.len(), "the structure's triangles");
     let ((ra, rb), (i0, i1)) = (dirs.rows, dirs.cols);
     let mut total = Counters::default();
     let pixel = |i: usize, l: usize| (ra + l / 4, i + l % 4);
@@ -532,7 +534,8 @@ fn cast_packets(
             let (r, x) = pixel(i, l);
             let c = res.counters(l);
             total.add(&c);
-            px.put(r, x, p.dir(l), res.hit(l), c.work());
+            let k = r * px.rows.width + x;
+            px.rows.put_unit(k, normals, p.dir(l), res.hit(l), c.work());
         }
     }
     total
