@@ -1188,7 +1188,7 @@ fn watertight_renders_match_the_cpu_watertight_naive_caster() {
         "trace_kd.frag",
         "trace_bvh.frag",
     ] {
-        wattcast::gpu::passes::watertight_available(f).unwrap();
+        wattcast::gpu::record::watertight_available(f).unwrap();
     }
     with_gpu(|s| {
         let mesh = bunny4();

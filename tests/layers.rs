@@ -5,6 +5,14 @@
 //! An import is any `crate::name` path in the source, doc links included (a doc link up a
 //! layer is a dependency a reader has to follow). Test modules (`#[cfg(test)] mod ...`) are
 //! left out: they may build their cases with anything.
+//!
+//! Inside a layer, no two files of one folder import each other in a circle
+//! ([`circles`]): each folder's files and subfolders are the nodes of a graph with an edge
+//! wherever one names the other (`super::x`, `crate::gpu::x`, `super::super::x` from a
+//! subfolder, doc links included); a subfolder is one node, its own files a graph of their
+//! own. The folder's `mod.rs` is its root and no node: its items (the shared types and
+//! options) are what the files below it are written against, and it declares and calls
+//! them all, so edges to and from it say nothing about the files' order.
 
 use std::path::{Path, PathBuf};
 
@@ -175,6 +183,297 @@ fn long_functions(files: &[(PathBuf, String)], max: usize) -> Vec<String> {
         }
     }
     long
+}
+
+/// The module path of a file under `src/` (`gpu/fragment/mod.rs`: `[gpu, fragment]`).
+fn module_path(rel: &Path) -> Vec<String> {
+    let mut m: Vec<String> = rel
+        .components()
+        .map(|c| c.as_os_str().to_string_lossy().into_owned())
+        .collect();
+    let last = m.pop().unwrap_or_default();
+    match last.strip_suffix(".rs") {
+        Some("mod" | "lib" | "main") | None => {}
+        Some(stem) => m.push(stem.to_string()),
+    }
+    m
+}
+
+/// The identifiers a path names after `at` in `line`: one (`x::...`), or the first of each
+/// item of a brace group (`{x, y::z}`).
+fn path_heads(line: &str, at: usize) -> Vec<String> {
+    let rest = &line[at..];
+    let ident = |s: &str| -> String {
+        s.trim_start()
+            .chars()
+            .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+            .collect()
+    };
+    match rest.strip_prefix('{') {
+        Some(group) => {
+            let end = group.find('}').unwrap_or(group.len());
+            group[..end].split(',').map(ident).collect()
+        }
+        None => vec![ident(rest)],
+    }
+}
+
+/// Every module path a line names from the file of module `me`: `crate::a::b`, and
+/// `super::...` (any number) resolved against `me`. Each named path is cut at a brace
+/// group, so `super::{a, b}` gives `[..., a]` and `[..., b]`.
+fn named_paths(me: &[String], line: &str) -> Vec<Vec<String>> {
+    let mut out = Vec::new();
+    let code = line;
+    for (at, _) in code.match_indices("crate::") {
+        let mut p = Vec::new();
+        let mut k = at + 7;
+        loop {
+            let heads = path_heads(code, k);
+            if heads.len() != 1 || heads[0].is_empty() {
+                for h in heads.into_iter().filter(|h| !h.is_empty()) {
+                    let mut q = p.clone();
+                    q.push(h);
+                    out.push(q);
+                }
+                break;
+            }
+            k += code[k..].find(&heads[0]).unwrap() + heads[0].len();
+            p.push(heads[0].clone());
+            if !code[k..].starts_with("::") {
+                out.push(p);
+                break;
+            }
+            k += 2;
+        }
+    }
+    let bytes = code.as_bytes();
+    let mut k = 0;
+    while let Some(at) = code[k..].find("super::") {
+        let start = k + at;
+        let boundary = start == 0
+            || !(bytes[start - 1].is_ascii_alphanumeric()
+                || bytes[start - 1] == b'_'
+                || bytes[start - 1] == b':');
+        if !boundary {
+            k = start + 7;
+            continue;
+        }
+        // `super` of module `a::b` (file a/b.rs or a/b/mod.rs) is `a`.
+        let mut base: Vec<String> = me.to_vec();
+        let mut j = start;
+        let mut ups = 0;
+        while code[j..].starts_with("super::") {
+            ups += 1;
+            j += 7;
+        }
+        base.truncate(base.len().saturating_sub(ups));
+        for h in path_heads(code, j).into_iter().filter(|h| !h.is_empty()) {
+            let mut q = base.clone();
+            q.push(h);
+            out.push(q);
+        }
+        k = j;
+    }
+    out
+}
+
+/// The import graph of each folder: for folder `f`, edges between the names of its files
+/// and subfolders (not `mod.rs`), each with a line that makes it.
+type Graphs =
+    std::collections::BTreeMap<Vec<String>, std::collections::BTreeMap<(String, String), String>>;
+
+fn folder_graphs(files: &[(PathBuf, String)]) -> Graphs {
+    let mods: Vec<Vec<String>> = files.iter().map(|(rel, _)| module_path(rel)).collect();
+    let is_child = |folder: &[String], name: &str| {
+        mods.iter().any(|m| {
+            m.len() > folder.len() && m[..folder.len()] == *folder && m[folder.len()] == name
+        })
+    };
+    let mut graphs = Graphs::new();
+    for ((rel, text), me) in files.iter().zip(&mods) {
+        for (n, line) in non_test_lines(text) {
+            for to in named_paths(me, line) {
+                let common = me.iter().zip(&to).take_while(|(a, b)| a == b).count();
+                if common >= me.len() || common >= to.len() {
+                    continue; // a folder's root, or a path into the file itself
+                }
+                let folder = &me[..common];
+                let (a, b) = (&me[common], &to[common]);
+                if !is_child(folder, b) {
+                    continue; // an item of the folder's mod.rs
+                }
+                graphs
+                    .entry(folder.to_vec())
+                    .or_default()
+                    .entry((a.clone(), b.clone()))
+                    .or_insert_with(|| format!("src/{}:{n}", rel.display()));
+            }
+        }
+    }
+    graphs
+}
+
+/// Every circle of imports between files of one folder, as "src/FOLDER: a -> b -> a
+/// (src/...:line, ...)".
+fn circles(files: &[(PathBuf, String)]) -> Vec<String> {
+    let mut bad = Vec::new();
+    for (folder, edges) in folder_graphs(files) {
+        let next = |a: &str| -> Vec<String> {
+            edges
+                .keys()
+                .filter(|(x, _)| x == a)
+                .map(|(_, y)| y.clone())
+                .collect()
+        };
+        let mut nodes: Vec<String> = edges.keys().map(|(a, _)| a.clone()).collect();
+        nodes.dedup();
+        for start in &nodes {
+            // The shortest way back to `start`, breadth first.
+            let mut prev = std::collections::BTreeMap::<String, String>::new();
+            let mut queue = std::collections::VecDeque::from([start.clone()]);
+            let mut found = None;
+            while let Some(a) = queue.pop_front() {
+                for b in next(&a) {
+                    if b == *start {
+                        found = Some(a.clone());
+                        break;
+                    }
+                    if !prev.contains_key(&b) {
+                        prev.insert(b.clone(), a.clone());
+                        queue.push_back(b);
+                    }
+                }
+                if found.is_some() {
+                    break;
+                }
+            }
+            let Some(mut last) = found else { continue };
+            let mut cycle = vec![start.clone()];
+            let mut back = vec![last.clone()];
+            while let Some(p) = prev.get(&last).filter(|p| *p != start) {
+                back.push(p.clone());
+                last = p.clone();
+            }
+            cycle.extend(back.into_iter().rev());
+            // Each circle once: reported from its smallest node.
+            if cycle.iter().min() != Some(start) {
+                continue;
+            }
+            cycle.push(start.clone());
+            let wheres: Vec<&str> = cycle
+                .windows(2)
+                .map(|w| edges[&(w[0].clone(), w[1].clone())].as_str())
+                .collect();
+            bad.push(format!(
+                "src/{}: {} ({})",
+                folder.join("/"),
+                cycle.join(" -> "),
+                wheres.join(", ")
+            ));
+        }
+    }
+    bad
+}
+
+/// The circles outside `gpu/` that were there when the check was written (issue 24 asked
+/// for `gpu/`): refused the day they are gone from this list, and the list is checked to
+/// hold no circle that has been broken since, so it only shrinks.
+const KNOWN_CIRCLES: &[&str] = &[
+    "src/accel: bvh -> packet -> bvh",
+    "src/accel: kdtree -> packet -> kdtree",
+    "src/accel/kdtree: fast_build -> sah -> fast_build",
+    "src/base: camera -> upscale -> camera",
+    "src/study: bench -> results -> bench",
+    "src/study: figures -> report -> figures",
+    "src/study: lock -> results -> lock",
+];
+
+#[test]
+fn no_two_files_of_a_folder_import_each_other_in_a_circle() {
+    let found = circles(&src_files());
+    let known = |c: &str| {
+        KNOWN_CIRCLES
+            .iter()
+            .any(|k| c.split(" (").next() == Some(*k))
+    };
+    let new: Vec<&String> = found.iter().filter(|c| !known(c)).collect();
+    assert!(
+        new.is_empty(),
+        "import circles:\n{}",
+        new.iter()
+            .map(|c| c.as_str())
+            .collect::<Vec<_>>()
+            .join("\n")
+    );
+    for k in KNOWN_CIRCLES {
+        assert!(
+            !k.starts_with("src/gpu") && found.iter().any(|c| c.starts_with(&format!("{k} ("))),
+            "{k}: no longer a circle (or in gpu/, which has none): take it off KNOWN_CIRCLES"
+        );
+    }
+}
+
+/// The circle check catches a made-up circle between two files of `gpu/` (through
+/// `super::` one way and `crate::gpu::` the other) and one of three files, one of them a
+/// subfolder reached by `super::super::`; and lets a file and its folder's mod.rs import
+/// each other.
+#[test]
+fn the_circle_check_catches_a_circle() {
+    let file = |p: &str, t: &str| (PathBuf::from(p), t.to_string());
+    let two = [
+        file(
+            "gpu/mod.rs",
+            "pub mod passes;\npub mod raster;\nuse passes::cast;\n",
+        ),
+        file(
+            "gpu/passes.rs",
+            "use super::raster::RASTER;\nuse super::GpuFrame;\n",
+        ),
+        file(
+            "gpu/raster.rs",
+            "use crate::gpu::passes::{quad, Targets};\n",
+        ),
+    ];
+    let bad = circles(&two);
+    assert_eq!(bad.len(), 1, "{bad:?}");
+    assert!(
+        bad[0].starts_with("src/gpu: passes -> raster -> passes"),
+        "{bad:?}"
+    );
+    let three = [
+        file("gpu/record.rs", "use super::{targets::Targets, gl};\n"),
+        file(
+            "gpu/targets.rs",
+            "/// See [`crate::gpu::fragment::cast`].\n",
+        ),
+        file("gpu/fragment/mod.rs", "use super::record::HIT_T;\n"),
+        file("gpu/fragment/ring.rs", "use super::super::record::HIT_T;\n"),
+        file("gpu/gl.rs", "\n"),
+    ];
+    let bad = circles(&three);
+    assert_eq!(bad.len(), 1, "{bad:?}");
+    assert!(
+        bad[0].starts_with("src/gpu: fragment -> record -> targets -> fragment"),
+        "{bad:?}"
+    );
+    let ok = [
+        file("gpu/mod.rs", "mod record;\nuse record::HIT_T;\n"),
+        file(
+            "gpu/record.rs",
+            "use super::GpuOptions;\nuse crate::gpu::mod_item;\n",
+        ),
+        file("gpu/fragment/mod.rs", "mod ring;\nuse ring::Ring;\n"),
+        file(
+            "gpu/fragment/ring.rs",
+            "use super::Cast;\nuse super::super::record::HIT_T;\n",
+        ),
+        file(
+            "gpu/x.rs",
+            "fn f() {}\n#[cfg(test)]\nmod tests {\n    use super::super::record;\n}\n",
+        ),
+        file("gpu/record2.rs", "use crate::gpu::x::f;\n"),
+    ];
+    assert!(circles(&ok).is_empty(), "{:?}", circles(&ok));
 }
 
 #[test]

@@ -100,7 +100,7 @@ pub struct Selection {
     pub api: Option<GlApi>,
     /// Build every shader with its float32 divisions, reciprocals and `normalize`s off by
     /// one ulp, as a GPU without IEEE division rounds (also `WATTCAST_GPU_PERTURB=1`; see
-    /// [`crate::gpu::program`]).
+    /// `program.rs`).
     pub perturb: bool,
 }
 
@@ -274,7 +274,7 @@ pub struct GlInfo {
     pub device_uuid: Option<String>,
     /// Whether float32 division, reciprocal, `sqrt` and `normalize` and float64 division and
     /// `sqrt` give the CPU's bits on the probe's hard cases (`glsl/probe_exact.frag`): run by
-    /// the session once its context is open ([`crate::gpu::probe::run`]).
+    /// the session once its context is open (`probe_run::run`).
     pub exactness: Exactness,
 }
 

@@ -6,8 +6,19 @@
 //!   programs whose declared uniforms are looked up when they are linked.
 //! - [`layout`]: Equation 3-1 addressing, the triangle, normal and ray textures, and every
 //!   structure's texture layout with its CPU decoder.
-//! - [`passes`]: every program and its uniforms; ray generation, traversal passes with
+//! - [`texture`]: OpenGL textures (formats, creation, RGBA32F uploads); the layouts hold
+//!   no GL.
+//! - [`gl`]: the screen-aligned quad and the GL error check.
+//! - [`record`]: the hit record, its channels and attachments, the miss record, the
+//!   watertight test's constants.
+//! - [`readback`]: colour attachments read back and assembled into a frame.
+//! - [`targets`]: the render targets and framebuffers of one image size.
+//! - [`programs`]: every program and its uniforms, the traversal passes, the generated
+//!   defines, the cache of compiled variants.
+//! - [`fragment`]: the thesis' fragment pipeline: ray generation, traversal passes with
 //!   resume, masking and shading.
+//! - [`probe`]: the bit-exactness probe's cases and answer; `probe_run` runs it on a
+//!   context.
 //! - [`raster`]: the raster baseline.
 //! - `upload`: a structure's packed textures on the GPU and what its traversal pass binds.
 //!
@@ -29,11 +40,18 @@
 //! the bits).
 
 pub mod context;
+pub mod fragment;
+pub mod gl;
 pub mod layout;
-pub mod passes;
 pub mod probe;
+mod probe_run;
 pub mod program;
+pub mod programs;
 pub mod raster;
+pub mod readback;
+pub mod record;
+pub mod targets;
+pub mod texture;
 mod upload;
 
 use crate::accel::{bvh::Bvh, grid::Grid, kdtree::KdTree};
@@ -45,10 +63,13 @@ use crate::base::output::Frame;
 use crate::scene::Mesh;
 use context::GlContext;
 pub use context::GlInfo;
-use layout::texels::{GlTexture, IndexCoding, TexLayout, TriTexels};
-use passes::{Cast, Programs, Targets};
+use fragment::Cast;
+use layout::texels::{IndexCoding, TexLayout, TriTexels};
+use programs::Programs;
 use raster::RasterMesh;
 use std::sync::Arc;
+use targets::Targets;
+use texture::GlTexture;
 use upload::{StructTex, Uploader};
 
 /// What the GPU casts with.
@@ -197,7 +218,7 @@ impl FloatPrecision {
 #[serde(rename_all = "lowercase")]
 pub enum GpuPipeline {
     /// The thesis' design: a screen-aligned quad per pass, ray state in float textures,
-    /// occlusion queries deciding when to stop ([`passes`]).
+    /// occlusion queries deciding when to stop ([`fragment`]).
     #[default]
     Fragment,
     /// One compute dispatch per frame: each invocation traverses its ray to the end over
@@ -558,12 +579,12 @@ impl GpuSession {
         Self::from_context(GlContext::open_with(sel)?)
     }
 
-    /// The session on `ctx`, whose bit-exactness is measured first ([`probe::run`], stored
+    /// The session on `ctx`, whose bit-exactness is measured first ([`probe_run::run`], stored
     /// in [`GlInfo::exactness`]).
     fn from_context(mut ctx: GlContext) -> Result<GpuSession> {
         let progs = Programs::new(&ctx.gl)?;
         let t0 = std::time::Instant::now();
-        ctx.info.exactness = probe::run(&ctx.gl, &ctx.info, progs.vao);
+        ctx.info.exactness = probe_run::run(&ctx.gl, &ctx.info, progs.vao);
         log::debug!(
             "bit-exactness probe: {} ({:.1} ms)",
             ctx.info.exactness,
@@ -611,7 +632,7 @@ impl GpuSession {
     /// (`glsl/probe_mediump.frag`) rather than taken from `glGetShaderPrecisionFormat`,
     /// which llvmpipe answers with 10 in desktop GL too, where it computes 23.
     pub fn mediump_bits(&mut self) -> Result<u32> {
-        passes::mediump_bits(&self.ctx.gl, &self.ctx.info, &mut self.progs)
+        programs::mediump_bits(&self.ctx.gl, &self.ctx.info, &mut self.progs)
     }
 
     /// Whether `--gpu-precision mediump` can change a frame here: an OpenGL ES context
@@ -651,7 +672,7 @@ impl GpuSession {
             self.progs.set_precision(precision);
             for mode in Intersect::ALL {
                 self.progs.set_intersect(mode);
-                for spec in passes::ALL_PROGRAMS {
+                for spec in programs::ALL_PROGRAMS {
                     self.progs.get(&self.ctx.gl, &self.ctx.info, spec)?;
                 }
             }
@@ -780,7 +801,7 @@ impl GpuSession {
             rect,
         };
         let t = self.targets.as_ref().expect("targets were just made");
-        passes::cast(&self.ctx.gl, &self.ctx.info, &mut self.progs, t, &c, opts)
+        fragment::cast(&self.ctx.gl, &self.ctx.info, &mut self.progs, t, &c, opts)
     }
 
     /// Cast the given `rays` (any origins and directions, e.g. the stress and differential
@@ -841,14 +862,14 @@ impl GpuSession {
             let (hits, f) = got?;
             out.passes = out.passes.max(f.passes);
             for (r, &k) in hits.chunks(4).zip(batch) {
-                let prim = coding.get(r[passes::HIT_PRIM]);
+                let prim = coding.get(r[record::HIT_PRIM]);
                 if prim >= 0 {
                     out.hits[k] = Some(Hit {
-                        t: r[passes::HIT_T],
+                        t: r[record::HIT_T],
                         prim: prim as u32,
                     });
                 }
-                if r[passes::HIT_DONE] == passes::HIT_ACTIVE {
+                if r[record::HIT_DONE] == record::HIT_ACTIVE {
                     out.unfinished += 1;
                 }
             }
@@ -876,7 +897,7 @@ impl GpuSession {
         // SAFETY: the ray textures are w x h RGBA32F targets of this context.
         unsafe {
             for (tex, data) in t.rays.iter().zip(&texels) {
-                layout::texels::write_rgba32f(gl, *tex, w as u32, h as u32, data);
+                texture::write_rgba32f(gl, *tex, w as u32, h as u32, data);
             }
         }
         let s = &self.structs[si];
@@ -888,11 +909,11 @@ impl GpuSession {
             cam: None,
             rect: Some((0, 0, w as u32, h as u32)),
         };
-        let f = passes::cast(gl, &self.ctx.info, &mut self.progs, t, &c, opts)?;
-        let attachment = glow::COLOR_ATTACHMENT0 + passes::OUT_RESULT as u32;
+        let f = fragment::cast(gl, &self.ctx.info, &mut self.progs, t, &c, opts)?;
+        let attachment = glow::COLOR_ATTACHMENT0 + record::OUT_RESULT as u32;
         // SAFETY: the result texture is attachment `OUT_RESULT` of the traversal framebuffers.
         let mut result =
-            unsafe { passes::read_f32(gl, t.trace_fbo[0], attachment, w as u32, h as u32, 4) };
+            unsafe { readback::read_f32(gl, t.trace_fbo[0], attachment, w as u32, h as u32, 4) };
         result.truncate(n * 4);
         Ok((result, f))
     }

@@ -1,6 +1,6 @@
 //! The bit-exactness probe (`glsl/probe_exact.frag`): whether a context's float32 division,
 //! reciprocal, `sqrt` and `normalize`, and float64 division and `sqrt`, give the CPU's bits
-//! on a fixed set of hard cases. [`crate::gpu::context::GlInfo::bit_exact`] is its answer
+//! on a fixed set of hard cases. `GlInfo::bit_exact` (src/gpu/context.rs) is its answer
 //! (with float64 rays): a measurement, not a renderer's name.
 //!
 //! Each check has [`CASES`] cases: [`SEARCHED`] found by a fixed-seed search as the
@@ -23,11 +23,6 @@
 //! for bit uses a float32 `normalize` (float64 rays normalise in float64), so the order
 //! cannot change one.
 
-use crate::base::error::{Error, Result};
-use crate::gpu::context::GlInfo;
-use crate::gpu::layout::texels::{new_texture, TexFormat};
-use crate::gpu::program::{Program, ProgramSpec, Uniform};
-use glow::HasContext;
 use std::fmt;
 
 /// Cases per check.
@@ -71,7 +66,7 @@ impl Op {
     }
 
     /// The GLSL name of its row number (`glsl/probe_exact.frag`).
-    fn define(self) -> &'static str {
+    pub(crate) fn define(self) -> &'static str {
         match self {
             Op::F32Div => "PROBE_F32_DIV",
             Op::F32Rcp => "PROBE_F32_RCP",
@@ -82,7 +77,7 @@ impl Op {
         }
     }
 
-    fn row(self) -> usize {
+    pub(crate) fn row(self) -> usize {
         Op::ALL.iter().position(|&o| o == self).expect("listed")
     }
 
@@ -151,7 +146,7 @@ impl Case {
     }
 
     /// The case's operation on its operands, as hex bit patterns: "0x3f800000 / 0x40400000".
-    fn operands(&self) -> String {
+    pub(crate) fn operands(&self) -> String {
         let f64_at = |k: usize| {
             format!(
                 "0x{:016x}",
@@ -170,7 +165,7 @@ impl Case {
     }
 
     /// The result words `got` as the CPU's would be written.
-    fn result(&self, got: &[u32; 4]) -> String {
+    pub(crate) fn result(&self, got: &[u32; 4]) -> String {
         match self.op {
             Op::F64Div | Op::F64Sqrt => {
                 format!("0x{:016x}", got[0] as u64 | (got[1] as u64) << 32)
@@ -183,7 +178,7 @@ impl Case {
         }
     }
 
-    fn matches(&self, got: &[u32; 4]) -> bool {
+    pub(crate) fn matches(&self, got: &[u32; 4]) -> bool {
         let n = self.op.words();
         self.want.iter().any(|w| got[..n] == w[..n])
     }
@@ -558,145 +553,6 @@ impl fmt::Display for Exactness {
         }
     }
 }
-
-const U_CASES: Uniform = Uniform::sampler("u_cases");
-
-const PROBE_EXACT: ProgramSpec = ProgramSpec {
-    vert: "quad.vert",
-    frag: "probe_exact.frag",
-    uniforms: &[&[U_CASES]],
-};
-
-/// The operations a context checks: float64's only where it has float64.
-fn ops_for(info: &GlInfo) -> Vec<Op> {
-    Op::ALL
-        .into_iter()
-        .filter(|o| info.fp64 || !o.fp64())
-        .collect()
-}
-
-/// The probe's `#define`s: each check's row, and `PROBE_FP64` where the context has float64
-/// (whether or not the ray generation uses it).
-fn defines(info: &GlInfo) -> String {
-    let mut s = format!("#define PROBE_CASES {CASES}\n");
-    for op in Op::ALL {
-        s.push_str(&format!("#define {} {}\n", op.define(), op.row()));
-    }
-    if info.fp64 {
-        s.push_str("#define PROBE_FP64 1\n");
-    }
-    s
-}
-
-const RGBA32UI: TexFormat = TexFormat {
-    internal: glow::RGBA32UI,
-    format: glow::RGBA_INTEGER,
-    ty: glow::UNSIGNED_INT,
-};
-
-/// Run the probe on the current context (`vao`: an empty vertex array for the quad).
-pub fn run(gl: &glow::Context, info: &GlInfo, vao: glow::VertexArray) -> Exactness {
-    match measure(gl, info, vao) {
-        Ok(checks) => Exactness::Measured {
-            checks,
-            float64: info.fp64,
-        },
-        Err(e) => Exactness::Failed(e.to_string()),
-    }
-}
-
-fn measure(gl: &glow::Context, info: &GlInfo, vao: glow::VertexArray) -> Result<Vec<Check>> {
-    let ops = ops_for(info);
-    let cases: Vec<Vec<Case>> = ops.iter().map(|&o| cases(o)).collect();
-    let (w, h) = (CASES as u32, ops.len() as u32);
-    // Row r of the input texture is the check Op::ALL[r]; `ops` is a prefix of Op::ALL.
-    let input: Vec<u8> = cases
-        .iter()
-        .flatten()
-        .flat_map(|c| c.input)
-        .flat_map(u32::to_ne_bytes)
-        .collect();
-    let prog = Program::build(gl, info, &defines(info), &PROBE_EXACT, None)?;
-    // SAFETY: objects of the current context, deleted before returning.
-    let out = unsafe {
-        let out = draw(gl, &prog, vao, (w, h), &input);
-        prog.delete(gl);
-        out?
-    };
-    Ok(ops
-        .iter()
-        .zip(&cases)
-        .enumerate()
-        .map(|(r, (&op, cs))| {
-            let got = |k: usize| {
-                let at = (r * CASES + k) * 4;
-                [out[at], out[at + 1], out[at + 2], out[at + 3]]
-            };
-            let wrong: Vec<usize> = (0..cs.len()).filter(|&k| !cs[k].matches(&got(k))).collect();
-            Check {
-                op,
-                cases: cs.len(),
-                wrong: wrong.len(),
-                example: wrong.first().map(|&k| {
-                    let c = &cs[k];
-                    format!(
-                        "{} gave {}, the CPU {}",
-                        c.operands(),
-                        c.result(&got(k)),
-                        c.result(&c.want[0])
-                    )
-                }),
-            }
-        })
-        .collect())
-}
-
-/// Draw the probe over a `w` x `h` RGBA32UI target reading the input texels `input`, and
-/// read the target back (rows bottom-up, as the input's).
-///
-/// # Safety
-/// `prog` and `vao` are objects of the current context.
-unsafe fn draw(
-    gl: &glow::Context,
-    prog: &Program,
-    vao: glow::VertexArray,
-    (w, h): (u32, u32),
-    input: &[u8],
-) -> Result<Vec<u32>> {
-    unsafe {
-        let tex = new_texture(gl, w, h, RGBA32UI, Some(input))
-            .map_err(|e| Error::other(format!("the probe's input texture: {e}")))?;
-        let target = new_texture(gl, w, h, RGBA32UI, None)
-            .map_err(|e| Error::other(format!("the probe's render target: {e}")))?;
-        let fbo = super::passes::new_fbo(gl, &[target], None, "bit-exactness probe");
-        let out = fbo.map(|fbo| {
-            prog.use_(gl);
-            let bound = prog.bind(gl, U_CASES, tex);
-            gl.bind_framebuffer(glow::FRAMEBUFFER, Some(fbo));
-            gl.viewport(0, 0, w as i32, h as i32);
-            gl.disable(glow::STENCIL_TEST);
-            gl.disable(glow::SCISSOR_TEST);
-            gl.disable(glow::BLEND);
-            super::passes::quad(gl, vao);
-            let mut bytes = vec![0u8; w as usize * h as usize * 16];
-            let how = (glow::RGBA_INTEGER, glow::UNSIGNED_INT, 4);
-            super::passes::read_pixels(gl, (fbo, glow::COLOR_ATTACHMENT0), (w, h), how, &mut bytes);
-            gl.bind_framebuffer(glow::FRAMEBUFFER, None);
-            gl.delete_framebuffer(fbo);
-            bound.map(|()| {
-                bytes
-                    .chunks_exact(4)
-                    .map(|b| u32::from_ne_bytes([b[0], b[1], b[2], b[3]]))
-                    .collect::<Vec<u32>>()
-            })
-        });
-        gl.delete_texture(tex);
-        gl.delete_texture(target);
-        super::passes::gl_check(gl, "the bit-exactness probe")?;
-        out?
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -16,12 +16,16 @@
 //! `depth_complexity`), the same counts up to 65,279 fragments a pixel.
 
 use super::context::{FrameClock, GlInfo};
+use super::gl::{gl_check, quad};
 use super::layout::texels::IndexCoding;
-use super::passes::{
-    assemble, gl_check, miss_record, quad, read_f32, read_rgba8, timed_read_back, Programs,
-    Targets, U_EYE,
+use super::program::Value;
+use super::programs::{
+    Programs, ATTR_NORMAL, ATTR_POS, ATTR_PRIM, RASTER, RASTER_COUNT, RASTER_COUNT_BITS, U_EYE,
+    U_MVP,
 };
-use super::program::{ProgramSpec, Uniform, Value};
+use super::readback::{assemble, read_f32, read_rgba8, timed_read_back};
+use super::record::{miss_record, RASTER_COLOR, RASTER_HIT};
+use super::targets::Targets;
 use super::GpuFrame;
 use crate::base::camera::RayGen;
 use crate::base::error::{Error, Result};
@@ -32,51 +36,6 @@ use glow::HasContext;
 
 /// Bytes per vertex: position (3 x f32), primitive id (u32), normal (3 x f32).
 const STRIDE: i32 = 28;
-
-/// The vertex attributes (`layout(location = ...)` in glsl/raster.vert), in `STRIDE`'s
-/// order.
-pub const ATTR_POS: u32 = 0;
-pub const ATTR_PRIM: u32 = 1;
-pub const ATTR_NORMAL: u32 = 2;
-
-/// The raster pass's colour attachments (glsl/raster.frag): the hit record, as the ray
-/// caster's result record, and the grey level, as its shade target.
-pub const RASTER_HIT: usize = 0;
-pub const RASTER_COLOR: usize = 1;
-
-const U_MVP: Uniform = Uniform::value("u_mvp");
-
-pub const RASTER: ProgramSpec = ProgramSpec {
-    vert: "raster.vert",
-    frag: "raster.frag",
-    uniforms: &[&[U_MVP, U_EYE]],
-};
-pub const RASTER_COUNT: ProgramSpec = ProgramSpec {
-    vert: "raster.vert",
-    frag: "raster_count.frag",
-    uniforms: &[&[U_MVP]],
-};
-/// The stencil value's bits into the RGBA8 count (without float blending).
-pub const RASTER_COUNT_BITS: ProgramSpec = ProgramSpec {
-    vert: "quad.vert",
-    frag: "raster_count_bits.frag",
-    uniforms: &[],
-};
-
-/// The GLSL constants of the raster baseline.
-pub fn glsl_defines() -> String {
-    format!(
-        "#define ATTR_POS {ATTR_POS}\n#define ATTR_PRIM {ATTR_PRIM}\n#define ATTR_NORMAL {ATTR_NORMAL}\n#define RASTER_HIT {RASTER_HIT}\n#define RASTER_COLOR {RASTER_COLOR}\n"
-    )
-}
-
-/// The colour attachments of the raster framebuffer, in `RASTER_*` order.
-pub fn raster_outputs(result: glow::Texture, shade: glow::Texture) -> [glow::Texture; 2] {
-    let mut out = [result; 2];
-    out[RASTER_HIT] = result;
-    out[RASTER_COLOR] = shade;
-    out
-}
 
 /// The mesh's triangles in a vertex buffer.
 pub struct RasterMesh {

@@ -3,10 +3,11 @@
 //! from them ([`StructTex::trace_data`]), the [`Key`] the session's cache keys them by,
 //! and the texel counts checked against `GL_MAX_TEXTURE_SIZE` before anything is packed.
 
-use super::layout::texels::{GlTexture, IndexCoding, TexLayout, Texels, TriTexels, U_TRI};
+use super::layout::texels::{IndexCoding, TexLayout, Texels, TriTexels, U_TRI};
 use super::layout::{bvh, bvh_ordered, grid, kd, naive};
-use super::passes::{self, TraceData};
 use super::program::Value;
+use super::programs::{self, TraceData};
+use super::texture::GlTexture;
 use super::{GpuTarget, KdTraversal};
 use crate::base::error::Result;
 use crate::scene::Mesh;
@@ -206,7 +207,7 @@ impl StructTex {
     pub fn trace_data(&self, kd: KdTraversal, coding: IndexCoding) -> TraceData<'_> {
         match self {
             StructTex::Naive { tris, count } => TraceData {
-                pass: &passes::TRACE_NAIVE,
+                pass: &programs::TRACE_NAIVE,
                 coding,
                 textures: tri_textures(tris).collect(),
                 values: vec![(naive::U_TRI_COUNT, Value::I32(*count))],
@@ -219,7 +220,7 @@ impl StructTex {
                 voxel,
                 res,
             } => TraceData {
-                pass: &passes::TRACE_GRID,
+                pass: &programs::TRACE_GRID,
                 coding,
                 textures: std::iter::once((grid::U_GRID_CELLS, cells))
                     .chain(tri_textures(tris))
@@ -239,8 +240,8 @@ impl StructTex {
             } => TraceData {
                 // The same node texels under either state machine.
                 pass: match kd {
-                    KdTraversal::Restart => &passes::TRACE_KD,
-                    KdTraversal::ShortStack => &passes::TRACE_KD_SHORTSTACK,
+                    KdTraversal::Restart => &programs::TRACE_KD,
+                    KdTraversal::ShortStack => &programs::TRACE_KD_SHORTSTACK,
                 },
                 coding,
                 textures: std::iter::once((kd::U_KD_NODES, nodes))
@@ -254,9 +255,9 @@ impl StructTex {
             // The ordered BVH has the escape-index layout, once per octant.
             StructTex::Bvh { tex, count } | StructTex::BvhOrdered { tex, count } => TraceData {
                 pass: if matches!(self, StructTex::Bvh { .. }) {
-                    &passes::TRACE_BVH
+                    &programs::TRACE_BVH
                 } else {
-                    &passes::TRACE_BVH_ORDERED
+                    &programs::TRACE_BVH_ORDERED
                 },
                 coding,
                 textures: bvh::U_BVH.into_iter().zip(tex).collect(),

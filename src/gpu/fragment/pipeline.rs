@@ -1,0 +1,224 @@
+//! The passes of one frame: ray generation, traversal, mark, renumbering and shading.
+
+use super::super::context::GlInfo;
+use super::super::gl::quad;
+use super::super::layout::texels::RAY_D;
+use super::super::program::{Program, ProgramSpec, Value};
+use super::super::programs::{
+    Programs, BASIS64, FILL, MARK, RAYGEN, SHADE, U_BASIS32, U_BASIS64, U_EYE, U_FIRST, U_HIT_IN,
+    U_ITERS, U_NORMALS, U_RAYS, U_RESULT, U_SIZE, U_STATE_IN, U_TAN_HALF, U_TEX_WIDTH,
+};
+use super::super::record::OUT_STATE0;
+use super::super::targets::{color_attachments, Targets};
+use super::super::texture::GlTexture;
+use super::super::GpuOptions;
+use super::ring::{occlusion_target, PassClock, Passes, Queries, Ring};
+use super::Cast;
+use crate::base::camera::RayGen;
+use crate::base::error::Result;
+use glow::HasContext;
+
+/// The 8-bit stencil value at which active rays are renumbered before it wraps.
+const STENCIL_WRAP: i32 = 255;
+
+/// Float64 `x` as the (low, high) 32-bit words `packDouble2x32` takes.
+fn f64_words(x: f64) -> [u32; 2] {
+    let b = x.to_bits();
+    [b as u32, (b >> 32) as u32]
+}
+
+/// The GL objects one frame's passes draw with.
+pub(super) struct Pipeline<'a> {
+    pub(super) gl: &'a glow::Context,
+    pub(super) info: &'a GlInfo,
+    pub(super) progs: &'a mut Programs,
+    pub(super) t: &'a Targets,
+}
+
+impl Pipeline<'_> {
+    /// The program `spec`, current.
+    fn use_(&mut self, spec: &'static ProgramSpec) -> Result<&Program> {
+        self.progs.use_(self.gl, self.info, spec)
+    }
+
+    /// The ray generation pass: the ray textures from the camera `cam`.
+    ///
+    /// # Safety
+    /// Called inside [`cast`] with its GL state.
+    pub(super) unsafe fn raygen(&mut self, cam: &RayGen) -> Result<()> {
+        let (gl, t, vao) = (self.gl, self.t, self.progs.vao);
+        let mut basis = Vec::with_capacity(2 * BASIS64);
+        for v in [cam.right, cam.up2, cam.forward] {
+            for c in v.to_array() {
+                basis.extend_from_slice(&f64_words(c));
+            }
+        }
+        basis.extend_from_slice(&f64_words(cam.tan_half));
+        debug_assert_eq!(basis.len(), 2 * BASIS64);
+        let basis32 = [cam.right, cam.up2, cam.forward].map(|v| v.as_vec3().to_array());
+        unsafe { gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, Some(t.ray_fbo)) };
+        let p = self.use_(&RAYGEN)?;
+        p.set(gl, U_EYE, Value::Vec3(cam.eye.to_array()))?;
+        p.set(gl, U_SIZE, Value::IVec2([t.width as i32, t.height as i32]))?;
+        p.set(gl, U_BASIS64, Value::UVec2s(&basis))?;
+        for (u, v) in U_BASIS32.iter().zip(basis32) {
+            p.set(gl, *u, Value::Vec3(v))?;
+        }
+        p.set(gl, U_TAN_HALF, Value::F32(cam.tan_half as f32))?;
+        unsafe { quad(gl, vao) };
+        Ok(())
+    }
+
+    /// Traversal passes and their mark passes while rays stay active (`active` of them at
+    /// first) and passes are allowed. Each mark pass's count is read `queries.lag()` passes
+    /// after it was issued (0: before the next pass, the thesis' loop), so that many passes
+    /// stay queued; a pass issued after every ray finished runs no fragment (the stencil
+    /// masks them all) and is counted idle.
+    ///
+    /// # Safety
+    /// Called inside [`cast`] with its GL state; `queries` of this context.
+    pub(super) unsafe fn traverse(
+        &mut self,
+        c: &Cast<'_>,
+        opts: &GpuOptions,
+        queries: &Queries,
+        active: u64,
+    ) -> Result<(Passes, u32)> {
+        let gl = self.gl;
+        let mut iters = opts.iters_per_pass.clamp(1, i32::MAX as u32) as i32;
+        let mut limit = PassClock::new(opts.pass_limit.ms(self.info.software), opts.resume);
+        let max_passes = if opts.resume {
+            opts.max_passes.max(1)
+        } else {
+            1
+        };
+        // Stencil: every ray active at value 0.
+        unsafe {
+            gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, Some(self.t.mark_fbo));
+            gl.stencil_mask(0xFF);
+            gl.clear_stencil(0);
+            gl.clear(glow::STENCIL_BUFFER_BIT);
+            gl.enable(glow::STENCIL_TEST);
+        }
+        let mut ring = Ring::new(active);
+        let mut cur: i32 = 0;
+        while ring.go_on(max_passes) {
+            while ring.may_issue(max_passes, queries.lag()) {
+                unsafe { self.trace_pass(c, ring.issued, cur, iters)? };
+                unsafe { self.mark(cur, queries.get(ring.issued))? };
+                ring.issued += 1;
+                cur += 1;
+                // Without a count yet (lag), renumber whenever the value would wrap: with
+                // no ray active it changes nothing that is read.
+                if cur == STENCIL_WRAP && ring.may_need_more(max_passes) {
+                    unsafe { self.renumber()? };
+                    cur = 1;
+                }
+            }
+            ring.read(unsafe {
+                gl.get_query_parameter_u32(queries.get(ring.read), glow::QUERY_RESULT)
+            } as u64);
+            iters = limit.next_iters(iters);
+        }
+        unsafe { gl.disable(glow::STENCIL_TEST) };
+        Ok((ring.passes(), limit.splits))
+    }
+
+    /// Traversal pass number `pass` (reading set `pass % 2`, writing the other): only rays
+    /// with stencil value `cur` run, at most `iters` loop iterations each.
+    ///
+    /// # Safety
+    /// As [`Pipeline::traverse`].
+    unsafe fn trace_pass(&mut self, c: &Cast<'_>, pass: u32, cur: i32, iters: i32) -> Result<()> {
+        let (gl, t, vao) = (self.gl, self.t, self.progs.vao);
+        let (src, dst) = (pass as usize % 2, (pass as usize + 1) % 2);
+        let states = c.data.pass.states;
+        unsafe {
+            gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, Some(t.trace_fbo[dst]));
+            gl.draw_buffers(&color_attachments(OUT_STATE0 + states));
+            gl.stencil_func(glow::EQUAL, cur, 0xFF);
+            gl.stencil_op(glow::KEEP, glow::KEEP, glow::KEEP);
+            gl.stencil_mask(0x00);
+        }
+        let p = self.use_(&c.data.pass.program)?;
+        for (u, &tex) in U_RAYS.iter().zip(&t.rays) {
+            p.bind(gl, *u, tex)?;
+        }
+        p.bind(gl, U_HIT_IN, t.sets[src][0])?;
+        for (u, &tex) in U_STATE_IN.iter().zip(&t.sets[src][1..]).take(states) {
+            p.bind(gl, *u, tex)?;
+        }
+        for (u, tex) in &c.data.textures {
+            p.bind(gl, *u, tex.tex)?;
+        }
+        p.set(gl, U_FIRST, Value::I32((pass == 0) as i32))?;
+        p.set(gl, U_ITERS, Value::I32(iters))?;
+        p.set(gl, U_TEX_WIDTH, Value::I32(c.tex_width as i32))?;
+        for (u, v) in &c.data.values {
+            p.set(gl, *u, *v)?;
+        }
+        unsafe { quad(gl, vao) };
+        Ok(())
+    }
+
+    /// The mark pass after a traversal pass: count the rays still active (stencil `cur`,
+    /// result not finished) into `occlusion`, to be read later, and move them to stencil
+    /// `cur + 1`.
+    ///
+    /// # Safety
+    /// As [`Pipeline::traverse`].
+    unsafe fn mark(&mut self, cur: i32, occlusion: glow::Query) -> Result<()> {
+        let (gl, t, vao) = (self.gl, self.t, self.progs.vao);
+        unsafe {
+            gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, Some(t.mark_fbo));
+            gl.stencil_func(glow::EQUAL, cur, 0xFF);
+            gl.stencil_op(glow::KEEP, glow::KEEP, glow::INCR);
+            gl.stencil_mask(0xFF);
+        }
+        let p = self.use_(&MARK)?;
+        p.bind(gl, U_RESULT, t.result)?;
+        let target = occlusion_target(self.info);
+        unsafe {
+            gl.begin_query(target, occlusion);
+            quad(gl, vao);
+            gl.end_query(target);
+        }
+        Ok(())
+    }
+
+    /// Renumber before the 8-bit stencil wraps: finished rays to 0, active ones (at
+    /// [`STENCIL_WRAP`]) to 1.
+    ///
+    /// # Safety
+    /// As [`Pipeline::traverse`], after [`Pipeline::mark`].
+    unsafe fn renumber(&mut self) -> Result<()> {
+        let (gl, vao) = (self.gl, self.progs.vao);
+        self.use_(&FILL)?;
+        unsafe {
+            gl.stencil_func(glow::NOTEQUAL, STENCIL_WRAP, 0xFF);
+            gl.stencil_op(glow::KEEP, glow::KEEP, glow::ZERO);
+            quad(gl, vao);
+            gl.stencil_func(glow::EQUAL, STENCIL_WRAP, 0xFF);
+            gl.stencil_mask(0xFE);
+            quad(gl, vao);
+            gl.stencil_mask(0xFF);
+        }
+        Ok(())
+    }
+
+    /// The shading pass: the shade target from the result record and `normals`.
+    ///
+    /// # Safety
+    /// As [`Pipeline::traverse`].
+    pub(super) unsafe fn shade(&mut self, normals: &GlTexture, tex_width: u32) -> Result<()> {
+        let (gl, t, vao) = (self.gl, self.t, self.progs.vao);
+        unsafe { gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, Some(t.shade_fbo)) };
+        let p = self.use_(&SHADE)?;
+        p.bind(gl, U_RESULT, t.result)?;
+        p.bind(gl, U_RAYS[RAY_D], t.rays[RAY_D])?;
+        p.bind(gl, U_NORMALS, normals.tex)?;
+        p.set(gl, U_TEX_WIDTH, Value::I32(tex_width as i32))?;
+        unsafe { quad(gl, vao) };
+        Ok(())
+    }
+}
