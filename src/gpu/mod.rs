@@ -146,10 +146,18 @@ pub struct GpuOptions {
     /// The fragment pipeline (the thesis', the default) or the compute one
     /// (`--gpu-pipeline`).
     pub pipeline: GpuPipeline,
-    /// The fragment pipeline's quad split into this many tiles per side (`--gpu-tiles`),
-    /// each with its own passes and occlusion query; 1, the default, is the thesis' one quad.
+    /// The fragment pipeline's quad split into this many tiles per side (`--gpu-tiles`,
+    /// 1 to [`MAX_TILES`]), each with its own passes and occlusion query, so that a tile
+    /// whose rays have finished stops being drawn (the thesis' future work, section 7.1,
+    /// after Purcell et al.); 1, the default, is the thesis' one quad. The tiles split the
+    /// scene's screen rectangle under [`GpuOptions::scissor`], else the image; the frame
+    /// is the one quad's bit for bit (ids, depths and costs: every ray runs the same
+    /// iterations). The tiles' passes are interleaved (see `fragment::pipeline`).
     pub tiles: u32,
 }
+
+/// The most tiles per side [`GpuOptions::tiles`] takes.
+pub const MAX_TILES: u32 = 64;
 
 /// How long one traversal pass may run ([`GpuOptions::pass_limit`]). A pass is timed from
 /// the previous occlusion count read to its own (with `--query-lag 0` the pass and its mark
@@ -433,10 +441,11 @@ pub struct GpuFrame {
     /// Whether the frame was read back ([`GpuOptions::read_back`]).
     pub read_back: bool,
     /// Traversal passes until no ray was active, or all that ran when rays stayed active
-    /// (1 for the raster baseline): the same whatever [`GpuOptions::query_lag`].
+    /// (1 for the raster baseline): the same whatever [`GpuOptions::query_lag`]. With
+    /// [`GpuOptions::tiles`], the most passes any tile needed (the one quad's count).
     pub passes: u32,
     /// Passes issued after the last ray finished, before its count was read (only with a
-    /// [`GpuOptions::query_lag`]); they run no fragment.
+    /// [`GpuOptions::query_lag`]); they run no fragment. With tiles, summed over the tiles.
     pub idle_passes: u32,
     /// Traversal passes after which the iterations per pass were halved, each having taken
     /// longer than the [`GpuOptions::pass_limit`] (0 in a frame whose passes stayed under it).
@@ -544,12 +553,15 @@ fn check_passes(opts: &GpuOptions) -> Result<()> {
     if opts.max_passes == 0 {
         return Err(Error::input("--max-passes: must be at least 1"));
     }
-    // Placeholders while the compute pipeline and the tiles are built (issue 24).
+    // Placeholder while the compute pipeline is built (issue 24).
     if opts.pipeline == GpuPipeline::Compute {
         return Err(Error::unavailable("--gpu-pipeline compute: not built yet"));
     }
-    if opts.tiles != 1 {
-        return Err(Error::unavailable("--gpu-tiles: not built yet"));
+    if !(1..=MAX_TILES).contains(&opts.tiles) {
+        return Err(Error::input(format!(
+            "--gpu-tiles: {} tiles per side; it takes 1 to {MAX_TILES}",
+            opts.tiles
+        )));
     }
     Ok(())
 }

@@ -68,7 +68,7 @@ use crate::base::intersect::Intersect;
 use crate::base::output::Frame;
 use glow::HasContext;
 use pipeline::Pipeline;
-use ring::{Passes, Queries};
+use ring::{Passes, Tile};
 
 /// What one frame casts (see the module comment).
 pub struct Cast<'a> {
@@ -99,7 +99,6 @@ pub fn cast(
     let mut p = Pipeline { gl, info, progs, t };
     // SAFETY: all objects belong to this context; the programs were built above.
     unsafe {
-        let queries = Queries::new(gl, opts.query_lag)?;
         let clock = FrameClock::start(gl, info);
         let visible = begin(gl, w, h, opts.scissor, c.rect);
         // Pass 1: ray generation (none for given rays: `GpuSession::trace_rays` has written
@@ -107,9 +106,11 @@ pub fn cast(
         if let Some(cam) = c.cam {
             p.raygen(cam)?;
         }
-        let active = if visible { w as u64 * h as u64 } else { 0 };
-        let run = p.traverse(c, opts, &queries, active);
-        queries.delete(gl);
+        let tiles = ring::split(area(w, h, opts.scissor, c.rect), opts.tiles);
+        let run = p.traverse(c, opts, &tiles, visible);
+        if tiles.len() > 1 {
+            begin(gl, w, h, opts.scissor, c.rect);
+        }
         let (
             Passes {
                 needed: passes,
@@ -218,6 +219,31 @@ unsafe fn begin(
         }
     }
     rect.is_some() || !scissor
+}
+
+/// What the tiles split (GL pixels): the scene's screen rectangle under `scissor` (none
+/// when it is off screen), else the image.
+fn area(w: u32, h: u32, scissor: bool, rect: Option<(u32, u32, u32, u32)>) -> Tile {
+    match (scissor, rect) {
+        (true, Some((i0, j0, i1, j1))) => Tile {
+            x: i0 as i32,
+            y: (h - j1) as i32,
+            w: (i1 - i0) as i32,
+            h: (j1 - j0) as i32,
+        },
+        (true, None) => Tile {
+            x: 0,
+            y: 0,
+            w: 0,
+            h: 0,
+        },
+        (false, _) => Tile {
+            x: 0,
+            y: 0,
+            w: w as i32,
+            h: h as i32,
+        },
+    }
 }
 
 /// The frame's result record and shade image, read back (black without shading; with

@@ -12,7 +12,7 @@ use super::super::record::OUT_STATE0;
 use super::super::targets::{color_attachments, Targets};
 use super::super::texture::GlTexture;
 use super::super::GpuOptions;
-use super::ring::{occlusion_target, PassClock, Passes, Queries, Ring};
+use super::ring::{occlusion_target, PassClock, Passes, Tile, TileRun};
 use super::Cast;
 use crate::base::camera::RayGen;
 use crate::base::error::Result;
@@ -69,21 +69,63 @@ impl Pipeline<'_> {
         Ok(())
     }
 
-    /// Traversal passes and their mark passes while rays stay active (`active` of them at
-    /// first) and passes are allowed. Each mark pass's count is read `queries.lag()` passes
-    /// after it was issued (0: before the next pass, the thesis' loop), so that many passes
-    /// stay queued; a pass issued after every ray finished runs no fragment (the stencil
-    /// masks them all) and is counted idle.
+    /// Traversal passes and their mark passes while rays stay active and passes are
+    /// allowed, over each of `tiles` (every ray of a tile active at first where `visible`).
+    /// Each mark pass's count is read `opts.query_lag` passes after it was issued (0: before
+    /// the tile's next pass, the thesis' loop), so that many passes stay queued; a pass
+    /// issued after every ray of its tile finished runs no fragment (the stencil masks them
+    /// all) and is counted idle.
+    ///
+    /// With more than one tile (`tiled`: each tile's draws scissored to it), the tiles are
+    /// **interleaved**: each round issues the passes of every tile still going, then reads
+    /// one count of each, so that the GPU always has every tile's next pass queued before
+    /// the CPU waits on a count, and a tile whose rays have finished drops out of the
+    /// rounds while the others go on. (Running each tile to completion in turn would wait
+    /// on every count of every tile with nothing else queued: with `--query-lag 0` the
+    /// GPU would idle between all of a frame's passes, not only between rounds.)
     ///
     /// # Safety
-    /// Called inside [`cast`] with its GL state; `queries` of this context.
+    /// Called inside [`super::cast`] with its GL state.
     pub(super) unsafe fn traverse(
         &mut self,
         c: &Cast<'_>,
         opts: &GpuOptions,
-        queries: &Queries,
-        active: u64,
+        tiles: &[Tile],
+        visible: bool,
     ) -> Result<(Passes, u32)> {
+        let gl = self.gl;
+        // Stencil: every ray active at value 0.
+        unsafe {
+            gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, Some(self.t.mark_fbo));
+            gl.stencil_mask(0xFF);
+            gl.clear_stencil(0);
+            gl.clear(glow::STENCIL_BUFFER_BIT);
+            gl.enable(glow::STENCIL_TEST);
+            if tiles.len() > 1 {
+                // Each tile's draws are scissored to it (`cast` restores the frame's
+                // scissor after).
+                gl.enable(glow::SCISSOR_TEST);
+            }
+        }
+        let mut runs = TileRun::new(gl, tiles, opts.query_lag, visible)?;
+        let out = unsafe { self.rounds(c, opts, &mut runs, tiles.len() > 1) };
+        let passes = TileRun::passes(&runs);
+        TileRun::delete(gl, runs);
+        unsafe { gl.disable(glow::STENCIL_TEST) };
+        Ok((passes, out?))
+    }
+
+    /// The rounds of [`Pipeline::traverse`]: the passes' splits by the pass time limit.
+    ///
+    /// # Safety
+    /// As [`Pipeline::traverse`]; `runs`' queries of this context.
+    unsafe fn rounds(
+        &mut self,
+        c: &Cast<'_>,
+        opts: &GpuOptions,
+        runs: &mut [TileRun],
+        tiled: bool,
+    ) -> Result<u32> {
         let gl = self.gl;
         let mut iters = opts.iters_per_pass.clamp(1, i32::MAX as u32) as i32;
         let mut limit = PassClock::new(opts.pass_limit.ms(self.info.software), opts.resume);
@@ -92,36 +134,37 @@ impl Pipeline<'_> {
         } else {
             1
         };
-        // Stencil: every ray active at value 0.
-        unsafe {
-            gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, Some(self.t.mark_fbo));
-            gl.stencil_mask(0xFF);
-            gl.clear_stencil(0);
-            gl.clear(glow::STENCIL_BUFFER_BIT);
-            gl.enable(glow::STENCIL_TEST);
-        }
-        let mut ring = Ring::new(active);
-        let mut cur: i32 = 0;
-        while ring.go_on(max_passes) {
-            while ring.may_issue(max_passes, queries.lag()) {
-                unsafe { self.trace_pass(c, ring.issued, cur, iters)? };
-                unsafe { self.mark(cur, queries.get(ring.issued))? };
-                ring.issued += 1;
-                cur += 1;
-                // Without a count yet (lag), renumber whenever the value would wrap: with
-                // no ray active it changes nothing that is read.
-                if cur == STENCIL_WRAP && ring.may_need_more(max_passes) {
-                    unsafe { self.renumber()? };
-                    cur = 1;
+        let lag = opts.query_lag;
+        while runs.iter().any(|r| r.ring.go_on(max_passes)) {
+            for r in runs
+                .iter_mut()
+                .filter(|r| r.ring.may_issue(max_passes, lag))
+            {
+                if tiled {
+                    let t = r.tile;
+                    unsafe { gl.scissor(t.x, t.y, t.w, t.h) };
+                }
+                while r.ring.may_issue(max_passes, lag) {
+                    unsafe { self.trace_pass(c, r.ring.issued, r.cur, iters)? };
+                    unsafe { self.mark(r.cur, r.queries.get(r.ring.issued))? };
+                    r.ring.issued += 1;
+                    r.cur += 1;
+                    // Without a count yet (lag), renumber whenever the value would wrap:
+                    // with no ray active it changes nothing that is read.
+                    if r.cur == STENCIL_WRAP && r.ring.may_need_more(max_passes) {
+                        unsafe { self.renumber()? };
+                        r.cur = 1;
+                    }
                 }
             }
-            ring.read(unsafe {
-                gl.get_query_parameter_u32(queries.get(ring.read), glow::QUERY_RESULT)
-            } as u64);
+            for r in runs.iter_mut().filter(|r| r.ring.go_on(max_passes)) {
+                let q = r.queries.get(r.ring.read);
+                r.ring
+                    .read(unsafe { gl.get_query_parameter_u32(q, glow::QUERY_RESULT) } as u64);
+            }
             iters = limit.next_iters(iters);
         }
-        unsafe { gl.disable(glow::STENCIL_TEST) };
-        Ok((ring.passes(), limit.splits))
+        Ok(limit.splits)
     }
 
     /// Traversal pass number `pass` (reading set `pass % 2`, writing the other): only rays

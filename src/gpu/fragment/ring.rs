@@ -27,10 +27,6 @@ impl Queries {
         }
         Ok(Queries { q })
     }
-    /// Passes issued before the count of the first of them is read.
-    pub(super) fn lag(&self) -> u32 {
-        self.q.len() as u32 - 1
-    }
     /// The query of mark pass number `pass`.
     pub(super) fn get(&self, pass: u32) -> glow::Query {
         self.q[pass as usize % self.q.len()]
@@ -167,6 +163,100 @@ impl PassClock {
     }
 }
 
+/// A tile of the frame's quad (`GpuOptions::tiles`): a scissor rectangle in GL pixels
+/// (`x`, `y` from the bottom-left, `w`, `h`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) struct Tile {
+    pub(super) x: i32,
+    pub(super) y: i32,
+    pub(super) w: i32,
+    pub(super) h: i32,
+}
+
+impl Tile {
+    pub(super) fn pixels(&self) -> u64 {
+        self.w as u64 * self.h as u64
+    }
+}
+
+/// `area` cut into `n` x `n` tiles (Purcell et al.'s smaller quads, thesis section 7.1):
+/// columns and rows of as equal widths as integers allow (the first `w mod n` one pixel
+/// wider), left to right, bottom to top; the empty ones (`n` beyond the area's width or
+/// height) left out. The tiles cover `area` exactly, without overlap.
+pub(super) fn split(area: Tile, n: u32) -> Vec<Tile> {
+    let cuts = |start: i32, len: i32| -> Vec<(i32, i32)> {
+        let n = n as i32;
+        (0..n)
+            .map(|k| {
+                let a = start + k * (len / n) + k.min(len % n);
+                let b = a + len / n + i32::from(k < len % n);
+                (a, b - a)
+            })
+            .filter(|&(_, l)| l > 0)
+            .collect()
+    };
+    let (cols, rows) = (cuts(area.x, area.w), cuts(area.y, area.h));
+    rows.iter()
+        .flat_map(|&(y, h)| cols.iter().map(move |&(x, w)| Tile { x, y, w, h }))
+        .collect()
+}
+
+/// One tile's traversal loop: its rays' count, its occlusion queries, its stencil value.
+pub(super) struct TileRun {
+    pub(super) tile: Tile,
+    pub(super) ring: Ring,
+    pub(super) queries: Queries,
+    /// The stencil value of the tile's active rays (see the module comment of
+    /// `fragment`).
+    pub(super) cur: i32,
+}
+
+impl TileRun {
+    /// The runs of `tiles`, each with `lag + 1` queries and every ray active (none where
+    /// `visible` is false).
+    pub(super) fn new(
+        gl: &glow::Context,
+        tiles: &[Tile],
+        lag: u32,
+        visible: bool,
+    ) -> Result<Vec<TileRun>> {
+        let mut runs = Vec::with_capacity(tiles.len());
+        for &tile in tiles {
+            match Queries::new(gl, lag) {
+                Ok(queries) => runs.push(TileRun {
+                    tile,
+                    ring: Ring::new(if visible { tile.pixels() } else { 0 }),
+                    queries,
+                    cur: 0,
+                }),
+                Err(e) => {
+                    TileRun::delete(gl, runs);
+                    return Err(e);
+                }
+            }
+        }
+        Ok(runs)
+    }
+
+    pub(super) fn delete(gl: &glow::Context, runs: Vec<TileRun>) {
+        for r in runs {
+            r.queries.delete(gl);
+        }
+    }
+
+    /// What the tiles' passes did, as one frame's: the passes of the tile that needed the
+    /// most (so one tile gives the thesis' count), the idle passes and the rays still
+    /// active summed over the tiles.
+    pub(super) fn passes(runs: &[TileRun]) -> Passes {
+        let each: Vec<Passes> = runs.iter().map(|r| r.ring.passes()).collect();
+        Passes {
+            needed: each.iter().map(|p| p.needed).max().unwrap_or(0),
+            idle: each.iter().map(|p| p.idle).sum(),
+            active: each.iter().map(|p| p.active).sum(),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::{Passes, Ring};
@@ -240,5 +330,35 @@ mod tests {
                 }
             );
         }
+    }
+
+    #[test]
+    fn tiles_cover_the_area_once() {
+        use super::{split, Tile};
+        for (w, h) in [(128, 128), (7, 5), (1, 1), (100, 3), (513, 512)] {
+            for n in [1, 2, 3, 7, 8, 64] {
+                let area = Tile { x: 3, y: 9, w, h };
+                let tiles = split(area, n);
+                let mut hit = vec![0u8; (w * h) as usize];
+                for t in &tiles {
+                    assert!(t.w > 0 && t.h > 0);
+                    for y in t.y..t.y + t.h {
+                        for x in t.x..t.x + t.w {
+                            hit[((y - 9) * w + (x - 3)) as usize] += 1;
+                        }
+                    }
+                }
+                assert!(hit.iter().all(|&c| c == 1), "{w}x{h} in {n}");
+                let per_side = |len: i32| (n as i32).min(len) as usize;
+                assert_eq!(tiles.len(), per_side(w) * per_side(h), "{w}x{h} in {n}");
+            }
+        }
+        let one = Tile {
+            x: 0,
+            y: 0,
+            w: 10,
+            h: 4,
+        };
+        assert_eq!(split(one, 1), vec![one]);
     }
 }
