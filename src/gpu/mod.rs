@@ -470,7 +470,11 @@ pub struct GpuFrame {
     /// also the untimed depth-complexity draw that makes its cost map). 0 without read-back.
     /// `WATTCAST_TEST_READBACK_DELAY_MS` (test-only) adds a sleep inside it.
     pub readback_ms: f64,
-    /// The frame's GPU time by pass kind, where the context has a GPU timer.
+    /// The frame's GPU time by pass kind: in the fragment pipeline, from `GL_TIMESTAMP`
+    /// counters between its passes, read after the frame (`fragment::timing`); their sum is
+    /// the frame's [`GpuFrame::gpu_ms`] up to the state changes just inside its timer.
+    /// None where the context has no timestamps ([`context::TimerKind::Timestamp`]) or the
+    /// frame no GPU time, and for the raster baseline (one draw: its time is `gpu_ms`).
     pub pass_times: Option<PassTimes>,
 }
 

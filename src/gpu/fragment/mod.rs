@@ -48,10 +48,12 @@
 //! The hit record's channels are those of [`super::record`]; the programs and uniforms
 //! those of [`super::programs`]; the targets those of [`super::targets`]. This module holds
 //! the frame ([`cast`]); `ring` the occlusion queries' bookkeeping and the pass time
-//! limit; `pipeline` the passes themselves.
+//! limit and the tiles; `pipeline` the passes themselves; `timing` the GPU time of each
+//! pass kind ([`super::PassTimes`]).
 
 mod pipeline;
 mod ring;
+mod timing;
 
 use super::context::{FrameClock, GlInfo};
 use super::gl::gl_check;
@@ -69,6 +71,7 @@ use crate::base::output::Frame;
 use glow::HasContext;
 use pipeline::Pipeline;
 use ring::{Passes, Tile};
+use timing::PassTimer;
 
 /// What one frame casts (see the module comment).
 pub struct Cast<'a> {
@@ -96,10 +99,17 @@ pub fn cast(
 ) -> Result<GpuFrame> {
     prepare(gl, info, progs, c, opts)?;
     let (w, h) = (t.width, t.height);
-    let mut p = Pipeline { gl, info, progs, t };
+    let mut p = Pipeline {
+        gl,
+        info,
+        progs,
+        t,
+        timer: None,
+    };
     // SAFETY: all objects belong to this context; the programs were built above.
     unsafe {
         let clock = FrameClock::start(gl, info);
+        p.timer = PassTimer::start(gl, info);
         let visible = begin(gl, w, h, opts.scissor, c.rect);
         // Pass 1: ray generation (none for given rays: `GpuSession::trace_rays` has written
         // the ray textures).
@@ -125,6 +135,8 @@ pub fn cast(
         }
         gl.disable(glow::SCISSOR_TEST);
         let (wall_ms, gpu_ms) = clock.stop(gl);
+        // Read after the frame's glFinish: no pass waited on its counter.
+        let pass_times = p.timer.take().and_then(|tm| tm.read(gl));
         gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, None);
         gl_check(gl, &format!("the {} passes", c.data.pass.program.frag))?;
         let ((frame, unfinished_px), readback_ms) = match opts.read_back {
@@ -154,7 +166,7 @@ pub fn cast(
             gpu_ms,
             wall_ms,
             readback_ms,
-            pass_times: None,
+            pass_times: pass_times.filter(|_| gpu_ms.is_some()),
         })
     }
 }

@@ -11,8 +11,9 @@ use super::super::programs::{
 use super::super::record::OUT_STATE0;
 use super::super::targets::{color_attachments, Targets};
 use super::super::texture::GlTexture;
-use super::super::GpuOptions;
+use super::super::{GpuOptions, PassKind};
 use super::ring::{occlusion_target, PassClock, Passes, Tile, TileRun};
+use super::timing::PassTimer;
 use super::Cast;
 use crate::base::camera::RayGen;
 use crate::base::error::Result;
@@ -33,12 +34,21 @@ pub(super) struct Pipeline<'a> {
     pub(super) info: &'a GlInfo,
     pub(super) progs: &'a mut Programs,
     pub(super) t: &'a Targets,
+    /// The counters between passes (`timing`), where the context has timestamps.
+    pub(super) timer: Option<PassTimer>,
 }
 
 impl Pipeline<'_> {
     /// The program `spec`, current.
     fn use_(&mut self, spec: &'static ProgramSpec) -> Result<&Program> {
         self.progs.use_(self.gl, self.info, spec)
+    }
+
+    /// A timer counter after a pass of `kind` (nothing without a timer).
+    fn stamp(&mut self, kind: PassKind) {
+        if let Some(t) = &mut self.timer {
+            t.stamp(self.gl, Some(kind));
+        }
     }
 
     /// The ray generation pass: the ray textures from the camera `cam`.
@@ -66,6 +76,7 @@ impl Pipeline<'_> {
         }
         p.set(gl, U_TAN_HALF, Value::F32(cam.tan_half as f32))?;
         unsafe { quad(gl, vao) };
+        self.stamp(PassKind::RayGen);
         Ok(())
     }
 
@@ -201,6 +212,7 @@ impl Pipeline<'_> {
             p.set(gl, *u, *v)?;
         }
         unsafe { quad(gl, vao) };
+        self.stamp(PassKind::Trace);
         Ok(())
     }
 
@@ -226,6 +238,7 @@ impl Pipeline<'_> {
             quad(gl, vao);
             gl.end_query(target);
         }
+        self.stamp(PassKind::Mark);
         Ok(())
     }
 
@@ -246,6 +259,7 @@ impl Pipeline<'_> {
             quad(gl, vao);
             gl.stencil_mask(0xFF);
         }
+        self.stamp(PassKind::Mark);
         Ok(())
     }
 
@@ -262,6 +276,7 @@ impl Pipeline<'_> {
         p.bind(gl, U_NORMALS, normals.tex)?;
         p.set(gl, U_TEX_WIDTH, Value::I32(tex_width as i32))?;
         unsafe { quad(gl, vao) };
+        self.stamp(PassKind::Shade);
         Ok(())
     }
 }
