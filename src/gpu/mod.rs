@@ -6,8 +6,19 @@
 //!   programs whose declared uniforms are looked up when they are linked.
 //! - [`layout`]: Equation 3-1 addressing, the triangle, normal and ray textures, and every
 //!   structure's texture layout with its CPU decoder.
-//! - [`passes`]: every program and its uniforms; ray generation, traversal passes with
+//! - [`texture`]: OpenGL textures (formats, creation, RGBA32F uploads); the layouts hold
+//!   no GL.
+//! - [`gl`]: the screen-aligned quad and the GL error check.
+//! - [`record`]: the hit record, its channels and attachments, the miss record, the
+//!   watertight test's constants.
+//! - [`readback`]: colour attachments read back and assembled into a frame.
+//! - [`targets`]: the render targets and framebuffers of one image size.
+//! - [`programs`]: every program and its uniforms, the traversal passes, the generated
+//!   defines, the cache of compiled variants.
+//! - [`fragment`]: the thesis' fragment pipeline: ray generation, traversal passes with
 //!   resume, masking and shading.
+//! - [`probe`]: the bit-exactness probe's cases and answer; `probe_run` runs it on a
+//!   context.
 //! - [`raster`]: the raster baseline.
 //! - `upload`: a structure's packed textures on the GPU and what its traversal pass binds.
 //!
@@ -29,11 +40,18 @@
 //! the bits).
 
 pub mod context;
+pub mod fragment;
+pub mod gl;
 pub mod layout;
-pub mod passes;
 pub mod probe;
+mod probe_run;
 pub mod program;
+pub mod programs;
 pub mod raster;
+pub mod readback;
+pub mod record;
+pub mod targets;
+pub mod texture;
 mod upload;
 
 use crate::accel::{bvh::Bvh, grid::Grid, kdtree::KdTree};
@@ -45,10 +63,13 @@ use crate::base::output::Frame;
 use crate::scene::Mesh;
 use context::GlContext;
 pub use context::GlInfo;
-use layout::texels::{GlTexture, IndexCoding, TexLayout, TriTexels};
-use passes::{Cast, Programs, Targets};
+use fragment::Cast;
+use layout::texels::{IndexCoding, TexLayout, TriTexels};
+use programs::Programs;
 use raster::RasterMesh;
 use std::sync::Arc;
+use targets::Targets;
+use texture::GlTexture;
 use upload::{StructTex, Uploader};
 
 /// What the GPU casts with.
@@ -125,10 +146,18 @@ pub struct GpuOptions {
     /// The fragment pipeline (the thesis', the default) or the compute one
     /// (`--gpu-pipeline`).
     pub pipeline: GpuPipeline,
-    /// The fragment pipeline's quad split into this many tiles per side (`--gpu-tiles`),
-    /// each with its own passes and occlusion query; 1, the default, is the thesis' one quad.
+    /// The fragment pipeline's quad split into this many tiles per side (`--gpu-tiles`,
+    /// 1 to [`MAX_TILES`]), each with its own passes and occlusion query, so that a tile
+    /// whose rays have finished stops being drawn (the thesis' future work, section 7.1,
+    /// after Purcell et al.); 1, the default, is the thesis' one quad. The tiles split the
+    /// scene's screen rectangle under [`GpuOptions::scissor`], else the image; the frame
+    /// is the one quad's bit for bit (ids, depths and costs: every ray runs the same
+    /// iterations). The tiles' passes are interleaved (see `fragment::pipeline`).
     pub tiles: u32,
 }
+
+/// The most tiles per side [`GpuOptions::tiles`] takes.
+pub const MAX_TILES: u32 = 64;
 
 /// How long one traversal pass may run ([`GpuOptions::pass_limit`]). A pass is timed from
 /// the previous occlusion count read to its own (with `--query-lag 0` the pass and its mark
@@ -197,7 +226,7 @@ impl FloatPrecision {
 #[serde(rename_all = "lowercase")]
 pub enum GpuPipeline {
     /// The thesis' design: a screen-aligned quad per pass, ray state in float textures,
-    /// occlusion queries deciding when to stop ([`passes`]).
+    /// occlusion queries deciding when to stop ([`fragment`]).
     #[default]
     Fragment,
     /// One compute dispatch per frame: each invocation traverses its ray to the end over
@@ -412,10 +441,11 @@ pub struct GpuFrame {
     /// Whether the frame was read back ([`GpuOptions::read_back`]).
     pub read_back: bool,
     /// Traversal passes until no ray was active, or all that ran when rays stayed active
-    /// (1 for the raster baseline): the same whatever [`GpuOptions::query_lag`].
+    /// (1 for the raster baseline): the same whatever [`GpuOptions::query_lag`]. With
+    /// [`GpuOptions::tiles`], the most passes any tile needed (the one quad's count).
     pub passes: u32,
     /// Passes issued after the last ray finished, before its count was read (only with a
-    /// [`GpuOptions::query_lag`]); they run no fragment.
+    /// [`GpuOptions::query_lag`]); they run no fragment. With tiles, summed over the tiles.
     pub idle_passes: u32,
     /// Traversal passes after which the iterations per pass were halved, each having taken
     /// longer than the [`GpuOptions::pass_limit`] (0 in a frame whose passes stayed under it).
@@ -440,7 +470,11 @@ pub struct GpuFrame {
     /// also the untimed depth-complexity draw that makes its cost map). 0 without read-back.
     /// `WATTCAST_TEST_READBACK_DELAY_MS` (test-only) adds a sleep inside it.
     pub readback_ms: f64,
-    /// The frame's GPU time by pass kind, where the context has a GPU timer.
+    /// The frame's GPU time by pass kind: in the fragment pipeline, from `GL_TIMESTAMP`
+    /// counters between its passes, read after the frame (`fragment::timing`); their sum is
+    /// the frame's [`GpuFrame::gpu_ms`] up to the state changes just inside its timer.
+    /// None where the context has no timestamps ([`context::TimerKind::Timestamp`]) or the
+    /// frame no GPU time, and for the raster baseline (one draw: its time is `gpu_ms`).
     pub pass_times: Option<PassTimes>,
 }
 
@@ -523,12 +557,15 @@ fn check_passes(opts: &GpuOptions) -> Result<()> {
     if opts.max_passes == 0 {
         return Err(Error::input("--max-passes: must be at least 1"));
     }
-    // Placeholders while the compute pipeline and the tiles are built (issue 24).
+    // Placeholder while the compute pipeline is built (issue 24).
     if opts.pipeline == GpuPipeline::Compute {
         return Err(Error::unavailable("--gpu-pipeline compute: not built yet"));
     }
-    if opts.tiles != 1 {
-        return Err(Error::unavailable("--gpu-tiles: not built yet"));
+    if !(1..=MAX_TILES).contains(&opts.tiles) {
+        return Err(Error::input(format!(
+            "--gpu-tiles: {} tiles per side; it takes 1 to {MAX_TILES}",
+            opts.tiles
+        )));
     }
     Ok(())
 }
@@ -558,12 +595,12 @@ impl GpuSession {
         Self::from_context(GlContext::open_with(sel)?)
     }
 
-    /// The session on `ctx`, whose bit-exactness is measured first ([`probe::run`], stored
+    /// The session on `ctx`, whose bit-exactness is measured first ([`probe_run::run`], stored
     /// in [`GlInfo::exactness`]).
     fn from_context(mut ctx: GlContext) -> Result<GpuSession> {
         let progs = Programs::new(&ctx.gl)?;
         let t0 = std::time::Instant::now();
-        ctx.info.exactness = probe::run(&ctx.gl, &ctx.info, progs.vao);
+        ctx.info.exactness = probe_run::run(&ctx.gl, &ctx.info, progs.vao);
         log::debug!(
             "bit-exactness probe: {} ({:.1} ms)",
             ctx.info.exactness,
@@ -611,7 +648,7 @@ impl GpuSession {
     /// (`glsl/probe_mediump.frag`) rather than taken from `glGetShaderPrecisionFormat`,
     /// which llvmpipe answers with 10 in desktop GL too, where it computes 23.
     pub fn mediump_bits(&mut self) -> Result<u32> {
-        passes::mediump_bits(&self.ctx.gl, &self.ctx.info, &mut self.progs)
+        programs::mediump_bits(&self.ctx.gl, &self.ctx.info, &mut self.progs)
     }
 
     /// Whether `--gpu-precision mediump` can change a frame here: an OpenGL ES context
@@ -651,7 +688,7 @@ impl GpuSession {
             self.progs.set_precision(precision);
             for mode in Intersect::ALL {
                 self.progs.set_intersect(mode);
-                for spec in passes::ALL_PROGRAMS {
+                for spec in programs::ALL_PROGRAMS {
                     self.progs.get(&self.ctx.gl, &self.ctx.info, spec)?;
                 }
             }
@@ -780,7 +817,7 @@ impl GpuSession {
             rect,
         };
         let t = self.targets.as_ref().expect("targets were just made");
-        passes::cast(&self.ctx.gl, &self.ctx.info, &mut self.progs, t, &c, opts)
+        fragment::cast(&self.ctx.gl, &self.ctx.info, &mut self.progs, t, &c, opts)
     }
 
     /// Cast the given `rays` (any origins and directions, e.g. the stress and differential
@@ -841,14 +878,14 @@ impl GpuSession {
             let (hits, f) = got?;
             out.passes = out.passes.max(f.passes);
             for (r, &k) in hits.chunks(4).zip(batch) {
-                let prim = coding.get(r[passes::HIT_PRIM]);
+                let prim = coding.get(r[record::HIT_PRIM]);
                 if prim >= 0 {
                     out.hits[k] = Some(Hit {
-                        t: r[passes::HIT_T],
+                        t: r[record::HIT_T],
                         prim: prim as u32,
                     });
                 }
-                if r[passes::HIT_DONE] == passes::HIT_ACTIVE {
+                if r[record::HIT_DONE] == record::HIT_ACTIVE {
                     out.unfinished += 1;
                 }
             }
@@ -876,7 +913,7 @@ impl GpuSession {
         // SAFETY: the ray textures are w x h RGBA32F targets of this context.
         unsafe {
             for (tex, data) in t.rays.iter().zip(&texels) {
-                layout::texels::write_rgba32f(gl, *tex, w as u32, h as u32, data);
+                texture::write_rgba32f(gl, *tex, w as u32, h as u32, data);
             }
         }
         let s = &self.structs[si];
@@ -888,11 +925,11 @@ impl GpuSession {
             cam: None,
             rect: Some((0, 0, w as u32, h as u32)),
         };
-        let f = passes::cast(gl, &self.ctx.info, &mut self.progs, t, &c, opts)?;
-        let attachment = glow::COLOR_ATTACHMENT0 + passes::OUT_RESULT as u32;
+        let f = fragment::cast(gl, &self.ctx.info, &mut self.progs, t, &c, opts)?;
+        let attachment = glow::COLOR_ATTACHMENT0 + record::OUT_RESULT as u32;
         // SAFETY: the result texture is attachment `OUT_RESULT` of the traversal framebuffers.
         let mut result =
-            unsafe { passes::read_f32(gl, t.trace_fbo[0], attachment, w as u32, h as u32, 4) };
+            unsafe { readback::read_f32(gl, t.trace_fbo[0], attachment, w as u32, h as u32, 4) };
         result.truncate(n * 4);
         Ok((result, f))
     }
