@@ -18,9 +18,9 @@
 // thesis' coding, the biased bit pattern (floatBitsToUint) where the structure stores an
 // index of 2^24 or more (INDEX_BITS; IndexCoding in src/gpu/layout/texels.rs).
 
-uniform sampler2D u_ray_o;
-uniform sampler2D u_ray_d;
-uniform sampler2D u_ray_inv;
+#include "hit.glsl"
+#include "rays.glsl"
+
 uniform sampler2D u_hit_in;
 uniform sampler2D u_state0_in;
 uniform sampler2D u_state1_in;
@@ -32,41 +32,6 @@ uniform int u_iters;
 layout(location = OUT_RESULT) out vec4 o_result;
 layout(location = OUT_HIT) out vec4 o_hit;
 layout(location = OUT_STATE0) out vec4 o_state0;
-
-struct Ray {
-    vec3 o;
-    vec3 d;
-    vec3 inv;
-    bvec3 par;
-    // d[a] > 0 as on the CPU, also for a subnormal component the GPU may flush to zero.
-    bvec3 pos;
-};
-
-Ray load_ray(ivec2 px) {
-    vec4 a = texelFetch(u_ray_o, px, 0);
-    int m = int(a.w);
-    Ray r;
-    r.o = a.xyz;
-    vec4 dd = texelFetch(u_ray_d, px, 0);
-    int sm = int(dd.w);
-    r.d = dd.xyz;
-    r.inv = texelFetch(u_ray_inv, px, 0).xyz;
-    r.par = notEqual(ivec3(m) & AXIS_BITS, ivec3(0));
-    r.pos = notEqual(ivec3(sm) & AXIS_BITS, ivec3(0));
-    return r;
-}
-
-// The ray position o + d t, as Ray::at.
-vec3 ray_at(Ray r, float t) {
-    precise vec3 p = r.o + r.d * t;
-    return p;
-}
-
-struct Best {
-    float t;
-    int prim;
-    float cost;
-};
 
 Best load_best(ivec2 px) {
     Best b;
@@ -81,15 +46,6 @@ Best load_best(ivec2 px) {
         b.cost = h.HIT_COST;
     }
     return b;
-}
-
-// Keep the closer of the best hit and (t, prim): smaller t wins, an exact tie in t goes to
-// the smaller primitive id (Hit::closer_than).
-void keep_closer(inout Best b, float t, int prim) {
-    if (b.prim < 0 || t < b.t || (t == b.t && prim < b.prim)) {
-        b.t = t;
-        b.prim = prim;
-    }
 }
 
 // Write the hit record (ping-pong) and the result record (shared) after `iters` iterations.

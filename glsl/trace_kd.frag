@@ -1,122 +1,34 @@
 // Kd-tree traversal + intersection pass (section 4.2.3): Kd-restart (Foley and Sugerman
-// 2005) over the node texels of Figure 4-8, resuming from the state of Figure 4-9 (layouts
-// and the restart rule in src/gpu/layout/kd.rs, whose CPU decoder runs this same state
-// machine). One loop iteration is one node visit or one triangle test.
-// With WATERTIGHT (intersect.glsl; the rules are in src/gpu/layout/kd.rs): the box test
-// is conservative, a split just beyond tMax (within the factor WT_WIDEN) sends the ray into
-// both children, and a leaf's hit ends the ray up to tMax WT_WIDEN.
+// 2005), the loop of traverse_kd.glsl, resuming from the state of Figure 4-9 (layouts in
+// src/gpu/layout/kd.rs). One loop iteration is one node visit or one triangle test.
 
 #include "common.glsl"
 #include "texfetch.glsl"
 #include "intersect.glsl"
 #include "tritex.glsl"
+#include "kdtex.glsl"
+#include "traverse_kd.glsl"
 
 EARLY_TESTS
-
-uniform sampler2D u_kd_nodes;
-uniform vec3 u_kd_min;
-uniform vec3 u_kd_max;
 
 void main() {
     ivec2 px = ivec2(gl_FragCoord.xy);
     Ray r = load_ray(px);
     Best b = load_best(px);
-    float t_enter, t_exit;
-    bool inside = ray_box(r, u_kd_min, u_kd_max, 0.0, INF, t_enter, t_exit);
-    if (!inside) {
-        t_exit = 0.0;
+    KdState s = KdState(0, 0, 0.0, 0.0);
+    if (u_first == 0) {
+        vec4 t = texelFetch(u_state0_in, px, 0);
+        s.flag = IDX(t.KD_FLAG);
+        s.node = IDX(t.KD_NODE);
+        s.t_min = t.KD_TMIN;
+        s.t_max = t.KD_TMAX;
     }
-    int flag;
-    int node;
-    precise float t_min;
-    precise float t_max;
-    if (u_first != 0) {
-        flag = int(KD_TRAVERSE);
-        node = inside ? 0 : int(KD_FINISHED);
-        t_min = t_enter;
-        t_max = t_exit;
-    } else {
-        vec4 s = texelFetch(u_state0_in, px, 0);
-        flag = IDX(s.KD_FLAG);
-        node = IDX(s.KD_NODE);
-        t_min = s.KD_TMIN;
-        t_max = s.KD_TMAX;
-    }
-    // The current leaf's triangles, when resuming inside a leaf.
-    int first = 0;
-    int count = 0;
-    if (node >= 0 && flag >= 0) {
-        vec4 n = fetch(u_kd_nodes, node);
-        first = IDX(n.KD_INDEX);
-        count = IDX(n.KD_TYPE);
-    }
-    int it = 0;
-    for (; it < u_iters && node >= 0; ++it) {
-        bool leaf_done = false;
-        if (flag < 0) {
-            // Visit a node.
-            vec4 n = fetch(u_kd_nodes, node);
-            int ty = IDX(n.KD_TYPE);
-            if (ty < 0) {
-                int a = KD_AXIS_OF(ty);
-                float split = n.KD_SPLIT;
-                int left = IDX(n.KD_INDEX);
-                float o = r.o[a];
-                bool below = o < split || (o == split && !D_POS(r, a));
-                int near = below ? left : left + 1;
-                int far = below ? left + 1 : left;
-                if (r.par[a]) {
-                    node = near;
-                } else {
-                    precise float t_split = (split - o) * r.inv[a];
-#ifdef WATERTIGHT
-                    precise float t_beyond = t_max * WT_WIDEN;
-#else
-                    float t_beyond = t_max;
-#endif
-                    if (t_split > t_beyond || t_split <= 0.0) {
-                        node = near;
-                    } else if (t_split <= t_min) {
-                        node = far;
-                    } else {
-                        node = near;
-                        t_max = t_split;
-                    }
-                }
-            } else {
-                first = IDX(n.KD_INDEX);
-                count = ty;
-                flag = 0;
-                leaf_done = count == 0;
-            }
-        } else {
-            // Test the leaf's next triangle.
-            test_tri(r, first + flag, b);
-            flag += 1;
-            leaf_done = flag >= count;
-        }
-        if (leaf_done) {
-            // End of a leaf: finish, or restart from the root past it.
-#ifdef WATERTIGHT
-            precise float t_accept = t_max * WT_WIDEN;
-#else
-            float t_accept = t_max;
-#endif
-            if ((b.prim >= 0 && b.t <= t_accept) || t_max >= t_exit) {
-                node = int(KD_FINISHED);
-            } else {
-                t_min = t_max;
-                t_max = t_exit;
-                node = 0;
-                flag = int(KD_TRAVERSE);
-            }
-        }
-    }
-    vec4 s;
-    s.KD_FLAG = IDXF(flag);
-    s.KD_NODE = IDXF(node);
-    s.KD_TMIN = t_min;
-    s.KD_TMAX = t_max;
-    o_state0 = s;
-    write_best(b, it, node < 0);
+    int it = kd_traverse(r, b, s, u_first != 0, u_iters);
+    vec4 o;
+    o.KD_FLAG = IDXF(s.flag);
+    o.KD_NODE = IDXF(s.node);
+    o.KD_TMIN = s.t_min;
+    o.KD_TMAX = s.t_max;
+    o_state0 = o;
+    write_best(b, it, s.node < 0);
 }

@@ -44,6 +44,18 @@ pub const SOURCES: &[(&str, &str)] = glsl_files![
     "trace_bvh_ordered.frag",
     "probe_mediump.frag",
     "probe_exact.frag",
+    "hit.glsl",
+    "rays.glsl",
+    "camera.glsl",
+    "shade.glsl",
+    "bvhtex.glsl",
+    "kdtex.glsl",
+    "traverse_naive.glsl",
+    "traverse_grid.glsl",
+    "traverse_kd.glsl",
+    "traverse_kd_shortstack.glsl",
+    "traverse_bvh.glsl",
+    "traverse_bvh_ordered.glsl",
 ];
 
 fn source_number(name: &str) -> Option<usize> {
