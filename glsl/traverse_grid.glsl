@@ -143,3 +143,7 @@ int grid_traverse(Ray r, inout Best b, inout GridState s, bool start, int budget
     s.k = k;
     return it;
 }
+
+bool grid_done(GridState s) {
+    return s.status == GRID_DONE;
+}

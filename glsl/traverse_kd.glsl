@@ -115,3 +115,7 @@ int kd_traverse(Ray r, inout Best b, inout KdState s, bool start, int budget) {
     s.t_max = t_max;
     return it;
 }
+
+bool kd_done(KdState s) {
+    return s.node < 0;
+}

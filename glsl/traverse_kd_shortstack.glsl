@@ -135,3 +135,7 @@ int kd_shortstack_traverse(Ray r, inout Best b, inout KdStackState s, bool start
     s.m1 = m1;
     return it;
 }
+
+bool kd_shortstack_done(KdStackState s) {
+    return s.node < 0;
+}

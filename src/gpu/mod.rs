@@ -8,6 +8,8 @@
 //!   structure's texture layout with its CPU decoder.
 //! - [`passes`]: every program and its uniforms; ray generation, traversal passes with
 //!   resume, masking and shading.
+//! - [`compute`]: the compute pipeline (`GpuOptions::pipeline`): one dispatch per frame,
+//!   each invocation casting its ray to the end with the fragment passes' traversal loops.
 //! - [`raster`]: the raster baseline.
 //! - `upload`: a structure's packed textures on the GPU and what its traversal pass binds.
 //!
@@ -28,6 +30,7 @@
 //! ([`layout::texels::IndexCoding`], picked per structure; `GpuOptions::index_bits` forces
 //! the bits).
 
+pub mod compute;
 pub mod context;
 pub mod layout;
 pub mod passes;
@@ -523,10 +526,7 @@ fn check_passes(opts: &GpuOptions) -> Result<()> {
     if opts.max_passes == 0 {
         return Err(Error::input("--max-passes: must be at least 1"));
     }
-    // Placeholders while the compute pipeline and the tiles are built (issue 24).
-    if opts.pipeline == GpuPipeline::Compute {
-        return Err(Error::unavailable("--gpu-pipeline compute: not built yet"));
-    }
+    // Placeholder while the tiles are built (issue 24).
     if opts.tiles != 1 {
         return Err(Error::unavailable("--gpu-tiles: not built yet"));
     }
@@ -538,6 +538,8 @@ pub struct GpuSession {
     // Field order is drop order: GL objects are released in `Drop` before the context goes.
     progs: Programs,
     targets: Option<Targets>,
+    /// The compute pipeline's programs and images.
+    compute: compute::Compute,
     meshes: Vec<MeshEntry>,
     structs: Vec<StructEntry>,
     /// Structures packed and uploaded so far (cache misses).
@@ -572,6 +574,7 @@ impl GpuSession {
         Ok(GpuSession {
             progs,
             targets: None,
+            compute: compute::Compute::default(),
             meshes: Vec::new(),
             structs: Vec::new(),
             uploads: 0,
@@ -659,6 +662,21 @@ impl GpuSession {
         self.progs.set_coding(IndexCoding::Float);
         self.progs.set_precision(FloatPrecision::Highp);
         self.progs.set_intersect(Intersect::Mt);
+        // The compute pipeline's programs in the same variants, where the context has
+        // compute shaders.
+        if program::compute_available(&self.ctx.info).is_ok() {
+            for (width, coding, precision) in variants {
+                for intersect in Intersect::ALL {
+                    let opts = GpuOptions {
+                        intersect,
+                        precision,
+                        ..GpuOptions::default()
+                    };
+                    let (gl, info) = (&self.ctx.gl, &self.ctx.info);
+                    self.compute.compile_all(gl, info, width, coding, &opts)?;
+                }
+            }
+        }
         Ok(())
     }
 
@@ -750,7 +768,10 @@ impl GpuSession {
         self.clock += 1;
         let raster = matches!(target, GpuTarget::Raster);
         let mi = self.mesh_entry(mesh, layout, raster, opts.shade)?;
-        self.ensure_targets(cam.width, cam.height)?;
+        let compute = opts.pipeline == GpuPipeline::Compute && !raster;
+        if !compute {
+            self.ensure_targets(cam.width, cam.height)?;
+        }
         if raster {
             let rm = self.meshes[mi]
                 .raster
@@ -779,8 +800,14 @@ impl GpuSession {
             cam: Some(cam),
             rect,
         };
+        let (gl, info) = (&self.ctx.gl, &self.ctx.info);
+        if compute {
+            let rays = compute::Rays::Camera(cam);
+            let size = (cam.width, cam.height);
+            return compute::cast(gl, info, &mut self.compute, &c, rays, size, opts);
+        }
         let t = self.targets.as_ref().expect("targets were just made");
-        passes::cast(&self.ctx.gl, &self.ctx.info, &mut self.progs, t, &c, opts)
+        passes::cast(gl, info, &mut self.progs, t, &c, opts)
     }
 
     /// Cast the given `rays` (any origins and directions, e.g. the stress and differential
@@ -888,6 +915,26 @@ impl GpuSession {
             cam: None,
             rect: Some((0, 0, w as u32, h as u32)),
         };
+        if opts.pipeline == GpuPipeline::Compute {
+            let (rays, size) = (compute::Rays::Given(&t.rays), (w as u32, h as u32));
+            let quiet = GpuOptions {
+                read_back: false,
+                ..opts.clone()
+            };
+            let f = compute::cast(
+                gl,
+                &self.ctx.info,
+                &mut self.compute,
+                &c,
+                rays,
+                size,
+                &quiet,
+            )?;
+            // SAFETY: the cast just ran on this context at this size.
+            let mut result = unsafe { compute::read_result(gl, &self.compute)? };
+            result.truncate(n * 4);
+            return Ok((result, f));
+        }
         let f = passes::cast(gl, &self.ctx.info, &mut self.progs, t, &c, opts)?;
         let attachment = glow::COLOR_ATTACHMENT0 + passes::OUT_RESULT as u32;
         // SAFETY: the result texture is attachment `OUT_RESULT` of the traversal framebuffers.
@@ -1016,6 +1063,7 @@ impl Drop for GpuSession {
             for s in &self.structs {
                 s.delete(gl);
             }
+            self.compute.delete(gl);
             self.progs.delete(gl);
         }
     }

@@ -1,4 +1,4 @@
-//! GLSL programs: the sources of `glsl/` (built into the binary with `include_str!`), a
+//! GLSL programs (fragment, vertex and compute): the sources of `glsl/` (built into the binary with `include_str!`), a
 //! tiny `#include "file"` resolver, a generated prelude (the `#version` line, capability
 //! switches, and the layout constants of every packing module as `#define`s, so that no
 //! offset or flag is written twice), and compile errors that name the original file and line.
@@ -56,6 +56,14 @@ pub const SOURCES: &[(&str, &str)] = glsl_files![
     "traverse_kd_shortstack.glsl",
     "traverse_bvh.glsl",
     "traverse_bvh_ordered.glsl",
+    "cast.glsl",
+    "compute_naive.comp",
+    "compute_grid.comp",
+    "compute_kd.comp",
+    "compute_kd_shortstack.comp",
+    "compute_bvh.comp",
+    "compute_bvh_ordered.comp",
+    "compute_shade.comp",
 ];
 
 fn source_number(name: &str) -> Option<usize> {
@@ -152,6 +160,38 @@ fn es_version(info: &GlInfo) -> String {
     format!(
         "#version {v} es\n#define GLSL_ES 1\nprecision highp float;\nprecision highp int;\nprecision highp sampler2D;\n"
     )
+}
+
+/// The `#version` line and switches of a compute shader on this context: GLSL 4.30 core, or
+/// GLSL ES 3.20 (`precise`) or 3.10, with the switches of [`version_header`]. The context
+/// must have compute shaders ([`compute_available`]).
+pub fn compute_version_header(info: &GlInfo) -> String {
+    let v = match (info.es, info.gl >= (3, 2)) {
+        (false, _) => "#version 430 core\n",
+        (true, true) => "#version 320 es\n",
+        (true, false) => "#version 310 es\n",
+    };
+    // The fragment header's first line is its `#version`; a context with compute shaders
+    // (GL 4.3) gets no `#extension` lines from it (those are for GL below 4.2).
+    let header = version_header(info);
+    let rest = header.split_once('\n').map_or("", |(_, r)| r);
+    format!("{v}{rest}")
+}
+
+/// `Ok` where the context runs compute shaders (desktop OpenGL 4.3, OpenGL ES 3.1), else
+/// [`Error::unavailable`] naming what is missing and what the context is.
+pub fn compute_available(info: &GlInfo) -> Result<()> {
+    let (api, need) = match info.es {
+        true => ("OpenGL ES", (3, 1)),
+        false => ("OpenGL", (4, 3)),
+    };
+    if info.gl >= need {
+        return Ok(());
+    }
+    Err(Error::unavailable(format!(
+        "--gpu-pipeline compute: needs OpenGL 4.3 or OpenGL ES 3.1 compute shaders; this context is {api} {}.{} ({})",
+        info.gl.0, info.gl.1, info.renderer
+    )))
 }
 
 /// Lines of file `number` are numbered from `number * LINE_TAG` on: some drivers (Mesa 22)
@@ -336,6 +376,15 @@ impl ProgramSpec {
     }
 }
 
+/// A compute program: its shader (a name in [`SOURCES`]) and the uniforms it reads, in
+/// groups as [`ProgramSpec::uniforms`] (samplers get texture units in the order of the list;
+/// images are bound to the units their `layout(binding = ...)` names).
+#[derive(Debug)]
+pub struct ComputeSpec {
+    pub comp: &'static str,
+    pub uniforms: &'static [&'static [Uniform]],
+}
+
 /// A uniform's value.
 #[derive(Clone, Copy, Debug)]
 pub enum Value<'a> {
@@ -448,7 +497,7 @@ impl Program {
                     }
                 }
             });
-            let located = linked.and_then(|()| Self::locate(gl, prog, spec));
+            let located = linked.and_then(|()| Self::locate(gl, prog, spec.frag, spec.declared()));
             match located {
                 Ok(uniforms) => Ok(Program {
                     prog,
@@ -463,21 +512,62 @@ impl Program {
         }
     }
 
+    /// Compile and link the compute shader `spec.comp` with `defines` after the compute
+    /// header ([`compute_version_header`]), then look up its uniforms as [`Program::build`]
+    /// does: `inputs` first, then `spec.uniforms`. Errors name the file and line.
+    pub fn build_compute(
+        gl: &glow::Context,
+        info: &GlInfo,
+        defines: &str,
+        spec: &ComputeSpec,
+        inputs: &[Uniform],
+    ) -> Result<Program> {
+        compute_available(info)?;
+        let header = compute_version_header(info);
+        let src = format!("{header}#line 1 0\n{defines}{}", expand(spec.comp)?);
+        let declared = || {
+            inputs
+                .iter()
+                .chain(spec.uniforms.iter().flat_map(|g| g.iter()))
+        };
+        // SAFETY: standard shader compilation on the current context.
+        unsafe {
+            let prog = gl
+                .create_program()
+                .map_err(|e| Error::other(format!("cannot create a GL program: {e}")))?;
+            let linked = compile(gl, glow::COMPUTE_SHADER, spec.comp, &src).and_then(|c| {
+                link(gl, prog, &[c]).map_err(|e| Error::other(format!("glsl/{}: {e}", spec.comp)))
+            });
+            match linked.and_then(|()| Self::locate(gl, prog, spec.comp, declared())) {
+                Ok(uniforms) => Ok(Program {
+                    prog,
+                    name: spec.comp.to_string(),
+                    uniforms,
+                }),
+                Err(e) => {
+                    gl.delete_program(prog);
+                    Err(e)
+                }
+            }
+        }
+    }
+
     /// The locations of `spec`'s uniforms in the linked `prog`, samplers set to their units.
     ///
     /// # Safety
     /// `prog` is a linked program of the current context (it is made current).
-    unsafe fn locate(
+    unsafe fn locate<'a>(
         gl: &glow::Context,
         prog: glow::Program,
-        spec: &ProgramSpec,
+        name: &str,
+        declared: impl Iterator<Item = &'a Uniform>,
     ) -> Result<Vec<Located>> {
         let mut out = Vec::new();
         let mut missing = Vec::new();
         let mut unit = 0;
         unsafe {
             gl.use_program(Some(prog));
-            for &u in spec.declared() {
+            for &u in declared {
                 let loc = gl.get_uniform_location(prog, u.name);
                 if loc.is_none() && !u.optional {
                     missing.push(u.name);
@@ -495,8 +585,7 @@ impl Program {
         }
         if !missing.is_empty() {
             return Err(Error::other(format!(
-                "glsl/{}: no active uniform {} (misspelt, or never read: a variant that legitimately leaves it unused must declare it optional)",
-                spec.frag,
+                "glsl/{name}: no active uniform {} (misspelt, or never read: a variant that legitimately leaves it unused must declare it optional)",
                 missing.join(", ")
             )));
         }

@@ -1,0 +1,20 @@
+// The compute pipeline's cast over the BVH (escape-index walk): each invocation traverses its pixel's
+// ray to the end with the loop of traverse_bvh.glsl (see cast.glsl).
+
+#include "cast.glsl"
+#include "texfetch.glsl"
+#include "intersect.glsl"
+#include "bvhtex.glsl"
+#include "traverse_bvh.glsl"
+
+void main() {
+    ivec2 px;
+    Ray r;
+    if (!cast_ray(px, r)) {
+        return;
+    }
+    Best b = no_hit();
+    BvhState s;
+    int it = bvh_traverse(r, b, s, true, NO_BUDGET);
+    cast_store(px, b, it, bvh_done(s));
+}

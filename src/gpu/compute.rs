@@ -1,0 +1,751 @@
+//! The compute pipeline ([`GpuPipeline::Compute`], issue 24): beside the thesis' multipass
+//! fragment caster ([`super::passes`]), one compute dispatch per frame over the same
+//! structure data (the textures of [`super::layout`] as [`super::upload`] uploads them, read
+//! with `texelFetch`).
+//!
+//! 1. **Cast** (`glsl/compute_<structure>.comp`, one invocation per pixel in work groups of
+//!    [`CAST_GROUP`] squared): each invocation makes its pixel's camera ray with the code of
+//!    the fragment pipeline's ray generation pass (`glsl/camera.glsl`, so the rays are the
+//!    same bit for bit), traverses it to the end with the structure's loop
+//!    (`glsl/traverse_<structure>.glsl`, the very loop the fragment passes run, here with no
+//!    iteration budget and its state in registers: no ray state in textures, no occlusion
+//!    query, one pass), and stores its hit record with `imageStore`.
+//! 2. **Shade** (`glsl/compute_shade.comp`, skipped when `GpuOptions::shade` is off): the
+//!    grey of `glsl/shade.glsl` (the fragment shading pass's) from the result image, the ray
+//!    direction made again from the camera.
+//!
+//! With `GpuOptions::scissor` both dispatches cover the scene's screen rectangle only; the
+//! rest of the result image is cleared to a finished miss and the shade image to black
+//! beforehand, as the fragment pipeline's read-back makes them: the same frame.
+//!
+//! Images ([`ComputeTargets`], immutable storage as OpenGL ES requires for image units):
+//! the result, RGBA32F, one texel per pixel in GL rows (bottom-up), the hit record of
+//! [`super::passes`] (`HIT_T` distance, `HIT_PRIM` primitive id in the structure's
+//! [`IndexCoding`] or `HIT_NONE`, `HIT_COST` loop iterations, `HIT_DONE` = `HIT_FINISHED`,
+//! or `HIT_ACTIVE` for a ray whose loops the driver cut short: llvmpipe ends an invocation's
+//! loops after 65,535 iterations in all, so the naive cast tests eight triangles a loop
+//! iteration, and a ray cut off anyway is counted in `GpuFrame::unfinished`, not finished
+//! wrong),
+//! bound to image unit [`IMG_RESULT`]; the shaded image, RGBA8, grey level / 255 in RGB and
+//! alpha 1, image unit [`IMG_SHADE`]. Both are read back through framebuffers, so the
+//! frame is assembled by the fragment pipeline's own [`passes::assemble`].
+//!
+//! [`GpuSession::trace_rays`](super::GpuSession::trace_rays) casts given rays the same way
+//! (`GIVEN_RAYS`: each invocation reads its ray from the ray textures the fragment pipeline's
+//! given rays are written to, `glsl/rays.glsl`).
+//!
+//! Needs compute shaders (desktop OpenGL 4.3, OpenGL ES 3.1): elsewhere every frame is
+//! refused with [`program::compute_available`]'s one line.
+
+use super::context::{FrameClock, GlInfo, GpuTimer, TimerKind};
+use super::layout::texels::{IndexCoding, RAY_D, RAY_INV, RAY_O, U_TRI};
+use super::layout::{bvh, grid, kd, naive};
+use super::passes::{self, Cast, TraceData};
+use super::program::{self, ComputeSpec, Program, Uniform, Value};
+use super::{FloatPrecision, GpuFrame, GpuOptions, PassTimes};
+use crate::base::camera::RayGen;
+use crate::base::error::{Error, Result};
+use crate::base::intersect::Intersect;
+use crate::base::output::Frame;
+use glow::HasContext;
+use std::collections::HashMap;
+
+/// Invocations per work group side (`CAST_GROUP` in `glsl/cast.glsl`): 8 x 8 = 64, a
+/// multiple of every GPU's SIMD width and llvmpipe's 8- or 16-wide vectors.
+pub const CAST_GROUP: u32 = 8;
+/// Image units of the result and shade images (`layout(binding = ...)` in the shaders).
+pub const IMG_RESULT: u32 = 0;
+pub const IMG_SHADE: u32 = 1;
+
+/// The compute pipeline's own GLSL constants.
+pub fn glsl_defines() -> String {
+    format!(
+        "#define CAST_GROUP {CAST_GROUP}\n#define IMG_RESULT {IMG_RESULT}\n#define IMG_SHADE {IMG_SHADE}\n"
+    )
+}
+
+// The camera uniforms of glsl/camera.glsl, as the fragment pipeline's ray generation pass
+// sets them (src/gpu/passes.rs, `Pipeline::raygen`): with HAVE_FP64 only the float64 basis
+// is read, without it only the float32 one, so each is optional.
+const U_EYE: Uniform = passes::U_EYE;
+const U_SIZE: Uniform = Uniform::value("u_size");
+const U_BASIS64: Uniform = Uniform::value("u_basis64").optional();
+const U_BASIS32: [Uniform; 3] = [
+    Uniform::value("u_right").optional(),
+    Uniform::value("u_up2").optional(),
+    Uniform::value("u_forward").optional(),
+];
+const U_TAN_HALF: Uniform = Uniform::value("u_tan_half").optional();
+/// The dispatch's rectangle (glsl/cast.glsl): first pixel and size, GL rows.
+const U_ORIGIN: Uniform = Uniform::value("u_origin");
+const U_EXTENT: Uniform = Uniform::value("u_extent");
+/// Equation 3-1's width: unused where the width is a power of two (`TEX_SHIFT`).
+const U_TEX_WIDTH: Uniform = Uniform::value("u_tex_width").optional();
+/// The ray textures of given rays (`GIVEN_RAYS`, glsl/rays.glsl); `u_ray_inv` only steers
+/// the structures' box and split tests, so the naive caster drops it.
+const U_RAYS: [Uniform; 3] = [
+    Uniform::sampler("u_ray_o"),
+    Uniform::sampler("u_ray_d"),
+    Uniform::sampler("u_ray_inv").optional(),
+];
+const U_NORMALS: Uniform = Uniform::sampler("u_normals");
+
+/// What a cast from the camera reads before its structure's uniforms.
+const CAMERA_INPUTS: &[Uniform] = &[
+    U_EYE,
+    U_SIZE,
+    U_BASIS64,
+    U_BASIS32[0],
+    U_BASIS32[1],
+    U_BASIS32[2],
+    U_TAN_HALF,
+    U_ORIGIN,
+    U_EXTENT,
+    U_TEX_WIDTH,
+];
+/// What a cast of given rays reads before its structure's uniforms.
+const GIVEN_INPUTS: &[Uniform] = &[
+    U_RAYS[RAY_O],
+    U_RAYS[RAY_D],
+    U_RAYS[RAY_INV],
+    U_ORIGIN,
+    U_EXTENT,
+    U_TEX_WIDTH,
+];
+/// What the shading dispatch reads (the camera's, the normals).
+const SHADE_INPUTS: &[Uniform] = &[
+    U_SIZE,
+    U_BASIS64,
+    U_BASIS32[0],
+    U_BASIS32[1],
+    U_BASIS32[2],
+    U_TAN_HALF,
+    U_ORIGIN,
+    U_EXTENT,
+    U_NORMALS,
+    U_TEX_WIDTH,
+];
+
+const TRI: &[Uniform] = &U_TRI;
+
+/// The cast of each fragment traversal pass (by its fragment shader), over the same
+/// textures and uniforms ([`TraceData`]).
+const CASTS: &[(&str, ComputeSpec)] = &[
+    (
+        "trace_naive.frag",
+        ComputeSpec {
+            comp: "compute_naive.comp",
+            uniforms: &[TRI, naive::UNIFORMS],
+        },
+    ),
+    (
+        "trace_grid.frag",
+        ComputeSpec {
+            comp: "compute_grid.comp",
+            uniforms: &[grid::UNIFORMS, TRI],
+        },
+    ),
+    (
+        "trace_kd.frag",
+        ComputeSpec {
+            comp: "compute_kd.comp",
+            uniforms: &[kd::UNIFORMS, TRI],
+        },
+    ),
+    (
+        "trace_kd_shortstack.frag",
+        ComputeSpec {
+            comp: "compute_kd_shortstack.comp",
+            uniforms: &[kd::UNIFORMS, TRI],
+        },
+    ),
+    (
+        "trace_bvh.frag",
+        ComputeSpec {
+            comp: "compute_bvh.comp",
+            uniforms: &[bvh::UNIFORMS],
+        },
+    ),
+    (
+        "trace_bvh_ordered.frag",
+        ComputeSpec {
+            comp: "compute_bvh_ordered.comp",
+            uniforms: &[bvh::UNIFORMS],
+        },
+    ),
+];
+
+const SHADE: ComputeSpec = ComputeSpec {
+    comp: "compute_shade.comp",
+    uniforms: &[],
+};
+
+/// The cast of the traversal pass whose fragment shader is `frag`.
+fn cast_spec(frag: &str) -> Result<&'static ComputeSpec> {
+    CASTS
+        .iter()
+        .find(|(f, _)| *f == frag)
+        .map(|(_, s)| s)
+        .ok_or_else(|| Error::other(format!("glsl/{frag}: no compute cast of this traversal")))
+}
+
+/// Every compute program (for checking that they all compile).
+pub fn all_specs() -> impl Iterator<Item = &'static ComputeSpec> {
+    CASTS.iter().map(|(_, s)| s).chain(std::iter::once(&SHADE))
+}
+
+/// A compute program variant: the shader, given rays or the camera's, the ray–triangle
+/// test, the texel addressing, the index coding, the float precision (as the fragment
+/// pipeline's `passes::Programs` keys its traversal programs).
+type Key = (
+    &'static str,
+    bool,
+    Intersect,
+    Option<u32>,
+    IndexCoding,
+    FloatPrecision,
+);
+
+/// The result and shade images of one size, and the framebuffers they are read back through.
+pub struct ComputeTargets {
+    pub width: u32,
+    pub height: u32,
+    pub result: glow::Texture,
+    pub shade: glow::Texture,
+    pub result_fbo: glow::Framebuffer,
+    pub shade_fbo: glow::Framebuffer,
+}
+
+/// # Safety
+/// Object creation on the current context.
+unsafe fn storage(gl: &glow::Context, w: u32, h: u32, format: u32) -> Result<glow::Texture> {
+    unsafe {
+        let tex = gl
+            .create_texture()
+            .map_err(|e| Error::other(format!("cannot create a compute image: {e}")))?;
+        gl.bind_texture(glow::TEXTURE_2D, Some(tex));
+        gl.tex_storage_2d(glow::TEXTURE_2D, 1, format, w as i32, h as i32);
+        for p in [glow::TEXTURE_MIN_FILTER, glow::TEXTURE_MAG_FILTER] {
+            gl.tex_parameter_i32(glow::TEXTURE_2D, p, glow::NEAREST as i32);
+        }
+        gl.bind_texture(glow::TEXTURE_2D, None);
+        Ok(tex)
+    }
+}
+
+impl ComputeTargets {
+    fn new(gl: &glow::Context, info: &GlInfo, w: u32, h: u32) -> Result<ComputeTargets> {
+        info.check_image(w, h)?;
+        // SAFETY: object creation on the current context; sizes checked above.
+        unsafe {
+            let result = storage(gl, w, h, glow::RGBA32F)?;
+            let shade = storage(gl, w, h, glow::RGBA8)?;
+            Ok(ComputeTargets {
+                width: w,
+                height: h,
+                result,
+                shade,
+                result_fbo: passes::new_fbo(gl, &[result], None, "compute result")?,
+                shade_fbo: passes::new_fbo(gl, &[shade], None, "compute shade")?,
+            })
+        }
+    }
+
+    /// # Safety
+    /// The objects must belong to `gl`.
+    unsafe fn delete(&self, gl: &glow::Context) {
+        unsafe {
+            gl.delete_framebuffer(self.result_fbo);
+            gl.delete_framebuffer(self.shade_fbo);
+            gl.delete_texture(self.result);
+            gl.delete_texture(self.shade);
+        }
+    }
+}
+
+/// The compute pipeline's programs (built on first use) and images, kept by the session.
+#[derive(Default)]
+pub struct Compute {
+    progs: HashMap<Key, Program>,
+    targets: Option<ComputeTargets>,
+}
+
+/// Where the rays of a cast come from.
+#[derive(Clone, Copy)]
+pub enum Rays<'a> {
+    /// The camera's primary rays (`camera.glsl`).
+    Camera(&'a RayGen),
+    /// Given rays in the ray textures (`RAY_O`, `RAY_D`, `RAY_INV`, the layout of
+    /// `layout::texels::ray_texels`), one texel per pixel of the image.
+    Given(&'a [glow::Texture; 3]),
+}
+
+impl Compute {
+    /// The `#define`s of variant `key` (the fragment pipeline's layout constants and
+    /// switches, and this pipeline's).
+    fn defines(key: Key) -> String {
+        let (_, given, mode, shift, coding, precision) = key;
+        let mut d = passes::all_defines() + &glsl_defines() + &coding.glsl_defines();
+        if let Some(s) = shift {
+            d += &format!("#define TEX_SHIFT {s}\n");
+        }
+        if precision == FloatPrecision::Mediump {
+            d += "#define ISECT_P mediump\n";
+        }
+        if mode == Intersect::Watertight {
+            d += "#define WATERTIGHT 1\n";
+            d += &passes::watertight_defines();
+        }
+        if given {
+            d += "#define GIVEN_RAYS 1\n";
+        }
+        d
+    }
+
+    /// The program `spec` in variant `key` ([`variant`]), compiled and its uniforms looked
+    /// up on first use.
+    fn get(
+        &mut self,
+        gl: &glow::Context,
+        info: &GlInfo,
+        spec: &'static ComputeSpec,
+        key: Key,
+    ) -> Result<&Program> {
+        let inputs = match (spec.comp == SHADE.comp, key.1) {
+            (true, _) => SHADE_INPUTS,
+            (false, true) => GIVEN_INPUTS,
+            (false, false) => CAMERA_INPUTS,
+        };
+        match self.progs.entry(key) {
+            std::collections::hash_map::Entry::Occupied(e) => Ok(e.into_mut()),
+            std::collections::hash_map::Entry::Vacant(e) => {
+                let p = Program::build_compute(gl, info, &Self::defines(key), spec, inputs)?;
+                Ok(e.insert(p))
+            }
+        }
+    }
+
+    /// Compile every compute program in the variant of `opts` and `coding` (for checking).
+    pub fn compile_all(
+        &mut self,
+        gl: &glow::Context,
+        info: &GlInfo,
+        tex_width: u32,
+        coding: IndexCoding,
+        opts: &GpuOptions,
+    ) -> Result<()> {
+        for spec in all_specs() {
+            for given in [false, true] {
+                let key = variant(spec, given, opts, tex_width, coding);
+                self.get(gl, info, spec, key)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// The images for `w` x `h`, made (or remade) as needed.
+    fn targets(&mut self, gl: &glow::Context, info: &GlInfo, w: u32, h: u32) -> Result<()> {
+        if let Some(t) = &self.targets {
+            if (t.width, t.height) == (w, h) {
+                return Ok(());
+            }
+            // SAFETY: the images belong to this context and are not used again.
+            unsafe { t.delete(gl) };
+            self.targets = None;
+        }
+        self.targets = Some(ComputeTargets::new(gl, info, w, h)?);
+        Ok(())
+    }
+
+    /// # Safety
+    /// The objects must belong to `gl`.
+    pub unsafe fn delete(&mut self, gl: &glow::Context) {
+        unsafe {
+            for p in self.progs.values() {
+                p.delete(gl);
+            }
+            if let Some(t) = &self.targets {
+                t.delete(gl);
+            }
+        }
+        self.progs.clear();
+        self.targets = None;
+    }
+}
+
+/// The variant key of `spec` for a frame with `opts` over textures `tex_width` wide storing
+/// integers as `coding`: the shading program is built with the thesis' test and highp (it
+/// runs neither), and only a cast reads given rays.
+fn variant(
+    spec: &'static ComputeSpec,
+    given: bool,
+    opts: &GpuOptions,
+    tex_width: u32,
+    coding: IndexCoding,
+) -> Key {
+    let shift = tex_width
+        .is_power_of_two()
+        .then(|| tex_width.trailing_zeros());
+    match spec.comp == SHADE.comp {
+        true => (
+            spec.comp,
+            false,
+            Intersect::Mt,
+            shift,
+            coding,
+            FloatPrecision::Highp,
+        ),
+        false => (
+            spec.comp,
+            given,
+            opts.intersect,
+            shift,
+            coding,
+            opts.precision,
+        ),
+    }
+}
+
+/// The camera's uniforms on the current program `p` (as the fragment pipeline's ray
+/// generation pass sets them).
+fn set_camera(gl: &glow::Context, p: &Program, cam: &RayGen) -> Result<()> {
+    let words = |x: f64| {
+        let b = x.to_bits();
+        [b as u32, (b >> 32) as u32]
+    };
+    let mut basis = Vec::with_capacity(2 * passes::BASIS64);
+    for v in [cam.right, cam.up2, cam.forward] {
+        for c in v.to_array() {
+            basis.extend_from_slice(&words(c));
+        }
+    }
+    basis.extend_from_slice(&words(cam.tan_half));
+    debug_assert_eq!(basis.len(), 2 * passes::BASIS64);
+    p.set(
+        gl,
+        U_SIZE,
+        Value::IVec2([cam.width as i32, cam.height as i32]),
+    )?;
+    p.set(gl, U_BASIS64, Value::UVec2s(&basis))?;
+    let basis32 = [cam.right, cam.up2, cam.forward].map(|v| v.as_vec3().to_array());
+    for (u, v) in U_BASIS32.iter().zip(basis32) {
+        p.set(gl, *u, Value::Vec3(v))?;
+    }
+    p.set(gl, U_TAN_HALF, Value::F32(cam.tan_half as f32))
+}
+
+/// The dispatch's rectangle in GL rows: first pixel and size, from `rect` (rows from the
+/// top, half-open) of an image `h` rows high.
+fn gl_rect(h: u32, (i0, j0, i1, j1): (u32, u32, u32, u32)) -> ([i32; 2], [i32; 2]) {
+    let origin = [i0 as i32, (h - j1) as i32];
+    (origin, [(i1 - i0) as i32, (j1 - j0) as i32])
+}
+
+/// Dispatch the current program over `extent` pixels (nothing for an empty one).
+///
+/// # Safety
+/// A compute program is current with its images bound.
+unsafe fn dispatch(gl: &glow::Context, extent: [i32; 2]) {
+    let groups = |n: i32| (n.max(0) as u32).div_ceil(CAST_GROUP);
+    if extent[0] > 0 && extent[1] > 0 {
+        unsafe { gl.dispatch_compute(groups(extent[0]), groups(extent[1]), 1) };
+    }
+}
+
+/// The rectangle one frame casts and the GPU timers of its two dispatches.
+struct Frame1<'a> {
+    rays: Rays<'a>,
+    /// GL rows; `None`: nothing on screen.
+    rect: Option<([i32; 2], [i32; 2])>,
+    shade: Option<&'a super::layout::texels::GlTexture>,
+}
+
+/// Cast one frame of `c` with the compute pipeline (see the module comment): `rays` from the
+/// camera `c.cam` or given. `GpuFrame::passes` is 1 (0 with nothing on screen), the rays
+/// left unfinished are those the driver cut short (counted in the read-back; 0 without
+/// it), and `pass_times` holds the cast (ray generation included) under
+/// `Trace` and the shading under `Shade` where the context has timestamp queries.
+pub fn cast(
+    gl: &glow::Context,
+    info: &GlInfo,
+    st: &mut Compute,
+    c: &Cast<'_>,
+    rays: Rays<'_>,
+    (w, h): (u32, u32),
+    opts: &GpuOptions,
+) -> Result<GpuFrame> {
+    program::compute_available(info)?;
+    let given = matches!(rays, Rays::Given(_));
+    let data = c.data;
+    let spec = cast_spec(data.pass.program.frag)?;
+    if opts.intersect == Intersect::Watertight {
+        // The loop is the traversal include's: it must test triangles through
+        // `hit_triangle`, which the watertight variant redefines.
+        let include = spec
+            .comp
+            .replace("compute_", "traverse_")
+            .replace(".comp", ".glsl");
+        passes::watertight_available(&include)?;
+    }
+    let key = variant(spec, given, opts, c.tex_width, data.coding);
+    st.get(gl, info, spec, key)?;
+    let shade = c.normals.filter(|_| opts.shade && !given);
+    if shade.is_some() {
+        st.get(
+            gl,
+            info,
+            &SHADE,
+            variant(&SHADE, false, opts, c.tex_width, data.coding),
+        )?;
+    }
+    st.targets(gl, info, w, h)?;
+    let f = Frame1 {
+        rays,
+        rect: c.rect.map(|r| gl_rect(h, r)),
+        shade,
+    };
+    // SAFETY: objects of this context; the programs and images were made above.
+    unsafe {
+        clear(gl, st.targets.as_ref().expect("made above"), data.coding);
+        let clock = FrameClock::start(gl, info);
+        let timed = info.timer == TimerKind::Timestamp;
+        let trace_t = timed.then(|| GpuTimer::start(gl, info)).flatten();
+        run_cast(gl, st, key, spec, data, &f, c.tex_width)?;
+        let shade_t = stop_then_start(gl, info, trace_t.as_ref(), shade.is_some());
+        if let Some(normals) = f.shade {
+            run_shade(
+                gl,
+                st,
+                variant(&SHADE, false, opts, c.tex_width, data.coding),
+                &f,
+                normals,
+                c.tex_width,
+            )?;
+        }
+        if let Some(t) = &shade_t {
+            t.stop(gl);
+        }
+        gl.memory_barrier(glow::ALL_BARRIER_BITS);
+        let (wall_ms, gpu_ms) = clock.stop(gl);
+        passes::gl_check(gl, &format!("the {} dispatch", spec.comp))?;
+        let pass_times = pass_times(gl, (trace_t, shade_t), shade.is_some(), wall_ms);
+        let t = st.targets.as_ref().expect("made above");
+        let ((frame, unfinished_px), readback_ms) = match opts.read_back {
+            true => passes::timed_read_back(|| read_frame(gl, t, shade.is_some(), data.coding))?,
+            false => ((Frame::unread(w, h), Vec::new()), 0.0),
+        };
+        Ok(GpuFrame {
+            frame,
+            read_back: opts.read_back,
+            passes: f.rect.is_some() as u32,
+            idle_passes: 0,
+            pass_splits: 0,
+            unfinished: unfinished_px.len() as u64,
+            unfinished_px,
+            gpu_ms,
+            wall_ms,
+            readback_ms,
+            pass_times,
+        })
+    }
+}
+
+/// End the cast's timer and start the shading's (when `shading`).
+fn stop_then_start(
+    gl: &glow::Context,
+    info: &GlInfo,
+    trace: Option<&GpuTimer>,
+    shading: bool,
+) -> Option<GpuTimer> {
+    let t = trace?;
+    t.stop(gl);
+    shading.then(|| GpuTimer::start(gl, info)).flatten()
+}
+
+/// The frame's time by pass kind: the cast's timer and the shading's (where shading ran),
+/// each checked against the frame's wall time; `None` where either gave no time.
+fn pass_times(
+    gl: &glow::Context,
+    (trace, shade): (Option<GpuTimer>, Option<GpuTimer>),
+    shading: bool,
+    wall_ms: f64,
+) -> Option<PassTimes> {
+    let trace_ms = trace?.ms(gl, wall_ms);
+    let shade_ms = match (shading, shade) {
+        (false, _) => Some(0.0),
+        (true, s) => s.and_then(|s| s.ms(gl, wall_ms)),
+    };
+    Some(PassTimes {
+        trace_ms: trace_ms?,
+        shade_ms: shade_ms?,
+        ..PassTimes::default()
+    })
+}
+
+/// Clear the result image to a finished miss (its id in `coding`) and the shade image to
+/// black: what the pixels outside the dispatch's rectangle read as.
+///
+/// # Safety
+/// The images of this context.
+unsafe fn clear(gl: &glow::Context, t: &ComputeTargets, coding: IndexCoding) {
+    unsafe {
+        gl.disable(glow::SCISSOR_TEST);
+        gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, Some(t.result_fbo));
+        gl.clear_buffer_f32_slice(glow::COLOR, 0, &passes::miss_record(coding));
+        gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, Some(t.shade_fbo));
+        gl.clear_buffer_f32_slice(glow::COLOR, 0, &[0.0, 0.0, 0.0, 1.0]);
+        gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, None);
+    }
+}
+
+/// The cast dispatch: program `key` of `spec` with the structure's `data`, into the result
+/// image.
+///
+/// # Safety
+/// Inside [`cast`], the program built.
+unsafe fn run_cast(
+    gl: &glow::Context,
+    st: &Compute,
+    key: Key,
+    spec: &ComputeSpec,
+    data: &TraceData<'_>,
+    f: &Frame1<'_>,
+    tex_width: u32,
+) -> Result<()> {
+    let Some((origin, extent)) = f.rect else {
+        return Ok(());
+    };
+    let t = st.targets.as_ref().expect("made by cast");
+    let p = st
+        .progs
+        .get(&key)
+        .ok_or_else(|| Error::other(format!("glsl/{}: not built before the frame", spec.comp)))?;
+    p.use_(gl);
+    match f.rays {
+        Rays::Camera(cam) => {
+            p.set(gl, U_EYE, Value::Vec3(cam.eye.to_array()))?;
+            set_camera(gl, p, cam)?;
+        }
+        Rays::Given(tex) => {
+            for (u, &x) in U_RAYS.iter().zip(tex) {
+                p.bind(gl, *u, x)?;
+            }
+        }
+    }
+    for (u, tex) in &data.textures {
+        p.bind(gl, *u, tex.tex)?;
+    }
+    for (u, v) in &data.values {
+        p.set(gl, *u, *v)?;
+    }
+    p.set(gl, U_TEX_WIDTH, Value::I32(tex_width as i32))?;
+    p.set(gl, U_ORIGIN, Value::IVec2(origin))?;
+    p.set(gl, U_EXTENT, Value::IVec2(extent))?;
+    unsafe {
+        gl.bind_image_texture(
+            IMG_RESULT,
+            Some(t.result),
+            0,
+            false,
+            0,
+            glow::WRITE_ONLY,
+            glow::RGBA32F,
+        );
+        dispatch(gl, extent);
+    }
+    Ok(())
+}
+
+/// The shading dispatch: the grey of each pixel of the rectangle into the shade image.
+///
+/// # Safety
+/// Inside [`cast`], after [`run_cast`], the program built.
+unsafe fn run_shade(
+    gl: &glow::Context,
+    st: &Compute,
+    key: Key,
+    f: &Frame1<'_>,
+    normals: &super::layout::texels::GlTexture,
+    tex_width: u32,
+) -> Result<()> {
+    let (Some((origin, extent)), Rays::Camera(cam)) = (f.rect, f.rays) else {
+        return Ok(());
+    };
+    let t = st.targets.as_ref().expect("made by cast");
+    let p = st
+        .progs
+        .get(&key)
+        .ok_or_else(|| Error::other("glsl/compute_shade.comp: not built before the frame"))?;
+    unsafe { gl.memory_barrier(glow::SHADER_IMAGE_ACCESS_BARRIER_BIT) };
+    p.use_(gl);
+    set_camera(gl, p, cam)?;
+    p.bind(gl, U_NORMALS, normals.tex)?;
+    p.set(gl, U_TEX_WIDTH, Value::I32(tex_width as i32))?;
+    p.set(gl, U_ORIGIN, Value::IVec2(origin))?;
+    p.set(gl, U_EXTENT, Value::IVec2(extent))?;
+    unsafe {
+        gl.bind_image_texture(
+            IMG_RESULT,
+            Some(t.result),
+            0,
+            false,
+            0,
+            glow::READ_ONLY,
+            glow::RGBA32F,
+        );
+        gl.bind_image_texture(
+            IMG_SHADE,
+            Some(t.shade),
+            0,
+            false,
+            0,
+            glow::WRITE_ONLY,
+            glow::RGBA8,
+        );
+        dispatch(gl, extent);
+    }
+    Ok(())
+}
+
+/// The result records of the last cast (GL rows, bottom-up, four floats a pixel).
+///
+/// # Safety
+/// After [`cast`] on this context, with an image of `w` x `h`.
+pub unsafe fn read_result(gl: &glow::Context, st: &Compute) -> Result<Vec<f32>> {
+    let t = st
+        .targets
+        .as_ref()
+        .ok_or_else(|| Error::other("the compute pipeline has cast nothing to read back"))?;
+    let attachment = glow::COLOR_ATTACHMENT0;
+    let v = unsafe { passes::read_f32(gl, t.result_fbo, attachment, t.width, t.height, 4) };
+    passes::gl_check(gl, "reading back the compute result")?;
+    Ok(v)
+}
+
+/// The frame from the result and shade images (black without shading), and the pixels
+/// (rows from the top, ascending) of the rays left unfinished.
+///
+/// # Safety
+/// After [`cast`]'s dispatches, on its images.
+unsafe fn read_frame(
+    gl: &glow::Context,
+    t: &ComputeTargets,
+    shaded: bool,
+    coding: IndexCoding,
+) -> Result<(Frame, Vec<u32>)> {
+    let (w, h) = (t.width, t.height);
+    let attachment = glow::COLOR_ATTACHMENT0;
+    let result = unsafe { passes::read_f32(gl, t.result_fbo, attachment, w, h, 4) };
+    let shade = match shaded {
+        true => unsafe { passes::read_rgba8(gl, t.shade_fbo, attachment, w, h) },
+        false => [0u8, 0, 0, 255].repeat(w as usize * h as usize),
+    };
+    passes::gl_check(gl, "reading back the compute frame")?;
+    let active = |k: &u32| {
+        let (x, j) = (k % w, k / w);
+        result[((h - 1 - j) * w + x) as usize * 4 + passes::HIT_DONE] == passes::HIT_ACTIVE
+    };
+    let unfinished = (0..w * h).filter(active).collect();
+    let frame = passes::assemble((w, h), &result, &shade, None, coding);
+    Ok((frame, unfinished))
+}
