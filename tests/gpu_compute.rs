@@ -475,6 +475,27 @@ fn mrays(pixels: u32, ms: &mut [f64]) -> (f64, f64) {
 /// after glFinish), `MEASURE_ROUNDS` (5) interleaved rounds, medians. The fragment pipeline
 /// runs its escape and ordered BVH with scissoring and the improved iterations per pass;
 /// every traversal then runs in both pipelines unscissored (naive at `MEASURE_NAIVE`, 128).
+///
+/// Measured (`MEASURE_NAIVE=64 MEASURE_ROUNDS=3`, release, llvmpipe of Mesa 22.3.6 with
+/// LLVM 15 on 2 cores shared with other builds, load average 4-8; median GPU-timer ms,
+/// Mrays/s):
+///
+/// | 1024x1024                     | bunny ms | Mrays/s | dragon ms | Mrays/s |
+/// |-------------------------------|---------:|--------:|----------:|--------:|
+/// | fragment bvh-escape scissor   | 820.7    | 1.28    | -         | -       |
+/// | fragment bvh-ordered scissor  | 413.7    | 2.53    | 415.5     | 2.52    |
+/// | fragment / compute grid       | 1177.8 / 1081.4 | 0.89 / 0.97 | 1107.7 / 900.8 | 0.95 / 1.16 |
+/// | fragment / compute kd-restart | 1392.0 / 1234.1 | 0.75 / 0.85 | 1383.1 / 1248.1 | 0.76 / 0.84 |
+/// | fragment / compute kd-short-stack | 848.3 / 698.8 | 1.24 / 1.50 | 936.6 / 756.3 | 1.12 / 1.39 |
+/// | fragment / compute bvh-escape | 975.7 / 1004.0 | 1.07 / 1.04 | 968.4 / 1015.0 | 1.08 / 1.03 |
+/// | fragment / compute bvh-ordered | 496.2 / 402.1 | 2.11 / 2.61 | 556.2 / 402.3 | 1.89 / 2.61 |
+/// | fragment / compute naive (64x64) | 4145.4 / 4162.7 | | 3061.1 / 2796.0 | |
+///
+/// Compute ordered BVH (every pixel) against the fastest fragment configuration (ordered
+/// BVH, scissored): 1.03x on both scenes, short of the 1.5x; against the fragment
+/// ordered BVH unscissored 1.23x (bunny) and 1.38x (dragon). On llvmpipe the traversal
+/// loop dominates a frame and runs as the same SIMD code in both pipelines; what the compute
+/// pipeline removes is the passes' fixed cost and the state traffic.
 #[test]
 #[ignore]
 fn measure() {
