@@ -2,7 +2,7 @@
 // stencil test passing only rays that were active in the pass just run. A ray that has
 // finished is discarded; one still active survives, is counted by the occlusion query and
 // has its stencil value incremented, so that only it passes the next traversal pass's
-// stencil test (the masking scheme is described in src/gpu/passes.rs).
+// stencil test (the masking scheme is described in src/gpu/fragment/mod.rs).
 
 uniform sampler2D u_result;
 

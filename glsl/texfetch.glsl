@@ -5,7 +5,7 @@
 
 uniform int u_tex_width;
 
-// With TEX_SHIFT defined (the width is 2^TEX_SHIFT; src/gpu/passes.rs Programs) the same
+// With TEX_SHIFT defined (the width is 2^TEX_SHIFT; src/gpu/programs.rs Programs) the same
 // x and y come from a mask and a shift: llvmpipe has no vector integer division.
 ivec2 tex_addr(int index) {
 #ifdef TEX_SHIFT

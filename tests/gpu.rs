@@ -1183,10 +1183,10 @@ fn trace_rays_resume_batches_and_bad_rays() {
 #[test]
 fn watertight_renders_match_the_cpu_watertight_naive_caster() {
     for f in [
-        "trace_naive.frag",
-        "trace_grid.frag",
-        "trace_kd.frag",
-        "trace_bvh.frag",
+        "traverse_naive.glsl",
+        "traverse_grid.glsl",
+        "traverse_kd.glsl",
+        "traverse_bvh.glsl",
     ] {
         wattcast::gpu::record::watertight_available(f).unwrap();
     }

@@ -56,6 +56,38 @@ pub(crate) const U_TAN_HALF: Uniform = Uniform::value("u_tan_half").optional();
 /// `u_basis64` in glsl/raygen.frag).
 pub const BASIS64: usize = 10;
 
+/// Float64 `x` as the (low, high) 32-bit words `packDouble2x32` takes (the order
+/// `glsl/camera.glsl` unpacks).
+fn f64_words(x: f64) -> [u32; 2] {
+    let b = x.to_bits();
+    [b as u32, (b >> 32) as u32]
+}
+
+/// The camera's image size and basis on the current program `p`, which includes
+/// `glsl/camera.glsl` (the ray generation pass, the compute cast and its shading).
+pub(crate) fn set_camera(
+    gl: &glow::Context,
+    p: &Program,
+    cam: &crate::base::camera::RayGen,
+) -> Result<()> {
+    let mut basis = Vec::with_capacity(2 * BASIS64);
+    for v in [cam.right, cam.up2, cam.forward] {
+        for c in v.to_array() {
+            basis.extend_from_slice(&f64_words(c));
+        }
+    }
+    basis.extend_from_slice(&f64_words(cam.tan_half));
+    debug_assert_eq!(basis.len(), 2 * BASIS64);
+    let size = [cam.width as i32, cam.height as i32];
+    p.set(gl, U_SIZE, Value::IVec2(size))?;
+    p.set(gl, U_BASIS64, Value::UVec2s(&basis))?;
+    let basis32 = [cam.right, cam.up2, cam.forward].map(|v| v.as_vec3().to_array());
+    for (u, v) in U_BASIS32.iter().zip(basis32) {
+        p.set(gl, *u, Value::Vec3(v))?;
+    }
+    p.set(gl, U_TAN_HALF, Value::F32(cam.tan_half as f32))
+}
+
 /// The ray textures, indexed by `RAY_O`, `RAY_D`, `RAY_INV` (glsl/common.glsl).
 pub(crate) const U_RAYS: [Uniform; 3] = [
     Uniform::sampler("u_ray_o"),
@@ -100,13 +132,17 @@ const TRI_TEXTURES: &[Uniform] = &U_TRI;
 pub struct TracePass {
     pub program: ProgramSpec,
     pub states: usize,
+    /// The include holding the traversal loop both pipelines run (`glsl/traverse_*.glsl`).
+    pub traverse: &'static str,
+    /// The compute pipeline's cast over the same data (`glsl/compute_*.comp`).
+    pub cast: &'static str,
 }
 
 impl TracePass {
-    /// The pass of `frag` over the screen-aligned quad, reading `uniforms` and writing
-    /// `states` state textures.
+    /// The pass of `frag` over the screen-aligned quad, its loop in `traverse` and its
+    /// compute counterpart `cast`, reading `uniforms` and writing `states` state textures.
     const fn new(
-        frag: &'static str,
+        [frag, traverse, cast]: [&'static str; 3],
         uniforms: &'static [&'static [Uniform]],
         states: usize,
     ) -> TracePass {
@@ -117,37 +153,57 @@ impl TracePass {
                 uniforms,
             },
             states,
+            traverse,
+            cast,
         }
     }
 }
 
 pub const TRACE_NAIVE: TracePass = TracePass::new(
-    "trace_naive.frag",
+    [
+        "trace_naive.frag",
+        "traverse_naive.glsl",
+        "compute_naive.comp",
+    ],
     &[TRACE_INPUTS, TRI_TEXTURES, naive::UNIFORMS],
     1,
 );
 pub const TRACE_GRID: TracePass = TracePass::new(
-    "trace_grid.frag",
+    ["trace_grid.frag", "traverse_grid.glsl", "compute_grid.comp"],
     &[TRACE_INPUTS, SECOND_STATE, grid::UNIFORMS, TRI_TEXTURES],
     2,
 );
 pub const TRACE_KD: TracePass = TracePass::new(
-    "trace_kd.frag",
+    ["trace_kd.frag", "traverse_kd.glsl", "compute_kd.comp"],
     &[TRACE_INPUTS, kd::UNIFORMS, TRI_TEXTURES],
     1,
 );
 /// The Kd-tree's node texels under the short stack (src/gpu/layout/kd_shortstack.rs).
 pub const TRACE_KD_SHORTSTACK: TracePass = TracePass::new(
-    "trace_kd_shortstack.frag",
+    [
+        "trace_kd_shortstack.frag",
+        "traverse_kd_shortstack.glsl",
+        "compute_kd_shortstack.comp",
+    ],
     &[TRACE_INPUTS, SECOND_STATE, kd::UNIFORMS, TRI_TEXTURES],
     2,
 );
-pub const TRACE_BVH: TracePass =
-    TracePass::new("trace_bvh.frag", &[TRACE_INPUTS, bvh::UNIFORMS], 1);
+pub const TRACE_BVH: TracePass = TracePass::new(
+    ["trace_bvh.frag", "traverse_bvh.glsl", "compute_bvh.comp"],
+    &[TRACE_INPUTS, bvh::UNIFORMS],
+    1,
+);
 /// The octant-threaded layout of the nearer-child-first walk, with the escape layout's
 /// uniforms (src/gpu/layout/bvh_ordered.rs).
-pub const TRACE_BVH_ORDERED: TracePass =
-    TracePass::new("trace_bvh_ordered.frag", &[TRACE_INPUTS, bvh::UNIFORMS], 1);
+pub const TRACE_BVH_ORDERED: TracePass = TracePass::new(
+    [
+        "trace_bvh_ordered.frag",
+        "traverse_bvh_ordered.glsl",
+        "compute_bvh_ordered.comp",
+    ],
+    &[TRACE_INPUTS, bvh::UNIFORMS],
+    1,
+);
 
 pub(crate) const RAYGEN: ProgramSpec = ProgramSpec {
     vert: "quad.vert",

@@ -76,16 +76,17 @@ pub fn watertight_defines() -> String {
     )
 }
 
-/// `Ok` when the traversal pass `frag` has a watertight variant: it tests triangles through
-/// `hit_triangle` (or `test_tri`), never by calling `moller_trumbore` itself.
-pub fn watertight_available(frag: &str) -> Result<()> {
+/// `Ok` when the traversal loop `traverse` (a `glsl/traverse_*.glsl` include, which both
+/// pipelines run) has a watertight variant: it tests triangles through `hit_triangle` (or
+/// `test_tri`), never by calling `moller_trumbore` itself.
+pub fn watertight_available(traverse: &str) -> Result<()> {
     let src = super::program::SOURCES
         .iter()
-        .find(|(n, _)| *n == frag)
+        .find(|(n, _)| *n == traverse)
         .map_or("", |(_, s)| s);
     if src.contains("moller_trumbore(") {
         return Err(Error::input(format!(
-            "--intersect watertight: glsl/{frag} calls moller_trumbore itself, so this traversal has no watertight variant (use the thesis' traversal)"
+            "--intersect watertight: glsl/{traverse} calls moller_trumbore itself, so this traversal has no watertight variant (use the thesis' traversal)"
         )));
     }
     Ok(())

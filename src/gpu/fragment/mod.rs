@@ -185,7 +185,7 @@ fn prepare(
     progs.set_coding(c.data.coding);
     let trace = &c.data.pass.program;
     if opts.intersect == Intersect::Watertight {
-        watertight_available(trace.frag)?;
+        watertight_available(c.data.pass.traverse)?;
     }
     for spec in [&RAYGEN, trace, &MARK, &FILL, &SHADE] {
         progs.get(gl, info, spec)?;

@@ -5,8 +5,8 @@ use super::super::gl::quad;
 use super::super::layout::texels::RAY_D;
 use super::super::program::{Program, ProgramSpec, Value};
 use super::super::programs::{
-    Programs, BASIS64, FILL, MARK, RAYGEN, SHADE, U_BASIS32, U_BASIS64, U_EYE, U_FIRST, U_HIT_IN,
-    U_ITERS, U_NORMALS, U_RAYS, U_RESULT, U_SIZE, U_STATE_IN, U_TAN_HALF, U_TEX_WIDTH,
+    set_camera, Programs, FILL, MARK, RAYGEN, SHADE, U_EYE, U_FIRST, U_HIT_IN, U_ITERS, U_NORMALS,
+    U_RAYS, U_RESULT, U_STATE_IN, U_TEX_WIDTH,
 };
 use super::super::record::OUT_STATE0;
 use super::super::targets::{color_attachments, Targets};
@@ -21,12 +21,6 @@ use glow::HasContext;
 
 /// The 8-bit stencil value at which active rays are renumbered before it wraps.
 const STENCIL_WRAP: i32 = 255;
-
-/// Float64 `x` as the (low, high) 32-bit words `packDouble2x32` takes.
-fn f64_words(x: f64) -> [u32; 2] {
-    let b = x.to_bits();
-    [b as u32, (b >> 32) as u32]
-}
 
 /// The GL objects one frame's passes draw with.
 pub(super) struct Pipeline<'a> {
@@ -57,24 +51,10 @@ impl Pipeline<'_> {
     /// Called inside [`cast`] with its GL state.
     pub(super) unsafe fn raygen(&mut self, cam: &RayGen) -> Result<()> {
         let (gl, t, vao) = (self.gl, self.t, self.progs.vao);
-        let mut basis = Vec::with_capacity(2 * BASIS64);
-        for v in [cam.right, cam.up2, cam.forward] {
-            for c in v.to_array() {
-                basis.extend_from_slice(&f64_words(c));
-            }
-        }
-        basis.extend_from_slice(&f64_words(cam.tan_half));
-        debug_assert_eq!(basis.len(), 2 * BASIS64);
-        let basis32 = [cam.right, cam.up2, cam.forward].map(|v| v.as_vec3().to_array());
         unsafe { gl.bind_framebuffer(glow::DRAW_FRAMEBUFFER, Some(t.ray_fbo)) };
         let p = self.use_(&RAYGEN)?;
         p.set(gl, U_EYE, Value::Vec3(cam.eye.to_array()))?;
-        p.set(gl, U_SIZE, Value::IVec2([t.width as i32, t.height as i32]))?;
-        p.set(gl, U_BASIS64, Value::UVec2s(&basis))?;
-        for (u, v) in U_BASIS32.iter().zip(basis32) {
-            p.set(gl, *u, Value::Vec3(v))?;
-        }
-        p.set(gl, U_TAN_HALF, Value::F32(cam.tan_half as f32))?;
+        set_camera(gl, p, cam)?;
         unsafe { quad(gl, vao) };
         self.stamp(PassKind::RayGen);
         Ok(())
