@@ -24,6 +24,7 @@ fn args(scene: &str, n: u32, only: Filters) -> AccuracyArgs {
         naive_limit: 4e9,
         threads: None,
         device: Default::default(),
+        pipeline: Default::default(),
     }
 }
 

@@ -26,6 +26,7 @@ fn args(csv: &std::path::Path, units: &[Unit], hold: Hold) -> CoverageArgs {
         tolerance: 0.1,
         csv: csv.to_path_buf(),
         device: Default::default(),
+        pipeline: Default::default(),
     }
 }
 

@@ -55,6 +55,7 @@ fn configurations_cover_every_structure_build_and_test() {
             intersect: Some(Intersect::Watertight),
             ..Filters::cpu()
         },
+        pipeline: Default::default(),
     };
     let cfgs = sel.configs();
     assert_eq!(cfgs.len(), 2, "{cfgs:?}");
@@ -129,6 +130,7 @@ fn gpu_watertight_must_cases_pass() {
             unit: Some(Unit::Gpu),
             ..Default::default()
         },
+        pipeline: Default::default(),
     };
     let report = stress::run_all(&cases, &sel, Duration::from_secs(60)).unwrap();
     show(&report, "");

@@ -437,6 +437,7 @@ fn gpu_options(a: &RenderArgs, job: &Job) -> Result<GpuOptions> {
         config::check_gpu_traversals(&a.gpu.gpu_traversal, job.kind)?;
     }
     let (kd_traversal, bvh_traversal) = config::gpu_traversals(&a.gpu.gpu_traversal);
+    let base = a.gpu.pipeline.apply(base, a.faithful)?;
     Ok(GpuOptions {
         max_tex_width: a.gpu.max_tex_width,
         iters_per_pass: a.iters_per_pass.unwrap_or(base.iters_per_pass),
@@ -482,6 +483,8 @@ fn render_gpu(job: &Job, report: &mut Value) -> Result<Frame> {
             "shaded": opts.shade,
             "iters_per_pass": opts.iters_per_pass,
             "gpu_traversal": used,
+            "gpu_pipeline": opts.pipeline.name(),
+            "gpu_tiles": opts.tiles,
             "gpu_precision": opts.precision.name(),
             "float_bits": gpu.info().float_bits.map(|(h, m)| json!({"highp": h, "mediump": m})),
         }),
@@ -524,6 +527,7 @@ fn render_gpu(job: &Job, report: &mut Value) -> Result<Frame> {
             "gpu_ms": f.gpu_ms,
             "wall_ms": f.wall_ms,
             "readback_ms": f.readback_ms,
+            "pass_times": f.pass_times,
             "mrays_per_s": job.rays / f.frame_ms / 1e3,
         }),
     );
@@ -544,6 +548,8 @@ struct Repeated {
     /// Passes after which the iterations were halved (`--pass-ms-limit`).
     pass_splits: u32,
     unfinished: u64,
+    /// The fastest frame's GPU time by pass kind, where the context timed its passes.
+    pass_times: Option<crate::gpu::PassTimes>,
 }
 
 /// `n` (at least one) GPU renders of the same frame, `render(read_back)` reading back the
@@ -556,12 +562,12 @@ fn fastest_gpu(
     let mut times = Vec::new();
     for _ in 1..n {
         let f = render(false)?;
-        times.push((f.gpu_ms, f.wall_ms));
+        times.push((f.gpu_ms, f.wall_ms, f.pass_times));
     }
     let last = render(true)?;
-    times.push((last.gpu_ms, last.wall_ms));
+    times.push((last.gpu_ms, last.wall_ms, last.pass_times));
     let timer = times.iter().all(|t| t.0.is_some());
-    let on_clock = |t: &(Option<f64>, f64)| match timer {
+    let on_clock = |t: &(Option<f64>, f64, _)| match timer {
         true => t.0.unwrap_or(t.1),
         false => t.1,
     };
@@ -584,6 +590,7 @@ fn fastest_gpu(
         idle_passes: last.idle_passes,
         pass_splits: last.pass_splits,
         unfinished: last.unfinished,
+        pass_times: best.2,
     })
 }
 
@@ -594,8 +601,10 @@ fn merge(report: &mut Value, fields: Value) {
     }
 }
 
-/// Every output named is writable, before any work starts.
+/// Every output named is writable and the GPU pipeline options agree, before any work
+/// starts.
 fn check_outputs(a: &RenderArgs) -> Result<()> {
+    a.gpu.pipeline.one(a.faithful)?;
     match (a.adaptive, a.unit, a.upscale) {
         (Some(_), Unit::Gpu | Unit::Raster, _) => {
             return Err(Error::input("--adaptive: the CPU unit only (--unit cpu)"));
@@ -702,7 +711,12 @@ fn print_report(r: &serde_json::Value) {
         println!("GL renderer: {renderer}");
         if let Some(it) = r["iters_per_pass"].as_u64() {
             println!(
-                "GPU setup: traversal {}, {it} iterations per pass, scissor {}, shading pass {}",
+                "GPU setup: {} pipeline{}, traversal {}, {it} iterations per pass, scissor {}, shading pass {}",
+                r["gpu_pipeline"].as_str().unwrap_or("-"),
+                match r["gpu_tiles"].as_u64() {
+                    Some(t) if t > 1 => format!(" in {t}x{t} tiles"),
+                    _ => String::new(),
+                },
                 r["gpu_traversal"].as_str().unwrap_or("-"),
                 if r["scissor"] == true { "on" } else { "off" },
                 if r["shaded"] == true { "on" } else { "off" }
@@ -722,6 +736,16 @@ fn print_report(r: &serde_json::Value) {
             r["passes"],
             r["unfinished"]
         );
+        if let Some(p) = r["pass_times"].as_object() {
+            let kinds: Vec<String> = crate::gpu::PassKind::ALL
+                .iter()
+                .map(|k| {
+                    let ms = p.get(&format!("{}_ms", k.name())).and_then(Value::as_f64);
+                    format!("{} {:.2} ms", k.name(), ms.unwrap_or(f64::NAN))
+                })
+                .collect();
+            println!("GPU time by pass kind: {}", kinds.join(", "));
+        }
         println!(
             "read-back {:.2} ms (not in the frame time){}",
             f("readback_ms"),

@@ -451,6 +451,9 @@ pub struct AccuracyArgs {
     /// GPU: which EGL device and OpenGL API (--gpu-device, --require-hardware, --gl).
     #[command(flatten)]
     pub device: crate::study::config::DeviceArgs,
+    /// GPU: the pipeline of the GPU rows (--gpu-pipeline, --gpu-tiles).
+    #[command(flatten)]
+    pub pipeline: crate::study::config::PipelineArgs,
     /// A built-in scene or an .obj/.ply file.
     #[arg(long, default_value = "bunny")]
     pub scene: String,
@@ -530,6 +533,8 @@ struct Study<'a> {
     cam: &'a RayGen,
     want: &'a Reference,
     naive_limit: f64,
+    /// The GPU rows' pipeline and the fragment pipeline's tiles per side.
+    pipeline: (crate::gpu::GpuPipeline, u32),
     rows: Vec<Row>,
     notes: String,
 }
@@ -592,13 +597,24 @@ impl Study<'_> {
                 return Ok(());
             }
         };
-        self.notes.push_str(&format!("gpu: {}\n", sess.renderer()));
+        let (pipeline, tiles) = self.pipeline;
+        let tiled = match tiles {
+            1 => String::new(),
+            t => format!(" in {t}x{t} tiles"),
+        };
+        self.notes.push_str(&format!(
+            "gpu: {}, {} pipeline{tiled}\n",
+            sess.renderer(),
+            pipeline.name()
+        ));
         for &v in variants {
             if self.skips(v) {
                 continue;
             }
             let opts = GpuOptions {
                 intersect: v.intersect,
+                pipeline,
+                tiles,
                 ..Default::default()
             };
             let built = Built::new(v.kind(), self.mesh, &v.params());
@@ -632,6 +648,7 @@ pub fn run(args: &AccuracyArgs) -> Result<(Vec<Row>, String)> {
         cam: &cam,
         want: &want,
         naive_limit: args.naive_limit,
+        pipeline: args.pipeline.one(false)?,
         rows: Vec::new(),
         notes: format!(
             "reference: float64 BVH, {} of {} pixels hit, {:.0} ms\n",

@@ -40,6 +40,10 @@
 //! recorded in settings.json and in every row: `--build sah` (bvh and kd), `--cpu-traversal
 //! packet` (bvh and kd), `--gpu-traversal short-stack|ordered|...`, and `--skip` (the CPU
 //! casts no ray outside the scene's screen rectangle, the GPU scissors its passes to it).
+//! `--gpu-pipeline fragment,compute` runs every GPU configuration once per pipeline, side
+//! by side: the configuration keeps its name (`gpu-bvh`) and the row its pipeline
+//! (`gpu_pipeline`); a compute cell's id names it (`bunny_gpu-bvh-compute_512x512`), a
+//! fragment cell's is the one it had before pipelines were recorded.
 //!
 //! Every cell is written as it ends: ok, or skipped or failed with its reason. An error
 //! loading the scene, building the structure (a build that panics included) or rendering a
@@ -56,7 +60,7 @@
 use super::config::{self, at_least_one, BuildArgs, GpuArgs, Size};
 use super::lock::Lock;
 use super::results::{
-    self, cell_id, Damaged, Energy, FrameRecord, GlSummary, Idle, Machine, Row, RunDir,
+    self, cell_id, config_key, Damaged, Energy, FrameRecord, GlSummary, Idle, Machine, Row, RunDir,
     SampleRecord, Settings, Status,
 };
 use super::{size_name, Config, THESIS_SIZES};
@@ -67,7 +71,9 @@ use crate::base::system;
 use crate::cpu::{Caster, CpuCaster, CpuOptions, Traversal};
 use crate::energy::domain::{self, Domain, Missing, Span};
 use crate::energy::{self, model, Meter, MeterChoice, Meters, Roots, Sample, Sampler};
-use crate::gpu::{BvhTraversal, FrameClockKind, GpuOptions, GpuSession, GpuTarget, KdTraversal};
+use crate::gpu::{
+    BvhTraversal, FrameClockKind, GpuOptions, GpuPipeline, GpuSession, GpuTarget, KdTraversal,
+};
 use crate::scene::{self, builtin, Mesh};
 use std::collections::BTreeSet;
 use std::io::Write;
@@ -464,6 +470,8 @@ pub fn settings_from(args: &BenchArgs, label: &str) -> Result<Settings> {
         gpu_traversal: gpu_traversal.join(","),
         skip: args.skip,
         check_every: args.check_every,
+        gpu_pipeline: args.gpu.pipeline.pipelines()?,
+        gpu_tiles: args.gpu.pipeline.gpu_tiles,
     })
 }
 
@@ -485,16 +493,49 @@ fn gpu_traversals(s: &str) -> Result<(KdTraversal, BvhTraversal)> {
     Ok(super::config::gpu_traversals(&list))
 }
 
-/// One cell of the matrix: the scene as given, the configuration, the size.
-pub type CellSpec = (String, Config, (u32, u32));
+/// One cell of the matrix.
+#[derive(Clone, Debug, PartialEq)]
+pub struct CellSpec {
+    /// The scene as given.
+    pub scene: String,
+    pub config: Config,
+    /// A GPU configuration's pipeline (`None` on the CPU and OpenGL).
+    pub pipeline: Option<GpuPipeline>,
+    pub size: (u32, u32),
+}
 
-/// The cells of a run in the order they run: scene, configuration, size.
+impl CellSpec {
+    /// The cell's id ([`cell_id`]).
+    pub fn id(&self) -> String {
+        let (w, h) = self.size;
+        cell_id(&scene_key(&self.scene), &self.key(), w, h)
+    }
+
+    /// `gpu-bvh`, `gpu-bvh-compute` ([`config_key`]).
+    fn key(&self) -> String {
+        config_key(self.config, self.pipeline)
+    }
+}
+
+/// The cells of a run in the order they run: scene, configuration, pipeline (each of
+/// `--gpu-pipeline` for a GPU configuration), size.
 pub fn plan(s: &Settings) -> Result<Vec<CellSpec>> {
     let mut v = Vec::new();
     for scene in &s.scenes {
-        for &c in &s.configs {
-            for &[w, h] in &s.sizes {
-                v.push((scene.clone(), c, (w, h)));
+        for &config in &s.configs {
+            let pipelines: Vec<Option<GpuPipeline>> = match config {
+                Config::Gpu(_) => s.gpu_pipeline.iter().copied().map(Some).collect(),
+                _ => vec![None],
+            };
+            for pipeline in pipelines {
+                for &[w, h] in &s.sizes {
+                    v.push(CellSpec {
+                        scene: scene.clone(),
+                        config,
+                        pipeline,
+                        size: (w, h),
+                    });
+                }
             }
         }
     }
@@ -515,10 +556,7 @@ fn scene_key(scene: &str) -> String {
 
 /// The cell ids of a run's matrix, in run order.
 pub fn planned_ids(s: &Settings) -> Result<Vec<String>> {
-    Ok(plan(s)?
-        .into_iter()
-        .map(|(scene, c, (w, h))| cell_id(&scene_key(&scene), &c.name(), w, h))
-        .collect())
+    Ok(plan(s)?.iter().map(CellSpec::id).collect())
 }
 
 /// A structure of the scene being run, with its build time in milliseconds, or why it
@@ -720,6 +758,8 @@ const SAVED_VALUES: &[SavedValue] = &[
     ("naive_budget", |s| s.naive_budget.to_string()),
     ("cpu_traversal", |s| s.cpu_traversal.name().into()),
     ("check_every", |s| s.check_every.to_string()),
+    ("gpu_pipeline", |s| config::pipeline_list(&s.gpu_pipeline)),
+    ("gpu_tiles", |s| s.gpu_tiles.to_string()),
 ];
 
 /// A flag a resumed run's options are checked against: its clap id and whether the
@@ -810,9 +850,8 @@ fn run_cells(
     let mut written = 0usize;
     let mut scene_cache: Option<SceneCache> = None;
     for spec in cells {
-        let (scene_spec, config, (w, h)) = spec;
-        let id = cell_id(&scene_key(scene_spec), &config.name(), *w, *h);
-        if keep.contains(&id) {
+        let scene_spec = &spec.scene;
+        if keep.contains(&spec.id()) {
             continue;
         }
         if stopping(&ctx.stop) {
@@ -882,22 +921,22 @@ fn one_cell(
     spec: &CellSpec,
     bar: &indicatif::ProgressBar,
 ) -> Option<Ended> {
-    let (scene_spec, config, (w, h)) = spec;
-    let (config, w, h) = (*config, *w, *h);
+    let scene_spec = &spec.scene;
+    let (config, (w, h)) = (spec.config, spec.size);
     let builds = &mut scene.builds;
     let mesh = match &scene.mesh {
         Ok(m) => m,
         Err(why) => {
-            let mut row = base_row(ctx, &scene_key(scene_spec), 0, config, w, h);
+            let mut row = base_row(ctx, &scene_key(scene_spec), 0, spec);
             fail(&mut row, format!("scene {scene_spec}: {why}"));
             return Some(Ended::without_frames(row));
         }
     };
-    let mut row = base_row(ctx, &mesh.name, mesh.tris.len() as u64, config, w, h);
+    let mut row = base_row(ctx, &mesh.name, mesh.tris.len() as u64, spec);
     bar.set_message(format!(
         "{} {} {} [{}]",
         mesh.name,
-        config.name(),
+        spec.key(),
         size_name(w, h),
         options_of(&row)
     ));
@@ -939,6 +978,7 @@ fn one_cell(
     let cell = Cell {
         mesh,
         c: config,
+        pipeline: spec.pipeline,
         through,
         size: (w, h),
     };
@@ -1035,7 +1075,7 @@ impl Ctx {
         let (method, cpu_traversal) = (settings.build, settings.cpu_traversal);
         let (kd_traversal, bvh_traversal) = gpu_traversals(&settings.gpu_traversal)?;
         let mut machine = machine_snapshot(&dir);
-        let any_gpu = cells.iter().any(|(_, c, _)| c.on_gpu());
+        let any_gpu = cells.iter().any(|c| c.config.on_gpu());
         let (gpu, gpu_reason) = if any_gpu && pending > 0 {
             match GpuSession::open() {
                 Ok(g) => (Some(g), None),
@@ -1157,7 +1197,7 @@ impl Ctx {
             );
             let faithful_only: Vec<&str> = cells
                 .iter()
-                .filter_map(|(_, c, _)| c.kind())
+                .filter_map(|c| c.config.kind())
                 .filter(|k| matches!(k, Kind::Grid | Kind::Naive))
                 .map(|k| k.name())
                 .collect::<BTreeSet<_>>()
@@ -1175,6 +1215,19 @@ impl Ctx {
                     }
                 );
             }
+        }
+        if (settings.gpu_pipeline.as_slice(), settings.gpu_tiles) != (&[GpuPipeline::Fragment], 1)
+            && cells.iter().any(|c| c.pipeline.is_some())
+        {
+            let _ = writeln!(
+                e,
+                "GPU pipelines: {}{}",
+                config::pipeline_list(&settings.gpu_pipeline),
+                match settings.gpu_tiles {
+                    1 => String::new(),
+                    t => format!(" (the fragment pipeline's quad in {t}x{t} tiles)"),
+                }
+            );
         }
         if self.meters.is_empty() {
             let _ = writeln!(e, "energy: unavailable, time only ({why_no_meter})");
@@ -1200,7 +1253,7 @@ impl Ctx {
     fn energy_plan(&self, cells: &[CellSpec]) -> String {
         let metered: Vec<Domain> = self.meters.iter().map(|m| m.domain()).collect();
         let mut seen = BTreeSet::new();
-        let parts: Vec<String> = (cells.iter().map(|(_, c, _)| *c))
+        let parts: Vec<String> = (cells.iter().map(|c| c.config))
             .filter(|c| seen.insert(c.unit().name()))
             .map(|c| {
                 let covers = domain::covers(&metered, unit_domain(self, c));
@@ -1287,10 +1340,11 @@ fn options_of(r: &Row) -> String {
 
 fn cell_line(r: &Row) -> String {
     let opts = options_of(r);
+    let config = config_key(r.config, r.pipeline());
     let what = if opts.is_empty() {
-        format!("{} {} {}x{}", r.scene, r.config, r.width, r.height)
+        format!("{} {config} {}x{}", r.scene, r.width, r.height)
     } else {
-        format!("{} {} {}x{} [{opts}]", r.scene, r.config, r.width, r.height)
+        format!("{} {config} {}x{} [{opts}]", r.scene, r.width, r.height)
     };
     match r.status {
         Status::Ok => format!(
@@ -1313,7 +1367,8 @@ fn cell_line(r: &Row) -> String {
 }
 
 /// The row of a cell about to run: the scene's name and triangles, what runs it and how.
-fn base_row(ctx: &Ctx, scene: &str, triangles: u64, c: Config, w: u32, h: u32) -> Row {
+fn base_row(ctx: &Ctx, scene: &str, triangles: u64, spec: &CellSpec) -> Row {
+    let (c, (w, h)) = (spec.config, spec.size);
     let build = match c.kind() {
         Some(Kind::Bvh | Kind::Kd) => ctx.params.method.name(),
         Some(Kind::Grid | Kind::Naive) => Method::Faithful.name(),
@@ -1355,11 +1410,19 @@ fn base_row(ctx: &Ctx, scene: &str, triangles: u64, c: Config, w: u32, h: u32) -
         build: build.into(),
         cpu_traversal: cpu_traversal.into(),
         gpu_traversal: gpu_traversal.into(),
+        gpu_pipeline: spec.pipeline,
+        gpu_tiles: gpu_tiles(spec.pipeline, ctx.settings.gpu_tiles),
         // The raster baseline is not scissored.
         skip: c.casts_rays().then_some(ctx.settings.skip),
         started: results::now(),
         ..Row::new(c)
     }
+}
+
+/// A GPU cell's tiles per side: `--gpu-tiles` in the fragment pipeline, none in the
+/// compute pipeline (nor on the CPU and OpenGL).
+fn gpu_tiles(pipeline: Option<GpuPipeline>, tiles: u32) -> Option<u32> {
+    (pipeline == Some(GpuPipeline::Fragment)).then_some(tiles)
 }
 
 fn skip_reason(ctx: &Ctx, mesh: &Mesh, c: Config, w: u32, h: u32) -> Option<String> {
@@ -1396,6 +1459,8 @@ struct Rendered {
     readback_ms: Option<f64>,
     counters: Option<Counters>,
     passes: Option<u32>,
+    /// GPU: the frame's GPU time by pass kind, where the context timed its passes.
+    pass_times: Option<crate::gpu::PassTimes>,
     /// What the frame's pixels say, for a checked frame (see [`Checked`]).
     checked: Option<Checked>,
 }
@@ -1441,6 +1506,7 @@ fn render_one(
                 readback_ms: None,
                 counters: Some(f.counters),
                 passes: None,
+                pass_times: None,
                 checked: Some(Checked {
                     work: f.frame.cost.iter().map(|&x| x as u64).sum(),
                     unfinished: None,
@@ -1477,14 +1543,15 @@ fn render_one(
                 readback_ms: f.read_back.then_some(f.readback_ms),
                 counters: None,
                 passes: Some(f.passes),
+                pass_times: f.pass_times,
                 checked,
             })
         }
     }
 }
 
-/// How the cell's frames are cast, from the run's settings.
-fn frame_opts(ctx: &Ctx, mesh: &Mesh) -> FrameOpts {
+/// How the cell's frames are cast, from the run's settings; `pipeline`, a GPU cell's.
+fn frame_opts(ctx: &Ctx, mesh: &Mesh, pipeline: Option<GpuPipeline>) -> FrameOpts {
     let s = &ctx.settings;
     FrameOpts {
         gpu: GpuOptions {
@@ -1497,6 +1564,8 @@ fn frame_opts(ctx: &Ctx, mesh: &Mesh) -> FrameOpts {
             kd_traversal: ctx.kd_traversal,
             bvh_traversal: ctx.bvh_traversal,
             query_lag: s.query_lag,
+            pipeline: pipeline.unwrap_or_default(),
+            tiles: gpu_tiles(pipeline, s.gpu_tiles).unwrap_or(1),
             ..Default::default()
         },
         cpu: if s.skip {
@@ -1520,6 +1589,8 @@ struct Measured {
 struct Cell<'a> {
     mesh: &'a Mesh,
     c: Config,
+    /// A GPU cell's pipeline.
+    pipeline: Option<GpuPipeline>,
     through: Through<'a>,
     size: (u32, u32),
 }
@@ -1533,10 +1604,11 @@ fn run_cell(
     let Cell {
         mesh,
         c,
+        pipeline,
         through,
         size: (w, h),
     } = cell;
-    let opts = frame_opts(ctx, mesh);
+    let opts = frame_opts(ctx, mesh, pipeline);
     // Warm-up: unmeasured frames from the first view.
     let cam0 = Camera::default_for(&mesh.bounds).raygen(w, h)?;
     for _ in 0..ctx.settings.warmup {
@@ -1568,6 +1640,7 @@ fn measure_frames(
     let Cell {
         mesh,
         c,
+        pipeline,
         through,
         size: (w, h),
     } = cell;
@@ -1610,7 +1683,7 @@ fn measure_frames(
             bar.set_message(format!(
                 "{} {} {}x{}: frame {done}, {:.1} fps",
                 mesh.name,
-                c.name(),
+                config_key(c, pipeline),
                 w,
                 h,
                 done as f64 / el
@@ -1660,7 +1733,7 @@ fn frame_record(n: u64, wall_ms: f64, rays: u64, r: Rendered) -> FrameRecord {
         .as_mut()
         .and_then(|k| k.iterations.as_mut())
         .map(|v| quantiles(v));
-    FrameRecord {
+    let mut record = FrameRecord {
         frame: n,
         degrees: n as f64,
         wall_ms,
@@ -1680,7 +1753,10 @@ fn frame_record(n: u64, wall_ms: f64, rays: u64, r: Rendered) -> FrameRecord {
         work_p50: q.map(|q| q[0]),
         work_p99: q.map(|q| q[1]),
         work_max: q.map(|q| q[2]),
-    }
+        ..FrameRecord::default()
+    };
+    record.set_pass_times(r.pass_times);
+    record
 }
 
 /// Each frame's time, on one clock for the whole cell, and that clock (`None` on the

@@ -8,7 +8,7 @@ use crate::accel::{BuildParams, Kind, Method};
 use crate::base::error::{Error, Result};
 use crate::base::intersect::Intersect;
 use crate::base::system;
-use crate::gpu::{BvhTraversal, KdTraversal};
+use crate::gpu::{BvhTraversal, GpuPipeline, KdTraversal};
 use std::fmt;
 use std::str::FromStr;
 
@@ -440,6 +440,124 @@ pub struct GpuArgs {
     /// none on a software one.
     #[arg(long, value_parser = pass_ms)]
     pub pass_ms_limit: Option<f64>,
+    #[command(flatten)]
+    pub pipeline: PipelineArgs,
+}
+
+/// The most tiles per side `--gpu-tiles` takes.
+pub const MAX_GPU_TILES: u32 = 64;
+
+/// How the GPU casts its rays: the options every command that runs the GPU unit takes
+/// (flattened into [`GpuArgs`], and beside [`DeviceArgs`] where a study takes no other GPU
+/// option).
+#[derive(clap::Args, Debug, Clone, PartialEq)]
+pub struct PipelineArgs {
+    /// GPU pipeline: fragment (the thesis': a screen-aligned quad per pass, ray state in
+    /// textures, occlusion queries; the default) or compute (one compute-shader dispatch
+    /// per frame, each invocation tracing its ray to the end). `bench` takes a
+    /// comma-separated list and runs each GPU configuration once per pipeline.
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "fragment")]
+    pub gpu_pipeline: Vec<GpuPipeline>,
+    /// GPU, fragment pipeline: split the screen-aligned quad into N x N tiles, each with its
+    /// own passes and occlusion query (the thesis' future work, section 7.1); 1 to 64, 1
+    /// (the default) is the thesis' one quad.
+    #[arg(long, default_value_t = 1, value_parser = gpu_tiles)]
+    pub gpu_tiles: u32,
+}
+
+impl Default for PipelineArgs {
+    fn default() -> Self {
+        PipelineArgs {
+            gpu_pipeline: vec![GpuPipeline::Fragment],
+            gpu_tiles: 1,
+        }
+    }
+}
+
+/// `--gpu-tiles`: 1 to [`MAX_GPU_TILES`].
+fn gpu_tiles(s: &str) -> std::result::Result<u32, String> {
+    match s.trim().parse::<u32>() {
+        Ok(n @ 1..=MAX_GPU_TILES) => Ok(n),
+        _ => Err(format!(
+            "'{s}' is not a number of tiles per side from 1 to {MAX_GPU_TILES}"
+        )),
+    }
+}
+
+impl PipelineArgs {
+    /// The pipelines asked for, each once, in the order given; `--gpu-tiles` other than 1
+    /// with `compute` alone is refused (the tiles split the fragment pipeline's quad).
+    pub fn pipelines(&self) -> Result<Vec<GpuPipeline>> {
+        let mut v: Vec<GpuPipeline> = Vec::new();
+        for &p in &self.gpu_pipeline {
+            if !v.contains(&p) {
+                v.push(p);
+            }
+        }
+        if v.is_empty() {
+            return Err(Error::input("--gpu-pipeline: no pipeline given"));
+        }
+        if self.gpu_tiles != 1 && !v.contains(&GpuPipeline::Fragment) {
+            return Err(self.tiles_with_compute());
+        }
+        Ok(v)
+    }
+
+    /// The one pipeline of a command that runs one, and its tiles per side: a list of
+    /// several, `--gpu-tiles` with `compute`, or (`faithful`: `--faithful` was given) any
+    /// pipeline but the thesis' one quad is refused, naming the options.
+    pub fn one(&self, faithful: bool) -> Result<(GpuPipeline, u32)> {
+        let v = self.pipelines()?;
+        let [p] = v[..] else {
+            return Err(Error::input(format!(
+                "--gpu-pipeline {}: this command runs one pipeline (bench runs several side by side)",
+                pipeline_list(&v)
+            )));
+        };
+        if p == GpuPipeline::Compute && self.gpu_tiles != 1 {
+            return Err(self.tiles_with_compute());
+        }
+        if faithful && p != GpuPipeline::Fragment {
+            return Err(Error::input(format!(
+                "--faithful and --gpu-pipeline {}: --faithful is the thesis' fragment pipeline; leave one out",
+                p.name()
+            )));
+        }
+        if faithful && self.gpu_tiles != 1 {
+            return Err(Error::input(format!(
+                "--faithful and --gpu-tiles {}: --faithful is the thesis' one quad; leave one out",
+                self.gpu_tiles
+            )));
+        }
+        Ok((p, self.gpu_tiles))
+    }
+
+    fn tiles_with_compute(&self) -> Error {
+        Error::input(format!(
+            "--gpu-tiles {} and --gpu-pipeline compute: the tiles split the fragment pipeline's quad; the compute pipeline has none",
+            self.gpu_tiles
+        ))
+    }
+
+    /// `options` with this pipeline and its tiles, for a command that runs one
+    /// ([`PipelineArgs::one`]; `faithful`: `--faithful` was given).
+    pub fn apply(
+        &self,
+        options: crate::gpu::GpuOptions,
+        faithful: bool,
+    ) -> Result<crate::gpu::GpuOptions> {
+        let (pipeline, tiles) = self.one(faithful)?;
+        Ok(crate::gpu::GpuOptions {
+            pipeline,
+            tiles,
+            ..options
+        })
+    }
+}
+
+/// `fragment,compute`.
+pub fn pipeline_list(v: &[GpuPipeline]) -> String {
+    v.iter().map(|p| p.name()).collect::<Vec<_>>().join(",")
 }
 
 /// `--pass-ms-limit`: a finite number of milliseconds, 0 or more.
@@ -463,6 +581,7 @@ impl Default for GpuArgs {
             gpu_traversal: vec![GpuTraversal::Thesis],
             query_lag: 0,
             pass_ms_limit: None,
+            pipeline: PipelineArgs::default(),
         }
     }
 }
@@ -504,5 +623,62 @@ mod tests {
         assert!(check_gpu_traversals(&[Ordered], Kind::Kd).is_err());
         assert!(check_gpu_traversals(&[Ordered], Kind::Bvh).is_ok());
         assert!(check_gpu_traversals(&[Thesis], Kind::Grid).is_ok());
+    }
+
+    #[test]
+    fn pipelines_parse_and_refuse_what_contradicts() {
+        use clap::Parser;
+        #[derive(clap::Parser)]
+        struct T {
+            #[command(flatten)]
+            p: PipelineArgs,
+        }
+        let parse = |v: &[&str]| T::try_parse_from(std::iter::once("t").chain(v.iter().copied()));
+        let d = parse(&[]).unwrap().p;
+        assert_eq!(d, PipelineArgs::default());
+        assert_eq!(d.one(true).unwrap(), (GpuPipeline::Fragment, 1));
+        for bad in ["0", "65", "-1", "two"] {
+            assert!(parse(&["--gpu-tiles", bad]).is_err(), "{bad}");
+        }
+        assert!(parse(&["--gpu-pipeline", "vertex"]).is_err());
+        let both = parse(&["--gpu-pipeline", "compute,fragment,compute"])
+            .unwrap()
+            .p;
+        assert_eq!(
+            both.pipelines().unwrap(),
+            [GpuPipeline::Compute, GpuPipeline::Fragment]
+        );
+        let e = both.one(false).unwrap_err().to_string();
+        assert!(e.contains("--gpu-pipeline compute,fragment"), "{e}");
+        let compute = parse(&["--gpu-pipeline", "compute"]).unwrap().p;
+        assert_eq!(compute.one(false).unwrap(), (GpuPipeline::Compute, 1));
+        let e = compute.one(true).unwrap_err();
+        assert_eq!(e.exit_code(), 2);
+        let e = e.to_string();
+        assert!(
+            e.contains("--faithful") && e.contains("--gpu-pipeline compute"),
+            "{e}"
+        );
+        let tiled = parse(&["--gpu-tiles", "4"]).unwrap().p;
+        assert_eq!(tiled.one(false).unwrap(), (GpuPipeline::Fragment, 4));
+        let e = tiled.one(true).unwrap_err().to_string();
+        assert!(
+            e.contains("--faithful") && e.contains("--gpu-tiles 4"),
+            "{e}"
+        );
+        let t = parse(&["--gpu-tiles", "64", "--gpu-pipeline", "compute"])
+            .unwrap()
+            .p;
+        let e = t.pipelines().unwrap_err().to_string();
+        assert!(
+            e.contains("--gpu-tiles 64") && e.contains("--gpu-pipeline compute"),
+            "{e}"
+        );
+        // Beside fragment in a bench's list, the tiles split the fragment cells' quads.
+        let t = parse(&["--gpu-tiles", "2", "--gpu-pipeline", "fragment,compute"])
+            .unwrap()
+            .p;
+        assert_eq!(t.pipelines().unwrap().len(), 2);
+        assert!(t.one(false).is_err());
     }
 }

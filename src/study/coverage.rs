@@ -81,6 +81,10 @@ pub struct CoverageArgs {
     /// GPU: which EGL device and OpenGL API (--gpu-device, --require-hardware, --gl).
     #[command(flatten)]
     pub device: crate::study::config::DeviceArgs,
+    /// GPU: the pipeline of the skip and no-skip modes (--gpu-pipeline, --gpu-tiles); the
+    /// faithful mode is the thesis' fragment pipeline and one quad.
+    #[command(flatten)]
+    pub pipeline: crate::study::config::PipelineArgs,
     /// Scenes, comma-separated: built-in names or .obj/.ply paths; "all" is the five
     /// built-in scenes.
     #[arg(long, default_value = "all")]
@@ -314,6 +318,10 @@ impl Sweep<'_> {
             },
             Mode::Faithful => GpuOptions::default(),
         };
+        let opts = match mode {
+            Mode::Faithful => opts,
+            _ => self.a.pipeline.apply(opts, false)?,
+        };
         let g = self.gpu.as_mut().expect("a GPU session");
         g.render(mesh, GpuTarget::from(built), &v.cam, &opts)?;
         let mut fastest = f64::INFINITY;
@@ -328,7 +336,8 @@ impl Sweep<'_> {
         };
         let on = |b: bool| if b { "on" } else { "off" };
         let what = format!(
-            "{} iters/pass, scissor {}, shading {}",
+            "{} pipeline, {} iters/pass, scissor {}, shading {}",
+            opts.pipeline.name(),
             opts.iters_per_pass,
             on(opts.scissor),
             on(opts.shade)
@@ -497,6 +506,7 @@ pub fn run(a: &CoverageArgs) -> Result<Vec<Row>> {
         ..BuildParams::default()
     };
     crate::accel::check_method(a.structure, &params)?;
+    a.pipeline.one(false)?;
     if a.units.contains(&Unit::Raster) {
         return Err(Error::input(
             "--units: the raster baseline has no coverage sweep (cpu, gpu)",

@@ -30,7 +30,7 @@ use crate::base::error::{Error, Result};
 use crate::base::intersect::Intersect;
 use crate::cpu::Traversal;
 use crate::energy::{Covers, MeterStatus};
-use crate::gpu::FrameClockKind;
+use crate::gpu::{FrameClockKind, GpuPipeline};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::io::Write as _;
@@ -150,6 +150,16 @@ pub struct Row {
     /// `escape` or `ordered` (bvh), `thesis` (grid, naive); empty on the CPU and OpenGL.
     #[serde(default)]
     pub gpu_traversal: String,
+    /// GPU: the pipeline that cast the cell (`--gpu-pipeline`): `fragment` (the thesis') or
+    /// `compute`; empty on the CPU and OpenGL. A GPU cell of a run written before it was
+    /// recorded reads as `fragment` ([`Row::pipeline`]).
+    #[serde(default)]
+    pub gpu_pipeline: Option<GpuPipeline>,
+    /// GPU, fragment pipeline: the quad's tiles per side (`--gpu-tiles`; 1, the thesis' one
+    /// quad, in runs written before it was recorded); empty on the CPU, OpenGL and the
+    /// compute pipeline.
+    #[serde(default)]
+    pub gpu_tiles: Option<u32>,
     /// Whether rays outside the scene's screen rectangle were skipped (`--skip`: the CPU
     /// casts none there, the GPU scissors its passes to it); empty for OpenGL.
     #[serde(default)]
@@ -222,6 +232,8 @@ impl Row {
             build: String::new(),
             cpu_traversal: String::new(),
             gpu_traversal: String::new(),
+            gpu_pipeline: None,
+            gpu_tiles: None,
             skip: None,
             iterations_p50: None,
             iterations_p99: None,
@@ -230,7 +242,25 @@ impl Row {
         }
     }
     pub fn id(&self) -> String {
-        cell_id(&self.scene, &self.config.name(), self.width, self.height)
+        let config = config_key(self.config, self.pipeline());
+        cell_id(&self.scene, &config, self.width, self.height)
+    }
+    /// The GPU pipeline of a GPU cell (`fragment` where a row written before the pipeline
+    /// was recorded does not say); `None` on the CPU and OpenGL.
+    pub fn pipeline(&self) -> Option<GpuPipeline> {
+        match self.config {
+            Config::Gpu(_) => Some(self.gpu_pipeline.unwrap_or_default()),
+            _ => None,
+        }
+    }
+    /// A row read from a run written before the GPU pipeline and tiles were recorded: a GPU
+    /// cell's are the thesis' (`fragment`, one quad).
+    fn settle_old(mut self) -> Row {
+        if matches!(self.config, Config::Gpu(_)) && self.gpu_pipeline.is_none() {
+            self.gpu_pipeline = Some(GpuPipeline::Fragment);
+            self.gpu_tiles = self.gpu_tiles.or(Some(1));
+        }
+        self
     }
     pub fn size(&self) -> (u32, u32) {
         (self.width, self.height)
@@ -353,6 +383,17 @@ mod structure_name {
     }
 }
 
+/// A cell's configuration as its id names it: the configuration (`gpu-bvh`), with the
+/// GPU pipeline after it where it is not the thesis' (`gpu-bvh-compute`), so that the
+/// cells of a run of both pipelines differ and a fragment cell keeps the id it had before
+/// pipelines were recorded.
+pub fn config_key(config: Config, pipeline: Option<GpuPipeline>) -> String {
+    match pipeline {
+        Some(GpuPipeline::Compute) => format!("{}-{}", config.name(), GpuPipeline::Compute.name()),
+        _ => config.name(),
+    }
+}
+
 /// The cell's file name: `bunny_gpu-bvh_512x512`.
 pub fn cell_id(scene: &str, config: &str, w: u32, h: u32) -> String {
     let clean: String = scene
@@ -419,6 +460,37 @@ pub struct FrameRecord {
     pub work_p99: Option<u32>,
     #[serde(default)]
     pub work_max: Option<u32>,
+    /// GPU: the frame's GPU time by pass kind ([`crate::gpu::PassTimes`]), from timer
+    /// queries around each pass, where the context gave them: ray generation, traversal
+    /// passes (or the compute dispatch), the finished-ray marks, shading.
+    #[serde(default)]
+    pub pass_raygen_ms: Option<f64>,
+    #[serde(default)]
+    pub pass_trace_ms: Option<f64>,
+    #[serde(default)]
+    pub pass_mark_ms: Option<f64>,
+    #[serde(default)]
+    pub pass_shade_ms: Option<f64>,
+}
+
+impl FrameRecord {
+    /// The frame's GPU time by pass kind, where it was timed.
+    pub fn pass_times(&self) -> Option<crate::gpu::PassTimes> {
+        Some(crate::gpu::PassTimes {
+            raygen_ms: self.pass_raygen_ms?,
+            trace_ms: self.pass_trace_ms?,
+            mark_ms: self.pass_mark_ms?,
+            shade_ms: self.pass_shade_ms?,
+        })
+    }
+
+    /// Record `t` as the frame's GPU time by pass kind.
+    pub fn set_pass_times(&mut self, t: Option<crate::gpu::PassTimes>) {
+        self.pass_raygen_ms = t.map(|t| t.raygen_ms);
+        self.pass_trace_ms = t.map(|t| t.trace_ms);
+        self.pass_mark_ms = t.map(|t| t.mark_ms);
+        self.pass_shade_ms = t.map(|t| t.shade_ms);
+    }
 }
 
 /// [`FrameRecord::checked`] of a run that does not say: every frame was read back.
@@ -499,6 +571,24 @@ pub struct Settings {
     /// 1, every frame).
     #[serde(default = "default_check_every")]
     pub check_every: u64,
+    /// `--gpu-pipeline`: the pipelines every GPU configuration runs in, side by side
+    /// (runs written before it was recorded: `fragment`, the thesis').
+    #[serde(default = "default_gpu_pipeline")]
+    pub gpu_pipeline: Vec<GpuPipeline>,
+    /// `--gpu-tiles`: the fragment pipeline's quad split into N x N tiles (runs written
+    /// before it was recorded: 1, the thesis' one quad).
+    #[serde(default = "default_gpu_tiles")]
+    pub gpu_tiles: u32,
+}
+
+/// [`Settings::gpu_pipeline`] of a run that does not say: the thesis' fragment pipeline.
+fn default_gpu_pipeline() -> Vec<GpuPipeline> {
+    vec![GpuPipeline::Fragment]
+}
+
+/// [`Settings::gpu_tiles`] of a run that does not say: the thesis' one quad.
+fn default_gpu_tiles() -> u32 {
+    1
 }
 
 /// [`Settings::check_every`] of a run that does not say: every frame was read back.
@@ -780,7 +870,7 @@ impl RunDir {
         for id in self.done()? {
             let name = format!("cells/{id}.json");
             match self.read_json::<Row>(&name) {
-                Ok(r) => v.push(r),
+                Ok(r) => v.push(r.settle_old()),
                 Err(e) => match damaged {
                     Damaged::Skip => {
                         let _ = writeln!(
@@ -848,7 +938,8 @@ impl RunDir {
 
     /// results.csv as written.
     pub fn results(&self) -> Result<Vec<Row>> {
-        read_csv(&self.path.join("results.csv"))
+        let rows: Vec<Row> = read_csv(&self.path.join("results.csv"))?;
+        Ok(rows.into_iter().map(Row::settle_old).collect())
     }
 }
 
@@ -1073,6 +1164,7 @@ mod tests {
             gpu_resume: Some(true),
             build: "faithful".into(),
             gpu_traversal: "escape".into(),
+            gpu_pipeline: Some(GpuPipeline::Compute),
             skip: Some(false),
             started: "2025-01-31T12:34:56Z".into(),
             ..Row::new(Config::Gpu(Kind::Bvh))
@@ -1116,16 +1208,18 @@ mod tests {
                  joules_per_frame,watts,joules_per_pixel,energy_samples,joules_cpu_package,\
                  joules_gpu_board,joules_machine,idle_watts,net_joules_per_frame,\
                  model_joules_per_frame,renderer,threads,gpu_resume,build,cpu_traversal,\
-                 gpu_traversal,skip,iterations_p50,iterations_p99,iterations_max,started",
+                 gpu_traversal,gpu_pipeline,gpu_tiles,skip,iterations_p50,iterations_p99,\
+                 iterations_max,started",
                 "bunny,948,gpu-bvh,gpu,bvh,16,8,128,ok,,2,0,,0.25,,,,,,,,,,,,,3,,,,rapl+nvml,measured,\
-                 total,,1.5,,,,1.0,2.0,,,,,,,true,faithful,,escape,false,,,,2025-01-31T12:34:56Z",
+                 total,,1.5,,,,1.0,2.0,,,,,,,true,faithful,,escape,compute,,false,,,,\
+                 2025-01-31T12:34:56Z",
                 "toys,0,cpu-grid,cpu,grid,0,0,0,ok,,0,0,,,,,,,,,,,,,,,,,,,,\
                  \"unavailable: rapl: no \"\"energy\"\", none\",,,,,,,,,,,,,,2,,,\
-                 \"scalar (no packets, grid)\",,,,,,",
+                 \"scalar (no packets, grid)\",,,,,,,,",
                 "toys,0,cpu-naive,cpu,naive,0,0,0,skipped,naive: over --naive-budget,0,0,,,,,,,,,,,,,\
-                 ,,,,,,,not measured: cell skipped,,,,,,,,,,,,,,,,,,,,,,,",
+                 ,,,,,,,not measured: cell skipped,,,,,,,,,,,,,,,,,,,,,,,,,",
                 "triangle,0,opengl,opengl,raster,0,0,0,failed,,0,0,,,,,,,,,,,,,,,,,,,,\
-                 not measured: cell failed,,,,,,,,,,,,,,,,,,,,,,,",
+                 not measured: cell failed,,,,,,,,,,,,,,,,,,,,,,,,,",
             ]
         );
         let back: Vec<Row> = from_csv(text.as_bytes(), Path::new("results.csv")).unwrap();
@@ -1150,6 +1244,21 @@ mod tests {
         assert_eq!(
             (r.config, r.unit, r.structure),
             (Config::Raster, Unit::Raster, None)
+        );
+        assert_eq!(r.clone().settle_old().pipeline(), None);
+        // A GPU cell of then: the thesis' fragment pipeline and one quad, and its old id.
+        let gpu = json.replace("\"opengl\"", "\"gpu-bvh\"").replace(
+            "\"unit\":\"gpu-bvh\",\n            \"structure\":\"raster\"",
+            "\"unit\":\"gpu\",\n            \"structure\":\"bvh\"",
+        );
+        let g: Row = serde_json::from_str(&gpu).unwrap();
+        assert_eq!((g.config, g.gpu_pipeline), (Config::Gpu(Kind::Bvh), None));
+        assert_eq!(g.pipeline(), Some(GpuPipeline::Fragment));
+        assert_eq!(g.id(), "toys_gpu-bvh_64x64");
+        let g = g.settle_old();
+        assert_eq!(
+            (g.gpu_pipeline, g.gpu_tiles),
+            (Some(GpuPipeline::Fragment), Some(1))
         );
         assert_eq!(r.energy, Energy::Unavailable("no meter".into()));
         assert_eq!(r.energy.why(), "no meter");
@@ -1220,6 +1329,49 @@ mod tests {
         d.append_machine(&second).unwrap();
         assert_eq!(d.machines().unwrap(), vec![second]);
         assert!(t.path().join("machine.json.damaged").exists());
+    }
+
+    #[test]
+    fn old_settings_read_as_the_thesis_pipeline_and_a_compute_cell_has_its_own_id() {
+        let t = tempfile::tempdir().unwrap();
+        let d = RunDir::create(t.path()).unwrap();
+        let s = Settings {
+            gpu_pipeline: vec![GpuPipeline::Fragment, GpuPipeline::Compute],
+            gpu_tiles: 4,
+            ..super::super::bench::settings_from(&Default::default(), "bench").unwrap()
+        };
+        d.write_settings(&s).unwrap();
+        assert_eq!(d.settings().unwrap(), s);
+        let mut json: serde_json::Value =
+            serde_json::from_slice(&std::fs::read(t.path().join("settings.json")).unwrap())
+                .unwrap();
+        assert_eq!(
+            json["gpu_pipeline"],
+            serde_json::json!(["fragment", "compute"])
+        );
+        assert_eq!(json["gpu_tiles"], 4);
+        let o = json.as_object_mut().unwrap();
+        o.remove("gpu_pipeline");
+        o.remove("gpu_tiles");
+        std::fs::write(t.path().join("settings.json"), json.to_string()).unwrap();
+        let old = d.settings().unwrap();
+        assert_eq!(
+            (old.gpu_pipeline, old.gpu_tiles),
+            (vec![GpuPipeline::Fragment], 1)
+        );
+        let row = |p| Row {
+            scene: "toys".into(),
+            width: 8,
+            height: 8,
+            gpu_pipeline: p,
+            ..Row::new(Config::Gpu(Kind::Kd))
+        };
+        assert_eq!(row(Some(GpuPipeline::Fragment)).id(), "toys_gpu-kd_8x8");
+        assert_eq!(
+            row(Some(GpuPipeline::Compute)).id(),
+            "toys_gpu-kd-compute_8x8"
+        );
+        assert_eq!(row(None).id(), "toys_gpu-kd_8x8");
     }
 
     #[test]

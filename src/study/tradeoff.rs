@@ -59,7 +59,7 @@ use crate::base::output::Frame;
 use crate::base::reference::{Ray64, RefBvh, Reference};
 use crate::base::upscale::{self, Filter};
 use crate::cpu::adaptive::{Adaptive, Agree};
-use crate::gpu::{FloatPrecision, GpuOptions, GpuSession, GpuTarget};
+use crate::gpu::{FloatPrecision, GpuOptions, GpuPipeline, GpuSession, GpuTarget};
 use crate::scene::quantize::{quantized, VertexFormat};
 use crate::scene::{builtin, Mesh};
 use crate::study::accuracy::{
@@ -76,6 +76,9 @@ pub struct TradeoffArgs {
     /// GPU: which EGL device and OpenGL API (--gpu-device, --require-hardware, --gl).
     #[command(flatten)]
     pub device: crate::study::config::DeviceArgs,
+    /// GPU: the pipeline of the GPU rows (--gpu-pipeline, --gpu-tiles).
+    #[command(flatten)]
+    pub pipeline: crate::study::config::PipelineArgs,
     /// Scenes: built-in names or .obj/.ply files, space- or comma-separated (default:
     /// every built-in scene).
     #[arg(long, num_args = 1.., value_delimiter = ',')]
@@ -290,6 +293,9 @@ pub struct Row {
     pub caster: Caster,
     /// GPU loop iterations per traversal pass.
     pub iters: Option<u32>,
+    /// GPU rows: the pipeline (`--gpu-pipeline`) and the fragment pipeline's tiles per side
+    /// (`--gpu-tiles`).
+    pub gpu_pipeline: Option<(GpuPipeline, u32)>,
     /// The GL renderer string (GPU rows); empty on the CPU.
     pub renderer: String,
     /// CPU threads (CPU rows).
@@ -360,6 +366,11 @@ impl Row {
         if let Some(i) = self.iters {
             s.push_str(&format!(" i{i}"));
         }
+        match self.gpu_pipeline {
+            Some((GpuPipeline::Compute, _)) => s.push_str(" compute"),
+            Some((GpuPipeline::Fragment, t)) if t > 1 => s.push_str(&format!(" tiles{t}")),
+            _ => {}
+        }
         s.push_str(&self.approx.suffix());
         s
     }
@@ -380,6 +391,10 @@ struct CsvRow<'a> {
     intersect: &'a str,
     precision: &'a str,
     iters: String,
+    /// GPU: `fragment` or `compute` ("" on the CPU).
+    gpu_pipeline: &'static str,
+    /// GPU, fragment pipeline: the quad's tiles per side ("" elsewhere).
+    gpu_tiles: String,
     renderer: &'a str,
     threads: String,
     seconds_per_frame: f64,
@@ -626,6 +641,7 @@ fn measure(
         unit,
         caster,
         iters: None,
+        gpu_pipeline: None,
         renderer: String::new(),
         threads: None,
         seconds: f64::NAN,
@@ -673,6 +689,7 @@ fn measure(
             if let Gpu::Open(sess, renderer, mediump) = gpu {
                 let mut g = row(Unit::Gpu, caster);
                 (g.renderer, g.build_s) = (renderer.clone(), build_s);
+                g.gpu_pipeline = Some(args.pipeline.one(false)?);
                 let jobs = gpu_jobs(&g, &built, args, *mediump);
                 gpu_rows.extend(gpu_rows_of(
                     &case,
@@ -748,6 +765,7 @@ fn vertex_rows(
         if let Gpu::Open(sess, renderer, _) = gpu {
             let mut g = row(Unit::Gpu, caster);
             (g.renderer, g.build_s) = (renderer.clone(), build_s);
+            g.gpu_pipeline = Some(args.pipeline.one(false)?);
             // At the largest --iters-per-pass, as the other approximations.
             let jobs = [(largest_iters(args), Approx::Vertices(format))];
             rows.extend(gpu_rows_of(
@@ -886,6 +904,8 @@ fn gpu_rows_of(
                 Approx::Mediump => FloatPrecision::Mediump,
                 _ => FloatPrecision::Highp,
             },
+            pipeline: g.gpu_pipeline.map_or_else(Default::default, |p| p.0),
+            tiles: g.gpu_pipeline.map_or(1, |p| p.1),
             ..Default::default()
         };
         let mut cast = gpu_cast(mesh, built, sess, &opts);
@@ -1017,6 +1037,7 @@ fn gpu_cast<'a>(
 
 /// The whole measurement: every scene x size x configuration (what [`tradeoff`] writes).
 pub fn run(args: &TradeoffArgs, log: &mut dyn FnMut(String)) -> Result<Vec<Row>> {
+    args.pipeline.one(false)?;
     let mut units: Vec<Unit> = args.units.concat();
     units.dedup();
     let scenes: Vec<String> = if args.scene.is_empty() {
@@ -1108,6 +1129,11 @@ pub fn write_csv(rows: &[Row], path: &Path) -> Result<()> {
             intersect: r.intersect().name(),
             precision: r.precision(),
             iters: r.iters.map(|i| i.to_string()).unwrap_or_default(),
+            gpu_pipeline: r.gpu_pipeline.map_or("", |p| p.0.name()),
+            gpu_tiles: match r.gpu_pipeline {
+                Some((GpuPipeline::Fragment, t)) => t.to_string(),
+                _ => String::new(),
+            },
             renderer: &r.renderer,
             threads: r.threads.map(|i| i.to_string()).unwrap_or_default(),
             seconds_per_frame: r.seconds,
@@ -1666,6 +1692,7 @@ mod tests {
                     intersect: Intersect::Mt,
                 },
                 iters: None,
+                gpu_pipeline: None,
                 renderer: "llvmpipe".into(),
                 threads: Some(2),
                 seconds,

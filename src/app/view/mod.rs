@@ -47,6 +47,9 @@ pub struct ViewArgs {
     /// GPU: which EGL device and OpenGL API (--gpu-device, --require-hardware, --gl).
     #[command(flatten)]
     pub device: crate::study::config::DeviceArgs,
+    /// GPU: the pipeline of the GPU configurations (--gpu-pipeline, --gpu-tiles).
+    #[command(flatten)]
+    pub pipeline: crate::study::config::PipelineArgs,
     /// A built-in scene (triangle, toys, dragon, bunny, complex) or a path to an .obj/.ply
     /// file (n and b step through it and the built-in scenes).
     #[arg(long, default_value = "bunny")]
@@ -95,6 +98,7 @@ pub fn scene_list(spec: &str) -> (Vec<String>, usize) {
 /// Run `wattcast view`.
 pub fn view(args: &ViewArgs) -> Result<()> {
     args.device.apply();
+    let pipeline = args.pipeline.one(false)?;
     let config = Config::new(args.unit, args.structure);
     let (w, h) = args.size.pair();
     if let Some(p) = &args.screenshot {
@@ -125,6 +129,7 @@ pub fn view(args: &ViewArgs) -> Result<()> {
             screenshot: args.screenshot.clone(),
             threads: args.threads,
             meter,
+            pipeline,
         },
         slots,
     )
@@ -160,6 +165,8 @@ mod tests {
             &["--size", "0x4"],
             &["--frames", "0"],
             &["--threads", "0"],
+            &["--gpu-tiles", "0"],
+            &["--gpu-pipeline", "mesh"],
         ] {
             assert!(parse(bad).is_err(), "{bad:?}");
         }
@@ -167,6 +174,8 @@ mod tests {
         for bad in [
             &["--scene", "no-such-scene"][..],
             &["--meter", "joulemeter"],
+            &["--gpu-pipeline", "compute", "--gpu-tiles", "2"],
+            &["--gpu-pipeline", "fragment,compute"],
         ] {
             let t = parse(bad).unwrap();
             let e = view(&t.a).unwrap_err();

@@ -36,6 +36,9 @@ pub struct RunOptions {
     /// `--meter`: the energy meters to look for (on a thread of their own: probing takes a
     /// moment) and read while frames finish.
     pub meter: MeterChoice,
+    /// The GPU's pipeline and the fragment pipeline's tiles per side (`--gpu-pipeline`,
+    /// `--gpu-tiles`).
+    pub pipeline: (crate::gpu::GpuPipeline, u32),
 }
 
 /// The worker's wake-up call.
@@ -75,7 +78,7 @@ pub fn run(opts: RunOptions, slots: Vec<SceneSlot>) -> Result<()> {
             }
         })
     };
-    let worker = Worker::spawn(slots, opts.threads, wake.clone())?;
+    let worker = Worker::spawn(slots, opts.threads, opts.pipeline, wake.clone())?;
     let meters = (opts.meter != MeterChoice::None).then(|| {
         let (tx, rx) = std::sync::mpsc::channel::<Meters>();
         let choice = opts.meter;
@@ -142,6 +145,8 @@ struct App {
     fps: Fps,
     frames: Option<u64>,
     screenshot: Option<PathBuf>,
+    /// The GPU's pipeline and tiles per side, for the screenshot's `render` command.
+    pipeline: (crate::gpu::GpuPipeline, u32),
     done: u64,
     meter_rx: Option<std::sync::mpsc::Receiver<Meters>>,
     power: Option<PowerWindow>,
@@ -182,6 +187,7 @@ impl App {
             fps: Fps::default(),
             frames: o.frames,
             screenshot: o.screenshot,
+            pipeline: o.pipeline,
             done: 0,
             energy_note: if meter_rx.is_some() {
                 "energy: looking for a meter".into()
@@ -332,6 +338,13 @@ impl App {
             cmd.push_str(&format!(" --structure {}", k.name()));
         }
         cmd.push_str(&format!(" --size {w}x{h}"));
+        if r.config.unit() == crate::study::config::Unit::Gpu {
+            match self.pipeline {
+                (crate::gpu::GpuPipeline::Fragment, 1) => {}
+                (p, 1) => cmd.push_str(&format!(" --gpu-pipeline {}", p.name())),
+                (p, t) => cmd.push_str(&format!(" --gpu-pipeline {} --gpu-tiles {t}", p.name())),
+            }
+        }
         if r.orbit.is_turn_only() {
             cmd.push_str(&format!(" --frame {}", r.orbit.yaw as u64));
         } else {

@@ -212,7 +212,13 @@ type Wake = Arc<dyn Fn() + Send + Sync>;
 impl Worker {
     /// Start the worker over `scenes` (the first one usually loaded already). `wake` is
     /// called after every reply is queued.
-    pub fn spawn(scenes: Vec<SceneSlot>, threads: Option<usize>, wake: Wake) -> Result<Worker> {
+    /// `pipeline`: the GPU's pipeline and the fragment pipeline's tiles per side.
+    pub fn spawn(
+        scenes: Vec<SceneSlot>,
+        threads: Option<usize>,
+        (pipeline, tiles): (crate::gpu::GpuPipeline, u32),
+        wake: Wake,
+    ) -> Result<Worker> {
         let pool = cpu::pool(threads)?;
         let store = Arc::new(Store {
             specs: scenes.iter().map(|s| s.spec.clone()).collect(),
@@ -252,7 +258,11 @@ impl Worker {
                         store,
                         pool,
                         gpu: None,
-                        opts: GpuOptions::default(),
+                        opts: GpuOptions {
+                            pipeline,
+                            tiles,
+                            ..GpuOptions::default()
+                        },
                         shared,
                         out,
                         wake,
@@ -586,7 +596,7 @@ mod tests {
                 mesh: None,
             },
         ];
-        let w = Worker::spawn(scenes, Some(2), Arc::new(|| {})).unwrap();
+        let w = Worker::spawn(scenes, Some(2), Default::default(), Arc::new(|| {})).unwrap();
         let mut req = Request {
             id: 1,
             frame_no: 0,

@@ -365,6 +365,7 @@ pub fn run_gpu_case(
     case: &Case,
     cfg: Setup,
     want: &[Option<Hit64>],
+    (pipeline, tiles): (crate::gpu::GpuPipeline, u32),
 ) -> (Row, Option<Error>) {
     let start = Instant::now();
     let params = BuildParams {
@@ -374,6 +375,8 @@ pub fn run_gpu_case(
     };
     let opts = GpuOptions {
         intersect: cfg.intersect,
+        pipeline,
+        tiles,
         ..Default::default()
     };
     let built = Built::new(cfg.kind(), &case.mesh, &params);
@@ -465,8 +468,15 @@ pub fn run_all(cases: &[Case], sel: &Selection, budget: Duration) -> Result<Repo
         .into_iter()
         .partition(|c| c.unit() == Unit::Cpu);
     let mut report = Report::default();
+    let pipeline = sel.pipeline.one(false)?;
     let (mut session, note) = open_gpu(gpu.len())?;
-    report.notes.extend(note);
+    report
+        .notes
+        .extend(note.map(|n| match (&session, pipeline) {
+            (None, _) => n,
+            (Some(_), (p, 1)) => format!("{n}, {} pipeline", p.name()),
+            (Some(_), (p, t)) => format!("{n}, {} pipeline in {t}x{t} tiles", p.name()),
+        }));
     for case in cases.iter().filter(|c| sel.takes_case(c)) {
         let bvh = RefBvh::build(case.mesh.tris.clone(), &case.mesh.active);
         let want = reference(case, &bvh);
@@ -486,7 +496,7 @@ pub fn run_all(cases: &[Case], sel: &Selection, budget: Duration) -> Result<Repo
         }
         if let Some(sess) = session.as_mut() {
             for &cfg in &gpu {
-                push(run_gpu_case(sess, case, cfg, &want));
+                push(run_gpu_case(sess, case, cfg, &want, pipeline));
             }
         }
     }

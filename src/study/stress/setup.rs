@@ -106,6 +106,9 @@ pub struct Selection {
     // The Kd-restart rows count as `kd`.
     #[command(flatten)]
     pub only: Filters,
+    /// The GPU configurations' pipeline (--gpu-pipeline, --gpu-tiles).
+    #[command(flatten)]
+    pub pipeline: crate::study::config::PipelineArgs,
 }
 
 impl Selection {
@@ -114,6 +117,7 @@ impl Selection {
         Selection {
             case: None,
             only: Filters::cpu(),
+            pipeline: Default::default(),
         }
     }
 
