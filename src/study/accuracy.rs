@@ -635,6 +635,7 @@ impl Study<'_> {
 /// Run every selected configuration and return the table rows and the notes (the
 /// reference, skips and failures).
 pub fn run(args: &AccuracyArgs) -> Result<(Vec<Row>, String)> {
+    let pipeline = args.pipeline.one(false)?;
     let mesh = crate::scene::resolve(&args.scene)?;
     let (w, h) = args.size.pair();
     let cam = Camera::default_for(&mesh.bounds)
@@ -648,7 +649,7 @@ pub fn run(args: &AccuracyArgs) -> Result<(Vec<Row>, String)> {
         cam: &cam,
         want: &want,
         naive_limit: args.naive_limit,
-        pipeline: args.pipeline.one(false)?,
+        pipeline,
         rows: Vec::new(),
         notes: format!(
             "reference: float64 BVH, {} of {} pixels hit, {:.0} ms\n",

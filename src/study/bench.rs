@@ -1780,10 +1780,29 @@ fn settle_frame_times(c: Config, frames: &mut [FrameRecord]) -> Option<FrameCloc
     clock
 }
 
+/// The mean GPU time by pass kind of `frames`, where every one was timed.
+fn mean_pass_times(frames: &[FrameRecord]) -> Option<crate::gpu::PassTimes> {
+    let times: Vec<crate::gpu::PassTimes> = frames
+        .iter()
+        .map(FrameRecord::pass_times)
+        .collect::<Option<_>>()?;
+    let n = times.len() as f64;
+    (n > 0.0).then(|| {
+        let mut mean = crate::gpu::PassTimes::default();
+        for t in &times {
+            for k in crate::gpu::PassKind::ALL {
+                mean.add(k, t.get(k) / n);
+            }
+        }
+        mean
+    })
+}
+
 /// The cell's time figures from its frames' own times (see [`settle_frame_times`]);
 /// `seconds` stays the cell's wall time.
 fn cell_times(row: &mut Row, c: Config, frames: &mut [FrameRecord], seconds: f64) {
     row.frame_clock = settle_frame_times(c, frames);
+    row.set_pass_times(mean_pass_times(frames));
     let ms: Vec<f64> = frames.iter().filter_map(|f| f.frame_ms).collect();
     let spf = ms.iter().sum::<f64>() * 1e-3 / ms.len().max(1) as f64;
     row.frames = frames.len() as u64;

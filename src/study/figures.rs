@@ -22,15 +22,18 @@
 //! time, never compared.
 
 use super::results::{atomic_write, Row, Run};
-use super::table::{self, Measure};
+use super::table::{self, Line, Measure};
 use super::{report, size_name, Config};
 use crate::accel::Kind;
 use crate::base::error::{Error, Result};
+use crate::gpu::GpuPipeline;
 use plotters::coord::Shift;
 use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, Pos, VPos};
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
+
+mod passes;
 
 /// `wattcast figures DIR`: (re)write the figures, Table 7-1 and the report of a run.
 #[derive(clap::Args, Debug, Clone)]
@@ -155,6 +158,11 @@ struct Chart {
     series: Vec<Series>,
     bars: bool,
     reference: Option<(f64, String)>,
+    /// The run's GPU cells ran in several pipelines: the legend names each line's.
+    several: bool,
+    /// Stacked bars of a frame's GPU time by pass kind, one per category, in place of the
+    /// series' bars ([`passes`]); empty for every other figure.
+    stacked: Vec<crate::gpu::PassTimes>,
 }
 
 enum XAxis {
@@ -165,11 +173,23 @@ enum XAxis {
 }
 
 struct Series {
-    config: Config,
+    line: Line,
     points: Vec<(f64, f64)>,
 }
 
-fn line_color(c: Config) -> RGBColor {
+/// A line's colour: its structure's, lighter for the compute pipeline.
+fn line_color(l: Line) -> RGBColor {
+    let RGBColor(r, g, b) = structure_color(l.config);
+    match l.pipeline {
+        Some(GpuPipeline::Compute) => {
+            let light = |c: u8| c + (255 - c) / 2;
+            RGBColor(light(r), light(g), light(b))
+        }
+        _ => RGBColor(r, g, b),
+    }
+}
+
+fn structure_color(c: Config) -> RGBColor {
     match c.kind() {
         None => RGBColor(0, 150, 255),
         Some(Kind::Grid) => RGBColor(255, 140, 0),
@@ -334,12 +354,16 @@ fn draw<DB: DrawingBackend>(root: &DrawingArea<DB, Shift>, c: &Chart) -> Drawn {
             ))
             .map_err(e)?;
     }
-    if c.bars {
+    if !c.stacked.is_empty() {
+        passes::draw_stacked(&mut chart, c)?;
+        passes::draw_kind_legend(&legend)?;
+    } else if c.bars {
         draw_bars(&mut chart, c, ty(ylo))?;
+        draw_legend(&legend, c)?;
     } else {
         draw_lines(&mut chart, c)?;
+        draw_legend(&legend, c)?;
     }
-    draw_legend(&legend, c)?;
     root.present().map_err(e)?;
     Ok(())
 }
@@ -497,10 +521,10 @@ fn draw_bars<DB: DrawingBackend>(chart: &mut Ctx2d<'_, DB>, c: &Chart, base: f64
             chart
                 .draw_series(std::iter::once(Rectangle::new(
                     [(x - 0.32, base), (x + 0.32, ty(y))],
-                    line_color(s.config).filled(),
+                    line_color(s.line).filled(),
                 )))
                 .map_err(e)?;
-            draw_marker(chart, s.config, (x, ty(y)), MARKER)?;
+            draw_marker(chart, s.line.config, (x, ty(y)), MARKER)?;
         }
     }
     Ok(())
@@ -516,8 +540,8 @@ fn draw_lines<DB: DrawingBackend>(chart: &mut Ctx2d<'_, DB>, c: &Chart) -> Drawn
             .filter(|p| drawable(c, p.1))
             .map(|p| (p.0, ty(p.1)))
             .collect();
-        let style = line_color(s.config).stroke_width(3);
-        if s.config == Config::Raster {
+        let style = line_color(s.line).stroke_width(3);
+        if s.line.config == Config::Raster {
             chart
                 .draw_series(DashedLineSeries::new(pts.clone(), 10, 4, style))
                 .map_err(e)?;
@@ -527,7 +551,7 @@ fn draw_lines<DB: DrawingBackend>(chart: &mut Ctx2d<'_, DB>, c: &Chart) -> Drawn
                 .map_err(e)?;
         }
         for p in pts {
-            draw_marker(chart, s.config, p, MARKER)?;
+            draw_marker(chart, s.line.config, p, MARKER)?;
         }
     }
     Ok(())
@@ -576,12 +600,12 @@ fn draw_legend<DB: DrawingBackend>(legend: &DrawingArea<DB, Shift>, c: &Chart) -
         .map_err(e)?;
     for s in &c.series {
         y += 26;
-        let col = line_color(s.config);
+        let col = line_color(s.line);
         if c.bars {
             legend
                 .draw(&Rectangle::new([(14, y - 7), (50, y + 7)], col.filled()))
                 .map_err(e)?;
-        } else if s.config == Config::Raster {
+        } else if s.line.config == Config::Raster {
             legend_dashes(legend, y, 9, col.stroke_width(3))?;
         } else {
             legend
@@ -591,8 +615,8 @@ fn draw_legend<DB: DrawingBackend>(legend: &DrawingArea<DB, Shift>, c: &Chart) -
                 ))
                 .map_err(e)?;
         }
-        legend_marker(legend, s.config, (32, y), MARKER)?;
-        let mut label = s.config.label();
+        legend_marker(legend, s.line.config, (32, y), MARKER)?;
+        let mut label = s.line.label(c.several);
         if s.points.is_empty() {
             label.push_str(" (no data)");
         }
@@ -706,6 +730,7 @@ pub fn draw_all(run: &Run, dir: &Path) -> Result<Vec<FigureInfo>> {
         energy_and_time(&mut out, &v)?;
         relative(&mut out, &v)?;
         iterations(&mut out, &v)?;
+        passes::pass_times(&mut out, &d, scene)?;
     }
     for &sz in &d.sizes {
         against_triangles(&mut out, &d, sz)?;
@@ -738,7 +763,10 @@ impl Out<'_> {
 struct Data<'a> {
     rows: &'a [Row],
     net: bool,
-    configs: Vec<Config>,
+    /// The lines drawn: each configuration, a GPU one once per pipeline it ran.
+    configs: Vec<Line>,
+    /// The GPU cells ran in several pipelines.
+    several: bool,
     sizes: Vec<(u32, u32)>,
     scenes: Vec<(String, u64)>,
 }
@@ -749,7 +777,8 @@ impl<'a> Data<'a> {
         Data {
             rows,
             net: run.settings.subtract_idle,
-            configs: table::configs(rows),
+            configs: table::lines(rows),
+            several: table::several_pipelines(rows),
             sizes: table::sizes(rows),
             scenes: table::scenes(rows),
         }
@@ -761,8 +790,8 @@ impl<'a> Data<'a> {
         (m, why)
     }
     /// The complete cell of `scene`, `c` and `size`.
-    fn complete(&self, scene: &str, c: Config, size: (u32, u32)) -> Option<&'a Row> {
-        table::find(self.rows, scene, c, size).filter(|r| r.complete())
+    fn complete(&self, scene: &str, l: Line, size: (u32, u32)) -> Option<&'a Row> {
+        table::find_line(self.rows, scene, l, size).filter(|r| r.complete())
     }
 }
 
@@ -799,10 +828,10 @@ fn numbered(t: Option<&str>, from_time: bool) -> String {
 fn totals(out: &mut Out, d: &Data) -> Result<()> {
     let all: Vec<&Row> = d.rows.iter().collect();
     let (m, why) = d.measure(&all);
-    let cats: Vec<String> = d.configs.iter().map(|c| c.label()).collect();
-    let complete = |c: Config| d.rows.iter().filter(move |r| r.config == c && r.complete());
+    let cats: Vec<String> = d.configs.iter().map(|c| c.label(d.several)).collect();
+    let complete = |c: Line| d.rows.iter().filter(move |r| c.has(r) && r.complete());
     let per_cfg = |f: &dyn Fn(&Row) -> Option<f64>| -> Vec<Series> {
-        let total = |c: Config| {
+        let total = |c: Line| {
             let v: Vec<f64> = complete(c).filter_map(f).collect();
             (!v.is_empty()).then(|| v.iter().sum())
         };
@@ -810,7 +839,7 @@ fn totals(out: &mut Out, d: &Data) -> Result<()> {
             .iter()
             .enumerate()
             .map(|(i, &c)| Series {
-                config: c,
+                line: c,
                 points: total(c).map(|v| vec![(i as f64, v)]).unwrap_or_default(),
             })
             .collect()
@@ -818,7 +847,7 @@ fn totals(out: &mut Out, d: &Data) -> Result<()> {
     let counts: Vec<String> = d
         .configs
         .iter()
-        .map(|&c| format!("{} {}", c.name(), complete(c).count()))
+        .map(|&c| format!("{} {}", c.name(d.several), complete(c).count()))
         .collect();
     let counts = counts.join(", ");
     let (series, title, y_desc) = if m.is_energy() {
@@ -846,6 +875,8 @@ fn totals(out: &mut Out, d: &Data) -> Result<()> {
         series,
         bars: true,
         reference: None,
+        several: d.several,
+        stacked: Vec::new(),
     };
     out.emit(
         bars(title, notes, &y_desc, false, series),
@@ -905,7 +936,7 @@ impl<'a> SceneView<'a> {
             .configs
             .iter()
             .map(|&c| Series {
-                config: c,
+                line: c,
                 points: self
                     .d
                     .sizes
@@ -931,6 +962,8 @@ impl<'a> SceneView<'a> {
             series,
             bars: false,
             reference: None,
+            several: self.d.several,
+            stacked: Vec::new(),
         }
     }
     fn stem(&self, what: &str) -> String {
@@ -1005,7 +1038,8 @@ fn relative(out: &mut Out, v: &SceneView) -> Result<()> {
     let m = v.m;
     let from_time = !m.is_energy();
     let rel = |r: &Row| {
-        let g = v.d.complete(&r.scene, Config::Cpu(Kind::Grid), r.size())?;
+        let g =
+            v.d.complete(&r.scene, Line::thesis(Config::Cpu(Kind::Grid)), r.size())?;
         Some(m.value(r)? / m.value(g)?)
     };
     let title = if from_time {
@@ -1037,7 +1071,7 @@ fn relative(out: &mut Out, v: &SceneView) -> Result<()> {
 /// (the median and 99th percentile are in `results.csv` and the report), against the
 /// thesis' loop limit of 2560 per pass. Drawn where the run has GPU structure cells.
 fn iterations(out: &mut Out, v: &SceneView) -> Result<()> {
-    let gpu = |s: &Series| matches!(s.config, Config::Gpu(_));
+    let gpu = |s: &Series| matches!(s.line.config, Config::Gpu(_));
     let max: Vec<Series> = v
         .series(&|r| r.iterations_max.map(f64::from))
         .into_iter()
@@ -1073,7 +1107,7 @@ fn against_triangles(out: &mut Out, d: &Data, sz: (u32, u32)) -> Result<()> {
         .configs
         .iter()
         .map(|&c| Series {
-            config: c,
+            line: c,
             points: d
                 .scenes
                 .iter()
@@ -1109,6 +1143,8 @@ fn against_triangles(out: &mut Out, d: &Data, sz: (u32, u32)) -> Result<()> {
         series,
         bars: false,
         reference: None,
+        several: d.several,
+        stacked: Vec::new(),
     };
     out.emit(c, &format!("size_{size}"), t, from_time)
 }

@@ -27,6 +27,7 @@ use crate::accel::{Kind, Method};
 use crate::base::error::{Error, Result};
 use crate::base::intersect::Intersect;
 use crate::cpu::Traversal;
+use crate::gpu::GpuPipeline;
 use std::fmt::{self, Write as _};
 use std::path::PathBuf;
 
@@ -1274,12 +1275,37 @@ fn settings(o: &mut String, s: &Settings) -> fmt::Result {
             ("frames per cell", frames),
             ("meter", meter),
             ("GPU", gpu),
+            ("GPU pipeline", pipelines(s)),
             ("CPU", cpu),
             ("structures", structures),
             ("naive caster", naive),
             ("builds and traversals", builds(s)),
         ],
     )
+}
+
+/// The settings' GPU pipelines: "fragment (the thesis')", or each of several side by side,
+/// with the fragment pipeline's tiles.
+fn pipelines(s: &Settings) -> String {
+    let tiles = match s.gpu_tiles {
+        1 => "one quad per pass (the thesis')".to_string(),
+        t => format!("the quad split into {t}x{t} tiles (--gpu-tiles)"),
+    };
+    let named: Vec<String> = s
+        .gpu_pipeline
+        .iter()
+        .map(|p| match p {
+            GpuPipeline::Fragment => format!("fragment ({tiles})"),
+            GpuPipeline::Compute => "compute (one dispatch per frame)".to_string(),
+        })
+        .collect();
+    match &named[..] {
+        [one] => one.clone(),
+        more => format!(
+            "{}, side by side: each GPU configuration's cells once per pipeline; the comparisons with the thesis use the fragment pipeline's",
+            more.join(" and ")
+        ),
+    }
 }
 
 /// A two-column table's rule and rows, and the blank line after it.
@@ -1584,8 +1610,9 @@ fn results(o: &mut String, rows: &[Row]) -> fmt::Result {
         )?;
         writeln!(o)?;
     }
-    let configs = table::configs(rows);
-    let names: Vec<String> = configs.iter().map(|c| c.name()).collect();
+    let lines = table::lines(rows);
+    let several = table::several_pipelines(rows);
+    let names: Vec<String> = lines.iter().map(|l| l.name(several)).collect();
     for (scene, tris) in table::scenes(rows) {
         writeln!(
             o,
@@ -1597,8 +1624,9 @@ fn results(o: &mut String, rows: &[Row]) -> fmt::Result {
         table_head(o, &["size"], &names)?;
         for szv in table::sizes(rows) {
             write!(o, "| {} |", sz(szv))?;
-            for &c in &configs {
-                write!(o, " {} |", result_cell(table::find(rows, &scene, c, szv))?)?;
+            for &l in &lines {
+                let cell = table::find_line(rows, &scene, l, szv);
+                write!(o, " {} |", result_cell(cell)?)?;
             }
             writeln!(o)?;
         }
@@ -1658,7 +1686,7 @@ fn result_cell(r: Option<&Row>) -> std::result::Result<String, fmt::Error> {
 fn figures(o: &mut String, figs: &[FigureInfo]) -> fmt::Result {
     writeln!(o, "## Figures")?;
     writeln!(o)?;
-    writeln!(o, "PNG and SVG in `figures/`. OpenGL: blue dot on a dashed blue line; CPU: green square; GPU: purple triangle; grid orange, Kd-tree green, BVH blue, naive pink.")?;
+    writeln!(o, "PNG and SVG in `figures/`. OpenGL: blue dot on a dashed blue line; CPU: green square; GPU: purple triangle; grid orange, Kd-tree green, BVH blue, naive pink; a GPU configuration's compute-pipeline cells in the lighter shade of its colour. The `_passes` figures stack a GPU frame's time by pass kind (ray generation, traversal, finished-ray marks, shading).")?;
     writeln!(o)?;
     for f in figs {
         writeln!(o, "### {}", f.title)?;

@@ -173,6 +173,17 @@ pub struct Row {
     pub iterations_p99: Option<u32>,
     #[serde(default)]
     pub iterations_max: Option<u32>,
+    /// GPU: a frame's GPU time by pass kind ([`crate::gpu::PassTimes`]), the mean over the
+    /// measured frames, where the context timed every one's passes: ray generation, the
+    /// traversal passes (or the compute dispatch), the finished-ray marks, shading.
+    #[serde(default)]
+    pub pass_raygen_ms: Option<f64>,
+    #[serde(default)]
+    pub pass_trace_ms: Option<f64>,
+    #[serde(default)]
+    pub pass_mark_ms: Option<f64>,
+    #[serde(default)]
+    pub pass_shade_ms: Option<f64>,
     /// UTC start of the cell.
     pub started: String,
 }
@@ -238,12 +249,32 @@ impl Row {
             iterations_p50: None,
             iterations_p99: None,
             iterations_max: None,
+            pass_raygen_ms: None,
+            pass_trace_ms: None,
+            pass_mark_ms: None,
+            pass_shade_ms: None,
             started: String::new(),
         }
     }
     pub fn id(&self) -> String {
         let config = config_key(self.config, self.pipeline());
         cell_id(&self.scene, &config, self.width, self.height)
+    }
+    /// A frame's mean GPU time by pass kind, where it was timed.
+    pub fn pass_times(&self) -> Option<crate::gpu::PassTimes> {
+        Some(crate::gpu::PassTimes {
+            raygen_ms: self.pass_raygen_ms?,
+            trace_ms: self.pass_trace_ms?,
+            mark_ms: self.pass_mark_ms?,
+            shade_ms: self.pass_shade_ms?,
+        })
+    }
+    /// Record `t` as a frame's mean GPU time by pass kind.
+    pub fn set_pass_times(&mut self, t: Option<crate::gpu::PassTimes>) {
+        self.pass_raygen_ms = t.map(|t| t.raygen_ms);
+        self.pass_trace_ms = t.map(|t| t.trace_ms);
+        self.pass_mark_ms = t.map(|t| t.mark_ms);
+        self.pass_shade_ms = t.map(|t| t.shade_ms);
     }
     /// The GPU pipeline of a GPU cell (`fragment` where a row written before the pipeline
     /// was recorded does not say); `None` on the CPU and OpenGL.
@@ -1166,6 +1197,7 @@ mod tests {
             gpu_traversal: "escape".into(),
             gpu_pipeline: Some(GpuPipeline::Compute),
             skip: Some(false),
+            pass_trace_ms: Some(0.5),
             started: "2025-01-31T12:34:56Z".into(),
             ..Row::new(Config::Gpu(Kind::Bvh))
         };
@@ -1209,17 +1241,17 @@ mod tests {
                  joules_gpu_board,joules_machine,idle_watts,net_joules_per_frame,\
                  model_joules_per_frame,renderer,threads,gpu_resume,build,cpu_traversal,\
                  gpu_traversal,gpu_pipeline,gpu_tiles,skip,iterations_p50,iterations_p99,\
-                 iterations_max,started",
+                 iterations_max,pass_raygen_ms,pass_trace_ms,pass_mark_ms,pass_shade_ms,started",
                 "bunny,948,gpu-bvh,gpu,bvh,16,8,128,ok,,2,0,,0.25,,,,,,,,,,,,,3,,,,rapl+nvml,measured,\
-                 total,,1.5,,,,1.0,2.0,,,,,,,true,faithful,,escape,compute,,false,,,,\
+                 total,,1.5,,,,1.0,2.0,,,,,,,true,faithful,,escape,compute,,false,,,,,0.5,,,\
                  2025-01-31T12:34:56Z",
                 "toys,0,cpu-grid,cpu,grid,0,0,0,ok,,0,0,,,,,,,,,,,,,,,,,,,,\
                  \"unavailable: rapl: no \"\"energy\"\", none\",,,,,,,,,,,,,,2,,,\
-                 \"scalar (no packets, grid)\",,,,,,,,",
+                 \"scalar (no packets, grid)\",,,,,,,,,,,,",
                 "toys,0,cpu-naive,cpu,naive,0,0,0,skipped,naive: over --naive-budget,0,0,,,,,,,,,,,,,\
-                 ,,,,,,,not measured: cell skipped,,,,,,,,,,,,,,,,,,,,,,,,,",
+                 ,,,,,,,not measured: cell skipped,,,,,,,,,,,,,,,,,,,,,,,,,,,,,",
                 "triangle,0,opengl,opengl,raster,0,0,0,failed,,0,0,,,,,,,,,,,,,,,,,,,,\
-                 not measured: cell failed,,,,,,,,,,,,,,,,,,,,,,,,,",
+                 not measured: cell failed,,,,,,,,,,,,,,,,,,,,,,,,,,,,,",
             ]
         );
         let back: Vec<Row> = from_csv(text.as_bytes(), Path::new("results.csv")).unwrap();

@@ -26,10 +26,15 @@
 //! - Where energy was not measured for every candidate cell at that size, or the cells'
 //!   joules cover different domains (one the GPU board's, another the total), the choice
 //!   and the averages use seconds per frame instead, and say so.
+//! - In a run of several GPU pipelines (`bench --gpu-pipeline fragment,compute`), the
+//!   thesis' comparisons ([`find`], [`configs`], [`choose`]) are made on the thesis'
+//!   fragment pipeline's GPU cells ([`primary_pipeline`]); the figures and the report's
+//!   result tables show every pipeline's cells as lines of their own ([`Line`]).
 
 use super::results::{Row, Run};
 use super::{size_name, Config};
 use crate::energy::Covers;
+use crate::gpu::GpuPipeline;
 use serde::Serialize;
 
 /// What the comparisons are made on.
@@ -135,10 +140,100 @@ pub fn short_reason(reason: &str) -> String {
     format!("{cut}...")
 }
 
-/// The row of one cell.
+/// The row of one cell; a GPU configuration's in the run's [`primary_pipeline`].
 pub fn find<'a>(rows: &'a [Row], scene: &str, config: Config, size: (u32, u32)) -> Option<&'a Row> {
+    let line = Line {
+        config,
+        pipeline: matches!(config, Config::Gpu(_)).then(|| primary_pipeline(rows)),
+    };
+    find_line(rows, scene, line, size)
+}
+
+/// The GPU pipeline whose cells the thesis' comparisons use: the thesis' fragment pipeline
+/// where the run has fragment cells (or none at all), else the one its GPU cells ran.
+pub fn primary_pipeline(rows: &[Row]) -> GpuPipeline {
+    let mut ran = rows.iter().filter_map(Row::pipeline);
+    let first = ran.next();
+    match first {
+        Some(p) if p != GpuPipeline::Fragment && ran.all(|q| q == p) => p,
+        _ => GpuPipeline::Fragment,
+    }
+}
+
+/// One line of a figure or column of a result table: a configuration and, for a GPU one,
+/// the pipeline its cells ran.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Line {
+    pub config: Config,
+    pub pipeline: Option<GpuPipeline>,
+}
+
+impl Line {
+    /// A configuration that has no pipeline of its own (CPU, OpenGL), or a GPU one in the
+    /// fragment pipeline.
+    pub fn thesis(config: Config) -> Line {
+        Line {
+            config,
+            pipeline: matches!(config, Config::Gpu(_)).then_some(GpuPipeline::Fragment),
+        }
+    }
+
+    /// Whether `r` is a cell of this line.
+    pub fn has(self, r: &Row) -> bool {
+        r.config == self.config && r.pipeline() == self.pipeline
+    }
+
+    /// `gpu-bvh`, or `gpu-bvh (compute)` where `several` pipelines ran.
+    pub fn name(self, several: bool) -> String {
+        self.with_pipeline(self.config.name(), several)
+    }
+
+    /// "GPU BVH", or "GPU BVH (compute)" where `several` pipelines ran.
+    pub fn label(self, several: bool) -> String {
+        self.with_pipeline(self.config.label(), several)
+    }
+
+    fn with_pipeline(self, s: String, several: bool) -> String {
+        match self.pipeline {
+            Some(p) if several => format!("{s} ({})", p.name()),
+            _ => s,
+        }
+    }
+}
+
+/// Whether the run's GPU cells ran in more than one pipeline.
+pub fn several_pipelines(rows: &[Row]) -> bool {
+    let mut ran = rows.iter().filter_map(Row::pipeline);
+    ran.next().is_some_and(|p| ran.any(|q| q != p))
+}
+
+/// The run's lines in legend order, each GPU configuration once per pipeline it ran.
+pub fn lines(rows: &[Row]) -> Vec<Line> {
+    let mut v = Vec::new();
+    for config in Config::ALL {
+        let pipelines: Vec<Option<GpuPipeline>> = match config {
+            Config::Gpu(_) => GpuPipeline::ALL.into_iter().map(Some).collect(),
+            _ => vec![None],
+        };
+        for pipeline in pipelines {
+            let line = Line { config, pipeline };
+            if rows.iter().any(|r| line.has(r)) {
+                v.push(line);
+            }
+        }
+    }
+    v
+}
+
+/// The row of one cell of `line`.
+pub fn find_line<'a>(
+    rows: &'a [Row],
+    scene: &str,
+    line: Line,
+    size: (u32, u32),
+) -> Option<&'a Row> {
     rows.iter()
-        .find(|r| r.scene == scene && r.config == config && r.size() == size)
+        .find(|r| r.scene == scene && line.has(r) && r.size() == size)
 }
 
 /// The run's scenes, fewest triangles first.
@@ -234,9 +329,11 @@ pub fn choose(rows: &[Row], size: (u32, u32), allow: &dyn Fn(Config) -> bool, ne
         .into_iter()
         .filter(|c| c.casts_rays() && allow(*c))
         .collect();
+    let primary = primary_pipeline(rows);
     let at: Vec<&Row> = rows
         .iter()
         .filter(|r| r.size() == size && cands.contains(&r.config))
+        .filter(|r| r.pipeline().is_none_or(|p| p == primary))
         .collect();
     let m = measure_for(at.iter().copied(), net);
     let mut ranking = Vec::new();

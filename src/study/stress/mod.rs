@@ -545,6 +545,7 @@ pub struct StressArgs {
 pub fn stress(args: &StressArgs) -> Result<()> {
     args.device.apply();
     let sel = &args.select;
+    sel.pipeline.one(false)?;
     if sel.configs().is_empty() {
         return Err(Error::input(
             "stress: the --unit/--structure/--build/--intersect filters leave no configuration (SAH builds exist for kd and bvh on the cpu)",
