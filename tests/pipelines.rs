@@ -384,3 +384,50 @@ fn bench_runs_both_pipelines_side_by_side_compute_and_tiles() {
         assert!(report.contains("figures/triangle_passes.png"));
     }
 }
+
+/// Fails until the compute pipeline and the tiles are built (hw-compute, hw-split): `render
+/// --json` names them, and each casts the frame one quad casts.
+#[test]
+fn render_names_the_pipeline_and_casts_the_same_frame_compute_and_tiles() {
+    if !have_gpu("render_names_the_pipeline_and_casts_the_same_frame_compute_and_tiles") {
+        return;
+    }
+    let t = tempfile::tempdir().unwrap();
+    let frame = |extra: &[&str], name: &str| {
+        let prim = t.path().join(format!("{name}.npy"));
+        let mut args = vec![
+            "render",
+            "--scene",
+            "toys",
+            "--size",
+            "48",
+            "--unit",
+            "gpu",
+            "--json",
+            "--prim-out",
+        ];
+        args.push(prim.to_str().unwrap());
+        args.extend_from_slice(extra);
+        let v = wattcast_json(&args);
+        (v, std::fs::read(&prim).unwrap())
+    };
+    let (one, one_ids) = frame(&[], "one");
+    let (compute, compute_ids) = frame(&["--gpu-pipeline", "compute"], "compute");
+    let (tiled, tiled_ids) = frame(&["--gpu-tiles", "3"], "tiled");
+    assert_eq!(
+        (
+            compute["gpu_pipeline"].as_str(),
+            compute["gpu_tiles"].as_u64()
+        ),
+        (Some("compute"), Some(1))
+    );
+    assert_eq!(
+        (tiled["gpu_pipeline"].as_str(), tiled["gpu_tiles"].as_u64()),
+        (Some("fragment"), Some(3))
+    );
+    // Hits by the agreement rule: its 1-in-10,000 allowance, rounded up to a whole pixel.
+    let hits = |v: &serde_json::Value| v["hits"].as_i64().unwrap();
+    assert!((hits(&one) - hits(&compute)).abs() <= 1, "{one} {compute}");
+    assert_eq!(one_ids, tiled_ids, "3x3 tiles: the ids of one quad");
+    assert_eq!(one_ids.len(), compute_ids.len());
+}
