@@ -258,3 +258,31 @@ fn render_casts_through_the_wide_bvh_and_says_so() {
         "scalar (the wide layout is for the BVH)"
     );
 }
+
+/// A reader that closes the pipe before `wattcast` writes (`wattcast scenes | head -0`)
+/// ends it quietly, as any Unix filter ends, not with a panic on the write's EPIPE.
+#[cfg(unix)]
+#[test]
+fn a_closed_pipe_ends_the_output_quietly() {
+    use std::os::fd::{FromRawFd, OwnedFd};
+    let mut fds = [0; 2];
+    // SAFETY: `fds` has room for the two descriptors pipe(2) writes.
+    assert_eq!(unsafe { libc::pipe(fds.as_mut_ptr()) }, 0);
+    // SAFETY: pipe(2) just returned these descriptors, each owned once here.
+    let (read, write) = unsafe { (OwnedFd::from_raw_fd(fds[0]), OwnedFd::from_raw_fd(fds[1])) };
+    drop(read);
+    let out = std::process::Command::new(common::bin())
+        .arg("scenes")
+        .stdout(std::process::Stdio::from(write))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !err.contains("panicked"),
+        "scenes into a closed pipe: {err}"
+    );
+    assert!(
+        err.trim().is_empty(),
+        "scenes into a closed pipe wrote: {err}"
+    );
+}

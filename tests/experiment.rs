@@ -616,9 +616,21 @@ fn tiny_bench_end_to_end_writes_figures_table_and_report() {
 
     // `wattcast figures DIR` again: the same files, from the run directory alone.
     let w = wattcast::study::figures::write_all(&out).unwrap();
-    // The study's eight, plus the GPU's loop iterations where it ran.
+    // The study's eight, plus the GPU's loop iterations where it ran, plus one figure of a
+    // GPU frame's time by pass kind per scene where the context timed its passes.
+    let bytes = std::fs::read(out.join("results.csv")).unwrap();
+    let rows: Vec<Row> = results::from_csv(&bytes, Path::new("results.csv")).unwrap();
+    let timed: std::collections::BTreeSet<&str> = rows
+        .iter()
+        .filter(|r| r.pass_times().is_some())
+        .map(|r| r.scene.as_str())
+        .collect();
     let gpu_figures = if configs == "all" { 1 } else { 0 };
-    assert_eq!(w.figures.len(), 8 + gpu_figures);
+    assert_eq!(w.figures.len(), 8 + gpu_figures + timed.len());
+    for scene in &timed {
+        let f = format!("figures/{scene}_passes");
+        assert!(w.figures.iter().any(|x| x.file == f), "no {f}");
+    }
 }
 
 #[test]
