@@ -1,5 +1,5 @@
 // What every cast of the compute pipeline shares (src/gpu/compute.rs): one invocation per
-// pixel (CAST_GROUP x CAST_GROUP invocations a work group), over the dispatch's rectangle
+// pixel (work groups of CAST_GROUP_X x CAST_GROUP_Y pixels, CastShape), over the dispatch's rectangle
 // starting at u_origin (the scene's screen rectangle with scissoring, else the image). Each
 // invocation makes its ray exactly as the fragment pipeline's ray generation pass does
 // (camera.glsl; with GIVEN_RAYS it reads it from the ray textures instead, rays.glsl),
@@ -14,7 +14,15 @@
 #include "rays.glsl"
 #include "camera.glsl"
 
-layout(local_size_x = CAST_GROUP, local_size_y = CAST_GROUP) in;
+// With CAST_BLOCKS the group is one row of CAST_GROUP_N (= CAST_GROUP_X * CAST_GROUP_Y)
+// invocations, each 8 consecutive ones a 4 x 2
+// block of pixels (the blocks in rows across the group), so that an 8-wide SIMD vector
+// (llvmpipe runs invocations in index order) casts a compact block, not an 8 x 1 row.
+#ifdef CAST_BLOCKS
+layout(local_size_x = CAST_GROUP_N) in;
+#else
+layout(local_size_x = CAST_GROUP_X, local_size_y = CAST_GROUP_Y) in;
+#endif
 
 layout(rgba32f, binding = 0) writeonly uniform highp image2D u_result_img;
 
@@ -27,8 +35,21 @@ uniform ivec2 u_extent;
 
 // The pixel of this invocation and its ray; false for an invocation past the rectangle (the
 // last work groups overhang it).
+// The pixel of this invocation relative to u_origin.
+ivec2 cast_offset() {
+#ifdef CAST_BLOCKS
+    int l = int(gl_LocalInvocationIndex);
+    int b = l >> 3;
+    const int per_row = CAST_GROUP_X / 4;
+    ivec2 in_group = ivec2((b % per_row) * 4 + (l & 3), (b / per_row) * 2 + ((l >> 2) & 1));
+    return ivec2(gl_WorkGroupID.xy) * ivec2(CAST_GROUP_X, CAST_GROUP_Y) + in_group;
+#else
+    return ivec2(gl_GlobalInvocationID.xy);
+#endif
+}
+
 bool cast_ray(out ivec2 px, out Ray r) {
-    ivec2 g = ivec2(gl_GlobalInvocationID.xy);
+    ivec2 g = cast_offset();
     px = u_origin + g;
     if (g.x >= u_extent.x || g.y >= u_extent.y) {
         return false;

@@ -7,6 +7,12 @@
 // machine. Thread o (bit a set when the direction is negative along axis a) occupies texels
 // o * u_bvh_count .. (o + 1) * u_bvh_count of u_bvh0..2. One loop iteration is one texel.
 
+// BVH_LOAD(tex, buf, index): texel `index` of u_bvh<k> (tex) or of its shader storage buffer
+// copy (buf, compute_bvh_ordered_buf.comp defines it so); the texture's by default.
+#ifndef BVH_LOAD
+#define BVH_LOAD(tex, buf, index) texelFetch(tex, tex_addr(index), 0)
+#endif
+
 // The resume state (Figure 4-15): the next texel within the thread (BVH_NEXT).
 struct BvhOrderedState {
     int next;
@@ -22,9 +28,8 @@ int bvh_ordered_traverse(Ray r, inout Best b, inout BvhOrderedState s, bool star
     int i = start ? 0 : s.next;
     int it = 0;
     for (; it < budget && i < u_bvh_count; ++it) {
-        ivec2 a = tex_addr(base + i);
-        vec4 t1 = texelFetch(u_bvh0, a, 0);
-        vec4 t2 = texelFetch(u_bvh1, a, 0);
+        vec4 t1 = BVH_LOAD(u_bvh0, b_bvh0, base + i);
+        vec4 t2 = BVH_LOAD(u_bvh1, b_bvh1, base + i);
         if (t1.BVH_FLAG == BVH_BOX) {
             float far = (b.prim >= 0) ? b.t : INF;
             if (ray_box_hit(r, t1.xyz, t2.xyz, far)) {
@@ -33,7 +38,7 @@ int bvh_ordered_traverse(Ray r, inout Best b, inout BvhOrderedState s, bool star
                 i += IDX(t2.BVH_ESCAPE);
             }
         } else {
-            vec4 t3 = texelFetch(u_bvh2, a, 0);
+            vec4 t3 = BVH_LOAD(u_bvh2, b_bvh2, base + i);
             float t = hit_triangle(r, t1.xyz, t2.xyz, t3.xyz);
             if (t > 0.0) {
                 keep_closer(b, t, IDX(t2.BVH_PRIM));

@@ -19,6 +19,7 @@ use wattcast::base::camera::{Camera, RayGen};
 use wattcast::base::error::Error;
 use wattcast::base::intersect::Intersect;
 use wattcast::base::output::Frame;
+use wattcast::gpu::compute::{CastFetch, CastShape};
 use wattcast::gpu::context::GlInfo;
 use wattcast::gpu::{
     BvhTraversal, GpuFrame, GpuOptions, GpuPipeline, GpuSession, GpuTarget, KdTraversal,
@@ -356,6 +357,65 @@ fn the_same_frame_twice_is_the_same() {
     });
 }
 
+/// Every work-group shape of the compute cast (`CastShape`), and the ordered BVH cast from
+/// shader storage buffers (`CastFetch::Buffers`), give the default cast's frame bit for bit
+/// (ids, depths, costs, grey), at a size no group divides (the last groups overhang the
+/// image), with and without scissoring, for the ordered BVH and short-stack Kd casts.
+#[test]
+fn every_cast_shape_gives_the_same_frame() {
+    with_gpu(|s| {
+        if wattcast::gpu::program::compute_available(s.info()).is_err() {
+            return common::skip(
+                common::Need::Gpu,
+                &common::this_test(),
+                "no compute shaders",
+            );
+        }
+        let mesh = wattcast::scene::resolve("toys").unwrap();
+        let built = Built::new(&mesh, &BuildParams::default());
+        let c = cam(&mesh, 101, 75, 20.0);
+        for (kind, kd, bvh) in [
+            (Kind::Bvh, KdTraversal::Restart, BvhTraversal::Ordered),
+            (Kind::Kd, KdTraversal::ShortStack, BvhTraversal::Escape),
+        ] {
+            for scissor in [false, true] {
+                let opts = GpuOptions {
+                    scissor,
+                    ..options(GpuPipeline::Compute, Intersect::Mt, kd, bvh)
+                };
+                s.set_cast_shape(CastShape::default());
+                s.set_cast_fetch(CastFetch::default());
+                let a = s.render(&mesh, built.target(kind), &c, &opts).unwrap();
+                assert!(a.frame.prim.iter().any(|&p| p != u32::MAX));
+                let mut variants: Vec<_> = CastShape::ALL.map(|s| (s, CastFetch::Textures)).into();
+                if kind == Kind::Bvh {
+                    variants.push((CastShape::Rows8x8, CastFetch::Buffers));
+                    variants.push((CastShape::Blocks8x8, CastFetch::Buffers));
+                }
+                for (shape, fetch) in variants {
+                    s.set_cast_shape(shape);
+                    s.set_cast_fetch(fetch);
+                    let f = s.render(&mesh, built.target(kind), &c, &opts).unwrap();
+                    let what = format!("{kind:?} scissor {scissor} {shape:?} {fetch:?}");
+                    assert_eq!(a.frame.prim, f.frame.prim, "{what}");
+                    assert!(
+                        a.frame
+                            .depth
+                            .iter()
+                            .zip(&f.frame.depth)
+                            .all(|(x, y)| x.to_bits() == y.to_bits()),
+                        "{what}"
+                    );
+                    assert_eq!(a.frame.cost, f.frame.cost, "{what}");
+                    assert_eq!(a.frame.rgba, f.frame.rgba, "{what}");
+                }
+            }
+        }
+        s.set_cast_shape(CastShape::default());
+        s.set_cast_fetch(CastFetch::default());
+    });
+}
+
 /// Given rays (`trace_rays`, the stress and differential tests' path) through the compute
 /// pipeline: the fragment pipeline's answers, bit for bit where the session is exact.
 #[test]
@@ -474,28 +534,37 @@ fn mrays(pixels: u32, ms: &mut [f64]) -> (f64, f64) {
 /// pixel cast (no scissor), no shading, frames timed by the GPU timer (else the wall clock
 /// after glFinish), `MEASURE_ROUNDS` (5) interleaved rounds, medians. The fragment pipeline
 /// runs its escape and ordered BVH with scissoring and the improved iterations per pass;
-/// every traversal then runs in both pipelines unscissored (naive at `MEASURE_NAIVE`, 128).
+/// every traversal then runs in both pipelines unscissored (naive at `MEASURE_NAIVE`, 128;
+/// 0 leaves it out); the compute ordered BVH in every `CastShape`, from storage buffers
+/// (`CastFetch::Buffers`) and scissored; and the fixed costs (`FIXED_*`: a frame with one
+/// loop iteration a ray), with the share of the fastest fragment frame they are.
 ///
-/// Measured (`MEASURE_NAIVE=64 MEASURE_ROUNDS=3`, release, llvmpipe of Mesa 22.3.6 with
-/// LLVM 15 on 2 cores shared with other builds, load average 4-8; median GPU-timer ms,
-/// Mrays/s):
+/// Measured (`MEASURE_NAIVE=0 MEASURE_ROUNDS=3`, release, llvmpipe of Mesa 22.3.6 with
+/// LLVM 15, 256-bit vectors, on 2 cores shared with other agents, load average 3.3-3.8;
+/// median GPU-timer ms, Mrays/s in brackets):
 ///
-/// | 1024x1024                     | bunny ms | Mrays/s | dragon ms | Mrays/s |
-/// |-------------------------------|---------:|--------:|----------:|--------:|
-/// | fragment bvh-escape scissor   | 820.7    | 1.28    | -         | -       |
-/// | fragment bvh-ordered scissor  | 413.7    | 2.53    | 415.5     | 2.52    |
-/// | fragment / compute grid       | 1177.8 / 1081.4 | 0.89 / 0.97 | 1107.7 / 900.8 | 0.95 / 1.16 |
-/// | fragment / compute kd-restart | 1392.0 / 1234.1 | 0.75 / 0.85 | 1383.1 / 1248.1 | 0.76 / 0.84 |
-/// | fragment / compute kd-short-stack | 848.3 / 698.8 | 1.24 / 1.50 | 936.6 / 756.3 | 1.12 / 1.39 |
-/// | fragment / compute bvh-escape | 975.7 / 1004.0 | 1.07 / 1.04 | 968.4 / 1015.0 | 1.08 / 1.03 |
-/// | fragment / compute bvh-ordered | 496.2 / 402.1 | 2.11 / 2.61 | 556.2 / 402.3 | 1.89 / 2.61 |
-/// | fragment / compute naive (64x64) | 4145.4 / 4162.7 | | 3061.1 / 2796.0 | |
+/// | 1024x1024                              | bunny         | dragon        |
+/// |----------------------------------------|--------------:|--------------:|
+/// | fragment bvh-ordered scissor (fastest) | 261.0 (4.02)  | 276.9 (3.79)  |
+/// | compute bvh-ordered, 8x8 rows (before) | 262.3 (4.00)  | 282.4 (3.71)  |
+/// | compute bvh-ordered, 8x8 in 4x2 blocks (default) | 241.2 (4.35) | 258.1 (4.06) |
+/// | compute bvh-ordered 16x16 blocks / rows | 246.4 / 259.0 | 246.6 / 265.5 |
+/// | compute bvh-ordered 32x1 / 4x4 blocks  | 264.2 / 270.1 | 280.9 / 270.9 |
+/// | compute bvh-ordered storage buffers    | 1082.9 (0.97) | 1096.6 (0.96) |
+/// | compute bvh-ordered scissor            | 234.3 (4.48)  | 229.4 (4.57)  |
+/// | fixed: fragment, 1 iteration, no resume, scissor | 44.8 | 45.8   |
+/// | fixed: fragment, camera turned away    | 85.2          | 120.4         |
+/// | fixed: compute, camera turned away     | 44.2          | 69.3          |
 ///
-/// Compute ordered BVH (every pixel) against the fastest fragment configuration (ordered
-/// BVH, scissored): 1.03x on both scenes, short of the 1.5x; against the fragment
-/// ordered BVH unscissored 1.23x (bunny) and 1.38x (dragon). On llvmpipe the traversal
-/// loop dominates a frame and runs as the same SIMD code in both pipelines; what the compute
-/// pipeline removes is the passes' fixed cost and the state traffic.
+/// Compute ordered BVH (every pixel) / fastest fragment configuration: 1.08x (bunny), 1.07x
+/// (dragon), short of the 1.5x (8x8 rows: 1.00x, 0.98x). The fixed cost: over the
+/// whole image with one loop iteration a ray (camera turned away) the fragment pipeline
+/// takes 85-120 ms and the compute one 44-69 ms, so replacing the one by the other in the
+/// fastest fragment frame gains at most 1.19x (bunny) / 1.23x (dragon); the issue's
+/// scissored one-iteration frame (the scene's rectangle only) takes 45 ms, as long as the
+/// compute pipeline's whole-image one, 17% of the fastest fragment frame. The rest of the
+/// frame is the traversal loop, the same SIMD code in both pipelines: removing the passes
+/// cannot reach 1.5x here.
 #[test]
 #[ignore]
 fn measure() {
@@ -507,28 +576,43 @@ fn measure() {
         for name in ["bunny", "dragon"] {
             let mesh = wattcast::scene::resolve(name).unwrap();
             let built = Built::new(&mesh, &BuildParams::default());
-            let configs = measure_configs();
+            let configs = measure_configs(naive > 0);
             let mut ms = vec![Vec::new(); configs.len()];
             for _ in 0..=rounds {
-                for (k, (kind, opts, _)) in configs.iter().enumerate() {
-                    let side = if *kind == Kind::Naive { naive } else { size };
-                    let c = Camera::default_for(&mesh.bounds)
-                        .raygen(side, side)
-                        .unwrap();
-                    let f = s.render(&mesh, built.target(*kind), &c, opts).unwrap();
+                for (k, m) in configs.iter().enumerate() {
+                    let side = if m.kind == Kind::Naive { naive } else { size };
+                    let c = measure_camera(&mesh, m.away).raygen(side, side).unwrap();
+                    s.set_cast_shape(m.shape);
+                    s.set_cast_fetch(m.fetch);
+                    let f = s.render(&mesh, built.target(m.kind), &c, &m.opts).unwrap();
                     ms[k].push(f.frame_ms().0);
                 }
             }
+            s.set_cast_shape(CastShape::default());
+            s.set_cast_fetch(CastFetch::default());
             // The first round warms up (uploads, compiles): dropped.
             let mut rows = Vec::new();
-            for (k, (kind, _, label)) in configs.iter().enumerate() {
-                let side = if *kind == Kind::Naive { naive } else { size };
+            for (k, m) in configs.iter().enumerate() {
+                let side = if m.kind == Kind::Naive { naive } else { size };
                 let (med, mr) = mrays(side * side, &mut ms[k][1..]);
-                rows.push((label.clone(), side, med, mr));
+                rows.push((m.label.clone(), side, med, mr));
             }
             print_table(name, &rows);
         }
     });
+}
+
+/// The default camera, or (`away`) the same eye looking the other way: every ray misses the
+/// scene's box, so a frame is the pipeline's fixed cost with one loop iteration a ray.
+fn measure_camera(mesh: &Mesh, away: bool) -> Camera {
+    let c = Camera::default_for(&mesh.bounds);
+    match away {
+        false => c,
+        true => Camera {
+            target: c.eye * 2.0 - c.target,
+            ..c
+        },
+    }
 }
 
 fn survey_size_var(var: &str, default: u32) -> u32 {
@@ -538,33 +622,140 @@ fn survey_size_var(var: &str, default: u32) -> u32 {
         .unwrap_or(default)
 }
 
-/// The measured configurations: (structure, options, label).
-fn measure_configs() -> Vec<(Kind, GpuOptions, String)> {
+/// One measured configuration.
+struct Measured {
+    kind: Kind,
+    opts: GpuOptions,
+    label: String,
+    /// The compute cast's work group.
+    shape: CastShape,
+    /// How the compute cast reads the structure.
+    fetch: CastFetch,
+    /// The camera turned away from the scene ([`measure_camera`]).
+    away: bool,
+}
+
+impl Measured {
+    fn new(kind: Kind, opts: GpuOptions, label: &str) -> Measured {
+        Measured {
+            kind,
+            opts,
+            label: label.to_string(),
+            shape: CastShape::default(),
+            fetch: CastFetch::default(),
+            away: false,
+        }
+    }
+}
+
+/// The measured configurations: the fragment pipeline's scissored BVH walks, the fixed
+/// costs, every traversal in both pipelines (the naive one only with `naive`), and the
+/// compute ordered BVH in every [`CastShape`] and scissored.
+fn measure_configs(naive: bool) -> Vec<Measured> {
     let mut out = Vec::new();
+    let ordered = |pipeline| GpuOptions {
+        shade: false,
+        iters_per_pass: wattcast::gpu::IMPROVED_ITERS_PER_PASS,
+        ..options(
+            pipeline,
+            Intersect::Mt,
+            KdTraversal::Restart,
+            BvhTraversal::Ordered,
+        )
+    };
     for bvh in [BvhTraversal::Escape, BvhTraversal::Ordered] {
         let opts = GpuOptions {
             bvh_traversal: bvh,
             shade: false,
             ..GpuOptions::improved()
         };
-        out.push((
-            Kind::Bvh,
-            opts,
-            format!("fragment bvh-{bvh:?} scissor").to_lowercase(),
-        ));
+        let label = format!("fragment bvh-{bvh:?} scissor").to_lowercase();
+        out.push(Measured::new(Kind::Bvh, opts, &label));
+    }
+    let one_iteration = GpuOptions {
+        iters_per_pass: 1,
+        resume: false,
+        scissor: true,
+        ..ordered(GpuPipeline::Fragment)
+    };
+    out.push(Measured::new(Kind::Bvh, one_iteration, FIXED_FRAG_1));
+    for (pipeline, label) in [
+        (GpuPipeline::Fragment, FIXED_FRAG_AWAY),
+        (GpuPipeline::Compute, FIXED_COMP_AWAY),
+    ] {
+        out.push(Measured {
+            away: true,
+            ..Measured::new(Kind::Bvh, ordered(pipeline), label)
+        });
+    }
+    for shape in [CastShape::Rows8x8, CastShape::Blocks16x16] {
+        out.push(Measured {
+            away: true,
+            shape,
+            ..Measured::new(
+                Kind::Bvh,
+                ordered(GpuPipeline::Compute),
+                &format!("{FIXED_COMP_AWAY} {shape:?}"),
+            )
+        });
     }
     for (kind, kd, bvh, name) in TRAVERSALS {
+        if kind == Kind::Naive && !naive {
+            continue;
+        }
         for pipeline in GpuPipeline::ALL {
             let opts = GpuOptions {
                 shade: false,
                 iters_per_pass: wattcast::gpu::IMPROVED_ITERS_PER_PASS,
                 ..options(pipeline, Intersect::Mt, kd, bvh)
             };
-            out.push((kind, opts, format!("{} {name}", pipeline.name())));
+            out.push(Measured::new(
+                kind,
+                opts,
+                &format!("{} {name}", pipeline.name()),
+            ));
         }
     }
+    for shape in CastShape::ALL.into_iter().skip(1) {
+        out.push(Measured {
+            shape,
+            ..Measured::new(
+                Kind::Bvh,
+                ordered(GpuPipeline::Compute),
+                &format!("compute bvh-ordered {shape:?}"),
+            )
+        });
+    }
+    for shape in [CastShape::Rows8x8, CastShape::Blocks8x8] {
+        out.push(Measured {
+            shape,
+            fetch: CastFetch::Buffers,
+            ..Measured::new(
+                Kind::Bvh,
+                ordered(GpuPipeline::Compute),
+                &format!("compute bvh-ordered buffers {shape:?}"),
+            )
+        });
+    }
+    let scissored = GpuOptions {
+        scissor: true,
+        ..ordered(GpuPipeline::Compute)
+    };
+    out.push(Measured::new(
+        Kind::Bvh,
+        scissored,
+        "compute bvh-ordered scissor",
+    ));
     out
 }
+
+/// The fixed-cost rows: the fragment ordered BVH with one iteration and no resume,
+/// scissored, default camera (ray generation, one pass of one iteration, the mark pass);
+/// both pipelines' ordered BVH with the camera turned away, unscissored (every ray one loop
+/// iteration: its miss of the root box).
+const FIXED_FRAG_1: &str = "fixed: fragment 1 iteration scissor";
+const FIXED_FRAG_AWAY: &str = "fixed: fragment turned away";
+const FIXED_COMP_AWAY: &str = "fixed: compute turned away";
 
 fn print_table(scene: &str, rows: &[(String, u32, f64, f64)]) {
     println!("\n{scene}: median frame ms and Mrays/s");
@@ -590,6 +781,11 @@ fn print_table(scene: &str, rows: &[(String, u32, f64, f64)]) {
         "{scene}: compute bvh-ordered / fastest fragment configuration = {:.2}x",
         get("compute bvh-ordered") / best_frag
     );
+    println!(
+        "{scene}: compute bvh-ordered Rows8x8 (the first cast's groups) / fastest fragment configuration = {:.2}x",
+        get("compute bvh-ordered Rows8x8") / best_frag
+    );
+    print_fixed(scene, rows);
     for (_, _, _, name) in TRAVERSALS {
         let (c, f) = (
             get(&format!("compute {name}")),
@@ -598,6 +794,33 @@ fn print_table(scene: &str, rows: &[(String, u32, f64, f64)]) {
         println!(
             "{scene}: {name}: compute / fragment (both unscissored) = {:.2}x",
             c / f
+        );
+    }
+}
+
+/// The fixed costs against the fastest fragment frame (ordered BVH, scissored): the share of
+/// that frame they are, and the most a pipeline with the compute cast's fixed cost could
+/// gain by removing the rest, the traversal unchanged.
+fn print_fixed(scene: &str, rows: &[(String, u32, f64, f64)]) {
+    let ms = |l: &str| {
+        rows.iter()
+            .find(|r| r.0 == l)
+            .map(|r| r.2)
+            .unwrap_or(f64::NAN)
+    };
+    let frag = ms("fragment bvh-ordered scissor");
+    let comp = ms(FIXED_COMP_AWAY);
+    for l in [FIXED_FRAG_1, FIXED_FRAG_AWAY, FIXED_COMP_AWAY] {
+        println!(
+            "{scene}: {l}: {:.1} ms = {:.1}% of the fastest fragment frame ({frag:.1} ms)",
+            ms(l),
+            100.0 * ms(l) / frag
+        );
+    }
+    for l in [FIXED_FRAG_1, FIXED_FRAG_AWAY] {
+        println!(
+            "{scene}: the fastest fragment frame with its fixed cost ({l}) replaced by the compute one's: at most {:.2}x",
+            frag / (frag - ms(l) + comp)
         );
     }
 }

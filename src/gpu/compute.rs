@@ -4,7 +4,7 @@
 //! with `texelFetch`).
 //!
 //! 1. **Cast** (`glsl/compute_<structure>.comp`, one invocation per pixel in work groups of
-//!    [`CAST_GROUP`] squared): each invocation makes its pixel's camera ray with the code of
+//!    [`CastShape`], 8 x 8 in 4 x 2 blocks unless [`GpuSession::set_cast_shape`](super::GpuSession::set_cast_shape) says otherwise): each invocation makes its pixel's camera ray with the code of
 //!    the fragment pipeline's ray generation pass (`glsl/camera.glsl`, so the rays are the
 //!    same bit for bit), traverses it to the end with the structure's loop
 //!    (`glsl/traverse_<structure>.glsl`, the very loop the fragment passes run, here with no
@@ -49,6 +49,7 @@ use super::programs::{
 };
 use super::readback::{assemble, read_f32, read_rgba8, timed_read_back};
 use super::record::{miss_record, watertight_available, watertight_defines, HIT_ACTIVE, HIT_DONE};
+use super::ssbo::Buffers;
 use super::targets::new_fbo;
 use super::texture::GlTexture;
 use super::{FloatPrecision, GpuFrame, GpuOptions, PassTimes};
@@ -59,9 +60,95 @@ use crate::base::output::Frame;
 use glow::HasContext;
 use std::collections::HashMap;
 
-/// Invocations per work group side (`CAST_GROUP` in `glsl/cast.glsl`): 8 x 8 = 64, a
-/// multiple of every GPU's SIMD width and llvmpipe's 8- or 16-wide vectors.
+/// Invocations per work group side of the shading dispatch (`CAST_GROUP` in
+/// `glsl/compute_shade.comp`): 8 x 8 = 64, a multiple of every GPU's SIMD width and
+/// llvmpipe's 8- or 16-wide vectors. The cast's work groups are [`CastShape`]'s.
 pub const CAST_GROUP: u32 = 8;
+
+/// The cast's work group (`CAST_GROUP_X` x `CAST_GROUP_Y` pixels, `glsl/cast.glsl`) and how
+/// its invocations map to those pixels. Every shape casts the same rays into the same
+/// pixels (the same frame bit for bit, `tests/gpu_compute.rs`); only the order in which the
+/// driver runs them, and so which rays share a SIMD vector, differs. llvmpipe runs a work
+/// group's invocations in index order, 8 to an AVX2 vector, and a vector loops until its
+/// slowest ray ends: compact blocks of rays diverge less than rows. Measured on llvmpipe
+/// (ordered BVH, bunny and dragon at 1024x1024, `gpu_compute::measure`), 8 x 8 in 4 x 2
+/// blocks casts 8-9% more Mrays/s than 8 x 8 in rows, hence the default.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum CastShape {
+    /// 8 x 8 pixels, each 8 consecutive invocations a 4 x 2 block (`local_size` 64 x 1).
+    #[default]
+    Blocks8x8,
+    /// 8 x 8 pixels in rows (`local_size` 8 x 8): an 8-wide vector takes an 8 x 1 row.
+    Rows8x8,
+    /// 16 x 16 pixels in rows.
+    Rows16x16,
+    /// 16 x 16 pixels in 4 x 2 blocks.
+    Blocks16x16,
+    /// 32 x 1 pixels (a row).
+    Rows32x1,
+    /// 4 x 4 pixels in 4 x 2 blocks (two vectors a group).
+    Blocks4x4,
+}
+
+impl CastShape {
+    /// Every shape, the default first.
+    pub const ALL: [CastShape; 6] = [
+        CastShape::Blocks8x8,
+        CastShape::Rows8x8,
+        CastShape::Rows16x16,
+        CastShape::Blocks16x16,
+        CastShape::Rows32x1,
+        CastShape::Blocks4x4,
+    ];
+
+    /// The work group's pixels, wide x high.
+    pub fn size(self) -> (u32, u32) {
+        match self {
+            CastShape::Rows8x8 | CastShape::Blocks8x8 => (8, 8),
+            CastShape::Rows16x16 | CastShape::Blocks16x16 => (16, 16),
+            CastShape::Rows32x1 => (32, 1),
+            CastShape::Blocks4x4 => (4, 4),
+        }
+    }
+
+    /// Whether consecutive invocations cover 4 x 2 blocks (`CAST_BLOCKS`), not rows.
+    pub fn blocks(self) -> bool {
+        matches!(
+            self,
+            CastShape::Blocks8x8 | CastShape::Blocks16x16 | CastShape::Blocks4x4
+        )
+    }
+
+    /// The shape's `#define`s (`glsl/cast.glsl`).
+    fn glsl_defines(self) -> String {
+        let (x, y) = self.size();
+        let n = x * y;
+        let mut d = format!(
+            "#define CAST_GROUP_X {x}\n#define CAST_GROUP_Y {y}\n#define CAST_GROUP_N {n}\n"
+        );
+        if self.blocks() {
+            d += "#define CAST_BLOCKS 1\n";
+        }
+        d
+    }
+}
+/// How a cast reads the structure: from its data textures with `texelFetch`, or from
+/// shader storage buffer copies of them ([`super::ssbo`], the same texels, the same frame
+/// bit for bit). Only the ordered BVH cast has a buffer variant
+/// (`glsl/compute_bvh_ordered_buf.comp`; the triangles it tests are in its own nodes).
+/// Measured on llvmpipe (Mesa 22.3, `gpu_compute::measure`) the buffers are about 4x
+/// slower than the textures (its storage buffer loads go lane by lane), hence the default.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash)]
+pub enum CastFetch {
+    #[default]
+    Textures,
+    Buffers,
+}
+
+/// Shader storage buffer bindings of the buffer casts: `u_bvh0..2`'s copies at
+/// `BUF_BVH + k` (`BUF_BVH0..2`) (`glsl/compute_bvh_ordered_buf.comp`).
+pub const BUF_BVH: u32 = 0;
+
 /// Image units of the result and shade images (`layout(binding = ...)` in the shaders).
 pub const IMG_RESULT: u32 = 0;
 pub const IMG_SHADE: u32 = 1;
@@ -69,7 +156,9 @@ pub const IMG_SHADE: u32 = 1;
 /// The compute pipeline's own GLSL constants.
 pub fn glsl_defines() -> String {
     format!(
-        "#define CAST_GROUP {CAST_GROUP}\n#define IMG_RESULT {IMG_RESULT}\n#define IMG_SHADE {IMG_SHADE}\n"
+        "#define CAST_GROUP {CAST_GROUP}\n#define IMG_RESULT {IMG_RESULT}\n#define IMG_SHADE {IMG_SHADE}\n#define BUF_BVH0 {BUF_BVH}\n#define BUF_BVH1 {}\n#define BUF_BVH2 {}\n",
+        BUF_BVH + 1,
+        BUF_BVH + 2
     )
 }
 
@@ -145,27 +234,54 @@ const CASTS: &[ComputeSpec] = &[
     },
 ];
 
+/// The buffer variants ([`CastFetch::Buffers`]): (the texture cast, its buffer cast). The
+/// samplers are declared optional: the buffer cast reads none of them.
+const BUFFER_CASTS: &[(&str, ComputeSpec)] = &[(
+    "compute_bvh_ordered.comp",
+    ComputeSpec {
+        comp: "compute_bvh_ordered_buf.comp",
+        uniforms: &[&[
+            bvh::U_BVH[0].optional(),
+            bvh::U_BVH[1].optional(),
+            bvh::U_BVH[2].optional(),
+            bvh::U_BVH_COUNT,
+        ]],
+    },
+)];
+
 const SHADE: ComputeSpec = ComputeSpec {
     comp: "compute_shade.comp",
     uniforms: &[],
 };
 
-/// The compute program `cast` (a `TracePass::cast`).
-fn cast_spec(cast: &str) -> Result<&'static ComputeSpec> {
-    CASTS
-        .iter()
-        .find(|s| s.comp == cast)
-        .ok_or_else(|| Error::other(format!("glsl/{cast}: no such compute cast")))
+/// The compute program `cast` (a `TracePass::cast`) reading the structure as `fetch` says.
+fn cast_spec(cast: &str, fetch: CastFetch) -> Result<&'static ComputeSpec> {
+    match fetch {
+        CastFetch::Textures => CASTS
+            .iter()
+            .find(|s| s.comp == cast)
+            .ok_or_else(|| Error::other(format!("glsl/{cast}: no such compute cast"))),
+        CastFetch::Buffers => BUFFER_CASTS
+            .iter()
+            .find(|(t, _)| *t == cast)
+            .map(|(_, s)| s)
+            .ok_or_else(|| {
+                Error::input(format!(
+                    "glsl/{cast}: no shader storage buffer variant (only the ordered BVH cast has one)"
+                ))
+            }),
+    }
 }
 
 /// Every compute program (for checking that they all compile).
 pub fn all_specs() -> impl Iterator<Item = &'static ComputeSpec> {
-    CASTS.iter().chain(std::iter::once(&SHADE))
+    let bufs = BUFFER_CASTS.iter().map(|(_, s)| s);
+    CASTS.iter().chain(bufs).chain(std::iter::once(&SHADE))
 }
 
 /// A compute program variant: the shader, given rays or the camera's, the ray–triangle
 /// test, the texel addressing, the index coding, the float precision (as the fragment
-/// pipeline's `programs::Programs` keys its traversal programs).
+/// pipeline's `programs::Programs` keys its traversal programs), the cast's work group.
 type Key = (
     &'static str,
     bool,
@@ -173,6 +289,7 @@ type Key = (
     Option<u32>,
     IndexCoding,
     FloatPrecision,
+    CastShape,
 );
 
 /// The result and shade images of one size, and the framebuffers they are read back through.
@@ -237,6 +354,12 @@ impl ComputeTargets {
 pub struct Compute {
     progs: HashMap<Key, Program>,
     targets: Option<ComputeTargets>,
+    /// The cast's work group ([`CastShape::Blocks8x8`] unless set).
+    pub shape: CastShape,
+    /// How the casts read the structure ([`CastFetch::Textures`] unless set).
+    pub fetch: CastFetch,
+    /// The buffer copies of [`CastFetch::Buffers`].
+    buffers: Buffers,
 }
 
 /// Where the rays of a cast come from.
@@ -253,8 +376,9 @@ impl Compute {
     /// The `#define`s of variant `key` (the fragment pipeline's layout constants and
     /// switches, and this pipeline's).
     fn defines(key: Key) -> String {
-        let (_, given, mode, shift, coding, precision) = key;
+        let (_, given, mode, shift, coding, precision, shape) = key;
         let mut d = all_defines() + &glsl_defines() + &coding.glsl_defines();
+        d += &shape.glsl_defines();
         if let Some(s) = shift {
             d += &format!("#define TEX_SHIFT {s}\n");
         }
@@ -305,7 +429,7 @@ impl Compute {
     ) -> Result<()> {
         for spec in all_specs() {
             for given in [false, true] {
-                let key = variant(spec, given, opts, tex_width, coding);
+                let key = variant(spec, given, opts, tex_width, coding, self.shape);
                 self.get(gl, info, spec, key)?;
             }
         }
@@ -326,10 +450,19 @@ impl Compute {
         Ok(())
     }
 
+    /// Delete the buffer copies of the data textures (one of which is being deleted).
+    ///
+    /// # Safety
+    /// The objects must belong to `gl`.
+    pub unsafe fn forget_buffers(&mut self, gl: &glow::Context) {
+        unsafe { self.buffers.forget(gl) };
+    }
+
     /// # Safety
     /// The objects must belong to `gl`.
     pub unsafe fn delete(&mut self, gl: &glow::Context) {
         unsafe {
+            self.buffers.forget(gl);
             for p in self.progs.values() {
                 p.delete(gl);
             }
@@ -343,14 +476,16 @@ impl Compute {
 }
 
 /// The variant key of `spec` for a frame with `opts` over textures `tex_width` wide storing
-/// integers as `coding`: the shading program is built with the thesis' test and highp (it
-/// runs neither), and only a cast reads given rays.
+/// integers as `coding`, casting in work groups of `shape`: the shading program is built
+/// with the thesis' test, highp and the default shape (it runs none of them), and only a
+/// cast reads given rays.
 fn variant(
     spec: &'static ComputeSpec,
     given: bool,
     opts: &GpuOptions,
     tex_width: u32,
     coding: IndexCoding,
+    shape: CastShape,
 ) -> Key {
     let shift = tex_width
         .is_power_of_two()
@@ -363,6 +498,7 @@ fn variant(
             shift,
             coding,
             FloatPrecision::Highp,
+            CastShape::default(),
         ),
         false => (
             spec.comp,
@@ -371,6 +507,7 @@ fn variant(
             shift,
             coding,
             opts.precision,
+            shape,
         ),
     }
 }
@@ -382,14 +519,16 @@ fn gl_rect(h: u32, (i0, j0, i1, j1): (u32, u32, u32, u32)) -> ([i32; 2], [i32; 2
     (origin, [(i1 - i0) as i32, (j1 - j0) as i32])
 }
 
-/// Dispatch the current program over `extent` pixels (nothing for an empty one).
+/// Dispatch the current program over `extent` pixels in work groups of `group` pixels
+/// (nothing for an empty extent).
 ///
 /// # Safety
 /// A compute program is current with its images bound.
-unsafe fn dispatch(gl: &glow::Context, extent: [i32; 2]) {
-    let groups = |n: i32| (n.max(0) as u32).div_ceil(CAST_GROUP);
+unsafe fn dispatch(gl: &glow::Context, extent: [i32; 2], group: (u32, u32)) {
+    let groups = |n: i32, g: u32| (n.max(0) as u32).div_ceil(g);
     if extent[0] > 0 && extent[1] > 0 {
-        unsafe { gl.dispatch_compute(groups(extent[0]), groups(extent[1]), 1) };
+        let (x, y) = (groups(extent[0], group.0), groups(extent[1], group.1));
+        unsafe { gl.dispatch_compute(x, y, 1) };
     }
 }
 
@@ -418,11 +557,11 @@ pub fn cast(
     program::compute_available(info)?;
     let given = matches!(rays, Rays::Given(_));
     let data = c.data;
-    let spec = cast_spec(data.pass.cast)?;
+    let spec = cast_spec(data.pass.cast, st.fetch)?;
     if opts.intersect == Intersect::Watertight {
         watertight_available(data.pass.traverse)?;
     }
-    let key = variant(spec, given, opts, c.tex_width, data.coding);
+    let key = variant(spec, given, opts, c.tex_width, data.coding, st.shape);
     st.get(gl, info, spec, key)?;
     let shade = c.normals.filter(|_| opts.shade && !given);
     if shade.is_some() {
@@ -430,10 +569,13 @@ pub fn cast(
             gl,
             info,
             &SHADE,
-            variant(&SHADE, false, opts, c.tex_width, data.coding),
+            variant(&SHADE, false, opts, c.tex_width, data.coding, st.shape),
         )?;
     }
     st.targets(gl, info, w, h)?;
+    if st.fetch == CastFetch::Buffers {
+        copy_buffers(gl, st, data)?;
+    }
     let f = Frame1 {
         rays,
         rect: c.rect.map(|r| gl_rect(h, r)),
@@ -451,7 +593,7 @@ pub fn cast(
             run_shade(
                 gl,
                 st,
-                variant(&SHADE, false, opts, c.tex_width, data.coding),
+                variant(&SHADE, false, opts, c.tex_width, data.coding, st.shape),
                 &f,
                 normals,
                 c.tex_width,
@@ -483,6 +625,23 @@ pub fn cast(
             pass_times,
         })
     }
+}
+
+/// Make the buffer copies of `data`'s BVH textures (before the frame's clock starts: a
+/// structure's copy is made once, as its upload is) and bind them at `BUF_BVH + k`.
+fn copy_buffers(gl: &glow::Context, st: &mut Compute, data: &TraceData<'_>) -> Result<()> {
+    for (k, u) in bvh::U_BVH.iter().enumerate() {
+        let tex = data
+            .textures
+            .iter()
+            .find(|(v, _)| v.name == u.name)
+            .map(|(_, t)| *t)
+            .ok_or_else(|| Error::other(format!("the buffer cast has no {} texture", u.name)))?;
+        let b = st.buffers.of(gl, tex)?;
+        // SAFETY: a buffer of this context.
+        unsafe { gl.bind_buffer_base(glow::SHADER_STORAGE_BUFFER, BUF_BVH + k as u32, Some(b)) };
+    }
+    Ok(())
 }
 
 /// End the cast's timer and start the shading's (when `shading`).
@@ -586,7 +745,7 @@ unsafe fn run_cast(
             glow::WRITE_ONLY,
             glow::RGBA32F,
         );
-        dispatch(gl, extent);
+        dispatch(gl, extent, key.6.size());
     }
     Ok(())
 }
@@ -637,7 +796,7 @@ unsafe fn run_shade(
             glow::WRITE_ONLY,
             glow::RGBA8,
         );
-        dispatch(gl, extent);
+        dispatch(gl, extent, (CAST_GROUP, CAST_GROUP));
     }
     Ok(())
 }

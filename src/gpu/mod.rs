@@ -53,6 +53,7 @@ pub mod programs;
 pub mod raster;
 pub mod readback;
 pub mod record;
+pub mod ssbo;
 pub mod targets;
 pub mod texture;
 mod upload;
@@ -627,6 +628,19 @@ impl GpuSession {
         self.uploads
     }
 
+    /// The compute pipeline's cast work group from now on (same frames; see
+    /// [`compute::CastShape`]).
+    pub fn set_cast_shape(&mut self, shape: compute::CastShape) {
+        self.compute.shape = shape;
+    }
+
+    /// Whether the compute pipeline's casts read the structure from its textures (the
+    /// default) or from shader storage buffer copies of them (same frames; see
+    /// [`compute::CastFetch`]).
+    pub fn set_cast_fetch(&mut self, fetch: compute::CastFetch) {
+        self.compute.fetch = fetch;
+    }
+
     pub fn renderer(&self) -> String {
         let i = &self.ctx.info;
         let perturbed = if i.perturbed {
@@ -1071,8 +1085,12 @@ impl GpuSession {
         let (tex, coding) = self.uploader(layout).structure(mesh, target, variant)?;
         self.uploads += 1;
         if let Some(s) = evict(&mut self.structs, MAX_STRUCTS, |s| s.last_use) {
-            // SAFETY: objects of this context, dropped from the cache.
-            unsafe { s.delete(&self.ctx.gl) };
+            // SAFETY: objects of this context, dropped from the cache (with the compute
+            // pipeline's buffer copies, which may copy them).
+            unsafe {
+                s.delete(&self.ctx.gl);
+                self.compute.forget_buffers(&self.ctx.gl);
+            }
         }
         self.structs.push(StructEntry {
             tris: mesh.tris.clone(),

@@ -63,6 +63,7 @@ pub const SOURCES: &[(&str, &str)] = glsl_files![
     "compute_kd_shortstack.comp",
     "compute_bvh.comp",
     "compute_bvh_ordered.comp",
+    "compute_bvh_ordered_buf.comp",
     "compute_shade.comp",
 ];
 
