@@ -1,4 +1,4 @@
-//! Where the time goes (`GpuFrame::pass_times`): the GPU time of a fragment-pipeline frame
+//! Where the time goes (`GpuFrame::pass_times`): the GPU time of a frame of either pipeline
 //! by pass kind, from timestamp counters between the passes. Its bookkeeping is checked,
 //! not the speed: the kinds sum to the frame's GPU time within 5 %, and each kind that ran
 //! took some time. GPU tests: skipped (failed under CI) without a GPU.
@@ -86,5 +86,51 @@ fn kinds_that_did_not_run_take_no_time() {
         }
         let r = s.render(&mesh, GpuTarget::Raster, &c, &o).unwrap();
         assert!(r.pass_times.is_none());
+    });
+}
+
+/// The compute pipeline's frame by kind: its one dispatch (ray generation included) under
+/// `Trace`, its shading dispatch under `Shade`, no ray generation pass and no mark passes;
+/// the two sum to the frame's GPU time within 5 %. Where the context has no compute
+/// shaders the frame is refused, as `tests/gpu_compute.rs` checks.
+#[test]
+fn compute_pass_kinds_sum_to_the_frame_s_gpu_time() {
+    with_gpu(|s| {
+        if wattcast::gpu::program::compute_available(s.info()).is_err() {
+            return common::skip(
+                common::Need::Gpu,
+                &common::this_test(),
+                "this context has no compute shaders",
+            );
+        }
+        let stamps = s.info().timer_query && s.info().timer == TimerKind::Timestamp;
+        for name in ["bunny", "toys"] {
+            let mesh = scene::resolve(name).unwrap();
+            let bvh = Bvh::build_with(&mesh, &BuildParams::default());
+            let c = Camera::default_for(&mesh.bounds).raygen(256, 256).unwrap();
+            let o = GpuOptions {
+                pipeline: wattcast::gpu::GpuPipeline::Compute,
+                ..GpuOptions::improved()
+            };
+            let f = s.render(&mesh, GpuTarget::Bvh(&bvh), &c, &o).unwrap();
+            let (Some(gpu), true) = (f.gpu_ms, stamps) else {
+                assert!(
+                    f.pass_times.is_none(),
+                    "{name}: pass times without timestamps"
+                );
+                continue;
+            };
+            let t = f
+                .pass_times
+                .unwrap_or_else(|| panic!("{name}: no pass times"));
+            println!("{name} compute: frame {gpu:.3} ms, kinds {t:?}");
+            let sum = t.total_ms();
+            assert!(
+                (sum - gpu).abs() <= 0.05 * gpu,
+                "{name}: kinds sum to {sum:.3} ms, the frame {gpu:.3} ms ({t:?})"
+            );
+            assert!(t.trace_ms > 0.0 && t.shade_ms > 0.0, "{name}: {t:?}");
+            assert_eq!((t.raygen_ms, t.mark_ms), (0.0, 0.0), "{name}: {t:?}");
+        }
     });
 }
