@@ -6,9 +6,8 @@
 // traverses it to the end with the structure's loop (traverse_<structure>.glsl, the fragment
 // pipeline's, with no iteration budget and its state local), and writes the hit record of
 // common.glsl, (t, primitive id or HIT_NONE, loop iterations, HIT_FINISHED: see
-// cast_store), into the
-// RGBA32F result image at the pixel (GL rows, bottom-up, as the fragment pipeline's result
-// texture).
+// cast_store), into the RGBA32F result image at the pixel (GL rows, bottom-up, as the
+// fragment pipeline's result texture).
 
 #include "hit.glsl"
 #include "rays.glsl"
@@ -24,7 +23,7 @@ layout(local_size_x = CAST_GROUP_N) in;
 layout(local_size_x = CAST_GROUP_X, local_size_y = CAST_GROUP_Y) in;
 #endif
 
-layout(rgba32f, binding = 0) writeonly uniform highp image2D u_result_img;
+layout(rgba32f, binding = IMG_RESULT) writeonly uniform highp image2D u_result_img;
 
 // The pixel of invocation (0, 0): the dispatch covers u_origin .. u_origin + u_extent.
 uniform ivec2 u_origin;
@@ -33,8 +32,6 @@ uniform ivec2 u_extent;
 // An iteration budget no ray reaches: the loop ends when the traversal does.
 #define NO_BUDGET 0x7fffffff
 
-// The pixel of this invocation and its ray; false for an invocation past the rectangle (the
-// last work groups overhang it).
 // The pixel of this invocation relative to u_origin.
 ivec2 cast_offset() {
 #ifdef CAST_BLOCKS
@@ -48,6 +45,8 @@ ivec2 cast_offset() {
 #endif
 }
 
+// The pixel of this invocation and its ray; false for an invocation past the rectangle (the
+// last work groups overhang it).
 bool cast_ray(out ivec2 px, out Ray r) {
     ivec2 g = cast_offset();
     px = u_origin + g;

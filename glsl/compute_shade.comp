@@ -8,8 +8,8 @@
 
 layout(local_size_x = CAST_GROUP, local_size_y = CAST_GROUP) in;
 
-layout(rgba32f, binding = 0) readonly uniform highp image2D u_result_img;
-layout(rgba8, binding = 1) writeonly uniform highp image2D u_shade_img;
+layout(rgba32f, binding = IMG_RESULT) readonly uniform highp image2D u_result_img;
+layout(rgba8, binding = IMG_SHADE) writeonly uniform highp image2D u_shade_img;
 
 uniform ivec2 u_origin;
 uniform ivec2 u_extent;

@@ -445,7 +445,7 @@ pub struct GpuArgs {
 }
 
 /// The most tiles per side `--gpu-tiles` takes.
-pub const MAX_GPU_TILES: u32 = 64;
+pub const MAX_GPU_TILES: u32 = crate::gpu::MAX_TILES;
 
 /// How the GPU casts its rays: the options every command that runs the GPU unit takes
 /// (flattened into [`GpuArgs`], and beside [`DeviceArgs`] where a study takes no other GPU
