@@ -262,19 +262,21 @@ impl Row {
     }
     /// A frame's mean GPU time by pass kind, where it was timed.
     pub fn pass_times(&self) -> Option<crate::gpu::PassTimes> {
-        Some(crate::gpu::PassTimes {
-            raygen_ms: self.pass_raygen_ms?,
-            trace_ms: self.pass_trace_ms?,
-            mark_ms: self.pass_mark_ms?,
-            shade_ms: self.pass_shade_ms?,
-        })
+        pass_times_of([
+            self.pass_raygen_ms,
+            self.pass_trace_ms,
+            self.pass_mark_ms,
+            self.pass_shade_ms,
+        ])
     }
     /// Record `t` as a frame's mean GPU time by pass kind.
     pub fn set_pass_times(&mut self, t: Option<crate::gpu::PassTimes>) {
-        self.pass_raygen_ms = t.map(|t| t.raygen_ms);
-        self.pass_trace_ms = t.map(|t| t.trace_ms);
-        self.pass_mark_ms = t.map(|t| t.mark_ms);
-        self.pass_shade_ms = t.map(|t| t.shade_ms);
+        [
+            self.pass_raygen_ms,
+            self.pass_trace_ms,
+            self.pass_mark_ms,
+            self.pass_shade_ms,
+        ] = pass_columns(t);
     }
     /// The GPU pipeline of a GPU cell (`fragment` where a row written before the pipeline
     /// was recorded does not say); `None` on the CPU and OpenGL.
@@ -504,23 +506,46 @@ pub struct FrameRecord {
     pub pass_shade_ms: Option<f64>,
 }
 
+/// The four `pass_*_ms` columns (ray generation, traversal, mark, shade) as pass times:
+/// `None` unless all four are there.
+fn pass_times_of([raygen, trace, mark, shade]: [Option<f64>; 4]) -> Option<crate::gpu::PassTimes> {
+    Some(crate::gpu::PassTimes {
+        raygen_ms: raygen?,
+        trace_ms: trace?,
+        mark_ms: mark?,
+        shade_ms: shade?,
+    })
+}
+
+/// Pass times as the four `pass_*_ms` columns, in [`pass_times_of`]'s order.
+fn pass_columns(t: Option<crate::gpu::PassTimes>) -> [Option<f64>; 4] {
+    [
+        t.map(|t| t.raygen_ms),
+        t.map(|t| t.trace_ms),
+        t.map(|t| t.mark_ms),
+        t.map(|t| t.shade_ms),
+    ]
+}
+
 impl FrameRecord {
     /// The frame's GPU time by pass kind, where it was timed.
     pub fn pass_times(&self) -> Option<crate::gpu::PassTimes> {
-        Some(crate::gpu::PassTimes {
-            raygen_ms: self.pass_raygen_ms?,
-            trace_ms: self.pass_trace_ms?,
-            mark_ms: self.pass_mark_ms?,
-            shade_ms: self.pass_shade_ms?,
-        })
+        pass_times_of([
+            self.pass_raygen_ms,
+            self.pass_trace_ms,
+            self.pass_mark_ms,
+            self.pass_shade_ms,
+        ])
     }
 
     /// Record `t` as the frame's GPU time by pass kind.
     pub fn set_pass_times(&mut self, t: Option<crate::gpu::PassTimes>) {
-        self.pass_raygen_ms = t.map(|t| t.raygen_ms);
-        self.pass_trace_ms = t.map(|t| t.trace_ms);
-        self.pass_mark_ms = t.map(|t| t.mark_ms);
-        self.pass_shade_ms = t.map(|t| t.shade_ms);
+        [
+            self.pass_raygen_ms,
+            self.pass_trace_ms,
+            self.pass_mark_ms,
+            self.pass_shade_ms,
+        ] = pass_columns(t);
     }
 }
 
